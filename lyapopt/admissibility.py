@@ -1,0 +1,265 @@
+"""The admissibility functional J_X[V] (MATH.md section 3).
+
+    J_X[V] = (1 / mu(X)) * Integral_X  inf_{u in U} ||F_m(x) u + grad V(x)||^q / ||grad V(x)||^q dx
+
+Points where grad V vanishes (critical points, measure zero for the families we use) are left out
+of the mean and the remaining weights renormalised, so they neither produce NaN nor bias J.
+
+Layout of the computation: tensor rules walk the last state axis with ``lax.map`` and ``vmap`` the
+plane of the other axes with the last coordinate *unbatched*, so everything that depends on the
+last coordinate alone (for the unicycle: sin and cos of the heading) is computed once per slice.
+Scattered rules walk fixed-size chunks. Memory is bounded by the chunk size, not by the rule.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .domain import Box
+from .inputs import InputSet, Unbounded, residual
+from .quadrature import GaussLegendre, MonteCarlo, PointNodes, Rule, Sobol, TensorNodes
+from .systems import ControlAffineSystem
+
+ParamV = Callable[[Any, jax.Array], jax.Array]  # V(params, x) -> scalar, x of shape (n,)
+
+POINTS_PER_STEP = 2**17  # points evaluated by one lax.map step: bounds memory
+
+
+class Estimate(NamedTuple):
+    """A quadrature result: ``value`` and ``error`` (same shape), and the rule's point count."""
+
+    value: np.ndarray
+    error: np.ndarray
+    n_points: int
+
+
+@dataclass(frozen=True)
+class _WithoutParams:
+    """Adapts V(x) to the V(params, x) signature; hashes by the wrapped function."""
+
+    fn: Callable[[jax.Array], jax.Array]
+
+    def __call__(self, params: Any, x: jax.Array) -> jax.Array:
+        return self.fn(x)
+
+
+def integrand(
+    V: ParamV, system: ControlAffineSystem, inputs: InputSet, q: float
+) -> Callable[[Any, jax.Array], tuple[jax.Array, jax.Array]]:
+    """The pointwise ratio (inf_u ||F_m u + p|| / ||p||)^q with p = grad V(x), and its validity.
+
+    Returns g(params, x) -> (value, valid); value is 0 where grad V(x) = 0 (valid False there).
+    """
+    grad_v = jax.grad(V, argnums=1)
+
+    def g(params: Any, x: jax.Array) -> tuple[jax.Array, jax.Array]:
+        p = grad_v(params, x)
+        pn2 = p @ p
+        valid = pn2 > jnp.finfo(p.dtype).tiny
+        r = residual(system, inputs, x, p)
+        ratio2 = jnp.minimum(r * r / jnp.where(valid, pn2, 1.0), 1.0)
+        value = ratio2 if q == 2.0 else ratio2 ** (0.5 * q)
+        return jnp.where(valid, value, 0.0), valid
+
+    return g
+
+
+def _tensor_sums(g, params, nodes: tuple[jax.Array, ...], weights: tuple[jax.Array, ...]):
+    """(sum w g, sum w) over a tensor grid, slice by slice along the last axis."""
+    *plane_nodes, last_nodes = nodes
+    *plane_w, last_w = weights
+    if plane_nodes:
+        grids = jnp.meshgrid(*plane_nodes, indexing="ij")
+        plane = jnp.stack([m.ravel() for m in grids], axis=-1)
+        pw = functools.reduce(jnp.multiply, jnp.meshgrid(*plane_w, indexing="ij")).ravel()
+    else:
+        plane = jnp.zeros((1, 0), last_nodes.dtype)
+        pw = jnp.ones((1,), last_nodes.dtype)
+
+    def one_slice(xl: jax.Array) -> jax.Array:
+        val, valid = jax.vmap(lambda xp: g(params, jnp.concatenate([xp, xl[None]])))(plane)
+        w = pw * valid
+        return jnp.stack([jnp.sum(w * val), jnp.sum(w)])
+
+    batch = max(1, min(last_nodes.shape[0], POINTS_PER_STEP // plane.shape[0]))
+    sums = jax.lax.map(one_slice, last_nodes, batch_size=batch)
+    return last_w @ sums
+
+
+def _point_sums(g, params, points: jax.Array, weights: jax.Array):
+    """Per group (sum w g, sum w, sum w g^2) for points (G, N, n) and weights (G, N)."""
+    groups, per, n = points.shape
+    chunk = min(per, POINTS_PER_STEP)
+    k = -(-per // chunk)
+    pad = k * chunk - per
+    pts = jnp.pad(points, ((0, 0), (0, pad), (0, 0)), mode="edge").reshape(groups, k, chunk, n)
+    wts = jnp.pad(weights, ((0, 0), (0, pad))).reshape(groups, k, chunk)
+
+    def one_chunk(args):
+        x, w = args
+        val, valid = jax.vmap(lambda xi: g(params, xi))(x)
+        w = w * valid
+        return jnp.stack([jnp.sum(w * val), jnp.sum(w), jnp.sum(w * val * val)])
+
+    def one_group(args):
+        return jnp.sum(jax.lax.map(one_chunk, args), axis=0)
+
+    return jax.lax.map(one_group, (pts, wts))
+
+
+def tensor_mean(V: ParamV, params: Any, system, inputs, q, nodes: TensorNodes) -> jax.Array:
+    """Differentiable J under a tensor rule (for the optimiser): mean of the integrand."""
+    g = integrand(V, system, inputs, q)
+    dtype = jnp.result_type(float)
+    s = _tensor_sums(
+        g,
+        params,
+        tuple(jnp.asarray(a, dtype) for a in nodes.nodes),
+        tuple(jnp.asarray(a, dtype) for a in nodes.weights),
+    )
+    return s[0] / s[1]
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
+def _batch_tensor(V, system, inputs, q, params, nodes, weights):
+    g = integrand(V, system, inputs, q)
+    s = jax.vmap(lambda prm: _tensor_sums(g, prm, nodes, weights))(params)
+    return s[:, 0] / s[:, 1]
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
+def _batch_points(V, system, inputs, q, params, points, weights):
+    g = integrand(V, system, inputs, q)
+    return jax.vmap(lambda prm: _point_sums(g, prm, points, weights))(params)
+
+
+def _as_jnp(arrays: Iterable[np.ndarray], dtype) -> tuple[jax.Array, ...]:
+    return tuple(jnp.asarray(a, dtype) for a in arrays)
+
+
+def _check_finite(values: np.ndarray, what: str) -> None:
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        raise FloatingPointError(
+            f"{what} is not finite for candidate(s) {bad[:10].tolist()}"
+            f"{' ...' if bad.size > 10 else ''}: check that V is finite and differentiable on X"
+        )
+
+
+def _evaluate_chunk(V, params, system, domain, rule, inputs, q, dtype):
+    """Value and error for one chunk of candidates (leading axis of every leaf of params)."""
+    params = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), params)
+    if isinstance(rule, (MonteCarlo, Sobol)):
+        pn: PointNodes = rule.points(domain)
+        sums = np.asarray(
+            _batch_points(
+                V, system, inputs, q, params, jnp.asarray(pn.points, dtype), jnp.asarray(pn.weights, dtype)
+            )
+        )  # (C, G, 3)
+        s1, s0, s2 = sums[..., 0], sums[..., 1], sums[..., 2]
+        groups = pn.weights.shape[0]
+        if isinstance(rule, MonteCarlo):
+            value = s1.sum(1) / s0.sum(1)
+            second = s2.sum(1) / s0.sum(1)
+            n_valid = s0.sum(1) / groups * pn.size
+            var = np.maximum(second - value**2, 0.0) * n_valid / np.maximum(n_valid - 1.0, 1.0)
+            error = np.sqrt(var / n_valid)
+        else:
+            means = s1 / s0
+            value = means.mean(1)
+            error = means.std(1, ddof=1) / math.sqrt(groups)
+        return value, error
+    prim, ref = rule.primary(domain), rule.reference(domain)
+    value = np.asarray(
+        _batch_tensor(V, system, inputs, q, params, _as_jnp(prim.nodes, dtype), _as_jnp(prim.weights, dtype))
+    )
+    coarse = np.asarray(
+        _batch_tensor(V, system, inputs, q, params, _as_jnp(ref.nodes, dtype), _as_jnp(ref.weights, dtype))
+    )
+    return value, np.abs(value - coarse)
+
+
+def rule_size(rule: Rule, domain: Box) -> int:
+    """Number of integrand evaluations of the primary rule."""
+    if isinstance(rule, (MonteCarlo, Sobol)):
+        return int(rule.n)
+    return rule.primary(domain).size
+
+
+def admissibility_batch(
+    V: ParamV,
+    params: Any,
+    system: ControlAffineSystem,
+    domain: Box,
+    *,
+    rule: Rule = GaussLegendre(64),
+    inputs: InputSet = Unbounded(),
+    q: float = 2.0,
+    dtype: Any = None,
+    chunk_candidates: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> Estimate:
+    """J_X[V(params_c, .)] for a batch of candidates c sharing one V (MATH.md section 3).
+
+    Args:
+        V: V(params, x) -> scalar for one candidate and one state x of shape (n,).
+        params: a pytree whose leaves have a leading candidate axis of equal length C.
+        system, domain, rule, inputs, q: the problem; q > 0.
+        dtype: float64 (default, needs jax_enable_x64) or float32.
+        chunk_candidates: candidates per compiled call (default: sized to the rule).
+        progress: called with the number of candidates finished after each chunk.
+
+    Returns:
+        Estimate with value and error of shape (C,).
+    """
+    if not (q > 0 and math.isfinite(q)):
+        raise ValueError(f"q must be a finite number > 0, got {q}")
+    if domain.n != system.n:
+        raise ValueError(f"domain has {domain.n} axes but system {system.name} has n = {system.n}")
+    dtype = jnp.dtype(dtype or jnp.result_type(float))
+    leaves = jax.tree_util.tree_leaves(params)
+    count = int(np.shape(leaves[0])[0]) if leaves else 1
+    if not leaves:
+        params = jnp.zeros((1,), dtype)
+    size = rule_size(rule, domain)
+    if chunk_candidates is None:
+        chunk_candidates = int(np.clip(2**26 // max(size, 1), 1, 1024))
+    chunk = min(count, chunk_candidates)
+    values, errors = [], []
+    for start in range(0, count, chunk):
+        stop = min(start + chunk, count)
+        idx = np.arange(start, start + chunk).clip(max=count - 1)  # pad the last chunk: one compile
+        part = jax.tree_util.tree_map(lambda a: np.asarray(a)[idx], params)
+        v, e = _evaluate_chunk(V, part, system, domain, rule, inputs, float(q), dtype)
+        values.append(v[: stop - start])
+        errors.append(e[: stop - start])
+        if progress is not None:
+            progress(stop - start)
+    value, error = np.concatenate(values), np.concatenate(errors)
+    _check_finite(value, "J")
+    _check_finite(error, "the error estimate of J")
+    return Estimate(value, error, size)
+
+
+def admissibility(
+    V: Callable[[jax.Array], jax.Array],
+    system: ControlAffineSystem,
+    domain: Box,
+    *,
+    rule: Rule = GaussLegendre(64),
+    inputs: InputSet = Unbounded(),
+    q: float = 2.0,
+    dtype: Any = None,
+) -> Estimate:
+    """J_X[V] for one JAX-callable V(x) (MATH.md section 3); value and error are 0-d arrays."""
+    est = admissibility_batch(
+        _WithoutParams(V), {}, system, domain, rule=rule, inputs=inputs, q=q, dtype=dtype
+    )
+    return Estimate(est.value[0], est.error[0], est.n_points)

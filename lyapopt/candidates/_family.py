@@ -1,0 +1,124 @@
+"""Candidate families: V(params, x) with parameters as a pytree (a dict of arrays)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import jax
+import numpy as np
+
+Params = dict[str, Any]
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter of a family: its name, shape and domain.
+
+    ``positive`` parameters must be > 0 (the optimiser works on their logarithm); the others are
+    free real numbers. ``shape`` is () for the scalars the CLI can set with --param.
+    """
+
+    name: str
+    shape: tuple[int, ...] = ()
+    positive: bool = False
+    description: str = ""
+
+    def allowed(self) -> str:
+        return "a finite number > 0" if self.positive else "a finite real number"
+
+
+@dataclass(frozen=True, eq=False)
+class Family:
+    """A parameterised family of positive-definite candidates V(params, x), x of shape (n,).
+
+    Families hash by identity, so ``V`` can be a static argument of jitted code.
+    ``matrix(params)``, when given, returns the symmetric P with V(x) = x^T P x.
+    """
+
+    name: str
+    V: Callable[[Params, jax.Array], jax.Array]
+    specs: tuple[ParamSpec, ...]
+    n: int = 3
+    description: str = ""
+    matrix: Callable[[Params], jax.Array] | None = None
+    example: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.specs)
+
+    def spec(self, name: str) -> ParamSpec:
+        for s in self.specs:
+            if s.name == name:
+                return s
+        raise ValueError(
+            f"family {self.name}: unknown parameter {name!r}; allowed: {', '.join(self.param_names)}"
+        )
+
+    def validate(self, params: Mapping[str, Any], batched: bool = False) -> Params:
+        """Check names, shapes, finiteness and positivity; return a dict of float arrays.
+
+        With ``batched`` every leaf carries a leading candidate axis. Errors name the parameter,
+        the offending value and the allowed range.
+        """
+        unknown = sorted(set(params) - set(self.param_names))
+        if unknown:
+            raise ValueError(
+                f"family {self.name}: unknown parameter {unknown[0]!r}; "
+                f"allowed: {', '.join(self.param_names)}"
+            )
+        missing = [n for n in self.param_names if n not in params]
+        if missing:
+            raise ValueError(f"family {self.name}: missing parameter {missing[0]!r}")
+        out: Params = {}
+        for s in self.specs:
+            try:
+                a = np.asarray(params[s.name], dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"family {self.name}: parameter {s.name} must be numeric, got {params[s.name]!r}"
+                ) from None
+            shape = a.shape[1:] if batched else a.shape
+            if tuple(shape) != tuple(s.shape):
+                raise ValueError(
+                    f"family {self.name}: parameter {s.name} must have shape {s.shape}, got {tuple(shape)}"
+                )
+            bad = ~np.isfinite(a) | ((a <= 0) if s.positive else False)
+            if np.any(bad):
+                value = a[bad].flat[0]
+                raise ValueError(
+                    f"family {self.name}: parameter {s.name} = {value:g} is not allowed; "
+                    f"it must be {s.allowed()}"
+                )
+            out[s.name] = a
+        return out
+
+
+FAMILIES: dict[str, Family] = {}
+
+
+def register_family(family: Family, *, replace: bool = False) -> Family:
+    """Add a family to the registry used by the CLI and the V file."""
+    if family.name in FAMILIES and not replace:
+        raise ValueError(f"family {family.name!r} is already registered")
+    FAMILIES[family.name] = family
+    return family
+
+
+def get_family(name: str) -> Family:
+    try:
+        return FAMILIES[name]
+    except KeyError:
+        raise ValueError(f"unknown family {name!r}; known: {', '.join(sorted(FAMILIES))}") from None
+
+
+def callable_family(
+    name: str,
+    V: Callable[[Params, jax.Array], jax.Array],
+    specs: tuple[ParamSpec, ...] = (),
+    n: int = 3,
+    description: str = "user-supplied V",
+) -> Family:
+    """Wrap a user callable V(params, x) as a family (register it to use it by name)."""
+    return Family(name, V, tuple(specs), n, description)

@@ -1,0 +1,89 @@
+"""Quadratic candidate families V(x) = x^T P x with P positive definite by construction."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ._family import Family, ParamSpec, Params
+
+
+def _quadratic_form(p: jax.Array, x: jax.Array) -> jax.Array:
+    return x @ (p @ x)
+
+
+def diagonal_matrix(params: Params) -> jax.Array:
+    """P = diag(c1, c2, c3)."""
+    return jnp.diag(jnp.stack([params["c1"], params["c2"], params["c3"]]))
+
+
+def diagonal_V(params: Params, x: jax.Array) -> jax.Array:
+    """V = c1 x1^2 + c2 x2^2 + c3 x3^2, c_i > 0 (the published table, MATH.md section 3)."""
+    return params["c1"] * x[0] ** 2 + params["c2"] * x[1] ** 2 + params["c3"] * x[2] ** 2
+
+
+def valpha_matrix(params: Params) -> jax.Array:
+    """P = diag(alpha, 1 / alpha, alpha)."""
+    a = params["alpha"]
+    return jnp.diag(jnp.stack([a, 1.0 / a, a]))
+
+
+def valpha_V(params: Params, x: jax.Array) -> jax.Array:
+    """V_alpha = alpha (x1^2 + x3^2) + x2^2 / alpha, alpha > 0 (MATH.md section 3)."""
+    a = params["alpha"]
+    return a * (x[0] ** 2 + x[2] ** 2) + x[1] ** 2 / a
+
+
+def rotation(r: jax.Array) -> jax.Array:
+    """Rotation matrix exp(skew(r)) of the rotation vector r (Rodrigues' formula), smooth at r = 0."""
+    sq = r @ r
+    theta = jnp.sqrt(jnp.where(sq > 0, sq, 1.0)) * (sq > 0)
+    k = jnp.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+    a = jnp.sinc(theta / jnp.pi)  # sin(theta) / theta
+    b = 0.5 * jnp.sinc(theta / (2 * jnp.pi)) ** 2  # (1 - cos(theta)) / theta^2
+    return jnp.eye(3) + a * k + b * (k @ k)
+
+
+def full_matrix(params: Params) -> jax.Array:
+    """P = R diag(l1, l2, l3) R^T with R = rotation(r1, r2, r3): PD for every l_i > 0.
+
+    The eigenvalue ratio max l / min l is the Hessian's condition number, so a bound kappa on it
+    is a box on log l.
+    """
+    lam = jnp.stack([params["l1"], params["l2"], params["l3"]])
+    rot = rotation(jnp.stack([params["r1"], params["r2"], params["r3"]]))
+    return (rot * lam) @ rot.T
+
+
+def full_V(params: Params, x: jax.Array) -> jax.Array:
+    """V = x^T P x with P = R diag(l) R^T (see :func:`full_matrix`)."""
+    return _quadratic_form(full_matrix(params), x)
+
+
+DIAG = Family(
+    "diag",
+    diagonal_V,
+    tuple(ParamSpec(f"c{i}", positive=True, description=f"weight of x{i}^2") for i in (1, 2, 3)),
+    description="diagonal quadratic c1 x1^2 + c2 x2^2 + c3 x3^2",
+    matrix=diagonal_matrix,
+    example={"c1": 1.0, "c2": 1.0, "c3": 1.0},
+)
+
+VALPHA = Family(
+    "valpha",
+    valpha_V,
+    (ParamSpec("alpha", positive=True, description="alpha in V_alpha"),),
+    description="V_alpha = alpha (x1^2 + x3^2) + x2^2 / alpha",
+    matrix=valpha_matrix,
+    example={"alpha": 4.0},
+)
+
+QUADRATIC = Family(
+    "quadratic",
+    full_V,
+    tuple(ParamSpec(f"l{i}", positive=True, description=f"eigenvalue {i}") for i in (1, 2, 3))
+    + tuple(ParamSpec(f"r{i}", description=f"rotation vector component {i} (rad)") for i in (1, 2, 3)),
+    description="full positive-definite quadratic x^T R diag(l) R^T x",
+    matrix=full_matrix,
+    example={"l1": 1.0, "l2": 1.0, "l3": 1.0, "r1": 0.0, "r2": 0.0, "r3": 0.0},
+)

@@ -1,0 +1,158 @@
+"""Argument parsing and output helpers shared by the lyapopt commands."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import os
+import sys
+from typing import Any, Iterable, Sequence
+
+from ..domain import Box
+from ..inputs import BoxInputs, DiffDrive, InputSet, Unbounded
+
+
+class CLIError(Exception):
+    """A bad input: reported as one line, exit status 2."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage dump) and exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise CLIError(f"{self.prog}: {message}")
+
+
+def parse_float(text: str, what: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise CLIError(f"{what}: {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise CLIError(f"{what}: {text!r} must be finite")
+    return value
+
+
+def parse_floats(text: str, what: str) -> list[float]:
+    parts = [p for p in text.split(",")]
+    if not text or any(not p.strip() for p in parts):
+        raise CLIError(f"{what}: expected comma-separated numbers, got {text!r}")
+    return [parse_float(p, what) for p in parts]
+
+
+def parse_domain(items: Sequence[str] | None, n: int = 3) -> Box:
+    """--domain LO,HI LO,HI LO,HI (one pair per state axis); default [-1, 1]^n."""
+    if not items:
+        return Box.cube(1.0, n)
+    if len(items) != n:
+        raise CLIError(f"--domain: expected {n} intervals LO,HI (one per state axis), got {len(items)}")
+    lo, hi = [], []
+    for i, item in enumerate(items):
+        pair = parse_floats(item, f"--domain axis {i + 1}")
+        if len(pair) != 2:
+            raise CLIError(f"--domain axis {i + 1}: expected LO,HI, got {item!r}")
+        if not pair[0] < pair[1]:
+            raise CLIError(f"--domain axis {i + 1}: interval {item!r} is empty or inverted; need LO < HI")
+        lo.append(pair[0])
+        hi.append(pair[1])
+    return Box(tuple(lo), tuple(hi))
+
+
+def parse_inputs(text: str) -> InputSet:
+    """--U unbounded | box:B1,B2 | diffdrive:V,D."""
+    kind, _, rest = text.partition(":")
+    try:
+        if kind == "unbounded" and not rest:
+            return Unbounded()
+        if kind == "box":
+            return BoxInputs(tuple(parse_floats(rest, "--U box")))
+        if kind == "diffdrive":
+            vals = parse_floats(rest, "--U diffdrive")
+            if len(vals) != 2:
+                raise CLIError(f"--U diffdrive: expected V,D (wheel speed limit, separation), got {rest!r}")
+            return DiffDrive(vals[0], vals[1])
+    except ValueError as exc:
+        raise CLIError(f"--U: {exc}") from None
+    raise CLIError(f"--U: expected unbounded, box:B1,B2 or diffdrive:V,D, got {text!r}")
+
+
+def parse_q(text: str) -> float:
+    q = parse_float(text, "--q")
+    if q <= 0:
+        raise CLIError(f"--q: must be > 0, got {text}")
+    return q
+
+
+def check_writable(path: str | None, what: str) -> None:
+    """Fail before any work if the output file cannot be written."""
+    if not path:
+        return
+    parent = os.path.dirname(os.path.abspath(path)) or "."
+    if not os.path.isdir(parent):
+        raise CLIError(f"{what}: directory {parent!r} does not exist")
+    if not os.access(parent, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
+        raise CLIError(f"{what}: {path!r} is not writable")
+
+
+def _cell(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.10g}"
+    return str(value)
+
+
+def render(rows: list[dict[str, Any]], fmt: str, columns: Iterable[str] | None = None) -> str:
+    """Rows as an aligned table, JSON (the rows as they are) or CSV (flattened columns)."""
+    if fmt == "json":
+        return json.dumps(rows, indent=2) + "\n"
+    flat = [_flatten(r) for r in rows]
+    cols = list(columns) if columns is not None else list(dict.fromkeys(k for r in flat for k in r))
+    if fmt == "csv":
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n", extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(flat)
+        return buf.getvalue()
+    cells = [[_cell(r.get(c, "")) for c in cols] for r in flat]
+    widths = [max([len(c)] + [len(row[i]) for row in cells]) for i, c in enumerate(cols)]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(cols, widths))]
+    lines.append("  ".join("-" * w for w in widths))
+    lines += ["  ".join(v.rjust(w) for v, w in zip(row, widths)) for row in cells]
+    return "\n".join(lines) + "\n"
+
+
+def _flatten(row: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in row.items():
+        if isinstance(v, dict):
+            out.update({f"{kk}": vv for kk, vv in v.items()})
+        else:
+            out[k] = v
+    return out
+
+
+def emit(text: str, out: str | None) -> None:
+    """Print to stdout, or write to --out and say so on stderr."""
+    if out:
+        with open(out, "w") as fh:
+            fh.write(text)
+        print(f"wrote {out}", file=sys.stderr)
+    else:
+        sys.stdout.write(text)
+
+
+def add_problem_options(p: argparse.ArgumentParser) -> None:
+    """--domain, --q, --U, --rule, --seed, --dtype: the problem J_X is computed for."""
+    p.add_argument("--domain", nargs="+", metavar="LO,HI", help="state box, one LO,HI per axis (default [-1,1]^3)")
+    p.add_argument("--q", default="2", help="exponent q > 0 (default 2)")
+    p.add_argument("--U", dest="inputs", default="unbounded", help="unbounded | box:B1,B2 | diffdrive:V,D")
+    p.add_argument("--rule", help="gauss:N | grid:N | mc:N | sobol:N (N per axis for gauss/grid, points for mc/sobol)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random rules (default 0)")
+    p.add_argument("--dtype", choices=("float64", "float32"), default="float64")
+
+
+def add_format_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--format", choices=("table", "json", "csv"), default="table")
+    p.add_argument("--out", help="write the output to this file instead of stdout")

@@ -1,0 +1,87 @@
+"""``lyapopt score``: J_X for the Cartesian product of parameter values, as one batch."""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+
+import numpy as np
+
+from ..candidates import FAMILIES, Family, get_family
+from ._args import problem_from_args
+from ._common import (
+    CLIError,
+    add_format_options,
+    add_problem_options,
+    check_writable,
+    emit,
+    parse_floats,
+    render,
+)
+
+DEFAULT_RULE = "gauss:32"
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "score",
+        help="score candidates of a family by J_X (Cartesian product of --param values)",
+        description="Score the Cartesian product of the given parameter values as one batch. "
+        "Parameters not given take the family's example value.",
+    )
+    p.add_argument("--family", default="diag", help=f"candidate family ({', '.join(sorted(FAMILIES))})")
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2,...",
+        help="values of one parameter; repeat for each parameter",
+    )
+    add_problem_options(p)
+    add_format_options(p)
+    p.set_defaults(rule=None)
+
+
+def parse_params(family: Family, items: list[str]) -> dict[str, list[float]]:
+    values: dict[str, list[float]] = {}
+    for item in items:
+        key, sep, rest = item.partition("=")
+        if not sep or not key:
+            raise CLIError(f"--param: expected KEY=V1,V2,..., got {item!r}")
+        spec = family.spec(key)
+        if spec.shape != ():
+            raise CLIError(f"--param {key}: array parameters cannot be set on the command line")
+        if key in values:
+            raise CLIError(f"--param {key}: given twice")
+        values[key] = parse_floats(rest, f"--param {key}")
+    for name in family.param_names:
+        if name not in values:
+            if name not in family.example:
+                raise CLIError(f"family {family.name}: --param {name}=... is required")
+            values[name] = [float(family.example[name])]
+    return values
+
+
+def product(values: dict[str, list[float]]) -> dict[str, np.ndarray]:
+    names = list(values)
+    combos = np.array(list(itertools.product(*(values[n] for n in names))), dtype=float)
+    return {n: combos[:, i] for i, n in enumerate(names)}
+
+
+def run(args: argparse.Namespace) -> int:
+    check_writable(args.out, "--out")
+    family = get_family(args.family)
+    problem = problem_from_args(args, DEFAULT_RULE)
+    params = family.validate(product(parse_params(family, args.param)), batched=True)
+    est = problem.score(family, params)
+    rows = [
+        {
+            "family": family.name,
+            "params": {k: float(v[i]) for k, v in params.items()},
+            "J": float(est.value[i]),
+            "J_err": float(est.error[i]),
+        }
+        for i in range(len(est.value))
+    ]
+    emit(render(rows, args.format), args.out)
+    return 0

@@ -1,0 +1,220 @@
+"""Quadrature rules for the mean of a function over a box X (MATH.md section 3).
+
+Every rule yields a *primary* node set, whose mean is reported, and a way to estimate its error:
+- tensor rules (Gauss-Legendre, midpoint grid) also give a *reference* rule of half the order;
+  the error estimate is |Q_primary - Q_reference|, which over-estimates the primary rule's error
+  once both are in their convergent regime (the reference is the worse of the two);
+- random rules (Monte Carlo, scrambled Sobol) are split into independent replicate groups; the
+  estimate is the standard error of the mean (per point for Monte Carlo, over the independently
+  scrambled groups for Sobol, i.e. randomised quasi-Monte Carlo).
+
+Weights are normalised so that they sum to 1: the rules compute (1 / mu(X)) * integral.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from .domain import Box
+
+
+class TensorNodes(NamedTuple):
+    """A tensor-product rule: one (nodes, weights) pair per axis, weights of each axis sum to 1."""
+
+    nodes: tuple[np.ndarray, ...]
+    weights: tuple[np.ndarray, ...]
+
+    @property
+    def size(self) -> int:
+        return int(np.prod([len(w) for w in self.weights]))
+
+
+class PointNodes(NamedTuple):
+    """Scattered points in replicate groups: points (groups, per_group, n), weights (groups, per_group).
+
+    The weights of each group sum to 1; groups are independent samples of the same rule.
+    """
+
+    points: np.ndarray
+    weights: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return int(self.weights.size)
+
+
+def gauss_legendre_interval(n: int, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """n-point Gauss-Legendre nodes on [lo, hi] with weights summing to (hi - lo)."""
+    t, w = np.polynomial.legendre.leggauss(n)
+    half = 0.5 * (hi - lo)
+    return lo + half * (t + 1.0), half * w
+
+
+def _split_axis(n: int, lo: float, hi: float, at: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Composite Gauss-Legendre on [lo, hi], split at ``at`` when it is interior.
+
+    The n nodes are shared between the two pieces in proportion to their lengths (at least one
+    each), so the origin, where the admissibility integrand is discontinuous, is a cell vertex
+    and never a node.
+    """
+    if at is None or not lo < at < hi:
+        x, w = gauss_legendre_interval(n, lo, hi)
+    else:
+        n_left = int(np.clip(round(n * (at - lo) / (hi - lo)), 1, n - 1))
+        xl, wl = gauss_legendre_interval(n_left, lo, at)
+        xr, wr = gauss_legendre_interval(n - n_left, at, hi)
+        x, w = np.concatenate([xl, xr]), np.concatenate([wl, wr])
+    return x, w / w.sum()
+
+
+@dataclass(frozen=True)
+class GaussLegendre:
+    """Tensor Gauss-Legendre with n nodes per axis, split at ``split_at`` (default: the origin).
+
+    Reference rule: the same with n // 2 nodes per axis.
+    """
+
+    n: int = 64
+    split_at: tuple[float, ...] | None = None  # None: the origin
+    split: bool = True
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.n, (int, np.integer)) or self.n < 4:
+            raise ValueError(f"rule gauss:N needs an integer N >= 4 (nodes per axis), got {self.n}")
+
+    def _axes(self, domain: Box, n: int) -> TensorNodes:
+        at = self.split_at if self.split_at is not None else (0.0,) * domain.n
+        pieces = [
+            _split_axis(n, lo, hi, a if self.split else None)
+            for lo, hi, a in zip(domain.lo, domain.hi, at)
+        ]
+        return TensorNodes(tuple(p[0] for p in pieces), tuple(p[1] for p in pieces))
+
+    def primary(self, domain: Box) -> TensorNodes:
+        return self._axes(domain, self.n)
+
+    def reference(self, domain: Box) -> TensorNodes:
+        return self._axes(domain, self.n // 2)
+
+    def describe(self) -> str:
+        return f"gauss:{self.n}"
+
+
+@dataclass(frozen=True)
+class MidpointGrid:
+    """Uniform midpoint grid with n cells per axis; reference rule: n // 2 cells per axis."""
+
+    n: int = 101
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.n, (int, np.integer)) or self.n < 2:
+            raise ValueError(f"rule grid:N needs an integer N >= 2 (cells per axis), got {self.n}")
+
+    @staticmethod
+    def _axes(domain: Box, n: int) -> TensorNodes:
+        nodes, weights = [], []
+        for lo, hi in zip(domain.lo, domain.hi):
+            h = (hi - lo) / n
+            nodes.append(lo + h * (np.arange(n) + 0.5))
+            weights.append(np.full(n, 1.0 / n))
+        return TensorNodes(tuple(nodes), tuple(weights))
+
+    def primary(self, domain: Box) -> TensorNodes:
+        return self._axes(domain, self.n)
+
+    def reference(self, domain: Box) -> TensorNodes:
+        return self._axes(domain, self.n // 2)
+
+    def describe(self) -> str:
+        return f"grid:{self.n}"
+
+
+@dataclass(frozen=True)
+class MonteCarlo:
+    """n independent uniform points; error estimate: the sample standard error of the mean."""
+
+    n: int = 2**18
+    seed: int = 0
+    groups: int = 8
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.n, (int, np.integer)) or self.n < 16:
+            raise ValueError(f"rule mc:N needs an integer N >= 16 (points), got {self.n}")
+
+    def points(self, domain: Box) -> PointNodes:
+        rng = np.random.default_rng(self.seed)
+        per = -(-self.n // self.groups)
+        u = rng.random((self.groups, per, domain.n))
+        w = np.zeros((self.groups, per))
+        w.reshape(-1)[: self.n] = 1.0
+        w /= w.sum(axis=1, keepdims=True)
+        return PointNodes(_scale(u, domain), w)
+
+    def describe(self) -> str:
+        return f"mc:{self.n}"
+
+
+@dataclass(frozen=True)
+class Sobol:
+    """Scrambled Sobol points in ``groups`` independent scrambles of n / groups points each.
+
+    Error estimate: standard error over the groups (randomised quasi-Monte Carlo).
+    n must be a power of two and at least 16 * groups, so that each group keeps the balance
+    properties of a Sobol sequence.
+    """
+
+    n: int = 2**18
+    seed: int = 0
+    groups: int = 8
+
+    def __post_init__(self) -> None:
+        n = self.n
+        ok = isinstance(n, (int, np.integer)) and n >= 16 * self.groups and (n & (n - 1)) == 0
+        if not ok:
+            raise ValueError(
+                f"rule sobol:N needs N a power of two >= {16 * self.groups}, got {self.n}"
+            )
+
+    def points(self, domain: Box) -> PointNodes:
+        from scipy.stats import qmc
+
+        per = self.n // self.groups
+        seeds = np.random.SeedSequence(self.seed).spawn(self.groups)
+        groups = [
+            qmc.Sobol(d=domain.n, scramble=True, seed=np.random.default_rng(s)).random_base2(
+                int(np.log2(per))
+            )
+            for s in seeds
+        ]
+        u = np.stack(groups)
+        return PointNodes(_scale(u, domain), np.full((self.groups, per), 1.0 / per))
+
+    def describe(self) -> str:
+        return f"sobol:{self.n}"
+
+
+def _scale(u: np.ndarray, domain: Box) -> np.ndarray:
+    lo, hi = np.asarray(domain.lo), np.asarray(domain.hi)
+    return lo + (hi - lo) * u
+
+
+Rule = GaussLegendre | MidpointGrid | MonteCarlo | Sobol
+TensorRule = GaussLegendre | MidpointGrid
+
+
+def parse_rule(text: str, seed: int = 0) -> Rule:
+    """Parse ``gauss:N``, ``grid:N``, ``mc:N`` or ``sobol:N`` (the CLI's --rule)."""
+    kinds = {"gauss": GaussLegendre, "grid": MidpointGrid, "mc": MonteCarlo, "sobol": Sobol}
+    name, sep, count = text.partition(":")
+    if name not in kinds or not sep:
+        raise ValueError(f"--rule: expected one of gauss:N, grid:N, mc:N, sobol:N, got {text!r}")
+    try:
+        n = int(count)
+    except ValueError:
+        raise ValueError(f"--rule {text!r}: N must be an integer, got {count!r}") from None
+    if kinds[name] in (MonteCarlo, Sobol):
+        return kinds[name](n, seed=seed)
+    return kinds[name](n)
