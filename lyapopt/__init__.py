@@ -8,16 +8,16 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from .admissibility import Estimate as Estimate  # noqa: E402
-from .admissibility import admissibility as admissibility  # noqa: E402
-from .admissibility import admissibility_batch as admissibility_batch  # noqa: E402
-from .domain import Box as Box  # noqa: E402
-from .inputs import BoxInputs as BoxInputs  # noqa: E402
-from .inputs import DiffDrive as DiffDrive  # noqa: E402
-from .inputs import Unbounded as Unbounded  # noqa: E402
-from .quadrature import GaussLegendre as GaussLegendre  # noqa: E402
-from .quadrature import MidpointGrid as MidpointGrid  # noqa: E402
-from .quadrature import MonteCarlo as MonteCarlo  # noqa: E402
-from .quadrature import Sobol as Sobol  # noqa: E402
+from .admissibility import Estimate as Estimate
+from .admissibility import admissibility as admissibility
+from .admissibility import admissibility_batch as admissibility_batch
+from .domain import Box as Box
+from .inputs import BoxInputs as BoxInputs
+from .inputs import DiffDrive as DiffDrive
+from .inputs import Unbounded as Unbounded
+from .quadrature import GaussLegendre as GaussLegendre
+from .quadrature import MidpointGrid as MidpointGrid
+from .quadrature import MonteCarlo as MonteCarlo
+from .quadrature import Sobol as Sobol
 
 __version__ = "0.1.0"

@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -29,7 +30,7 @@ from .systems import ControlAffineSystem
 
 ParamV = Callable[[Any, jax.Array], jax.Array]  # V(params, x) -> scalar, x of shape (n,)
 
-POINTS_PER_STEP = 2**17  # points evaluated by one lax.map step: bounds memory
+POINTS_PER_STEP = 2**18  # points evaluated by one lax.map step: bounds memory
 
 
 class Estimate(NamedTuple):
@@ -62,7 +63,7 @@ def integrand(
     def g(params: Any, x: jax.Array) -> tuple[jax.Array, jax.Array]:
         p = grad_v(params, x)
         pn2 = p @ p
-        valid = pn2 > jnp.finfo(p.dtype).tiny
+        valid = ~(pn2 <= jnp.finfo(p.dtype).tiny)  # a NaN gradient stays valid, so NaN propagates
         r = residual(system, inputs, x, p)
         ratio2 = jnp.minimum(r * r / jnp.where(valid, pn2, 1.0), 1.0)
         value = ratio2 if q == 2.0 else ratio2 ** (0.5 * q)
@@ -72,7 +73,12 @@ def integrand(
 
 
 def _tensor_sums(g, params, nodes: tuple[jax.Array, ...], weights: tuple[jax.Array, ...]):
-    """(sum w g, sum w) over a tensor grid, slice by slice along the last axis."""
+    """(sum w g, sum w) per candidate over a tensor grid, shape (C, 2).
+
+    ``params`` carries a leading candidate axis. The loop runs over slices of the last axis; the
+    candidates are batched inside each slice (measured ~3x faster on CPU than batching the
+    candidates around the loop, and the step's memory stays bounded by POINTS_PER_STEP).
+    """
     *plane_nodes, last_nodes = nodes
     *plane_w, last_w = weights
     if plane_nodes:
@@ -82,21 +88,30 @@ def _tensor_sums(g, params, nodes: tuple[jax.Array, ...], weights: tuple[jax.Arr
     else:
         plane = jnp.zeros((1, 0), last_nodes.dtype)
         pw = jnp.ones((1,), last_nodes.dtype)
+    count = jax.tree_util.tree_leaves(params)[0].shape[0]
 
     def one_slice(xl: jax.Array) -> jax.Array:
-        val, valid = jax.vmap(lambda xp: g(params, jnp.concatenate([xp, xl[None]])))(plane)
-        w = pw * valid
-        return jnp.stack([jnp.sum(w * val), jnp.sum(w)])
+        def one_candidate(prm):
+            return jax.vmap(lambda xp: g(prm, jnp.concatenate([xp, xl[None]])))(plane)
 
-    batch = max(1, min(last_nodes.shape[0], POINTS_PER_STEP // plane.shape[0]))
-    sums = jax.lax.map(one_slice, last_nodes, batch_size=batch)
-    return last_w @ sums
+        val, valid = jax.vmap(one_candidate)(params)  # (C, P) each
+        # matrix-vector products reduce faster on CPU than fused multiply-sum (measured ~20%)
+        return jnp.stack([val @ pw, valid.astype(pw.dtype) @ pw], axis=-1)
+
+    batch = max(1, min(last_nodes.shape[0], POINTS_PER_STEP // (plane.shape[0] * count)))
+    sums = jax.lax.map(one_slice, last_nodes, batch_size=batch)  # (L, C, 2)
+    return jnp.einsum("l,lcs->cs", last_w, sums)
 
 
 def _point_sums(g, params, points: jax.Array, weights: jax.Array):
-    """Per group (sum w g, sum w, sum w g^2) for points (G, N, n) and weights (G, N)."""
+    """Per candidate and group (sum w g, sum w, sum w g^2), shape (C, G, 3).
+
+    points (G, N, n) and weights (G, N); ``params`` carries a leading candidate axis, batched
+    inside each chunk of points as in :func:`_tensor_sums`.
+    """
     groups, per, n = points.shape
-    chunk = min(per, POINTS_PER_STEP)
+    count = jax.tree_util.tree_leaves(params)[0].shape[0]
+    chunk = max(1, min(per, POINTS_PER_STEP // count))
     k = -(-per // chunk)
     pad = k * chunk - per
     pts = jnp.pad(points, ((0, 0), (0, pad), (0, 0)), mode="edge").reshape(groups, k, chunk, n)
@@ -104,40 +119,34 @@ def _point_sums(g, params, points: jax.Array, weights: jax.Array):
 
     def one_chunk(args):
         x, w = args
-        val, valid = jax.vmap(lambda xi: g(params, xi))(x)
-        w = w * valid
-        return jnp.stack([jnp.sum(w * val), jnp.sum(w), jnp.sum(w * val * val)])
+        val, valid = jax.vmap(lambda prm: jax.vmap(lambda xi: g(prm, xi))(x))(params)  # (C, chunk)
+        wv = valid * w
+        return jnp.stack([(wv * val).sum(-1), wv.sum(-1), (wv * val * val).sum(-1)], axis=-1)
 
     def one_group(args):
-        return jnp.sum(jax.lax.map(one_chunk, args), axis=0)
+        return jnp.sum(jax.lax.map(one_chunk, args), axis=0)  # (C, 3)
 
-    return jax.lax.map(one_group, (pts, wts))
+    return jnp.moveaxis(jax.lax.map(one_group, (pts, wts)), 0, 1)
 
 
 def tensor_mean(V: ParamV, params: Any, system, inputs, q, nodes: TensorNodes) -> jax.Array:
     """Differentiable J under a tensor rule (for the optimiser): mean of the integrand."""
     g = integrand(V, system, inputs, q)
     dtype = jnp.result_type(float)
-    s = _tensor_sums(
-        g,
-        params,
-        tuple(jnp.asarray(a, dtype) for a in nodes.nodes),
-        tuple(jnp.asarray(a, dtype) for a in nodes.weights),
-    )
-    return s[0] / s[1]
+    batched = jax.tree_util.tree_map(lambda a: jnp.asarray(a)[None], params)
+    s = _tensor_sums(g, batched, _as_jnp(nodes.nodes, dtype), _as_jnp(nodes.weights, dtype))
+    return s[0, 0] / s[0, 1]
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
 def _batch_tensor(V, system, inputs, q, params, nodes, weights):
-    g = integrand(V, system, inputs, q)
-    s = jax.vmap(lambda prm: _tensor_sums(g, prm, nodes, weights))(params)
+    s = _tensor_sums(integrand(V, system, inputs, q), params, nodes, weights)
     return s[:, 0] / s[:, 1]
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
 def _batch_points(V, system, inputs, q, params, points, weights):
-    g = integrand(V, system, inputs, q)
-    return jax.vmap(lambda prm: _point_sums(g, prm, points, weights))(params)
+    return _point_sums(integrand(V, system, inputs, q), params, points, weights)
 
 
 def _as_jnp(arrays: Iterable[np.ndarray], dtype) -> tuple[jax.Array, ...]:
@@ -186,6 +195,18 @@ def _evaluate_chunk(V, params, system, domain, rule, inputs, q, dtype):
     return value, np.abs(value - coarse)
 
 
+def _default_chunk(rule: Rule, domain: Box) -> int:
+    """Candidates per compiled call: keeps one step near POINTS_PER_STEP points.
+
+    Measured on 2 CPU cores (64^3 Gauss-Legendre): 64 candidates per call run ~2.5x faster per
+    point than 1024, whose (candidates x plane) arrays no longer stay in cache.
+    """
+    if isinstance(rule, (MonteCarlo, Sobol)):
+        return 64
+    plane = rule.primary(domain).size // len(rule.primary(domain).weights[-1])
+    return int(np.clip(POINTS_PER_STEP // plane, 1, 256))
+
+
 def rule_size(rule: Rule, domain: Box) -> int:
     """Number of integrand evaluations of the primary rule."""
     if isinstance(rule, (MonteCarlo, Sobol)):
@@ -230,13 +251,13 @@ def admissibility_batch(
         params = jnp.zeros((1,), dtype)
     size = rule_size(rule, domain)
     if chunk_candidates is None:
-        chunk_candidates = int(np.clip(2**26 // max(size, 1), 1, 1024))
+        chunk_candidates = _default_chunk(rule, domain)
     chunk = min(count, chunk_candidates)
     values, errors = [], []
     for start in range(0, count, chunk):
         stop = min(start + chunk, count)
         idx = np.arange(start, start + chunk).clip(max=count - 1)  # pad the last chunk: one compile
-        part = jax.tree_util.tree_map(lambda a: np.asarray(a)[idx], params)
+        part = jax.tree_util.tree_map(lambda a, idx=idx: np.asarray(a)[idx], params)
         v, e = _evaluate_chunk(V, part, system, domain, rule, inputs, float(q), dtype)
         values.append(v[: stop - start])
         errors.append(e[: stop - start])

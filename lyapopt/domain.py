@@ -23,14 +23,12 @@ class Box:
             if not (np.isfinite(a) and np.isfinite(b)):
                 raise ValueError(f"domain: axis {i + 1} bounds must be finite, got [{a}, {b}]")
             if not a < b:
-                raise ValueError(
-                    f"domain: axis {i + 1} is empty or inverted, got [{a}, {b}]; need lo < hi"
-                )
+                raise ValueError(f"domain: axis {i + 1} is empty or inverted, got [{a}, {b}]; need lo < hi")
         object.__setattr__(self, "lo", tuple(float(a) for a in self.lo))
         object.__setattr__(self, "hi", tuple(float(b) for b in self.hi))
 
     @classmethod
-    def cube(cls, half_width: float = 1.0, n: int = 3) -> "Box":
+    def cube(cls, half_width: float = 1.0, n: int = 3) -> Box:
         return cls((-half_width,) * n, (half_width,) * n)
 
     @property

@@ -97,9 +97,10 @@ def polygon_residual(a: jax.Array, p: jax.Array, vertices: jax.Array) -> jax.Arr
     det = gram[0, 0] * gram[1, 1] - gram[0, 1] * gram[1, 0]
     regular = jnp.abs(det) > 1e-12 * (1.0 + jnp.trace(gram) ** 2)
     safe_det = jnp.where(regular, det, 1.0)
-    u_free = jnp.array(
-        [gram[1, 1] * rhs[0] - gram[0, 1] * rhs[1], gram[0, 0] * rhs[1] - gram[1, 0] * rhs[0]]
-    ) / safe_det
+    u_free = (
+        jnp.array([gram[1, 1] * rhs[0] - gram[0, 1] * rhs[1], gram[0, 0] * rhs[1] - gram[1, 0] * rhs[0]])
+        / safe_det
+    )
     free_ok = regular & _inside_polygon(u_free, vertices)
     free_sq = jnp.sum((a @ u_free + p) ** 2)
 

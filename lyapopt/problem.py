@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -33,7 +34,8 @@ class Problem:
         """J and its error for a batch of candidates of one family (params with a leading axis)."""
         if family.n != self.system.n:
             raise ValueError(
-                f"family {family.name} is for n = {family.n} states, system {self.system.name} has {self.system.n}"
+                f"family {family.name} is for n = {family.n} states, "
+                f"system {self.system.name} has {self.system.n}"
             )
         count = int(np.shape(next(iter(params.values())))[0]) if params else 1
         bar = tqdm(total=count, desc=desc, unit="cand", delay=1.0, disable=progress is False or None)

@@ -13,6 +13,7 @@ Weights are normalised so that they sum to 1: the rules compute (1 / mu(X)) * in
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -46,9 +47,17 @@ class PointNodes(NamedTuple):
         return int(self.weights.size)
 
 
+@functools.lru_cache(maxsize=64)
+def _leggauss(n: int) -> tuple[np.ndarray, np.ndarray]:
+    t, w = np.polynomial.legendre.leggauss(n)
+    t.flags.writeable = False
+    w.flags.writeable = False
+    return t, w
+
+
 def gauss_legendre_interval(n: int, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
     """n-point Gauss-Legendre nodes on [lo, hi] with weights summing to (hi - lo)."""
-    t, w = np.polynomial.legendre.leggauss(n)
+    t, w = _leggauss(int(n))
     half = 0.5 * (hi - lo)
     return lo + half * (t + 1.0), half * w
 
@@ -88,8 +97,7 @@ class GaussLegendre:
     def _axes(self, domain: Box, n: int) -> TensorNodes:
         at = self.split_at if self.split_at is not None else (0.0,) * domain.n
         pieces = [
-            _split_axis(n, lo, hi, a if self.split else None)
-            for lo, hi, a in zip(domain.lo, domain.hi, at)
+            _split_axis(n, lo, hi, a if self.split else None) for lo, hi, a in zip(domain.lo, domain.hi, at)
         ]
         return TensorNodes(tuple(p[0] for p in pieces), tuple(p[1] for p in pieces))
 
@@ -174,9 +182,7 @@ class Sobol:
         n = self.n
         ok = isinstance(n, (int, np.integer)) and n >= 16 * self.groups and (n & (n - 1)) == 0
         if not ok:
-            raise ValueError(
-                f"rule sobol:N needs N a power of two >= {16 * self.groups}, got {self.n}"
-            )
+            raise ValueError(f"rule sobol:N needs N a power of two >= {16 * self.groups}, got {self.n}")
 
     def points(self, domain: Box) -> PointNodes:
         from scipy.stats import qmc

@@ -1,8 +1,8 @@
 """Candidate families and their registry (MATH.md sections 3 and 4)."""
 
 from ._family import FAMILIES as FAMILIES
-from ._family import Params as Params
 from ._family import Family as Family
+from ._family import Params as Params
 from ._family import ParamSpec as ParamSpec
 from ._family import callable_family as callable_family
 from ._family import get_family as get_family

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ._family import Family, ParamSpec, Params
+from ._family import Family, Params, ParamSpec
 
 
 def _quadratic_form(p: jax.Array, x: jax.Array) -> jax.Array:

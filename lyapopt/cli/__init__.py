@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import sys
 
-from ._common import CLIError, Parser
 from . import _score, _table
+from ._common import CLIError, Parser
 
 COMMANDS = {"table": _table, "score": _score}
 
@@ -13,7 +13,7 @@ COMMANDS = {"table": _table, "score": _score}
 def build_parser() -> Parser:
     parser = Parser(prog="lyapopt", description="Lyapunov function candidates for nonholonomic robots.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for name, module in COMMANDS.items():
+    for module in COMMANDS.values():
         module.add_parser(sub)
     return parser
 

@@ -8,8 +8,10 @@ import io
 import json
 import math
 import os
+import re
 import sys
-from typing import Any, Iterable, Sequence
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 from ..domain import Box
 from ..inputs import BoxInputs, DiffDrive, InputSet, Unbounded
@@ -20,7 +22,14 @@ class CLIError(Exception):
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (no usage dump) and exit status 2."""
+    """argparse with one-line errors (no usage dump) and exit status 2.
+
+    Values such as ``-1,1`` (a domain interval) count as values, not as options.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-\.?\d")
 
     def error(self, message: str) -> None:  # type: ignore[override]
         raise CLIError(f"{self.prog}: {message}")
@@ -97,9 +106,9 @@ def check_writable(path: str | None, what: str) -> None:
         raise CLIError(f"{what}: {path!r} is not writable")
 
 
-def _cell(value: Any) -> str:
+def _cell(key: str, value: Any) -> str:
     if isinstance(value, float):
-        return f"{value:.10g}"
+        return f"{value:.1e}" if key.endswith("_err") else f"{value:.10g}"
     return str(value)
 
 
@@ -115,7 +124,7 @@ def render(rows: list[dict[str, Any]], fmt: str, columns: Iterable[str] | None =
         writer.writeheader()
         writer.writerows(flat)
         return buf.getvalue()
-    cells = [[_cell(r.get(c, "")) for c in cols] for r in flat]
+    cells = [[_cell(c, r.get(c, "")) for c in cols] for r in flat]
     widths = [max([len(c)] + [len(row[i]) for row in cells]) for i, c in enumerate(cols)]
     lines = ["  ".join(c.rjust(w) for c, w in zip(cols, widths))]
     lines.append("  ".join("-" * w for w in widths))
@@ -145,10 +154,14 @@ def emit(text: str, out: str | None) -> None:
 
 def add_problem_options(p: argparse.ArgumentParser) -> None:
     """--domain, --q, --U, --rule, --seed, --dtype: the problem J_X is computed for."""
-    p.add_argument("--domain", nargs="+", metavar="LO,HI", help="state box, one LO,HI per axis (default [-1,1]^3)")
+    p.add_argument(
+        "--domain", nargs="+", metavar="LO,HI", help="state box, one LO,HI per axis (default [-1,1]^3)"
+    )
     p.add_argument("--q", default="2", help="exponent q > 0 (default 2)")
     p.add_argument("--U", dest="inputs", default="unbounded", help="unbounded | box:B1,B2 | diffdrive:V,D")
-    p.add_argument("--rule", help="gauss:N | grid:N | mc:N | sobol:N (N per axis for gauss/grid, points for mc/sobol)")
+    p.add_argument(
+        "--rule", help="gauss:N | grid:N | mc:N | sobol:N (N per axis for gauss/grid, points for mc/sobol)"
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the random rules (default 0)")
     p.add_argument("--dtype", choices=("float64", "float32"), default="float64")
 

@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(str(exc)) from None
     rows = table_rows(Problem(rule=rule))
     if args.format == "table":
-        shown = [dict(r, J=f"{r['J']:.10f}", J_err=f"{r['J_err']:.1e}", diff=f"{r['diff']:+.1e}") for r in rows]
+        shown = [dict(r, J=f"{r['J']:.10f}", diff=f"{r['diff']:+.1e}") for r in rows]
         emit(render(shown, "table"), args.out)
     else:
         emit(render(rows, args.format), args.out)

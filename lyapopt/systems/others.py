@@ -38,6 +38,4 @@ def _car_steer(x: jax.Array) -> jax.Array:
     return jnp.stack([zero, zero, zero, jnp.ones_like(x[0])])
 
 
-KINEMATIC_CAR = make_system(
-    "car", (_car_drive, _car_steer), 4, ("x", "y", "theta", "phi"), ((0, 1),)
-)
+KINEMATIC_CAR = make_system("car", (_car_drive, _car_steer), 4, ("x", "y", "theta", "phi"), ((0, 1),))

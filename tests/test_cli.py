@@ -1,0 +1,153 @@
+"""The command line: outputs in every format, and one clear line per bad input (exit 2)."""
+
+import csv
+import io
+import json
+import shutil
+import subprocess
+
+import pytest
+
+from lyapopt.cli import main
+from lyapopt.reference import PUBLISHED_TABLE
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_table_json_reproduces_the_published_values(capsys):
+    code, out, _ = run(capsys, "table", "--format", "json")
+    assert code == 0
+    rows = json.loads(out)
+    assert [set(r) >= {"c1", "c2", "c3", "J", "J_err", "published"} for r in rows] == [True] * 7
+    for row, ref in zip(rows, PUBLISHED_TABLE):
+        assert (row["c1"], row["c2"], row["c3"]) == (ref.c1, ref.c2, ref.c3)
+        assert round(row["J"], 4) == ref.published
+        assert abs(row["J"] - ref.converged) < 1e-9
+        assert row["J_err"] < 1e-5
+
+
+def test_table_csv_and_text(capsys):
+    code, out, _ = run(capsys, "table", "--format", "csv", "--rule", "gauss:32")
+    rows = list(csv.DictReader(io.StringIO(out)))
+    assert code == 0 and len(rows) == 7 and abs(float(rows[1]["J"]) - 0.3056330046) < 1e-7
+    code, out, _ = run(capsys, "table", "--rule", "gauss:32")
+    assert code == 0 and "0.30563300" in out and "published" in out
+
+
+def test_score_cartesian_product_json(capsys, tmp_path):
+    target = tmp_path / "scores.json"
+    code, _, err = run(
+        capsys,
+        "score",
+        "--family",
+        "diag",
+        "--param",
+        "c1=1,2",
+        "--param",
+        "c2=0.5,1,2",
+        "--rule",
+        "gauss:32",
+        "--format",
+        "json",
+        "--out",
+        str(target),
+    )
+    assert code == 0 and "wrote" in err
+    rows = json.loads(target.read_text())
+    assert len(rows) == 6
+    assert set(rows[0]) == {"family", "params", "J", "J_err"}
+    assert rows[0]["params"] == {"c1": 1.0, "c2": 0.5, "c3": 1.0}
+    by = {(r["params"]["c1"], r["params"]["c2"]): r["J"] for r in rows}
+    assert abs(by[(2.0, 1.0)] - 0.3056330046) < 1e-7
+    assert abs(by[(1.0, 0.5)] - 0.2122939593) < 1e-7
+
+
+def test_score_ten_thousand_candidates_in_one_call(capsys):
+    values = ",".join(f"{0.2 + 0.2 * i:g}" for i in range(100))
+    code, out, _ = run(
+        capsys,
+        "score",
+        "--param",
+        f"c1={values}",
+        "--param",
+        f"c2={values}",
+        "--rule",
+        "gauss:8",
+        "--format",
+        "csv",
+    )
+    rows = list(csv.DictReader(io.StringIO(out)))
+    assert code == 0 and len(rows) == 10_000
+    j = [float(r["J"]) for r in rows]
+    assert min(j) >= 0 and max(j) <= 1
+
+
+def test_score_bounded_input_set_and_other_rules(capsys):
+    code, out, _ = run(
+        capsys,
+        "score",
+        "--family",
+        "valpha",
+        "--param",
+        "alpha=1,4",
+        "--U",
+        "diffdrive:0.22,0.16",
+        "--rule",
+        "sobol:4096",
+        "--format",
+        "json",
+    )
+    rows = json.loads(out)
+    assert code == 0 and len(rows) == 2 and all(r["J_err"] > 0 for r in rows)
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["score", "--family", "nope"], "unknown family 'nope'"),
+        (["score", "--param", "c9=1"], "unknown parameter 'c9'"),
+        (["score", "--param", "c1=0,1"], "c1 = 0 is not allowed; it must be a finite number > 0"),
+        (["score", "--family", "valpha", "--param", "alpha=-2"], "alpha = -2 is not allowed"),
+        (
+            ["score", "--domain", "-1,1", "1,-1", "-1,1"],
+            "--domain axis 2: interval '1,-1' is empty or inverted",
+        ),
+        (["score", "--domain", "-1,1", "0,0", "-1,1"], "empty or inverted"),
+        (["score", "--domain", "-1,1"], "expected 3 intervals"),
+        (["score", "--q", "0"], "--q: must be > 0"),
+        (["score", "--q", "abc"], "--q: 'abc' is not a number"),
+        (["score", "--param", "c1=1,x"], "--param c1: 'x' is not a number"),
+        (["score", "--param", "c1"], "expected KEY=V1,V2"),
+        (["score", "--rule", "gauss:2"], "gauss:N needs an integer N >= 4"),
+        (["score", "--rule", "sobol:1000"], "power of two"),
+        (["score", "--rule", "simpson:10"], "--rule: expected one of"),
+        (["score", "--U", "box:1"], "need 2 bounds"),
+        (["score", "--U", "diffdrive:0.22,0"], "wheel separation"),
+        (["score", "--U", "sphere"], "--U: expected unbounded"),
+        (["score", "--out", "/nonexistent/dir/x.json"], "does not exist"),
+        (["table", "--format", "xml"], "invalid choice: 'xml'"),
+        (["frobnicate"], "invalid choice"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(capsys, argv, message):
+    code, out, err = run(capsys, *argv)
+    assert code == 2
+    assert err.count("\n") == 1 and err.startswith("lyapopt: error:"), err
+    assert message in err, err
+    assert out == ""
+
+
+def test_console_script_prints_no_traceback():
+    exe = shutil.which("lyapopt")
+    if exe is None:
+        pytest.skip("lyapopt console script not installed")
+    proc = subprocess.run([exe, "score", "--param", "c2=-1"], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip() == (
+        "lyapopt: error: family diag: parameter c2 = -1 is not allowed; it must be a finite number > 0"
+    )
