@@ -17,8 +17,8 @@ import time
 import numpy as np
 
 import lyapopt
-from lyapopt.admissibility import admissibility_batch
 from lyapopt.candidates import DIAG
+from lyapopt.functional import admissibility_batch
 from lyapopt.quadrature import GaussLegendre
 from lyapopt.systems import UNICYCLE
 

@@ -8,10 +8,10 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from .admissibility import Estimate as Estimate
-from .admissibility import admissibility as admissibility
-from .admissibility import admissibility_batch as admissibility_batch
 from .domain import Box as Box
+from .functional import Estimate as Estimate
+from .functional import admissibility as admissibility
+from .functional import admissibility_batch as admissibility_batch
 from .inputs import BoxInputs as BoxInputs
 from .inputs import DiffDrive as DiffDrive
 from .inputs import Unbounded as Unbounded

@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from .admissibility import Estimate, admissibility_batch
 from .candidates import Family, Params
 from .domain import PUBLISHED_DOMAIN, Box
+from .functional import Estimate, admissibility_batch
 from .inputs import InputSet, Unbounded
 from .quadrature import GaussLegendre, Rule
 from .systems import UNICYCLE, ControlAffineSystem

@@ -22,8 +22,8 @@ from lyapopt import (
     admissibility,
     admissibility_batch,
 )
-from lyapopt.admissibility import tensor_mean
 from lyapopt.candidates import DIAG
+from lyapopt.functional import tensor_mean
 from lyapopt.reference import PUBLISHED_TABLE
 from lyapopt.systems import BROCKETT, KINEMATIC_CAR, UNICYCLE
 
@@ -128,7 +128,7 @@ def test_bounded_U_breaks_scale_invariance():
 
 
 def test_batch_equals_one_at_a_time_and_does_not_recompile():
-    from lyapopt.admissibility import _batch_tensor
+    from lyapopt.functional import _batch_tensor
 
     rule = GaussLegendre(16)
     batch = table(rule).value
