@@ -6,7 +6,10 @@ from ._family import Params as Params
 from ._family import ParamSpec as ParamSpec
 from ._family import callable_family as callable_family
 from ._family import get_family as get_family
+from ._family import register_factory as register_factory
 from ._family import register_family as register_family
+from .polynomial import sos_family as sos_family
+from .polynomial import sosnet_family as sosnet_family
 from .quadratic import DIAG as DIAG
 from .quadratic import QUADRATIC as QUADRATIC
 from .quadratic import VALPHA as VALPHA
@@ -14,3 +17,5 @@ from .quadratic import rotation as rotation
 
 for _f in (DIAG, VALPHA, QUADRATIC):
     register_family(_f)
+register_factory("sos", sos_family)
+register_factory("sosnet", sosnet_family)

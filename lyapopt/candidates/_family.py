@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+import inspect
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -44,6 +46,8 @@ class Family:
     description: str = ""
     matrix: Callable[[Params], jax.Array] | None = None
     example: Mapping[str, Any] = field(default_factory=dict)
+    options: Mapping[str, Any] = field(default_factory=dict)  # construction options (e.g. degree)
+    scale: Callable[[Params, Any], Params] | None = None  # params of c * V, for normalisation
 
     @property
     def param_names(self) -> tuple[str, ...]:
@@ -97,6 +101,7 @@ class Family:
 
 
 FAMILIES: dict[str, Family] = {}
+FACTORIES: dict[str, Callable[..., Family]] = {}
 
 
 def register_family(family: Family, *, replace: bool = False) -> Family:
@@ -107,11 +112,38 @@ def register_family(family: Family, *, replace: bool = False) -> Family:
     return family
 
 
-def get_family(name: str) -> Family:
-    try:
-        return FAMILIES[name]
-    except KeyError:
-        raise ValueError(f"unknown family {name!r}; known: {', '.join(sorted(FAMILIES))}") from None
+def register_factory(name: str, factory: Callable[..., Family]) -> None:
+    """Register a family that takes construction options (``factory(**options)``)."""
+    FACTORIES[name] = factory
+    _build.cache_clear()
+    register_family(get_family(name), replace=True)
+
+
+@functools.lru_cache(maxsize=64)
+def _build(name: str, options: tuple) -> Family:
+    return FACTORIES[name](**dict(options))
+
+
+def get_family(name: str, **options: Any) -> Family:
+    """The family called ``name``, built with ``options`` for families that take them.
+
+    The same name and options always return the same object, so compiled code is reused.
+    """
+    if name in FACTORIES:
+        defaults = {
+            k: v.default
+            for k, v in inspect.signature(FACTORIES[name]).parameters.items()
+            if v.default is not inspect.Parameter.empty
+        }
+        try:
+            return _build(name, tuple(sorted({**defaults, **options}.items())))
+        except TypeError as exc:
+            raise ValueError(f"family {name}: bad options {options}: {exc}") from None
+    if name not in FAMILIES:
+        raise ValueError(f"unknown family {name!r}; known: {', '.join(sorted(FAMILIES))}")
+    if options:
+        raise ValueError(f"family {name} takes no options, got {sorted(options)}")
+    return FAMILIES[name]
 
 
 def callable_family(

@@ -60,6 +60,13 @@ def full_V(params: Params, x: jax.Array) -> jax.Array:
     return _quadratic_form(full_matrix(params), x)
 
 
+def _scale_keys(*keys: str):
+    def scale(params: Params, c) -> Params:
+        return {k: (v * c if k in keys else v) for k, v in params.items()}
+
+    return scale
+
+
 DIAG = Family(
     "diag",
     diagonal_V,
@@ -67,6 +74,7 @@ DIAG = Family(
     description="diagonal quadratic c1 x1^2 + c2 x2^2 + c3 x3^2",
     matrix=diagonal_matrix,
     example={"c1": 1.0, "c2": 1.0, "c3": 1.0},
+    scale=_scale_keys("c1", "c2", "c3"),
 )
 
 VALPHA = Family(
@@ -86,4 +94,5 @@ QUADRATIC = Family(
     description="full positive-definite quadratic x^T R diag(l) R^T x",
     matrix=full_matrix,
     example={"l1": 1.0, "l2": 1.0, "l3": 1.0, "r1": 0.0, "r2": 0.0, "r3": 0.0},
+    scale=_scale_keys("l1", "l2", "l3"),
 )

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import sys
 
-from . import _score, _table
+from . import _optimize, _score, _table
 from ._common import CLIError, Parser
 
-COMMANDS = {"table": _table, "score": _score}
+COMMANDS = {"optimize-V": _optimize, "table": _table, "score": _score}
 
 
 def build_parser() -> Parser:
@@ -24,6 +24,9 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
         return COMMANDS[args.command].run(args) or 0
     except (CLIError, ValueError) as exc:
+        print(f"lyapopt: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
         print(f"lyapopt: error: {exc}", file=sys.stderr)
         return 2
     except FloatingPointError as exc:

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 
 import numpy as np
 
+from .. import vfile
 from ..candidates import FAMILIES, Family, get_family
 from ._args import problem_from_args
 from ._common import (
@@ -30,6 +32,9 @@ def add_parser(sub) -> None:
         "Parameters not given take the family's example value.",
     )
     p.add_argument("--family", default="diag", help=f"candidate family ({', '.join(sorted(FAMILIES))})")
+    p.add_argument(
+        "--V", dest="vfiles", nargs="+", metavar="FILE", help="score V files (each on its own problem)"
+    )
     p.add_argument(
         "--param",
         action="append",
@@ -68,8 +73,36 @@ def product(values: dict[str, list[float]]) -> dict[str, np.ndarray]:
     return {n: combos[:, i] for i, n in enumerate(names)}
 
 
+def score_files(args: argparse.Namespace) -> list[dict]:
+    """Re-score V files on the problem each file states (its --rule unless one is given)."""
+    rows = []
+    for path in args.vfiles:
+        vf = vfile.load(path)
+        problem = vf.problem
+        if args.rule:
+            problem = dataclasses.replace(problem, rule=problem_from_args(args, args.rule).rule)
+        est = problem.score(vf.family, {k: v[None] for k, v in vf.params.items()})
+        rows.append(
+            {
+                "file": path,
+                "family": vf.family.name,
+                "rule": problem.rule.describe(),
+                "J": float(est.value[0]),
+                "J_err": float(est.error[0]),
+                "J_file": vf.J,
+                "kappa": float(vf.constraint["kappa"]),
+            }
+        )
+    return rows
+
+
 def run(args: argparse.Namespace) -> int:
     check_writable(args.out, "--out")
+    if args.vfiles:
+        if args.param:
+            raise CLIError("--V: give either V files or --family/--param, not both")
+        emit(render(score_files(args), args.format), args.out)
+        return 0
     family = get_family(args.family)
     problem = problem_from_args(args, DEFAULT_RULE)
     params = family.validate(product(parse_params(family, args.param)), batched=True)

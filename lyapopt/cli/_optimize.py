@@ -1,0 +1,184 @@
+"""``lyapopt optimize-V``: search a family for low J_X under the regularity constraint."""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import sys
+
+import numpy as np
+
+from .. import __version__, vfile
+from ..candidates import VALPHA, get_family
+from ..optimize import ConstraintViolation, SearchOptions, SearchResult, optimize_V
+from ..optimize.parameterisation import embed_quadratic
+from ..optimize.report import plot_history, write_history_csv
+from ..problem import Problem
+from ..quadrature import GaussLegendre, MidpointGrid, parse_rule
+from ._args import problem_from_args
+from ._common import CLIError, add_problem_options, check_writable, parse_float, render
+
+FAMILY_CHOICES = ("quadratic", "diag", "valpha", "sos", "sosnet")
+PUBLISHED_ALPHAS = (1.0, 4.0, 10.0)
+
+HELP = """\
+Search a positive-definite family for the V of lowest J_X under the regularity constraint
+kappa(V) = max_X V/|x|^2 / min_X V/|x|^2 <= kappa_max (for quadratics: the eigenvalue ratio,
+enforced by construction; for sos and sosnet: a penalty, checked on a dense set at the end).
+With no options: the full quadratic on the published setting (X = [-1,1]^3, U = R^2, q = 2,
+kappa_max 16), printed beside the published V_alpha candidates, written to V.json.
+
+Time budget on 2 CPU cores with the defaults: quadratic, diag, valpha about 5 s; sos (degree 2,
+warm-started from the quadratic search) about 15 s; sosnet (width 16, depth 2, 8 starts, also
+warm-started) about 60 s.
+"""
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "optimize-V",
+        help="search for a V of low J_X under a regularity constraint",
+        description=HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--family", choices=FAMILY_CHOICES, default="quadratic")
+    p.add_argument(
+        "--degree", type=int, default=2, help="sos: monomial degree d (V has degree 2d; default 2)"
+    )
+    p.add_argument("--width", type=int, default=16, help="sosnet: hidden width (default 16)")
+    p.add_argument("--depth", type=int, default=2, help="sosnet: hidden layers (default 2)")
+    p.add_argument("--kappa-max", default="16", help="bound on kappa(V), > 1 (default 16)")
+    p.add_argument("--optimizer", choices=("adam", "lbfgs"), default="adam")
+    p.add_argument("--steps", type=int, default=None, help="optimiser steps (default 600)")
+    p.add_argument("--starts", type=int, default=None, help="starts run as one batch (default 16; sosnet 8)")
+    p.add_argument("--lr", default=None, help="Adam learning rate (default 0.5 quadratics, 0.01 sos/sosnet)")
+    p.add_argument("--train-rule", default="gauss:16", help="rule J is trained on (default gauss:16)")
+    p.add_argument("--out", default="V.json", help="V file to write (default V.json)")
+    p.add_argument("--history", default=None, help="history CSV (default: OUT with .history.csv)")
+    p.add_argument("--plot", default=None, help="convergence plot PNG")
+    add_problem_options(p)
+    p.set_defaults(rule=None)
+
+
+def _family(args):
+    if args.family == "sos":
+        return get_family("sos", degree=args.degree)
+    if args.family == "sosnet":
+        return get_family("sosnet", width=args.width, depth=args.depth)
+    return get_family(args.family)
+
+
+def _options(args, family) -> SearchOptions:
+    kappa_max = parse_float(args.kappa_max, "--kappa-max")
+    if kappa_max <= 1:
+        raise CLIError(f"--kappa-max: must be > 1, got {args.kappa_max}")
+    rich = family.name in ("sos", "sosnet")
+    try:
+        train_rule = parse_rule(args.train_rule)
+    except ValueError as exc:
+        raise CLIError(f"--train-rule: {exc}") from None
+    if not isinstance(train_rule, (GaussLegendre, MidpointGrid)):
+        raise CLIError("--train-rule: must be a tensor rule (gauss:N or grid:N)")
+    lr = parse_float(args.lr, "--lr") if args.lr is not None else (0.01 if rich else 0.5)
+    return SearchOptions(
+        kappa_max=kappa_max,
+        optimizer=args.optimizer,
+        steps=args.steps if args.steps is not None else 600,
+        starts=args.starts if args.starts is not None else (8 if family.name == "sosnet" else 16),
+        seed=args.seed,
+        learning_rate=lr,
+        spread=0.05 if rich else 0.5,
+        train_rule=train_rule,
+    )
+
+
+def _document(result: SearchResult, problem: Problem, argv: list[str]) -> dict:
+    opts = result.options
+    constraint = {
+        "kappa_max": opts.kappa_max,
+        "mu": 1.0 / opts.kappa_max,
+        "kappa": result.kappa,
+        "lower": result.lower,
+        "upper": result.upper,
+        "method": result.constraint_method,
+        "satisfied": result.satisfied,
+    }
+    search = {
+        "optimizer": opts.optimizer,
+        "learning_rate": opts.learning_rate,
+        "steps_run": result.steps_run,
+        "starts": opts.starts,
+        "best_start": result.best_start,
+        "train_rule": opts.train_rule.describe(),
+        "seconds": round(result.seconds, 3),
+        "initial_J_train": result.initial_J,
+    }
+    provenance = {
+        "lyapopt_version": __version__,
+        "command": " ".join(["lyapopt", *argv]),
+        "seed": opts.seed,
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+    return vfile.build_document(
+        result.family, result.params, problem, result.J, result.J_err, constraint, provenance, search
+    )
+
+
+def comparison_rows(result: SearchResult, problem: Problem) -> list[dict]:
+    alphas = np.array(PUBLISHED_ALPHAS)
+    est = problem.score(VALPHA, {"alpha": alphas}, progress=False)
+    rows = [
+        {"V": f"V_{a:g} (published)", "J": float(j), "J_err": float(e), "kappa": a * a}
+        for a, j, e in zip(alphas, est.value, est.error)
+    ]
+    rows.append(
+        {
+            "V": f"{result.family.name} (this search)",
+            "J": result.J,
+            "J_err": result.J_err,
+            "kappa": result.kappa,
+        }
+    )
+    return rows
+
+
+def run(args: argparse.Namespace) -> int:
+    history_path = args.history or f"{os.path.splitext(args.out)[0]}.history.csv"
+    for path, what in ((args.out, "--out"), (history_path, "--history"), (args.plot, "--plot")):
+        check_writable(path, what)
+    family = _family(args)
+    problem = problem_from_args(args, "gauss:64")
+    opts = _options(args, family)
+    argv = sys.argv[1:]
+    init = None
+    if family.name in ("sos", "sosnet"):
+        print("warm start: searching the full quadratic first", file=sys.stderr)
+        quad = optimize_V(
+            get_family("quadratic"), problem, SearchOptions(kappa_max=opts.kappa_max, seed=opts.seed)
+        )
+        P = np.asarray(get_family("quadratic").matrix(quad.params))
+        init = embed_quadratic(family, P)
+        print(f"warm start: quadratic J = {quad.J:.6f}", file=sys.stderr)
+    try:
+        result = optimize_V(family, problem, opts, init=init)
+    except ConstraintViolation as exc:
+        rejected = f"{os.path.splitext(args.out)[0]}.violating.json"
+        vfile.write(rejected, _document(exc.result, problem, argv))
+        write_history_csv(history_path, exc.result.history)
+        raise CLIError(f"{exc}; the rejected result is in {rejected}") from None
+    vfile.write(args.out, _document(result, problem, argv))
+    write_history_csv(history_path, result.history)
+    if args.plot:
+        plot_history(
+            args.plot, result.history, opts.kappa_max, f"optimize-V {family.name}", result.best_start
+        )
+    print(render(comparison_rows(result, problem), "table", ["V", "J", "J_err", "kappa"]), end="")
+    print(
+        f"\n{family.name}: J = {result.J:.6f} +- {result.J_err:.1e} ({problem.rule.describe()}), "
+        f"kappa = {result.kappa:.3f} <= {opts.kappa_max:g}, {result.steps_run} steps x {opts.starts} starts "
+        f"in {result.seconds:.1f} s"
+    )
+    written = [args.out, history_path] + ([args.plot] if args.plot else [])
+    print("wrote " + ", ".join(written))
+    return 0

@@ -1,0 +1,140 @@
+"""Unconstrained search coordinates theta for each family, and the map theta -> params.
+
+Quadratic families satisfy the eigenvalue bound *by construction*: their log-eigenvalues u live in
+the box [-log kappa_max, 0] (kept there by projection after every step, and clipped in the map
+theta -> params), shifted so that the largest is 0: the normalisation max eigenvalue = 1 that
+removes J's scale invariance. A sigmoid map was tried first and abandoned: its vanishing gradient
+near the bound kept eigenvalues stuck on it (diag: J 0.0363 instead of 0.0292). Every other family is
+searched in log coordinates for its positive parameters and plain ones for the rest, with the
+constraint enforced by a penalty (see :mod:`lyapopt.optimize.search`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..candidates import Family, Params
+
+Theta = dict[str, Any]
+
+
+@dataclass(frozen=True, eq=False)
+class Parameterisation:
+    """theta <-> params for one family.
+
+    ``by_construction``: the constraint needs no penalty; ``project`` (optional) maps theta back
+    onto its feasible box after each optimiser step (projected gradient).
+    """
+
+    family: Family
+    to_params: Callable[[Theta], Params]
+    from_params: Callable[[Params], Theta]
+    by_construction: bool
+    project: Callable[[Theta], Theta] | None = None
+
+
+def _box_log_eigs(u: jax.Array, log_kappa: float) -> jax.Array:
+    """Log-eigenvalues in [-log kappa, 0], the largest shifted to 0 (max eigenvalue 1)."""
+    u = jnp.clip(u, -log_kappa, 0.0)
+    return u - jnp.max(u)
+
+
+def parameterise(family: Family, kappa_max: float | None) -> Parameterisation:
+    """The search coordinates for ``family``; ``kappa_max`` None: no constraint (ill-posed)."""
+    name = family.name
+    if kappa_max is not None and name in ("diag", "quadratic"):
+        log_kappa = math.log(kappa_max)
+        keys = ("c1", "c2", "c3") if name == "diag" else ("l1", "l2", "l3")
+        rest = tuple(k for k in family.param_names if k not in keys)
+
+        def to_params(theta: Theta) -> Params:
+            lam = jnp.exp(_box_log_eigs(theta["u"], log_kappa))
+            return {**{k: lam[i] for i, k in enumerate(keys)}, **{k: theta[k] for k in rest}}
+
+        def from_params(params: Params) -> Theta:
+            u = np.log(np.array([float(params[k]) for k in keys]))
+            u = np.clip(u - u.max(), -log_kappa, 0.0)
+            return {"u": jnp.asarray(u), **{k: jnp.asarray(params[k], dtype=float) for k in rest}}
+
+        def project(theta: Theta) -> Theta:
+            return dict(theta, u=_box_log_eigs(theta["u"], log_kappa))
+
+        return Parameterisation(family, to_params, from_params, True, project)
+    if kappa_max is not None and name == "valpha":
+        half_log = 0.5 * math.log(kappa_max)  # eigenvalues alpha, 1/alpha: ratio alpha^2 <= kappa_max
+
+        def to_params(theta: Theta) -> Params:
+            return {"alpha": jnp.exp(jnp.clip(theta["u"], -half_log, half_log))}
+
+        def from_params(params: Params) -> Theta:
+            return {"u": jnp.asarray(np.clip(np.log(float(params["alpha"])), -half_log, half_log))}
+
+        def project(theta: Theta) -> Theta:
+            return {"u": jnp.clip(theta["u"], -half_log, half_log)}
+
+        return Parameterisation(family, to_params, from_params, True, project)
+
+    positive = {s.name for s in family.specs if s.positive}
+
+    def to_params(theta: Theta) -> Params:
+        return {k: (jnp.exp(v) if k in positive else v) for k, v in theta.items()}
+
+    def from_params(params: Params) -> Theta:
+        return {k: jnp.asarray(np.log(v) if k in positive else v, dtype=float) for k, v in params.items()}
+
+    return Parameterisation(family, to_params, from_params, False)
+
+
+def initial_thetas(
+    param: Parameterisation, starts: int, key: jax.Array, spread: float = 0.5, init: Params | None = None
+) -> Theta:
+    """``starts`` starting points (leading axis): ``init`` (default: the family's example), then
+    random perturbations of it."""
+    init = param.family.example if init is None else init
+    base = param.from_params({k: np.asarray(v, dtype=float) for k, v in init.items()})
+    leaves, tree = jax.tree_util.tree_flatten(base)
+    keys = jax.random.split(key, len(leaves))
+    out = []
+    for leaf, k in zip(leaves, keys):
+        noise = spread * jax.random.normal(k, (starts, *jnp.shape(leaf)))
+        noise = noise.at[0].set(0.0)  # start 0 is the example itself
+        out.append(jnp.asarray(leaf)[None] + noise)
+    return jax.tree_util.tree_unflatten(tree, out)
+
+
+def embed_quadratic(family: Family, P: np.ndarray, scale: float = 0.05) -> Params:
+    """Params of ``family`` whose V is (close to) x^T P x: warm start for the richer families.
+
+    sos: the degree-1 block of L is a Cholesky factor of P (V = x^T P x + eps ||m(x)||^2);
+    sosnet: a first layer so small that tanh is linear, V ~ x^T P x + eps ||x||^2.
+    """
+    chol = np.linalg.cholesky(np.asarray(P, dtype=float))
+    n = chol.shape[0]
+    if family.name == "sos":
+        size = family.specs[0].shape[0]
+        L = np.zeros((size, size))
+        L[:n, :n] = chol
+        return {"L": L, "eps": 1e-3 * float(np.min(np.linalg.eigvalsh(P)))}
+    if family.name == "sosnet":
+        depth = int(family.options["depth"])
+        width = int(family.options["width"])
+        params: Params = {}
+        fan_in = n
+        for k in range(depth):
+            W = np.zeros((width, fan_in))
+            W[:n, :n] = (chol.T if k == 0 else np.eye(n)) * (scale if k == 0 else 1.0)
+            params[f"W{k}"], params[f"b{k}"] = W, np.zeros(width)
+            fan_in = width
+        # tanh(u) ~ u for small u: each later layer passes the first n channels on unchanged
+        out = np.zeros((width, width))
+        out[:n, :n] = np.eye(n) / scale
+        params[f"W{depth}"] = out
+        params["eps"] = 1e-3 * float(np.min(np.linalg.eigvalsh(P)))
+        return params
+    raise ValueError(f"family {family.name}: no quadratic warm start")

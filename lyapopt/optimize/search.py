@@ -1,0 +1,284 @@
+"""Gradient search for a V of low J_X under the regularity constraint (MATH.md section 4).
+
+    minimise  J_train(V_theta) + w * max(0, log kappa(V_theta) - log(margin * kappa_max))^2
+
+over the unconstrained coordinates theta of :mod:`lyapopt.optimize.parameterisation`; the penalty
+term is absent for families that satisfy the constraint by construction. Several starts run as
+one vmapped batch; the best start that satisfies the constraint is kept, normalised, checked on a
+dense check set and scored with the (finer) reporting rule.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from tqdm import tqdm
+
+from ..candidates import Family, Params
+from ..functional import tensor_mean
+from ..problem import Problem
+from ..quadrature import GaussLegendre, TensorRule
+from .parameterisation import Parameterisation, initial_thetas, parameterise
+from .regularity import check_points, condition, normalise
+
+PENALTY_WEIGHT = 10.0
+PENALTY_MARGIN = 0.95  # the penalty aims at 0.95 kappa_max so that the dense check passes
+CHUNK = 10  # optimiser steps per compiled call (one progress-bar update)
+
+
+class ConstraintViolation(ValueError):
+    """The search result violates the regularity constraint on the dense check set."""
+
+    def __init__(self, message: str, result: "SearchResult") -> None:
+        super().__init__(message)
+        self.result = result
+
+
+@dataclass(frozen=True)
+class SearchOptions:
+    """How to search. ``optimizer``: "adam" (cosine-decayed learning rate) or "lbfgs"."""
+
+    kappa_max: float | None = 16.0
+    optimizer: str = "adam"
+    steps: int = 600
+    starts: int = 16
+    seed: int = 0
+    learning_rate: float = 0.5
+    spread: float = 0.5  # standard deviation of the random starts around the first, in theta
+    patience: int = 60  # steps without a relative improvement of ``tol`` before stopping
+    tol: float = 1e-5
+    train_rule: TensorRule = GaussLegendre(16)
+    check_per_axis: int = 9  # training check grid (penalised families) ...
+    check_random: int = 1024  # ... plus this many random points drawn at every step
+    dense_per_axis: int = 41  # final check set
+
+    def __post_init__(self) -> None:
+        if self.kappa_max is not None and not (math.isfinite(self.kappa_max) and self.kappa_max > 1):
+            raise ValueError(f"--kappa-max must be a finite number > 1, got {self.kappa_max}")
+        if self.optimizer not in ("adam", "lbfgs"):
+            raise ValueError(f"optimizer must be adam or lbfgs, got {self.optimizer!r}")
+        for name in ("steps", "starts"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"--{name} must be an integer >= 1, got {value}")
+        if not (self.learning_rate > 0 and math.isfinite(self.learning_rate)):
+            raise ValueError(f"learning rate must be > 0, got {self.learning_rate}")
+
+
+@dataclass
+class SearchResult:
+    family: Family
+    params: dict[str, np.ndarray]  # normalised: max V / ||x||^2 = 1
+    J: float
+    J_err: float
+    kappa: float  # measured: exact eigenvalue ratio, or on the dense check set
+    lower: float  # min V / ||x||^2 after normalisation (mu)
+    upper: float  # max V / ||x||^2 after normalisation (1 where the family can be scaled)
+    satisfied: bool
+    best_start: int
+    steps_run: int
+    seconds: float
+    initial_J: float  # J_train of the best start's initial point
+    history: list[dict[str, Any]] = field(default_factory=list)
+    options: SearchOptions = field(default_factory=SearchOptions)
+    constraint_method: str = ""
+
+
+def _optimizer(opts: SearchOptions) -> optax.GradientTransformation:
+    if opts.optimizer == "lbfgs":
+        return optax.lbfgs()
+    schedule = optax.cosine_decay_schedule(opts.learning_rate, opts.steps, alpha=0.02)
+    return optax.adam(schedule)
+
+
+def _objective(param: Parameterisation, problem: Problem, opts: SearchOptions):
+    """theta -> (loss, (J_train, log kappa)) for one start."""
+    family = param.family
+    nodes = opts.train_rule.primary(problem.domain)
+    penalised = opts.kappa_max is not None and not param.by_construction
+    log_target = math.log(PENALTY_MARGIN * opts.kappa_max) if penalised else 0.0
+
+    def loss(theta, points):
+        params = param.to_params(theta)
+        j = tensor_mean(family.V, params, problem.system, problem.inputs, problem.q, nodes)
+        cond = condition(family, params, points)
+        log_kappa = jnp.log(cond.upper) - jnp.log(cond.lower)
+        total = j
+        if penalised:
+            total = total + PENALTY_WEIGHT * jnp.maximum(log_kappa - log_target, 0.0) ** 2
+        return total, (j, log_kappa)
+
+    return loss
+
+
+def _make_chunk(loss, optimizer: optax.GradientTransformation, lbfgs: bool, project):
+    value_and_grad = jax.value_and_grad(loss, has_aux=True)
+
+    def step(carry, points):
+        theta, state = carry
+        (value, (j, log_kappa)), grad = value_and_grad(theta, points)
+        if lbfgs:
+            updates, state = optimizer.update(
+                grad, state, theta, value=value, grad=grad, value_fn=lambda t: loss(t, points)[0]
+            )
+        else:
+            updates, state = optimizer.update(grad, state, theta)
+        theta = optax.apply_updates(theta, updates)
+        if project is not None:
+            theta = project(theta)
+        return (theta, state), (value, j, log_kappa)
+
+    @jax.jit
+    def chunk(theta, state, points):
+        def one(theta_s, state_s):
+            return jax.lax.scan(step, (theta_s, state_s), points)
+
+        return jax.vmap(one)(theta, state)
+
+    return chunk
+
+
+def optimize_V(
+    family: Family,
+    problem: Problem,
+    opts: SearchOptions = SearchOptions(),
+    *,
+    progress: bool | None = None,
+    on_chunk: Callable[[int, float], None] | None = None,
+    init: Params | None = None,
+) -> SearchResult:
+    """Search ``family`` for low J_X on ``problem`` under ``opts.kappa_max`` (see module doc).
+
+    The result's J and J_err come from ``problem.rule`` (the reporting rule), its constraint
+    values from the exact eigenvalues (quadratics) or a dense check set. Raises
+    :class:`ConstraintViolation` (carrying the result) when the constraint does not hold.
+    """
+    t0 = time.perf_counter()
+    param = parameterise(family, opts.kappa_max)
+    loss = _objective(param, problem, opts)
+    optimizer = _optimizer(opts)
+    theta = initial_thetas(param, opts.starts, jax.random.PRNGKey(opts.seed), spread=opts.spread, init=init)
+    state = jax.vmap(optimizer.init)(theta)
+    chunk = _make_chunk(loss, optimizer, opts.optimizer == "lbfgs", param.project)
+    log_limit = math.log(opts.kappa_max) if opts.kappa_max is not None else math.inf
+
+    checks = _CheckSets(problem.domain, opts.check_per_axis, opts.check_random, opts.seed)
+    history: list[dict[str, Any]] = []
+    best = np.full(opts.starts, np.inf)  # per start: a plateau means no start improves any more
+    since_best, steps_run = 0, 0
+    initial_j = None
+    bar = tqdm(
+        total=opts.steps,
+        desc=f"optimize-V {family.name}",
+        unit="step",
+        delay=1.0,
+        disable=progress is False or None,
+    )
+    try:
+        while steps_run < opts.steps:
+            (theta, state), outputs = chunk(theta, state, checks.draw(CHUNK))
+            values, js, log_kappas = (np.asarray(a) for a in outputs)
+            if initial_j is None:
+                initial_j = js[:, 0]
+            for k in range(CHUNK):
+                for s in range(opts.starts):
+                    history.append(
+                        {
+                            "step": steps_run + k,
+                            "start": s,
+                            "loss": float(values[s, k]),
+                            "J_train": float(js[s, k]),
+                            "kappa": float(np.exp(log_kappas[s, k])),
+                        }
+                    )
+            steps_run += CHUNK
+            ok = log_kappas[:, -1] <= log_limit + 1e-9
+            if not np.isfinite(values).all():
+                raise FloatingPointError(
+                    f"optimize-V {family.name}: the loss became non-finite at step {steps_run}"
+                )
+            current = values.min(axis=1)
+            improved = current < best - opts.tol * np.abs(np.where(np.isfinite(best), best, 0.0))
+            best = np.minimum(best, current)
+            since_best = 0 if improved.any() else since_best + CHUNK
+            bar.update(CHUNK)
+            lead = int(np.argmin(np.where(ok, js[:, -1], np.inf))) if ok.any() else 0
+            bar.set_postfix(
+                best_J=f"{js[lead, -1]:.5f}",
+                kappa=f"{np.exp(log_kappas[lead, -1]):.2f}",
+                violation=f"{max(0.0, log_kappas[lead, -1] - log_limit):.2g}",
+            )
+            if on_chunk is not None:
+                on_chunk(steps_run, float(best.min()))
+            if since_best >= opts.patience:
+                break
+    finally:
+        bar.close()
+    return _finish(param, problem, opts, theta, history, steps_run, initial_j, t0)
+
+
+class _CheckSets:
+    """Training check points: a fixed grid plus uniform random points drawn afresh at every step,
+    so that a flexible V cannot hide a violation between fixed points."""
+
+    def __init__(self, domain, per_axis: int, random: int, seed: int) -> None:
+        self.grid = check_points(domain, per_axis)
+        self.random = random
+        self.lo, self.hi = np.asarray(domain.lo), np.asarray(domain.hi)
+        self.rng = np.random.default_rng(seed + 1)
+
+    def draw(self, steps: int) -> jax.Array:
+        fresh = self.lo + (self.hi - self.lo) * self.rng.random((steps, self.random, len(self.lo)))
+        grid = np.broadcast_to(self.grid, (steps, *self.grid.shape))
+        return jnp.asarray(np.concatenate([grid, fresh], axis=1))
+
+
+def _finish(param, problem, opts, theta, history, steps_run, initial_j, t0) -> SearchResult:
+    family = param.family
+    last = {row["start"]: row for row in history[-opts.starts :]}
+    limit = opts.kappa_max if opts.kappa_max is not None else math.inf
+    feasible = [s for s, row in last.items() if row["kappa"] <= limit * (1 + 1e-9)] or list(last)
+    best = min(feasible, key=lambda s: last[s]["J_train"])
+    params = param.to_params(jax.tree_util.tree_map(lambda a: a[best], theta))
+    dense = jnp.asarray(check_points(problem.domain, opts.dense_per_axis, shell=2048))
+    params = normalise(family, params, condition(family, params, dense))
+    cond = condition(family, params, dense)
+    params_np = {k: np.asarray(v, dtype=float) for k, v in params.items()}
+    est = problem.score(family, {k: v[None] for k, v in params_np.items()}, progress=False)
+    kappa = float(cond.kappa)
+    method = (
+        "eigenvalue ratio of P (exact)"
+        if family.matrix is not None
+        else f"V/||x||^2 on a {opts.dense_per_axis}^{problem.domain.n} grid of X plus 2048 points at |x| = 1e-3"
+    )
+    result = SearchResult(
+        family=family,
+        params=params_np,
+        J=float(est.value[0]),
+        J_err=float(est.error[0]),
+        kappa=kappa,
+        lower=float(cond.lower),
+        upper=float(cond.upper),
+        satisfied=kappa <= limit * (1 + 1e-9),
+        best_start=int(best),
+        steps_run=int(steps_run),
+        seconds=time.perf_counter() - t0,
+        initial_J=float(initial_j[best]),
+        history=history,
+        options=opts,
+        constraint_method=method,
+    )
+    if not result.satisfied:
+        raise ConstraintViolation(
+            f"optimize-V {family.name}: the result violates the constraint: kappa = {kappa:.4g} > "
+            f"kappa_max = {opts.kappa_max:g} ({method})",
+            result,
+        )
+    return result

@@ -1,0 +1,205 @@
+"""The V file: a chosen candidate with everything needed to re-score and deploy it (JSON).
+
+Schema ``lyapopt.V/1`` (README, "The V file"):
+
+    schema, family, family_options, params, matrix (quadratic families), system, domain, U, q,
+    rule, J, J_err, constraint {kappa_max, mu, kappa, lower, upper, method, satisfied},
+    search {...} (optional), provenance {lyapopt_version, command, seed, date},
+    controller {...} (optional, written by the closed-loop tools)
+
+Loading validates every field and names the offending one.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .candidates import Family, get_family
+from .domain import Box
+from .inputs import BoxInputs, DiffDrive, InputSet, Unbounded
+from .problem import Problem
+from .quadrature import parse_rule
+from .systems import get_system
+
+SCHEMA = "lyapopt.V/1"
+
+
+class VFileError(ValueError):
+    """A V file that cannot be read or does not follow the schema; the message names the field."""
+
+
+@dataclass(frozen=True)
+class VFile:
+    family: Family
+    params: dict[str, np.ndarray]
+    problem: Problem
+    J: float
+    J_err: float
+    constraint: dict[str, Any]
+    raw: dict[str, Any]
+
+    @property
+    def controller(self) -> dict[str, Any] | None:
+        return self.raw.get("controller")
+
+
+def _tolist(a: Any) -> Any:
+    a = np.asarray(a, dtype=float)
+    return a.tolist() if a.ndim else float(a)
+
+
+def inputs_from_json(d: Any, where: str = "U") -> InputSet:
+    if not isinstance(d, dict) or "kind" not in d:
+        raise VFileError(f"{where}: expected an object with a 'kind' field, got {d!r}")
+    try:
+        if d["kind"] == "unbounded":
+            return Unbounded()
+        if d["kind"] == "box":
+            return BoxInputs(tuple(float(b) for b in d["bounds"]))
+        if d["kind"] == "diffdrive":
+            return DiffDrive(float(d["v_wheel"]), float(d["separation"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise VFileError(f"{where}: {exc}") from None
+    raise VFileError(f"{where}.kind: expected unbounded, box or diffdrive, got {d['kind']!r}")
+
+
+def build_document(
+    family: Family,
+    params: dict[str, Any],
+    problem: Problem,
+    J: float,
+    J_err: float,
+    constraint: dict[str, Any],
+    provenance: dict[str, Any],
+    search: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The JSON document of a V file (a plain dict)."""
+    doc: dict[str, Any] = {
+        "schema": SCHEMA,
+        "family": family.name,
+        "family_options": dict(family.options),
+        "params": {k: _tolist(v) for k, v in params.items()},
+    }
+    if family.matrix is not None:
+        import jax.numpy as jnp
+
+        P = np.asarray(family.matrix({k: jnp.asarray(v) for k, v in params.items()}))
+        doc["matrix"] = (0.5 * (P + P.T)).tolist()
+    doc.update(problem.to_json())
+    doc.update({"J": float(J), "J_err": float(J_err), "constraint": constraint})
+    if search is not None:
+        doc["search"] = search
+    doc["provenance"] = provenance
+    return doc
+
+
+def write(path: str, doc: dict[str, Any]) -> None:
+    """Write atomically (a crash never leaves half a file)."""
+    tmp = f"{path}.tmp"
+    with open(tmp, "w") as fh:
+        json.dump(doc, fh, indent=2)
+        fh.write("\n")
+    os.replace(tmp, path)
+
+
+def _field(d: dict, key: str, kind: type | tuple, where: str = "") -> Any:
+    name = f"{where}{key}"
+    if key not in d:
+        raise VFileError(f"field {name!r} is missing")
+    value = d[key]
+    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
+        raise VFileError(f"field {name!r} has the wrong type: {type(value).__name__}")
+    return value
+
+
+def _finite(value: Any, name: str, lo: float = -math.inf, strict_lo: bool = False) -> float:
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+        raise VFileError(f"field {name!r} must be a finite number, got {value!r}")
+    if value < lo or (strict_lo and value <= lo):
+        raise VFileError(f"field {name!r} must be {'>' if strict_lo else '>='} {lo:g}, got {value!r}")
+    return float(value)
+
+
+def parse(doc: Any) -> VFile:
+    """Validate a V document (already parsed JSON) and build its objects."""
+    if not isinstance(doc, dict):
+        raise VFileError("the file must hold one JSON object")
+    schema = _field(doc, "schema", str)
+    if schema != SCHEMA:
+        raise VFileError(f"field 'schema' is {schema!r}; this lyapopt reads {SCHEMA!r}")
+    options = doc.get("family_options", {})
+    if not isinstance(options, dict):
+        raise VFileError("field 'family_options' must be an object")
+    name = _field(doc, "family", str)
+    try:
+        family = get_family(name, **options)
+    except ValueError as exc:
+        raise VFileError(f"field 'family': {exc}") from None
+    raw_params = _field(doc, "params", dict)
+    try:
+        params = family.validate(raw_params)
+    except ValueError as exc:
+        raise VFileError(f"field 'params': {exc}") from None
+    system_name = _field(doc, "system", str)
+    try:
+        system = get_system(system_name)
+    except ValueError as exc:
+        raise VFileError(f"field 'system': {exc}") from None
+    dom = _field(doc, "domain", list)
+    if len(dom) != system.n or not all(isinstance(p, list) and len(p) == 2 for p in dom):
+        raise VFileError(f"field 'domain' must be {system.n} pairs [lo, hi], got {dom!r}")
+    try:
+        domain = Box(
+            tuple(_finite(p[0], f"domain[{i}][0]") for i, p in enumerate(dom)),
+            tuple(_finite(p[1], f"domain[{i}][1]") for i, p in enumerate(dom)),
+        )
+    except ValueError as exc:
+        raise VFileError(f"field 'domain': {exc}") from None
+    inputs = inputs_from_json(_field(doc, "U", dict))
+    q = _finite(_field(doc, "q", (int, float)), "q", 0.0, strict_lo=True)
+    rule_text = _field(doc, "rule", str)
+    try:
+        rule = parse_rule(rule_text)
+    except ValueError as exc:
+        raise VFileError(f"field 'rule': {exc}") from None
+    J = _finite(_field(doc, "J", (int, float)), "J", 0.0)
+    J_err = _finite(_field(doc, "J_err", (int, float)), "J_err", 0.0)
+    constraint = _field(doc, "constraint", dict)
+    for key in ("kappa_max", "kappa"):
+        _finite(_field(constraint, key, (int, float), "constraint."), f"constraint.{key}", 1.0)
+    if not isinstance(constraint.get("satisfied"), bool):
+        raise VFileError("field 'constraint.satisfied' must be true or false")
+    if not constraint["satisfied"]:
+        raise VFileError("field 'constraint.satisfied' is false: this V violates its regularity constraint")
+    prov = _field(doc, "provenance", dict)
+    for key in ("lyapopt_version", "date"):
+        _field(prov, key, str, "provenance.")
+    if "matrix" in doc:
+        P = np.asarray(doc["matrix"], dtype=float)
+        if P.shape != (system.n, system.n) or not np.all(np.isfinite(P)):
+            raise VFileError(f"field 'matrix' must be a finite {system.n}x{system.n} array")
+        if np.max(np.abs(P - P.T)) > 1e-12 * max(1.0, np.max(np.abs(P))) or np.linalg.eigvalsh(P)[0] <= 0:
+            raise VFileError("field 'matrix' must be symmetric positive definite")
+    problem = Problem(system=system, domain=domain, inputs=inputs, q=q, rule=rule)
+    return VFile(family, params, problem, J, J_err, constraint, doc)
+
+
+def load(path: str) -> VFile:
+    """Read and validate a V file; every error names the file and the field."""
+    try:
+        with open(path) as fh:
+            doc = json.load(fh)
+    except OSError as exc:
+        raise VFileError(f"{path}: cannot read: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise VFileError(f"{path}: not valid JSON: {exc}") from None
+    try:
+        return parse(doc)
+    except VFileError as exc:
+        raise VFileError(f"{path}: {exc}") from None
