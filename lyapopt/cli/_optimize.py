@@ -14,6 +14,7 @@ from ..candidates import VALPHA, get_family
 from ..optimize import ConstraintViolation, SearchOptions, SearchResult, optimize_V
 from ..optimize.parameterisation import embed_quadratic
 from ..optimize.report import plot_history, write_history_csv
+from ..optimize.search import PENALTY_MARGIN
 from ..problem import Problem
 from ..quadrature import GaussLegendre, MidpointGrid, parse_rule
 from ._args import problem_from_args
@@ -88,7 +89,7 @@ def _options(args, family) -> SearchOptions:
         starts=args.starts if args.starts is not None else (8 if family.name == "sosnet" else 16),
         seed=args.seed,
         learning_rate=lr,
-        spread=0.05 if rich else 0.5,
+        spread=0.1 if rich else 0.5,
         train_rule=train_rule,
     )
 
@@ -155,7 +156,9 @@ def run(args: argparse.Namespace) -> int:
     if family.name in ("sos", "sosnet"):
         print("warm start: searching the full quadratic first", file=sys.stderr)
         quad = optimize_V(
-            get_family("quadratic"), problem, SearchOptions(kappa_max=opts.kappa_max, seed=opts.seed)
+            get_family("quadratic"),
+            problem,
+            SearchOptions(kappa_max=PENALTY_MARGIN * opts.kappa_max, seed=opts.seed),
         )
         P = np.asarray(get_family("quadratic").matrix(quad.params))
         init = embed_quadratic(family, P)

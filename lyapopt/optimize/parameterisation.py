@@ -49,7 +49,7 @@ def parameterise(family: Family, kappa_max: float | None) -> Parameterisation:
     """The search coordinates for ``family``; ``kappa_max`` None: no constraint (ill-posed)."""
     name = family.name
     if kappa_max is not None and name in ("diag", "quadratic"):
-        log_kappa = math.log(kappa_max)
+        log_kappa = math.log(kappa_max) * (1 - 1e-10)  # the bound holds despite eigvalsh rounding
         keys = ("c1", "c2", "c3") if name == "diag" else ("l1", "l2", "l3")
         rest = tuple(k for k in family.param_names if k not in keys)
 
@@ -67,7 +67,9 @@ def parameterise(family: Family, kappa_max: float | None) -> Parameterisation:
 
         return Parameterisation(family, to_params, from_params, True, project)
     if kappa_max is not None and name == "valpha":
-        half_log = 0.5 * math.log(kappa_max)  # eigenvalues alpha, 1/alpha: ratio alpha^2 <= kappa_max
+        half_log = (
+            0.5 * math.log(kappa_max) * (1 - 1e-10)
+        )  # eigenvalues alpha, 1/alpha: ratio alpha^2 <= kappa_max
 
         def to_params(theta: Theta) -> Params:
             return {"alpha": jnp.exp(jnp.clip(theta["u"], -half_log, half_log))}
@@ -95,14 +97,16 @@ def initial_thetas(
     param: Parameterisation, starts: int, key: jax.Array, spread: float = 0.5, init: Params | None = None
 ) -> Theta:
     """``starts`` starting points (leading axis): ``init`` (default: the family's example), then
-    random perturbations of it."""
+    random perturbations of it, of relative size ``spread`` (absolute where a leaf is zero)."""
     init = param.family.example if init is None else init
     base = param.from_params({k: np.asarray(v, dtype=float) for k, v in init.items()})
     leaves, tree = jax.tree_util.tree_flatten(base)
     keys = jax.random.split(key, len(leaves))
     out = []
     for leaf, k in zip(leaves, keys):
-        noise = spread * jax.random.normal(k, (starts, *jnp.shape(leaf)))
+        rms = float(np.sqrt(np.mean(np.square(leaf))))
+        scale = spread * (rms if rms > 0 else 1.0)  # relative to the leaf's own size
+        noise = scale * jax.random.normal(k, (starts, *jnp.shape(leaf)))
         noise = noise.at[0].set(0.0)  # start 0 is the example itself
         out.append(jnp.asarray(leaf)[None] + noise)
     return jax.tree_util.tree_unflatten(tree, out)

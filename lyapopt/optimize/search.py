@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -29,7 +29,7 @@ from .parameterisation import Parameterisation, initial_thetas, parameterise
 from .regularity import check_points, condition, normalise
 
 PENALTY_WEIGHT = 10.0
-PENALTY_MARGIN = 0.95  # the penalty aims at 0.95 kappa_max so that the dense check passes
+PENALTY_MARGIN = 0.98  # the penalty aims at 0.98 kappa_max so that the dense check passes
 CHUNK = 10  # optimiser steps per compiled call (one progress-bar update)
 
 
@@ -94,7 +94,15 @@ class SearchResult:
 def _optimizer(opts: SearchOptions) -> optax.GradientTransformation:
     if opts.optimizer == "lbfgs":
         return optax.lbfgs()
-    schedule = optax.cosine_decay_schedule(opts.learning_rate, opts.steps, alpha=0.02)
+    # a short warm-up keeps the first Adam steps (which move every parameter by ~lr) from
+    # throwing a warm start out of its basin
+    schedule = optax.warmup_cosine_decay_schedule(
+        opts.learning_rate / 100,
+        opts.learning_rate,
+        max(1, opts.steps // 10),
+        opts.steps,
+        opts.learning_rate / 50,
+    )
     return optax.adam(schedule)
 
 
@@ -118,12 +126,24 @@ def _objective(param: Parameterisation, problem: Problem, opts: SearchOptions):
     return loss
 
 
-def _make_chunk(loss, optimizer: optax.GradientTransformation, lbfgs: bool, project):
+class _Carry(NamedTuple):
+    """Per start: the iterate, the optimiser state, and the best feasible iterate seen so far."""
+
+    theta: Any
+    state: Any
+    best_theta: Any
+    best_J: jax.Array  # J_train of best_theta (inf until a feasible iterate is seen)
+
+
+def _make_chunk(loss, optimizer: optax.GradientTransformation, lbfgs: bool, project, log_limit: float):
     value_and_grad = jax.value_and_grad(loss, has_aux=True)
 
-    def step(carry, points):
-        theta, state = carry
+    def step(carry: _Carry, points):
+        theta, state = carry.theta, carry.state
         (value, (j, log_kappa)), grad = value_and_grad(theta, points)
+        better = (log_kappa <= log_limit) & (j < carry.best_J)
+        best_theta = jax.tree_util.tree_map(lambda a, b: jnp.where(better, a, b), theta, carry.best_theta)
+        best_J = jnp.where(better, j, carry.best_J)
         if lbfgs:
             updates, state = optimizer.update(
                 grad, state, theta, value=value, grad=grad, value_fn=lambda t: loss(t, points)[0]
@@ -133,14 +153,11 @@ def _make_chunk(loss, optimizer: optax.GradientTransformation, lbfgs: bool, proj
         theta = optax.apply_updates(theta, updates)
         if project is not None:
             theta = project(theta)
-        return (theta, state), (value, j, log_kappa)
+        return _Carry(theta, state, best_theta, best_J), (value, j, log_kappa)
 
     @jax.jit
-    def chunk(theta, state, points):
-        def one(theta_s, state_s):
-            return jax.lax.scan(step, (theta_s, state_s), points)
-
-        return jax.vmap(one)(theta, state)
+    def chunk(carry: _Carry, points):
+        return jax.vmap(lambda c: jax.lax.scan(step, c, points))(carry)
 
     return chunk
 
@@ -165,9 +182,9 @@ def optimize_V(
     loss = _objective(param, problem, opts)
     optimizer = _optimizer(opts)
     theta = initial_thetas(param, opts.starts, jax.random.PRNGKey(opts.seed), spread=opts.spread, init=init)
-    state = jax.vmap(optimizer.init)(theta)
-    chunk = _make_chunk(loss, optimizer, opts.optimizer == "lbfgs", param.project)
     log_limit = math.log(opts.kappa_max) if opts.kappa_max is not None else math.inf
+    chunk = _make_chunk(loss, optimizer, opts.optimizer == "lbfgs", param.project, log_limit)
+    carry = _Carry(theta, jax.vmap(optimizer.init)(theta), theta, jnp.full(opts.starts, jnp.inf))
 
     checks = _CheckSets(problem.domain, opts.check_per_axis, opts.check_random, opts.seed)
     history: list[dict[str, Any]] = []
@@ -183,7 +200,7 @@ def optimize_V(
     )
     try:
         while steps_run < opts.steps:
-            (theta, state), outputs = chunk(theta, state, checks.draw(CHUNK))
+            carry, outputs = chunk(carry, checks.draw(CHUNK))
             values, js, log_kappas = (np.asarray(a) for a in outputs)
             if initial_j is None:
                 initial_j = js[:, 0]
@@ -221,7 +238,7 @@ def optimize_V(
                 break
     finally:
         bar.close()
-    return _finish(param, problem, opts, theta, history, steps_run, initial_j, t0)
+    return _finish(param, problem, opts, carry, history, steps_run, initial_j, t0)
 
 
 class _CheckSets:
@@ -240,13 +257,20 @@ class _CheckSets:
         return jnp.asarray(np.concatenate([grid, fresh], axis=1))
 
 
-def _finish(param, problem, opts, theta, history, steps_run, initial_j, t0) -> SearchResult:
+def _finish(param, problem, opts, carry: _Carry, history, steps_run, initial_j, t0) -> SearchResult:
+    """Keep the best feasible iterate of all starts (the last iterate where none was feasible),
+    normalise it, check it on the dense set and score it with the reporting rule."""
     family = param.family
-    last = {row["start"]: row for row in history[-opts.starts :]}
     limit = opts.kappa_max if opts.kappa_max is not None else math.inf
-    feasible = [s for s, row in last.items() if row["kappa"] <= limit * (1 + 1e-9)] or list(last)
-    best = min(feasible, key=lambda s: last[s]["J_train"])
-    params = param.to_params(jax.tree_util.tree_map(lambda a: a[best], theta))
+    best_J = np.asarray(carry.best_J)
+    if np.isfinite(best_J).any():
+        best = int(np.argmin(best_J))
+        theta = jax.tree_util.tree_map(lambda a: a[best], carry.best_theta)
+    else:
+        last = {row["start"]: row for row in history[-opts.starts :]}
+        best = min(last, key=lambda s: last[s]["J_train"])
+        theta = jax.tree_util.tree_map(lambda a: a[best], carry.theta)
+    params = param.to_params(theta)
     dense = jnp.asarray(check_points(problem.domain, opts.dense_per_axis, shell=2048))
     params = normalise(family, params, condition(family, params, dense))
     cond = condition(family, params, dense)
@@ -256,7 +280,7 @@ def _finish(param, problem, opts, theta, history, steps_run, initial_j, t0) -> S
     method = (
         "eigenvalue ratio of P (exact)"
         if family.matrix is not None
-        else f"V/||x||^2 on a {opts.dense_per_axis}^{problem.domain.n} grid of X plus 2048 points at |x| = 1e-3"
+        else f"V/||x||^2 on a {opts.dense_per_axis}^{problem.domain.n} grid of X, 2048 points at |x| = 1e-3 and the Hessian at 0"
     )
     result = SearchResult(
         family=family,

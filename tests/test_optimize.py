@@ -1,0 +1,194 @@
+"""optimize-V: every family decreases J under its constraint, files round-trip, and the
+constraint is shown to be needed."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from lyapopt import vfile
+from lyapopt.candidates import get_family
+from lyapopt.cli import main
+from lyapopt.domain import Box
+from lyapopt.optimize import SearchOptions, optimize_V
+from lyapopt.optimize.parameterisation import embed_quadratic
+from lyapopt.optimize.regularity import check_points
+from lyapopt.optimize.search import PENALTY_MARGIN
+from lyapopt.problem import Problem
+from lyapopt.quadrature import GaussLegendre
+
+PROBLEM = Problem(rule=GaussLegendre(32))
+KAPPA = 16.0
+
+
+def independent_kappa(family, params):
+    """kappa(V) measured afresh: eigenvalues for quadratics, else 40^3 random points plus the
+    Hessian at the origin (not the check set the search used)."""
+    prm = {k: jnp.asarray(v) for k, v in params.items()}
+    if family.matrix is not None:
+        eig = np.linalg.eigvalsh(np.asarray(family.matrix(prm)))
+        return eig[-1] / eig[0]
+    x = jax.random.uniform(jax.random.PRNGKey(7), (64000, 3), minval=-1.0, maxval=1.0)
+    ratio = np.asarray(jax.vmap(lambda xi: family.V(prm, xi))(x) / jnp.sum(x * x, 1))
+    hess = np.asarray(jax.hessian(family.V, argnums=1)(prm, jnp.zeros(3))) / 2
+    eig = np.linalg.eigvalsh(hess)
+    return max(ratio.max(), eig[-1]) / min(ratio.min(), eig[0])
+
+
+def roundtrip(tmp_path, family, result):
+    doc = vfile.build_document(
+        family,
+        result.params,
+        PROBLEM,
+        result.J,
+        result.J_err,
+        {"kappa_max": KAPPA, "kappa": result.kappa, "satisfied": result.satisfied},
+        {"lyapopt_version": "test", "date": "2026-12-13", "seed": 0, "command": "test"},
+    )
+    path = tmp_path / f"{family.name}.json"
+    vfile.write(str(path), doc)
+    loaded = vfile.load(str(path))
+    est = loaded.problem.score(loaded.family, {k: v[None] for k, v in loaded.params.items()}, progress=False)
+    assert abs(float(est.value[0]) - result.J) <= 1e-12
+    assert loaded.family is family
+    return loaded
+
+
+@pytest.fixture(scope="module")
+def quadratic_result():
+    return optimize_V(get_family("quadratic"), PROBLEM, SearchOptions(steps=300, starts=8), progress=False)
+
+
+@pytest.fixture(scope="module")
+def warm_start_matrix():
+    """The best quadratic under the penalty's target bound, as the CLI warm-starts sos and sosnet."""
+    opts = SearchOptions(kappa_max=PENALTY_MARGIN * KAPPA, steps=300, starts=8)
+    r = optimize_V(get_family("quadratic"), PROBLEM, opts, progress=False)
+    return np.asarray(r.family.matrix({k: jnp.asarray(v) for k, v in r.params.items()}))
+
+
+def test_full_quadratic_meets_the_target_and_beats_V4(quadratic_result, tmp_path):
+    r = quadratic_result
+    assert r.J <= 0.031
+    assert r.J < 0.0962 - 0.05  # V_4, the published candidate with the same eigenvalue ratio
+    assert independent_kappa(r.family, r.params) <= KAPPA * (1 + 1e-9)
+    assert (
+        abs(
+            np.linalg.eigvalsh(np.asarray(r.family.matrix({k: jnp.asarray(v) for k, v in r.params.items()})))[
+                -1
+            ]
+            - 1
+        )
+        < 1e-9
+    )
+    assert r.J < r.initial_J - 0.2
+    roundtrip(tmp_path, r.family, r)
+
+
+@pytest.mark.parametrize("name", ["diag", "valpha"])
+def test_simple_families_decrease_J_within_the_constraint(name, tmp_path):
+    family = get_family(name)
+    r = optimize_V(family, PROBLEM, SearchOptions(steps=200, starts=8), progress=False)
+    assert r.J < r.initial_J - 0.01 or name == "valpha" and r.J < 0.0963
+    assert independent_kappa(family, r.params) <= KAPPA * (1 + 1e-9)
+    roundtrip(tmp_path, family, r)
+
+
+@pytest.mark.parametrize(
+    "name,options,steps,starts",
+    [("sos", {"degree": 2}, 150, 4), ("sosnet", {"width": 16, "depth": 2}, 300, 4)],
+)
+def test_rich_families_improve_on_their_quadratic_warm_start(
+    name, options, steps, starts, quadratic_result, warm_start_matrix, tmp_path
+):
+    family = get_family(name, **options)
+    init = embed_quadratic(family, warm_start_matrix)
+    warm_J = float(
+        PROBLEM.score(family, {k: np.asarray(v)[None] for k, v in init.items()}, progress=False).value[0]
+    )
+    opts = SearchOptions(steps=steps, starts=starts, learning_rate=0.01, spread=0.1)
+    r = optimize_V(family, PROBLEM, opts, progress=False, init=init)
+    assert r.J < warm_J - 5e-4
+    if name == "sos":
+        assert r.J < quadratic_result.J - 0.01  # degree 4 beats every quadratic under the same bound
+    assert r.satisfied
+    assert independent_kappa(family, r.params) <= KAPPA * 1.02  # the dense check passed; fresh points agree
+    assert abs(r.upper - 1.0) < 1e-9  # normalised
+    roundtrip(tmp_path, family, r)
+
+
+def test_without_the_constraint_the_quadratic_search_degenerates():
+    opts = SearchOptions(kappa_max=None, steps=400, starts=4, learning_rate=0.2, patience=10**6)
+    r = optimize_V(get_family("quadratic"), PROBLEM, opts, progress=False)
+    kappa_at = {row["step"]: row["kappa"] for row in r.history if row["start"] == r.best_start}
+    assert r.kappa > 1000  # far beyond any sensible bound ...
+    assert kappa_at[399] > kappa_at[199] > kappa_at[50]  # ... and still growing
+    assert r.J < 1e-3
+
+
+def test_embedding_reproduces_the_quadratic():
+    P = np.array([[1.0, 0.2, 0.0], [0.2, 0.5, 0.1], [0.0, 0.1, 0.3]])
+    x = np.random.default_rng(0).uniform(-1, 1, (50, 3))
+    for family in (get_family("sos", degree=2), get_family("sosnet", width=8, depth=2)):
+        prm = {k: jnp.asarray(v) for k, v in embed_quadratic(family, P).items()}
+        v = np.asarray(jax.vmap(lambda xi: family.V(prm, xi))(jnp.asarray(x)))
+        quad = np.einsum("ni,ij,nj->n", x, P, x)
+        np.testing.assert_allclose(v, quad, rtol=0.03, atol=1e-3)
+
+
+def test_check_points_cover_faces_and_corners_but_not_the_origin():
+    pts = check_points(Box.cube(), 5)
+    assert not np.any(np.all(pts == 0, axis=1))
+    assert np.any(np.all(pts == 1.0, axis=1)) and np.any(np.all(pts == -1.0, axis=1))
+
+
+def test_cli_optimize_writes_a_valid_file_and_compares_with_published(tmp_path, capsys):
+    out = tmp_path / "V.json"
+    plot = tmp_path / "h.png"
+    code = main(["optimize-V", "--steps", "200", "--starts", "4", "--out", str(out), "--plot", str(plot)])
+    text = capsys.readouterr().out
+    assert code == 0
+    assert "V_4 (published)" in text and "quadratic (this search)" in text
+    doc = json.loads(out.read_text())
+    for key in (
+        "schema",
+        "family",
+        "params",
+        "matrix",
+        "system",
+        "domain",
+        "U",
+        "q",
+        "constraint",
+        "J",
+        "J_err",
+        "provenance",
+    ):
+        assert key in doc
+    assert doc["constraint"]["kappa_max"] == 16 and doc["constraint"]["kappa"] <= 16
+    assert doc["provenance"]["seed"] == 0 and doc["provenance"]["lyapopt_version"]
+    assert plot.stat().st_size > 10_000
+    assert (tmp_path / "V.history.csv").read_text().startswith("step,start,loss,J_train,kappa")
+    code = main(["score", "--V", str(out), "--format", "json"])
+    row = json.loads(capsys.readouterr().out)[0]
+    assert code == 0 and abs(row["J"] - doc["J"]) <= 1e-12
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["optimize-V", "--kappa-max", "1"], "--kappa-max: must be > 1"),
+        (["optimize-V", "--kappa-max", "inf"], "--kappa-max: 'inf' must be finite"),
+        (["optimize-V", "--steps", "0"], "--steps must be an integer >= 1"),
+        (["optimize-V", "--family", "cubic"], "invalid choice: 'cubic'"),
+        (["optimize-V", "--family", "sos", "--degree", "9"], "degree must be an integer in 1..4"),
+        (["optimize-V", "--train-rule", "mc:1024"], "must be a tensor rule"),
+        (["optimize-V", "--out", "/nonexistent/V.json"], "does not exist"),
+    ],
+)
+def test_optimize_bad_input_exit_2(argv, message, capsys):
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and err.count("\n") == 1, err
