@@ -90,6 +90,7 @@ def _options(args, family) -> SearchOptions:
         seed=args.seed,
         learning_rate=lr,
         spread=0.1 if rich else 0.5,
+        patience=300 if rich else 60,  # rich families first leave the warm start, then improve on it
         train_rule=train_rule,
     )
 

@@ -29,7 +29,8 @@ from .parameterisation import Parameterisation, initial_thetas, parameterise
 from .regularity import check_points, condition, normalise
 
 PENALTY_WEIGHT = 10.0
-PENALTY_MARGIN = 0.98  # the penalty aims at 0.98 kappa_max so that the dense check passes
+PENALTY_MARGIN = 0.97  # the penalty aims at 0.97 kappa_max so that the dense check passes
+ACCEPT_MARGIN = 0.98  # a penalised iterate is kept as "best" only if kappa <= 0.98 kappa_max
 CHUNK = 10  # optimiser steps per compiled call (one progress-bar update)
 
 
@@ -183,7 +184,10 @@ def optimize_V(
     optimizer = _optimizer(opts)
     theta = initial_thetas(param, opts.starts, jax.random.PRNGKey(opts.seed), spread=opts.spread, init=init)
     log_limit = math.log(opts.kappa_max) if opts.kappa_max is not None else math.inf
-    chunk = _make_chunk(loss, optimizer, opts.optimizer == "lbfgs", param.project, log_limit)
+    # penalised families keep only iterates with some room below the bound on the training
+    # check set, so that the final dense check (more points) still passes
+    log_accept = log_limit + (0.0 if param.by_construction else math.log(ACCEPT_MARGIN))
+    chunk = _make_chunk(loss, optimizer, opts.optimizer == "lbfgs", param.project, log_accept)
     carry = _Carry(theta, jax.vmap(optimizer.init)(theta), theta, jnp.full(opts.starts, jnp.inf))
 
     checks = _CheckSets(problem.domain, opts.check_per_axis, opts.check_random, opts.seed)
@@ -263,15 +267,23 @@ def _finish(param, problem, opts, carry: _Carry, history, steps_run, initial_j, 
     family = param.family
     limit = opts.kappa_max if opts.kappa_max is not None else math.inf
     best_J = np.asarray(carry.best_J)
+    dense = jnp.asarray(check_points(problem.domain, opts.dense_per_axis, shell=2048))
     if np.isfinite(best_J).any():
-        best = int(np.argmin(best_J))
-        theta = jax.tree_util.tree_map(lambda a: a[best], carry.best_theta)
+        # the starts' kept iterates in order of J_train; the first that passes the dense check wins
+        order = [int(s) for s in np.argsort(best_J) if np.isfinite(best_J[s])]
+        thetas = carry.best_theta
     else:
         last = {row["start"]: row for row in history[-opts.starts :]}
-        best = min(last, key=lambda s: last[s]["J_train"])
-        theta = jax.tree_util.tree_map(lambda a: a[best], carry.theta)
-    params = param.to_params(theta)
-    dense = jnp.asarray(check_points(problem.domain, opts.dense_per_axis, shell=2048))
+        order = sorted(last, key=lambda s: last[s]["J_train"])
+        thetas = carry.theta
+    for best in order:
+        params = param.to_params(jax.tree_util.tree_map(lambda a, b=best: a[b], thetas))
+        cond = condition(family, params, dense)
+        if float(cond.kappa) <= limit * (1 + 1e-9):
+            break
+    else:
+        best = order[0]
+        params = param.to_params(jax.tree_util.tree_map(lambda a: a[best], thetas))
     params = normalise(family, params, condition(family, params, dense))
     cond = condition(family, params, dense)
     params_np = {k: np.asarray(v, dtype=float) for k, v in params.items()}
