@@ -283,7 +283,7 @@ def _finish(param, problem, opts, carry: _Carry, history, steps_run, initial_j, 
             break
     else:
         best = order[0]
-        params = param.to_params(jax.tree_util.tree_map(lambda a: a[best], thetas))
+        params = param.to_params(jax.tree_util.tree_map(lambda a, b=best: a[b], thetas))
     params = normalise(family, params, condition(family, params, dense))
     cond = condition(family, params, dense)
     params_np = {k: np.asarray(v, dtype=float) for k, v in params.items()}
