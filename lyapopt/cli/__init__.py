@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import sys
 
-from . import _optimize, _score, _table
+from . import _optimize, _score, _simulate, _table
 from ._common import CLIError, Parser
 
-COMMANDS = {"optimize-V": _optimize, "table": _table, "score": _score}
+COMMANDS = {"optimize-V": _optimize, "table": _table, "score": _score, "simulate": _simulate}
 
 
 def build_parser() -> Parser:

@@ -1,0 +1,102 @@
+"""Control laws: the gradient-flow-approximation controller (MATH.md section 2) and the polar
+baselines (MATH.md section 6). Pure JAX functions of one state; the simulator and the robot
+node both call these (batch with ``jax.vmap``)."""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from lyapopt.systems import Unicycle
+
+GradV = Callable[[jax.Array], jax.Array]  # x (3,) -> grad V(x) (3,)
+
+
+class GradientGains(NamedTuple):
+    """gamma > 0, k1 k2 = 4, omega = 2 pi / eps (rad/s)."""
+
+    gamma: jax.Array
+    k1: jax.Array
+    k2: jax.Array
+    omega: jax.Array
+
+
+class AstolfiGains(NamedTuple):
+    """k_rho > 0, k_alpha > k_rho, k_beta < 0 (MATH.md section 6)."""
+
+    k_rho: jax.Array
+    k_alpha: jax.Array
+    k_beta: jax.Array
+
+
+class AicardiGains(NamedTuple):
+    """g, k, h > 0 (MATH.md section 6)."""
+
+    g: jax.Array
+    k: jax.Array
+    h: jax.Array
+
+
+def bracket_coefficients(grad_v: jax.Array, x: jax.Array, gamma: jax.Array) -> jax.Array:
+    """a(x) = (a_1, a_2, a_12) = -gamma F^-1(x) grad V(x)^T (MATH.md section 2)."""
+    return -gamma * (Unicycle.extended_matrix_inverse(x) @ grad_v)
+
+
+def oscillating_input(a: jax.Array, t: jax.Array, gains: GradientGains) -> jax.Array:
+    """u_1 = a_1 + k1 sqrt(omega |a_12|) sign(a_12) cos(omega t),
+    u_2 = a_2 + k2 sqrt(omega |a_12|) sin(omega t)  (MATH.md section 2)."""
+    amp = jnp.sqrt(gains.omega * jnp.abs(a[2]))
+    phase = gains.omega * t
+    return jnp.stack(
+        [
+            a[0] + gains.k1 * amp * jnp.sign(a[2]) * jnp.cos(phase),
+            a[1] + gains.k2 * amp * jnp.sin(phase),
+        ]
+    )
+
+
+def gradient_control(grad_v: GradV, x: jax.Array, t: jax.Array, gains: GradientGains) -> jax.Array:
+    """The continuous-time law u(x, t) with a re-evaluated at x."""
+    return oscillating_input(bracket_coefficients(grad_v(x), x, gains.gamma), t, gains)
+
+
+def wrap(angle: jax.Array) -> jax.Array:
+    """Angle wrapped to (-pi, pi]."""
+    return jnp.arctan2(jnp.sin(angle), jnp.cos(angle))
+
+
+def astolfi_control(x: jax.Array, gains: AstolfiGains) -> jax.Array:
+    """Polar law u_1 = k_rho rho, u_2 = k_alpha alpha + k_beta beta, driving backwards when the
+    goal is behind (|alpha| > pi/2) (MATH.md section 6)."""
+    rho = jnp.hypot(x[0], x[1])
+    alpha = wrap(jnp.arctan2(-x[1], -x[0]) - x[2])
+    backwards = jnp.abs(alpha) > jnp.pi / 2
+    alpha = jnp.where(backwards, wrap(alpha + jnp.pi), alpha)
+    beta = wrap(-x[2] - alpha)
+    direction = jnp.where(backwards, -1.0, 1.0)
+    return jnp.stack([direction * gains.k_rho * rho, gains.k_alpha * alpha + gains.k_beta * beta])
+
+
+def aicardi_control(x: jax.Array, gains: AicardiGains) -> jax.Array:
+    """Aicardi et al. 1995: e = rho, theta = atan2(-x2, -x1), a = wrap(theta - x3),
+    u_1 = g e cos a, u_2 = k a + g cos(a) sinc(a) (a + h theta) (MATH.md section 6)."""
+    e = jnp.hypot(x[0], x[1])
+    theta = jnp.arctan2(-x[1], -x[0])
+    a = wrap(theta - x[2])
+    sinc = jnp.sinc(a / jnp.pi)
+    return jnp.stack(
+        [gains.g * e * jnp.cos(a), gains.k * a + gains.g * jnp.cos(a) * sinc * (a + gains.h * theta)]
+    )
+
+
+def check_gradient_gains(gamma: float, k1: float, k2: float, omega: float) -> None:
+    """Validate at the boundary; messages name the field and the allowed range."""
+    for name, value in (("gamma", gamma), ("k1", k1), ("k2", k2), ("omega", omega)):
+        if not (jnp.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {value}")
+    if abs(k1 * k2 - 4.0) > 1e-9:
+        raise ValueError(
+            f"k1 * k2 must equal 4 (MATH.md section 2), got k1 = {k1:g}, k2 = {k2:g}, product {k1 * k2:g}"
+        )

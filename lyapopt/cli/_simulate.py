@@ -1,0 +1,173 @@
+"""``lyapopt simulate``: closed-loop runs of a preset, a V file or a baseline, with plots."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+
+import numpy as np
+
+from .. import vfile
+from ..candidates import VALPHA
+from ._common import CLIError, check_writable, emit, parse_float, parse_floats, render
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="simulate the closed loop (presets P1..P4, a V file, or a baseline controller)",
+        description="Simulate the unicycle in closed loop with exact integration under zero-order hold "
+        "at the controller period. Defaults: the published experiment (MATH.md section 5).",
+    )
+    p.add_argument("--preset", default="P1", help="P1..P4 (default P1)")
+    p.add_argument("--mode", choices=("sampling", "continuous", "both"), default="both")
+    p.add_argument("--V", dest="vfile", help="V file; its 'controller' section, when present, sets the gains")
+    p.add_argument("--controller", choices=("gradient", "astolfi", "aicardi"), default="gradient")
+    p.add_argument("--x0", help="initial state X,Y,TH (m, m, rad; default the published -0.5,-0.5,0)")
+    p.add_argument("--T", default="60", help="horizon, s (default 60)")
+    p.add_argument("--dt-ctrl", default="0.0005", help="controller period, s (default 0.0005)")
+    p.add_argument("--limits", choices=("box", "diamond"), default="box", help="input saturation")
+    p.add_argument("--max-linear", default="0.22", help="m/s (default 0.22)")
+    p.add_argument("--max-angular", default="2.84", help="rad/s (default 2.84)")
+    p.add_argument("--truncate", action="store_true", help="truncate commands to 0.01 steps (TB3 driver)")
+    p.add_argument("--pose-latency", default="0", help="s")
+    p.add_argument("--command-latency", default="0", help="s")
+    p.add_argument("--pose-noise", default="0", help="m (standard deviation on x, y)")
+    p.add_argument("--heading-noise", default="0", help="rad (standard deviation)")
+    p.add_argument("--dead-zone", default="0", help="m/s, wheel speed below which a wheel does not turn")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--plot", help="PNG with path, states and inputs per mode")
+    p.add_argument("--csv", help="CSV with one row per logged time step (every 10 ms)")
+    p.add_argument("--format", choices=("table", "json"), default="table")
+    p.add_argument("--out", help="write the metrics to this file")
+
+
+def _nonneg(args, name: str) -> float:
+    value = parse_float(getattr(args, name.replace("-", "_")), f"--{name}")
+    if value < 0:
+        raise CLIError(f"--{name}: must be >= 0, got {value:g}")
+    return value
+
+
+def run(args: argparse.Namespace) -> int:
+    from controllers import GradientGains, Limits, Realism, Settings, get_preset, simulate
+    from controllers.laws import AicardiGains, AstolfiGains, check_gradient_gains
+    from controllers.plots import plot_runs
+
+    for path, what in ((args.plot, "--plot"), (args.csv, "--csv"), (args.out, "--out")):
+        check_writable(path, what)
+    preset = get_preset(args.preset)
+    family, params = VALPHA, {"alpha": np.array(preset.alpha)}
+    gamma, k1, k2, omega = preset.gamma, preset.k1, preset.k2, preset.omega
+    tol_p, tol_h = preset.tol_position, preset.tol_heading
+    modes = ["sampling", "continuous"] if args.mode == "both" else [args.mode]
+    dt = parse_float(args.dt_ctrl, "--dt-ctrl")
+    limits = Limits(
+        parse_float(args.max_linear, "--max-linear"),
+        parse_float(args.max_angular, "--max-angular"),
+        args.limits == "diamond",
+    )
+    if limits.max_linear <= 0 or limits.max_angular <= 0:
+        raise CLIError("--max-linear and --max-angular must be > 0")
+    if args.vfile:
+        vf = vfile.load(args.vfile)
+        family, params = vf.family, vf.params
+        ctrl = vf.controller
+        if ctrl:
+            gamma, k1, k2, omega = ctrl["gamma"], ctrl["k1"], ctrl["k2"], ctrl["omega"]
+            tol_p, tol_h = ctrl["tol_position"], ctrl["tol_heading"]
+            limits = limits._replace(max_linear=ctrl["max_linear"], max_angular=ctrl["max_angular"])
+            if args.mode == "both" and "mode" in ctrl:
+                modes = [ctrl["mode"]]
+            dt = ctrl.get("period", dt)
+    check_gradient_gains(gamma, k1, k2, omega)
+    x0 = preset.x0
+    if args.x0:
+        x0 = tuple(parse_floats(args.x0, "--x0"))
+        if len(x0) != 3:
+            raise CLIError(f"--x0: expected X,Y,TH, got {args.x0!r}")
+    realism = Realism(
+        truncate=args.truncate,
+        pose_latency=_nonneg(args, "pose-latency"),
+        command_latency=_nonneg(args, "command-latency"),
+        pose_noise=_nonneg(args, "pose-noise"),
+        heading_noise=_nonneg(args, "heading-noise"),
+        dead_zone=_nonneg(args, "dead-zone"),
+    )
+    horizon = parse_float(args.T, "--T")
+    if args.controller == "astolfi":
+        gains, modes = AstolfiGains(3.0, 8.0, -1.5), ["-"]
+    elif args.controller == "aicardi":
+        gains, modes = AicardiGains(1.0, 2.0, 1.0), ["-"]
+    else:
+        gains = GradientGains(gamma, k1, k2, omega)
+    block = max(1, int(round(0.01 / dt)))
+    rows, runs, logs = [], [], []
+    for mode in modes:
+        try:
+            settings = Settings(
+                controller=args.controller,
+                mode=mode if mode != "-" else "sampling",
+                dt_ctrl=dt,
+                horizon=horizon,
+                limits=limits,
+                tol_position=tol_p,
+                tol_heading=tol_h,
+                realism=realism,
+                block=block,
+                log=True,
+            )
+        except ValueError as exc:
+            raise CLIError(str(exc)) from None
+        metrics, traj = simulate(
+            settings,
+            np.array([x0]),
+            V=family.V,
+            v_params={k: np.asarray(v)[None] for k, v in params.items()},
+            gains=gains,
+            seed=args.seed,
+        )
+        m = {k: float(np.asarray(v)[0]) for k, v in metrics._asdict().items()}
+        rows.append(
+            {
+                "preset": preset.name if not args.vfile else args.vfile,
+                "mode": mode,
+                "controller": args.controller,
+                **m,
+            }
+        )
+        t, x, u_raw, u = (np.asarray(a)[0] for a in traj)
+        label = f"{args.controller}, {mode}" if mode != "-" else args.controller
+        runs.append({"label": label, "t": t, "x": x, "u": u, "t_conv": m["t_conv"]})
+        logs.append((mode, t, x, u_raw, u))
+    if args.plot:
+        plot_runs(args.plot, runs, limits)
+    if args.csv:
+        with open(args.csv, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["mode", "t", "x", "y", "theta", "u1_raw", "u2_raw", "u1", "u2"])
+            for mode, t, x, u_raw, u in logs:
+                for i in range(len(t)):
+                    w.writerow([mode, f"{t[i]:.6f}", *(f"{v:.9g}" for v in (*x[i], *u_raw[i], *u[i]))])
+    keys = [
+        "preset",
+        "mode",
+        "controller",
+        "t_conv",
+        "final_error",
+        "path_length",
+        "chattering",
+        "max_u1",
+        "max_u2",
+        "saturated_fraction",
+    ]
+    out_rows = [
+        {k: (r[k] if not (isinstance(r[k], float) and math.isinf(r[k])) else None) for k in keys}
+        for r in rows
+    ]
+    if args.format == "json":
+        emit(render(out_rows, "json"), args.out)
+    else:
+        emit(render([{k: r[k] for k in keys} for r in rows], "table", keys), args.out)
+    return 0

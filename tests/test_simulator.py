@@ -1,0 +1,242 @@
+"""The closed-loop simulator: exact integration, sampling hold, saturation, stopping, baselines,
+batching, and errors."""
+
+import json
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from controllers import (
+    AicardiGains,
+    AstolfiGains,
+    GradientGains,
+    Limits,
+    Realism,
+    Settings,
+    get_preset,
+    simulate,
+)
+from controllers.laws import bracket_coefficients, check_gradient_gains, oscillating_input
+from controllers.robot import saturate, truncate_command, unicycle_step
+from lyapopt.candidates import VALPHA
+from lyapopt.cli import main
+
+P1 = get_preset("P1")
+
+
+def rk4(x, u, h, n=2000):
+    f = lambda x: np.array([u[0] * np.cos(x[2]), u[0] * np.sin(x[2]), u[1]])
+    dt = h / n
+    for _ in range(n):
+        k1 = f(x)
+        k2 = f(x + dt / 2 * k1)
+        k3 = f(x + dt / 2 * k2)
+        k4 = f(x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+num = st.floats(-3, 3)
+
+
+@given(num, num, num, st.floats(-1, 1), st.floats(-5, 5), st.floats(1e-4, 0.5))
+def test_exact_step_matches_fine_rk4(x1, x2, x3, u1, u2, h):
+    x = np.array([x1, x2, x3])
+    exact = np.asarray(unicycle_step(jnp.asarray(x), jnp.array([u1, u2]), h))
+    np.testing.assert_allclose(exact, rk4(x, (u1, u2), h, n=200), atol=1e-11)
+
+
+def test_exact_step_straight_line_limit():
+    out = np.asarray(unicycle_step(jnp.array([0.1, 0.2, 0.3]), jnp.array([0.5, 0.0]), 0.4))
+    np.testing.assert_allclose(out, [0.1 + 0.2 * np.cos(0.3), 0.2 + 0.2 * np.sin(0.3), 0.3], atol=1e-15)
+
+
+def run(mode="sampling", horizon=3.0, block=20, x0=P1.x0, preset=P1, **kw):
+    settings = Settings(mode=mode, horizon=horizon, block=block, tol_position=preset.tol_position, **kw)
+    return simulate(
+        settings,
+        np.array([x0]),
+        V=VALPHA.V,
+        v_params={"alpha": np.array([preset.alpha])},
+        gains=GradientGains(preset.gamma, preset.k1, preset.k2, preset.omega),
+    )
+
+
+def test_sampling_holds_a_over_each_period_and_continuous_does_not():
+    dt = 5e-4
+    per_period = int(round(1.0 / dt))
+    for mode, held in (("sampling", True), ("continuous", False)):
+        _, traj = run(mode=mode, horizon=2.0, block=1, log=True, dt_ctrl=dt)
+        t, x, u_raw = (np.asarray(a)[0] for a in (traj.t, traj.x, traj.u_raw))
+        gains = GradientGains(P1.gamma, P1.k1, P1.k2, P1.omega)
+        grad = lambda xx: jax.grad(VALPHA.V, argnums=1)({"alpha": jnp.asarray(1.0)}, xx)
+        for j in range(2):
+            a_j = bracket_coefficients(
+                grad(jnp.asarray(x[j * per_period])), jnp.asarray(x[j * per_period]), P1.gamma
+            )
+            k = np.arange(j * per_period, (j + 1) * per_period)
+            predicted = np.asarray(jax.vmap(lambda tt: oscillating_input(a_j, tt, gains))(jnp.asarray(t[k])))
+            err = np.max(np.abs(predicted - u_raw[k]))
+            assert (err < 1e-12) == held, (mode, j, err)
+
+
+def test_saturation_is_respected_exactly():
+    m, traj = run(horizon=10.0, log=True)
+    u = np.asarray(traj.u)[0]
+    assert np.max(np.abs(u[:, 0])) <= 0.22 and np.max(np.abs(u[:, 1])) <= 2.84
+    assert float(m.max_u1[0]) == 0.22 and float(m.max_u2[0]) == 2.84  # the raw law does exceed them
+    assert float(m.saturated_fraction[0]) > 0
+
+
+@given(st.floats(-2, 2), st.floats(-20, 20))
+def test_diamond_saturation_bounds_each_wheel(u1, u2):
+    lim = Limits(0.22, 2.84, diamond=True)
+    v = np.asarray(saturate(jnp.array([u1, u2]), lim))
+    wheels = [v[0] + 0.08 * v[1], v[0] - 0.08 * v[1]]
+    assert max(abs(w) for w in wheels) <= 0.22 + 1e-15
+    assert abs(v[1]) <= 2.84 + 1e-15
+
+
+def test_truncation_is_toward_zero_in_hundredths():
+    np.testing.assert_allclose(truncate_command(jnp.array([0.129, -0.129])), [0.12, -0.12], atol=1e-15)
+
+
+def test_stopping_rule_holds_still_after_the_tolerance():
+    m, traj = run(horizon=60.0, log=True)
+    t_conv = float(m.t_conv[0])
+    assert 40 < t_conv < 55  # measured 49.06 s
+    t, x, u = (np.asarray(a)[0] for a in (traj.t, traj.x, traj.u))
+    after = t > t_conv + 0.02
+    assert np.all(u[after] == 0)
+    assert np.ptp(x[after], axis=0).max() == 0
+    assert math.hypot(*x[-1, :2]) <= P1.tol_position and abs(x[-1, 2]) <= P1.tol_heading
+
+
+@pytest.mark.parametrize(
+    "controller,gains", [("astolfi", AstolfiGains(3.0, 8.0, -1.5)), ("aicardi", AicardiGains(1.0, 2.0, 1.0))]
+)
+def test_baselines_converge_from_the_published_start(controller, gains):
+    settings = Settings(controller=controller, horizon=20.0)
+    m, _ = simulate(settings, np.array([P1.x0]), gains=gains)
+    assert float(m.t_conv[0]) < 10.0  # measured: astolfi 5.3 s, aicardi 6.7 s
+    assert float(m.max_u1[0]) <= 0.22
+
+
+def test_batch_equals_one_by_one():
+    presets = [get_preset(n) for n in ("P1", "P2", "P3", "P4")]
+    x0 = np.array([[-0.5, -0.5, 0.0], [0.3, -0.2, 1.0], [0.1, 0.4, -0.5], [-0.2, 0.1, 2.0]])
+    settings = Settings(horizon=5.0)
+    gains = GradientGains(
+        *(np.array([getattr(p, f) for p in presets]) for f in ("gamma", "k1", "k2", "omega"))
+    )
+    batch, _ = simulate(
+        settings, x0, V=VALPHA.V, v_params={"alpha": np.array([p.alpha for p in presets])}, gains=gains
+    )
+    for i, p in enumerate(presets):
+        one, _ = simulate(
+            settings,
+            x0[i : i + 1],
+            V=VALPHA.V,
+            v_params={"alpha": np.array([p.alpha])},
+            gains=GradientGains(p.gamma, p.k1, p.k2, p.omega),
+        )
+        for name in batch._fields:
+            np.testing.assert_allclose(
+                np.asarray(getattr(batch, name))[i], np.asarray(getattr(one, name))[0], rtol=1e-12
+            )
+
+
+def test_realism_changes_the_run_and_stays_finite():
+    ideal, _ = run(horizon=5.0)
+    real, _ = run(
+        horizon=5.0, realism=Realism(truncate=True, pose_latency=0.01, pose_noise=0.001, dead_zone=0.005)
+    )
+    assert float(real.path_length[0]) != float(ideal.path_length[0])
+    assert all(np.isfinite(np.asarray(v)[0]) or np.isinf(np.asarray(v)[0]) for v in real)
+
+
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        ({"mode": "fast"}, "mode must be sampling or continuous"),
+        ({"controller": "pid"}, "controller must be one of"),
+        ({"dt_ctrl": 0.0}, "dt_ctrl must be in"),
+        ({"horizon": -1.0}, "horizon must be in"),
+        ({"realism": None}, None),
+    ],
+)
+def test_bad_settings_are_rejected(kwargs, message):
+    if message is None:
+        with pytest.raises(ValueError, match="pose_latency must be"):
+            Realism(pose_latency=-0.1)
+        return
+    with pytest.raises(ValueError, match=message):
+        Settings(**kwargs)
+
+
+def test_gains_and_period_checks():
+    with pytest.raises(ValueError, match="k1 \\* k2 must equal 4"):
+        check_gradient_gains(0.05, 1.0, 1.0, 2 * np.pi)
+    with pytest.raises(ValueError, match="whole number of controller periods"):
+        run(dt_ctrl=3e-4)
+
+
+def test_simulate_command_json_plot_and_csv(tmp_path, capsys):
+    plot, table = tmp_path / "p1.png", tmp_path / "p1.csv"
+    code = main(
+        [
+            "simulate",
+            "--preset",
+            "P3",
+            "--mode",
+            "both",
+            "--T",
+            "5",
+            "--plot",
+            str(plot),
+            "--csv",
+            str(table),
+            "--format",
+            "json",
+        ]
+    )
+    rows = json.loads(capsys.readouterr().out)
+    assert code == 0 and [r["mode"] for r in rows] == ["sampling", "continuous"]
+    assert set(rows[0]) == {
+        "preset",
+        "mode",
+        "controller",
+        "t_conv",
+        "final_error",
+        "path_length",
+        "chattering",
+        "max_u1",
+        "max_u2",
+        "saturated_fraction",
+    }
+    assert rows[0]["t_conv"] is None  # 5 s is too short to converge: JSON null, not Infinity
+    assert plot.stat().st_size > 20_000
+    lines = table.read_text().splitlines()
+    assert lines[0] == "mode,t,x,y,theta,u1_raw,u2_raw,u1,u2" and len(lines) == 1 + 2 * 500
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["simulate", "--preset", "P9"], "unknown preset 'P9'"),
+        (["simulate", "--x0", "1,2"], "--x0: expected X,Y,TH"),
+        (["simulate", "--dt-ctrl", "abc"], "--dt-ctrl: 'abc' is not a number"),
+        (["simulate", "--pose-latency", "-1"], "--pose-latency: must be >= 0"),
+        (["simulate", "--mode", "fast"], "invalid choice: 'fast'"),
+        (["simulate", "--T", "0"], "horizon must be in"),
+    ],
+)
+def test_simulate_bad_input_exit_2(argv, message, capsys):
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and err.count("\n") == 1, err
