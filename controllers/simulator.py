@@ -176,8 +176,11 @@ def run_one(settings: Settings, grad_v: Callable, gains: Any, x0: jax.Array, key
 
     def step(s: _State, noise):
         t = s.k * h
-        pose_buf = s.pose_buf.at[s.k % (n_pose + 1)].set(s.x)
-        x_meas = pose_buf[(s.k + 1) % (n_pose + 1)] if n_pose else s.x
+        if n_pose:
+            pose_buf = s.pose_buf.at[s.k % (n_pose + 1)].set(s.x)
+            x_meas = pose_buf[(s.k + 1) % (n_pose + 1)]
+        else:
+            pose_buf, x_meas = s.pose_buf, s.x
         if noisy:
             x_meas = x_meas + noise_scale * noise
         reached = (jnp.hypot(x_meas[0], x_meas[1]) <= settings.tol_position) & (
@@ -185,14 +188,17 @@ def run_one(settings: Settings, grad_v: Callable, gains: Any, x0: jax.Array, key
         )
         newly = reached & ~s.done
         done = s.done | reached
-        a = refresh(s.a, x_meas, s.k) if sampling else s.a
+        a = s.a  # sampling mode: refreshed once per block, at the block's first update
         u_raw = jnp.where(done, 0.0, command(a, x_meas, t))
         u_sat = saturate(u_raw, settings.limits)
         u_out = truncate_command(u_sat) if real.truncate else u_sat
         if real.dead_zone > 0:
             u_out = dead_zone(u_out, real.dead_zone, settings.limits.separation)
-        cmd_buf = s.cmd_buf.at[s.k % (n_cmd + 1)].set(u_out)
-        u = cmd_buf[(s.k + 1) % (n_cmd + 1)] if n_cmd else u_out
+        if n_cmd:
+            cmd_buf = s.cmd_buf.at[s.k % (n_cmd + 1)].set(u_out)
+            u = cmd_buf[(s.k + 1) % (n_cmd + 1)]
+        else:
+            cmd_buf, u = s.cmd_buf, u_out
         x = unicycle_step(s.x, u, h)
         moving = ~done
         new = _State(
@@ -222,6 +228,12 @@ def run_one(settings: Settings, grad_v: Callable, gains: Any, x0: jax.Array, key
             s = s._replace(key=key)
         else:
             noise = jnp.zeros((settings.block, 0), dtype)
+        if sampling:
+            # the pose the first update of this block sees (same delay and noise as in step)
+            x_meas = s.pose_buf[(s.k + 1) % (n_pose + 1)] if n_pose else s.x
+            if noisy:
+                x_meas = x_meas + noise_scale * noise[0]
+            s = s._replace(a=jnp.where(s.done, s.a, refresh(s.a, x_meas, s.k)))
         s, (u_raw, u) = jax.lax.scan(step, s, noise)
         out = Trajectory(t0, x_start, u_raw[0], u[0]) if settings.log else None
         return s, out
@@ -309,6 +321,11 @@ def simulate(
                 raise ValueError(
                     f"sampling mode: the period 2 pi / omega must be a whole number of controller periods "
                     f"(dt_ctrl = {settings.dt_ctrl:g} s), got {ratio.ravel()[0]:g}"
+                )
+            if np.any(np.round(ratio).astype(int) % settings.block):
+                raise ValueError(
+                    f"sampling mode: the period ({int(round(ratio.ravel()[0]))} updates) must be a multiple "
+                    f"of the block ({settings.block} updates)"
                 )
     else:
         V, v_params = None, jnp.zeros((batch,), x0.dtype)

@@ -80,7 +80,9 @@ def test_sampling_holds_a_over_each_period_and_continuous_does_not():
                 grad(jnp.asarray(x[j * per_period])), jnp.asarray(x[j * per_period]), P1.gamma
             )
             k = np.arange(j * per_period, (j + 1) * per_period)
-            predicted = np.asarray(jax.vmap(lambda tt, a=a_j, g=gains: oscillating_input(a, tt, g))(jnp.asarray(t[k])))
+            predicted = np.asarray(
+                jax.vmap(lambda tt, a=a_j, g=gains: oscillating_input(a, tt, g))(jnp.asarray(t[k]))
+            )
             err = np.max(np.abs(predicted - u_raw[k]))
             assert (err < 1e-12) == held, (mode, j, err)
 

@@ -1,0 +1,114 @@
+"""Closed-loop throughput: state-steps per second for a batch of P1 sampling runs (issue: simulator).
+
+Compares the jitted, vmapped simulator with a plain vectorised NumPy implementation of the same
+step (sampling-mode gradient law, box saturation, stopping rule, exact integration, the same
+metrics), in the same run. The last line is one JSON object.
+
+    python benchmarks/simulator.py [--quick] [--batch 4096] [--T 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from controllers import GradientGains, Settings, get_preset, simulate
+from lyapopt.candidates import VALPHA
+
+
+def numpy_p1(x0: np.ndarray, steps: int, h: float, preset) -> np.ndarray:
+    """The same closed loop in NumPy, vectorised over the batch; returns the final states."""
+    x = x0.copy()
+    n = len(x)
+    a = np.zeros((n, 3))
+    done = np.zeros(n, bool)
+    t_conv = np.full(n, np.inf)
+    path = np.zeros(n)
+    per = int(round(2 * np.pi / preset.omega / h))
+    for k in range(steps):
+        t = k * h
+        reached = (np.hypot(x[:, 0], x[:, 1]) <= preset.tol_position) & (
+            np.abs(x[:, 2]) <= preset.tol_heading
+        )
+        t_conv = np.where(reached & ~done, t, t_conv)
+        done |= reached
+        if k % per == 0:
+            g = 2 * np.stack([preset.alpha * x[:, 0], x[:, 1] / preset.alpha, preset.alpha * x[:, 2]], 1)
+            c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
+            a = -preset.gamma * np.stack([c * g[:, 0] + s * g[:, 1], g[:, 2], s * g[:, 0] - c * g[:, 1]], 1)
+        amp = np.sqrt(preset.omega * np.abs(a[:, 2]))
+        u1 = a[:, 0] + preset.k1 * amp * np.sign(a[:, 2]) * np.cos(preset.omega * t)
+        u2 = a[:, 1] + preset.k2 * amp * np.sin(preset.omega * t)
+        u1 = np.where(done, 0.0, np.clip(u1, -0.22, 0.22))
+        u2 = np.where(done, 0.0, np.clip(u2, -2.84, 2.84))
+        half = 0.5 * u2 * h
+        chord = u1 * h * np.sinc(half / np.pi)
+        mid = x[:, 2] + half
+        x = np.stack([x[:, 0] + chord * np.cos(mid), x[:, 1] + chord * np.sin(mid), x[:, 2] + 2 * half], 1)
+        path += np.abs(u1) * h
+    return x
+
+
+def starts(batch: int) -> np.ndarray:
+    rng = np.random.default_rng(0)
+    ang = rng.uniform(0, 2 * np.pi, batch)
+    return np.stack([0.7 * np.cos(ang), 0.7 * np.sin(ang), rng.uniform(-np.pi, np.pi, batch)], 1)
+
+
+def time_jax(batch: int, horizon: float, preset) -> tuple[float, np.ndarray]:
+    settings = Settings(horizon=horizon, tol_position=preset.tol_position)
+    x0 = starts(batch)
+    args = dict(
+        V=VALPHA.V,
+        v_params={"alpha": np.full(batch, preset.alpha)},
+        gains=GradientGains(preset.gamma, preset.k1, preset.k2, preset.omega),
+    )
+    simulate(settings, x0, **args)  # compile
+    t0 = time.perf_counter()
+    m, _ = simulate(settings, x0, **args)
+    np.asarray(m.t_conv)
+    return time.perf_counter() - t0, settings.steps
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--batch", type=int, default=4096)
+    ap.add_argument("--T", type=float, default=None, help="horizon, s (default 10; quick 2)")
+    args = ap.parse_args()
+    horizon = args.T or (2.0 if args.quick else 10.0)
+    preset = get_preset("P1")
+    t_jax, steps = time_jax(args.batch, horizon, preset)
+    jax_rate = args.batch * steps / t_jax
+    np_steps = min(steps, 400)
+    t0 = time.perf_counter()
+    numpy_p1(starts(args.batch), np_steps, 5e-4, preset)
+    t_np = time.perf_counter() - t0
+    np_rate = args.batch * np_steps / t_np
+    print(f"P1 sampling, batch {args.batch}, dt_ctrl 0.5 ms, horizon {horizon:g} s ({steps} steps)")
+    print(f"{'implementation':<16}{'seconds':>10}{'state-steps/s':>16}")
+    print(f"{'numpy':<16}{t_np:>10.3f}{np_rate:>16.3e}   ({np_steps} steps)")
+    print(f"{'jax':<16}{t_jax:>10.3f}{jax_rate:>16.3e}")
+    scaling = []
+    if not args.quick:
+        for b, T in ((256, horizon), (1024, horizon), (4096, horizon / 2)):
+            t, s = time_jax(b, T, preset)
+            scaling.append({"batch": b, "horizon": T, "seconds": t, "steps_per_s": b * s / t})
+            print(f"  batch {b:>5}, horizon {T:>5g} s: {t:8.3f} s, {b * s / t:.3e} state-steps/s")
+    print(
+        json.dumps(
+            {
+                "jax_steps_per_s": jax_rate,
+                "numpy_steps_per_s": np_rate,
+                "ratio": jax_rate / np_rate,
+                "scaling": scaling,
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
