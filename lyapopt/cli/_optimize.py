@@ -30,9 +30,9 @@ enforced by construction; for sos and sosnet: a penalty, checked on a dense set 
 With no options: the full quadratic on the published setting (X = [-1,1]^3, U = R^2, q = 2,
 kappa_max 16), printed beside the published V_alpha candidates, written to V.json.
 
-Time budget on 2 CPU cores with the defaults: quadratic, diag, valpha about 5 s; sos (degree 2,
-warm-started from the quadratic search) about 15 s; sosnet (width 16, depth 2, 8 starts, also
-warm-started) about 60 s.
+Time budget on 2 CPU cores with the defaults (wall clock, start-up included): quadratic, diag,
+valpha under 10 s; sos (degree 2, warm-started from the quadratic search) about 25 s; sosnet
+(width 16, depth 2, 8 starts, also warm-started) about 35 s.
 """
 
 
