@@ -242,3 +242,37 @@ def test_simulate_bad_input_exit_2(argv, message, capsys):
     code = main(argv)
     err = capsys.readouterr().err
     assert code == 2 and message in err and err.count("\n") == 1, err
+
+
+def test_pareto_mask_and_ring_starts():
+    from controllers.scoring import pareto_mask, ring_starts
+
+    pts = np.array([[1.0, 5.0], [2.0, 2.0], [3.0, 3.0], [1.0, 6.0], [0.5, 9.0]])
+    assert pareto_mask(pts).tolist() == [True, True, False, False, True]
+    s = ring_starts(5)
+    np.testing.assert_allclose(s[0], P1.x0)
+    np.testing.assert_allclose(np.hypot(s[1:, 0], s[1:, 1]), 0.707)
+
+
+def test_score_closed_loop_matches_simulate_and_marks_the_front(capsys):
+    code = main(
+        [
+            "score",
+            "--family",
+            "valpha",
+            "--param",
+            "alpha=1,2",
+            "--closed-loop",
+            "--starts",
+            "1",
+            "--rule",
+            "gauss:16",
+            "--format",
+            "json",
+        ]
+    )
+    rows = json.loads(capsys.readouterr().out)
+    assert code == 0 and len(rows) == 2
+    assert {"converged", "median_t_conv", "worst_t_conv", "chattering", "pareto"} <= set(rows[0])
+    assert abs(rows[0]["median_t_conv"] - 49.0595) < 1e-3  # alpha = 1 from the published start is P1
+    assert all(r["pareto"] for r in rows)  # alpha = 2: lower J, alpha = 1: lower chattering

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import itertools
+import math
 
 import numpy as np
 
@@ -17,6 +18,7 @@ from ._common import (
     add_problem_options,
     check_writable,
     emit,
+    parse_float,
     parse_floats,
     render,
 )
@@ -42,6 +44,19 @@ def add_parser(sub) -> None:
         metavar="KEY=V1,V2,...",
         help="values of one parameter; repeat for each parameter",
     )
+    p.add_argument("--closed-loop", action="store_true", help="also simulate each candidate in closed loop")
+    p.add_argument(
+        "--starts",
+        type=int,
+        default=9,
+        help="closed loop: the published start plus N-1 on a ring (default 9)",
+    )
+    p.add_argument(
+        "--preset", default="P1", help="closed loop: gains, tolerance and start of this preset (default P1)"
+    )
+    p.add_argument("--mode", choices=("sampling", "continuous"), default="sampling", help="closed-loop mode")
+    p.add_argument("--T", default="60", help="closed loop: horizon, s (default 60)")
+    p.add_argument("--dt-ctrl", default="0.0005", help="closed loop: controller period, s (default 0.0005)")
     add_problem_options(p)
     add_format_options(p)
     p.set_defaults(rule=None)
@@ -116,5 +131,34 @@ def run(args: argparse.Namespace) -> int:
         }
         for i in range(len(est.value))
     ]
+    if args.closed_loop:
+        add_closed_loop(args, family, params, rows)
     emit(render(rows, args.format), args.out)
     return 0
+
+
+def add_closed_loop(args: argparse.Namespace, family: Family, params: dict, rows: list[dict]) -> None:
+    """Closed-loop metrics next to J, and the Pareto set of (J, median t_conv, chattering)."""
+    from controllers import Settings, get_preset
+    from controllers.scoring import closed_loop_scores, pareto_mask, ring_starts
+
+    preset = get_preset(args.preset)
+    try:
+        settings = Settings(
+            mode=args.mode,
+            dt_ctrl=parse_float(args.dt_ctrl, "--dt-ctrl"),
+            horizon=parse_float(args.T, "--T"),
+            tol_position=preset.tol_position,
+            tol_heading=preset.tol_heading,
+        )
+        starts = ring_starts(args.starts)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    scores = closed_loop_scores(family.V, params, preset, settings, starts)
+    objectives = np.array([[r["J"], s["median_t_conv"], s["chattering"]] for r, s in zip(rows, scores)])
+    objectives[~np.isfinite(objectives)] = np.finfo(float).max
+    for row, score, front in zip(rows, scores, pareto_mask(objectives)):
+        row.update(
+            {k: (v if math.isfinite(v) else None) if isinstance(v, float) else v for k, v in score.items()}
+        )
+        row["pareto"] = bool(front)
