@@ -283,6 +283,25 @@ def _simulate(settings: Settings, V: Callable, v_params: Any, gains: Any, x0: ja
 _simulate_jit = jax.jit(_simulate, static_argnums=(0, 1))
 
 
+def shard_batch(tree: Any, batch: int) -> Any:
+    """Pad every leaf's leading (batch) axis to a multiple of the device count, repeating the last
+    row, and place it with a NamedSharding that splits that axis over all devices."""
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    devices = np.array(jax.devices())
+    pad = (-batch) % len(devices)
+    mesh = Mesh(devices, ("batch",))
+
+    def place(a):
+        a = jnp.asarray(a)
+        if pad:
+            a = jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)])
+        spec = PartitionSpec("batch", *([None] * (a.ndim - 1)))
+        return jax.device_put(a, NamedSharding(mesh, spec))
+
+    return jax.tree.map(place, tree)
+
+
 def simulate(
     settings: Settings,
     x0: np.ndarray,
@@ -291,6 +310,7 @@ def simulate(
     v_params: Any = None,
     gains: GradientGains | AstolfiGains | AicardiGains,
     seed: int = 0,
+    shard: bool = False,
 ) -> tuple[Metrics, Trajectory | None]:
     """Simulate a batch of closed loops.
 
@@ -302,6 +322,9 @@ def simulate(
             (gradient controller only).
         gains: the law's gains, each of shape (B,).
         seed: seed of the pose noise.
+        shard: split the batch over all JAX devices (``jax.sharding.NamedSharding`` on a 1-D
+            mesh); the batch is padded to a multiple of the device count and the padding dropped.
+            Runs are independent, so the result equals the unsharded one.
 
     Returns:
         Metrics with arrays of shape (B,), and the Trajectory (B, blocks, ...) when settings.log.
@@ -330,7 +353,12 @@ def simulate(
     else:
         V, v_params = None, jnp.zeros((batch,), x0.dtype)
     keys = jax.random.split(jax.random.PRNGKey(seed), batch)
-    metrics, traj = _simulate_jit(settings, V, v_params, gains, x0, keys)
+    args = (v_params, gains, x0, keys)
+    if shard and jax.device_count() > 1:
+        args = shard_batch(args, batch)
+    metrics, traj = _simulate_jit(settings, V, *args)
+    if shard:
+        metrics, traj = jax.tree.map(lambda a: a[:batch], (metrics, traj))
     if not all(np.all(np.isfinite(np.asarray(m)) | np.isinf(np.asarray(m))) for m in metrics):
         raise FloatingPointError("simulation produced NaN: check V, the gains and the initial states")
     return metrics, traj

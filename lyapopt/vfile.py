@@ -46,7 +46,86 @@ class VFile:
 
     @property
     def controller(self) -> dict[str, Any] | None:
-        return self.raw.get("controller")
+        """The validated ``controller`` section (CONTROLLER_KEYS), or None when absent."""
+        return parse_controller(self.raw["controller"]) if "controller" in self.raw else None
+
+
+CONTROLLER_KEYS = (
+    "law",
+    "gamma",
+    "k1",
+    "k2",
+    "omega",
+    "mode",
+    "period",
+    "max_linear",
+    "max_angular",
+    "tol_position",
+    "tol_heading",
+)
+
+
+def controller_section(
+    *,
+    gamma: float,
+    k1: float,
+    k2: float,
+    omega: float,
+    mode: str,
+    period: float,
+    max_linear: float,
+    max_angular: float,
+    tol_position: float,
+    tol_heading: float,
+) -> dict[str, Any]:
+    """The ``controller`` object of a V file: the gradient-flow law (MATH.md section 2) with its
+    gains, closed-loop mode, controller period (s), input bounds and stopping tolerances.
+    Validated on the way out, so a written file always loads."""
+    doc = {
+        "law": "gradient",
+        "gamma": float(gamma),
+        "k1": float(k1),
+        "k2": float(k2),
+        "omega": float(omega),
+        "mode": mode,
+        "period": float(period),
+        "max_linear": float(max_linear),
+        "max_angular": float(max_angular),
+        "tol_position": float(tol_position),
+        "tol_heading": float(tol_heading),
+    }
+    return parse_controller(doc)
+
+
+def parse_controller(d: Any) -> dict[str, Any]:
+    """Validate a ``controller`` object; every error names the field and the allowed range."""
+    if not isinstance(d, dict):
+        raise VFileError("field 'controller' must be an object")
+    unknown = sorted(set(d) - set(CONTROLLER_KEYS))
+    if unknown:
+        raise VFileError(
+            f"field 'controller' has unknown keys {unknown}; allowed: {', '.join(CONTROLLER_KEYS)}"
+        )
+    law = _field(d, "law", str, "controller.")
+    if law != "gradient":
+        raise VFileError(f"field 'controller.law' must be 'gradient', got {law!r}")
+    mode = _field(d, "mode", str, "controller.")
+    if mode not in ("sampling", "continuous"):
+        raise VFileError(f"field 'controller.mode' must be 'sampling' or 'continuous', got {mode!r}")
+    out: dict[str, Any] = {"law": law, "mode": mode}
+    for key in CONTROLLER_KEYS[1:]:
+        if key == "mode":
+            continue
+        name = f"controller.{key}"
+        out[key] = _finite(_field(d, key, (int, float), "controller."), name, 0.0, strict_lo=True)
+    if out["period"] > 1.0:
+        raise VFileError(f"field 'controller.period' must be in (0, 1] s, got {out['period']!r}")
+    if abs(out["k1"] * out["k2"] - 4.0) > 1e-9:
+        raise VFileError(
+            f"fields 'controller.k1' * 'controller.k2' must equal 4 (MATH.md section 2), got "
+            f"{out['k1']:g} * {out['k2']:g} = {out['k1'] * out['k2']:g}"
+        )
+    return {key: out[key] for key in CONTROLLER_KEYS}
 
 
 def _tolist(a: Any) -> Any:
@@ -186,6 +265,8 @@ def parse(doc: Any) -> VFile:
             raise VFileError(f"field 'matrix' must be a finite {system.n}x{system.n} array")
         if np.max(np.abs(P - P.T)) > 1e-12 * max(1.0, np.max(np.abs(P))) or np.linalg.eigvalsh(P)[0] <= 0:
             raise VFileError("field 'matrix' must be symmetric positive definite")
+    if "controller" in doc:
+        parse_controller(doc["controller"])
     problem = Problem(system=system, domain=domain, inputs=inputs, q=q, rule=rule)
     return VFile(family, params, problem, J, J_err, constraint, doc)
 
