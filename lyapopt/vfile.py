@@ -148,6 +148,20 @@ def inputs_from_json(d: Any, where: str = "U") -> InputSet:
     raise VFileError(f"{where}.kind: expected unbounded, box or diffdrive, got {d['kind']!r}")
 
 
+def provenance(command: list[str], seed: int | None = None) -> dict[str, Any]:
+    """The ``provenance`` object: lyapopt version, the command line, the seed and the UTC date."""
+    import datetime
+
+    from . import __version__
+
+    return {
+        "lyapopt_version": __version__,
+        "command": " ".join(["lyapopt", *command]),
+        "seed": seed,
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
 def build_document(
     family: Family,
     params: dict[str, Any],

@@ -129,6 +129,8 @@ def test_score_bounded_input_set_and_other_rules(capsys):
         (["score", "--U", "diffdrive:0.22,0"], "wheel separation"),
         (["score", "--U", "sphere"], "--U: expected unbounded"),
         (["score", "--out", "/nonexistent/dir/x.json"], "does not exist"),
+        (["score", "--export-best", "b.json"], "--export-best needs --closed-loop"),
+        (["score", "--closed-loop", "--starts", "0"], "--starts must be >= 1"),
         (["table", "--format", "xml"], "invalid choice: 'xml'"),
         (["frobnicate"], "invalid choice"),
     ],

@@ -276,3 +276,75 @@ def test_score_closed_loop_matches_simulate_and_marks_the_front(capsys):
     assert {"converged", "median_t_conv", "worst_t_conv", "chattering", "pareto"} <= set(rows[0])
     assert abs(rows[0]["median_t_conv"] - 49.0595) < 1e-3  # alpha = 1 from the published start is P1
     assert all(r["pareto"] for r in rows)  # alpha = 2: lower J, alpha = 1: lower chattering
+
+
+def test_export_best_writes_the_rule_winner_and_simulate_reproduces_it(capsys, tmp_path):
+    """alpha = 1 and 2 both converge from 3 starts; alpha = 2 has the lower median (33.8 vs 48.0 s
+    over 5 starts, measured): it is exported, its controller section has exactly the issue's keys,
+    and `simulate --V` from the published start gives the t_conv that score measured there."""
+    from lyapopt import vfile
+
+    out = tmp_path / "best.json"
+    code = main(
+        ["score", "--family", "valpha", "--param", "alpha=1,2", "--closed-loop", "--starts", "3"]
+        + ["--rule", "gauss:16", "--format", "json", "--export-best", str(out)]
+    )
+    rows = json.loads(capsys.readouterr().out)
+    assert code == 0 and [r["converged"] for r in rows] == [3, 3]
+    assert rows[1]["median_t_conv"] < rows[0]["median_t_conv"] and rows[1]["exported"]
+    doc = json.loads(out.read_text())
+    assert list(doc["controller"]) == list(vfile.CONTROLLER_KEYS)
+    assert doc["controller"]["mode"] == "sampling" and doc["controller"]["period"] == 5e-4
+    assert doc["params"] == {"alpha": 2.0} and doc["constraint"]["kappa"] == pytest.approx(4.0)
+    vf = vfile.load(str(out))
+    assert vf.controller["k1"] * vf.controller["k2"] == pytest.approx(4.0)
+    assert main(["simulate", "--V", str(out), "--format", "json"]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    assert len(sim) == 1 and sim[0]["mode"] == "sampling"
+    # the published start is the first of the score's starts; its t_conv is at most the worst
+    assert sim[0]["t_conv"] <= rows[1]["worst_t_conv"] + 1e-12
+
+
+def test_best_candidate_rule():
+    from lyapopt.cli._score import best_candidate
+
+    rows = [
+        {"converged": 3, "starts": 3, "median_t_conv": 9.0, "worst_t_conv": 9.5, "chattering": 1.0},
+        {"converged": 3, "starts": 3, "median_t_conv": 8.0, "worst_t_conv": 12.0, "chattering": 1.0},
+        {"converged": 2, "starts": 3, "median_t_conv": 1.0, "worst_t_conv": None, "chattering": 0.1},
+        {"converged": 3, "starts": 3, "median_t_conv": 8.0, "worst_t_conv": 11.0, "chattering": 2.0},
+    ]
+    assert best_candidate(rows) == 3  # all converge, median 8 tied, lower worst case
+    assert best_candidate(rows[2:3]) == 0
+
+
+@pytest.mark.parametrize(
+    "change,message",
+    [
+        ({"k2": 7.0}, "k1' * 'controller.k2' must equal 4"),
+        ({"mode": "fast"}, "'controller.mode' must be 'sampling' or 'continuous'"),
+        ({"period": 0.0}, "'controller.period' must be > 0"),
+        ({"gamma": float("nan")}, "'controller.gamma' must be a finite number"),
+        ({"law": "pid"}, "'controller.law' must be 'gradient'"),
+        ({"extra": 1}, "unknown keys ['extra']"),
+    ],
+)
+def test_controller_section_is_validated(change, message):
+    from lyapopt import vfile
+
+    good = dict(
+        gamma=0.05,
+        k1=0.5,
+        k2=8.0,
+        omega=6.28,
+        mode="sampling",
+        period=5e-4,
+        max_linear=0.22,
+        max_angular=2.84,
+        tol_position=0.005,
+        tol_heading=0.05,
+    )
+    doc = {**vfile.controller_section(**good), **change}
+    with pytest.raises(vfile.VFileError) as err:
+        vfile.parse_controller(doc)
+    assert message in str(err.value)

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import datetime
 import os
 import sys
 
 import numpy as np
 
-from .. import __version__, vfile
+from .. import vfile
 from ..candidates import VALPHA, get_family
 from ..optimize import ConstraintViolation, SearchOptions, SearchResult, optimize_V
 from ..optimize.parameterisation import embed_quadratic
@@ -116,12 +115,7 @@ def _document(result: SearchResult, problem: Problem, argv: list[str]) -> dict:
         "seconds": round(result.seconds, 3),
         "initial_J_train": result.initial_J,
     }
-    provenance = {
-        "lyapopt_version": __version__,
-        "command": " ".join(["lyapopt", *argv]),
-        "seed": opts.seed,
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-    }
+    provenance = vfile.provenance(argv, opts.seed)
     return vfile.build_document(
         result.family, result.params, problem, result.J, result.J_err, constraint, provenance, search
     )

@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import itertools
 import math
+import sys
 
 import numpy as np
 
@@ -57,6 +58,12 @@ def add_parser(sub) -> None:
     p.add_argument("--mode", choices=("sampling", "continuous"), default="sampling", help="closed-loop mode")
     p.add_argument("--T", default="60", help="closed loop: horizon, s (default 60)")
     p.add_argument("--dt-ctrl", default="0.0005", help="closed loop: controller period, s (default 0.0005)")
+    p.add_argument(
+        "--export-best",
+        metavar="FILE",
+        help="closed loop: write the best candidate (EXPORT_RULE in the README) as a V file with a "
+        "controller section",
+    )
     add_problem_options(p)
     add_format_options(p)
     p.set_defaults(rule=None)
@@ -113,6 +120,9 @@ def score_files(args: argparse.Namespace) -> list[dict]:
 
 def run(args: argparse.Namespace) -> int:
     check_writable(args.out, "--out")
+    check_writable(args.export_best, "--export-best")
+    if args.export_best and not args.closed_loop:
+        raise CLIError("--export-best needs --closed-loop (the choice is made on closed-loop metrics)")
     if args.vfiles:
         if args.param:
             raise CLIError("--V: give either V files or --family/--param, not both")
@@ -132,9 +142,94 @@ def run(args: argparse.Namespace) -> int:
         for i in range(len(est.value))
     ]
     if args.closed_loop:
-        add_closed_loop(args, family, params, rows)
+        settings, preset = add_closed_loop(args, family, params, rows)
+        if args.export_best:
+            best = best_candidate(rows)
+            doc = export_document(family, params, best, rows[best], problem, settings, preset, args)
+            vfile.write(args.export_best, doc)
+            rows[best]["exported"] = True
     emit(render(rows, args.format), args.out)
+    if args.export_best:
+        r = rows[best]
+        print(
+            f"exported candidate {best} to {args.export_best}: {r['converged']}/{r['starts']} starts converged, "
+            f"median t_conv {r['median_t_conv']} s, J = {r['J']:.6f}",
+            file=sys.stderr,
+        )
     return 0
+
+
+EXPORT_RULE = (
+    "among the candidates that converge from every start, the lowest median t_conv (ties: lowest "
+    "worst t_conv, then lowest chattering); when none converges from every start, the most starts "
+    "converged first"
+)
+
+
+def best_candidate(rows: list[dict]) -> int:
+    """Index of the best row by EXPORT_RULE (rows carry converged, median/worst t_conv, chattering)."""
+
+    def key(i: int):
+        r = rows[i]
+        inf = math.inf
+        return (
+            -r["converged"],
+            r["median_t_conv"] if r["median_t_conv"] is not None else inf,
+            r["worst_t_conv"] if r["worst_t_conv"] is not None else inf,
+            r["chattering"] if r["chattering"] is not None else inf,
+        )
+
+    best = min(range(len(rows)), key=key)
+    if rows[best]["converged"] < rows[best]["starts"]:
+        print(
+            f"warning: no candidate converges from all {rows[best]['starts']} starts; exporting the one "
+            f"that converges from the most ({rows[best]['converged']})",
+            file=sys.stderr,
+        )
+    return best
+
+
+def export_document(family, params, best: int, row: dict, problem, settings, preset, args) -> dict:
+    """The V file of candidate ``best`` with its J, its measured constraint (not normalised: the
+    closed loop depends on the scale of V) and the controller section it was simulated with."""
+    from ..optimize import measured_constraint
+
+    chosen = {k: np.asarray(v[best], dtype=float) for k, v in params.items()}
+    controller = vfile.controller_section(
+        gamma=preset.gamma,
+        k1=preset.k1,
+        k2=preset.k2,
+        omega=preset.omega,
+        mode=settings.mode,
+        period=settings.dt_ctrl,
+        max_linear=settings.limits.max_linear,
+        max_angular=settings.limits.max_angular,
+        tol_position=settings.tol_position,
+        tol_heading=settings.tol_heading,
+    )
+    search = {
+        "selection": EXPORT_RULE,
+        "candidates": len(next(iter(params.values()))),
+        "starts": row["starts"],
+        "converged": row["converged"],
+        "median_t_conv": row["median_t_conv"],
+        "worst_t_conv": row["worst_t_conv"],
+        "chattering": row["chattering"],
+        "horizon": settings.horizon,
+        "preset": preset.name,
+    }
+    doc = vfile.build_document(
+        family,
+        chosen,
+        problem,
+        row["J"],
+        row["J_err"],
+        measured_constraint(family, chosen, problem.domain),
+        vfile.provenance(sys.argv[1:]),
+        search,
+    )
+    doc["controller"] = controller
+    return doc
 
 
 def add_closed_loop(args: argparse.Namespace, family: Family, params: dict, rows: list[dict]) -> None:
@@ -162,3 +257,4 @@ def add_closed_loop(args: argparse.Namespace, family: Family, params: dict, rows
             {k: (v if math.isfinite(v) else None) if isinstance(v, float) else v for k, v in score.items()}
         )
         row["pareto"] = bool(front)
+    return settings, preset

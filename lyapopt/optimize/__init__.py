@@ -5,6 +5,7 @@ from .parameterisation import parameterise as parameterise
 from .regularity import Condition as Condition
 from .regularity import check_points as check_points
 from .regularity import condition as condition
+from .regularity import measured_constraint as measured_constraint
 from .search import ConstraintViolation as ConstraintViolation
 from .search import SearchOptions as SearchOptions
 from .search import SearchResult as SearchResult

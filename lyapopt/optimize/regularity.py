@@ -75,3 +75,33 @@ def normalise(family: Family, params: Params, cond: Condition) -> Params:
     if family.scale is None:
         return params
     return family.scale(params, 1.0 / cond.upper)
+
+
+def constraint_method(family: Family, per_axis: int, n: int) -> str:
+    """How :func:`condition` measures kappa on the dense check set, in words (for the V file)."""
+    if family.matrix is not None:
+        return "eigenvalue ratio of P (exact)"
+    return f"V/||x||^2 on a {per_axis}^{n} grid of X, 2048 points at |x| = 1e-3 and the Hessian at 0"
+
+
+def measured_constraint(
+    family: Family, params: Params, domain: Box, kappa_max: float | None = None, per_axis: int = 41
+) -> dict:
+    """The V file's ``constraint`` object for given parameters, as measured (MATH.md section 4):
+    exact eigenvalues of P for quadratic families, else V/||x||^2 on a ``per_axis`` grid of X,
+    2048 points at |x| = 1e-3 and the Hessian at 0. Without ``kappa_max`` the bound is the
+    measured kappa itself (no bound was imposed)."""
+    dense = jnp.asarray(check_points(domain, per_axis, shell=2048))
+    cond = condition(family, {k: jnp.asarray(v) for k, v in params.items()}, dense)
+    kappa = float(cond.kappa)
+    method = constraint_method(family, per_axis, domain.n)
+    limit = kappa if kappa_max is None else float(kappa_max)
+    return {
+        "kappa_max": limit,
+        "mu": 1.0 / limit,
+        "kappa": kappa,
+        "lower": float(cond.lower),
+        "upper": float(cond.upper),
+        "method": method if kappa_max is not None else f"{method}; measured, no bound imposed",
+        "satisfied": bool(kappa <= limit * (1 + 1e-9)),
+    }

@@ -26,7 +26,7 @@ from ..functional import tensor_mean
 from ..problem import Problem
 from ..quadrature import GaussLegendre, TensorRule
 from .parameterisation import Parameterisation, initial_thetas, parameterise
-from .regularity import check_points, condition, normalise
+from .regularity import check_points, condition, constraint_method, normalise
 
 PENALTY_WEIGHT = 10.0
 PENALTY_MARGIN = 0.97  # the penalty aims at 0.97 kappa_max so that the dense check passes
@@ -289,11 +289,7 @@ def _finish(param, problem, opts, carry: _Carry, history, steps_run, initial_j, 
     params_np = {k: np.asarray(v, dtype=float) for k, v in params.items()}
     est = problem.score(family, {k: v[None] for k, v in params_np.items()}, progress=False)
     kappa = float(cond.kappa)
-    method = (
-        "eigenvalue ratio of P (exact)"
-        if family.matrix is not None
-        else f"V/||x||^2 on a {opts.dense_per_axis}^{problem.domain.n} grid of X, 2048 points at |x| = 1e-3 and the Hessian at 0"
-    )
+    method = constraint_method(family, opts.dense_per_axis, problem.domain.n)
     result = SearchResult(
         family=family,
         params=params_np,
