@@ -4,10 +4,16 @@ from __future__ import annotations
 
 import sys
 
-from . import _optimize, _score, _simulate, _table
+from . import _compare, _optimize, _score, _simulate, _table
 from ._common import CLIError, Parser
 
-COMMANDS = {"optimize-V": _optimize, "table": _table, "score": _score, "simulate": _simulate}
+COMMANDS = {
+    "optimize-V": _optimize,
+    "table": _table,
+    "score": _score,
+    "simulate": _simulate,
+    "compare": _compare,
+}
 
 
 def build_parser() -> Parser:

@@ -1,0 +1,17 @@
+# lyapopt-tb3 on a TurtleBot3 Burger with motion capture (ROBOT.md, MATH.md section 5).
+# Every number is a double. Parameters left out here (gains, mode, tolerances, rate) come from
+# the V file's controller section, or from the preset when spec is empty.
+lyapopt_tb3:
+  ros__parameters:
+    spec: ""
+    preset: "P1"
+    max_linear: 0.22       # m/s, BURGER_MAX_LIN_VEL
+    max_angular: 2.84      # rad/s, BURGER_MAX_ANG_VEL
+    pose_source: "pose"    # geometry_msgs/PoseStamped from the motion-capture driver
+    pose_topic: "/vrpn_mocap/burger/pose"
+    cmd_topic: "/cmd_vel"
+    goal: [0.0, 0.0, 0.0]  # x (m), y (m), yaw (rad) in the motion-capture frame
+    marker_offset: 0.0     # m, marker centre ahead of the axle centre
+    pose_timeout: 0.1      # s; motion capture publishes at 100 Hz or more
+    update_on_pose: true
+    log_dir: "lyapopt_trials"

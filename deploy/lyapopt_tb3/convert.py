@@ -1,0 +1,50 @@
+"""Poses to controller states (ROBOT.md, "Pose sources"). Pure functions of plain floats, so the
+rclpy callbacks stay thin and the geometry is tested without ROS.
+
+The state is the unicycle's x = (x1, x2, x3) in goal coordinates (MATH.md section 2): the axle
+centre relative to the goal, rotated into the goal's heading, and the heading error wrapped to
+(-pi, pi].
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def yaw_from_quaternion(qx: float, qy: float, qz: float, qw: float) -> float:
+    """Rotation about z of a unit quaternion (ZYX convention), rad in (-pi, pi]."""
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+def quaternion_from_yaw(yaw: float) -> tuple[float, float, float, float]:
+    """(qx, qy, qz, qw) of a rotation by yaw about z."""
+    return 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+
+
+def wrap(angle: float) -> float:
+    """Angle wrapped to (-pi, pi]."""
+    return math.atan2(math.sin(angle), math.cos(angle))
+
+
+def valid_pose(px: float, py: float, qx: float, qy: float, qz: float, qw: float) -> bool:
+    """Finite position and a finite quaternion of non-negligible norm; anything else is rejected."""
+    values = (px, py, qx, qy, qz, qw)
+    if not all(math.isfinite(v) for v in values):
+        return False
+    return qx * qx + qy * qy + qz * qz + qw * qw > 1e-12
+
+
+def goal_state(
+    px: float, py: float, yaw: float, goal: tuple[float, float, float], marker_offset: float = 0.0
+) -> tuple[float, float, float]:
+    """x in goal coordinates from a pose (px, py, yaw) in the pose frame.
+
+    The pose is of a point ``marker_offset`` metres ahead of the axle centre along the body axis
+    (a motion-capture marker); the centre is px - d cos(yaw), py - d sin(yaw).
+    """
+    cx = px - marker_offset * math.cos(yaw)
+    cy = py - marker_offset * math.sin(yaw)
+    gx, gy, gyaw = goal
+    c, s = math.cos(gyaw), math.sin(gyaw)
+    dx, dy = cx - gx, cy - gy
+    return c * dx + s * dy, -s * dx + c * dy, wrap(yaw - gyaw)

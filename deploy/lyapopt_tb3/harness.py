@@ -1,0 +1,245 @@
+"""Running the nodes for tests and benchmarks, as launch_testing would (it has no wheels, ROBOT.md):
+node processes with an isolated ROS environment, and ``Driver``, an in-process rclpy node that
+plays the robot (publishes /clock and poses, records the commands).
+
+Isolation (ROBOT.md): ROS_DOMAIN_ID derived from the process id, discovery on localhost only.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+NODE = "lyapopt_tb3.node"
+SIM = "lyapopt_tb3.sim"
+
+
+def domain_id(pid: int | None = None) -> int:
+    """A ROS_DOMAIN_ID in 1..100 from the process id: runs side by side do not talk to each other."""
+    return 1 + (os.getpid() if pid is None else pid) % 100
+
+
+def isolate(environ: dict[str, str] | None = None) -> dict[str, str]:
+    """Set (in ``environ``, default os.environ) what keeps ROS traffic on this machine and this run;
+    call before rclpy is initialised. Returns the environment."""
+    env = os.environ if environ is None else environ
+    env.setdefault("ROS_DOMAIN_ID", str(domain_id()))
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["RCUTILS_LOGGING_BUFFERED_STREAM"] = "0"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def ros_value(value: Any) -> str:
+    """A parameter value as ``-p name:=value`` wants it (doubles always with a point)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else str(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(ros_value(float(v)) for v in value) + "]"
+    return str(value)
+
+
+def ros_args(params: dict[str, Any], params_file: str | None = None) -> list[str]:
+    args = ["--ros-args"]
+    if params_file:
+        args += ["--params-file", params_file]
+    for name, value in params.items():
+        args += ["-p", f"{name}:={ros_value(value)}"]
+    return args
+
+
+class Process:
+    """A node in its own process; stdout and stderr go to files, read with ``output()``."""
+
+    def __init__(
+        self, module: str, params: dict[str, Any], *, params_file: str | None = None, **popen: Any
+    ) -> None:
+        self._out = tempfile.TemporaryFile()
+        self.argv = [sys.executable, "-m", module, *ros_args(params, params_file)]
+        self.proc = subprocess.Popen(
+            self.argv, stdout=self._out, stderr=subprocess.STDOUT, env=isolate(dict(os.environ)), **popen
+        )
+
+    def send(self, sig: int = signal.SIGINT) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+
+    def wait(self, timeout: float = 20.0) -> int:
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            raise
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
+        self.send(sig)
+        return self.wait(timeout)
+
+    def output(self) -> str:
+        self._out.flush()
+        self._out.seek(0)
+        return self._out.read().decode(errors="replace")
+
+    def wait_for(self, text: str, timeout: float) -> bool:
+        """Until ``text`` appears in the output, the process ends, or the timeout (s)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if text in self.output():
+                return True
+            if self.proc.poll() is not None:
+                return text in self.output()
+            time.sleep(0.05)
+        return False
+
+    def __enter__(self) -> Process:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        self._out.close()
+
+
+class Driver:
+    """An in-process rclpy node playing the robot: publishes /clock (simulated time), poses
+    (PoseStamped, best effort as motion capture) and records every velocity command with the
+    time it arrived (simulated, ns) and its content."""
+
+    def __init__(
+        self,
+        *,
+        pose_topic: str = "/pose",
+        cmd_topic: str = "/cmd_vel",
+        stamped: bool = True,
+        clock: bool = True,
+        raw_topics: dict[str, Any] | None = None,
+    ) -> None:
+        """With ``clock`` False the driver publishes no /clock and follows someone else's
+        (use_sim_time); ``raw_topics`` {topic: (type, qos)} are recorded as serialized CDR."""
+        isolate()
+        import rclpy
+        from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+        from rclpy.signals import SignalHandlerOptions
+        from rosgraph_msgs.msg import Clock
+
+        self.context = Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        from rclpy.parameter import Parameter
+
+        follow = [Parameter("use_sim_time", value=True)] if not clock else []
+        self.node = rclpy.create_node("lyapopt_test_driver", context=self.context, parameter_overrides=follow)
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self._clock_pub = self.node.create_publisher(Clock, "/clock", reliable) if clock else None
+        self._pose_pub = self.node.create_publisher(PoseStamped, pose_topic, qos_profile_sensor_data)
+        self._PoseStamped, self._Clock = PoseStamped, Clock
+        self.commands: list[tuple[int, float, float, int]] = []  # (sim ns at arrival, u1, u2, stamp ns)
+        self.now_ns = 0
+        self._lock = threading.Lock()
+        self._cmd_sub = self.node.create_subscription(
+            TwistStamped if stamped else Twist, cmd_topic, self._on_cmd, reliable
+        )
+        self.raw: dict[str, list[tuple[int, bytes]]] = {}
+        for topic, (msg_type, qos) in (raw_topics or {}).items():
+            self.raw[topic] = []
+            self.node.create_subscription(msg_type, topic, self._raw_callback(topic), qos, raw=True)
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+
+        try:
+            while self.context.ok():
+                self._executor.spin_once(timeout_sec=0.02)
+        except ExternalShutdownException:
+            pass
+        except Exception:  # context invalidated during shutdown
+            if self.context.ok():
+                raise
+
+    def _on_cmd(self, msg) -> None:
+        twist = getattr(msg, "twist", msg)
+        stamp = (
+            msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec if hasattr(msg, "header") else -1
+        )
+        with self._lock:
+            self.commands.append((self._stamp_of_arrival(), twist.linear.x, twist.angular.z, stamp))
+
+    def _raw_callback(self, topic: str) -> Callable:
+        def record(data: bytes) -> None:
+            with self._lock:
+                self.raw[topic].append((self._stamp_of_arrival(), data))
+
+        return record
+
+    def _stamp_of_arrival(self) -> int:
+        return self.node.get_clock().now().nanoseconds if self._clock_pub is None else self.now_ns
+
+    def clock(self, t_ns: int) -> None:
+        """Publish /clock = t_ns."""
+        self.now_ns = t_ns
+        msg = self._Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
+        self._clock_pub.publish(msg)
+
+    def pose(self, x: float, y: float, yaw: float, stamp_ns: int | None = None) -> None:
+        msg = self._PoseStamped()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
+            self.now_ns if stamp_ns is None else stamp_ns, 1_000_000_000
+        )
+        msg.header.frame_id = "world"
+        msg.pose.position.x, msg.pose.position.y = float(x), float(y)
+        msg.pose.orientation.z, msg.pose.orientation.w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+        self._pose_pub.publish(msg)
+
+    def wait_matched(self, timeout: float = 30.0) -> bool:
+        """Until the node under test has subscribed to our poses and publishes commands to us."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self._pose_pub.get_subscription_count() > 0 and self._cmd_sub.get_publisher_count() > 0:
+                return True
+            time.sleep(0.05)
+        return False
+
+    def received(self) -> list[tuple[int, float, float, int]]:
+        with self._lock:
+            return list(self.commands)
+
+    def wait_commands(self, n: int, timeout: float = 5.0) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if len(self.commands) >= n:
+                return True
+            time.sleep(0.002)
+        return False
+
+    def close(self) -> None:
+        import rclpy
+
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=5)
+        self._executor.shutdown(timeout_sec=0)
+        self.node.destroy_node()
+
+    def __enter__(self) -> Driver:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()

@@ -1,0 +1,115 @@
+"""The control law as the robot runs it: one jitted update of the gradient-flow-approximation
+controller (MATH.md section 2), built from the functions the simulator uses
+(``controllers.laws.bracket_coefficients``, ``oscillating_input``, ``controllers.robot.saturate``).
+
+One update at trial time t (s) with the pose x (3,) in goal coordinates:
+
+    j      = floor(t / eps)                                  eps = 2 pi / omega
+    a      = -gamma F^-1(x) grad V(x)    sampling: only when j changed (held on [j eps, (j+1) eps))
+                                          continuous: at every update
+    reached = hypot(x1, x2) <= tol_position and |x3| <= tol_heading   (then u = 0 for good)
+    u_raw  = a_1 + k1 sqrt(omega |a_12|) sign(a_12) cos(omega t), a_2 + k2 sqrt(omega |a_12|) sin(omega t)
+    u      = saturate(u_raw)
+
+These are the simulator's rules (``controllers.simulator``): the same stopping test before the
+command, the same refresh at the first update of each sampling period, counted from the trial start.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import lyapopt  # noqa: F401  (float64)
+from controllers.laws import GradientGains, bracket_coefficients, oscillating_input
+from controllers.robot import Limits, saturate
+
+MODES = ("sampling", "continuous")
+
+
+class Law(NamedTuple):
+    """Everything the update needs: V(params, x) and its parameters, gains, mode, limits, tolerances."""
+
+    V: Callable[[Any, jax.Array], jax.Array]
+    v_params: dict[str, np.ndarray]
+    gains: GradientGains
+    mode: str
+    limits: Limits
+    tol_position: float  # m
+    tol_heading: float  # rad
+
+
+class LawState(NamedTuple):
+    """Held bracket coefficients a (3,), the index j of the sampling period they belong to
+    (-1 before the first update) and whether the goal tolerance has been reached."""
+
+    a: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    period: int = -1
+    done: bool = False
+
+
+class Update(NamedTuple):
+    """One controller update: a (3,), the raw and the saturated command (2,) (m/s, rad/s), V(x),
+    and whether the tolerance was reached at this update (the first time)."""
+
+    a: tuple[float, float, float]
+    u_raw: tuple[float, float]
+    u: tuple[float, float]
+    V: float
+    reached: bool
+
+
+def _core(law: Law) -> Callable:
+    """The jitted update, returning one flat float64 array (one transfer to the host):
+    [a (3), u_raw (2), u (2), V, period, done, reached]."""
+    eps = 2.0 * math.pi / float(law.gains.omega)
+    sampling = law.mode == "sampling"
+
+    def core(v_params, x, t, a_held, period_held, done_before):
+        period = jnp.floor(t / eps + 1e-9)  # the simulator's guard against rounding at t = j eps
+        reached = (jnp.hypot(x[0], x[1]) <= law.tol_position) & (jnp.abs(x[2]) <= law.tol_heading)
+        done = done_before | reached
+        grad_v = jax.grad(law.V, argnums=1)(v_params, x)
+        fresh = bracket_coefficients(grad_v, x, law.gains.gamma)
+        refresh = ~done_before & ((period > period_held) if sampling else True)
+        a = jnp.where(refresh, fresh, a_held)
+        u_raw = jnp.where(done, 0.0, oscillating_input(a, t, law.gains))
+        u = saturate(u_raw, law.limits)
+        flags = jnp.stack([period, done, reached & ~done_before]).astype(x.dtype)
+        return jnp.concatenate([a, u_raw, u, law.V(v_params, x)[None], flags])
+
+    return jax.jit(core)
+
+
+def make_update(law: Law) -> Callable[[LawState, np.ndarray, float], tuple[LawState, Update]]:
+    """``update(state, x, t) -> (state, Update)``; compiled once, here, so that the first control
+    tick is as fast as the others. Raises FloatingPointError rather than return a NaN command."""
+    if law.mode not in MODES:
+        raise ValueError(f"mode must be sampling or continuous, got {law.mode!r}")
+    core = _core(law)
+    params = {k: jnp.asarray(v, jnp.float64) for k, v in law.v_params.items()}
+
+    def update(state: LawState, x: np.ndarray, t: float) -> tuple[LawState, Update]:
+        out = np.asarray(
+            core(
+                params,
+                np.asarray(x, np.float64),
+                np.float64(t),
+                np.asarray(state.a, np.float64),
+                np.float64(state.period),
+                np.bool_(state.done),
+            )
+        )
+        if not np.all(np.isfinite(out)):
+            raise FloatingPointError(f"control law gave a non-finite value at x = {list(x)}, t = {t}: {out}")
+        v = out.tolist()
+        a, u_raw, u = tuple(v[0:3]), tuple(v[3:5]), tuple(v[5:7])
+        return LawState(a, int(v[8]), bool(v[9])), Update(a, u_raw, u, v[7], bool(v[10]))
+
+    update(LawState(), np.zeros(3), 0.0)  # compile now
+    return update

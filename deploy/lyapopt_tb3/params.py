@@ -1,0 +1,311 @@
+"""The controller node's parameters: declarations (name, type, default, description, range) and
+their validation into a ``Config``. Pure Python: the node declares these with rclpy, the tests call
+``resolve`` directly. ROBOT.md says what the robot needs (stamped cmd_vel, QoS, pose sources).
+
+A default of None means "declared without a value": the V file's ``controller`` section, or else
+the preset (MATH.md section 5), supplies it.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from controllers.laws import GradientGains
+from controllers.presets import get_preset
+from controllers.robot import BURGER_MAX_ANGULAR, BURGER_MAX_LINEAR, Limits
+
+from .law import Law
+
+# distributions whose TurtleBot3 bring-up takes geometry_msgs/Twist (ROBOT.md); later ones take TwistStamped
+UNSTAMPED_DISTROS = ("dashing", "eloquent", "foxy", "galactic", "humble", "iron")
+DEFAULT_RATE_HZ = 500.0
+
+
+@dataclass(frozen=True)
+class Param:
+    """One ROS parameter: ``kind`` is string, double, bool or double_array."""
+
+    name: str
+    kind: str
+    default: Any
+    description: str
+    allowed: str = ""
+
+
+PARAMETERS: tuple[Param, ...] = (
+    Param(
+        "spec",
+        "string",
+        "",
+        "V file (lyapopt optimize-V / score --export-best); its controller section gives the defaults",
+        "a readable V file, or empty",
+    ),
+    Param(
+        "preset",
+        "string",
+        "P1",
+        "published parameter set used when spec is empty (MATH.md section 5)",
+        "P1, P2, P3 or P4",
+    ),
+    Param(
+        "mode",
+        "string",
+        None,
+        "sampling: a(x) held over each period 2 pi/omega; continuous: a(x) at every update",
+        "sampling or continuous",
+    ),
+    Param("gamma", "double", None, "gain gamma of a(x) = -gamma F^-1 grad V", "> 0"),
+    Param("k1", "double", None, "oscillation gain on u_1", "> 0, k1 * k2 = 4"),
+    Param("k2", "double", None, "oscillation gain on u_2", "> 0, k1 * k2 = 4"),
+    Param("omega", "double", None, "oscillation frequency, rad/s", "> 0"),
+    Param("tol_position", "double", None, "goal tolerance on hypot(x1, x2), m", "(0, 1]"),
+    Param("tol_heading", "double", None, "goal tolerance on |x3|, rad", "(0, pi]"),
+    Param(
+        "goal",
+        "double_array",
+        [0.0, 0.0, 0.0],
+        "goal pose [x (m), y (m), yaw (rad)] in the pose frame",
+        "3 finite numbers",
+    ),
+    Param(
+        "pose_source",
+        "string",
+        "odom",
+        "odom: nav_msgs/Odometry; pose: geometry_msgs/PoseStamped (motion capture)",
+        "odom or pose",
+    ),
+    Param(
+        "pose_topic",
+        "string",
+        "",
+        "pose topic; empty: /odom for odom, /pose for pose",
+        "a topic name, or empty",
+    ),
+    Param("cmd_topic", "string", "/cmd_vel", "velocity command topic", "a topic name"),
+    Param(
+        "stamped",
+        "bool",
+        None,
+        "publish TwistStamped (Jazzy and later) instead of Twist (Humble); default from ROS_DISTRO",
+        "true or false",
+    ),
+    Param(
+        "rate_hz",
+        "double",
+        None,
+        "control timer rate, Hz (default 1 / the V file's period, else 500)",
+        "[1, 10000]",
+    ),
+    Param(
+        "update_on_pose",
+        "bool",
+        True,
+        "also update at once when a pose arrives (lowest latency)",
+        "true or false",
+    ),
+    Param("max_linear", "double", None, "saturation of u_1, m/s (Burger: 0.22)", "(0, 10]"),
+    Param("max_angular", "double", None, "saturation of u_2, rad/s (Burger: 2.84)", "(0, 50]"),
+    Param("pose_timeout", "double", 0.2, "a pose older than this stops the robot, s", "(0, 10]"),
+    Param(
+        "marker_offset",
+        "double",
+        0.0,
+        "distance of the pose (marker) ahead of the wheel axle centre, m",
+        "[-1, 1]",
+    ),
+    Param(
+        "log_dir",
+        "string",
+        "lyapopt_trials",
+        "folder for the trial CSV and JSON summary",
+        "a writable folder",
+    ),
+)
+
+
+class ParameterError(ValueError):
+    """A bad node parameter; the message names it, its value and the allowed range."""
+
+
+def default_stamped(distro: str | None) -> bool:
+    """TwistStamped unless ROS_DISTRO names Humble or older (ROBOT.md). The pip wheels are Jazzy,
+    so an unset ROS_DISTRO means stamped."""
+    return (distro or "jazzy").strip().lower() not in UNSTAMPED_DISTROS
+
+
+@dataclass(frozen=True)
+class Config:
+    law: Law
+    v_doc: dict[str, Any]  # family, family_options, params: what rebuilds V (lyapopt compare)
+    source: str  # "preset P3" or the V file path
+    goal: tuple[float, float, float]
+    pose_source: str
+    pose_topic: str
+    cmd_topic: str
+    stamped: bool
+    rate_hz: float
+    update_on_pose: bool
+    pose_timeout: float
+    marker_offset: float
+    log_dir: str
+
+    def to_json(self) -> dict[str, Any]:
+        """The resolved parameters, as written at the top of every trial log."""
+        g, lim = self.law.gains, self.law.limits
+        return {
+            "source": self.source,
+            "V": self.v_doc,
+            "mode": self.law.mode,
+            "gamma": float(g.gamma),
+            "k1": float(g.k1),
+            "k2": float(g.k2),
+            "omega": float(g.omega),
+            "tol_position": self.law.tol_position,
+            "tol_heading": self.law.tol_heading,
+            "max_linear": lim.max_linear,
+            "max_angular": lim.max_angular,
+            "goal": list(self.goal),
+            "pose_source": self.pose_source,
+            "pose_topic": self.pose_topic,
+            "cmd_topic": self.cmd_topic,
+            "stamped": self.stamped,
+            "rate_hz": self.rate_hz,
+            "update_on_pose": self.update_on_pose,
+            "pose_timeout": self.pose_timeout,
+            "marker_offset": self.marker_offset,
+        }
+
+
+def _number(values: dict, name: str, lo: float, hi: float, *, open_lo: bool = True) -> float:
+    value = values[name]
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    ok = ok and (lo < value if open_lo else lo <= value) and value <= hi
+    if not ok:
+        bracket = "(" if open_lo else "["
+        raise ParameterError(f"parameter '{name}' must be in {bracket}{lo:g}, {hi:g}], got {value!r}")
+    return float(value)
+
+
+def _choice(values: dict, name: str, choices: tuple[str, ...]) -> str:
+    value = values[name]
+    if value not in choices:
+        raise ParameterError(f"parameter '{name}' must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
+def _defaults_from_spec(path: str) -> tuple[Any, dict[str, np.ndarray], dict[str, Any], dict[str, Any], str]:
+    from lyapopt import vfile
+
+    try:
+        vf = vfile.load(path)
+    except vfile.VFileError as exc:
+        raise ParameterError(f"parameter 'spec': {exc}") from None
+    ctrl = vf.controller or {}
+    defaults = {
+        k: ctrl[k] for k in ("mode", "gamma", "k1", "k2", "omega", "tol_position", "tol_heading") if k in ctrl
+    }
+    defaults.update({k: ctrl[k] for k in ("max_linear", "max_angular") if k in ctrl})
+    if "period" in ctrl:
+        defaults["rate_hz"] = 1.0 / ctrl["period"]
+    v_doc = {
+        "family": vf.family.name,
+        "family_options": dict(vf.family.options),
+        "params": {k: np.asarray(v).tolist() for k, v in vf.params.items()},
+    }
+    return vf.family, vf.params, defaults, v_doc, path
+
+
+def _defaults_from_preset(name: str):
+    from lyapopt.candidates import VALPHA
+
+    try:
+        p = get_preset(name)
+    except ValueError:
+        raise ParameterError(f"parameter 'preset' must be one of P1, P2, P3, P4, got {name!r}") from None
+    defaults = {
+        "mode": "sampling",
+        "gamma": p.gamma,
+        "k1": p.k1,
+        "k2": p.k2,
+        "omega": p.omega,
+        "tol_position": p.tol_position,
+        "tol_heading": p.tol_heading,
+    }
+    v_doc = {"family": VALPHA.name, "family_options": {}, "params": {"alpha": p.alpha}}
+    return VALPHA, p.valpha_params(), defaults, v_doc, f"preset {p.name}"
+
+
+def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Config:
+    """Validate the parameters the node was given (None: not given) and fill the rest from the
+    V file, the preset and the defaults. Raises ParameterError naming the first bad parameter."""
+    environ = os.environ if environ is None else environ
+    unknown = sorted(set(given) - {p.name for p in PARAMETERS})
+    if unknown:
+        raise ParameterError(f"unknown parameter '{unknown[0]}'")
+    values = {p.name: p.default if given.get(p.name) is None else given[p.name] for p in PARAMETERS}
+    if values["spec"]:
+        family, v_params, defaults, v_doc, source = _defaults_from_spec(values["spec"])
+    else:
+        family, v_params, defaults, v_doc, source = _defaults_from_preset(values["preset"])
+    defaults = {
+        "rate_hz": DEFAULT_RATE_HZ,
+        "max_linear": BURGER_MAX_LINEAR,
+        "max_angular": BURGER_MAX_ANGULAR,
+        "stamped": default_stamped(environ.get("ROS_DISTRO")),
+        **defaults,
+    }
+    values = {k: (defaults[k] if v is None else v) for k, v in values.items()}
+    mode = _choice(values, "mode", ("sampling", "continuous"))
+    gains = {name: _number(values, name, 0.0, math.inf) for name in ("gamma", "k1", "k2", "omega")}
+    if abs(gains["k1"] * gains["k2"] - 4.0) > 1e-9:
+        raise ParameterError(
+            f"parameters 'k1' * 'k2' must equal 4 (MATH.md section 2), got {gains['k1']:g} * {gains['k2']:g}"
+        )
+    limits = Limits(_number(values, "max_linear", 0.0, 10.0), _number(values, "max_angular", 0.0, 50.0))
+    goal = values["goal"]
+    if not (
+        isinstance(goal, (list, tuple))
+        and len(goal) == 3
+        and all(isinstance(g, (int, float)) and not isinstance(g, bool) and math.isfinite(g) for g in goal)
+    ):
+        raise ParameterError(f"parameter 'goal' must be 3 finite numbers [x, y, yaw], got {goal!r}")
+    pose_source = _choice(values, "pose_source", ("odom", "pose"))
+    for name in ("stamped", "update_on_pose"):
+        if not isinstance(values[name], bool):
+            raise ParameterError(f"parameter '{name}' must be true or false, got {values[name]!r}")
+    for name in ("pose_topic", "cmd_topic", "log_dir"):
+        if not isinstance(values[name], str):
+            raise ParameterError(f"parameter '{name}' must be a string, got {values[name]!r}")
+    if not values["cmd_topic"]:
+        raise ParameterError("parameter 'cmd_topic' must be a topic name, got ''")
+    if not values["log_dir"]:
+        raise ParameterError("parameter 'log_dir' must be a writable folder, got ''")
+    law = Law(
+        V=family.V,
+        v_params=v_params,
+        gains=GradientGains(**gains),
+        mode=mode,
+        limits=limits,
+        tol_position=_number(values, "tol_position", 0.0, 1.0),
+        tol_heading=_number(values, "tol_heading", 0.0, math.pi),
+    )
+    return Config(
+        law=law,
+        v_doc=v_doc,
+        source=source,
+        goal=tuple(float(g) for g in goal),
+        pose_source=pose_source,
+        pose_topic=values["pose_topic"] or ("/odom" if pose_source == "odom" else "/pose"),
+        cmd_topic=values["cmd_topic"],
+        stamped=values["stamped"],
+        rate_hz=_number(values, "rate_hz", 1.0, 10000.0, open_lo=False),
+        update_on_pose=values["update_on_pose"],
+        pose_timeout=_number(values, "pose_timeout", 0.0, 10.0),
+        marker_offset=_number(values, "marker_offset", -1.0, 1.0, open_lo=False),
+        log_dir=values["log_dir"],
+    )

@@ -1,0 +1,232 @@
+"""``lyapopt-tb3-sim``: a simulated TurtleBot3 Burger for tests and dry runs.
+
+Subscribes to cmd_vel (Twist or TwistStamped, reliable depth 10 as the robot), applies the
+Burger's limits (``controllers.robot.saturate``) and the driver's 0.01 truncation
+(``truncate_command``, ROBOT.md), integrates the unicycle exactly under zero-order hold
+(``unicycle_step``, MATH.md section 2) in steps of 1 / rate_hz simulated seconds, and after each
+step publishes /odom (nav_msgs/Odometry), a PoseStamped and, with ``clock_factor`` > 0, /clock:
+simulated time then runs at clock_factor times real time and nodes with use_sim_time follow it.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from . import _ros
+from .convert import quaternion_from_yaw
+from .node import usage
+from .params import Param, ParameterError, default_stamped
+
+NAME = "lyapopt-tb3-sim"
+
+PARAMETERS: tuple[Param, ...] = (
+    Param(
+        "x0", "double_array", [-0.5, -0.5, 0.0], "start pose [x (m), y (m), yaw (rad)]", "3 finite numbers"
+    ),
+    Param(
+        "rate_hz",
+        "double",
+        1000.0,
+        "integration and publishing rate, steps per simulated second",
+        "[1, 100000]",
+    ),
+    Param(
+        "clock_factor",
+        "double",
+        0.0,
+        "0: real time, no /clock; > 0: publish /clock, simulated time at this multiple of real time",
+        "[0, 1000]",
+    ),
+    Param(
+        "stamped",
+        "bool",
+        None,
+        "expect TwistStamped (Jazzy and later) or Twist (Humble); default from ROS_DISTRO",
+        "true or false",
+    ),
+    Param("cmd_topic", "string", "/cmd_vel", "velocity command topic", "a topic name"),
+    Param("odom_topic", "string", "/odom", "nav_msgs/Odometry topic (reliable, depth 10)", "a topic name"),
+    Param(
+        "pose_topic",
+        "string",
+        "/pose",
+        "geometry_msgs/PoseStamped topic (best effort, as motion capture)",
+        "a topic name",
+    ),
+    Param("max_linear", "double", 0.22, "wheel-speed limit on u_1, m/s", "(0, 10]"),
+    Param("max_angular", "double", 2.84, "limit on u_2, rad/s", "(0, 50]"),
+    Param(
+        "truncate",
+        "bool",
+        True,
+        "truncate commands to 0.01 steps as the TurtleBot3 driver does",
+        "true or false",
+    ),
+    Param("frame_id", "string", "odom", "frame of the published poses", "a frame name"),
+    Param("child_frame_id", "string", "base_footprint", "frame of the robot in Odometry", "a frame name"),
+)
+
+
+def _check(values: dict) -> dict:
+    """Validate the simulator's parameters; ParameterError names the first bad one."""
+    x0 = values["x0"]
+    if not (len(x0) == 3 and all(math.isfinite(v) for v in x0)):
+        raise ParameterError(f"parameter 'x0' must be 3 finite numbers [x, y, yaw], got {x0!r}")
+    for name, lo, hi, open_lo in (
+        ("rate_hz", 1.0, 1e5, False),
+        ("clock_factor", 0.0, 1000.0, False),
+        ("max_linear", 0.0, 10.0, True),
+        ("max_angular", 0.0, 50.0, True),
+    ):
+        v = values[name]
+        if not (math.isfinite(v) and (lo < v if open_lo else lo <= v) and v <= hi):
+            raise ParameterError(
+                f"parameter '{name}' must be in {'(' if open_lo else '['}{lo:g}, {hi:g}], got {v!r}"
+            )
+    if values["stamped"] is None:
+        import os
+
+        values["stamped"] = default_stamped(os.environ.get("ROS_DISTRO"))
+    return values
+
+
+def make_advance(max_linear: float, max_angular: float, truncate: bool):
+    """x_next = unicycle_step(x, truncate(saturate(u)), h), jitted; returns (x_next, u applied)."""
+    import jax
+    import jax.numpy as jnp
+
+    import lyapopt  # noqa: F401  (float64)
+    from controllers.robot import Limits, saturate, truncate_command, unicycle_step
+
+    limits = Limits(max_linear, max_angular)
+
+    @jax.jit
+    def advance(x, u, h):
+        applied = saturate(u, limits)
+        applied = truncate_command(applied) if truncate else applied
+        return jnp.concatenate([unicycle_step(x, applied, h), applied])
+
+    advance(jnp.zeros(3), jnp.zeros(2), 1e-3).block_until_ready()
+    return advance
+
+
+class SimRobot(Node):
+    def __init__(self, context) -> None:
+        super().__init__("lyapopt_tb3_sim", context=context)
+        p = _check(_ros.declare(self, PARAMETERS))
+        self.p = p
+        import numpy as np
+
+        self._np = np
+        self._advance = make_advance(p["max_linear"], p["max_angular"], p["truncate"])
+        self.x = np.asarray(p["x0"], dtype=np.float64)
+        self.u_cmd = np.zeros(2)
+        self.u_applied = (0.0, 0.0)
+        self.h = 1.0 / p["rate_hz"]
+        self.sim_ns = 0
+        self.steps = 0
+        self.commands = 0
+        kind = TwistStamped if p["stamped"] else Twist
+        self.create_subscription(
+            kind, p["cmd_topic"], self._on_cmd, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        )
+        self._odom_pub = self.create_publisher(
+            Odometry, p["odom_topic"], QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        )
+        self._pose_pub = self.create_publisher(PoseStamped, p["pose_topic"], qos_profile_sensor_data)
+        self._clock_pub = None
+        if p["clock_factor"] > 0:
+            self._clock_pub = self.create_publisher(
+                ClockMsg, "/clock", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+            )
+        self._odom, self._pose, self._clock = Odometry(), PoseStamped(), ClockMsg()
+        self._odom.header.frame_id = self._pose.header.frame_id = p["frame_id"]
+        self._odom.child_frame_id = p["child_frame_id"]
+        wall = self.h / p["clock_factor"] if p["clock_factor"] > 0 else self.h
+        self._wall0 = time.monotonic()
+        self.create_timer(wall, self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._publish_state(self._now_ns())
+        self.get_logger().info(
+            f"Burger at {list(p['x0'])}, {kind.__name__} on {p['cmd_topic']}, poses on {p['odom_topic']} and "
+            f"{p['pose_topic']}, {p['rate_hz']:g} steps/s"
+            + (f", /clock at {p['clock_factor']:g} x real time" if self._clock_pub else ", real time")
+        )
+
+    def _on_cmd(self, msg) -> None:
+        self.u_cmd = self._np.array(_ros.twist_of(msg), dtype=float)
+        self.commands += 1
+
+    def _now_ns(self) -> int:
+        return self.sim_ns if self._clock_pub else self.get_clock().now().nanoseconds
+
+    def _on_tick(self) -> None:
+        out = self._np.asarray(self._advance(self.x, self.u_cmd, self.h))
+        self.x, self.u_applied = out[:3], (float(out[3]), float(out[4]))
+        self.steps += 1
+        self.sim_ns = round(self.steps * self.h * 1e9)
+        if self._clock_pub:
+            self._clock.clock.sec, self._clock.clock.nanosec = divmod(self.sim_ns, 1_000_000_000)
+            self._clock_pub.publish(self._clock)
+        self._publish_state(self._now_ns())
+
+    def _publish_state(self, stamp_ns: int) -> None:
+        x, y, yaw = (float(v) for v in self.x)
+        qx, qy, qz, qw = quaternion_from_yaw(yaw)
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        for msg, pose in ((self._odom, self._odom.pose.pose), (self._pose, self._pose.pose)):
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+            pose.position.x, pose.position.y = x, y
+            pose.orientation.z, pose.orientation.w = qz, qw
+        self._odom.twist.twist.linear.x, self._odom.twist.twist.angular.z = self.u_applied
+        self._odom_pub.publish(self._odom)
+        self._pose_pub.publish(self._pose)
+
+    def report(self) -> str:
+        sim = self.steps * self.h
+        wall = time.monotonic() - self._wall0
+        return (
+            f"simulated {sim:.3f} s in {wall:.3f} s of wall time ({sim / max(wall, 1e-9):.2f} x real time), "
+            f"{self.commands} commands, final pose {[round(float(v), 5) for v in self.x]}"
+        )
+
+
+def run(args: list[str]) -> int:
+    import rclpy
+
+    context, stop = _ros.init(args)
+    node, code = None, 0
+    try:
+        node = SimRobot(context)
+        _ros.spin(node, stop)
+    except ParameterError as exc:
+        print(f"{NAME}: error: {exc}", file=sys.stderr)
+        code = 2
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if node is not None:
+            node.get_logger().info(node.report())
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return code
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv if argv is None else argv
+    if any(a in ("-h", "--help") for a in argv[1:2]):
+        print(usage(NAME, PARAMETERS))
+        return 0
+    return run(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,198 @@
+"""Trial logs: one CSV per trial (one row per controller update) and a JSON summary, and the
+closed-loop metrics of ``controllers.simulator.Metrics`` computed from logged updates.
+
+No rclpy here: ``lyapopt compare`` reads these files without ROS.
+
+CSV layout: a first line ``# lyapopt-tb3 trial {json}`` with the resolved parameters
+(``params.Config.to_json``), then a header row and the rows of ``COLUMNS``: t (s since the
+trial's first update), stamp (node clock, s), source (timer | pose), status (run | stale |
+reached), the state x in goal coordinates, a(x), u before and after saturation, V(x), and
+pose_age_ms: wall time from the used pose's arrival at the middleware to the publish (for
+source = pose rows this is the arrival-to-command latency).
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import math
+import os
+from typing import Any, NamedTuple
+
+import numpy as np
+
+HEADER_PREFIX = "# lyapopt-tb3 trial "
+SCHEMA = "lyapopt.trial/1"
+COLUMNS = (
+    "t",
+    "stamp",
+    "source",
+    "status",
+    "x1",
+    "x2",
+    "x3",
+    "a1",
+    "a2",
+    "a12",
+    "u1_raw",
+    "u2_raw",
+    "u1",
+    "u2",
+    "V",
+    "pose_age_ms",
+)
+TEXT_COLUMNS = ("source", "status")
+STATUSES = ("run", "stale", "reached")
+
+
+class Accumulator(NamedTuple):
+    """Running sums over updates, with the simulator's definitions (``controllers.simulator``):
+    a command holds until the next update; only updates with status run count as motion."""
+
+    t_prev: float = math.nan
+    u_prev: tuple[float, float] = (0.0, 0.0)
+    moving_prev: bool = False
+    path: float = 0.0
+    effort: float = 0.0
+    tv: float = 0.0
+    max_u1: float = 0.0
+    max_u2: float = 0.0
+    saturated: int = 0
+    active_updates: int = 0
+    active_time: float = 0.0
+    t_conv: float = math.inf
+
+
+def accumulate(
+    acc: Accumulator, t: float, u_raw: tuple[float, float], u: tuple[float, float], status: str
+) -> Accumulator:
+    """Add one update at time t (s): the previous command held on [t_prev, t), then this one."""
+    path, effort, active_time = acc.path, acc.effort, acc.active_time
+    if not math.isnan(acc.t_prev):
+        dt = t - acc.t_prev
+        path += abs(acc.u_prev[0]) * dt
+        effort += (acc.u_prev[0] ** 2 + acc.u_prev[1] ** 2) * dt
+        active_time += dt if acc.moving_prev else 0.0
+    moving = status == "run"
+    saturated = moving and (abs(u[0] - u_raw[0]) > 1e-12 or abs(u[1] - u_raw[1]) > 1e-12)
+    return Accumulator(
+        t_prev=t,
+        u_prev=(u[0], u[1]),
+        moving_prev=moving,
+        path=path,
+        effort=effort,
+        tv=acc.tv + abs(u[0] - acc.u_prev[0]),
+        max_u1=max(acc.max_u1, abs(u[0])),
+        max_u2=max(acc.max_u2, abs(u[1])),
+        saturated=acc.saturated + saturated,
+        active_updates=acc.active_updates + moving,
+        active_time=active_time,
+        t_conv=t if status == "reached" and math.isinf(acc.t_conv) else acc.t_conv,
+    )
+
+
+def summarize(acc: Accumulator, t_end: float, x_end: tuple[float, float, float]) -> dict[str, float]:
+    """The Metrics fields (t_conv, final_error, final_heading, path_length, effort, chattering,
+    max_u1, max_u2, saturated_fraction), the last command held until t_end, x_end the last state."""
+    closed = accumulate(acc, t_end, acc.u_prev, acc.u_prev, "end") if not math.isnan(acc.t_prev) else acc
+    return {
+        "t_conv": acc.t_conv,
+        "final_error": math.hypot(x_end[0], x_end[1]),
+        "final_heading": abs(x_end[2]),
+        "path_length": closed.path,
+        "effort": closed.effort,
+        "chattering": closed.tv / closed.active_time if closed.active_time > 0 else 0.0,
+        "max_u1": acc.max_u1,
+        "max_u2": acc.max_u2,
+        "saturated_fraction": acc.saturated / max(acc.active_updates, 1),
+    }
+
+
+def metrics_of(
+    t: np.ndarray, u_raw: np.ndarray, u: np.ndarray, status: np.ndarray, t_end: float, x_end
+) -> dict[str, float]:
+    """``summarize`` over arrays of logged updates (t (N,), u_raw (N, 2), u (N, 2), status (N,))."""
+    acc = Accumulator()
+    for k in range(len(t)):
+        acc = accumulate(acc, float(t[k]), tuple(u_raw[k]), tuple(u[k]), str(status[k]))
+    return summarize(acc, float(t_end), tuple(float(v) for v in x_end))
+
+
+def json_safe(metrics: dict[str, float]) -> dict[str, float | None]:
+    """inf and NaN as null (``t_conv`` is null when the tolerance was never reached)."""
+    return {
+        k: (v if isinstance(v, (int, str, bool)) or math.isfinite(v) else None) for k, v in metrics.items()
+    }
+
+
+def new_paths(log_dir: str, now: datetime.datetime | None = None) -> tuple[str, str]:
+    """(csv, json) paths for a new trial in log_dir, created if needed; never overwrites."""
+    os.makedirs(log_dir, exist_ok=True)
+    stem = (now or datetime.datetime.now()).strftime("trial-%Y%m%d-%H%M%S")
+    for n in range(1000):
+        base = os.path.join(log_dir, stem if n == 0 else f"{stem}-{n}")
+        if not os.path.exists(base + ".csv"):
+            return base + ".csv", base + ".json"
+    raise OSError(f"log_dir {log_dir!r}: too many trials named {stem}")
+
+
+class TrialLog:
+    """Append-only CSV of one trial."""
+
+    def __init__(self, path: str, config: dict[str, Any]) -> None:
+        self.path = path
+        self._fh = open(path, "x", buffering=1 << 16)
+        self._fh.write(HEADER_PREFIX + json.dumps(config) + "\n")
+        self._fh.write(",".join(COLUMNS) + "\n")
+
+    def row(
+        self, t: float, stamp: float, source: str, status: str, x, a, u_raw, u, V: float, age_ms: float
+    ) -> None:
+        numbers = (*x, *a, *u_raw, *u, V, age_ms)
+        self._fh.write(f"{t!r},{stamp!r},{source},{status}," + ",".join(map(repr, numbers)) + "\n")
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self._fh.close()
+
+
+def write_summary(path: str, doc: dict[str, Any]) -> None:
+    """Atomically (a crash never leaves half a file)."""
+    tmp = path + ".tmp"
+    with open(tmp, "w") as fh:
+        json.dump(doc, fh, indent=2)
+        fh.write("\n")
+    os.replace(tmp, path)
+
+
+class Trial(NamedTuple):
+    config: dict[str, Any]
+    columns: dict[str, np.ndarray]  # float arrays, except source and status (str arrays)
+
+
+def read_trial(path: str) -> Trial:
+    """Read a trial CSV written by ``TrialLog``; ValueError names the file and what is wrong."""
+    with open(path) as fh:
+        first = fh.readline()
+        if not first.startswith(HEADER_PREFIX):
+            raise ValueError(
+                f"{path}: not a lyapopt-tb3 trial log (first line must start with {HEADER_PREFIX.strip()!r})"
+            )
+        try:
+            config = json.loads(first[len(HEADER_PREFIX) :])
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: the parameter line is not valid JSON: {exc}") from None
+        header = fh.readline().strip().split(",")
+        if tuple(header) != COLUMNS:
+            raise ValueError(f"{path}: expected the columns {','.join(COLUMNS)}, got {','.join(header)}")
+        rows = [line.rstrip("\n").split(",") for line in fh if line.strip()]
+    if not rows:
+        raise ValueError(f"{path}: the trial has no updates")
+    if any(len(r) != len(COLUMNS) for r in rows):
+        bad = next(i for i, r in enumerate(rows) if len(r) != len(COLUMNS))
+        raise ValueError(f"{path}: row {bad + 3} has {len(rows[bad])} fields, expected {len(COLUMNS)}")
+    cols = list(zip(*rows))
+    columns = {}
+    for name, values in zip(COLUMNS, cols):
+        columns[name] = np.array(values) if name in TEXT_COLUMNS else np.array(values, dtype=float)
+    return Trial(config, columns)

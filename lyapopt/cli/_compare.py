@@ -1,0 +1,284 @@
+"""``lyapopt compare``: a robot trial (the CSV of ``lyapopt-tb3``, or a rosbag2/MCAP recording of
+its pose and cmd_vel topics) against the simulator run from the same start with the same
+parameters (MATH.md sections 2 and 5): both metric sets side by side, plots of both."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ._common import CLIError, check_writable, emit, parse_float, parse_floats, render
+
+METRICS = (
+    "t_conv",
+    "final_error",
+    "final_heading",
+    "path_length",
+    "effort",
+    "chattering",
+    "max_u1",
+    "max_u2",
+    "saturated_fraction",
+)
+
+
+# node parameters as compare's flags, for error messages
+FLAGS = {
+    "spec": "--V",
+    "preset": "--preset",
+    "rate_hz": "--rate-hz",
+    "goal": "--goal",
+    "marker_offset": "--marker-offset",
+}
+
+
+class Run(NamedTuple):
+    """A trajectory to plot: times (s) of the states x (N, 3) and of the commands u (M, 2)."""
+
+    t_x: np.ndarray
+    x: np.ndarray
+    t_u: np.ndarray
+    u: np.ndarray
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "compare",
+        help="compare a robot trial (lyapopt-tb3 CSV or rosbag2/MCAP) with the simulator",
+        description="Re-simulate a logged trial from its start with its parameters and show real and "
+        "simulated metrics side by side. A CSV of lyapopt-tb3 carries its parameters; for a rosbag2 "
+        "recording give them with --preset or --V and --rate-hz (the node's defaults otherwise).",
+    )
+    p.add_argument("log", help="trial CSV of lyapopt-tb3, or a rosbag2 folder / .mcap file")
+    p.add_argument("--preset", help="P1..P4 (rosbag2 input; default P1)")
+    p.add_argument("--V", dest="vfile", help="V file (rosbag2 input): its controller section sets the gains")
+    p.add_argument("--mode", choices=("sampling", "continuous"), help="override the trial's mode")
+    p.add_argument("--rate-hz", help="controller rate of the trial, Hz (rosbag2 input; default 500)")
+    p.add_argument("--goal", help="goal X,Y,YAW in the pose frame (rosbag2 input; default 0,0,0)")
+    p.add_argument("--marker-offset", default="0", help="m, pose ahead of the axle centre (rosbag2 input)")
+    p.add_argument("--pose-topic", help="rosbag2: the Odometry or PoseStamped topic (default: the only one)")
+    p.add_argument("--cmd-topic", help="rosbag2: the Twist or TwistStamped topic (default: the only one)")
+    p.add_argument("--truncate", action="store_true", help="simulate the TurtleBot3 driver's 0.01 truncation")
+    p.add_argument("--pose-latency", default="0", help="s, simulated")
+    p.add_argument("--command-latency", default="0", help="s, simulated")
+    p.add_argument("--dead-zone", default="0", help="m/s, simulated wheel dead zone")
+    p.add_argument("--plot", help="PNG: real and simulated path, states and inputs")
+    p.add_argument("--format", choices=("table", "json"), default="table")
+    p.add_argument("--out", help="write the comparison to this file")
+
+
+def _nonneg(args, name: str) -> float:
+    value = parse_float(getattr(args, name.replace("-", "_")), f"--{name}")
+    if value < 0:
+        raise CLIError(f"--{name}: must be >= 0, got {value:g}")
+    return value
+
+
+def _csv_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
+    from lyapopt_tb3 import trial
+
+    try:
+        log = trial.read_trial(args.log)
+    except OSError as exc:
+        raise CLIError(f"{args.log}: cannot read: {exc.strerror}") from None
+    c = log.columns
+    x = np.stack([c["x1"], c["x2"], c["x3"]], axis=1)
+    u = np.stack([c["u1"], c["u2"]], axis=1)
+    u_raw = np.stack([c["u1_raw"], c["u2_raw"]], axis=1)
+    metrics = trial.metrics_of(c["t"], u_raw, u, c["status"], c["t"][-1], x[-1])
+    return log.config, Run(c["t"], x, c["t"], u), metrics
+
+
+def _bag_config(args) -> dict[str, Any]:
+    """The parameters of a recorded trial, from the flags (the node's defaults otherwise)."""
+    from lyapopt_tb3.params import ParameterError, resolve
+
+    given: dict[str, Any] = {"preset": args.preset or "P1", "spec": args.vfile or ""}
+    if args.rate_hz is not None:
+        given["rate_hz"] = parse_float(args.rate_hz, "--rate-hz")
+    if args.goal:
+        given["goal"] = parse_floats(args.goal, "--goal")
+    given["marker_offset"] = parse_float(args.marker_offset, "--marker-offset")
+    try:
+        return resolve(given, environ={}).to_json()
+    except ParameterError as exc:
+        message = str(exc)
+        for name, flag in FLAGS.items():
+            message = message.replace(f"parameter '{name}'", flag)
+        raise CLIError(message) from None
+
+
+def _bag_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
+    """States from the poses, in goal coordinates; t = 0 at the first non-zero command."""
+    from lyapopt_tb3 import bag, trial
+    from lyapopt_tb3.convert import goal_state
+
+    config = _bag_config(args)
+    rec = bag.read_bag(args.log, args.pose_topic, args.cmd_topic)
+    moving = np.flatnonzero(np.any(rec.u != 0, axis=1))
+    if moving.size == 0:
+        raise CLIError(f"{args.log}: every command on {rec.cmd_topic} is zero: the robot never moved")
+    t0 = rec.t_cmd[moving[0]]
+    x = np.array([goal_state(*p, tuple(config["goal"]), config["marker_offset"]) for p in rec.pose])
+    start = max(int(np.searchsorted(rec.t_pose, t0, side="right")) - 1, 0)
+    t_x = (rec.t_pose[start:] - t0) * 1e-9
+    x = x[start:]
+    t_x[0] = max(t_x[0], 0.0)
+    keep = rec.t_cmd >= t0
+    t_u, u = (rec.t_cmd[keep] - t0) * 1e-9, rec.u[keep]
+    inside = (np.hypot(x[:, 0], x[:, 1]) <= config["tol_position"]) & (
+        np.abs(x[:, 2]) <= config["tol_heading"]
+    )
+    t_goal = t_x[np.argmax(inside)] if inside.any() else math.inf
+    status = np.where(t_u >= t_goal, "reached", "run")
+    metrics = trial.metrics_of(t_u, u, u, status, max(t_u[-1], t_x[-1]), x[-1])
+    metrics["t_conv"] = t_goal
+    metrics["saturated_fraction"] = math.nan  # the commands before saturation are not recorded
+    return config, Run(t_x, x, t_u, u), metrics
+
+
+def _period(config: dict[str, Any]) -> tuple[float, int]:
+    """The controller period (s) and updates per block: in sampling mode 2 pi / omega must be a
+    whole number of periods (the simulator's rule), so the rate is rounded to the nearest such."""
+    dt = 1.0 / config["rate_hz"]
+    target_block = max(1, round(0.01 / dt))
+    if config["mode"] != "sampling":
+        return dt, target_block
+    per_period = max(1, round(2 * math.pi / config["omega"] / dt))
+    block = max(b for b in range(1, target_block + 1) if per_period % b == 0)
+    return 2 * math.pi / config["omega"] / per_period, block
+
+
+def resimulate(
+    config: dict[str, Any], x0: np.ndarray, horizon: float, realism
+) -> tuple[dict[str, float], Run]:
+    """``controllers.simulate`` from x0 with the trial's V, gains, mode, period, limits and tolerances."""
+    from controllers import GradientGains, Limits, Settings, simulate
+    from lyapopt.candidates import get_family
+
+    v = config["V"]
+    family = get_family(v["family"], **v.get("family_options", {}))
+    params = family.validate(v["params"])
+    dt, block = _period(config)
+    settings = Settings(
+        mode=config["mode"],
+        dt_ctrl=dt,
+        horizon=max(horizon, dt * block),
+        limits=Limits(config["max_linear"], config["max_angular"]),
+        tol_position=config["tol_position"],
+        tol_heading=config["tol_heading"],
+        realism=realism,
+        block=block,
+        log=True,
+    )
+    gains = GradientGains(config["gamma"], config["k1"], config["k2"], config["omega"])
+    metrics, traj = simulate(
+        settings,
+        np.asarray(x0, float)[None],
+        V=family.V,
+        v_params={k: np.asarray(a)[None] for k, a in params.items()},
+        gains=gains,
+    )
+    t, x, _, u = (np.asarray(a)[0] for a in traj)
+    return {k: float(np.asarray(getattr(metrics, k))[0]) for k in METRICS}, Run(t, x, t, u)
+
+
+def deviation(real: Run, sim: Run) -> dict[str, float]:
+    """Distance between the real and the simulated position at the real pose times (m)."""
+    t = real.t_x[real.t_x <= sim.t_x[-1]]
+    if t.size == 0:
+        return {"max_m": math.nan, "rms_m": math.nan}
+    xs = np.stack([np.interp(t, sim.t_x, sim.x[:, i]) for i in range(2)], axis=1)
+    d = np.hypot(*(real.x[: t.size, :2] - xs).T)
+    return {"max_m": float(d.max()), "rms_m": float(np.sqrt(np.mean(d**2)))}
+
+
+def plot_compare(path: str, real: Run, sim: Run, config: dict[str, Any], title: str) -> None:
+    """Path, states and the two inputs with their bounds; real solid, simulated dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8.5))
+    ax = axes[0, 0]
+    ax.plot(real.x[:, 0], real.x[:, 1], lw=0.9, label="real")
+    ax.plot(sim.x[:, 0], sim.x[:, 1], "--", lw=0.9, label="simulated")
+    ax.plot(real.x[0, 0], real.x[0, 1], "go", label="start")
+    ax.plot(0, 0, "r*", ms=12, label="goal")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x1 (m)")
+    ax.set_ylabel("x2 (m)")
+    ax.set_title(title)
+    ax.legend(loc="best", fontsize=8)
+    ax = axes[0, 1]
+    for i, name in enumerate(("x1 (m)", "x2 (m)", "x3 (rad)")):
+        (line,) = ax.plot(real.t_x, real.x[:, i], lw=0.9, label=f"{name} real")
+        ax.plot(sim.t_x, sim.x[:, i], "--", lw=0.9, color=line.get_color(), label=f"{name} sim")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("state")
+    ax.legend(loc="best", fontsize=7, ncol=2)
+    for c, (i, bound, name) in enumerate(
+        ((0, config["max_linear"], "u1 (m/s)"), (1, config["max_angular"], "u2 (rad/s)"))
+    ):
+        ax = axes[1, c]
+        ax.plot(real.t_u, real.u[:, i], lw=0.5, label="real")
+        ax.plot(sim.t_u, sim.u[:, i], lw=0.5, alpha=0.7, label="simulated")
+        for sgn in (1, -1):
+            ax.axhline(sgn * bound, color="r", ls="--", lw=1)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(name)
+        ax.legend(loc="best", fontsize=8)
+    for ax in axes.ravel():
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _json_number(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
+def run(args: argparse.Namespace) -> int:
+    from controllers import Realism
+
+    for path, what in ((args.plot, "--plot"), (args.out, "--out")):
+        check_writable(path, what)
+    from lyapopt_tb3.bag import is_bag
+
+    kind = "rosbag2" if is_bag(args.log) else "csv"
+    config, real, real_metrics = _bag_trial(args) if kind == "rosbag2" else _csv_trial(args)
+    if args.mode:
+        config = {**config, "mode": args.mode}
+    realism = Realism(
+        truncate=args.truncate,
+        pose_latency=_nonneg(args, "pose-latency"),
+        command_latency=_nonneg(args, "command-latency"),
+        dead_zone=_nonneg(args, "dead-zone"),
+    )
+    horizon = float(max(real.t_x[-1], real.t_u[-1]))
+    sim_metrics, sim = resimulate(config, real.x[0], horizon, realism)
+    dev = deviation(real, sim)
+    if args.plot:
+        plot_compare(args.plot, real, sim, config, f"{config['source']}, {config['mode']}")
+    if args.format == "json":
+        doc = {
+            "log": args.log,
+            "kind": kind,
+            "parameters": config,
+            "start": real.x[0].tolist(),
+            "real": {k: _json_number(real_metrics[k]) for k in METRICS},
+            "simulated": {k: _json_number(sim_metrics[k]) for k in METRICS},
+            "deviation": {k: _json_number(v) for k, v in dev.items()},
+        }
+        emit(render(doc, "json"), args.out)  # type: ignore[arg-type]
+        return 0
+    rows = [{"metric": k, "real": real_metrics[k], "simulated": sim_metrics[k]} for k in METRICS]
+    rows += [{"metric": f"deviation_{k}", "real": v, "simulated": ""} for k, v in dev.items()]
+    head = f"{args.log} ({kind}): {config['source']}, {config['mode']}, {config['rate_hz']:g} Hz, start {np.round(real.x[0], 4).tolist()}\n"
+    emit(head + render(rows, "table", ["metric", "real", "simulated"]), args.out)
+    return 0
