@@ -1,0 +1,243 @@
+"""``lyapopt tune``: robust closed-loop search over a full quadratic V and the controller gains."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import os
+import sys
+
+from ._common import CLIError, check_writable, emit, parse_float, render
+
+HELP = """\
+Search a full positive-definite quadratic V (largest eigenvalue 1, eigenvalue ratio <= kappa_max)
+together with gamma, k1 (k2 = 4 / k1), eps = 2 pi / omega and the closed-loop mode for robust
+closed-loop convergence from a start set, with CMA-ES within a wall-clock budget. Every
+configuration is simulated from every start (and, with --realism, under a fixed set of realism
+samples); its objective is a robust statistic of the effective times to the tolerance (a run that
+does not converge within the objective horizon T counts T (1 + log10 d), d its final error in
+tolerances) plus an optional chattering weight. The result is written as a V file with a
+'controller' section (runs unchanged in 'lyapopt simulate --V FILE' and in the robot node),
+a report of the tuned configuration beside P1..P4 on the same starts over the full horizon
+(ideal model and the realism robot), the history (CSV) and its plot.
+"""
+
+REPORT_COLUMNS = (
+    "config",
+    "model",
+    "mode",
+    "tol_position",
+    "converged",
+    "starts",
+    "median_t_conv",
+    "worst_t_conv",
+    "chattering",
+    "max_u1",
+    "max_u2",
+)
+CHECKPOINTS = (60, 150, 300, 600)  # s, where the history is summarised
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "tune",
+        help="CMA-ES search over V and the controller gains for robust closed-loop convergence",
+        description=HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--starts", default="ring32", help="ring32 (default), ring8, published, or a CSV x,y,theta"
+    )
+    p.add_argument("--budget-s", default="600", help="wall-clock seconds of search, > 0 (default 600)")
+    p.add_argument("--seed", type=int, default=0, help="seed of CMA-ES and of the realism samples")
+    p.add_argument("--mode", choices=("both", "sampling", "continuous"), default="both", help="modes to race")
+    p.add_argument("--statistic", choices=("cvar", "worst", "p90", "median"), default="cvar")
+    p.add_argument("--chattering-weight", default="0", help="s per m/s^2 of median chattering, >= 0")
+    p.add_argument("--objective-T", default="25", help="objective horizon, s, in [1, T] (default 25)")
+    p.add_argument("--T", default="60", help="report horizon, s, in [1, 600] (default 60)")
+    p.add_argument(
+        "--dt-ctrl", default="0.002", help="controller period, s, in [0.0001, 0.01] (default 0.002)"
+    )
+    p.add_argument("--kappa-max", default="16", help="bound on the eigenvalue ratio of P, > 1 (default 16)")
+    p.add_argument(
+        "--realism", action="store_true", help="score on realism samples instead of the ideal model"
+    )
+    p.add_argument("--realism-samples", type=int, default=4, help="with --realism: samples, >= 1 (default 4)")
+    p.add_argument("--population", type=int, default=16, help="CMA-ES population, >= 4 (default 16)")
+    p.add_argument("--tol-position", default="0.005", help="m (default 0.005, P1)")
+    p.add_argument("--tol-heading", default="0.05", help="rad (default 0.05)")
+    p.add_argument("--max-linear", default="0.22", help="m/s (default 0.22, Burger)")
+    p.add_argument("--max-angular", default="2.84", help="rad/s (default 2.84, Burger)")
+    p.add_argument("--out", default="tuned.json", help="V file to write (default tuned.json)")
+    p.add_argument("--report", help="report JSON (default: OUT with .report.json)")
+    p.add_argument("--history", help="history CSV (default: OUT with .history.csv)")
+    p.add_argument("--plot", help="history plot PNG (default: OUT with .history.png)")
+    p.add_argument("--format", choices=("table", "json"), default="table", help="report on stdout")
+
+
+def _ranged(text: str, flag: str, lo: float, hi: float, *, open_lo: bool = False) -> float:
+    value = parse_float(text, flag)
+    if value < lo or value > hi or (open_lo and value == lo):
+        bracket = "(" if open_lo else "["
+        raise CLIError(f"{flag}: must be in {bracket}{lo:g}, {hi:g}], got {text}")
+    return value
+
+
+def _options(args: argparse.Namespace):
+    """Validate every flag at the boundary; returns (space, objective, options, paths)."""
+    from controllers.robot import Limits
+
+    from ..tune import Objective, Space, TuneOptions, get_starts, realism_samples
+
+    budget = _ranged(args.budget_s, "--budget-s", 0.0, 1e7, open_lo=True)
+    horizon = _ranged(args.T, "--T", 1.0, 600.0)
+    t_obj = _ranged(args.objective_T, "--objective-T", 1.0, horizon)
+    dt = _ranged(args.dt_ctrl, "--dt-ctrl", 1e-4, 0.01)
+    kappa = _ranged(args.kappa_max, "--kappa-max", 1.0, 1e6, open_lo=True)
+    weight = _ranged(args.chattering_weight, "--chattering-weight", 0.0, 1e3)
+    tol_p = _ranged(args.tol_position, "--tol-position", 0.0, 1.0, open_lo=True)
+    tol_h = _ranged(args.tol_heading, "--tol-heading", 0.0, math.pi, open_lo=True)
+    limits = Limits(
+        _ranged(args.max_linear, "--max-linear", 0.0, 10.0, open_lo=True),
+        _ranged(args.max_angular, "--max-angular", 0.0, 100.0, open_lo=True),
+    )
+    if args.population < 4 or args.population > 1024:
+        raise CLIError(f"--population: must be in [4, 1024], got {args.population}")
+    if args.realism_samples < 1 or args.realism_samples > 64:
+        raise CLIError(f"--realism-samples: must be in [1, 64], got {args.realism_samples}")
+    if abs(round(0.01 / dt) * dt - 0.01) > 1e-9:
+        raise CLIError(f"--dt-ctrl: 0.01 s must be a whole number of controller periods, got {args.dt_ctrl}")
+    try:
+        starts = get_starts(args.starts)
+    except (ValueError, OSError) as exc:
+        raise CLIError(f"--starts: {exc}") from None
+    samples = realism_samples(args.realism_samples, args.seed, dt) if args.realism else None
+    from controllers import Realism
+
+    objective = Objective(
+        starts=starts,
+        horizon=t_obj,
+        dt_ctrl=dt,
+        limits=limits,
+        tol_position=tol_p,
+        tol_heading=tol_h,
+        realism=samples or (Realism(),),
+        statistic=args.statistic,
+        chattering_weight=weight,
+        seed=args.seed,
+    )
+    space = Space(kappa_max=kappa, dt_ctrl=dt, block=objective.block)
+    modes = ("sampling", "continuous") if args.mode == "both" else (args.mode,)
+    opts = TuneOptions(budget_s=budget, modes=modes, population=args.population, seed=args.seed)
+    stem = os.path.splitext(args.out)[0]
+    paths = {
+        "out": args.out,
+        "report": args.report or f"{stem}.report.json",
+        "history": args.history or f"{stem}.history.csv",
+        "plot": args.plot or f"{stem}.history.png",
+    }
+    return space, objective, opts, paths, horizon
+
+
+def _search_section(result, objective, opts, args, horizon) -> dict:
+    import cmaes
+
+    return {
+        "optimizer": f"CMA-ES (cmaes {cmaes.__version__}), IPOP restarts, modes raced",
+        "statistic": objective.statistic,
+        "objective_horizon": objective.horizon,
+        "report_horizon": horizon,
+        "chattering_weight": objective.chattering_weight,
+        "starts": args.starts,
+        "start_count": int(len(objective.starts)),
+        "realism_samples": [dataclasses.asdict(r) for r in objective.realism] if args.realism else None,
+        "population": opts.population,
+        "modes_raced": list(opts.modes),
+        "race_fraction": opts.race_fraction,
+        "mode_best": result.mode_best,
+        "best_objective": result.value,
+        "generations": result.generations,
+        "configurations": result.evaluations,
+        "runs": result.evaluations * len(objective.starts) * len(objective.realism),
+        "budget_s": opts.budget_s,
+        "seconds": round(result.seconds, 3),
+        "interrupted": result.interrupted,
+        "seed": opts.seed,
+    }
+
+
+def _progress_bar(budget: float):
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(budget), unit="s", desc="tune", delay=1.0, file=sys.stderr)
+    shown = [0]
+
+    def update(row: dict) -> None:
+        target = min(round(row["seconds"]), bar.total)
+        bar.update(target - shown[0])
+        shown[0] = target
+        bar.set_postfix_str(
+            f"best {row['best']:.3f} s ({row['best_mode']}), gen {row['generation']} {row['mode']}"
+        )
+
+    return bar, update
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..tune import report, tune
+
+    space, objective, opts, paths, horizon = _options(args)
+    for key, flag in (("out", "--out"), ("report", "--report"), ("history", "--history"), ("plot", "--plot")):
+        check_writable(paths[key], flag)
+    bar, update = _progress_bar(opts.budget_s)
+    try:
+        result = tune(space, objective, opts, progress=update)
+    finally:
+        bar.close()
+    command = sys.argv[1:] if sys.argv[1:2] == ["tune"] else ["tune"]
+    search = _search_section(result, objective, opts, args, horizon)
+    vfile_doc = report.document(result, objective, space.kappa_max, command, search)
+    from .. import vfile
+
+    vfile.write(paths["out"], vfile_doc)
+    report.write_history_csv(paths["history"], result.history)
+    report.plot_history(paths["plot"], result.history, f"lyapopt tune ({objective.statistic})")
+    if result.interrupted:
+        print(f"lyapopt: interrupted: wrote the best so far to {paths['out']}", file=sys.stderr)
+        return 130
+    full = dataclasses.replace(objective, horizon=horizon)
+    rows = report.report_rows(full, result.configs, result.mode, horizon=horizon)
+    met = report.targets_met(rows, objective.limits)
+    budget_curve = {
+        f"{s}": report.best_at(result.history, s) for s in CHECKPOINTS if s <= opts.budget_s * 1.001
+    }
+    doc = {
+        "rows": report.json_rows(rows),
+        "targets_met": met,
+        "tuned": {k: v for k, v in vfile_doc["controller"].items()},
+        "matrix": vfile_doc["matrix"],
+        "J": vfile_doc["J"],
+        "search": search,
+        "best_objective_at_s": budget_curve,
+    }
+    import json
+
+    with open(paths["report"], "w") as fh:
+        json.dump(doc, fh, indent=2)
+        fh.write("\n")
+    if args.format == "json":
+        emit(json.dumps(doc, indent=2) + "\n", None)
+        return 0
+    print(render(rows, "table", REPORT_COLUMNS), end="")
+    c = vfile_doc["controller"]
+    print(
+        f"\ntuned ({c['mode']}): gamma = {c['gamma']:.4g}, k1 = {c['k1']:.4g}, k2 = {c['k2']:.4g}, "
+        f"eps = {2 * math.pi / c['omega']:.4g} s, J = {vfile_doc['J']:.4f}; objective {result.value:.4f} s "
+        f"({objective.statistic}, T = {objective.horizon:g} s) after {result.generations} generations, "
+        f"{search['runs']} runs in {result.seconds:.0f} s"
+    )
+    print("best objective by budget: " + ", ".join(f"{k} s: {v:.4f}" for k, v in budget_curve.items()))
+    print("targets: " + ", ".join(f"{m} {'met' if ok else 'NOT met'}" for m, ok in met.items()))
+    print("wrote " + ", ".join(paths[k] for k in ("out", "report", "history", "plot")))
+    return 0

@@ -1,0 +1,234 @@
+"""The search of ``lyapopt tune``: CMA-ES over the space of ``space.py`` on the objective of
+``objective.py``, within a wall-clock budget.
+
+CMA-ES (Hansen and Ostermeier 2001; the ``cmaes`` package's ask-and-tell ``CMA``) runs in the unit
+cube of the space, one instance per closed-loop mode. The mode is categorical and static in the
+simulator, and the best gains differ between modes, so the modes *race*: their instances take
+generations in turn for the first ``race_fraction`` of the budget, after which only the mode with
+the better best value goes on. An instance that stagnates (no relative improvement of 1e-3 in
+``patience`` generations) or that CMA-ES itself stops is restarted IPOP-style (Auger and Hansen
+2005): a uniformly random mean and twice the population. The best configuration over all
+instances is kept; Ctrl-C ends the search and returns it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from cmaes import CMA
+
+from .objective import Evaluation, Objective, evaluate
+from .space import Configs, Space
+
+FAILED = 1e9  # objective value given to a generation whose simulation produced NaN
+
+
+@dataclass(frozen=True)
+class TuneOptions:
+    """Budget (s of wall clock, compiles included), modes to race, CMA-ES settings."""
+
+    budget_s: float = 600.0
+    modes: tuple[str, ...] = ("sampling", "continuous")
+    race_fraction: float = 0.25
+    population: int = 16
+    sigma: float = 0.2  # initial step size in the unit cube
+    seed: int = 0
+    patience: int = 50
+    max_population: int = 128
+    max_generations: int | None = None  # a hard cap besides the budget (tests)
+    gamma0: float = 1.0  # initial mean: V = |x|^2, P1's k1, the published eps
+    k10: float = 0.5
+    eps0: float = 1.0  # s
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.budget_s) and self.budget_s > 0):
+            raise ValueError(f"budget_s must be a finite number > 0, got {self.budget_s}")
+        if not self.modes or any(m not in ("sampling", "continuous") for m in self.modes):
+            raise ValueError(f"modes must be sampling and/or continuous, got {self.modes}")
+        if not 0 <= self.race_fraction <= 1:
+            raise ValueError(f"race_fraction must be in [0, 1], got {self.race_fraction}")
+        if self.population < 4:
+            raise ValueError(f"population must be >= 4, got {self.population}")
+
+
+@dataclass
+class _Instance:
+    mode: str
+    cma: CMA
+    restart: int = 0
+    best: float = math.inf
+    last_gain: int = 0  # generation of this instance's last significant improvement
+    generations: int = 0
+
+
+@dataclass
+class TuneResult:
+    """The best configuration found, its evaluation on the objective, and the history."""
+
+    value: float
+    z: np.ndarray
+    mode: str
+    configs: Configs
+    evaluation: Evaluation
+    history: list[dict[str, Any]]
+    generations: int
+    evaluations: int
+    seconds: float
+    interrupted: bool
+    mode_best: dict[str, float] = field(default_factory=dict)
+
+
+def _new_cma(space: Space, opts: TuneOptions, mean: np.ndarray, population: int, seed: int) -> CMA:
+    bounds = np.tile([0.0, 1.0], (space.dim, 1))
+    return CMA(mean=mean, sigma=opts.sigma, bounds=bounds, seed=seed, population_size=population)
+
+
+def _row(gen, seconds, inst: _Instance, ev: Evaluation, best: dict, failed: bool) -> dict[str, Any]:
+    return {
+        "generation": gen,
+        "seconds": round(seconds, 3),
+        "mode": inst.mode,
+        "restart": inst.restart,
+        "population": inst.cma.population_size,
+        "gen_best": float(np.min(ev.value)),
+        "gen_median": float(np.median(ev.value)),
+        "best": best["value"],
+        "best_mode": best["mode"],
+        "best_converged": best["converged"],
+        "best_median_t": best["median_t"],
+        "best_worst_t": best["worst_t"],
+        "failed": int(failed),
+    }
+
+
+def _evaluate_safely(objective: Objective, configs: Configs, mode: str) -> tuple[Evaluation, bool]:
+    try:
+        return evaluate(objective, configs, mode), False
+    except FloatingPointError:
+        c, n = len(configs.gamma), len(objective.starts) * len(objective.realism)
+        full = np.full((c, n), np.inf)
+        return Evaluation(full, full, full, full, full, np.full(c, FAILED)), True
+
+
+def tune(
+    space: Space,
+    objective: Objective,
+    opts: TuneOptions = TuneOptions(),
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> TuneResult:
+    """Minimise the objective over the space within ``opts.budget_s`` seconds (module docstring).
+
+    ``progress`` is called with each history row. Returns the best configuration found so far,
+    also when interrupted (Ctrl-C) or when the first generations fail.
+    """
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(opts.seed)
+    u0 = space.to_unit(space.encode(gamma=opts.gamma0, k1=opts.k10, eps=opts.eps0))
+    live = {
+        m: _Instance(m, _new_cma(space, opts, u0, opts.population, opts.seed + 101 * i))
+        for i, m in enumerate(opts.modes)
+    }
+    best: dict[str, Any] = {
+        "value": math.inf,
+        "mode": "",
+        "converged": 0,
+        "median_t": math.inf,
+        "worst_t": math.inf,
+    }
+    kept: dict[str, Any] = {}
+    mode_best = {m: math.inf for m in opts.modes}
+    history: list[dict[str, Any]] = []
+    gen = evaluations = 0
+    last_duration = 0.0
+    interrupted = False
+    try:
+        while True:
+            elapsed = time.perf_counter() - t0
+            if elapsed + last_duration > opts.budget_s and gen > 0:
+                break
+            if opts.max_generations is not None and gen >= opts.max_generations:
+                break
+            if len(live) > 1 and elapsed >= opts.race_fraction * opts.budget_s:
+                winner = min(live, key=lambda m: mode_best[m])
+                live = {winner: live[winner]}
+            inst = list(live.values())[gen % len(live)]
+            start = time.perf_counter()
+            units = np.array([inst.cma.ask() for _ in range(inst.cma.population_size)])
+            zs = space.from_unit(units)
+            configs = space.decode(zs, inst.mode)
+            ev, failed = _evaluate_safely(objective, configs, inst.mode)
+            inst.cma.tell(list(zip(units, ev.value)))
+            evaluations += len(units)
+            i = int(np.argmin(ev.value))
+            value = float(ev.value[i])
+            mode_best[inst.mode] = min(mode_best[inst.mode], value)
+            if value < inst.best - 1e-3 * abs(inst.best) or not math.isfinite(inst.best):
+                inst.last_gain = inst.generations
+            inst.best = min(inst.best, value)
+            inst.generations += 1
+            if value < best["value"]:
+                t = ev.t_conv[i]
+                best = {
+                    "value": value,
+                    "mode": inst.mode,
+                    "converged": int(np.isfinite(t).sum()),
+                    "median_t": float(np.median(t)),
+                    "worst_t": float(np.max(t)),
+                }
+                kept = {
+                    "z": zs[i].copy(),
+                    "mode": inst.mode,
+                    "configs": _take(configs, i),
+                    "ev": _take_ev(ev, i),
+                }
+            last_duration = time.perf_counter() - start
+            row = _row(gen, time.perf_counter() - t0, inst, ev, best, failed)
+            history.append(row)
+            if progress is not None:
+                progress(row)
+            gen += 1
+            if inst.cma.should_stop() or inst.generations - inst.last_gain >= opts.patience:
+                population = min(2 * inst.cma.population_size, opts.max_population)
+                mean = rng.uniform(0.1, 0.9, space.dim)
+                inst.cma = _new_cma(space, opts, mean, population, opts.seed + 7919 * (inst.restart + 1))
+                inst.restart += 1
+                inst.best, inst.last_gain, inst.generations = math.inf, 0, 0
+    except KeyboardInterrupt:
+        interrupted = True
+    if not kept:
+        raise KeyboardInterrupt if interrupted else RuntimeError("tune: no generation finished")
+    return TuneResult(
+        value=best["value"],
+        z=kept["z"],
+        mode=kept["mode"],
+        configs=kept["configs"],
+        evaluation=kept["ev"],
+        history=history,
+        generations=gen,
+        evaluations=evaluations,
+        seconds=time.perf_counter() - t0,
+        interrupted=interrupted,
+        mode_best=mode_best,
+    )
+
+
+def _take(configs: Configs, i: int) -> Configs:
+    """The i-th configuration as a batch of one."""
+    return Configs(
+        {k: v[i : i + 1].copy() for k, v in configs.v_params.items()},
+        *(np.asarray(a)[i : i + 1].copy() for a in configs[1:]),
+    )
+
+
+def _take_ev(ev: Evaluation, i: int) -> Evaluation:
+    return Evaluation(
+        *(
+            np.asarray(a)[i : i + 1].copy()
+            for a in (ev.t_eff, ev.t_conv, ev.chattering, ev.max_u1, ev.max_u2, ev.value)
+        )
+    )

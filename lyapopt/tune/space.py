@@ -1,0 +1,107 @@
+"""The search space of ``lyapopt tune``: a full quadratic V together with the controller gains.
+
+A point z of the space (shape (D,), D = 9) holds
+
+    z = (s1, s2, s3, r1, r2, r3, log gamma, log k1, log eps)
+
+and decodes to V = x^T P x with P = R diag(l) R^T (the ``quadratic`` family), l_i = exp(s_i - max s),
+so that the largest eigenvalue of P is 1 (MATH.md section 4: J and the closed loop see V only
+through gamma V, so the scale of V is fixed and gamma carries it); each s_i lies in an interval of
+width log kappa_max, so the eigenvalue ratio of P never exceeds kappa_max (the regularity
+constraint of section 4). The gains are gamma, k1 and k2 = 4 / k1 (k1 k2 = 4, section 2) and
+omega = 2 pi / eps, with eps rounded to the grid the closed loop needs: a whole number of
+``block`` controller periods in sampling mode (a(x) is refreshed at block starts), a whole number of
+controller periods in continuous mode.
+
+The optimiser works on u in [0, 1]^D, the box of z mapped affinely (``to_unit`` / ``from_unit``), so
+that one step size suits every coordinate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+NAMES = ("s1", "s2", "s3", "r1", "r2", "r3", "log_gamma", "log_k1", "log_eps")
+
+
+class Configs(NamedTuple):
+    """A batch of C closed-loop configurations; every array has shape (C,)."""
+
+    v_params: dict[str, np.ndarray]  # the quadratic family's l1, l2, l3, r1, r2, r3
+    gamma: np.ndarray
+    k1: np.ndarray
+    k2: np.ndarray
+    omega: np.ndarray  # rad/s
+    eps: np.ndarray  # s, 2 pi / omega
+
+
+@dataclass(frozen=True)
+class Space:
+    """Bounds of the search and the controller-period grid (s, rad/s, dimensionless)."""
+
+    kappa_max: float = 16.0
+    dt_ctrl: float = 0.002  # s, the controller period the robot node runs
+    block: int = 5  # controller updates per refresh of a(x) in sampling mode
+    gamma: tuple[float, float] = (0.01, 100.0)
+    k1: tuple[float, float] = (0.1, 10.0)
+    eps: tuple[float, float] = (0.02, 5.0)  # s
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.kappa_max) and self.kappa_max > 1):
+            raise ValueError(f"kappa_max must be a finite number > 1, got {self.kappa_max}")
+        for name in ("gamma", "k1", "eps"):
+            lo, hi = getattr(self, name)
+            if not (0 < lo < hi and math.isfinite(hi)):
+                raise ValueError(f"{name} range must satisfy 0 < lo < hi < inf, got ({lo}, {hi})")
+        if self.eps[1] < self.dt_ctrl * self.block:
+            raise ValueError(f"eps range ends below one block ({self.dt_ctrl * self.block:g} s)")
+
+    @property
+    def dim(self) -> int:
+        return len(NAMES)
+
+    def bounds(self) -> np.ndarray:
+        """Lower and upper bounds of z, shape (D, 2)."""
+        half = 0.5 * math.log(self.kappa_max)
+        rows = [(-half, half)] * 3 + [(-math.pi, math.pi)] * 3
+        rows += [tuple(math.log(v) for v in getattr(self, name)) for name in ("gamma", "k1", "eps")]
+        return np.array(rows, dtype=float)
+
+    def to_unit(self, z: np.ndarray) -> np.ndarray:
+        b = self.bounds()
+        return (np.asarray(z, float) - b[:, 0]) / (b[:, 1] - b[:, 0])
+
+    def from_unit(self, u: np.ndarray) -> np.ndarray:
+        b = self.bounds()
+        return b[:, 0] + np.clip(np.asarray(u, float), 0.0, 1.0) * (b[:, 1] - b[:, 0])
+
+    def eps_grid(self, mode: str) -> float:
+        """The quantum of eps (s): ``block`` controller periods in sampling mode, one otherwise."""
+        return self.dt_ctrl * (self.block if mode == "sampling" else 1)
+
+    def decode(self, z: np.ndarray, mode: str) -> Configs:
+        """Configurations of the points z, shape (C, D) (see the module docstring)."""
+        z = np.atleast_2d(np.asarray(z, float))
+        s = z[:, :3]
+        lam = np.exp(s - s.max(axis=1, keepdims=True))
+        v_params = {f"l{i + 1}": lam[:, i] for i in range(3)}
+        v_params.update({f"r{i + 1}": z[:, 3 + i].copy() for i in range(3)})
+        gamma, k1 = np.exp(z[:, 6]), np.exp(z[:, 7])
+        eps = quantise_eps(np.exp(z[:, 8]), self.eps_grid(mode))
+        return Configs(v_params, gamma, k1, 4.0 / k1, 2 * np.pi / eps, eps)
+
+    def encode(self, *, gamma: float, k1: float, eps: float, eigenvalues=(1.0, 1.0, 1.0), rotation=(0, 0, 0)):
+        """The point z of given gains and V = R diag(eigenvalues) R^T (eigenvalues normalised)."""
+        lam = np.log(np.asarray(eigenvalues, float))
+        s = lam - 0.5 * (lam.max() + lam.min())
+        return np.concatenate([s, np.asarray(rotation, float), np.log([gamma, k1, eps])])
+
+
+def quantise_eps(eps: np.ndarray, grid: float) -> np.ndarray:
+    """eps rounded to a whole number (at least one) of ``grid`` seconds."""
+    n = np.maximum(np.round(np.asarray(eps, float) / grid), 1.0)
+    return n * grid

@@ -1,0 +1,83 @@
+"""Start sets for closed-loop tuning: the initial states every configuration is scored from.
+
+``ring32`` (the default of ``lyapopt tune``): 8 positions on the circle of radius 0.707 m around
+the goal (the distance of the published start, MATH.md section 5), at angles 0, 45, ..., 315
+degrees, times 4 headings 0, 90, 180 and -90 degrees; position-major order, shape (32, 3).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Callable
+
+import numpy as np
+
+RING_RADIUS = 0.707  # m
+RING_ANGLES = tuple(range(0, 360, 45))  # degrees, position on the ring
+RING_HEADINGS = (0, 90, 180, -90)  # degrees
+
+
+def ring(radius: float = RING_RADIUS, angles=RING_ANGLES, headings=RING_HEADINGS) -> np.ndarray:
+    """Positions on a circle around the goal times headings; shape (len(angles) * len(headings), 3)."""
+    rows = [
+        (radius * math.cos(math.radians(a)), radius * math.sin(math.radians(a)), math.radians(h))
+        for a in angles
+        for h in headings
+    ]
+    return np.array(rows, dtype=float)
+
+
+def ring32() -> np.ndarray:
+    """The default start set: 8 ring positions x 4 headings, shape (32, 3) (m, m, rad)."""
+    return ring()
+
+
+def published() -> np.ndarray:
+    """The published start (-0.5, -0.5, 0) alone, shape (1, 3) (MATH.md section 5)."""
+    from controllers.presets import PUBLISHED_START
+
+    return np.array([PUBLISHED_START], dtype=float)
+
+
+def ring8() -> np.ndarray:
+    """8 ring positions with heading 0 (a cheap set for quick runs), shape (8, 3)."""
+    return ring(headings=(0,))
+
+
+START_SETS: dict[str, Callable[[], np.ndarray]] = {"ring32": ring32, "ring8": ring8, "published": published}
+
+
+def load_csv(path: str) -> np.ndarray:
+    """Initial states from a CSV file: one start per row, columns x, y, theta (m, m, rad); a
+    header row is allowed. Errors name the file, the row and what is wrong."""
+    rows = []
+    with open(path, newline="") as fh:
+        for i, row in enumerate(csv.reader(fh), start=1):
+            cells = [c.strip() for c in row if c.strip()]
+            if not cells:
+                continue
+            try:
+                values = [float(c) for c in cells]
+            except ValueError:
+                if i == 1 and not rows:
+                    continue  # header
+                raise ValueError(f"{path}: row {i}: expected numbers x,y,theta, got {row!r}") from None
+            if len(values) != 3 or not all(math.isfinite(v) for v in values):
+                raise ValueError(f"{path}: row {i}: expected three finite numbers x,y,theta, got {row!r}")
+            rows.append(values)
+    if not rows:
+        raise ValueError(f"{path}: no starts (expected rows x,y,theta)")
+    return np.array(rows, dtype=float)
+
+
+def get_starts(spec: str) -> np.ndarray:
+    """A start set by name (START_SETS) or from a CSV file; shape (S, 3)."""
+    if spec in START_SETS:
+        return START_SETS[spec]()
+    if os.path.exists(spec):
+        return load_csv(spec)
+    raise ValueError(
+        f"unknown start set {spec!r}: use one of {', '.join(START_SETS)} or a CSV file x,y,theta"
+    )
