@@ -20,6 +20,10 @@ from typing import Any
 
 NODE = "lyapopt_tb3.node"
 SIM = "lyapopt_tb3.sim"
+_LIMIT_SHIM = (
+    "import os, resource, sys; n = int(sys.argv[1]); resource.setrlimit(resource.RLIMIT_FSIZE, (n, n)); "
+    "os.execv(sys.executable, [sys.executable, *sys.argv[2:]])"
+)
 
 
 def domain_id(pid: int | None = None) -> int:
@@ -62,10 +66,21 @@ class Process:
     """A node in its own process; stdout and stderr go to files, read with ``output()``."""
 
     def __init__(
-        self, module: str, params: dict[str, Any], *, params_file: str | None = None, **popen: Any
+        self,
+        module: str,
+        params: dict[str, Any],
+        *,
+        params_file: str | None = None,
+        file_size_limit: int | None = None,
+        **popen: Any,
     ) -> None:
+        """``file_size_limit`` (bytes, RLIMIT_FSIZE): writes past it fail with EFBIG, as on a full
+        disk; set by a small exec shim rather than preexec_fn, which is unsafe in threaded parents."""
         self._out = tempfile.TemporaryFile()
-        self.argv = [sys.executable, "-m", module, *ros_args(params, params_file)]
+        python = [sys.executable]
+        if file_size_limit is not None:
+            python += ["-c", _LIMIT_SHIM, str(file_size_limit)]
+        self.argv = [*python, "-m", module, *ros_args(params, params_file)]
         self.proc = subprocess.Popen(
             self.argv, stdout=self._out, stderr=subprocess.STDOUT, env=isolate(dict(os.environ)), **popen
         )

@@ -118,15 +118,20 @@ def _bag_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
 
     config = _bag_config(args)
     rec = bag.read_bag(args.log, args.pose_topic, args.cmd_topic)
-    moving = np.flatnonzero(np.any(rec.u != 0, axis=1))
+    # the trial starts at the first non-zero command for which the bag has a pose
+    moving = np.flatnonzero(np.any(rec.u != 0, axis=1) & (rec.t_cmd >= rec.t_pose[0]))
     if moving.size == 0:
-        raise CLIError(f"{args.log}: every command on {rec.cmd_topic} is zero: the robot never moved")
+        raise CLIError(
+            f"{args.log}: no non-zero command on {rec.cmd_topic} after the first pose: nothing to compare"
+        )
     t0 = rec.t_cmd[moving[0]]
     x = np.array([goal_state(*p, tuple(config["goal"]), config["marker_offset"]) for p in rec.pose])
-    start = max(int(np.searchsorted(rec.t_pose, t0, side="right")) - 1, 0)
-    t_x = (rec.t_pose[start:] - t0) * 1e-9
-    x = x[start:]
-    t_x[0] = max(t_x[0], 0.0)
+    # from the last pose before the first command to the last command (then the node stopped)
+    start = int(np.searchsorted(rec.t_pose, t0, side="right")) - 1
+    stop = int(np.searchsorted(rec.t_pose, rec.t_cmd[-1], side="right"))
+    t_x = (rec.t_pose[start:stop] - t0) * 1e-9
+    x = x[start:stop]
+    t_x[0] = 0.0  # the last pose before the first command is the start
     keep = rec.t_cmd >= t0
     t_u, u = (rec.t_cmd[keep] - t0) * 1e-9, rec.u[keep]
     inside = (np.hypot(x[:, 0], x[:, 1]) <= config["tol_position"]) & (

@@ -1,0 +1,286 @@
+"""The robot node's pure parts (deploy/lyapopt_tb3): the control update against the simulator
+(parity to 1e-12, MATH.md section 2), the trial metrics against the simulator's Metrics, pose
+conversions (ROBOT.md, "Pose sources"), parameter validation and the trial log format."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from lyapopt_tb3 import convert, trial
+from lyapopt_tb3.law import Law, LawState, make_update
+from lyapopt_tb3.params import PARAMETERS, ParameterError, default_stamped, resolve
+
+from controllers import GradientGains, Limits, Settings, get_preset, simulate
+from controllers.robot import unicycle_step
+from lyapopt import vfile
+from lyapopt.candidates import VALPHA
+from lyapopt.problem import Problem
+
+
+def _simulated(preset: str, mode: str, dt: float, horizon: float):
+    """One simulator run logged at every update: (metrics, t, x, u_raw, u, final state)."""
+    p = get_preset(preset)
+    settings = Settings(
+        mode=mode,
+        dt_ctrl=dt,
+        horizon=horizon,
+        tol_position=p.tol_position,
+        tol_heading=p.tol_heading,
+        block=1,
+        log=True,
+    )
+    gains = GradientGains(p.gamma, p.k1, p.k2, p.omega)
+    m, tr = simulate(
+        settings, np.array([p.x0]), V=VALPHA.V, v_params={"alpha": np.array([p.alpha])}, gains=gains
+    )
+    t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
+    x_end = np.asarray(unicycle_step(x[-1], u[-1], dt))
+    return m, t, x, u_raw, u, x_end
+
+
+def _law(preset: str, mode: str) -> Law:
+    p = get_preset(preset)
+    return Law(
+        VALPHA.V,
+        p.valpha_params(),
+        GradientGains(p.gamma, p.k1, p.k2, p.omega),
+        mode,
+        Limits(),
+        p.tol_position,
+        p.tol_heading,
+    )
+
+
+def _replay(law: Law, t, x):
+    """The node's update over the simulator's poses and times."""
+    update, state, out = make_update(law), LawState(), []
+    for k in range(len(t)):
+        state, up = update(state, x[k], float(t[k]))
+        out.append((*up.u_raw, *up.u, up.reached))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("mode", ["sampling", "continuous"])
+def test_node_update_equals_the_simulator_command(mode):
+    """Same pose, same time, same held a: the same command to 1e-12, raw and saturated, over
+    3 s at 0.5 ms (six sampling periods, saturation active at the start)."""
+    m, t, x, u_raw, u, _ = _simulated("P1", mode, 5e-4, 3.0)
+    out = _replay(_law("P1", mode), t, x)
+    assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12
+    assert np.max(np.abs(out[:, 2:4] - u)) <= 1e-12
+    assert np.any(np.abs(u_raw[:, 1]) > 2.84), "the test must cover saturation"
+
+
+def test_node_stops_where_the_simulator_stops():
+    """P3 in sampling mode to convergence at 2 ms: the node reaches the tolerance at the same update,
+    then holds zero; every command equal to 1e-12."""
+    m, t, x, u_raw, u, _ = _simulated("P3", "sampling", 2e-3, 50.0)
+    out = _replay(_law("P3", "sampling"), t, x)
+    first = np.flatnonzero(out[:, 4])
+    assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_conv[0]), abs=1e-12)
+    assert 45.0 < t[first[0]] < 47.0
+    assert np.all(out[first[0] :, 0:4] == 0.0)
+    assert np.max(np.abs(out[:, 2:4] - u)) <= 1e-12
+
+
+def test_sampling_holds_a_over_each_period():
+    """a is refreshed at t = j eps only: within a period a pose change does not change a."""
+    update = make_update(_law("P1", "sampling"))
+    s0, up0 = update(LawState(), np.array([-0.5, -0.5, 0.0]), 0.0)
+    s1, up1 = update(s0, np.array([0.3, 0.2, 0.1]), 0.999)
+    s2, up2 = update(s1, np.array([0.3, 0.2, 0.1]), 1.0)
+    assert up1.a == up0.a and s1.period == 0
+    assert up2.a != up0.a and s2.period == 1
+
+
+def test_non_finite_command_is_an_error_not_a_message():
+    law = _law("P1", "continuous")
+    update = make_update(law)
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        update(LawState(), np.array([np.nan, 0.0, 0.0]), 0.0)
+
+
+def test_trial_metrics_equal_the_simulator_metrics():
+    """The node's JSON summary uses the simulator's definitions: over the simulator's own updates
+    the accumulator reproduces its Metrics."""
+    m, t, x, u_raw, u, x_end = _simulated("P3", "sampling", 2e-3, 50.0)
+    status = np.where(t >= float(m.t_conv[0]), "reached", "run")
+    got = trial.metrics_of(t, u_raw, u, status, len(t) * 2e-3, x_end)
+    for name in trial_metric_names():
+        want = float(np.asarray(getattr(m, name))[0])
+        # the simulator returns saturated_fraction (a ratio of int32 counts) in float32
+        rel = 1e-6 if name == "saturated_fraction" else 1e-9
+        assert got[name] == pytest.approx(want, rel=rel, abs=1e-12), name
+    assert got["saturated_fraction"] > 0.01 and got["t_conv"] < 50
+
+
+def trial_metric_names():
+    return (
+        "t_conv",
+        "final_error",
+        "final_heading",
+        "path_length",
+        "effort",
+        "chattering",
+        "max_u1",
+        "max_u2",
+        "saturated_fraction",
+    )
+
+
+@given(st.floats(-math.pi + 1e-9, math.pi))
+def test_yaw_round_trips_through_the_quaternion(yaw):
+    assert convert.yaw_from_quaternion(*convert.quaternion_from_yaw(yaw)) == pytest.approx(yaw, abs=1e-12)
+
+
+def test_goal_frame_known_answers():
+    # goal at (1, 2) facing +y: a pose 1 m further along +y, facing +y, is x = (1, 0, 0)
+    assert convert.goal_state(1.0, 3.0, math.pi / 2, (1.0, 2.0, math.pi / 2)) == pytest.approx(
+        (1.0, 0.0, 0.0), abs=1e-15
+    )
+    # 1 m to the goal's left (-x in the world) is x2 = +1
+    assert convert.goal_state(0.0, 2.0, math.pi / 2, (1.0, 2.0, math.pi / 2)) == pytest.approx(
+        (0.0, 1.0, 0.0), abs=1e-15
+    )
+    # heading error wrapped to (-pi, pi]
+    assert convert.goal_state(0.0, 0.0, -3.0, (0.0, 0.0, 3.0))[2] == pytest.approx(
+        2 * math.pi - 6.0, abs=1e-12
+    )
+    # a marker 0.1 m ahead of the axle of a robot at the goal facing 30 degrees
+    yaw = math.radians(30)
+    x = convert.goal_state(0.1 * math.cos(yaw), 0.1 * math.sin(yaw), yaw, (0.0, 0.0, 0.0), marker_offset=0.1)
+    assert x == pytest.approx((0.0, 0.0, yaw), abs=1e-15)
+
+
+@pytest.mark.parametrize(
+    "pose",
+    [(math.nan, 0, 0, 0, 0, 1), (0, math.inf, 0, 0, 0, 1), (0, 0, 0, 0, math.nan, 1), (0, 0, 0, 0, 0, 0)],
+)
+def test_invalid_poses_are_rejected(pose):
+    assert not convert.valid_pose(*pose)
+    assert convert.valid_pose(0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+
+
+def test_defaults_come_from_the_preset():
+    c = resolve({"preset": "P3"}, environ={})
+    p = get_preset("P3")
+    assert c.law.gains == GradientGains(p.gamma, p.k1, p.k2, p.omega)
+    assert (c.law.tol_position, c.law.tol_heading, c.law.mode) == (0.03, 0.05, "sampling")
+    assert (c.law.limits.max_linear, c.law.limits.max_angular) == (0.22, 2.84)
+    assert (c.rate_hz, c.pose_topic, c.stamped) == (500.0, "/odom", True)
+    assert c.to_json()["V"] == {"family": "valpha", "family_options": {}, "params": {"alpha": 4.0}}
+    assert resolve({"pose_source": "pose"}, environ={}).pose_topic == "/pose"
+
+
+def _v_file(tmp_path, **controller):
+    doc = vfile.build_document(
+        VALPHA,
+        {"alpha": np.array(2.0)},
+        Problem(),
+        0.1,
+        1e-6,
+        {"kappa_max": 16.0, "kappa": 4.0, "satisfied": True},
+        {"lyapopt_version": "0.1.0", "date": "2026-01-01T00:00:00+00:00", "command": "test", "seed": 0},
+    )
+    if controller:
+        doc["controller"] = vfile.controller_section(**controller)
+    path = tmp_path / "V.json"
+    vfile.write(str(path), doc)
+    return str(path)
+
+
+def test_the_v_file_controller_section_gives_the_defaults(tmp_path):
+    section = dict(
+        gamma=0.1, k1=1.0, k2=4.0, omega=math.pi, mode="continuous", period=0.004,
+        max_linear=0.2, max_angular=2.0, tol_position=0.01, tol_heading=0.04,
+    )  # fmt: skip
+    c = resolve({"spec": _v_file(tmp_path, **section)}, environ={})
+    assert c.law.gains == GradientGains(0.1, 1.0, 4.0, math.pi)
+    assert (c.law.mode, c.rate_hz, c.law.tol_position, c.law.tol_heading) == ("continuous", 250.0, 0.01, 0.04)
+    assert (c.law.limits.max_linear, c.law.limits.max_angular) == (0.2, 2.0)
+    assert float(c.law.v_params["alpha"]) == 2.0
+    # a given parameter beats the file
+    assert resolve({"spec": c.source, "rate_hz": 100.0, "k1": 2.0, "k2": 2.0}, environ={}).rate_hz == 100.0
+
+
+@pytest.mark.parametrize(
+    "given, name, allowed",
+    [
+        ({"rate_hz": 0.0}, "rate_hz", "[1, 10000]"),
+        ({"rate_hz": math.nan}, "rate_hz", "[1, 10000]"),
+        ({"pose_timeout": -1.0}, "pose_timeout", "(0, 10]"),
+        ({"max_linear": 0.0}, "max_linear", "(0, 10]"),
+        ({"k1": 1.0}, "'k1' * 'k2'", "equal 4"),
+        ({"gamma": -0.05}, "gamma", "(0, inf]"),
+        ({"tol_heading": 4.0}, "tol_heading", "(0, 3.14159]"),
+        ({"goal": [0.0, 0.0]}, "goal", "3 finite numbers"),
+        ({"goal": [0.0, math.inf, 0.0]}, "goal", "3 finite numbers"),
+        ({"mode": "fast"}, "mode", "sampling, continuous"),
+        ({"pose_source": "gps"}, "pose_source", "odom, pose"),
+        ({"preset": "P9"}, "preset", "P1, P2, P3, P4"),
+        ({"spec": "/nonexistent/V.json"}, "spec", "cannot read"),
+        ({"marker_offset": 2.0}, "marker_offset", "[-1, 1]"),
+        ({"cmd_topic": ""}, "cmd_topic", "topic name"),
+        ({"rate": 1.0}, "rate", "unknown parameter"),
+    ],
+)
+def test_bad_parameters_name_themselves_and_the_range(given, name, allowed):
+    with pytest.raises(ParameterError) as info:
+        resolve(given, environ={})
+    message = str(info.value)
+    assert name in message and allowed in message and "\n" not in message
+
+
+def test_every_parameter_is_documented():
+    names = [p.name for p in PARAMETERS]
+    assert len(names) == len(set(names))
+    assert all(
+        p.description and p.allowed and p.kind in ("string", "double", "bool", "double_array")
+        for p in PARAMETERS
+    )
+    # doubles for every number (ROBOT.md: -p rate_hz:=500.0)
+    assert {p.name for p in PARAMETERS if p.kind == "double"} >= {
+        "rate_hz",
+        "pose_timeout",
+        "k1",
+        "k2",
+        "gamma",
+        "omega",
+    }
+
+
+@pytest.mark.parametrize(
+    "distro, stamped", [("humble", False), ("foxy", False), ("jazzy", True), ("rolling", True), (None, True)]
+)
+def test_stamped_default_follows_ros_distro(distro, stamped):
+    assert default_stamped(distro) is stamped
+    env = {} if distro is None else {"ROS_DISTRO": distro}
+    assert resolve({}, environ=env).stamped is stamped
+
+
+def test_trial_log_round_trip(tmp_path):
+    config = resolve({"preset": "P2"}, environ={}).to_json()
+    csv_path, json_path = trial.new_paths(str(tmp_path / "logs"))
+    log = trial.TrialLog(csv_path, config)
+    rows = [
+        (0.0, "pose", "run", (0.1, -0.2, 0.3), (1e-3, 2e-3, 3e-3), (0.5, 3.0), (0.22, 2.84)),
+        (0.002, "timer", "reached", (0.0, 0.0, 0.0), (0.0,) * 3, (0.0, 0.0), (0.0, 0.0)),
+    ]
+    for t, source, status, x, a, u_raw, u in rows:
+        log.row(t, 100.0 + t, source, status, x, a, u_raw, u, 0.123456789012345678, 0.25)
+    log.close()
+    back = trial.read_trial(csv_path)
+    assert back.config == config
+    assert back.columns["u1_raw"].tolist() == [0.5, 0.0] and back.columns["status"].tolist() == [
+        "run",
+        "reached",
+    ]
+    assert back.columns["V"][0] == 0.123456789012345678  # repr round-trips float64 exactly
+    assert trial.new_paths(str(tmp_path / "logs"))[0] != csv_path  # never overwrites
+    with pytest.raises(ValueError, match="not a lyapopt-tb3 trial log"):
+        (tmp_path / "other.csv").write_text("t,x\n0,1\n")
+        trial.read_trial(str(tmp_path / "other.csv"))

@@ -1,0 +1,286 @@
+"""lyapopt-tb3 over real ROS 2 (rclpy, rmw_fastrtps_cpp on loopback; ROBOT.md): the node and the
+simulated Burger as real processes, or the node against ``Driver``, an in-process rclpy node that
+plays the robot with its own /clock. Every test asserts numbers: convergence against
+``controllers.simulate``, command parity with the simulator, zeros where the robot must stop."""
+
+from __future__ import annotations
+
+import glob
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lyapopt_tb3 import trial
+from lyapopt_tb3.harness import NODE, SIM, Driver, Process, domain_id, isolate
+
+os.environ["ROS_DOMAIN_ID"] = str(domain_id())  # one domain per test run, before rclpy starts
+isolate()
+
+from controllers import GradientGains, Realism, Settings, get_preset, simulate  # noqa: E402
+from lyapopt.candidates import VALPHA  # noqa: E402
+
+BURGER_YAML = str(Path(__file__).resolve().parents[1] / "deploy" / "config" / "burger.yaml")
+SECOND = 1_000_000_000
+
+
+def _summary(log_dir: Path) -> dict | None:
+    found = glob.glob(str(log_dir / "trial-*.json"))
+    if not found:
+        return None
+    with open(found[0]) as fh:
+        return json.load(fh)
+
+
+def _wait_summary(log_dir: Path, ended: str, node: Process, timeout: float) -> dict | None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and node.proc.poll() is None:
+        try:
+            doc = _summary(log_dir)
+        except json.JSONDecodeError:
+            doc = None
+        if doc and doc["ended"] == ended:
+            return doc
+        time.sleep(0.2)
+    return None
+
+
+def _simulated(preset: str, mode: str, dt: float, horizon: float, realism: Realism = Realism()):
+    p = get_preset(preset)
+    block = 1 if horizon < 5 else max(1, round(0.01 / dt))
+    settings = Settings(
+        mode=mode,
+        dt_ctrl=dt,
+        horizon=horizon,
+        tol_position=p.tol_position,
+        tol_heading=p.tol_heading,
+        realism=realism,
+        block=block,
+        log=True,
+    )
+    m, tr = simulate(
+        settings,
+        np.array([p.x0]),
+        V=VALPHA.V,
+        v_params={"alpha": np.array([p.alpha])},
+        gains=GradientGains(p.gamma, p.k1, p.k2, p.omega),
+    )
+    return m, [np.asarray(a)[0] for a in tr]
+
+
+def _node_params(name: str, log_dir: Path, **extra) -> dict:
+    return {
+        "use_sim_time": True,
+        "pose_source": "pose",
+        "pose_topic": f"/{name}/pose",
+        "cmd_topic": f"/{name}/cmd_vel",
+        "log_dir": str(log_dir),
+        **extra,
+    }
+
+
+def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
+    """P3 in sampling mode at 100 Hz from the published start, the node following the simulated
+    Burger's /clock at 4 x real time (Burger YAML, overridden for odometry): it reaches the 3 cm /
+    0.05 rad tolerance, at the simulator's time for the same period with the driver's truncation,
+    along the simulated path."""
+    robot_params = {
+        "clock_factor": 4.0,
+        "rate_hz": 200.0,
+        "odom_topic": "/t1/odom",
+        "pose_topic": "/t1/pose",
+        "cmd_topic": "/t1/cmd_vel",
+    }
+    params = _node_params(
+        "t1",
+        tmp_path,
+        preset="P3",
+        pose_source="odom",
+        pose_topic="/t1/odom",
+        rate_hz=100.0,
+        update_on_pose=False,
+    )
+    with Process(SIM, robot_params) as robot, Process(NODE, params, params_file=BURGER_YAML) as node:
+        reached = _wait_summary(tmp_path, "reached", node, timeout=120)
+        assert node.stop(signal.SIGINT) == 0, node.output()
+        assert robot.stop(signal.SIGINT) == 0, robot.output()
+        node_out, robot_out = node.output(), robot.output()
+    assert reached is not None, node_out[-3000:]
+    assert "goal tolerance reached at t = " in node_out and "x real time" in robot_out
+    ros = _summary(tmp_path)
+    assert (
+        ros["ended"] == "SIGINT"
+        and ros["config"]["pose_source"] == "odom"
+        and ros["config"]["max_linear"] == 0.22
+    )
+    m = ros["metrics"]
+    sim, _ = _simulated("P3", "sampling", 0.01, 60.0, Realism(truncate=True))
+    t_sim = float(sim.t_conv[0])
+    assert 50.0 < t_sim < 54.0
+    # the loop over ROS adds up to a step of command latency: convergence may slip by one period (1 s)
+    assert abs(m["t_conv"] - t_sim) <= 1.5, (m, t_sim)
+    assert m["final_error"] <= 0.03 and m["final_heading"] <= 0.05
+    assert m["max_u1"] <= 0.22 + 1e-12 and m["max_u2"] <= 2.84 + 1e-12
+    assert 0 < m["saturated_fraction"] < 0.1
+    # the robot really stopped there: its last pose is the node's last pose
+    log = trial.read_trial(str(tmp_path / ros["csv"]))
+    assert np.all(log.columns["u1"][log.columns["status"] == "reached"] == 0.0)
+    from lyapopt.cli._compare import deviation, resimulate
+
+    _, path = resimulate(log.config, np.array(ros["start"]["x"]), 60.0, Realism(truncate=True))
+    c = log.columns
+    real = type(path)(
+        c["t"], np.stack([c["x1"], c["x2"], c["x3"]], 1), c["t"], np.stack([c["u1"], c["u2"]], 1)
+    )
+    assert deviation(real, path)["max_m"] < 0.03
+
+
+@pytest.mark.parametrize(
+    "mode, stamped, sig", [("sampling", True, signal.SIGINT), ("continuous", False, signal.SIGTERM)]
+)
+def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mode, stamped, sig):
+    """The driver publishes /clock and the simulator's poses; the node's command for each (pose,
+    time) equals the simulator's to 1e-12 (TwistStamped and Twist). Then SIGINT or SIGTERM: the
+    last command is zero and the node exits 0 (ROBOT.md, "Shutdown pitfall")."""
+    dt = 0.02
+    _, (t, x, u_raw, u) = _simulated("P1", mode, dt, 0.9)
+    params = _node_params(
+        "t2", tmp_path, preset="P1", mode=mode, stamped=stamped, rate_hz=1.0, pose_timeout=10.0
+    )
+    t0 = 10 * SECOND
+    with (
+        Driver(pose_topic="/t2/pose", cmd_topic="/t2/cmd_vel", stamped=stamped) as d,
+        Process(NODE, params) as node,
+    ):
+        assert d.wait_matched(), node.output()
+        d.clock(t0)
+        time.sleep(0.3)
+        start = len(d.received())
+        got = []
+        for k in range(len(t)):
+            stamp = t0 + round(t[k] * SECOND)
+            before = len(d.received())
+            d.clock(stamp)
+            time.sleep(0.02)  # the node takes the clock before the pose
+            d.pose(*x[k])
+            assert d.wait_commands(before + 1, timeout=5.0), node.output()
+            time.sleep(0.005)
+            last = d.received()[-1]
+            got.append(last)
+        moving = d.received()[-1]
+        node.send(sig)
+        assert node.wait() == 0, node.output()
+        time.sleep(0.3)
+        final = d.received()[-1]
+        out = node.output()
+    got = np.array(got)
+    if stamped:
+        assert np.all(got[:, 3] == t0 + np.round(t * SECOND)), (
+            "header stamps are the node's (simulated) clock"
+        )
+    assert np.max(np.abs(got[:, 1:3] - u)) <= 1e-12
+    assert np.any(np.abs(u_raw[:, 1]) > 2.84), "saturation is exercised"
+    assert len(d.received()) - start >= len(t)
+    log = trial.read_trial(glob.glob(str(tmp_path / "trial-*.csv"))[0])
+    c = log.columns
+    assert np.max(np.abs(c["t"][: len(t)] - t)) <= 1e-12
+    assert np.max(np.abs(np.stack([c["u1_raw"], c["u2_raw"]], 1)[: len(t)] - u_raw)) <= 1e-12
+    assert moving[1:3] != (0.0, 0.0) and final[1:3] == (0.0, 0.0), (moving, final)
+    assert f"stopped ({signal.Signals(sig).name})" in out and "Traceback" not in out
+
+
+def test_stale_pose_stops_the_robot_and_poses_bring_it_back(tmp_path):
+    """Poses stop for 0.6 s while the clock runs: every command after pose_timeout (0.2 s) is zero,
+    with a warning, and control resumes when poses return. A NaN pose is rejected, never used."""
+    params = _node_params("t3", tmp_path, preset="P1", rate_hz=100.0, pose_timeout=0.2)
+    x0 = get_preset("P1").x0
+    t0, step = 20 * SECOND, SECOND // 100
+    with Driver(pose_topic="/t3/pose", cmd_topic="/t3/cmd_vel") as d, Process(NODE, params) as node:
+        assert d.wait_matched(), node.output()
+        d.clock(t0)
+        time.sleep(0.3)
+        for k in range(210):
+            d.clock(t0 + k * step)
+            if k < 100 or k >= 160:
+                d.pose(*x0)
+            if k == 50:
+                d.pose(math.nan, 0.0, 0.0)
+            time.sleep(0.004)
+        time.sleep(0.2)
+        node.stop(signal.SIGINT)
+        out = node.output()
+    cmds = np.array([c for c in d.received() if c[3] > t0])
+    stamp, u = cmds[:, 3], cmds[:, 1:3]
+    last_pose, resume = t0 + 99 * step, t0 + 160 * step
+    before = u[stamp <= last_pose + 0.2 * SECOND]
+    stopped = u[(stamp > last_pose + 0.2 * SECOND + step) & (stamp < resume)]
+    after = u[(stamp > resume) & (stamp < t0 + 209 * step)]
+    assert np.all(np.any(before != 0, axis=1)), "moving until the pose is older than pose_timeout"
+    assert len(stopped) >= 30 and np.all(stopped == 0.0)
+    assert len(after) >= 30 and np.all(np.any(after != 0, axis=1))
+    assert np.all(np.isfinite(u))
+    assert "no valid pose for" in out and "poses are back" in out and "rejected a pose" in out
+    summary = _summary(tmp_path)
+    assert summary["updates"]["rejected_poses"] == 1 and summary["updates"]["stale_events"] == 1
+    assert summary["updates"]["stale"] >= 30
+
+
+def test_an_exception_in_the_loop_publishes_zero(tmp_path):
+    """A real fault: the trial log hits the file-size limit (as a full disk would) mid-run. The
+    node publishes zero, says why, and exits 1."""
+    params = _node_params("t4", tmp_path, preset="P1", rate_hz=100.0)
+    x0 = get_preset("P1").x0
+    t0, step = 30 * SECOND, SECOND // 200
+    with (
+        Driver(pose_topic="/t4/pose", cmd_topic="/t4/cmd_vel") as d,
+        Process(NODE, params, file_size_limit=150_000) as node,
+    ):
+        assert d.wait_matched(), node.output()
+        for k in range(4000):
+            d.clock(t0 + k * step)
+            d.pose(*x0)
+            time.sleep(0.002)
+            if node.proc.poll() is not None:
+                break
+        code = node.wait()
+        time.sleep(0.3)
+        out = node.output()
+    cmds = d.received()
+    assert code == 1, out[-2000:]
+    assert "error in the control loop, stopping the robot" in out and "File too large" in out
+    assert any(c[1:3] != (0.0, 0.0) for c in cmds) and cmds[-1][1:3] == (0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    "module, params, expected",
+    [
+        (NODE, {"rate_hz": 0.0}, "parameter 'rate_hz' must be in [1, 10000], got 0.0"),
+        (NODE, {"rate_hz": 500}, "parameter 'rate_hz' must be a double, e.g. 500.0"),
+        (NODE, {"spec": "/nonexistent/V.json"}, "parameter 'spec': /nonexistent/V.json: cannot read"),
+        (SIM, {"clock_factor": -1.0}, "parameter 'clock_factor' must be in [0, 1000], got -1.0"),
+    ],
+)
+def test_bad_parameters_stop_the_node_with_one_line(tmp_path, module, params, expected):
+    with Process(module, {"log_dir": str(tmp_path), **params} if module == NODE else params) as p:
+        code = p.wait(60)
+        lines = [line for line in p.output().splitlines() if "error" in line]
+    assert code == 2
+    assert len(lines) == 1 and expected in lines[0], lines
+
+
+def test_console_scripts_start_from_anywhere(tmp_path):
+    """pip install puts both commands on PATH; they list every parameter they declare."""
+    from lyapopt_tb3 import params, sim
+
+    for name, table in (("lyapopt-tb3", params.PARAMETERS), ("lyapopt-tb3-sim", sim.PARAMETERS)):
+        exe = shutil.which(name) or str(Path(sys.executable).parent / name)
+        out = subprocess.run([exe, "--help"], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+        assert out.returncode == 0, out.stderr
+        assert all(f"  {p.name} " in out.stdout for p in table)
