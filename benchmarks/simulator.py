@@ -4,19 +4,27 @@ Compares the jitted, vmapped simulator with a plain vectorised NumPy implementat
 step (sampling-mode gradient law, box saturation, stopping rule, exact integration, the same
 metrics), in the same run. The last line is one JSON object.
 
-    python benchmarks/simulator.py [--quick] [--batch 4096] [--T 10]
+    python benchmarks/simulator.py [--quick] [--batch 4096] [--T 10] [--devices 2]
+
+``--devices N`` splits the batch over N forced host devices (one thread each, ``shard=True``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 import time
 
 import numpy as np
 
-from controllers import GradientGains, Settings, get_preset, simulate
-from lyapopt.candidates import VALPHA
+if "--devices" in sys.argv:  # must be set before jax is imported
+    n = sys.argv[sys.argv.index("--devices") + 1]
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={n}"
+
+from controllers import GradientGains, Settings, get_preset, simulate  # noqa: E402
+from lyapopt.candidates import VALPHA  # noqa: E402
 
 
 def numpy_p1(x0: np.ndarray, steps: int, h: float, preset) -> np.ndarray:
@@ -58,19 +66,27 @@ def starts(batch: int) -> np.ndarray:
     return np.stack([0.7 * np.cos(ang), 0.7 * np.sin(ang), rng.uniform(-np.pi, np.pi, batch)], 1)
 
 
-def time_jax(batch: int, horizon: float, preset) -> tuple[float, np.ndarray]:
-    settings = Settings(horizon=horizon, tol_position=preset.tol_position)
+def time_jax(batch: int, horizon: float, preset, precision: str = "float64", repeats: int = 3):
+    """Best of ``repeats`` timed calls after one compiling call; (seconds, steps)."""
+    settings = Settings(horizon=horizon, tol_position=preset.tol_position, precision=precision)
     x0 = starts(batch)
     args = dict(
         V=VALPHA.V,
         v_params={"alpha": np.full(batch, preset.alpha)},
         gains=GradientGains(preset.gamma, preset.k1, preset.k2, preset.omega),
+        shard=SHARD,
     )
     simulate(settings, x0, **args)  # compile
-    t0 = time.perf_counter()
-    m, _ = simulate(settings, x0, **args)
-    np.asarray(m.t_conv)
-    return time.perf_counter() - t0, settings.steps
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        m, _ = simulate(settings, x0, **args)
+        np.asarray(m.t_conv)
+        best = min(best, time.perf_counter() - t0)
+    return best, settings.steps
+
+
+SHARD = False
 
 
 def main() -> None:
@@ -78,32 +94,47 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--batch", type=int, default=4096)
     ap.add_argument("--T", type=float, default=None, help="horizon, s (default 10; quick 2)")
+    ap.add_argument("--devices", type=int, default=1, help="forced host devices (shard the batch)")
     args = ap.parse_args()
+    global SHARD
+    SHARD = args.devices > 1
     horizon = args.T or (2.0 if args.quick else 10.0)
     preset = get_preset("P1")
     t_jax, steps = time_jax(args.batch, horizon, preset)
-    jax_rate = args.batch * steps / t_jax
+    t_f32, _ = time_jax(args.batch, horizon, preset, "float32")
+    jax_rate, f32_rate = args.batch * steps / t_jax, args.batch * steps / t_f32
     np_steps = min(steps, 400)
-    t0 = time.perf_counter()
-    numpy_p1(starts(args.batch), np_steps, 5e-4, preset)
-    t_np = time.perf_counter() - t0
+    t_np = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        numpy_p1(starts(args.batch), np_steps, 5e-4, preset)
+        t_np = min(t_np, time.perf_counter() - t0)
     np_rate = args.batch * np_steps / t_np
-    print(f"P1 sampling, batch {args.batch}, dt_ctrl 0.5 ms, horizon {horizon:g} s ({steps} steps)")
-    print(f"{'implementation':<16}{'seconds':>10}{'state-steps/s':>16}")
-    print(f"{'numpy':<16}{t_np:>10.3f}{np_rate:>16.3e}   ({np_steps} steps)")
-    print(f"{'jax':<16}{t_jax:>10.3f}{jax_rate:>16.3e}")
+    print(
+        f"P1 sampling, batch {args.batch}, dt_ctrl 0.5 ms, horizon {horizon:g} s ({steps} steps), "
+        f"{args.devices} device(s), {os.cpu_count()} cores; best of 3"
+    )
+    print(f"{'implementation':<22}{'seconds':>10}{'state-steps/s':>16}{'vs numpy':>10}")
+    print(f"{'numpy float64':<22}{t_np:>10.3f}{np_rate:>16.3e}{1.0:>10.2f}   ({np_steps} steps)")
+    print(f"{'jax float64':<22}{t_jax:>10.3f}{jax_rate:>16.3e}{jax_rate / np_rate:>10.2f}")
+    print(f"{'jax float32 control':<22}{t_f32:>10.3f}{f32_rate:>16.3e}{f32_rate / np_rate:>10.2f}")
     scaling = []
     if not args.quick:
-        for b, T in ((256, horizon), (1024, horizon), (4096, horizon / 2)):
-            t, s = time_jax(b, T, preset)
-            scaling.append({"batch": b, "horizon": T, "seconds": t, "steps_per_s": b * s / t})
-            print(f"  batch {b:>5}, horizon {T:>5g} s: {t:8.3f} s, {b * s / t:.3e} state-steps/s")
+        print("scaling (float64):")
+        for b in (512, 4096, 16384):
+            for T in (horizon / 5, horizon):
+                t, s = time_jax(b, T, preset, repeats=1)
+                scaling.append({"batch": b, "horizon": T, "seconds": t, "steps_per_s": b * s / t})
+                print(f"  batch {b:>6}, horizon {T:>5g} s: {t:8.3f} s, {b * s / t:.3e} state-steps/s")
     print(
         json.dumps(
             {
                 "jax_steps_per_s": jax_rate,
                 "numpy_steps_per_s": np_rate,
                 "ratio": jax_rate / np_rate,
+                "jax_float32_steps_per_s": f32_rate,
+                "ratio_float32": f32_rate / np_rate,
+                "devices": args.devices,
                 "scaling": scaling,
             }
         )

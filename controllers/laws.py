@@ -44,17 +44,24 @@ def bracket_coefficients(grad_v: jax.Array, x: jax.Array, gamma: jax.Array) -> j
     return -gamma * (Unicycle.extended_matrix_inverse(x) @ grad_v)
 
 
+def oscillation_amplitudes(a: jax.Array, gains: GradientGains) -> jax.Array:
+    """(k1 sqrt(omega |a_12|) sign(a_12), k2 sqrt(omega |a_12|)): the factors of cos(omega t) and
+    sin(omega t) in u (MATH.md section 2). Works on a of shape (3,) or (3, B)."""
+    amp = jnp.sqrt(gains.omega * jnp.abs(a[2]))
+    return jnp.stack([gains.k1 * amp * jnp.sign(a[2]), gains.k2 * amp])
+
+
+def combine(a: jax.Array, amplitudes: jax.Array, cos_sin: jax.Array) -> jax.Array:
+    """u = (a_1, a_2) + amplitudes * (cos(omega t), sin(omega t)); the simulator passes a carried
+    (cos, sin) pair, the robot node the direct one (MATH.md section 2)."""
+    return a[:2] + amplitudes * cos_sin
+
+
 def oscillating_input(a: jax.Array, t: jax.Array, gains: GradientGains) -> jax.Array:
     """u_1 = a_1 + k1 sqrt(omega |a_12|) sign(a_12) cos(omega t),
     u_2 = a_2 + k2 sqrt(omega |a_12|) sin(omega t)  (MATH.md section 2)."""
-    amp = jnp.sqrt(gains.omega * jnp.abs(a[2]))
     phase = gains.omega * t
-    return jnp.stack(
-        [
-            a[0] + gains.k1 * amp * jnp.sign(a[2]) * jnp.cos(phase),
-            a[1] + gains.k2 * amp * jnp.sin(phase),
-        ]
-    )
+    return combine(a, oscillation_amplitudes(a, gains), jnp.stack([jnp.cos(phase), jnp.sin(phase)]))
 
 
 def gradient_control(grad_v: GradV, x: jax.Array, t: jax.Array, gains: GradientGains) -> jax.Array:

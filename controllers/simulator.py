@@ -29,12 +29,15 @@ from .laws import (
     aicardi_control,
     astolfi_control,
     bracket_coefficients,
+    combine,
     oscillating_input,
+    oscillation_amplitudes,
 )
-from .robot import Limits, dead_zone, saturate, truncate_command, unicycle_step
+from .robot import Limits, dead_zone, max_turn_rate, saturate, truncate_command, unicycle_step_carried
 
 CONTROLLERS = ("gradient", "astolfi", "aicardi")
 MODES = ("sampling", "continuous")
+PRECISIONS = ("float64", "float32")
 
 
 @dataclass(frozen=True)
@@ -69,6 +72,8 @@ class Settings:
     realism: Realism = field(default_factory=Realism)
     block: int = 20  # controller updates per scan block (= logging interval)
     log: bool = False  # return one trajectory sample per block
+    precision: str = "float64"  # of the control law and the step increments (the state is float64)
+    chunk: int = 512  # runs simulated in lock step; 512 keeps the loop state in cache (benchmarks/README.md)
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -82,8 +87,12 @@ class Settings:
         for name in ("tol_position", "tol_heading"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if not (isinstance(self.block, int) and self.block >= 1):
-            raise ValueError(f"block must be an integer >= 1, got {self.block}")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"precision must be float64 or float32, got {self.precision!r}")
+        for name in ("block", "chunk"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"{name} must be an integer >= 1, got {value}")
 
     @property
     def steps(self) -> int:
@@ -125,135 +134,206 @@ class Trajectory(NamedTuple):
 
 
 class _State(NamedTuple):
-    x: jax.Array
-    a: jax.Array  # held bracket coefficients (sampling mode)
-    k: jax.Array  # update index
-    done: jax.Array
+    """The scan carry; every per-run array has the batch as its last (contiguous) axis."""
+
+    x: jax.Array  # (3, B) true state
+    phase: jax.Array  # (2, B) cos(omega t), sin(omega t), carried
+    a: jax.Array  # (3, B) held bracket coefficients (sampling mode)
+    amp: jax.Array  # (2, B) their oscillation amplitudes
+    k: jax.Array  # () update index, shared by the batch
+    done: jax.Array  # (B,)
     t_conv: jax.Array
     path: jax.Array
     effort: jax.Array
     tv: jax.Array
-    u_prev: jax.Array
-    max_u: jax.Array
-    saturated: jax.Array
-    active: jax.Array
-    pose_buf: jax.Array  # (pose delay + 1, 3)
-    cmd_buf: jax.Array  # (command delay + 1, 2)
-    key: jax.Array
+    u_prev: jax.Array  # (2, B)
+    max_u: jax.Array  # (2, B)
+    saturated: jax.Array  # (B,) int32
+    active: jax.Array  # (B,) int32
+    pose_buf: jax.Array  # (pose delay + 1, 3, B)
+    cmd_buf: jax.Array  # (command delay + 1, 2, B)
+    key: jax.Array  # (B, 2) one PRNG key per run
 
 
-def _policy(settings: Settings, grad_v: Callable, gains: Any) -> tuple[Callable, Callable]:
-    """(refresh(a, x_meas, k), command(a, x_meas, t)) for the chosen law and mode."""
+class _Step(NamedTuple):
+    """The carry of one controller update (the metrics are reduced once per block)."""
+
+    x: jax.Array
+    cs: jax.Array
+    phase: jax.Array
+    done: jax.Array
+    k: jax.Array
+    pose_buf: jax.Array
+    cmd_buf: jax.Array
+
+
+def rotate(cos_sin: jax.Array, by: jax.Array) -> jax.Array:
+    """(cos(p + d), sin(p + d)) from (cos p, sin p) and (cos d, sin d)."""
+    c, s = cos_sin
+    return jnp.stack([c * by[0] - s * by[1], s * by[0] + c * by[1]])
+
+
+def _batched(f: Callable, in_axes: tuple) -> Callable:
+    """vmap a law written for one state over the trailing batch axis (out: batch last)."""
+    return jax.vmap(f, in_axes=in_axes, out_axes=-1)
+
+
+def _laws(settings: Settings, V: Callable | None, v_params: Any, gains: Any):
+    """(coefficients(x_meas) -> a (3, B), command(x_meas, t) -> u (2, B)) for the batch."""
     if settings.controller == "astolfi":
-        return (lambda a, x, k: a), (lambda a, x, t: astolfi_control(x, gains))
+        return None, lambda x, t: _batched(astolfi_control, (1, 0))(x, gains)
     if settings.controller == "aicardi":
-        return (lambda a, x, k: a), (lambda a, x, t: aicardi_control(x, gains))
-    if settings.mode == "continuous":
-        return (lambda a, x, k: a), (
-            lambda a, x, t: oscillating_input(bracket_coefficients(grad_v(x), x, gains.gamma), t, gains)
+        return None, lambda x, t: _batched(aicardi_control, (1, 0))(x, gains)
+
+    def coefficients(x):
+        def one(prm, xx, gamma):
+            return bracket_coefficients(jax.grad(V, argnums=1)(prm, xx), xx, gamma)
+
+        return _batched(one, (0, 1, 0))(v_params, x, gains.gamma)
+
+    def continuous(x, t):
+        law = lambda prm, xx, g: oscillating_input(
+            bracket_coefficients(jax.grad(V, argnums=1)(prm, xx), xx, g.gamma), t, g
         )
+        return _batched(law, (0, 1, 0))(v_params, x, gains)
 
-    def refresh(a, x, k):
-        period = 2 * jnp.pi / gains.omega
-        # update index at which the current sampling period started
-        start = jnp.floor(k * settings.dt_ctrl / period + 1e-9)
-        due = jnp.floor((k - 1) * settings.dt_ctrl / period + 1e-9) < start
-        return jnp.where(due, bracket_coefficients(grad_v(x), x, gains.gamma), a)
-
-    return refresh, (lambda a, x, t: oscillating_input(a, t, gains))
+    return coefficients, continuous
 
 
-def run_one(settings: Settings, grad_v: Callable, gains: Any, x0: jax.Array, key: jax.Array):
-    """Simulate one closed loop; returns (Metrics, Trajectory or None)."""
+def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any, x0: jax.Array, key):
+    """Simulate B closed loops in lock step; x0 (3, B). Returns (Metrics (B,), Trajectory or None)
+    with the batch last: Trajectory fields (blocks, ..., B)."""
     h = settings.dt_ctrl
     real = settings.realism
-    dtype = x0.dtype
+    dtype = jnp.dtype(settings.precision)  # of the controller and the increments; x stays float64
+    batch = x0.shape[1]
     n_pose, n_cmd = settings.delay_steps(real.pose_latency), settings.delay_steps(real.command_latency)
     noisy = real.pose_noise > 0 or real.heading_noise > 0
-    noise_scale = jnp.array([real.pose_noise, real.pose_noise, real.heading_noise], dtype)
-    refresh, command = _policy(settings, grad_v, gains)
+    noise_scale = jnp.array([real.pose_noise, real.pose_noise, real.heading_noise], dtype)[:, None]
+    exact_gains = gains  # float64: the sampling schedule and the oscillation phase
+    gains = type(gains)(*(g.astype(dtype) for g in gains))
+    coefficients, command = _laws(settings, V, v_params, gains)
     sampling = settings.controller == "gradient" and settings.mode == "sampling"
+    series = 0.5 * max_turn_rate(settings.limits) * h <= 0.01
+    tol_p2 = settings.tol_position**2
+    gradient = settings.controller == "gradient"
+    if gradient:
+        step_angle = exact_gains.omega * h
+        step_rotation = jnp.stack([jnp.cos(step_angle), jnp.sin(step_angle)]).astype(dtype)
+        period_updates = jnp.round(2 * jnp.pi / step_angle).astype(jnp.int32)
 
-    def step(s: _State, noise):
-        t = s.k * h
-        if n_pose:
-            pose_buf = s.pose_buf.at[s.k % (n_pose + 1)].set(s.x)
-            x_meas = pose_buf[(s.k + 1) % (n_pose + 1)]
-        else:
-            pose_buf, x_meas = s.pose_buf, s.x
-        if noisy:
-            x_meas = x_meas + noise_scale * noise
-        reached = (jnp.hypot(x_meas[0], x_meas[1]) <= settings.tol_position) & (
-            jnp.abs(x_meas[2]) <= settings.tol_heading
-        )
-        newly = reached & ~s.done
-        done = s.done | reached
-        a = s.a  # sampling mode: refreshed once per block, at the block's first update
-        u_raw = jnp.where(done, 0.0, command(a, x_meas, t))
-        u_sat = saturate(u_raw, settings.limits)
-        u_out = truncate_command(u_sat) if real.truncate else u_sat
-        if real.dead_zone > 0:
-            u_out = dead_zone(u_out, real.dead_zone, settings.limits.separation)
-        if n_cmd:
-            cmd_buf = s.cmd_buf.at[s.k % (n_cmd + 1)].set(u_out)
-            u = cmd_buf[(s.k + 1) % (n_cmd + 1)]
-        else:
-            cmd_buf, u = s.cmd_buf, u_out
-        x = unicycle_step(s.x, u, h)
-        moving = ~done
-        new = _State(
-            x=x,
-            a=a,
-            k=s.k + 1,
-            done=done,
-            t_conv=jnp.where(newly, t, s.t_conv),
-            path=s.path + jnp.abs(u[0]) * h,
-            effort=s.effort + (u[0] ** 2 + u[1] ** 2) * h,
-            tv=s.tv + jnp.abs(u[0] - s.u_prev[0]),
-            u_prev=u,
-            max_u=jnp.maximum(s.max_u, jnp.abs(u)),
-            saturated=s.saturated + (moving & jnp.any(jnp.abs(u_sat - u_raw) > 1e-12)),
-            active=s.active + moving,
-            pose_buf=pose_buf,
-            cmd_buf=cmd_buf,
-            key=s.key,
-        )
-        return new, (u_raw, u)
+    def measured(s: _State, noise):
+        """The pose the controller sees at update k: delayed, noisy."""
+        x_meas = s.pose_buf[(s.k + 1) % (n_pose + 1)] if n_pose else s.x
+        return (x_meas + noise_scale * noise if noisy else x_meas).astype(dtype)
+
+    def step_fn(a: jax.Array, amp: jax.Array):
+        """One controller update; a and amp are held over the block (sampling mode)."""
+
+        def step(s: _Step, noise):
+            t = s.k * h
+            pose_buf = s.pose_buf.at[s.k % (n_pose + 1)].set(s.x) if n_pose else s.pose_buf
+            s = s._replace(pose_buf=pose_buf)
+            x_meas = measured(s, noise)
+            reached = (x_meas[0] ** 2 + x_meas[1] ** 2 <= tol_p2) & (
+                jnp.abs(x_meas[2]) <= settings.tol_heading
+            )
+            newly = reached & ~s.done
+            done = s.done | reached
+            u_law = combine(a, amp, s.phase) if sampling else command(x_meas, t)
+            u_raw = jnp.where(done, 0.0, u_law)
+            u_sat = saturate(u_raw, settings.limits)
+            u_out = truncate_command(u_sat) if real.truncate else u_sat
+            if real.dead_zone > 0:
+                u_out = dead_zone(u_out, real.dead_zone, settings.limits.separation)
+            if n_cmd:
+                cmd_buf = s.cmd_buf.at[s.k % (n_cmd + 1)].set(u_out)
+                u = cmd_buf[(s.k + 1) % (n_cmd + 1)]
+            else:
+                cmd_buf, u = s.cmd_buf, u_out
+            u = jax.lax.optimization_barrier(u)
+            x, cs = unicycle_step_carried(s.x, s.cs, u, h, series)
+            phase = rotate(s.phase, step_rotation) if gradient else s.phase
+            clipped = (u_sat[0] != u_raw[0]) | (u_sat[1] != u_raw[1])
+            # per-update flags for the block's metrics: 1 saturated, 2 moving, 4 newly converged
+            flags = (
+                (clipped & ~done).astype(jnp.int8) + 2 * (~done).astype(jnp.int8) + 4 * newly.astype(jnp.int8)
+            )
+            new = _Step(x=x, cs=cs, phase=phase, done=done, k=s.k + 1, pose_buf=pose_buf, cmd_buf=cmd_buf)
+            return new, (u, flags, u_raw) if settings.log else (u, flags)
+
+        return step
 
     def block(s: _State, _):
         t0, x_start = s.k * h, s.x
+        # the carried trigonometric pairs restart from their exact values at every block
+        cs = jnp.stack([jnp.cos(s.x[2]), jnp.sin(s.x[2])]).astype(dtype)
+        if gradient:
+            angle = exact_gains.omega * t0
+            phase = jnp.stack([jnp.cos(angle), jnp.sin(angle)]).astype(dtype)
+        else:
+            phase = s.phase
         if noisy:
-            key, sub = jax.random.split(s.key)
-            noise = jax.random.normal(sub, (settings.block, 3), dtype)
-            s = s._replace(key=key)
+            # one key per run, so a run's noise does not depend on the rest of the batch
+            split = jax.vmap(jax.random.split)(s.key)
+            noise = jax.vmap(lambda k: jax.random.normal(k, (settings.block, 3), dtype))(split[:, 1])
+            noise = jnp.moveaxis(noise, 0, -1)
+            s = s._replace(key=split[:, 0])
         else:
             noise = jnp.zeros((settings.block, 0), dtype)
+        loop = _Step(x=s.x, cs=cs, phase=phase, done=s.done, k=s.k, pose_buf=s.pose_buf, cmd_buf=s.cmd_buf)
+        a = s.a
         if sampling:
-            # the pose the first update of this block sees (same delay and noise as in step)
-            x_meas = s.pose_buf[(s.k + 1) % (n_pose + 1)] if n_pose else s.x
-            if noisy:
-                x_meas = x_meas + noise_scale * noise[0]
-            s = s._replace(a=jnp.where(s.done, s.a, refresh(s.a, x_meas, s.k)))
-        s, (u_raw, u) = jax.lax.scan(step, s, noise)
-        out = Trajectory(t0, x_start, u_raw[0], u[0]) if settings.log else None
-        return s, out
+            # a(x) is due when a sampling period starts within this block; periods are whole
+            # multiples of the block, so that is the block's first update (checked in simulate)
+            due = (s.k % period_updates == 0) & ~s.done
+            first = loop._replace(pose_buf=loop.pose_buf.at[s.k % (n_pose + 1)].set(s.x)) if n_pose else loop
+            a = jnp.where(due, coefficients(measured(first, noise[0] if noisy else None)), s.a)
+        amp = oscillation_amplitudes(a, gains) if sampling else s.amp
+        loop, out = jax.lax.scan(step_fn(a, amp), loop, noise)
+        u, flags = out[0], out[1]  # (block, 2, B), (block, B)
+        newly = (flags & 4) > 0
+        first_hit = jnp.argmax(newly, axis=0)
+        u1 = u[:, 0]
+        s = s._replace(
+            x=loop.x,
+            phase=loop.phase,
+            a=a,
+            amp=amp,
+            k=loop.k,
+            done=loop.done,
+            pose_buf=loop.pose_buf,
+            cmd_buf=loop.cmd_buf,
+            t_conv=jnp.where(jnp.any(newly, axis=0), t0 + first_hit * h, s.t_conv),
+            path=s.path + jnp.sum(jnp.abs(u1), axis=0) * h,
+            effort=s.effort + jnp.sum(u[:, 0] ** 2 + u[:, 1] ** 2, axis=0) * h,
+            tv=s.tv + jnp.abs(u1[0] - s.u_prev[0]) + jnp.sum(jnp.abs(jnp.diff(u1, axis=0)), axis=0),
+            u_prev=u[-1],
+            max_u=jnp.maximum(s.max_u, jnp.max(jnp.abs(u), axis=0)),
+            saturated=s.saturated + jnp.sum((flags & 1) > 0, axis=0, dtype=jnp.int32),
+            active=s.active + jnp.sum((flags & 2) > 0, axis=0, dtype=jnp.int32),
+        )
+        traj = Trajectory(t0, x_start, out[2][0], u[0]) if settings.log else None
+        return s, traj
 
-    zero = jnp.zeros((), dtype)
+    zero = jnp.zeros((batch,), x0.dtype)
     init = _State(
         x=x0,
-        a=jnp.zeros(3, dtype),
+        phase=jnp.stack([jnp.ones((batch,), dtype), jnp.zeros((batch,), dtype)]),
+        a=jnp.zeros((3, batch), dtype),
+        amp=jnp.zeros((2, batch), dtype),
         k=jnp.zeros((), jnp.int32),
-        done=jnp.zeros((), bool),
-        t_conv=jnp.full((), jnp.inf, dtype),
+        done=jnp.zeros((batch,), bool),
+        t_conv=jnp.full((batch,), jnp.inf, x0.dtype),
         path=zero,
         effort=zero,
         tv=zero,
-        u_prev=jnp.zeros(2, dtype),
-        max_u=jnp.zeros(2, dtype),
-        saturated=jnp.zeros((), jnp.int32),
-        active=jnp.zeros((), jnp.int32),
-        pose_buf=jnp.broadcast_to(x0, (n_pose + 1, 3)),
-        cmd_buf=jnp.zeros((n_cmd + 1, 2), dtype),
+        u_prev=jnp.zeros((2, batch), dtype),
+        max_u=jnp.zeros((2, batch), x0.dtype),
+        saturated=jnp.zeros((batch,), jnp.int32),
+        active=jnp.zeros((batch,), jnp.int32),
+        pose_buf=jnp.broadcast_to(x0, (n_pose + 1, 3, batch)),
+        cmd_buf=jnp.zeros((n_cmd + 1, 2, batch), dtype),
         key=key,
     )
     s, traj = jax.lax.scan(block, init, None, length=settings.blocks)
@@ -269,15 +349,33 @@ def run_one(settings: Settings, grad_v: Callable, gains: Any, x0: jax.Array, key
         max_u2=s.max_u[1],
         saturated_fraction=s.saturated / jnp.maximum(s.active, 1),
     )
+    if traj is not None:
+        # (blocks, ..., B) -> (B, blocks, ...)
+        traj = Trajectory(
+            jnp.broadcast_to(traj.t, (batch, settings.blocks)),
+            *(jnp.moveaxis(a, -1, 0) for a in traj[1:]),
+        )
     return metrics, traj
 
 
-def _simulate(settings: Settings, V: Callable, v_params: Any, gains: Any, x0: jax.Array, keys: jax.Array):
-    def one(prm, g, x, key):
-        grad_v = (lambda xx: jax.grad(V, argnums=1)(prm, xx)) if V is not None else None
-        return run_one(settings, grad_v, g, x, key)
+def _simulate(settings: Settings, V: Callable, v_params: Any, gains: Any, x0: jax.Array, key: jax.Array):
+    """Runs in chunks of ``settings.chunk`` (lax.map), each chunk in lock step, batch last."""
+    batch = x0.shape[0]
+    chunk = min(batch, settings.chunk)
+    if batch <= chunk:
+        return run_batch(settings, V, v_params, gains, x0.T, key)
+    pad = (-batch) % chunk
+    inputs = (v_params, gains, x0, key)
+    if pad:
+        inputs = jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]), inputs)
+    chunks = jax.tree.map(lambda a: a.reshape((-1, chunk) + a.shape[1:]), inputs)
 
-    return jax.vmap(one)(v_params, gains, x0, keys)
+    def one(c):
+        prm, g, x, k = c
+        return run_batch(settings, V, prm, g, x.T, k)
+
+    out = jax.lax.map(one, chunks)
+    return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:])[:batch], out)
 
 
 _simulate_jit = jax.jit(_simulate, static_argnums=(0, 1))
@@ -329,11 +427,12 @@ def simulate(
     Returns:
         Metrics with arrays of shape (B,), and the Trajectory (B, blocks, ...) when settings.log.
     """
-    x0 = jnp.asarray(x0, dtype=jnp.result_type(float))
+    x0 = jnp.asarray(x0, dtype=jnp.float64)
     if x0.ndim != 2 or x0.shape[1] != 3:
         raise ValueError(f"x0 must have shape (B, 3), got {x0.shape}")
     batch = x0.shape[0]
-    gains = type(gains)(*(jnp.broadcast_to(jnp.asarray(g, x0.dtype), (batch,)) for g in gains))
+    dtype = jnp.dtype(settings.precision)
+    gains = type(gains)(*(jnp.broadcast_to(jnp.asarray(g, jnp.float64), (batch,)) for g in gains))
     if settings.controller == "gradient":
         if V is None:
             raise ValueError("the gradient controller needs V and v_params")
@@ -353,6 +452,7 @@ def simulate(
     else:
         V, v_params = None, jnp.zeros((batch,), x0.dtype)
     keys = jax.random.split(jax.random.PRNGKey(seed), batch)
+    v_params = jax.tree.map(lambda a: jnp.asarray(a, dtype), v_params)
     args = (v_params, gains, x0, keys)
     if shard and jax.device_count() > 1:
         args = shard_batch(args, batch)

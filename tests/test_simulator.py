@@ -348,3 +348,70 @@ def test_controller_section_is_validated(change, message):
     with pytest.raises(vfile.VFileError) as err:
         vfile.parse_controller(doc)
     assert message in str(err.value)
+
+
+@given(num, num, num, st.floats(-0.3, 0.3), st.floats(-4.2, 4.2), st.sampled_from([1e-4, 5e-4, 2e-3]))
+def test_carried_step_matches_the_exact_step(x1, x2, x3, u1, u2, h):
+    """unicycle_step_carried (series, cos/sin carried) = unicycle_step to float64 rounding."""
+    from controllers.robot import unicycle_step_carried
+
+    x = jnp.array([x1, x2, x3])
+    cs = jnp.array([np.cos(x3), np.sin(x3)])
+    u = jnp.array([u1, u2])
+    ref = np.asarray(unicycle_step(x, u, h))
+    got, cs_new = unicycle_step_carried(x, cs, u, h)
+    assert np.all(np.abs(np.asarray(got) - ref) <= 4e-16 * (1 + np.abs(ref)))
+    np.testing.assert_allclose(np.asarray(cs_new), [np.cos(ref[2]), np.sin(ref[2])], atol=2e-15)
+
+
+def _ring_runs(settings, preset=P1, n=7):
+    from controllers.scoring import ring_starts
+
+    x0 = ring_starts(n)
+    return simulate(
+        settings,
+        x0,
+        V=VALPHA.V,
+        v_params={"alpha": np.full(n, preset.alpha)},
+        gains=GradientGains(preset.gamma, preset.k1, preset.k2, preset.omega),
+    )[0]
+
+
+def test_chunked_batch_equals_one_chunk():
+    full = _ring_runs(Settings(horizon=4.0))
+    chunked = _ring_runs(Settings(horizon=4.0, chunk=3))  # 7 runs: chunks of 3, 3 and 1 + 2 padding
+    for name in full._fields:
+        np.testing.assert_array_equal(np.asarray(getattr(full, name)), np.asarray(getattr(chunked, name)))
+
+
+@pytest.mark.parametrize("mode,t_tol,rel_tol", [("sampling", 1e-9, 1e-6), ("continuous", 0.01, 0.02)])
+def test_float32_control_changes_metrics_within_the_stated_tolerance(mode, t_tol, rel_tol):
+    """precision="float32" (README: sampling mode t_conv identical, other metrics within 1e-6;
+    continuous mode t_conv within 0.01 s, other metrics within 2%; measured 2e-3 s and 1.0%)."""
+    p3 = get_preset("P3")
+    kw = dict(mode=mode, horizon=50.0, tol_position=p3.tol_position)
+    m64 = _ring_runs(Settings(**kw), p3)
+    m32 = _ring_runs(Settings(precision="float32", **kw), p3)
+    t64, t32 = np.asarray(m64.t_conv), np.asarray(m32.t_conv)
+    assert np.isfinite(t64).sum() >= 3 and np.array_equal(np.isfinite(t64), np.isfinite(t32))
+    fin = np.isfinite(t64)
+    assert np.max(np.abs(t64[fin] - t32[fin])) <= t_tol
+    for name in ("path_length", "effort", "chattering", "final_error"):
+        a, b = np.asarray(getattr(m64, name)), np.asarray(getattr(m32, name))
+        assert np.max(np.abs(b - a) / np.maximum(np.abs(a), 1e-3)) <= rel_tol, name
+
+
+def test_published_presets_regression():
+    """t_conv from the published start at 0.5 ms, as the first (vmapped, per-field) simulator
+    measured them; the batch-last rewrite reproduces them exactly (path lengths to 1e-13 in
+    sampling mode). Guards every change of the simulator's arithmetic."""
+    expected = {
+        ("P1", "sampling"): 49.0595,
+        ("P2", "sampling"): 50.0665,
+        ("P3", "sampling"): 45.823,
+        ("P3", "continuous"): 40.652,
+    }
+    for (name, mode), t in expected.items():
+        p = get_preset(name)
+        m, _ = run(mode=mode, horizon=55.0, preset=p)
+        assert float(m.t_conv[0]) == pytest.approx(t, abs=1e-6), (name, mode)
