@@ -245,7 +245,8 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             u_sat = saturate(u_raw, settings.limits)
             u_out = truncate_command(u_sat) if real.truncate else u_sat
             if real.dead_zone > 0:
-                u_out = dead_zone(u_out, real.dead_zone, settings.limits.separation)
+                # a stopped wheel must not push the other past the limits: saturate again
+                u_out = saturate(dead_zone(u_out, real.dead_zone, settings.limits.separation), settings.limits)
             if n_cmd:
                 cmd_buf = s.cmd_buf.at[s.k % (n_cmd + 1)].set(u_out)
                 u = cmd_buf[(s.k + 1) % (n_cmd + 1)]
