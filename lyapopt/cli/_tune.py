@@ -74,6 +74,12 @@ def add_parser(sub) -> None:
     p.add_argument("--history", help="history CSV (default: OUT with .history.csv)")
     p.add_argument("--plot", help="history plot PNG (default: OUT with .history.png)")
     p.add_argument("--format", choices=("table", "json"), default="table", help="report on stdout")
+    p.add_argument(
+        "--distributed",
+        action="store_true",
+        help="multi-host: call jax.distributed.initialize() first (Slurm/Open MPI detected, else "
+        "JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES, JAX_PROCESS_ID); process 0 writes the outputs",
+    )
 
 
 def _ranged(text: str, flag: str, lo: float, hi: float, *, open_lo: bool = False) -> float:
@@ -184,17 +190,53 @@ def _progress_bar(budget: float):
     return bar, update
 
 
+def _initialize_distributed() -> bool:
+    """Join the multi-host JAX cluster; True on the process that writes the outputs."""
+    import jax
+
+    env = {
+        k: os.environ.get(f"JAX_{k.upper()}") for k in ("coordinator_address", "num_processes", "process_id")
+    }
+    if all(env.values()):
+        jax.distributed.initialize(
+            env["coordinator_address"], int(env["num_processes"]), int(env["process_id"])
+        )
+    else:
+        jax.distributed.initialize()  # Slurm, Open MPI and TPU pods are detected
+    return jax.process_index() == 0
+
+
+def _shared_clock():
+    """Process 0's clock on every process, so that all processes stop and race alike."""
+    import time
+
+    import numpy as np
+    from jax.experimental import multihost_utils
+
+    return lambda: float(multihost_utils.broadcast_one_to_all(np.float64(time.perf_counter())))
+
+
 def run(args: argparse.Namespace) -> int:
     from ..tune import report, tune
 
     space, objective, opts, paths, horizon = _options(args)
     for key, flag in (("out", "--out"), ("report", "--report"), ("history", "--history"), ("plot", "--plot")):
         check_writable(paths[key], flag)
-    bar, update = _progress_bar(opts.budget_s)
+    writer, clock = True, None
+    if args.distributed:
+        writer = _initialize_distributed()
+        clock = _shared_clock()
+    bar, update = _progress_bar(opts.budget_s) if writer else (None, None)
     try:
-        result = tune(space, objective, opts, progress=update)
+        result = tune(space, objective, opts, progress=update, **({"clock": clock} if clock else {}))
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
+    full = dataclasses.replace(objective, horizon=horizon)
+    if not writer:
+        # the report's simulations are sharded too: run them alongside process 0, write nothing
+        report.report_rows(full, result.configs, result.mode, horizon=horizon)
+        return 0
     command = sys.argv[1:] if sys.argv[1:2] == ["tune"] else ["tune"]
     search = _search_section(result, objective, opts, args, horizon)
     vfile_doc = report.document(result, objective, space.kappa_max, command, search)
@@ -206,7 +248,6 @@ def run(args: argparse.Namespace) -> int:
     if result.interrupted:
         print(f"lyapopt: interrupted: wrote the best so far to {paths['out']}", file=sys.stderr)
         return 130
-    full = dataclasses.replace(objective, horizon=horizon)
     rows = report.report_rows(full, result.configs, result.mode, horizon=horizon)
     met = report.targets_met(rows, objective.limits)
     budget_curve = {

@@ -120,13 +120,16 @@ def tune(
     objective: Objective,
     opts: TuneOptions = TuneOptions(),
     progress: Callable[[dict[str, Any]], None] | None = None,
+    clock: Callable[[], float] = time.perf_counter,
 ) -> TuneResult:
     """Minimise the objective over the space within ``opts.budget_s`` seconds (module docstring).
 
-    ``progress`` is called with each history row. Returns the best configuration found so far,
-    also when interrupted (Ctrl-C) or when the first generations fail.
+    ``progress`` is called with each history row. ``clock`` (s) decides the budget and the race;
+    on several hosts pass one that every process reads alike (process 0's clock), so that all
+    run the same generations. Returns the best configuration found so far, also when
+    interrupted (Ctrl-C) or when the first generations fail.
     """
-    t0 = time.perf_counter()
+    t0 = clock()
     rng = np.random.default_rng(opts.seed)
     u0 = space.to_unit(space.encode(gamma=opts.gamma0, k1=opts.k10, eps=opts.eps0))
     live = {
@@ -148,7 +151,7 @@ def tune(
     interrupted = False
     try:
         while True:
-            elapsed = time.perf_counter() - t0
+            elapsed = clock() - t0
             if elapsed + last_duration > opts.budget_s and gen > 0:
                 break
             if opts.max_generations is not None and gen >= opts.max_generations:
@@ -157,7 +160,7 @@ def tune(
                 winner = min(live, key=lambda m: mode_best[m])
                 live = {winner: live[winner]}
             inst = list(live.values())[gen % len(live)]
-            start = time.perf_counter()
+            start = clock()
             units = np.array([inst.cma.ask() for _ in range(inst.cma.population_size)])
             zs = space.from_unit(units)
             configs = space.decode(zs, inst.mode)
@@ -186,8 +189,8 @@ def tune(
                     "configs": _take(configs, i),
                     "ev": _take_ev(ev, i),
                 }
-            last_duration = time.perf_counter() - start
-            row = _row(gen, time.perf_counter() - t0, inst, ev, best, failed)
+            last_duration = clock() - start
+            row = _row(gen, clock() - t0, inst, ev, best, failed)
             history.append(row)
             if progress is not None:
                 progress(row)
@@ -211,7 +214,7 @@ def tune(
         history=history,
         generations=gen,
         evaluations=evaluations,
-        seconds=time.perf_counter() - t0,
+        seconds=clock() - t0,
         interrupted=interrupted,
         mode_best=mode_best,
     )

@@ -1,0 +1,313 @@
+"""lyapopt tune: start sets, the search space, the robust objective against hand computations,
+CMA-ES on a known bad configuration, the written V file, and the command line."""
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from controllers import GradientGains, Realism, Settings, simulate
+from lyapopt import vfile
+from lyapopt.candidates import QUADRATIC
+from lyapopt.cli import main
+from lyapopt.tune import (
+    ROBOT,
+    Objective,
+    Space,
+    TuneOptions,
+    effective_times,
+    evaluate,
+    get_starts,
+    realism_samples,
+    ring32,
+    tune,
+)
+from lyapopt.tune.objective import STATISTICS
+from lyapopt.tune.report import best_at, targets_met
+from lyapopt.tune.space import quantise_eps
+
+FOUR = np.array([[0.3, 0.0, 0.0], [0.0, 0.3, np.pi / 2], [-0.3, 0.0, np.pi], [0.0, -0.3, -np.pi / 2]])
+
+
+def test_ring32_is_eight_positions_times_four_headings():
+    s = ring32()
+    assert s.shape == (32, 3)
+    np.testing.assert_allclose(np.hypot(s[:, 0], s[:, 1]), 0.707, atol=1e-12)
+    angles = np.round(np.degrees(np.arctan2(s[:, 1], s[:, 0]))) % 360
+    assert sorted(set(angles)) == [0, 45, 90, 135, 180, 225, 270, 315]
+    headings = np.round(np.degrees(s[:, 2]))
+    assert sorted(set(headings)) == [-90, 0, 90, 180]
+    assert len({tuple(r) for r in np.round(s, 9)}) == 32  # all distinct
+    assert np.array_equal(get_starts("ring32"), s)
+
+
+def test_starts_from_csv_and_bad_csv(tmp_path):
+    good = tmp_path / "s.csv"
+    good.write_text("x,y,theta\n0.5,0,0\n-0.2,0.1,1.5\n")
+    np.testing.assert_array_equal(get_starts(str(good)), [[0.5, 0, 0], [-0.2, 0.1, 1.5]])
+    bad = tmp_path / "bad.csv"
+    bad.write_text("0.5,0\n")
+    with pytest.raises(ValueError, match="row 1"):
+        get_starts(str(bad))
+    with pytest.raises(ValueError, match="unknown start set"):
+        get_starts("ring33")
+
+
+def test_effective_times_by_hand():
+    settings = Settings(horizon=20.0, tol_position=0.005, tol_heading=0.05)
+    t = np.array([3.0, np.inf, np.inf, np.inf])
+    err = np.array([0.001, 0.5, 0.004, 0.05])
+    head = np.array([0.0, 0.0, 0.5, 0.01])
+    # d = 100 -> 20 (1 + 2); d = 10 (heading) -> 20 (1 + 1); d = 10 (position) -> 40
+    np.testing.assert_allclose(effective_times(t, err, head, settings), [3.0, 60.0, 40.0, 40.0])
+    # a run that ends inside the tolerance without having been seen there counts the horizon
+    assert effective_times(np.array([np.inf]), np.array([0.001]), np.array([0.0]), settings)[0] == 20.0
+
+
+def test_statistics_by_hand():
+    t = np.array([[1.0, 2, 3, 4, 5, 6, 7, 8]])
+    assert STATISTICS["cvar"](t)[0] == 7.5  # mean of the worst quarter: (7 + 8) / 2
+    assert STATISTICS["worst"](t)[0] == 8
+    assert STATISTICS["median"](t)[0] == 4.5
+    assert STATISTICS["p90"](t)[0] == pytest.approx(7.3)
+
+
+def test_space_decodes_to_a_normalised_constrained_v_and_valid_gains():
+    space = Space(kappa_max=16.0, dt_ctrl=0.002, block=5)
+    rng = np.random.default_rng(0)
+    z = space.from_unit(rng.uniform(size=(500, space.dim)))
+    for mode, grid in (("sampling", 0.01), ("continuous", 0.002)):
+        c = space.decode(z, mode)
+        lam = np.stack([c.v_params[f"l{i}"] for i in (1, 2, 3)], axis=1)
+        np.testing.assert_allclose(lam.max(axis=1), 1.0)
+        assert np.all(lam.max(axis=1) / lam.min(axis=1) <= 16.0 * (1 + 1e-12))
+        np.testing.assert_allclose(c.k1 * c.k2, 4.0, rtol=1e-14)
+        steps = c.eps / grid
+        np.testing.assert_allclose(steps, np.round(steps), atol=1e-9)
+        np.testing.assert_allclose(c.omega * c.eps, 2 * np.pi)
+    z0 = space.encode(gamma=2.5, k1=0.5, eps=0.37, eigenvalues=(1.0, 0.25, 0.5))
+    c = space.decode(z0, "sampling")
+    assert (c.gamma[0], c.k1[0], c.k2[0]) == pytest.approx((2.5, 0.5, 8.0))
+    assert c.eps[0] == pytest.approx(0.37)
+    assert [c.v_params[f"l{i}"][0] for i in (1, 2, 3)] == pytest.approx([1.0, 0.25, 0.5])
+    assert quantise_eps(np.array([0.001]), 0.01)[0] == 0.01  # never below one grid step
+
+
+def test_realism_samples_are_fixed_and_start_with_the_robot():
+    a, b = realism_samples(5, 3, 0.002), realism_samples(5, 3, 0.002)
+    assert a == b and a[0] == ROBOT and len(set(a)) == 5
+    for r in a:
+        assert r.truncate
+        for lat in (r.pose_latency, r.command_latency):
+            assert abs(lat / 0.002 - round(lat / 0.002)) < 1e-9
+        assert 0 <= r.pose_noise <= 0.002 and 0 <= r.dead_zone <= 0.005
+    assert realism_samples(5, 4, 0.002) != a
+
+
+def _hand_value(objective, configs, mode):
+    """The objective recomputed from plain simulate calls, one per start and sample."""
+    per_config = []
+    for c in range(len(configs.gamma)):
+        t_eff, chat = [], []
+        for i, realism in enumerate(objective.realism):
+            settings = Settings(
+                mode=mode, dt_ctrl=objective.dt_ctrl, horizon=objective.horizon, realism=realism, block=5
+            )
+            n = len(objective.starts)
+            params = {k: np.full(n, v[c]) for k, v in configs.v_params.items()}
+            gains = GradientGains(*(np.full(n, g[c]) for g in configs[1:5]))
+            m, _ = simulate(settings, objective.starts, V=QUADRATIC.V, v_params=params, gains=gains, seed=i)
+            t = np.asarray(m.t_conv)
+            d = np.maximum(np.asarray(m.final_error) / 0.005, np.asarray(m.final_heading) / 0.05)
+            t_eff += [
+                t[j] if np.isfinite(t[j]) else objective.horizon * (1 + math.log10(max(d[j], 1)))
+                for j in range(n)
+            ]
+            chat += list(np.asarray(m.chattering))
+        worst = sorted(t_eff)[-math.ceil(len(t_eff) / 4) :]
+        per_config.append(sum(worst) / len(worst) + objective.chattering_weight * float(np.median(chat)))
+    return np.array(per_config)
+
+
+def test_objective_equals_a_hand_computation_from_simulate():
+    space = Space()
+    objective = Objective(starts=FOUR, horizon=4.0, chattering_weight=0.5)
+    z = np.stack(
+        [
+            space.encode(gamma=3.0, k1=0.5, eps=1.0),
+            space.encode(gamma=0.05, k1=0.5, eps=1.0, eigenvalues=(1, 0.5, 0.25), rotation=(0.1, 0.2, 0.3)),
+        ]
+    )
+    configs = space.decode(z, "continuous")
+    ev = evaluate(objective, configs, "continuous")
+    np.testing.assert_allclose(ev.value, _hand_value(objective, configs, "continuous"), rtol=1e-12)
+    assert ev.t_eff.shape == (2, 4)
+    assert ev.converged[0] > ev.converged[1]  # gamma 0.05 does not reach 5 mm in 4 s
+    # with two realism samples the runs are pooled per configuration (noise-free samples: the
+    # noise of a run depends on its place in the batch, which the hand computation does not share)
+    obj2 = Objective(
+        starts=FOUR[:2], horizon=3.0, realism=(Realism(), Realism(truncate=True, pose_latency=0.01))
+    )
+    ev2 = evaluate(obj2, configs, "continuous")
+    assert ev2.t_eff.shape == (2, 4)
+    np.testing.assert_allclose(ev2.value, _hand_value(obj2, configs, "continuous"), rtol=1e-12)
+
+
+def test_cma_improves_a_known_bad_configuration():
+    space = Space()
+    objective = Objective(starts=FOUR, horizon=6.0)
+    bad = dict(gamma0=0.02, k10=0.5, eps0=1.0)
+    start = evaluate(
+        objective, space.decode(space.encode(gamma=0.02, k1=0.5, eps=1.0), "continuous"), "continuous"
+    )
+    assert start.converged[0] == 0
+    opts = TuneOptions(budget_s=1e6, modes=("continuous",), population=8, max_generations=12, seed=1, **bad)
+    result = tune(space, objective, opts)
+    assert result.generations == 12 and len(result.history) == 12
+    assert result.value < 0.6 * start.value[0]
+    assert result.evaluation.converged[0] >= 2
+    # the best so far never increases and matches the kept configuration
+    best = [r["best"] for r in result.history]
+    assert all(b1 <= b0 for b0, b1 in zip(best, best[1:])) and best[-1] == result.value
+    again = evaluate(objective, result.configs, result.mode)
+    assert again.value[0] == result.value
+
+
+def test_modes_race_then_the_better_one_goes_on():
+    space = Space()
+    objective = Objective(starts=FOUR[:2], horizon=3.0)
+    opts = TuneOptions(budget_s=8.0, race_fraction=0.4, population=4, seed=0)
+    result = tune(space, objective, opts)
+    early = {r["mode"] for r in result.history if r["seconds"] < 0.3 * 8.0}
+    assert early == {"sampling", "continuous"}
+    late = {r["mode"] for r in result.history if r["seconds"] > 0.4 * 8.0 + 1.0}
+    winner = min(result.mode_best, key=result.mode_best.get)
+    assert late == {winner}
+    assert result.seconds < 8.0 + 5.0  # the budget ends the search
+    assert best_at(result.history, 0.0) == math.inf and best_at(result.history, 1e9) == result.value
+
+
+def test_ctrl_c_returns_the_best_so_far():
+    space = Space()
+    objective = Objective(starts=FOUR[:2], horizon=2.0)
+
+    def interrupt(row):
+        if row["generation"] == 2:
+            raise KeyboardInterrupt
+
+    result = tune(space, objective, TuneOptions(modes=("continuous",), population=4), progress=interrupt)
+    assert result.interrupted and len(result.history) == 3
+    assert result.value == min(r["gen_best"] for r in result.history)
+
+
+def test_targets_check():
+    from controllers.robot import Limits
+
+    row = dict(
+        config="tuned",
+        model="ideal",
+        converged=32,
+        starts=32,
+        median_t_conv=7.9,
+        worst_t_conv=11.9,
+        max_u1=0.22,
+        max_u2=2.84,
+    )
+    assert targets_met([row], Limits()) == {"ideal": True}
+    assert targets_met([{**row, "worst_t_conv": 12.1}], Limits()) == {"ideal": False}
+    assert targets_met([{**row, "converged": 31}], Limits()) == {"ideal": False}
+    assert targets_met(
+        [{**row, "model": "robot", "median_t_conv": 11.0, "worst_t_conv": 50.0}], Limits()
+    ) == {"robot": True}
+
+
+def test_cli_writes_a_v_file_that_resimulates_to_the_report(tmp_path, capsys):
+    starts = tmp_path / "one.csv"
+    starts.write_text("-0.3,-0.3,0\n")
+    out = tmp_path / "t.json"
+    code = main(
+        [
+            "tune",
+            "--budget-s",
+            "4",
+            "--starts",
+            str(starts),
+            "--objective-T",
+            "6",
+            "--T",
+            "10",
+            "--mode",
+            "continuous",
+            "--population",
+            "6",
+            "--out",
+            str(out),
+        ]
+    )
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert "tuned" in captured.out and "P1" in captured.out and "targets:" in captured.out
+    vf = vfile.load(str(out))
+    ctrl = vf.controller
+    assert vf.family.name == "quadratic" and ctrl["mode"] == "continuous" and ctrl["period"] == 0.002
+    assert ctrl["k1"] * ctrl["k2"] == pytest.approx(4.0)
+    P = np.array(vf.raw["matrix"])
+    assert np.linalg.eigvalsh(P)[-1] == pytest.approx(1.0) and vf.constraint["satisfied"]
+    report = json.loads((tmp_path / "t.report.json").read_text())
+    tuned = [r for r in report["rows"] if r["config"] == "tuned" and r["model"] == "ideal"][0]
+    assert {r["config"] for r in report["rows"]} == {"tuned", "P1", "P2", "P3", "P4"}
+    # the file runs unchanged in lyapopt simulate and gives the report's time from that start
+    code = main(["simulate", "--V", str(out), "--x0", "-0.3,-0.3,0", "--T", "10", "--format", "json"])
+    sim = json.loads(capsys.readouterr().out)
+    assert code == 0 and sim[0]["mode"] == "continuous"
+    assert sim[0]["t_conv"] == tuned["median_t_conv"] == tuned["worst_t_conv"]
+    rows = list(csv.DictReader(open(tmp_path / "t.history.csv")))
+    assert len(rows) == report["search"]["generations"] and (tmp_path / "t.history.png").stat().st_size > 0
+
+
+def test_cli_ctrl_c_writes_the_best_so_far(tmp_path, capsys, monkeypatch):
+    import lyapopt.cli._tune as cli_tune
+
+    def bar(budget):
+        class Bar:
+            def close(self):
+                pass
+
+        def update(row):
+            if row["generation"] == 1:
+                raise KeyboardInterrupt
+
+        return Bar(), update
+
+    monkeypatch.setattr(cli_tune, "_progress_bar", bar)
+    out = tmp_path / "t.json"
+    code = main(["tune", "--starts", "ring8", "--objective-T", "2", "--population", "4", "--out", str(out)])
+    assert code == 130 and "best so far" in capsys.readouterr().err
+    assert vfile.load(str(out)).raw["search"]["interrupted"] is True
+
+
+@pytest.mark.parametrize(
+    "flags, needle",
+    [
+        (["--budget-s", "0"], "--budget-s: must be in (0"),
+        (["--budget-s", "nan"], "--budget-s"),
+        (["--objective-T", "90"], "--objective-T: must be in [1, 60]"),
+        (["--T", "0.5"], "--T: must be in [1, 600]"),
+        (["--dt-ctrl", "0.003"], "--dt-ctrl"),
+        (["--dt-ctrl", "1"], "--dt-ctrl: must be in [0.0001, 0.01]"),
+        (["--kappa-max", "1"], "--kappa-max: must be in (1"),
+        (["--chattering-weight", "-1"], "--chattering-weight: must be in [0"),
+        (["--population", "2"], "--population: must be in [4, 1024]"),
+        (["--realism-samples", "0"], "--realism-samples: must be in [1, 64]"),
+        (["--tol-position", "0"], "--tol-position"),
+        (["--starts", "ring33"], "--starts: unknown start set"),
+        (["--statistic", "mean"], "invalid choice"),
+        (["--out", "/nonexistent/dir/t.json"], "--out"),
+    ],
+)
+def test_bad_flags_are_rejected_with_one_line(flags, needle, capsys):
+    code = main(["tune", *flags])
+    err = capsys.readouterr().err
+    assert code == 2 and needle in err and err.count("\n") == 1

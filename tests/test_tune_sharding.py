@@ -1,0 +1,47 @@
+"""The tune objective sharded over two forced CPU devices equals the unsharded one exactly."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+SCRIPT = textwrap.dedent(
+    """
+    import json, dataclasses
+    import jax
+    import numpy as np
+    from controllers import Realism
+    from lyapopt.tune import ROBOT, Objective, Space, evaluate
+    from lyapopt.tune.starts import ring8
+
+    assert jax.device_count() == 2, jax.devices()
+    space = Space()
+    rng = np.random.default_rng(0)
+    # 5 configurations x 3 starts = 15 runs per sample: an odd batch, so the padding is exercised
+    z = space.from_unit(rng.uniform(0.3, 0.7, size=(5, space.dim)))
+    realism = (Realism(), dataclasses.replace(ROBOT, command_latency=0.004, dead_zone=0.002, heading_noise=0.01))
+    out = {}
+    for mode in ("continuous", "sampling"):
+        configs = space.decode(z, mode)
+        obj = Objective(starts=ring8()[:3], horizon=2.0, realism=realism, chattering_weight=0.1)
+        a = evaluate(dataclasses.replace(obj, shard=True), configs, mode)
+        b = evaluate(dataclasses.replace(obj, shard=False), configs, mode)
+        for field in ("t_eff", "t_conv", "chattering", "max_u1", "max_u2", "value"):
+            x, y = getattr(a, field), getattr(b, field)
+            assert np.array_equal(x, y), (mode, field, x, y)
+        out[mode] = {"value": a.value.tolist(), "finite": int(np.isfinite(a.t_conv).sum())}
+    print(json.dumps(out))
+    """
+)
+
+
+def test_sharded_and_unsharded_objectives_are_identical():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    proc = subprocess.run(
+        [sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert set(out) == {"continuous", "sampling"}
+    assert all(len(v["value"]) == 5 for v in out.values())
