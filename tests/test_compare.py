@@ -9,7 +9,9 @@ import os
 import signal
 import time
 
+import numpy as np
 import pytest
+from lyapopt_tb3 import trial
 from lyapopt_tb3.harness import NODE, SIM, Driver, Process, domain_id, isolate
 
 os.environ["ROS_DOMAIN_ID"] = str(domain_id())
@@ -52,20 +54,19 @@ def recorded(tmp_path_factory):
         "log_dir": str(root / "logs"),
     }
     with Driver(cmd_topic="/t9/cmd_vel", clock=False, raw_topics=topics) as d:
-        with Process(SIM, robot_params) as robot:
-            end = time.monotonic() + 60
-            while not d.raw["/t9/odom"] and time.monotonic() < end:  # record from the start
-                time.sleep(0.05)
-            node = Process(NODE, node_params)
+        # the node first (it waits for /clock), then the robot: the recording misses little of the start
+        with Process(NODE, node_params) as node:
+            assert d.wait_publisher("/t9/cmd_vel", 60), node.output()
+            robot = Process(SIM, robot_params)
             assert node.wait_for("trial started", timeout=60), node.output()
             started = d.node.get_clock().now().nanoseconds
             while d.node.get_clock().now().nanoseconds - started < SIM_SECONDS * 1e9:
                 assert node.proc.poll() is None and robot.proc.poll() is None, node.output()
                 time.sleep(0.1)
-            with node:
-                assert node.stop(signal.SIGINT) == 0
+            assert node.stop(signal.SIGINT) == 0
             time.sleep(0.3)
-            assert robot.stop(signal.SIGINT) == 0
+            with robot:
+                assert robot.stop(signal.SIGINT) == 0
         raw = {topic: list(messages) for topic, messages in d.raw.items()}
     store = get_typestore(Stores.ROS2_JAZZY)
     bag = root / "bag"
@@ -100,8 +101,10 @@ def test_compare_a_node_csv_with_the_simulator(recorded, capsys):
     assert real["t_conv"] is None and sim["t_conv"] is None  # 10 s: P3 needs about 46 s
     # the same law on the same robot model: the paths agree to millimetres, the metrics closely
     assert doc["deviation"]["max_m"] < 0.01 and doc["deviation"]["rms_m"] < 0.005
-    for name in ("path_length", "effort", "final_error"):
-        assert real[name] == pytest.approx(sim[name], rel=0.03), name
+    # the node's updates fall on the simulated clock as the CPU allows (2 x real time here), not on
+    # an exact 10 ms grid: the oscillation-dominated effort differs most
+    for name, rel in (("path_length", 0.03), ("effort", 0.06), ("final_error", 0.05)):
+        assert real[name] == pytest.approx(sim[name], rel=rel), (name, real, sim)
     assert (
         real["path_length"] > 0.5
         and real["max_u1"] == pytest.approx(0.22)
@@ -119,7 +122,11 @@ def test_compare_an_mcap_recording_gives_the_same_comparison(recorded):
     from_csv = _compare([csv], root / "a.json")
     from_bag = _compare([mcap, "--preset", "P3", "--rate-hz", "100.0"], root / "b.json")
     assert from_bag["kind"] == "rosbag2" and from_bag["parameters"]["pose_topic"] == "/odom"
-    assert from_bag["start"] == pytest.approx([-0.5, -0.5, 0.0], abs=1e-9)
+    # the bag's trial starts at its first command after its first pose: the node's state then
+    c = trial.read_trial(csv).columns
+    row = int(np.argmin(np.abs(c["stamp"] - from_bag["start_stamp"])))
+    assert c["stamp"][row] == pytest.approx(from_bag["start_stamp"], abs=1e-9) and row < 50
+    assert from_bag["start"] == pytest.approx([c["x1"][row], c["x2"][row], c["x3"][row]], abs=1e-9)
     assert from_bag["deviation"]["max_m"] < 0.01
     for name in ("path_length", "effort", "max_u1", "max_u2"):
         assert from_bag["real"][name] == pytest.approx(from_csv["real"][name], rel=0.03), name

@@ -143,16 +143,24 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "mode, stamped, sig", [("sampling", True, signal.SIGINT), ("continuous", False, signal.SIGTERM)]
+    "mode, stamped, executor, sig",
+    [("sampling", True, "single", signal.SIGINT), ("continuous", False, "events", signal.SIGTERM)],
 )
-def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mode, stamped, sig):
+def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mode, stamped, executor, sig):
     """The driver publishes /clock and the simulator's poses; the node's command for each (pose,
-    time) equals the simulator's to 1e-12 (TwistStamped and Twist). Then SIGINT or SIGTERM: the
-    last command is zero and the node exits 0 (ROBOT.md, "Shutdown pitfall")."""
+    time) equals the simulator's to 1e-12 (TwistStamped and Twist, both executors). Then SIGINT or
+    SIGTERM: the last command is zero and the node exits 0 (ROBOT.md, "Shutdown pitfall")."""
     dt = 0.02
     _, (t, x, u_raw, u) = _simulated("P1", mode, dt, 0.9)
     params = _node_params(
-        "t2", tmp_path, preset="P1", mode=mode, stamped=stamped, rate_hz=1.0, pose_timeout=10.0
+        "t2",
+        tmp_path,
+        preset="P1",
+        mode=mode,
+        stamped=stamped,
+        executor=executor,
+        rate_hz=1.0,
+        pose_timeout=10.0,
     )
     t0 = 10 * SECOND
     with (

@@ -6,7 +6,7 @@ spin loop checks, and the caller publishes zero before the node is destroyed."""
 from __future__ import annotations
 
 import signal
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from typing import Any
 
 import rclpy
@@ -114,13 +114,26 @@ def init(args: list[str] | None) -> tuple[Context, StopFlag]:
     return context, StopFlag()
 
 
-def spin(node: Node, stop: StopFlag, until: Callable[[], bool] = lambda: False) -> None:
-    """Spin until a signal arrives, ``until()`` is true or the context shuts down; exceptions from
-    callbacks propagate to the caller."""
-    executor = SingleThreadedExecutor(context=node.context)
+EXECUTORS = ("single", "events")
+
+
+def make_executor(kind: str, context: Context):
+    """single: rclpy's SingleThreadedExecutor; events: rclpy.experimental.EventsExecutor, which
+    dispatches from C++ with less overhead but cannot pass message info to callbacks (Jazzy)."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin(node: Node, stop: StopFlag, kind: str = "single") -> None:
+    """Spin until a signal arrives or the context shuts down; exceptions from callbacks propagate
+    to the caller."""
+    executor = make_executor(kind, node.context)
     executor.add_node(node)
     try:
-        while not stop and not until() and node.context.ok():
+        while not stop and node.context.ok():
             executor.spin_once(timeout_sec=0.05)
     finally:
         executor.remove_node(node)

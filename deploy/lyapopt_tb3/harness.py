@@ -139,10 +139,13 @@ class Driver:
         cmd_topic: str = "/cmd_vel",
         stamped: bool = True,
         clock: bool = True,
+        sim_time: bool | None = None,
         raw_topics: dict[str, Any] | None = None,
+        raw_commands: bool = False,
     ) -> None:
-        """With ``clock`` False the driver publishes no /clock and follows someone else's
-        (use_sim_time); ``raw_topics`` {topic: (type, qos)} are recorded as serialized CDR."""
+        """``clock``: publish /clock (``clock()``); else, with ``sim_time`` (default: not clock),
+        follow someone else's, or with sim_time False use wall time. ``raw_topics``
+        {topic: (type, qos)} are recorded as serialized CDR with their arrival time."""
         isolate()
         import rclpy
         from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
@@ -156,7 +159,9 @@ class Driver:
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         from rclpy.parameter import Parameter
 
-        follow = [Parameter("use_sim_time", value=True)] if not clock else []
+        follow = (
+            [Parameter("use_sim_time", value=True)] if (not clock if sim_time is None else sim_time) else []
+        )
         self.node = rclpy.create_node("lyapopt_test_driver", context=self.context, parameter_overrides=follow)
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._clock_pub = self.node.create_publisher(Clock, "/clock", reliable) if clock else None
@@ -165,13 +170,22 @@ class Driver:
         self.commands: list[tuple[int, float, float, int]] = []  # (sim ns at arrival, u1, u2, stamp ns)
         self.now_ns = 0
         self._lock = threading.Lock()
+        # raw: commands are counted as bytes, unparsed (the benchmark's light robot)
         self._cmd_sub = self.node.create_subscription(
-            TwistStamped if stamped else Twist, cmd_topic, self._on_cmd, reliable
+            TwistStamped if stamped else Twist,
+            cmd_topic,
+            self._on_cmd_raw if raw_commands else self._on_cmd,
+            reliable,
+            raw=raw_commands,
         )
+        self.raw_commands = 0
         self.raw: dict[str, list[tuple[int, bytes]]] = {}
+        self._raw_subs = {}
         for topic, (msg_type, qos) in (raw_topics or {}).items():
             self.raw[topic] = []
-            self.node.create_subscription(msg_type, topic, self._raw_callback(topic), qos, raw=True)
+            self._raw_subs[topic] = self.node.create_subscription(
+                msg_type, topic, self._raw_callback(topic), qos, raw=True
+            )
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -197,6 +211,9 @@ class Driver:
         with self._lock:
             self.commands.append((self._stamp_of_arrival(), twist.linear.x, twist.angular.z, stamp))
 
+    def _on_cmd_raw(self, data: bytes) -> None:
+        self.raw_commands += 1
+
     def _raw_callback(self, topic: str) -> Callable:
         def record(data: bytes) -> None:
             with self._lock:
@@ -217,7 +234,7 @@ class Driver:
     def pose(self, x: float, y: float, yaw: float, stamp_ns: int | None = None) -> None:
         msg = self._PoseStamped()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
-            self.now_ns if stamp_ns is None else stamp_ns, 1_000_000_000
+            self._stamp_of_arrival() if stamp_ns is None else stamp_ns, 1_000_000_000
         )
         msg.header.frame_id = "world"
         msg.pose.position.x, msg.pose.position.y = float(x), float(y)
@@ -231,6 +248,15 @@ class Driver:
             if self._pose_pub.get_subscription_count() > 0 and self._cmd_sub.get_publisher_count() > 0:
                 return True
             time.sleep(0.05)
+        return False
+
+    def wait_publisher(self, topic: str, timeout: float = 30.0) -> bool:
+        """Until a publisher of a recorded topic has been discovered (nothing is lost before)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self._raw_subs[topic].get_publisher_count() > 0:
+                return True
+            time.sleep(0.02)
         return False
 
     def received(self) -> list[tuple[int, float, float, int]]:

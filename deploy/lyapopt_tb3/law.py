@@ -65,12 +65,15 @@ class Update(NamedTuple):
 
 
 def _core(law: Law) -> Callable:
-    """The jitted update, returning one flat float64 array (one transfer to the host):
-    [a (3), u_raw (2), u (2), V, period, done, reached]."""
+    """The jitted update on one packed float64 vector (one transfer each way, which is most of the
+    cost of a call): in [x (3), t, a_held (3), period_held, done_before], out [a (3), u_raw (2),
+    u (2), V, period, done, reached]."""
     eps = 2.0 * math.pi / float(law.gains.omega)
     sampling = law.mode == "sampling"
 
-    def core(v_params, x, t, a_held, period_held, done_before):
+    def core(v_params, packed):
+        x, t, a_held, period_held = packed[0:3], packed[3], packed[4:7], packed[7]
+        done_before = packed[8] > 0.5
         period = jnp.floor(t / eps + 1e-9)  # the simulator's guard against rounding at t = j eps
         reached = (jnp.hypot(x[0], x[1]) <= law.tol_position) & (jnp.abs(x[2]) <= law.tol_heading)
         done = done_before | reached
@@ -92,24 +95,16 @@ def make_update(law: Law) -> Callable[[LawState, np.ndarray, float], tuple[LawSt
     if law.mode not in MODES:
         raise ValueError(f"mode must be sampling or continuous, got {law.mode!r}")
     core = _core(law)
-    params = {k: jnp.asarray(v, jnp.float64) for k, v in law.v_params.items()}
+    params = jax.device_put({k: jnp.asarray(v, jnp.float64) for k, v in law.v_params.items()})
 
-    def update(state: LawState, x: np.ndarray, t: float) -> tuple[LawState, Update]:
-        out = np.asarray(
-            core(
-                params,
-                np.asarray(x, np.float64),
-                np.float64(t),
-                np.asarray(state.a, np.float64),
-                np.float64(state.period),
-                np.bool_(state.done),
-            )
-        )
-        if not np.all(np.isfinite(out)):
+    def update(state: LawState, x, t: float) -> tuple[LawState, Update]:
+        packed = np.array((*x, t, *state.a, state.period, state.done), dtype=np.float64)
+        out = np.asarray(core(params, packed))
+        if not np.isfinite(out).all():
             raise FloatingPointError(f"control law gave a non-finite value at x = {list(x)}, t = {t}: {out}")
         v = out.tolist()
-        a, u_raw, u = tuple(v[0:3]), tuple(v[3:5]), tuple(v[5:7])
-        return LawState(a, int(v[8]), bool(v[9])), Update(a, u_raw, u, v[7], bool(v[10]))
+        a, u_raw, u = (v[0], v[1], v[2]), (v[3], v[4]), (v[5], v[6])
+        return LawState(a, int(v[8]), v[9] > 0.5), Update(a, u_raw, u, v[7], v[10] > 0.5)
 
-    update(LawState(), np.zeros(3), 0.0)  # compile now
+    update(LawState(), (0.0, 0.0, 0.0), 0.0)  # compile now
     return update

@@ -43,7 +43,9 @@ class ControllerNode(Node):
         self._cmd = _ros.VelocityMessage(c.stamped)
         self.publisher = self.create_publisher(self._cmd.type, c.cmd_topic, _ros.CMD_QOS)
         kind = Odometry if c.pose_source == "odom" else PoseStamped
-        self.create_subscription(kind, c.pose_topic, self._on_pose, qos_profile_sensor_data)
+        # the EventsExecutor (Jazzy) cannot pass message info: then the arrival time is the callback's
+        callback = self._on_pose if c.executor == "single" else (lambda msg: self._on_pose(msg, {}))
+        self.create_subscription(kind, c.pose_topic, callback, qos_profile_sensor_data)
         self.create_timer(1.0 / c.rate_hz, self._on_timer)
         self._timeout_ns = int(c.pose_timeout * 1e9)
         self.pose: tuple[float, float, float] | None = None
@@ -222,7 +224,7 @@ def run(args: list[str]) -> int:
     node, code, ended = None, 0, "SIGINT"
     try:
         node = ControllerNode(context)
-        _ros.spin(node, stop)
+        _ros.spin(node, stop, node.config.executor)
         ended = stop.name() if stop else "context shut down"
     except ParameterError as exc:
         print(f"{NAME}: error: {exc}", file=sys.stderr)

@@ -125,6 +125,14 @@ PARAMETERS: tuple[Param, ...] = (
         "folder for the trial CSV and JSON summary",
         "a writable folder",
     ),
+    Param(
+        "executor",
+        "string",
+        "single",
+        "rclpy executor: single (SingleThreadedExecutor, pose arrival times from rmw) or events "
+        "(experimental EventsExecutor: less dispatch overhead, arrival times from the callback)",
+        "single or events",
+    ),
 )
 
 
@@ -153,6 +161,7 @@ class Config:
     pose_timeout: float
     marker_offset: float
     log_dir: str
+    executor: str = "single"
 
     def to_json(self) -> dict[str, Any]:
         """The resolved parameters, as written at the top of every trial log."""
@@ -178,6 +187,7 @@ class Config:
             "update_on_pose": self.update_on_pose,
             "pose_timeout": self.pose_timeout,
             "marker_offset": self.marker_offset,
+            "executor": self.executor,
         }
 
 
@@ -308,4 +318,5 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
         pose_timeout=_number(values, "pose_timeout", 0.0, 10.0),
         marker_offset=_number(values, "marker_offset", -1.0, 1.0, open_lo=False),
         log_dir=values["log_dir"],
+        executor=_choice(values, "executor", ("single", "events")),
     )

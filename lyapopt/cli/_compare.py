@@ -89,7 +89,7 @@ def _csv_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
     u = np.stack([c["u1"], c["u2"]], axis=1)
     u_raw = np.stack([c["u1_raw"], c["u2_raw"]], axis=1)
     metrics = trial.metrics_of(c["t"], u_raw, u, c["status"], c["t"][-1], x[-1])
-    return log.config, Run(c["t"], x, c["t"], u), metrics
+    return {**log.config, "start_stamp": float(c["stamp"][0])}, Run(c["t"], x, c["t"], u), metrics
 
 
 def _bag_config(args) -> dict[str, Any]:
@@ -142,7 +142,7 @@ def _bag_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
     metrics = trial.metrics_of(t_u, u, u, status, max(t_u[-1], t_x[-1]), x[-1])
     metrics["t_conv"] = t_goal
     metrics["saturated_fraction"] = math.nan  # the commands before saturation are not recorded
-    return config, Run(t_x, x, t_u, u), metrics
+    return {**config, "start_stamp": t0 * 1e-9}, Run(t_x, x, t_u, u), metrics
 
 
 def _period(config: dict[str, Any]) -> tuple[float, int]:
@@ -276,6 +276,7 @@ def run(args: argparse.Namespace) -> int:
             "kind": kind,
             "parameters": config,
             "start": real.x[0].tolist(),
+            "start_stamp": config["start_stamp"],
             "real": {k: _json_number(real_metrics[k]) for k in METRICS},
             "simulated": {k: _json_number(sim_metrics[k]) for k in METRICS},
             "deviation": {k: _json_number(v) for k, v in dev.items()},
