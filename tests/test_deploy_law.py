@@ -207,6 +207,13 @@ def test_the_v_file_controller_section_gives_the_defaults(tmp_path):
     assert resolve({"spec": c.source, "rate_hz": 100.0, "k1": 2.0, "k2": 2.0}, environ={}).rate_hz == 100.0
 
 
+def test_a_v_file_without_controller_section_takes_the_preset_gains(tmp_path):
+    c = resolve({"spec": _v_file(tmp_path), "preset": "P3"}, environ={})
+    p = get_preset("P3")
+    assert c.law.gains == GradientGains(p.gamma, p.k1, p.k2, p.omega) and c.law.tol_position == 0.03
+    assert float(c.law.v_params["alpha"]) == 2.0 and c.source.endswith("V.json")
+
+
 @pytest.mark.parametrize(
     "given, name, allowed",
     [

@@ -42,7 +42,7 @@ PARAMETERS: tuple[Param, ...] = (
         "spec",
         "string",
         "",
-        "V file (lyapopt optimize-V / score --export-best); its controller section gives the defaults",
+        "V file (lyapopt optimize-V / score --export-best); its controller section, else the preset, gives the defaults",
         "a readable V file, or empty",
     ),
     Param(
@@ -258,10 +258,10 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
     if unknown:
         raise ParameterError(f"unknown parameter '{unknown[0]}'")
     values = {p.name: p.default if given.get(p.name) is None else given[p.name] for p in PARAMETERS}
-    if values["spec"]:
-        family, v_params, defaults, v_doc, source = _defaults_from_spec(values["spec"])
-    else:
-        family, v_params, defaults, v_doc, source = _defaults_from_preset(values["preset"])
+    family, v_params, defaults, v_doc, source = _defaults_from_preset(values["preset"])
+    if values["spec"]:  # the file's V; its controller section over the preset's gains
+        family, v_params, from_file, v_doc, source = _defaults_from_spec(values["spec"])
+        defaults = {**defaults, **from_file}
     defaults = {
         "rate_hz": DEFAULT_RATE_HZ,
         "max_linear": BURGER_MAX_LINEAR,

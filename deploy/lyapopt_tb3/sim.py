@@ -36,7 +36,8 @@ PARAMETERS: tuple[Param, ...] = (
         "rate_hz",
         "double",
         1000.0,
-        "integration and publishing rate, steps per simulated second",
+        "integration and publishing rate, steps per simulated second (one step per timer tick: "
+        "rate_hz x clock_factor ticks per wall second must be within reach, about 1000 here)",
         "[1, 100000]",
     ),
     Param(
@@ -191,10 +192,15 @@ class SimRobot(Node):
         self._pose_pub.publish(self._pose)
 
     def report(self) -> str:
+        """One line: simulated and wall time, commands, final pose; says so when the steps could
+        not keep up with clock_factor (one step per timer tick: lower rate_hz)."""
         sim = self.steps * self.h
         wall = time.monotonic() - self._wall0
+        factor = sim / max(wall, 1e-9)
+        wanted = self.p["clock_factor"] or 1.0
+        slow = f" (asked {wanted:g} x: lower rate_hz)" if factor < 0.9 * wanted else ""
         return (
-            f"simulated {sim:.3f} s in {wall:.3f} s of wall time ({sim / max(wall, 1e-9):.2f} x real time), "
+            f"simulated {sim:.3f} s in {wall:.3f} s of wall time ({factor:.2f} x real time{slow}), "
             f"{self.commands} commands, final pose {[round(float(v), 5) for v in self.x]}"
         )
 
