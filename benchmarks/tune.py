@@ -1,0 +1,111 @@
+"""Throughput of the tune objective with 1 and 2 (forced host) devices, and time to a target.
+
+For each device count a fresh process (``XLA_FLAGS=--xla_force_host_platform_device_count=N``)
+evaluates one CMA-ES population (16 configurations x ring32, continuous mode, the objective
+horizon T) with the batch sharded over its devices: closed-loop runs per second after the compile,
+and state-steps per second. It then runs ``lyapopt.tune.tune`` from the default start and reports
+the wall-clock seconds until the best objective first reaches ``--target``. The last line is one
+JSON object.
+
+    python benchmarks/tune.py [--quick] [--target S] [--budget S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+
+def worker(horizon: float, target: float, budget: float, repeats: int) -> dict:
+    import jax
+    import numpy as np
+
+    from lyapopt.tune import Objective, Space, TuneOptions, evaluate, ring32, tune
+
+    space = Space()
+    objective = Objective(starts=ring32(), horizon=horizon)
+    rng = np.random.default_rng(0)
+    z = space.from_unit(rng.uniform(0.3, 0.7, size=(16, space.dim)))
+    configs = space.decode(z, "continuous")
+    t0 = time.perf_counter()
+    evaluate(objective, configs, "continuous")
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        evaluate(objective, configs, "continuous")
+    seconds = (time.perf_counter() - t0) / repeats
+    runs = 16 * len(objective.starts)
+    steps = runs * round(horizon / objective.dt_ctrl)
+    result = tune(space, objective, TuneOptions(budget_s=budget, modes=("continuous",)))
+    reached = [r["seconds"] for r in result.history if r["best"] <= target]
+    return {
+        "devices": jax.device_count(),
+        "runs_per_s": runs / seconds,
+        "state_steps_per_s": steps / seconds,
+        "first_call_s": compile_s,
+        "generation_s": seconds,
+        "time_to_target_s": reached[0] if reached else None,
+        "best_objective": result.value,
+        "generations": result.generations,
+    }
+
+
+def spawn(devices: int, args) -> dict:
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}", JAX_PLATFORMS="cpu")
+    cmd = [sys.executable, __file__, "--worker", "--T", str(args.T), "--target", str(args.target)]
+    cmd += ["--budget", str(args.budget), "--repeats", str(args.repeats)]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="T = 10 s, budget 30 s, target 9 s")
+    p.add_argument("--T", type=float, default=None, help="objective horizon, s (default 25; quick 10)")
+    p.add_argument(
+        "--target", type=float, default=None, help="objective value to reach, s (default 7; quick 9)"
+    )
+    p.add_argument(
+        "--budget", type=float, default=None, help="search budget per device count, s (default 300)"
+    )
+    p.add_argument("--repeats", type=int, default=None)
+    p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    args = p.parse_args()
+    args.T = args.T or (10.0 if args.quick else 25.0)
+    args.target = args.target or (9.0 if args.quick else 7.0)
+    args.budget = args.budget or (30.0 if args.quick else 300.0)
+    args.repeats = args.repeats or (3 if args.quick else 5)
+    if args.worker:
+        print(json.dumps(worker(args.T, args.target, args.budget, args.repeats)))
+        return
+    results = {str(n): spawn(n, args) for n in (1, 2)}
+    print(
+        f"{'devices':>7}  {'runs/s':>9}  {'state-steps/s':>13}  {'gen (s)':>7}  {'to target (s)':>13}  best"
+    )
+    for n, r in results.items():
+        tt = f"{r['time_to_target_s']:.1f}" if r["time_to_target_s"] is not None else "not reached"
+        print(
+            f"{n:>7}  {r['runs_per_s']:9.0f}  {r['state_steps_per_s']:13.3g}  {r['generation_s']:7.3f}  "
+            f"{tt:>13}  {r['best_objective']:.3f}"
+        )
+    summary = {
+        "benchmark": "tune",
+        "quick": args.quick,
+        "horizon_s": args.T,
+        "target_s": args.target,
+        "budget_s": args.budget,
+        "population": 16,
+        "starts": 32,
+        "devices": results,
+        "speedup_2_vs_1": results["2"]["runs_per_s"] / results["1"]["runs_per_s"],
+        "cpu_count": os.cpu_count(),
+    }
+    print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()
