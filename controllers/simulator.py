@@ -89,6 +89,13 @@ class Settings:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision must be float64 or float32, got {self.precision!r}")
+        for name in ("pose_latency", "command_latency"):
+            value = getattr(self.realism, name)
+            if value > 0 and self.delay_steps(value) == 0:
+                raise ValueError(
+                    f"realism: {name} = {value:g} s rounds to 0 controller periods; it must be 0 or "
+                    f">= dt_ctrl / 2 = {self.dt_ctrl / 2:g} s"
+                )
         for name in ("block", "chunk"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
@@ -103,7 +110,8 @@ class Settings:
         return int(math.ceil(round(self.horizon / self.dt_ctrl, 6) / self.block))
 
     def delay_steps(self, seconds: float) -> int:
-        return int(round(seconds / self.dt_ctrl))
+        """A latency in whole controller periods, rounded half up."""
+        return int(math.floor(seconds / self.dt_ctrl + 0.5 + 1e-9))
 
 
 class Metrics(NamedTuple):
@@ -246,7 +254,9 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             u_out = truncate_command(u_sat) if real.truncate else u_sat
             if real.dead_zone > 0:
                 # a stopped wheel must not push the other past the limits: saturate again
-                u_out = saturate(dead_zone(u_out, real.dead_zone, settings.limits.separation), settings.limits)
+                u_out = saturate(
+                    dead_zone(u_out, real.dead_zone, settings.limits.separation), settings.limits
+                )
             if n_cmd:
                 cmd_buf = s.cmd_buf.at[s.k % (n_cmd + 1)].set(u_out)
                 u = cmd_buf[(s.k + 1) % (n_cmd + 1)]
@@ -348,7 +358,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         chattering=s.tv / active_time,
         max_u1=s.max_u[0],
         max_u2=s.max_u[1],
-        saturated_fraction=s.saturated / jnp.maximum(s.active, 1),
+        saturated_fraction=s.saturated.astype(x0.dtype) / jnp.maximum(s.active, 1).astype(x0.dtype),
     )
     if traj is not None:
         # (blocks, ..., B) -> (B, blocks, ...)

@@ -415,3 +415,11 @@ def test_published_presets_regression():
         p = get_preset(name)
         m, _ = run(mode=mode, horizon=55.0, preset=p)
         assert float(m.t_conv[0]) == pytest.approx(t, abs=1e-6), (name, mode)
+
+
+def test_latency_below_half_a_period_is_refused_and_fractions_are_float64():
+    with pytest.raises(ValueError, match="pose_latency = 0.0002 s rounds to 0 controller periods"):
+        Settings(realism=Realism(pose_latency=2e-4))
+    assert Settings(realism=Realism(command_latency=2.5e-4)).delay_steps(2.5e-4) == 1
+    m, _ = run(horizon=2.0)
+    assert np.asarray(m.saturated_fraction).dtype == np.float64
