@@ -177,15 +177,16 @@ def test_cma_improves_a_known_bad_configuration():
 
 def test_modes_race_then_the_better_one_goes_on():
     space = Space()
-    objective = Objective(starts=FOUR[:2], horizon=3.0)
-    opts = TuneOptions(budget_s=8.0, race_fraction=0.4, population=4, seed=0)
+    objective = Objective(starts=FOUR[:2], horizon=2.0)
+    opts = TuneOptions(budget_s=10.0, race_fraction=0.5, population=4, seed=0)
     result = tune(space, objective, opts)
-    early = {r["mode"] for r in result.history if r["seconds"] < 0.3 * 8.0}
-    assert early == {"sampling", "continuous"}
-    late = {r["mode"] for r in result.history if r["seconds"] > 0.4 * 8.0 + 1.0}
     winner = min(result.mode_best, key=result.mode_best.get)
-    assert late == {winner}
-    assert result.seconds < 8.0 + 5.0  # the budget ends the search
+    starts = [0.0] + [r["seconds"] for r in result.history[:-1]]  # when each generation began
+    race = [r["mode"] for r, t in zip(result.history, starts) if t < 5.0 - 0.2]
+    after = {r["mode"] for r, t in zip(result.history, starts) if t > 5.0 + 0.2}
+    assert len(race) >= 2 and race == [("sampling", "continuous")[g % 2] for g in range(len(race))]
+    assert after == {winner}
+    assert result.seconds < 10.0 + 5.0  # the budget ends the search
     assert best_at(result.history, 0.0) == math.inf and best_at(result.history, 1e9) == result.value
 
 
@@ -257,6 +258,7 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(tmp_path, capsys):
     assert np.linalg.eigvalsh(P)[-1] == pytest.approx(1.0) and vf.constraint["satisfied"]
     report = json.loads((tmp_path / "t.report.json").read_text())
     tuned = [r for r in report["rows"] if r["config"] == "tuned" and r["model"] == "ideal"][0]
+    assert tuned["converged"] == 1 and tuned["median_t_conv"] < 10.0
     assert {r["config"] for r in report["rows"]} == {"tuned", "P1", "P2", "P3", "P4"}
     # the file runs unchanged in lyapopt simulate and gives the report's time from that start
     code = main(["simulate", "--V", str(out), "--x0", "-0.3,-0.3,0", "--T", "10", "--format", "json"])

@@ -16,8 +16,11 @@ per second of motion):
     f = statistic(t_eff over starts x realism samples) + w_chat * median(chattering).
 
 Realism samples are common random numbers: drawn once from a seed and held fixed over the whole
-search, each with its own noise seed, so two configurations are always compared on the same
-robots. Each sample is a static ``controllers.Realism``, hence its own simulator call (and compile).
+search, each with its own noise seed, so every configuration meets the same robots (truncation,
+latencies, dead zone, noise level). The pose-noise sequence of a run is fixed by the sample's seed
+and the run's place in the batch (population slot, start): it repeats over generations but differs
+between slots, since the simulator derives one key per run from the seed. Each sample is a
+static ``controllers.Realism``, hence its own simulator call (and compile).
 """
 
 from __future__ import annotations
