@@ -469,6 +469,11 @@ def simulate(
         args = shard_batch(args, batch)
     metrics, traj = _simulate_jit(settings, V, *args)
     if shard:
+        if jax.process_count() > 1:
+            # multi-host (jax.distributed): every process gets the whole result
+            from jax.experimental import multihost_utils
+
+            metrics, traj = multihost_utils.process_allgather((metrics, traj), tiled=True)
         metrics, traj = jax.tree.map(lambda a: a[:batch], (metrics, traj))
     if not all(np.all(np.isfinite(np.asarray(m)) | np.isinf(np.asarray(m))) for m in metrics):
         raise FloatingPointError("simulation produced NaN: check V, the gains and the initial states")
