@@ -31,7 +31,7 @@ def closed_loop_scores(V, params: dict, preset: Preset, settings: Settings, star
     tiled = {k: np.repeat(np.asarray(v), n, axis=0) for k, v in params.items()}
     x0 = np.tile(starts, (count, 1))
     gains = GradientGains(preset.gamma, preset.k1, preset.k2, preset.omega)
-    m, _ = simulate(settings, x0, V=V, v_params=tiled, gains=gains)
+    m, _ = simulate(settings, x0, V=V, v_params=tiled, gains=gains, shard=True)
     t = np.asarray(m.t_conv).reshape(count, n)
     chat = np.asarray(m.chattering).reshape(count, n)
     return [

@@ -2,6 +2,7 @@
 gets the whole batch's metrics, equal to the single-process run."""
 
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -45,6 +46,7 @@ def test_two_processes_gather_the_sharded_result():
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
+            env={**os.environ, "XLA_FLAGS": ""},  # one CPU device per process
         )
         for i in range(2)
     ]
