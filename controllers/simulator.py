@@ -14,6 +14,7 @@ Once the pose is within the tolerance the robot holds still for the rest of the 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, NamedTuple
@@ -73,7 +74,7 @@ class Settings:
     block: int = 20  # controller updates per scan block (= logging interval)
     log: bool = False  # return one trajectory sample per block
     precision: str = "float64"  # of the control law and the step increments (the state is float64)
-    chunk: int = 512  # runs simulated in lock step; 512 keeps the loop state in cache (benchmarks/README.md)
+    chunk: int = 128  # runs simulated in lock step; 128 keeps the loop state in L1 (benchmarks/README.md)
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -392,14 +393,18 @@ def _simulate(settings: Settings, V: Callable, v_params: Any, gains: Any, x0: ja
 _simulate_jit = jax.jit(_simulate, static_argnums=(0, 1))
 
 
-def shard_batch(tree: Any, batch: int) -> Any:
-    """Pad every leaf's leading (batch) axis to a multiple of the device count, repeating the last
-    row, and place it with a NamedSharding that splits that axis over all devices."""
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+def _mesh() -> Any:
+    from jax.sharding import Mesh
 
-    devices = np.array(jax.devices())
-    pad = (-batch) % len(devices)
-    mesh = Mesh(devices, ("batch",))
+    return Mesh(np.array(jax.devices()), ("batch",))
+
+
+def shard_batch(tree: Any, batch: int, mesh: Any) -> Any:
+    """Pad every leaf's leading (batch) axis to a multiple of the device count, repeating the last
+    row, and place it with a NamedSharding that splits that axis over the mesh."""
+    from jax.sharding import NamedSharding, PartitionSpec
+
+    pad = (-batch) % mesh.size
 
     def place(a):
         a = jnp.asarray(a)
@@ -411,6 +416,25 @@ def shard_batch(tree: Any, batch: int) -> Any:
     return jax.tree.map(place, tree)
 
 
+@functools.lru_cache(maxsize=64)
+def _sharded_simulate(settings: Settings, V: Callable | None, mesh: Any) -> Callable:
+    """_simulate on each device's share of the batch (shard_map), so that every device runs its
+    own chunks; a plain jit of the chunked loop would run the chunks one after another."""
+    from jax.sharding import PartitionSpec
+
+    local = functools.partial(_simulate, settings, V)
+    return jax.jit(
+        # no collectives: each device simulates its own runs (check_vma off for the zeros in the carry)
+        jax.shard_map(
+            local,
+            mesh=mesh,
+            in_specs=PartitionSpec("batch"),
+            out_specs=PartitionSpec("batch"),
+            check_vma=False,
+        )
+    )
+
+
 def simulate(
     settings: Settings,
     x0: np.ndarray,
@@ -419,7 +443,7 @@ def simulate(
     v_params: Any = None,
     gains: GradientGains | AstolfiGains | AicardiGains,
     seed: int = 0,
-    shard: bool = False,
+    shard: bool = True,
 ) -> tuple[Metrics, Trajectory | None]:
     """Simulate a batch of closed loops.
 
@@ -432,8 +456,10 @@ def simulate(
         gains: the law's gains, each of shape (B,).
         seed: seed of the pose noise.
         shard: split the batch over all JAX devices (``jax.sharding.NamedSharding`` on a 1-D
-            mesh); the batch is padded to a multiple of the device count and the padding dropped.
-            Runs are independent, so the result equals the unsharded one.
+            mesh, ``shard_map`` so that each device runs its own chunks); the batch is padded to
+            a multiple of the device count and the padding dropped. Runs are independent, so the
+            result equals the unsharded one (tested bit for bit). On by default: on a CPU
+            lyapopt makes one device per core.
 
     Returns:
         Metrics with arrays of shape (B,), and the Trajectory (B, blocks, ...) when settings.log.
@@ -466,8 +492,10 @@ def simulate(
     v_params = jax.tree.map(lambda a: jnp.asarray(a, dtype), v_params)
     args = (v_params, gains, x0, keys)
     if shard and jax.device_count() > 1:
-        args = shard_batch(args, batch)
-    metrics, traj = _simulate_jit(settings, V, *args)
+        mesh = _mesh()
+        metrics, traj = _sharded_simulate(settings, V, mesh)(*shard_batch(args, batch, mesh))
+    else:
+        metrics, traj = _simulate_jit(settings, V, *args)
     if shard:
         if jax.process_count() > 1:
             # multi-host (jax.distributed): every process gets the whole result
