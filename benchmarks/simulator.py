@@ -6,7 +6,8 @@ metrics), in the same run. The last line is one JSON object.
 
     python benchmarks/simulator.py [--quick] [--batch 4096] [--T 10] [--devices 2]
 
-``--devices N`` splits the batch over N forced host devices (one thread each, ``shard=True``).
+Runs on one device, and sharded over all devices (``shard=True``; lyapopt gives one CPU device per
+core by default, ``--devices N`` forces N). The JSON headline is float64 over all devices.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ if "--devices" in sys.argv:  # must be set before jax is imported
     n = sys.argv[sys.argv.index("--devices") + 1]
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={n}"
 
+import lyapopt  # noqa: E402, F401  (before jax: one CPU device per core)
 from controllers import GradientGains, Settings, get_preset, simulate  # noqa: E402
 from lyapopt.candidates import VALPHA  # noqa: E402
 
@@ -66,7 +68,9 @@ def starts(batch: int) -> np.ndarray:
     return np.stack([0.7 * np.cos(ang), 0.7 * np.sin(ang), rng.uniform(-np.pi, np.pi, batch)], 1)
 
 
-def time_jax(batch: int, horizon: float, preset, precision: str = "float64", repeats: int = 3):
+def time_jax(
+    batch: int, horizon: float, preset, precision: str = "float64", repeats: int = 3, shard: bool = False
+):
     """Best of ``repeats`` timed calls after one compiling call; (seconds, steps)."""
     settings = Settings(horizon=horizon, tol_position=preset.tol_position, precision=precision)
     x0 = starts(batch)
@@ -74,7 +78,7 @@ def time_jax(batch: int, horizon: float, preset, precision: str = "float64", rep
         V=VALPHA.V,
         v_params={"alpha": np.full(batch, preset.alpha)},
         gains=GradientGains(preset.gamma, preset.k1, preset.k2, preset.omega),
-        shard=SHARD,
+        shard=shard,
     )
     simulate(settings, x0, **args)  # compile
     best = np.inf
@@ -86,23 +90,25 @@ def time_jax(batch: int, horizon: float, preset, precision: str = "float64", rep
     return best, settings.steps
 
 
-SHARD = False
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--batch", type=int, default=4096)
     ap.add_argument("--T", type=float, default=None, help="horizon, s (default 10; quick 2)")
-    ap.add_argument("--devices", type=int, default=1, help="forced host devices (shard the batch)")
+    ap.add_argument(
+        "--devices", type=int, default=None, help="forced host devices (default: lyapopt's, one per core)"
+    )
     args = ap.parse_args()
-    global SHARD
-    SHARD = args.devices > 1
+    import jax  # after lyapopt, which sets the CPU device count
+
     horizon = args.T or (2.0 if args.quick else 10.0)
     preset = get_preset("P1")
-    t_jax, steps = time_jax(args.batch, horizon, preset)
-    t_f32, _ = time_jax(args.batch, horizon, preset, "float32")
-    jax_rate, f32_rate = args.batch * steps / t_jax, args.batch * steps / t_f32
+    devices = jax.device_count()
+    rates = {}
+    for shard in (False, True) if devices > 1 else (False,):
+        for precision in ("float64", "float32"):
+            t, steps = time_jax(args.batch, horizon, preset, precision, shard=shard)
+            rates[(shard, precision)] = (t, args.batch * steps / t)
     np_steps = min(steps, 400)
     t_np = np.inf
     for _ in range(3):
@@ -112,29 +118,37 @@ def main() -> None:
     np_rate = args.batch * np_steps / t_np
     print(
         f"P1 sampling, batch {args.batch}, dt_ctrl 0.5 ms, horizon {horizon:g} s ({steps} steps), "
-        f"{args.devices} device(s), {os.cpu_count()} cores; best of 3"
+        f"{devices} JAX device(s), {os.cpu_count()} cores; best of 3"
     )
-    print(f"{'implementation':<22}{'seconds':>10}{'state-steps/s':>16}{'vs numpy':>10}")
-    print(f"{'numpy float64':<22}{t_np:>10.3f}{np_rate:>16.3e}{1.0:>10.2f}   ({np_steps} steps)")
-    print(f"{'jax float64':<22}{t_jax:>10.3f}{jax_rate:>16.3e}{jax_rate / np_rate:>10.2f}")
-    print(f"{'jax float32 control':<22}{t_f32:>10.3f}{f32_rate:>16.3e}{f32_rate / np_rate:>10.2f}")
+    print(f"{'implementation':<34}{'seconds':>10}{'state-steps/s':>16}{'vs numpy':>10}")
+    print(f"{'numpy float64':<34}{t_np:>10.3f}{np_rate:>16.3e}{1.0:>10.2f}   ({np_steps} steps)")
+    for (shard, precision), (t, rate) in rates.items():
+        label = f"jax {precision}{' control' if precision == 'float32' else ''}, {devices if shard else 1} device(s)"
+        print(f"{label:<34}{t:>10.3f}{rate:>16.3e}{rate / np_rate:>10.2f}")
     scaling = []
     if not args.quick:
         print("scaling (float64):")
-        for b in (512, 4096, 16384):
-            for T in (horizon / 5, horizon):
-                t, s = time_jax(b, T, preset, repeats=1)
-                scaling.append({"batch": b, "horizon": T, "seconds": t, "steps_per_s": b * s / t})
-                print(f"  batch {b:>6}, horizon {T:>5g} s: {t:8.3f} s, {b * s / t:.3e} state-steps/s")
+        for shard in (False, True) if devices > 1 else (False,):
+            for b in (512, 4096, 16384):
+                for T in (horizon / 5, horizon):
+                    t, s = time_jax(b, T, preset, repeats=1, shard=shard)
+                    n = devices if shard else 1
+                    scaling.append(
+                        {"batch": b, "horizon": T, "devices": n, "seconds": t, "steps_per_s": b * s / t}
+                    )
+                    print(f"  {n} device(s), batch {b:>6}, horizon {T:>5g} s: {t:8.3f} s, {b * s / t:.3e} /s")
+    best_shard = devices > 1
+    head, f32 = rates[(best_shard, "float64")][1], rates[(best_shard, "float32")][1]
     print(
         json.dumps(
             {
-                "jax_steps_per_s": jax_rate,
+                "jax_steps_per_s": head,
                 "numpy_steps_per_s": np_rate,
-                "ratio": jax_rate / np_rate,
-                "jax_float32_steps_per_s": f32_rate,
-                "ratio_float32": f32_rate / np_rate,
-                "devices": args.devices,
+                "ratio": head / np_rate,
+                "jax_float32_steps_per_s": f32,
+                "ratio_float32": f32 / np_rate,
+                "jax_one_device_steps_per_s": rates[(False, "float64")][1],
+                "devices": devices,
                 "scaling": scaling,
             }
         )
