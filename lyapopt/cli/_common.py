@@ -45,6 +45,41 @@ def parse_float(text: str, what: str) -> float:
     return value
 
 
+def parse_nonnegative(text: str, what: str) -> float:
+    value = parse_float(text, what)
+    if value < 0:
+        raise CLIError(f"{what}: must be >= 0, got {value:g}")
+    return value
+
+
+REALISM_FLAGS = (
+    ("pose-latency", "s, age of the pose the controller sees"),
+    ("command-latency", "s, delay before a command reaches the wheels"),
+    ("pose-noise", "m, standard deviation of the pose noise on x, y"),
+    ("heading-noise", "rad, standard deviation of the heading noise"),
+    ("dead-zone", "m/s, wheel speed below which a wheel does not turn"),
+)
+
+
+def add_realism_options(p: argparse.ArgumentParser, noise: bool = True) -> None:
+    """--truncate and the robot imperfections of controllers.Realism (ROBOT.md), each off by default."""
+    p.add_argument("--truncate", action="store_true", help="truncate commands to 0.01 steps (TB3 driver)")
+    for flag, text in REALISM_FLAGS:
+        if noise or "noise" not in flag:
+            p.add_argument(f"--{flag}", default="0", help=text)
+
+
+def realism_from_args(args: argparse.Namespace):
+    """controllers.Realism from the flags of :func:`add_realism_options` (absent flags: 0)."""
+    from controllers import Realism
+
+    values = {
+        flag.replace("-", "_"): parse_nonnegative(getattr(args, flag.replace("-", "_"), "0"), f"--{flag}")
+        for flag, _ in REALISM_FLAGS
+    }
+    return Realism(truncate=args.truncate, **values)
+
+
 def parse_floats(text: str, what: str) -> list[float]:
     parts = [p for p in text.split(",")]
     if not text or any(not p.strip() for p in parts):

@@ -10,7 +10,16 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ._common import CLIError, check_writable, emit, parse_float, parse_floats, render
+from ._common import (
+    CLIError,
+    add_realism_options,
+    check_writable,
+    emit,
+    parse_float,
+    parse_floats,
+    realism_from_args,
+    render,
+)
 
 METRICS = (
     "t_conv",
@@ -61,20 +70,10 @@ def add_parser(sub) -> None:
     p.add_argument("--marker-offset", default="0", help="m, pose ahead of the axle centre (rosbag2 input)")
     p.add_argument("--pose-topic", help="rosbag2: the Odometry or PoseStamped topic (default: the only one)")
     p.add_argument("--cmd-topic", help="rosbag2: the Twist or TwistStamped topic (default: the only one)")
-    p.add_argument("--truncate", action="store_true", help="simulate the TurtleBot3 driver's 0.01 truncation")
-    p.add_argument("--pose-latency", default="0", help="s, simulated")
-    p.add_argument("--command-latency", default="0", help="s, simulated")
-    p.add_argument("--dead-zone", default="0", help="m/s, simulated wheel dead zone")
+    add_realism_options(p, noise=False)  # of the re-simulation
     p.add_argument("--plot", help="PNG: real and simulated path, states and inputs")
     p.add_argument("--format", choices=("table", "json"), default="table")
     p.add_argument("--out", help="write the comparison to this file")
-
-
-def _nonneg(args, name: str) -> float:
-    value = parse_float(getattr(args, name.replace("-", "_")), f"--{name}")
-    if value < 0:
-        raise CLIError(f"--{name}: must be >= 0, got {value:g}")
-    return value
 
 
 def _csv_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
@@ -249,7 +248,6 @@ def _json_number(v: float) -> float | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from controllers import Realism
 
     for path, what in ((args.plot, "--plot"), (args.out, "--out")):
         check_writable(path, what)
@@ -259,12 +257,7 @@ def run(args: argparse.Namespace) -> int:
     config, real, real_metrics = _bag_trial(args) if kind == "rosbag2" else _csv_trial(args)
     if args.mode:
         config = {**config, "mode": args.mode}
-    realism = Realism(
-        truncate=args.truncate,
-        pose_latency=_nonneg(args, "pose-latency"),
-        command_latency=_nonneg(args, "command-latency"),
-        dead_zone=_nonneg(args, "dead-zone"),
-    )
+    realism = realism_from_args(args)
     horizon = float(max(real.t_x[-1], real.t_u[-1]))
     sim_metrics, sim = resimulate(config, real.x[0], horizon, realism)
     dev = deviation(real, sim)

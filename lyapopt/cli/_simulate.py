@@ -10,7 +10,16 @@ import numpy as np
 
 from .. import vfile
 from ..candidates import VALPHA
-from ._common import CLIError, check_writable, emit, parse_float, parse_floats, render
+from ._common import (
+    CLIError,
+    add_realism_options,
+    check_writable,
+    emit,
+    parse_float,
+    parse_floats,
+    realism_from_args,
+    render,
+)
 
 
 def add_parser(sub) -> None:
@@ -30,12 +39,7 @@ def add_parser(sub) -> None:
     p.add_argument("--limits", choices=("box", "diamond"), default="box", help="input saturation")
     p.add_argument("--max-linear", default="0.22", help="m/s (default 0.22)")
     p.add_argument("--max-angular", default="2.84", help="rad/s (default 2.84)")
-    p.add_argument("--truncate", action="store_true", help="truncate commands to 0.01 steps (TB3 driver)")
-    p.add_argument("--pose-latency", default="0", help="s")
-    p.add_argument("--command-latency", default="0", help="s")
-    p.add_argument("--pose-noise", default="0", help="m (standard deviation on x, y)")
-    p.add_argument("--heading-noise", default="0", help="rad (standard deviation)")
-    p.add_argument("--dead-zone", default="0", help="m/s, wheel speed below which a wheel does not turn")
+    add_realism_options(p)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--plot", help="PNG with path, states and inputs per mode")
     p.add_argument("--csv", help="CSV with one row per logged time step (every 10 ms)")
@@ -43,15 +47,8 @@ def add_parser(sub) -> None:
     p.add_argument("--out", help="write the metrics to this file")
 
 
-def _nonneg(args, name: str) -> float:
-    value = parse_float(getattr(args, name.replace("-", "_")), f"--{name}")
-    if value < 0:
-        raise CLIError(f"--{name}: must be >= 0, got {value:g}")
-    return value
-
-
 def run(args: argparse.Namespace) -> int:
-    from controllers import GradientGains, Limits, Realism, Settings, get_preset, simulate
+    from controllers import GradientGains, Limits, Settings, get_preset, simulate
     from controllers.laws import AicardiGains, AstolfiGains, check_gradient_gains
     from controllers.plots import plot_runs
 
@@ -87,14 +84,7 @@ def run(args: argparse.Namespace) -> int:
         x0 = tuple(parse_floats(args.x0, "--x0"))
         if len(x0) != 3:
             raise CLIError(f"--x0: expected X,Y,TH, got {args.x0!r}")
-    realism = Realism(
-        truncate=args.truncate,
-        pose_latency=_nonneg(args, "pose-latency"),
-        command_latency=_nonneg(args, "command-latency"),
-        pose_noise=_nonneg(args, "pose-noise"),
-        heading_noise=_nonneg(args, "heading-noise"),
-        dead_zone=_nonneg(args, "dead-zone"),
-    )
+    realism = realism_from_args(args)
     horizon = parse_float(args.T, "--T")
     if args.controller == "astolfi":
         gains, modes = AstolfiGains(3.0, 8.0, -1.5), ["-"]
