@@ -38,6 +38,26 @@ EXAMPLES = {
 CMD_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
+def usage(name: str, table: Iterable[Param]) -> str:
+    """The --help text: every declared parameter with its type, default and allowed range."""
+    lines = [f"usage: {name} [--ros-args -p NAME:=VALUE ...]", "", "parameters:"]
+    for p in table:
+        default = "(from spec or preset)" if p.default is None else repr(p.default)
+        lines.append(f"  {p.name:<15} {p.kind:<12} {default:<22} {p.description}; {p.allowed}")
+    return "\n".join(lines)
+
+
+def console_main(name: str, table: Iterable[Param], run, argv: list[str] | None) -> int:
+    """A console command: --help prints :func:`usage`, anything else goes to ``run(argv)``."""
+    import sys
+
+    argv = sys.argv if argv is None else argv
+    if any(a in ("-h", "--help") for a in argv[1:2]):
+        print(usage(name, table))
+        return 0
+    return run(argv)
+
+
 def declare(node: Node, table: Iterable[Param]) -> dict[str, Any]:
     """Declare every parameter up front (read-only, with its description and range) and return
     the given values, None for those declared without a value and not set."""

@@ -208,14 +208,6 @@ def _check_log_dir(path: str) -> None:
         raise ParameterError(f"parameter 'log_dir': {path!r} is not writable")
 
 
-def usage(name: str, table) -> str:
-    lines = [f"usage: {name} [--ros-args -p NAME:=VALUE ...]", "", "parameters:"]
-    for p in table:
-        default = "(from spec or preset)" if p.default is None else repr(p.default)
-        lines.append(f"  {p.name:<15} {p.kind:<12} {default:<22} {p.description}; {p.allowed}")
-    return "\n".join(lines)
-
-
 def run(args: list[str]) -> int:
     """The node's life: 0 after SIGINT or SIGTERM, 1 after an exception, 2 for a bad parameter."""
     import rclpy
@@ -246,11 +238,7 @@ def run(args: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv if argv is None else argv
-    if any(a in ("-h", "--help") for a in argv[1:2]):
-        print(usage(NAME, PARAMETERS))
-        return 0
-    return run(argv)
+    return _ros.console_main(NAME, PARAMETERS, run, argv)
 
 
 if __name__ == "__main__":

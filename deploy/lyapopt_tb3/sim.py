@@ -23,7 +23,6 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from . import _ros
 from .convert import quaternion_from_yaw
-from .node import usage
 from .params import Param, ParameterError, default_stamped
 
 NAME = "lyapopt-tb3-sim"
@@ -227,11 +226,7 @@ def run(args: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv if argv is None else argv
-    if any(a in ("-h", "--help") for a in argv[1:2]):
-        print(usage(NAME, PARAMETERS))
-        return 0
-    return run(argv)
+    return _ros.console_main(NAME, PARAMETERS, run, argv)
 
 
 if __name__ == "__main__":
