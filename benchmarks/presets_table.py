@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
-from controllers import GradientGains, Limits, Realism, Settings, get_preset, simulate
-from lyapopt.candidates import VALPHA
+from controllers import Limits, Realism
+from controllers.presets import simulate_preset
 
 REALISM = {
     "ideal": (Realism(), False),
@@ -41,23 +41,14 @@ REALISM = {
 
 
 def run(name: str, mode: str, dt: float, horizon: float, realism=Realism(), diamond=False) -> dict:
-    p = get_preset(name)
-    settings = Settings(
+    m, _ = simulate_preset(
+        name,
         mode=mode,
         dt_ctrl=dt,
         horizon=horizon,
-        tol_position=p.tol_position,
-        tol_heading=p.tol_heading,
         realism=realism,
         limits=Limits(diamond=diamond),
         block=max(1, int(round(0.01 / dt))),
-    )
-    m, _ = simulate(
-        settings,
-        np.array([p.x0]),
-        V=VALPHA.V,
-        v_params={"alpha": np.array([p.alpha])},
-        gains=GradientGains(p.gamma, p.k1, p.k2, p.omega),
     )
     return {k: float(np.asarray(v)[0]) for k, v in m._asdict().items()}
 
@@ -103,7 +94,9 @@ def main() -> None:
                 flush=True,
             )
     out = {"presets": table, "realism": realism, "seconds": time.perf_counter() - t0}
-    finite = lambda d: {k: (v if not (isinstance(v, float) and math.isinf(v)) else None) for k, v in d.items()}
+    finite = lambda d: {
+        k: (v if not (isinstance(v, float) and math.isinf(v)) else None) for k, v in d.items()
+    }
     out = {key: {k: finite(v) for k, v in part.items()} for key, part in out.items() if key != "seconds"}
     out["seconds"] = time.perf_counter() - t0
     print(json.dumps(out))

@@ -26,6 +26,11 @@ class Preset(NamedTuple):
     def valpha_params(self) -> dict[str, np.ndarray]:
         return {"alpha": np.array(self.alpha)}
 
+    def gains(self):
+        from .laws import GradientGains
+
+        return GradientGains(self.gamma, self.k1, self.k2, self.omega)
+
 
 PRESETS: dict[str, Preset] = {
     "P1": Preset("P1", 1.0, 0.5, 8.0, 0.005),
@@ -40,3 +45,23 @@ def get_preset(name: str) -> Preset:
         return PRESETS[name.upper()]
     except KeyError:
         raise ValueError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}") from None
+
+
+def simulate_preset(preset: str | Preset, x0=None, seed: int = 0, **settings):
+    """One closed loop of a published preset: V_alpha, its gains and tolerances, from ``x0``
+    (default the published start); ``settings`` are further Settings fields (mode, dt_ctrl,
+    horizon, realism, block, log, ...). Returns ``simulate``'s (Metrics, Trajectory)."""
+    from lyapopt.candidates import VALPHA
+
+    from .simulator import Settings, simulate
+
+    p = get_preset(preset) if isinstance(preset, str) else preset
+    settings = {"tol_position": p.tol_position, "tol_heading": p.tol_heading, **settings}
+    return simulate(
+        Settings(**settings),
+        np.array([p.x0 if x0 is None else x0], dtype=float),
+        V=VALPHA.V,
+        v_params={"alpha": np.array([p.alpha])},
+        gains=p.gains(),
+        seed=seed,
+    )

@@ -14,7 +14,8 @@ from lyapopt_tb3 import convert, trial
 from lyapopt_tb3.law import Law, LawState, make_update
 from lyapopt_tb3.params import PARAMETERS, ParameterError, default_stamped, resolve
 
-from controllers import GradientGains, Limits, Settings, get_preset, simulate
+from controllers import GradientGains, Limits, get_preset
+from controllers.presets import simulate_preset
 from controllers.robot import unicycle_step
 from lyapopt import vfile
 from lyapopt.candidates import VALPHA
@@ -23,20 +24,7 @@ from lyapopt.problem import Problem
 
 def _simulated(preset: str, mode: str, dt: float, horizon: float):
     """One simulator run logged at every update: (metrics, t, x, u_raw, u, final state)."""
-    p = get_preset(preset)
-    settings = Settings(
-        mode=mode,
-        dt_ctrl=dt,
-        horizon=horizon,
-        tol_position=p.tol_position,
-        tol_heading=p.tol_heading,
-        block=1,
-        log=True,
-    )
-    gains = GradientGains(p.gamma, p.k1, p.k2, p.omega)
-    m, tr = simulate(
-        settings, np.array([p.x0]), V=VALPHA.V, v_params={"alpha": np.array([p.alpha])}, gains=gains
-    )
+    m, tr = simulate_preset(preset, mode=mode, dt_ctrl=dt, horizon=horizon, block=1, log=True)
     t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
     x_end = np.asarray(unicycle_step(x[-1], u[-1], dt))
     return m, t, x, u_raw, u, x_end

@@ -24,8 +24,8 @@ from lyapopt_tb3.harness import NODE, SIM, Driver, Process, domain_id, isolate
 os.environ["ROS_DOMAIN_ID"] = str(domain_id())  # one domain per test run, before rclpy starts
 isolate()
 
-from controllers import GradientGains, Realism, Settings, get_preset, simulate  # noqa: E402
-from lyapopt.candidates import VALPHA  # noqa: E402
+from controllers import Realism, get_preset  # noqa: E402
+from controllers.presets import simulate_preset  # noqa: E402
 
 BURGER_YAML = str(Path(__file__).resolve().parents[1] / "deploy" / "config" / "burger.yaml")
 SECOND = 1_000_000_000
@@ -53,24 +53,9 @@ def _wait_summary(log_dir: Path, ended: str, node: Process, timeout: float) -> d
 
 
 def _simulated(preset: str, mode: str, dt: float, horizon: float, realism: Realism = Realism()):
-    p = get_preset(preset)
     block = 1 if horizon < 5 else max(1, round(0.01 / dt))
-    settings = Settings(
-        mode=mode,
-        dt_ctrl=dt,
-        horizon=horizon,
-        tol_position=p.tol_position,
-        tol_heading=p.tol_heading,
-        realism=realism,
-        block=block,
-        log=True,
-    )
-    m, tr = simulate(
-        settings,
-        np.array([p.x0]),
-        V=VALPHA.V,
-        v_params={"alpha": np.array([p.alpha])},
-        gains=GradientGains(p.gamma, p.k1, p.k2, p.omega),
+    m, tr = simulate_preset(
+        preset, mode=mode, dt_ctrl=dt, horizon=horizon, realism=realism, block=block, log=True
     )
     return m, [np.asarray(a)[0] for a in tr]
 

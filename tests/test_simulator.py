@@ -22,6 +22,7 @@ from controllers import (
     simulate,
 )
 from controllers.laws import bracket_coefficients, check_gradient_gains, oscillating_input
+from controllers.presets import simulate_preset
 from controllers.robot import saturate, truncate_command, unicycle_step
 from lyapopt.candidates import VALPHA
 from lyapopt.cli import main
@@ -57,14 +58,7 @@ def test_exact_step_straight_line_limit():
 
 
 def run(mode="sampling", horizon=3.0, block=20, x0=P1.x0, preset=P1, **kw):
-    settings = Settings(mode=mode, horizon=horizon, block=block, tol_position=preset.tol_position, **kw)
-    return simulate(
-        settings,
-        np.array([x0]),
-        V=VALPHA.V,
-        v_params={"alpha": np.array([preset.alpha])},
-        gains=GradientGains(preset.gamma, preset.k1, preset.k2, preset.omega),
-    )
+    return simulate_preset(preset, x0=x0, mode=mode, horizon=horizon, block=block, **kw)
 
 
 def test_sampling_holds_a_over_each_period_and_continuous_does_not():
