@@ -5,6 +5,17 @@ from __future__ import annotations
 import numpy as np
 
 
+def finish_path_axes(ax, start, title: str) -> None:
+    """The x1-x2 panel's start and goal markers, equal aspect, labels, title and legend."""
+    ax.plot(start[0], start[1], "go", label="start")
+    ax.plot(0, 0, "r*", ms=12, label="goal")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x1 (m)")
+    ax.set_ylabel("x2 (m)")
+    ax.set_title(title)
+    ax.legend(loc="best", fontsize=8)
+
+
 def plot_runs(path: str, runs: list[dict], limits) -> None:
     """One column per run: x1-x2 path, states over time, u_1 and u_2 over time with the bounds.
 
@@ -26,13 +37,7 @@ def plot_runs(path: str, runs: list[dict], limits) -> None:
         )
         ax = axes[0, c]
         ax.plot(x[:, 0], x[:, 1], lw=0.8)
-        ax.plot(x[0, 0], x[0, 1], "go", label="start")
-        ax.plot(0, 0, "r*", ms=12, label="goal")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_xlabel("x1 (m)")
-        ax.set_ylabel("x2 (m)")
-        ax.set_title(title)
-        ax.legend(loc="best", fontsize=8)
+        finish_path_axes(ax, x[0], title)
         ax = axes[1, c]
         for i, name in enumerate(("x1 (m)", "x2 (m)", "x3 (rad)")):
             ax.plot(t, x[:, i], lw=0.9, label=name)

@@ -207,17 +207,13 @@ def plot_compare(path: str, real: Run, sim: Run, config: dict[str, Any], title: 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from controllers.plots import finish_path_axes
+
     fig, axes = plt.subplots(2, 2, figsize=(11, 8.5))
     ax = axes[0, 0]
     ax.plot(real.x[:, 0], real.x[:, 1], lw=0.9, label="real")
     ax.plot(sim.x[:, 0], sim.x[:, 1], "--", lw=0.9, label="simulated")
-    ax.plot(real.x[0, 0], real.x[0, 1], "go", label="start")
-    ax.plot(0, 0, "r*", ms=12, label="goal")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x1 (m)")
-    ax.set_ylabel("x2 (m)")
-    ax.set_title(title)
-    ax.legend(loc="best", fontsize=8)
+    finish_path_axes(ax, real.x[0], title)
     ax = axes[0, 1]
     for i, name in enumerate(("x1 (m)", "x2 (m)", "x3 (rad)")):
         (line,) = ax.plot(real.t_x, real.x[:, i], lw=0.9, label=f"{name} real")
