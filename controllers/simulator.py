@@ -146,9 +146,7 @@ class _State(NamedTuple):
     """The scan carry; every per-run array has the batch as its last (contiguous) axis."""
 
     x: jax.Array  # (3, B) true state
-    phase: jax.Array  # (2, B) cos(omega t), sin(omega t), carried
     a: jax.Array  # (3, B) held bracket coefficients (sampling mode)
-    amp: jax.Array  # (2, B) their oscillation amplitudes
     k: jax.Array  # () update index, shared by the batch
     done: jax.Array  # (B,)
     t_conv: jax.Array
@@ -231,8 +229,12 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         step_rotation = jnp.stack([jnp.cos(step_angle), jnp.sin(step_angle)]).astype(dtype)
         period_updates = jnp.round(2 * jnp.pi / step_angle).astype(jnp.int32)
 
-    def measured(s: _State, noise):
-        """The pose the controller sees at update k: delayed, noisy."""
+    def with_pose(s: _Step) -> _Step:
+        """The pose buffer with the true state of update k written into it (pose latency)."""
+        return s._replace(pose_buf=s.pose_buf.at[s.k % (n_pose + 1)].set(s.x)) if n_pose else s
+
+    def measured(s: _Step, noise):
+        """The pose the controller sees at update k (after :func:`with_pose`): delayed, noisy."""
         x_meas = s.pose_buf[(s.k + 1) % (n_pose + 1)] if n_pose else s.x
         return (x_meas + noise_scale * noise if noisy else x_meas).astype(dtype)
 
@@ -241,8 +243,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
 
         def step(s: _Step, noise):
             t = s.k * h
-            pose_buf = s.pose_buf.at[s.k % (n_pose + 1)].set(s.x) if n_pose else s.pose_buf
-            s = s._replace(pose_buf=pose_buf)
+            s = with_pose(s)
             x_meas = measured(s, noise)
             reached = (x_meas[0] ** 2 + x_meas[1] ** 2 <= tol_p2) & (
                 jnp.abs(x_meas[2]) <= settings.tol_heading
@@ -263,6 +264,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
                 u = cmd_buf[(s.k + 1) % (n_cmd + 1)]
             else:
                 cmd_buf, u = s.cmd_buf, u_out
+            # materialise u once for the fused loops below, which would each recompute it (+10%, measured)
             u = jax.lax.optimization_barrier(u)
             x, cs = unicycle_step_carried(s.x, s.cs, u, h, series)
             phase = rotate(s.phase, step_rotation) if gradient else s.phase
@@ -271,7 +273,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             flags = (
                 (clipped & ~done).astype(jnp.int8) + 2 * (~done).astype(jnp.int8) + 4 * newly.astype(jnp.int8)
             )
-            new = _Step(x=x, cs=cs, phase=phase, done=done, k=s.k + 1, pose_buf=pose_buf, cmd_buf=cmd_buf)
+            new = _Step(x=x, cs=cs, phase=phase, done=done, k=s.k + 1, pose_buf=s.pose_buf, cmd_buf=cmd_buf)
             return new, (u, flags, u_raw) if settings.log else (u, flags)
 
         return step
@@ -284,7 +286,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             angle = exact_gains.omega * t0
             phase = jnp.stack([jnp.cos(angle), jnp.sin(angle)]).astype(dtype)
         else:
-            phase = s.phase
+            phase = jnp.zeros((2, batch), dtype)  # the baselines do not oscillate
         if noisy:
             # one key per run, so a run's noise does not depend on the rest of the batch
             split = jax.vmap(jax.random.split)(s.key)
@@ -299,9 +301,8 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             # a(x) is due when a sampling period starts within this block; periods are whole
             # multiples of the block, so that is the block's first update (checked in simulate)
             due = (s.k % period_updates == 0) & ~s.done
-            first = loop._replace(pose_buf=loop.pose_buf.at[s.k % (n_pose + 1)].set(s.x)) if n_pose else loop
-            a = jnp.where(due, coefficients(measured(first, noise[0] if noisy else None)), s.a)
-        amp = oscillation_amplitudes(a, gains) if sampling else s.amp
+            a = jnp.where(due, coefficients(measured(with_pose(loop), noise[0] if noisy else None)), s.a)
+        amp = oscillation_amplitudes(a, gains) if sampling else jnp.zeros((2, batch), dtype)
         loop, out = jax.lax.scan(step_fn(a, amp), loop, noise)
         u, flags = out[0], out[1]  # (block, 2, B), (block, B)
         newly = (flags & 4) > 0
@@ -309,9 +310,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         u1 = u[:, 0]
         s = s._replace(
             x=loop.x,
-            phase=loop.phase,
             a=a,
-            amp=amp,
             k=loop.k,
             done=loop.done,
             pose_buf=loop.pose_buf,
@@ -331,9 +330,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
     zero = jnp.zeros((batch,), x0.dtype)
     init = _State(
         x=x0,
-        phase=jnp.stack([jnp.ones((batch,), dtype), jnp.zeros((batch,), dtype)]),
         a=jnp.zeros((3, batch), dtype),
-        amp=jnp.zeros((2, batch), dtype),
         k=jnp.zeros((), jnp.int32),
         done=jnp.zeros((batch,), bool),
         t_conv=jnp.full((batch,), jnp.inf, x0.dtype),
