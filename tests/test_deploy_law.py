@@ -98,26 +98,11 @@ def test_trial_metrics_equal_the_simulator_metrics():
     m, t, x, u_raw, u, x_end = _simulated("P3", "sampling", 2e-3, 50.0)
     status = np.where(t >= float(m.t_conv[0]), "reached", "run")
     got = trial.metrics_of(t, u_raw, u, status, len(t) * 2e-3, x_end)
-    for name in trial_metric_names():
+    assert set(got) >= set(m._fields)
+    for name in m._fields:
         want = float(np.asarray(getattr(m, name))[0])
-        # the simulator returns saturated_fraction (a ratio of int32 counts) in float32
-        rel = 1e-6 if name == "saturated_fraction" else 1e-9
-        assert got[name] == pytest.approx(want, rel=rel, abs=1e-12), name
+        assert got[name] == pytest.approx(want, rel=1e-9, abs=1e-12), name
     assert got["saturated_fraction"] > 0.01 and got["t_conv"] < 50
-
-
-def trial_metric_names():
-    return (
-        "t_conv",
-        "final_error",
-        "final_heading",
-        "path_length",
-        "effort",
-        "chattering",
-        "max_u1",
-        "max_u2",
-        "saturated_fraction",
-    )
 
 
 @given(st.floats(-math.pi + 1e-9, math.pi))

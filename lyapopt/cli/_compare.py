@@ -10,6 +10,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from controllers.simulator import Metrics
+
 from ._common import (
     CLIError,
     add_realism_options,
@@ -21,17 +23,7 @@ from ._common import (
     render,
 )
 
-METRICS = (
-    "t_conv",
-    "final_error",
-    "final_heading",
-    "path_length",
-    "effort",
-    "chattering",
-    "max_u1",
-    "max_u2",
-    "saturated_fraction",
-)
+METRICS = Metrics._fields  # the simulator's metrics, in its order
 
 
 # node parameters as compare's flags, for error messages
