@@ -3,7 +3,7 @@
 For each device count a fresh process (``XLA_FLAGS=--xla_force_host_platform_device_count=N``)
 evaluates one CMA-ES population (16 configurations x ring32, continuous mode, the objective
 horizon T) with the batch sharded over its devices: closed-loop runs per second after the compile,
-and state-steps per second. It then runs ``lyapopt.tune.tune`` from the default start and reports
+and state-steps per second. It then runs ``controllers.tune.tune`` from the default start and reports
 the wall-clock seconds until the best objective first reaches ``--target``. The last line is one
 JSON object.
 
@@ -24,7 +24,7 @@ def worker(horizon: float, target: float, budget: float, repeats: int) -> dict:
     import jax
     import numpy as np
 
-    from lyapopt.tune import Objective, Space, TuneOptions, evaluate, ring32, tune
+    from controllers.tune import Objective, Space, TuneOptions, evaluate, ring32, tune
 
     space = Space()
     objective = Objective(starts=ring32(), horizon=horizon)

@@ -1,4 +1,5 @@
-"""Control laws and the closed-loop simulator (MATH.md sections 2, 5 and 6)."""
+"""Control laws, robot profiles and the closed-loop simulator (docs/math.md sections 2, 5 and 6,
+docs/robot-profile.md)."""
 
 import lyapopt  # noqa: F401  (float64)
 
@@ -7,7 +8,10 @@ from .laws import AstolfiGains as AstolfiGains
 from .laws import GradientGains as GradientGains
 from .presets import PRESETS as PRESETS
 from .presets import get_preset as get_preset
-from .robot import Limits as Limits
-from .simulator import Realism as Realism
+from .profiles import BURGER as BURGER
+from .profiles import IDEAL as IDEAL
+from .profiles import PoseModel as PoseModel
+from .profiles import RobotProfile as RobotProfile
+from .profiles import get_profile as get_profile
 from .simulator import Settings as Settings
 from .simulator import simulate as simulate

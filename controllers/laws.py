@@ -9,6 +9,7 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from lyapopt.errors import InputError
 from lyapopt.systems import Unicycle
 
 GradV = Callable[[jax.Array], jax.Array]  # x (3,) -> grad V(x) (3,)
@@ -102,8 +103,8 @@ def check_gradient_gains(gamma: float, k1: float, k2: float, omega: float) -> No
     """Validate at the boundary; messages name the field and the allowed range."""
     for name, value in (("gamma", gamma), ("k1", k1), ("k2", k2), ("omega", omega)):
         if not (jnp.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {value}")
+            raise InputError(f"{name} must be a finite number > 0, got {value}")
     if abs(k1 * k2 - 4.0) > 1e-9:
-        raise ValueError(
+        raise InputError(
             f"k1 * k2 must equal 4 (MATH.md section 2), got k1 = {k1:g}, k2 = {k2:g}, product {k1 * k2:g}"
         )

@@ -7,6 +7,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from lyapopt.errors import InputError
+
 PUBLISHED_START = (-0.5, -0.5, 0.0)  # m, m, rad
 PUBLISHED_OMEGA = 2 * math.pi  # rad/s (eps = 1 s)
 PUBLISHED_GAMMA = 0.05
@@ -44,7 +46,7 @@ def get_preset(name: str) -> Preset:
     try:
         return PRESETS[name.upper()]
     except KeyError:
-        raise ValueError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}") from None
+        raise InputError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}") from None
 
 
 def simulate_preset(preset: str | Preset, x0=None, seed: int = 0, **settings):

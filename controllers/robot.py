@@ -1,20 +1,19 @@
-"""The robot model between controller updates: exact unicycle integration under zero-order hold,
-saturation (box or the differential-drive diamond), and the optional imperfections of ROBOT.md."""
+"""The robot model: exact unicycle integration under zero-order hold (docs/math.md section 2) and
+the path from the published command to the wheels' motion that a robot profile describes
+(:mod:`controllers.profiles`, docs/robot-profile.md). The simulator, ``identify``, ``compare``
+and the robot node all apply a profile with these functions."""
 
 from __future__ import annotations
-
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-BURGER_MAX_LINEAR = 0.22  # m/s
-BURGER_MAX_ANGULAR = 2.84  # rad/s
-BURGER_SEPARATION = 0.160  # m
+from .profiles import RobotProfile
+
 
 
 def unicycle_step(x: jax.Array, u: jax.Array, h: jax.Array) -> jax.Array:
-    """Exact solution after time h with u constant (MATH.md section 2); straight line as u_2 -> 0.
+    """Exact solution after time h with u constant (docs/math.md section 2); straight line as u_2 -> 0.
 
     Uses sin(x3 + w h) - sin x3 = 2 cos(x3 + w h / 2) sin(w h / 2), so that u_2 = 0 needs no
     special case: u_1 h sinc(w h / 2) is the chord length.
@@ -54,46 +53,118 @@ def unicycle_step_carried(
     return x_new, cs_new
 
 
-def max_turn_rate(limits: "Limits") -> float:
-    """A bound on |u_2| after saturation and the dead zone (which may zero one wheel)."""
-    return max(limits.max_angular, limits.max_linear / limits.separation + 0.5 * limits.max_angular)
+def max_turn_rate(profile: RobotProfile) -> float:
+    """A bound on the true |u_2| after the whole profile (a dead zone may stop one wheel, which
+    lets the other turn the robot at up to wheel speed / (d/2))."""
+    wheel = profile.max_linear + 0.5 * profile.separation * profile.max_angular
+    if profile.wheel_limit is not None:
+        wheel = min(wheel, profile.wheel_limit)
+    return profile.angular_scale * max(profile.max_angular, 2.0 * wheel / profile.separation)
 
 
-class Limits(NamedTuple):
-    """Input limits: |u_1| <= max_linear, |u_2| <= max_angular; with ``diamond`` also each wheel
-    speed |u_1 +- (d/2) u_2| <= max_linear (the wheel limit behind both, ROBOT.md)."""
-
-    max_linear: float = BURGER_MAX_LINEAR
-    max_angular: float = BURGER_MAX_ANGULAR
-    diamond: bool = False
-    separation: float = BURGER_SEPARATION
+def to_wheels(u: jax.Array, separation: float) -> tuple[jax.Array, jax.Array]:
+    """(right, left) wheel speeds v + omega d / 2, v - omega d / 2 of u = (v, omega) (m/s)."""
+    half = 0.5 * separation
+    return u[0] + half * u[1], u[0] - half * u[1]
 
 
-def saturate(u: jax.Array, limits: Limits) -> jax.Array:
-    """Clip to the box; with ``diamond``, clip each wheel speed as the motor driver does."""
+def from_wheels(right: jax.Array, left: jax.Array, separation: float) -> jax.Array:
+    """u = ((right + left) / 2, (right - left) / d)."""
+    return jnp.stack([0.5 * (right + left), (right - left) / separation])
+
+
+def published(u: jax.Array, profile: RobotProfile) -> jax.Array:
+    """The command the controller publishes: u clipped to the box |u_1| <= max_linear,
+    |u_2| <= max_angular, then each wheel clipped to wheel_limit exactly as the firmware clips it
+    (docs/robot.md, "The firmware path"), so that the robot never clips a command the controller
+    did not expect. A command outside the wheel diamond changes direction as well as size.
+    u has shape (2,) or (2, B)."""
     u = jnp.stack(
         [
-            jnp.clip(u[0], -limits.max_linear, limits.max_linear),
-            jnp.clip(u[1], -limits.max_angular, limits.max_angular),
+            jnp.clip(u[0], -profile.max_linear, profile.max_linear),
+            jnp.clip(u[1], -profile.max_angular, profile.max_angular),
         ]
     )
-    if not limits.diamond:
+    if profile.wheel_limit is None:
         return u
-    half = 0.5 * limits.separation
-    right = jnp.clip(u[0] + half * u[1], -limits.max_linear, limits.max_linear)
-    left = jnp.clip(u[0] - half * u[1], -limits.max_linear, limits.max_linear)
-    return jnp.stack([0.5 * (right + left), (right - left) / limits.separation])
+    lim = profile.wheel_limit
+    right, left = to_wheels(u, profile.separation)
+    return from_wheels(jnp.clip(right, -lim, lim), jnp.clip(left, -lim, lim), profile.separation)
 
 
 def truncate_command(u: jax.Array, step: float = 0.01) -> jax.Array:
-    """int32(u / step) * step: the TurtleBot3 driver's truncation toward zero (ROBOT.md)."""
-    return jnp.trunc(u / step) * step
+    """int32(u / step) * step: the TurtleBot3 driver's truncation toward zero (docs/robot.md);
+    multiplied by 1 / step as the driver does (int32(v * 100) for step 0.01)."""
+    return jnp.trunc(u * (1.0 / step)) * step
 
 
-def dead_zone(u: jax.Array, threshold: float, separation: float = BURGER_SEPARATION) -> jax.Array:
-    """Wheels whose commanded speed is below ``threshold`` (m/s) do not turn."""
-    half = 0.5 * separation
-    right, left = u[0] + half * u[1], u[0] - half * u[1]
-    right = jnp.where(jnp.abs(right) < threshold, 0.0, right)
-    left = jnp.where(jnp.abs(left) < threshold, 0.0, left)
-    return jnp.stack([0.5 * (right + left), (right - left) / separation])
+def wheel_commands(u: jax.Array, profile: RobotProfile) -> jax.Array:
+    """The wheel speeds (right, left) the board sets for a published command u (m/s), shape
+    (2,) + batch: the driver's truncation, the per-wheel clamp to wheel_limit, the cast to whole
+    wheel_quantum units (toward zero), and the dead zone (docs/robot-profile.md)."""
+    if profile.truncate > 0:
+        u = truncate_command(u, profile.truncate)
+    right, left = to_wheels(u, profile.separation)
+    wheels = jnp.stack([right, left])
+    lim, q = profile.wheel_limit, profile.wheel_quantum
+    if q > 0:
+        units = wheels * (1.0 / q)
+        if lim is not None:
+            units = jnp.clip(units, -lim / q, lim / q)
+        wheels = jnp.trunc(units) * q
+    elif lim is not None:
+        wheels = jnp.clip(wheels, -lim, lim)
+    if profile.dead_zone > 0:
+        wheels = jnp.where(jnp.abs(wheels) < profile.dead_zone, 0.0, wheels)
+    return wheels
+
+
+def accelerate(wheels: jax.Array, target: jax.Array, profile: RobotProfile, h: float) -> jax.Array:
+    """Each wheel moves toward its target by at most wheel_acceleration * h in one period h."""
+    if profile.wheel_acceleration is None:
+        return target
+    step = profile.wheel_acceleration * h
+    return wheels + jnp.clip(target - wheels, -step, step)
+
+
+def motion(wheels: jax.Array, profile: RobotProfile) -> jax.Array:
+    """The robot's true (v, omega) from its wheel speeds (right, left), with the profile's scales."""
+    return scaled(from_wheels(wheels[0], wheels[1], profile.separation), profile)
+
+
+def works_per_wheel(profile: RobotProfile) -> bool:
+    """Whether the profile acts on each wheel (clamp, quantum, dead zone, acceleration); if not,
+    the motion is the truncated command itself, without a round trip through wheel speeds."""
+    return (
+        profile.wheel_limit is not None
+        or profile.wheel_quantum > 0
+        or profile.dead_zone > 0
+        or profile.wheel_acceleration is not None
+    )
+
+
+def scaled(u: jax.Array, profile: RobotProfile) -> jax.Array:
+    """(linear_scale u_1, angular_scale u_2)."""
+    if profile.linear_scale == 1.0 and profile.angular_scale == 1.0:
+        return u
+    return jnp.stack([profile.linear_scale * u[0], profile.angular_scale * u[1]])
+
+
+def drive(u: jax.Array, wheels: jax.Array, profile: RobotProfile, h: float) -> tuple[jax.Array, jax.Array]:
+    """One controller period h of the robot: the published command u that has reached it and the
+    wheel speeds (right, left) it had -> (its true (v, omega) over the period, its wheel speeds).
+    The one place where a profile's firmware path is applied (simulator, identify, the simulated
+    robot); shapes (2,) or (2, B)."""
+    if not works_per_wheel(profile):
+        u = truncate_command(u, profile.truncate) if profile.truncate > 0 else u
+        return scaled(u, profile), wheels
+    wheels = accelerate(wheels, wheel_commands(u, profile), profile, h)
+    return motion(wheels, profile), wheels
+
+
+def applied(u_published: jax.Array, profile: RobotProfile) -> jax.Array:
+    """The true (v, omega) of a published command held long enough for the wheels to follow it
+    (no latency, no acceleration limit)."""
+    if not works_per_wheel(profile):
+        return drive(u_published, u_published, profile, 0.0)[0]
+    return motion(wheel_commands(u_published, profile), profile)

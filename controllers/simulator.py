@@ -1,9 +1,11 @@
-"""The jitted, vectorised closed-loop simulator (issue: simulator).
+"""The jitted, vectorised closed-loop simulator (docs/math.md section 2, docs/robot-profile.md).
 
 One run: the unicycle integrated exactly under zero-order hold at the controller period
-``dt_ctrl``; at every update the controller sees the (optionally delayed, noisy) pose, computes u,
-which is saturated, optionally truncated and passed through a dead zone and a command delay, and
-held until the next update. ``lax.scan`` runs blocks of ``block`` updates (the logging interval);
+``dt_ctrl``; at every update the controller sees the pose as the robot profile's pose model gives
+it (at its rate, delayed, noisy), computes u and publishes it saturated as the robot node does
+(:func:`controllers.robot.published`); after the command latency the profile's firmware path
+(truncation, per-wheel clamp, quantisation, dead zone, wheel acceleration, scales) turns it into
+the robot's motion, held until the next update. ``lax.scan`` runs blocks of ``block`` updates (the logging interval);
 ``vmap`` runs a batch of (candidate, initial condition, gains) triples in one call. Metrics are
 accumulated in the scan, trajectories are returned only when asked for, one sample per block.
 
@@ -23,6 +25,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from lyapopt.errors import InputError
+
 from .laws import (
     AicardiGains,
     AstolfiGains,
@@ -34,29 +38,12 @@ from .laws import (
     oscillating_input,
     oscillation_amplitudes,
 )
-from .robot import Limits, dead_zone, max_turn_rate, saturate, truncate_command, unicycle_step_carried
+from .profiles import BURGER, RobotProfile
+from .robot import drive, max_turn_rate, published, unicycle_step_carried
 
 CONTROLLERS = ("gradient", "astolfi", "aicardi")
 MODES = ("sampling", "continuous")
 PRECISIONS = ("float64", "float32")
-
-
-@dataclass(frozen=True)
-class Realism:
-    """Robot imperfections, each off by default (ROBOT.md)."""
-
-    truncate: bool = False  # commands truncated to 0.01 steps
-    pose_latency: float = 0.0  # s, age of the pose the controller sees
-    command_latency: float = 0.0  # s, delay before a command reaches the wheels
-    pose_noise: float = 0.0  # m, standard deviation on x and y ...
-    heading_noise: float = 0.0  # rad, ... and on the heading
-    dead_zone: float = 0.0  # m/s, wheel speeds below this do not turn the wheel
-
-    def __post_init__(self) -> None:
-        for name in ("pose_latency", "command_latency", "pose_noise", "heading_noise", "dead_zone"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"realism: {name} must be a finite number >= 0, got {value}")
 
 
 @dataclass(frozen=True)
@@ -67,10 +54,9 @@ class Settings:
     mode: str = "sampling"
     dt_ctrl: float = 5e-4  # s, controller period
     horizon: float = 60.0  # s
-    limits: Limits = Limits()
+    robot: RobotProfile = BURGER
     tol_position: float = 0.005  # m
     tol_heading: float = 0.05  # rad
-    realism: Realism = field(default_factory=Realism)
     block: int = 20  # controller updates per scan block (= logging interval)
     log: bool = False  # return one trajectory sample per block
     precision: str = "float64"  # of the control law and the step increments (the state is float64)
@@ -78,29 +64,33 @@ class Settings:
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
-            raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
+            raise InputError(f"controller must be one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
         if self.mode not in MODES:
-            raise ValueError(f"mode must be sampling or continuous, got {self.mode!r}")
+            raise InputError(f"mode must be sampling or continuous, got {self.mode!r}")
+        if not isinstance(self.robot, RobotProfile):
+            raise InputError(f"robot must be a RobotProfile, got {type(self.robot).__name__}")
         checks = (("dt_ctrl", self.dt_ctrl, 1e-6, 1.0), ("horizon", self.horizon, 1e-3, 1e5))
         for name, value, lo, hi in checks:
             if not (math.isfinite(value) and lo <= value <= hi):
-                raise ValueError(f"{name} must be in [{lo:g}, {hi:g}] s, got {value}")
+                raise InputError(f"{name} must be in [{lo:g}, {hi:g}] s, got {value}")
         for name in ("tol_position", "tol_heading"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+                raise InputError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.precision not in PRECISIONS:
-            raise ValueError(f"precision must be float64 or float32, got {self.precision!r}")
-        for name in ("pose_latency", "command_latency"):
-            value = getattr(self.realism, name)
+            raise InputError(f"precision must be float64 or float32, got {self.precision!r}")
+        for name, value in (
+            ("pose.latency", self.robot.pose.latency),
+            ("command_latency", self.robot.command_latency),
+        ):
             if value > 0 and self.delay_steps(value) == 0:
-                raise ValueError(
-                    f"realism: {name} = {value:g} s rounds to 0 controller periods; it must be 0 or "
+                raise InputError(
+                    f"robot profile: {name} = {value:g} s rounds to 0 controller periods; it must be 0 or "
                     f">= dt_ctrl / 2 = {self.dt_ctrl / 2:g} s"
                 )
         for name in ("block", "chunk"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
-                raise ValueError(f"{name} must be an integer >= 1, got {value}")
+                raise InputError(f"{name} must be an integer >= 1, got {value}")
 
     @property
     def steps(self) -> int:
@@ -113,6 +103,12 @@ class Settings:
     def delay_steps(self, seconds: float) -> int:
         """A latency in whole controller periods, rounded half up."""
         return int(math.floor(seconds / self.dt_ctrl + 0.5 + 1e-9))
+
+    @property
+    def pose_every(self) -> int:
+        """Controller updates per pose of the profile's pose model (>= 1; 1: a pose every update)."""
+        rate = self.robot.pose.rate_hz
+        return 1 if rate is None else max(1, int(math.floor(1.0 / (rate * self.dt_ctrl) + 0.5 + 1e-9)))
 
 
 class Metrics(NamedTuple):
@@ -158,7 +154,9 @@ class _State(NamedTuple):
     saturated: jax.Array  # (B,) int32
     active: jax.Array  # (B,) int32
     pose_buf: jax.Array  # (pose delay + 1, 3, B)
+    hold: jax.Array  # (3, B) the last pose the controller received (pose rate)
     cmd_buf: jax.Array  # (command delay + 1, 2, B)
+    wheels: jax.Array  # (2, B) wheel speeds (right, left), m/s (wheel acceleration)
     key: jax.Array  # (B, 2) one PRNG key per run
 
 
@@ -171,7 +169,9 @@ class _Step(NamedTuple):
     done: jax.Array
     k: jax.Array
     pose_buf: jax.Array
+    hold: jax.Array
     cmd_buf: jax.Array
+    wheels: jax.Array
 
 
 def rotate(cos_sin: jax.Array, by: jax.Array) -> jax.Array:
@@ -211,17 +211,19 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
     """Simulate B closed loops in lock step; x0 (3, B). Returns (Metrics (B,), Trajectory or None)
     with the batch last: Trajectory fields (blocks, ..., B)."""
     h = settings.dt_ctrl
-    real = settings.realism
+    robot, pose = settings.robot, settings.robot.pose
     dtype = jnp.dtype(settings.precision)  # of the controller and the increments; x stays float64
     batch = x0.shape[1]
-    n_pose, n_cmd = settings.delay_steps(real.pose_latency), settings.delay_steps(real.command_latency)
-    noisy = real.pose_noise > 0 or real.heading_noise > 0
-    noise_scale = jnp.array([real.pose_noise, real.pose_noise, real.heading_noise], dtype)[:, None]
+    n_pose, n_cmd = settings.delay_steps(pose.latency), settings.delay_steps(robot.command_latency)
+    every = settings.pose_every
+    accelerating = robot.wheel_acceleration is not None
+    noisy = pose.noise > 0 or pose.heading_noise > 0
+    noise_scale = jnp.array([pose.noise, pose.noise, pose.heading_noise], dtype)[:, None]
     exact_gains = gains  # float64: the sampling schedule and the oscillation phase
     gains = type(gains)(*(g.astype(dtype) for g in gains))
     coefficients, command = _laws(settings, V, v_params, gains)
     sampling = settings.controller == "gradient" and settings.mode == "sampling"
-    series = 0.5 * max_turn_rate(settings.limits) * h <= 0.01
+    series = 0.5 * max_turn_rate(robot) * h <= 0.01
     tol_p2 = settings.tol_position**2
     gradient = settings.controller == "gradient"
     if gradient:
@@ -229,22 +231,27 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         step_rotation = jnp.stack([jnp.cos(step_angle), jnp.sin(step_angle)]).astype(dtype)
         period_updates = jnp.round(2 * jnp.pi / step_angle).astype(jnp.int32)
 
-    def with_pose(s: _Step) -> _Step:
-        """The pose buffer with the true state of update k written into it (pose latency)."""
-        return s._replace(pose_buf=s.pose_buf.at[s.k % (n_pose + 1)].set(s.x)) if n_pose else s
-
-    def measured(s: _Step, noise):
-        """The pose the controller sees at update k (after :func:`with_pose`): delayed, noisy."""
-        x_meas = s.pose_buf[(s.k + 1) % (n_pose + 1)] if n_pose else s.x
-        return (x_meas + noise_scale * noise if noisy else x_meas).astype(dtype)
+    def observe(s: _Step, noise) -> tuple[_Step, jax.Array]:
+        """The pose the controller sees at update k: the true state n_pose updates ago, with noise,
+        refreshed every ``every`` updates and held in between (the profile's pose model)."""
+        if n_pose:
+            s = s._replace(pose_buf=s.pose_buf.at[s.k % (n_pose + 1)].set(s.x))
+            x_meas = s.pose_buf[(s.k + 1) % (n_pose + 1)]
+        else:
+            x_meas = s.x
+        if noisy:
+            x_meas = x_meas + noise_scale * noise
+        if every > 1:
+            x_meas = jnp.where((s.k - n_pose) % every == 0, x_meas, s.hold)
+            s = s._replace(hold=x_meas)
+        return s, x_meas.astype(dtype)
 
     def step_fn(a: jax.Array, amp: jax.Array):
         """One controller update; a and amp are held over the block (sampling mode)."""
 
         def step(s: _Step, noise):
             t = s.k * h
-            s = with_pose(s)
-            x_meas = measured(s, noise)
+            s, x_meas = observe(s, noise)
             reached = (x_meas[0] ** 2 + x_meas[1] ** 2 <= tol_p2) & (
                 jnp.abs(x_meas[2]) <= settings.tol_heading
             )
@@ -252,18 +259,13 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             done = s.done | reached
             u_law = combine(a, amp, s.phase) if sampling else command(x_meas, t)
             u_raw = jnp.where(done, 0.0, u_law)
-            u_sat = saturate(u_raw, settings.limits)
-            u_out = truncate_command(u_sat) if real.truncate else u_sat
-            if real.dead_zone > 0:
-                # a stopped wheel must not push the other past the limits: saturate again
-                u_out = saturate(
-                    dead_zone(u_out, real.dead_zone, settings.limits.separation), settings.limits
-                )
+            u_sat = published(u_raw, robot)
             if n_cmd:
-                cmd_buf = s.cmd_buf.at[s.k % (n_cmd + 1)].set(u_out)
-                u = cmd_buf[(s.k + 1) % (n_cmd + 1)]
+                cmd_buf = s.cmd_buf.at[s.k % (n_cmd + 1)].set(u_sat)
+                u_arrived = cmd_buf[(s.k + 1) % (n_cmd + 1)]
             else:
-                cmd_buf, u = s.cmd_buf, u_out
+                cmd_buf, u_arrived = s.cmd_buf, u_sat
+            u, wheels = drive(u_arrived, s.wheels, robot, h)
             # materialise u once for the fused loops below, which would each recompute it (+10%, measured)
             u = jax.lax.optimization_barrier(u)
             x, cs = unicycle_step_carried(s.x, s.cs, u, h, series)
@@ -273,7 +275,10 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             flags = (
                 (clipped & ~done).astype(jnp.int8) + 2 * (~done).astype(jnp.int8) + 4 * newly.astype(jnp.int8)
             )
-            new = _Step(x=x, cs=cs, phase=phase, done=done, k=s.k + 1, pose_buf=s.pose_buf, cmd_buf=cmd_buf)
+            new = s._replace(
+                x=x, cs=cs, phase=phase, done=done, k=s.k + 1, cmd_buf=cmd_buf,
+                wheels=wheels if accelerating else s.wheels,
+            )
             return new, (u, flags, u_raw) if settings.log else (u, flags)
 
         return step
@@ -295,13 +300,16 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             s = s._replace(key=split[:, 0])
         else:
             noise = jnp.zeros((settings.block, 0), dtype)
-        loop = _Step(x=s.x, cs=cs, phase=phase, done=s.done, k=s.k, pose_buf=s.pose_buf, cmd_buf=s.cmd_buf)
+        loop = _Step(
+            x=s.x, cs=cs, phase=phase, done=s.done, k=s.k, pose_buf=s.pose_buf, hold=s.hold,
+            cmd_buf=s.cmd_buf, wheels=s.wheels,
+        )
         a = s.a
         if sampling:
             # a(x) is due when a sampling period starts within this block; periods are whole
             # multiples of the block, so that is the block's first update (checked in simulate)
             due = (s.k % period_updates == 0) & ~s.done
-            a = jnp.where(due, coefficients(measured(with_pose(loop), noise[0] if noisy else None)), s.a)
+            a = jnp.where(due, coefficients(observe(loop, noise[0] if noisy else None)[1]), s.a)
         amp = oscillation_amplitudes(a, gains) if sampling else jnp.zeros((2, batch), dtype)
         loop, out = jax.lax.scan(step_fn(a, amp), loop, noise)
         u, flags = out[0], out[1]  # (block, 2, B), (block, B)
@@ -314,7 +322,9 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             k=loop.k,
             done=loop.done,
             pose_buf=loop.pose_buf,
+            hold=loop.hold,
             cmd_buf=loop.cmd_buf,
+            wheels=loop.wheels,
             t_conv=jnp.where(jnp.any(newly, axis=0), t0 + first_hit * h, s.t_conv),
             path=s.path + jnp.sum(jnp.abs(u1), axis=0) * h,
             effort=s.effort + jnp.sum(u[:, 0] ** 2 + u[:, 1] ** 2, axis=0) * h,
@@ -342,7 +352,9 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         saturated=jnp.zeros((batch,), jnp.int32),
         active=jnp.zeros((batch,), jnp.int32),
         pose_buf=jnp.broadcast_to(x0, (n_pose + 1, 3, batch)),
+        hold=x0,
         cmd_buf=jnp.zeros((n_cmd + 1, 2, batch), dtype),
+        wheels=jnp.zeros((2, batch), dtype),
         key=key,
     )
     s, traj = jax.lax.scan(block, init, None, length=settings.blocks)
@@ -432,6 +444,26 @@ def _sharded_simulate(settings: Settings, V: Callable | None, mesh: Any) -> Call
     )
 
 
+# state-steps (runs x controller updates) one call may ask for: a day at 1e8 state-steps/s
+MAX_STATE_STEPS = 8.64e12
+TRAJECTORY_BYTES = 8 * 8  # per logged sample and run: t, x (3), u_raw (2), u (2)
+
+
+def check_resources(settings: Settings, batch: int) -> None:
+    """Refuse a batch whose time (runs x updates) or logged trajectory would exceed the machine."""
+    from lyapopt.resources import check_memory, check_work
+
+    check_work(
+        float(batch) * settings.steps, MAX_STATE_STEPS, f"simulating {batch} runs x {settings.steps} updates",
+        "state-steps", 1e8, "state-steps/s",
+    )
+    if settings.log:
+        check_memory(
+            float(batch) * settings.blocks * TRAJECTORY_BYTES,
+            f"logging {batch} runs x {settings.blocks} samples",
+        )
+
+
 def simulate(
     settings: Settings,
     x0: np.ndarray,
@@ -463,23 +495,24 @@ def simulate(
     """
     x0 = jnp.asarray(x0, dtype=jnp.float64)
     if x0.ndim != 2 or x0.shape[1] != 3:
-        raise ValueError(f"x0 must have shape (B, 3), got {x0.shape}")
+        raise InputError(f"x0 must have shape (B, 3), got {x0.shape}")
     batch = x0.shape[0]
+    check_resources(settings, batch)
     dtype = jnp.dtype(settings.precision)
     gains = type(gains)(*(jnp.broadcast_to(jnp.asarray(g, jnp.float64), (batch,)) for g in gains))
     if settings.controller == "gradient":
         if V is None:
-            raise ValueError("the gradient controller needs V and v_params")
+            raise InputError("the gradient controller needs V and v_params")
         if settings.mode == "sampling":
             period = 2 * np.pi / np.asarray(gains.omega)
             ratio = period / settings.dt_ctrl
             if np.any(np.abs(ratio - np.round(ratio)) > 1e-6 * ratio):
-                raise ValueError(
+                raise InputError(
                     f"sampling mode: the period 2 pi / omega must be a whole number of controller periods "
                     f"(dt_ctrl = {settings.dt_ctrl:g} s), got {ratio.ravel()[0]:g}"
                 )
             if np.any(np.round(ratio).astype(int) % settings.block):
-                raise ValueError(
+                raise InputError(
                     f"sampling mode: the period ({int(round(ratio.ravel()[0]))} updates) must be a multiple "
                     f"of the block ({settings.block} updates)"
                 )

@@ -63,6 +63,8 @@ CONTROLLER_KEYS = (
     "tol_position",
     "tol_heading",
 )
+OPTIONAL_CONTROLLER_KEYS = ("robot",)  # the robot profile it was tuned or scored under (docs/robot-profile.md)
+ROBOT_SCHEMA = "lyapopt.robot/1"
 
 
 def controller_section(
@@ -77,10 +79,12 @@ def controller_section(
     max_angular: float,
     tol_position: float,
     tol_heading: float,
+    robot: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The ``controller`` object of a V file: the gradient-flow law (MATH.md section 2) with its
-    gains, closed-loop mode, controller period (s), input bounds and stopping tolerances.
-    Validated on the way out, so a written file always loads."""
+    gains, closed-loop mode, controller period (s), input bounds and stopping tolerances, and the
+    robot profile (its JSON object) it was tuned or scored under. Validated on the way out, so a
+    written file always loads."""
     doc = {
         "law": "gradient",
         "gamma": float(gamma),
@@ -94,6 +98,8 @@ def controller_section(
         "tol_position": float(tol_position),
         "tol_heading": float(tol_heading),
     }
+    if robot is not None:
+        doc["robot"] = robot
     return parse_controller(doc)
 
 
@@ -101,10 +107,11 @@ def parse_controller(d: Any) -> dict[str, Any]:
     """Validate a ``controller`` object; every error names the field and the allowed range."""
     if not isinstance(d, dict):
         raise VFileError("field 'controller' must be an object")
-    unknown = sorted(set(d) - set(CONTROLLER_KEYS))
+    unknown = sorted(set(d) - set(CONTROLLER_KEYS) - set(OPTIONAL_CONTROLLER_KEYS))
     if unknown:
         raise VFileError(
-            f"field 'controller' has unknown keys {unknown}; allowed: {', '.join(CONTROLLER_KEYS)}"
+            f"field 'controller' has unknown keys {unknown}; allowed: "
+            f"{', '.join(CONTROLLER_KEYS + OPTIONAL_CONTROLLER_KEYS)}"
         )
     law = _field(d, "law", str, "controller.")
     if law != "gradient":
@@ -125,7 +132,21 @@ def parse_controller(d: Any) -> dict[str, Any]:
             f"fields 'controller.k1' * 'controller.k2' must equal 4 (MATH.md section 2), got "
             f"{out['k1']:g} * {out['k2']:g} = {out['k1'] * out['k2']:g}"
         )
-    return {key: out[key] for key in CONTROLLER_KEYS}
+    result = {key: out[key] for key in CONTROLLER_KEYS}
+    if "robot" in d:
+        # the profile's fields are validated by controllers.profiles.from_json where it is used;
+        # here its schema, and that the law's box is the profile's
+        robot = d["robot"]
+        if not isinstance(robot, dict) or robot.get("schema") != ROBOT_SCHEMA:
+            raise VFileError(f"field 'controller.robot' must be a robot profile object (schema {ROBOT_SCHEMA!r})")
+        for key in ("max_linear", "max_angular"):
+            if robot.get(key) != result[key]:
+                raise VFileError(
+                    f"field 'controller.{key}' ({result[key]!r}) must equal 'controller.robot.{key}' "
+                    f"({robot.get(key)!r})"
+                )
+        result["robot"] = robot
+    return result
 
 
 def _tolist(a: Any) -> Any:

@@ -14,30 +14,30 @@ from lyapopt_tb3 import convert, trial
 from lyapopt_tb3.law import Law, LawState, make_update
 from lyapopt_tb3.params import PARAMETERS, ParameterError, default_stamped, resolve
 
-from controllers import GradientGains, Limits, get_preset
+from controllers import BURGER, IDEAL, GradientGains, get_preset
 from controllers.presets import simulate_preset
-from controllers.robot import unicycle_step
+from controllers.robot import applied, published, unicycle_step
 from lyapopt import vfile
 from lyapopt.candidates import VALPHA
 from lyapopt.problem import Problem
 
 
-def _simulated(preset: str, mode: str, dt: float, horizon: float):
+def _simulated(preset: str, mode: str, dt: float, horizon: float, robot=IDEAL):
     """One simulator run logged at every update: (metrics, t, x, u_raw, u, final state)."""
-    m, tr = simulate_preset(preset, mode=mode, dt_ctrl=dt, horizon=horizon, block=1, log=True)
+    m, tr = simulate_preset(preset, mode=mode, dt_ctrl=dt, horizon=horizon, block=1, log=True, robot=robot)
     t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
     x_end = np.asarray(unicycle_step(x[-1], u[-1], dt))
     return m, t, x, u_raw, u, x_end
 
 
-def _law(preset: str, mode: str) -> Law:
+def _law(preset: str, mode: str, robot=IDEAL) -> Law:
     p = get_preset(preset)
     return Law(
         VALPHA.V,
         p.valpha_params(),
         GradientGains(p.gamma, p.k1, p.k2, p.omega),
         mode,
-        Limits(),
+        robot,
         p.tol_position,
         p.tol_heading,
     )
@@ -61,6 +61,21 @@ def test_node_update_equals_the_simulator_command(mode):
     assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12
     assert np.max(np.abs(out[:, 2:4] - u)) <= 1e-12
     assert np.any(np.abs(u_raw[:, 1]) > 2.84), "the test must cover saturation"
+
+
+@pytest.mark.parametrize("mode", ["sampling", "continuous"])
+def test_node_under_burger_publishes_what_the_simulated_firmware_turns_into_the_motion(mode):
+    """Under the burger profile the node publishes the box-and-wheel-clipped command; through the
+    firmware path (truncation, per-wheel clamp, quantum) it is the simulator's motion to 1e-12."""
+    m, t, x, u_raw, u, _ = _simulated("P1", mode, 5e-4, 3.0, robot=BURGER)
+    out = _replay(_law("P1", mode, robot=BURGER), t, x)
+    assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12
+    pub = out[:, 2:4]
+    np.testing.assert_allclose(pub, np.asarray(published(u_raw.T, BURGER)).T, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(applied(pub.T, BURGER)).T, u, rtol=0, atol=1e-12)
+    wheels = np.abs(np.stack([pub[:, 0] + 0.08 * pub[:, 1], pub[:, 0] - 0.08 * pub[:, 1]]))
+    assert wheels.max() <= BURGER.wheel_limit * (1 + 1e-12), "the firmware must never clip the command"
+    assert np.any(np.abs(u_raw[:, 0]) + 0.08 * np.abs(u_raw[:, 1]) > BURGER.wheel_limit), "must cover clipping"
 
 
 def test_node_stops_where_the_simulator_stops():
@@ -143,7 +158,7 @@ def test_defaults_come_from_the_preset():
     p = get_preset("P3")
     assert c.law.gains == GradientGains(p.gamma, p.k1, p.k2, p.omega)
     assert (c.law.tol_position, c.law.tol_heading, c.law.mode) == (0.03, 0.05, "sampling")
-    assert (c.law.limits.max_linear, c.law.limits.max_angular) == (0.22, 2.84)
+    assert (c.law.robot.max_linear, c.law.robot.max_angular) == (0.22, 2.84) and c.law.robot == BURGER
     assert (c.rate_hz, c.pose_topic, c.stamped) == (500.0, "/odom", True)
     assert c.to_json()["V"] == {"family": "valpha", "family_options": {}, "params": {"alpha": 4.0}}
     assert resolve({"pose_source": "pose"}, environ={}).pose_topic == "/pose"
@@ -174,7 +189,8 @@ def test_the_v_file_controller_section_gives_the_defaults(tmp_path):
     c = resolve({"spec": _v_file(tmp_path, **section)}, environ={})
     assert c.law.gains == GradientGains(0.1, 1.0, 4.0, math.pi)
     assert (c.law.mode, c.rate_hz, c.law.tol_position, c.law.tol_heading) == ("continuous", 250.0, 0.01, 0.04)
-    assert (c.law.limits.max_linear, c.law.limits.max_angular) == (0.2, 2.0)
+    assert (c.law.robot.max_linear, c.law.robot.max_angular) == (0.2, 2.0)
+    assert c.law.robot.wheel_limit == BURGER.wheel_limit  # no profile in the file: burger with its box
     assert float(c.law.v_params["alpha"]) == 2.0
     # a given parameter beats the file
     assert resolve({"spec": c.source, "rate_hz": 100.0, "k1": 2.0, "k2": 2.0}, environ={}).rate_hz == 100.0
@@ -198,6 +214,8 @@ def test_a_v_file_without_controller_section_takes_the_preset_gains(tmp_path):
         ({"gamma": -0.05}, "gamma", "(0, inf]"),
         ({"tol_heading": 4.0}, "tol_heading", "(0, 3.14159]"),
         ({"goal": [0.0, 0.0]}, "goal", "3 finite numbers"),
+        ({"robot": "turtle"}, "robot", "unknown profile 'turtle'"),
+        ({"robot": 3}, "robot", "must be a string"),
         ({"goal": [0.0, math.inf, 0.0]}, "goal", "3 finite numbers"),
         ({"mode": "fast"}, "mode", "sampling, continuous"),
         ({"pose_source": "gps"}, "pose_source", "odom, pose"),

@@ -24,7 +24,8 @@ from lyapopt_tb3.harness import NODE, SIM, Driver, Process, domain_id, isolate
 os.environ["ROS_DOMAIN_ID"] = str(domain_id())  # one domain per test run, before rclpy starts
 isolate()
 
-from controllers import Realism, get_preset  # noqa: E402
+from controllers import IDEAL, get_preset  # noqa: E402
+from controllers.profiles import RobotProfile  # noqa: E402
 from controllers.presets import simulate_preset  # noqa: E402
 
 BURGER_YAML = str(Path(__file__).resolve().parents[1] / "deploy" / "config" / "burger.yaml")
@@ -52,10 +53,10 @@ def _wait_summary(log_dir: Path, ended: str, node: Process, timeout: float) -> d
     return None
 
 
-def _simulated(preset: str, mode: str, dt: float, horizon: float, realism: Realism = Realism()):
+def _simulated(preset: str, mode: str, dt: float, horizon: float, robot: RobotProfile = IDEAL):
     block = 1 if horizon < 5 else max(1, round(0.01 / dt))
     m, tr = simulate_preset(
-        preset, mode=mode, dt_ctrl=dt, horizon=horizon, realism=realism, block=block, log=True
+        preset, mode=mode, dt_ctrl=dt, horizon=horizon, robot=robot, block=block, log=True
     )
     return m, [np.asarray(a)[0] for a in tr]
 
@@ -106,7 +107,7 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
         and ros["config"]["max_linear"] == 0.22
     )
     m = ros["metrics"]
-    sim, _ = _simulated("P3", "sampling", 0.01, 60.0, Realism(truncate=True))
+    sim, _ = _simulated("P3", "sampling", 0.01, 60.0, IDEAL.replace(truncate=0.01))
     t_sim = float(sim.t_conv[0])
     assert 50.0 < t_sim < 54.0
     # the loop over ROS adds up to a step of command latency: convergence may slip by one period (1 s)
@@ -119,7 +120,7 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
     assert np.all(log.columns["u1"][log.columns["status"] == "reached"] == 0.0)
     from lyapopt.cli._compare import deviation, resimulate
 
-    _, path = resimulate(log.config, np.array(ros["start"]["x"]), 60.0, Realism(truncate=True))
+    _, path = resimulate(log.config, np.array(ros["start"]["x"]), 60.0, IDEAL.replace(truncate=0.01))
     c = log.columns
     real = type(path)(
         c["t"], np.stack([c["x1"], c["x2"], c["x3"]], 1), c["t"], np.stack([c["u1"], c["u2"]], 1)

@@ -14,16 +14,16 @@ from hypothesis import strategies as st
 from controllers import (
     AicardiGains,
     AstolfiGains,
+    IDEAL,
     GradientGains,
-    Limits,
-    Realism,
     Settings,
     get_preset,
     simulate,
 )
 from controllers.laws import bracket_coefficients, check_gradient_gains, oscillating_input
 from controllers.presets import simulate_preset
-from controllers.robot import saturate, truncate_command, unicycle_step
+from controllers.profiles import BURGER
+from controllers.robot import published, truncate_command, unicycle_step
 from lyapopt.candidates import VALPHA
 from lyapopt.cli import main
 
@@ -57,8 +57,9 @@ def test_exact_step_straight_line_limit():
     np.testing.assert_allclose(out, [0.1 + 0.2 * np.cos(0.3), 0.2 + 0.2 * np.sin(0.3), 0.3], atol=1e-15)
 
 
-def run(mode="sampling", horizon=3.0, block=20, x0=P1.x0, preset=P1, **kw):
-    return simulate_preset(preset, x0=x0, mode=mode, horizon=horizon, block=block, **kw)
+def run(mode="sampling", horizon=3.0, block=20, x0=P1.x0, preset=P1, robot=IDEAL, **kw):
+    """A preset's closed loop on the ideal box unless ``robot`` says otherwise."""
+    return simulate_preset(preset, x0=x0, mode=mode, horizon=horizon, block=block, robot=robot, **kw)
 
 
 def test_sampling_holds_a_over_each_period_and_continuous_does_not():
@@ -90,12 +91,11 @@ def test_saturation_is_respected_exactly():
 
 
 @given(st.floats(-2, 2), st.floats(-20, 20))
-def test_diamond_saturation_bounds_each_wheel(u1, u2):
-    lim = Limits(0.22, 2.84, diamond=True)
-    v = np.asarray(saturate(jnp.array([u1, u2]), lim))
+def test_published_command_keeps_each_wheel_within_the_firmware_limit(u1, u2):
+    v = np.asarray(published(jnp.array([u1, u2]), BURGER))
     wheels = [v[0] + 0.08 * v[1], v[0] - 0.08 * v[1]]
-    assert max(abs(w) for w in wheels) <= 0.22 + 1e-15
-    assert abs(v[1]) <= 2.84 + 1e-15
+    assert max(abs(w) for w in wheels) <= BURGER.wheel_limit * (1 + 1e-15)
+    assert abs(v[0]) <= 0.22 and abs(v[1]) <= 2.84 + 1e-15
 
 
 def test_truncation_is_toward_zero_in_hundredths():
@@ -117,7 +117,7 @@ def test_stopping_rule_holds_still_after_the_tolerance():
     "controller,gains", [("astolfi", AstolfiGains(3.0, 8.0, -1.5)), ("aicardi", AicardiGains(1.0, 2.0, 1.0))]
 )
 def test_baselines_converge_from_the_published_start(controller, gains):
-    settings = Settings(controller=controller, horizon=20.0)
+    settings = Settings(controller=controller, horizon=20.0, robot=IDEAL)
     m, _ = simulate(settings, np.array([P1.x0]), gains=gains)
     assert float(m.t_conv[0]) < 10.0  # measured: astolfi 5.3 s, aicardi 6.7 s
     assert float(m.max_u1[0]) <= 0.22
@@ -126,7 +126,7 @@ def test_baselines_converge_from_the_published_start(controller, gains):
 def test_batch_equals_one_by_one():
     presets = [get_preset(n) for n in ("P1", "P2", "P3", "P4")]
     x0 = np.array([[-0.5, -0.5, 0.0], [0.3, -0.2, 1.0], [0.1, 0.4, -0.5], [-0.2, 0.1, 2.0]])
-    settings = Settings(horizon=5.0)
+    settings = Settings(horizon=5.0, robot=IDEAL)
     gains = GradientGains(
         *(np.array([getattr(p, f) for p in presets]) for f in ("gamma", "k1", "k2", "omega"))
     )
@@ -143,14 +143,15 @@ def test_batch_equals_one_by_one():
         )
         for name in batch._fields:
             np.testing.assert_allclose(
-                np.asarray(getattr(batch, name))[i], np.asarray(getattr(one, name))[0], rtol=1e-12
+                np.asarray(getattr(batch, name))[i], np.asarray(getattr(one, name))[0], rtol=1e-12, atol=1e-15
             )
 
 
 def test_realism_changes_the_run_and_stays_finite():
     ideal, _ = run(horizon=5.0)
     real, _ = run(
-        horizon=5.0, realism=Realism(truncate=True, pose_latency=0.01, pose_noise=0.001, dead_zone=0.005)
+        horizon=5.0,
+        robot=BURGER.replace(pose_latency=0.01, pose_noise=0.001, dead_zone=0.005),
     )
     assert float(real.path_length[0]) != float(ideal.path_length[0])
     assert all(np.isfinite(np.asarray(v)[0]) or np.isinf(np.asarray(v)[0]) for v in real)
@@ -163,14 +164,10 @@ def test_realism_changes_the_run_and_stays_finite():
         ({"controller": "pid"}, "controller must be one of"),
         ({"dt_ctrl": 0.0}, "dt_ctrl must be in"),
         ({"horizon": -1.0}, "horizon must be in"),
-        ({"realism": None}, None),
+        ({"robot": None}, "robot must be a RobotProfile"),
     ],
 )
 def test_bad_settings_are_rejected(kwargs, message):
-    if message is None:
-        with pytest.raises(ValueError, match="pose_latency must be"):
-            Realism(pose_latency=-0.1)
-        return
     with pytest.raises(ValueError, match=message):
         Settings(**kwargs)
 
@@ -263,6 +260,8 @@ def test_score_closed_loop_matches_simulate_and_marks_the_front(capsys):
             "gauss:16",
             "--format",
             "json",
+            "--robot",
+            "ideal",
         ]
     )
     rows = json.loads(capsys.readouterr().out)
@@ -281,13 +280,14 @@ def test_export_best_writes_the_rule_winner_and_simulate_reproduces_it(capsys, t
     out = tmp_path / "best.json"
     code = main(
         ["score", "--family", "valpha", "--param", "alpha=1,2", "--closed-loop", "--starts", "3"]
-        + ["--rule", "gauss:16", "--format", "json", "--export-best", str(out)]
+        + ["--rule", "gauss:16", "--format", "json", "--export-best", str(out), "--robot", "ideal"]
     )
     rows = json.loads(capsys.readouterr().out)
     assert code == 0 and [r["converged"] for r in rows] == [3, 3]
     assert rows[1]["median_t_conv"] < rows[0]["median_t_conv"] and rows[1]["exported"]
     doc = json.loads(out.read_text())
-    assert list(doc["controller"]) == list(vfile.CONTROLLER_KEYS)
+    assert list(doc["controller"]) == [*vfile.CONTROLLER_KEYS, "robot"]
+    assert doc["controller"]["robot"]["name"] == "ideal"  # the profile it was scored under, by value
     assert doc["controller"]["mode"] == "sampling" and doc["controller"]["period"] == 5e-4
     assert doc["params"] == {"alpha": 2.0} and doc["constraint"]["kappa"] == pytest.approx(4.0)
     vf = vfile.load(str(out))
@@ -383,7 +383,7 @@ def test_float32_control_changes_metrics_within_the_stated_tolerance(mode, t_tol
     """precision="float32" (README: sampling mode t_conv identical, other metrics within 1e-6;
     continuous mode t_conv within 0.01 s, other metrics within 2%; measured 2e-3 s and 1.0%)."""
     p3 = get_preset("P3")
-    kw = dict(mode=mode, horizon=50.0, tol_position=p3.tol_position)
+    kw = dict(mode=mode, horizon=50.0, tol_position=p3.tol_position, robot=IDEAL)
     m64 = _ring_runs(Settings(**kw), p3)
     m32 = _ring_runs(Settings(precision="float32", **kw), p3)
     t64, t32 = np.asarray(m64.t_conv), np.asarray(m32.t_conv)
@@ -412,8 +412,8 @@ def test_published_presets_regression():
 
 
 def test_latency_below_half_a_period_is_refused_and_fractions_are_float64():
-    with pytest.raises(ValueError, match="pose_latency = 0.0002 s rounds to 0 controller periods"):
-        Settings(realism=Realism(pose_latency=2e-4))
-    assert Settings(realism=Realism(command_latency=2.5e-4)).delay_steps(2.5e-4) == 1
+    with pytest.raises(ValueError, match="pose.latency = 0.0002 s rounds to 0 controller periods"):
+        Settings(robot=BURGER.replace(pose_latency=2e-4))
+    assert Settings(robot=BURGER.replace(command_latency=2.5e-4)).delay_steps(2.5e-4) == 1
     m, _ = run(horizon=2.0)
     assert np.asarray(m.saturated_fraction).dtype == np.float64

@@ -8,12 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from controllers import GradientGains, Realism, Settings, simulate
+from controllers import BURGER, IDEAL, GradientGains, Settings, simulate
 from lyapopt import vfile
 from lyapopt.candidates import QUADRATIC
 from lyapopt.cli import main
-from lyapopt.tune import (
-    ROBOT,
+from controllers.tune import (
+    field_robot,
     Objective,
     Space,
     TuneOptions,
@@ -24,9 +24,9 @@ from lyapopt.tune import (
     ring32,
     tune,
 )
-from lyapopt.tune.objective import STATISTICS
-from lyapopt.tune.report import best_at, targets_met
-from lyapopt.tune.space import quantise_eps
+from controllers.tune.objective import STATISTICS
+from controllers.tune.report import BASELINES, best_at, targets_met
+from controllers.tune.space import quantise_eps
 
 FOUR = np.array([[0.3, 0.0, 0.0], [0.0, 0.3, np.pi / 2], [-0.3, 0.0, np.pi], [0.0, -0.3, -np.pi / 2]])
 
@@ -95,15 +95,18 @@ def test_space_decodes_to_a_normalised_constrained_v_and_valid_gains():
     assert quantise_eps(np.array([0.001]), 0.01)[0] == 0.01  # never below one grid step
 
 
-def test_realism_samples_are_fixed_and_start_with_the_robot():
-    a, b = realism_samples(5, 3, 0.002), realism_samples(5, 3, 0.002)
-    assert a == b and a[0] == ROBOT and len(set(a)) == 5
+def test_realism_samples_are_fixed_and_start_with_the_base_profile():
+    base = field_robot(BURGER)
+    a, b = realism_samples(base, 5, 3, 0.002), realism_samples(base, 5, 3, 0.002)
+    assert a == b and a[0] == base and len(set(a)) == 5
     for r in a:
-        assert r.truncate
-        for lat in (r.pose_latency, r.command_latency):
+        assert (r.truncate, r.wheel_limit, r.wheel_quantum) == (BURGER.truncate, BURGER.wheel_limit, BURGER.wheel_quantum)
+        for lat in (r.pose.latency, r.command_latency):
             assert abs(lat / 0.002 - round(lat / 0.002)) < 1e-9
-        assert 0 <= r.pose_noise <= 0.002 and 0 <= r.dead_zone <= 0.005
-    assert realism_samples(5, 4, 0.002) != a
+        # around the base: each field within [0, 2 max(base, floor)]
+        assert 0 <= r.pose.noise <= 0.002 and 0 <= r.dead_zone <= 0.005 and 0 <= r.command_latency <= 0.02
+        assert 10.0 <= r.pose.rate_hz <= 40.0
+    assert realism_samples(base, 5, 4, 0.002) != a
 
 
 def _hand_value(objective, configs, mode):
@@ -111,9 +114,9 @@ def _hand_value(objective, configs, mode):
     per_config = []
     for c in range(len(configs.gamma)):
         t_eff, chat = [], []
-        for i, realism in enumerate(objective.realism):
+        for i, robot in enumerate(objective.robots):
             settings = Settings(
-                mode=mode, dt_ctrl=objective.dt_ctrl, horizon=objective.horizon, realism=realism, block=5
+                mode=mode, dt_ctrl=objective.dt_ctrl, horizon=objective.horizon, robot=robot, block=5
             )
             n = len(objective.starts)
             params = {k: np.full(n, v[c]) for k, v in configs.v_params.items()}
@@ -148,7 +151,7 @@ def test_objective_equals_a_hand_computation_from_simulate():
     # with two realism samples the runs are pooled per configuration (noise-free samples: the
     # noise of a run depends on its place in the batch, which the hand computation does not share)
     obj2 = Objective(
-        starts=FOUR[:2], horizon=3.0, realism=(Realism(), Realism(truncate=True, pose_latency=0.01))
+        starts=FOUR[:2], horizon=3.0, robots=(IDEAL, BURGER.replace(pose_latency=0.01))
     )
     ev2 = evaluate(obj2, configs, "continuous")
     assert ev2.t_eff.shape == (2, 4)
@@ -157,7 +160,7 @@ def test_objective_equals_a_hand_computation_from_simulate():
 
 def test_cma_improves_a_known_bad_configuration():
     space = Space()
-    objective = Objective(starts=FOUR, horizon=6.0)
+    objective = Objective(starts=FOUR, horizon=6.0, robots=(IDEAL,))
     bad = dict(gamma0=0.02, k10=0.5, eps0=1.0)
     start = evaluate(
         objective, space.decode(space.encode(gamma=0.02, k1=0.5, eps=1.0), "continuous"), "continuous"
@@ -204,8 +207,6 @@ def test_ctrl_c_returns_the_best_so_far():
 
 
 def test_targets_check():
-    from controllers.robot import Limits
-
     row = dict(
         config="tuned",
         model="ideal",
@@ -216,12 +217,15 @@ def test_targets_check():
         max_u1=0.22,
         max_u2=2.84,
     )
-    assert targets_met([row], Limits()) == {"ideal": True}
-    assert targets_met([{**row, "worst_t_conv": 12.1}], Limits()) == {"ideal": False}
-    assert targets_met([{**row, "converged": 31}], Limits()) == {"ideal": False}
+    assert targets_met([row], BURGER) == {"ideal": True}
+    assert targets_met([{**row, "worst_t_conv": 12.1}], BURGER) == {"ideal": False}
+    assert targets_met([{**row, "converged": 31}], BURGER) == {"ideal": False}
+    assert targets_met([{**row, "max_u1": 0.23}], BURGER) == {"ideal": False}
     assert targets_met(
-        [{**row, "model": "robot", "median_t_conv": 11.0, "worst_t_conv": 50.0}], Limits()
-    ) == {"robot": True}
+        [{**row, "model": "field", "median_t_conv": 8.9, "worst_t_conv": 10.9}], BURGER
+    ) == {"field": True}
+    assert targets_met([{**row, "model": "field", "median_t_conv": 9.1}], BURGER) == {"field": False}
+    assert targets_met([{**row, "model": "profile"}], BURGER) == {}  # no target for the bare profile
 
 
 def test_cli_writes_a_v_file_that_resimulates_to_the_report(tmp_path, capsys):
@@ -245,6 +249,8 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(tmp_path, capsys):
             "6",
             "--out",
             str(out),
+            "--robot",
+            "ideal",
         ]
     )
     captured = capsys.readouterr()
@@ -257,10 +263,13 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(tmp_path, capsys):
     P = np.array(vf.raw["matrix"])
     assert np.linalg.eigvalsh(P)[-1] == pytest.approx(1.0) and vf.constraint["satisfied"]
     report = json.loads((tmp_path / "t.report.json").read_text())
-    tuned = [r for r in report["rows"] if r["config"] == "tuned" and r["model"] == "ideal"][0]
-    assert tuned["converged"] == 1 and tuned["median_t_conv"] < 10.0
-    assert {r["config"] for r in report["rows"]} == {"tuned", "P1", "P2", "P3", "P4"}
-    # the file runs unchanged in lyapopt simulate and gives the report's time from that start
+    tuned = [r for r in report["rows"] if r["config"] == "tuned" and r["model"] == "profile"][0]
+    assert tuned["converged"] == 1 and tuned["median_t_conv"] < 10.0 and tuned["robot"] == "ideal"
+    assert {r["config"] for r in report["rows"]} == {"tuned", "P1", "P2", "P3", "P4", *BASELINES}
+    assert {r["model"] for r in report["rows"]} == {"ideal", "profile", "field"}
+    assert vf.controller["robot"] == IDEAL.to_json()  # the profile it was tuned under, by value
+    # the file runs unchanged in lyapopt simulate (under its own profile) and gives the report's
+    # time from that start
     code = main(["simulate", "--V", str(out), "--x0", "-0.3,-0.3,0", "--T", "10", "--format", "json"])
     sim = json.loads(capsys.readouterr().out)
     assert code == 0 and sim[0]["mode"] == "continuous"

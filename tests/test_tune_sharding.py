@@ -11,20 +11,20 @@ SCRIPT = textwrap.dedent(
     import json, dataclasses
     import jax
     import numpy as np
-    from controllers import Realism
-    from lyapopt.tune import ROBOT, Objective, Space, evaluate
-    from lyapopt.tune.starts import ring8
+    from controllers import IDEAL, BURGER
+    from controllers.tune import Objective, Space, evaluate, field_robot
+    from controllers.tune.starts import ring8
 
     assert jax.device_count() == 2, jax.devices()
     space = Space()
     rng = np.random.default_rng(0)
     # 5 configurations x 3 starts = 15 runs per sample: an odd batch, so the padding is exercised
     z = space.from_unit(rng.uniform(0.3, 0.7, size=(5, space.dim)))
-    realism = (Realism(), dataclasses.replace(ROBOT, command_latency=0.004, dead_zone=0.002, heading_noise=0.01))
+    robots = (IDEAL, field_robot(BURGER).replace(command_latency=0.004, dead_zone=0.002, pose_heading_noise=0.01))
     out = {}
     for mode in ("continuous", "sampling"):
         configs = space.decode(z, mode)
-        obj = Objective(starts=ring8()[:3], horizon=2.0, realism=realism, chattering_weight=0.1)
+        obj = Objective(starts=ring8()[:3], horizon=2.0, robots=robots, chattering_weight=0.1)
         a = evaluate(dataclasses.replace(obj, shard=True), configs, mode)
         b = evaluate(dataclasses.replace(obj, shard=False), configs, mode)
         for field in ("t_eff", "t_conv", "chattering", "max_u1", "max_u2", "value"):

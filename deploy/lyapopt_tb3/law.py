@@ -1,6 +1,6 @@
 """The control law as the robot runs it: one jitted update of the gradient-flow-approximation
-controller (MATH.md section 2), built from the functions the simulator uses
-(``controllers.laws.bracket_coefficients``, ``oscillating_input``, ``controllers.robot.saturate``).
+controller (docs/math.md section 2), built from the functions the simulator uses
+(``controllers.laws.bracket_coefficients``, ``oscillating_input``, ``controllers.robot.published``).
 
 One update at trial time t (s) with the pose x (3,) in goal coordinates:
 
@@ -9,7 +9,7 @@ One update at trial time t (s) with the pose x (3,) in goal coordinates:
                                           continuous: at every update
     reached = hypot(x1, x2) <= tol_position and |x3| <= tol_heading   (then u = 0 for good)
     u_raw  = a_1 + k1 sqrt(omega |a_12|) sign(a_12) cos(omega t), a_2 + k2 sqrt(omega |a_12|) sin(omega t)
-    u      = saturate(u_raw)
+    u      = published(u_raw, robot)    the box, then each wheel clipped as the firmware does
 
 These are the simulator's rules (``controllers.simulator``): the same stopping test before the
 command, the same refresh at the first update of each sampling period, counted from the trial start.
@@ -27,19 +27,21 @@ import numpy as np
 
 import lyapopt  # noqa: F401  (float64)
 from controllers.laws import GradientGains, bracket_coefficients, oscillating_input
-from controllers.robot import Limits, saturate
+from controllers.profiles import RobotProfile
+from controllers.robot import published
 
 MODES = ("sampling", "continuous")
 
 
 class Law(NamedTuple):
-    """Everything the update needs: V(params, x) and its parameters, gains, mode, limits, tolerances."""
+    """Everything the update needs: V(params, x) and its parameters, gains, mode, the robot profile
+    whose saturation the published command gets (docs/robot-profile.md), tolerances."""
 
     V: Callable[[Any, jax.Array], jax.Array]
     v_params: dict[str, np.ndarray]
     gains: GradientGains
     mode: str
-    limits: Limits
+    robot: RobotProfile
     tol_position: float  # m
     tol_heading: float  # rad
 
@@ -82,7 +84,7 @@ def _core(law: Law) -> Callable:
         refresh = ~done_before & ((period > period_held) if sampling else True)
         a = jnp.where(refresh, fresh, a_held)
         u_raw = jnp.where(done, 0.0, oscillating_input(a, t, law.gains))
-        u = saturate(u_raw, law.limits)
+        u = published(u_raw, law.robot)
         flags = jnp.stack([period, done, reached & ~done_before]).astype(x.dtype)
         return jnp.concatenate([a, u_raw, u, law.V(v_params, x)[None], flags])
 

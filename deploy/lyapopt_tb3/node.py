@@ -61,8 +61,8 @@ class ControllerNode(Node):
         self.counts = {"timer": 0, "pose": 0, "stale": 0, "stale_events": 0, "rejected_poses": 0}
         self.get_logger().info(
             f"{c.source}: {c.law.mode}, gamma={c.law.gains.gamma:g} k1={c.law.gains.k1:g} "
-            f"k2={c.law.gains.k2:g} omega={c.law.gains.omega:g}, limits {c.law.limits.max_linear:g} m/s "
-            f"{c.law.limits.max_angular:g} rad/s, {c.rate_hz:g} Hz; pose from {c.pose_topic} ({c.pose_source}); "
+            f"k2={c.law.gains.k2:g} omega={c.law.gains.omega:g}, limits {c.law.robot.name} robot, box {c.law.robot.max_linear:g} m/s "
+            f"{c.law.robot.max_angular:g} rad/s, {c.rate_hz:g} Hz; pose from {c.pose_topic} ({c.pose_source}); "
             f"{self._cmd.type.__name__} on {c.cmd_topic}; logs in {c.log_dir}"
         )
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from controllers.laws import GradientGains
 from controllers.presets import get_preset
-from controllers.robot import BURGER_MAX_ANGULAR, BURGER_MAX_LINEAR, Limits
+from controllers.profiles import controller_profile, get_profile
 
 from .law import Law
 
@@ -108,8 +108,16 @@ PARAMETERS: tuple[Param, ...] = (
         "also update at once when a pose arrives (lowest latency)",
         "true or false",
     ),
-    Param("max_linear", "double", None, "saturation of u_1, m/s (Burger: 0.22)", "(0, 10]"),
-    Param("max_angular", "double", None, "saturation of u_2, rad/s (Burger: 2.84)", "(0, 50]"),
+    Param(
+        "robot",
+        "string",
+        "",
+        "robot profile whose saturation the published command gets (box, then each wheel clipped as the "
+        "firmware does): burger, ideal or a profile JSON file; empty: the V file's profile, else burger",
+        "burger, ideal, a readable profile file, or empty",
+    ),
+    Param("max_linear", "double", None, "saturation of u_1, m/s (default: the robot profile's, Burger 0.22)", "(0, 10]"),
+    Param("max_angular", "double", None, "saturation of u_2, rad/s (default: the robot profile's, Burger 2.84)", "(0, 50]"),
     Param("pose_timeout", "double", 0.2, "a pose older than this stops the robot, s", "(0, 10]"),
     Param(
         "marker_offset",
@@ -128,7 +136,7 @@ PARAMETERS: tuple[Param, ...] = (
     Param(
         "executor",
         "string",
-        "single",
+        "events",
         "rclpy executor: single (SingleThreadedExecutor, pose arrival times from rmw) or events "
         "(experimental EventsExecutor: less dispatch overhead, arrival times from the callback)",
         "single or events",
@@ -161,11 +169,11 @@ class Config:
     pose_timeout: float
     marker_offset: float
     log_dir: str
-    executor: str = "single"
+    executor: str = "events"
 
     def to_json(self) -> dict[str, Any]:
         """The resolved parameters, as written at the top of every trial log."""
-        g, lim = self.law.gains, self.law.limits
+        g, lim = self.law.gains, self.law.robot
         return {
             "source": self.source,
             "V": self.v_doc,
@@ -178,6 +186,7 @@ class Config:
             "tol_heading": self.law.tol_heading,
             "max_linear": lim.max_linear,
             "max_angular": lim.max_angular,
+            "robot": lim.to_json(),
             "goal": list(self.goal),
             "pose_source": self.pose_source,
             "pose_topic": self.pose_topic,
@@ -219,7 +228,6 @@ def _defaults_from_spec(path: str) -> tuple[Any, dict[str, np.ndarray], dict[str
     defaults = {
         k: ctrl[k] for k in ("mode", "gamma", "k1", "k2", "omega", "tol_position", "tol_heading") if k in ctrl
     }
-    defaults.update({k: ctrl[k] for k in ("max_linear", "max_angular") if k in ctrl})
     if "period" in ctrl:
         defaults["rate_hz"] = 1.0 / ctrl["period"]
     v_doc = {
@@ -227,7 +235,11 @@ def _defaults_from_spec(path: str) -> tuple[Any, dict[str, np.ndarray], dict[str
         "family_options": dict(vf.family.options),
         "params": {k: np.asarray(v).tolist() for k, v in vf.params.items()},
     }
-    return vf.family, vf.params, defaults, v_doc, path
+    try:
+        robot = controller_profile(ctrl)
+    except ValueError as exc:
+        raise ParameterError(f"parameter 'spec': {exc}") from None
+    return vf.family, vf.params, defaults, v_doc, path, robot
 
 
 def _defaults_from_preset(name: str):
@@ -247,7 +259,7 @@ def _defaults_from_preset(name: str):
         "tol_heading": p.tol_heading,
     }
     v_doc = {"family": VALPHA.name, "family_options": {}, "params": {"alpha": p.alpha}}
-    return VALPHA, p.valpha_params(), defaults, v_doc, f"preset {p.name}"
+    return VALPHA, p.valpha_params(), defaults, v_doc, f"preset {p.name}", controller_profile(None)
 
 
 def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Config:
@@ -258,14 +270,21 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
     if unknown:
         raise ParameterError(f"unknown parameter '{unknown[0]}'")
     values = {p.name: p.default if given.get(p.name) is None else given[p.name] for p in PARAMETERS}
-    family, v_params, defaults, v_doc, source = _defaults_from_preset(values["preset"])
+    family, v_params, defaults, v_doc, source, robot = _defaults_from_preset(values["preset"])
     if values["spec"]:  # the file's V; its controller section over the preset's gains
-        family, v_params, from_file, v_doc, source = _defaults_from_spec(values["spec"])
+        family, v_params, from_file, v_doc, source, robot = _defaults_from_spec(values["spec"])
         defaults = {**defaults, **from_file}
+    if not isinstance(values["robot"], str):
+        raise ParameterError(f"parameter 'robot' must be a string, got {values['robot']!r}")
+    if values["robot"]:
+        try:
+            robot = get_profile(values["robot"])
+        except ValueError as exc:
+            raise ParameterError(f"parameter 'robot': {exc}") from None
     defaults = {
         "rate_hz": DEFAULT_RATE_HZ,
-        "max_linear": BURGER_MAX_LINEAR,
-        "max_angular": BURGER_MAX_ANGULAR,
+        "max_linear": robot.max_linear,
+        "max_angular": robot.max_angular,
         "stamped": default_stamped(environ.get("ROS_DISTRO")),
         **defaults,
     }
@@ -276,7 +295,9 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
         raise ParameterError(
             f"parameters 'k1' * 'k2' must equal 4 (MATH.md section 2), got {gains['k1']:g} * {gains['k2']:g}"
         )
-    limits = Limits(_number(values, "max_linear", 0.0, 10.0), _number(values, "max_angular", 0.0, 50.0))
+    box = {"max_linear": _number(values, "max_linear", 0.0, 10.0), "max_angular": _number(values, "max_angular", 0.0, 50.0)}
+    if (box["max_linear"], box["max_angular"]) != (robot.max_linear, robot.max_angular):
+        robot = robot.replace(name=f"{robot.name}+max_linear+max_angular", **box)
     goal = values["goal"]
     if not (
         isinstance(goal, (list, tuple))
@@ -300,7 +321,7 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
         v_params=v_params,
         gains=GradientGains(**gains),
         mode=mode,
-        limits=limits,
+        robot=robot,
         tol_position=_number(values, "tol_position", 0.0, 1.0),
         tol_heading=_number(values, "tol_heading", 0.0, math.pi),
     )

@@ -105,15 +105,15 @@ def make_advance(max_linear: float, max_angular: float, truncate: bool):
     import jax.numpy as jnp
 
     import lyapopt  # noqa: F401  (float64)
-    from controllers.robot import Limits, saturate, truncate_command, unicycle_step
+    from controllers.profiles import IDEAL
+    from controllers.robot import applied, published, unicycle_step
 
-    limits = Limits(max_linear, max_angular)
+    robot = IDEAL.replace(max_linear=max_linear, max_angular=max_angular, truncate=0.01 if truncate else 0.0)
 
     @jax.jit
     def advance(x, u, h):
-        applied = saturate(u, limits)
-        applied = truncate_command(applied) if truncate else applied
-        return jnp.concatenate([unicycle_step(x, applied, h), applied])
+        u_applied = applied(published(u, robot), robot)
+        return jnp.concatenate([unicycle_step(x, u_applied, h), u_applied])
 
     advance(jnp.zeros(3), jnp.zeros(2), 1e-3).block_until_ready()
     return advance

@@ -14,10 +14,11 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 from ..domain import Box
+from ..errors import InputError
 from ..inputs import BoxInputs, DiffDrive, InputSet, Unbounded
 
 
-class CLIError(Exception):
+class CLIError(InputError):
     """A bad input: reported as one line, exit status 2."""
 
 
@@ -52,32 +53,39 @@ def parse_nonnegative(text: str, what: str) -> float:
     return value
 
 
-REALISM_FLAGS = (
-    ("pose-latency", "s, age of the pose the controller sees"),
-    ("command-latency", "s, delay before a command reaches the wheels"),
-    ("pose-noise", "m, standard deviation of the pose noise on x, y"),
-    ("heading-noise", "rad, standard deviation of the heading noise"),
-    ("dead-zone", "m/s, wheel speed below which a wheel does not turn"),
-)
+def add_robot_options(p: argparse.ArgumentParser, noise: bool = True, default_text: str = "burger") -> None:
+    """--robot NAME|FILE (docs/robot-profile.md) and one flag per profile field to override."""
+    from controllers.profiles import OVERRIDES, PROFILES
 
-
-def add_realism_options(p: argparse.ArgumentParser, noise: bool = True) -> None:
-    """--truncate and the robot imperfections of controllers.Realism (ROBOT.md), each off by default."""
-    p.add_argument("--truncate", action="store_true", help="truncate commands to 0.01 steps (TB3 driver)")
-    for flag, text in REALISM_FLAGS:
+    p.add_argument(
+        "--robot",
+        help=f"robot profile: {' | '.join(PROFILES)} or a profile JSON file (default {default_text})",
+    )
+    for flag, (_, text, optional) in OVERRIDES.items():
         if noise or "noise" not in flag:
-            p.add_argument(f"--{flag}", default="0", help=text)
+            kwargs = {"nargs": "?", "const": "0.01"} if flag == "truncate" else {}
+            p.add_argument(f"--{flag}", help=f"override: {text}", **kwargs)
 
 
-def realism_from_args(args: argparse.Namespace):
-    """controllers.Realism from the flags of :func:`add_realism_options` (absent flags: 0)."""
-    from controllers import Realism
+def robot_from_args(args: argparse.Namespace, default=None):
+    """The profile of --robot (else ``default``, else burger) with the overrides given."""
+    from controllers.profiles import BURGER, OVERRIDES, get_profile, with_overrides
 
-    values = {
-        flag.replace("-", "_"): parse_nonnegative(getattr(args, flag.replace("-", "_"), "0"), f"--{flag}")
-        for flag, _ in REALISM_FLAGS
-    }
-    return Realism(truncate=args.truncate, **values)
+    profile = get_profile(args.robot) if getattr(args, "robot", None) else (default or BURGER)
+    values: dict[str, float | None] = {}
+    for flag, (field, _, optional) in OVERRIDES.items():
+        text = getattr(args, flag.replace("-", "_"), None)
+        if text is None:
+            continue
+        if optional and text.strip().lower() in ("none", "null"):
+            values[field] = None
+        else:
+            values[field] = parse_nonnegative(text, f"--{flag}")
+    try:
+        return with_overrides(profile, values)
+    except InputError as exc:
+        given = ", ".join(f"--{f}" for f, (fld, _, _) in OVERRIDES.items() if fld in values)
+        raise CLIError(f"{given}: {exc}") from None
 
 
 def parse_floats(text: str, what: str) -> list[float]:

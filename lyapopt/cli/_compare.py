@@ -14,13 +14,13 @@ from controllers.simulator import Metrics
 
 from ._common import (
     CLIError,
-    add_realism_options,
+    add_robot_options,
     check_writable,
     emit,
     parse_float,
     parse_floats,
-    realism_from_args,
     render,
+    robot_from_args,
 )
 
 METRICS = Metrics._fields  # the simulator's metrics, in its order
@@ -62,7 +62,7 @@ def add_parser(sub) -> None:
     p.add_argument("--marker-offset", default="0", help="m, pose ahead of the axle centre (rosbag2 input)")
     p.add_argument("--pose-topic", help="rosbag2: the Odometry or PoseStamped topic (default: the only one)")
     p.add_argument("--cmd-topic", help="rosbag2: the Twist or TwistStamped topic (default: the only one)")
-    add_realism_options(p, noise=False)  # of the re-simulation
+    add_robot_options(p, noise=False, default_text="the trial's profile, else burger")  # of the re-simulation
     p.add_argument("--plot", help="PNG: real and simulated path, states and inputs")
     p.add_argument("--format", choices=("table", "json"), default="table")
     p.add_argument("--out", help="write the comparison to this file")
@@ -149,10 +149,10 @@ def _period(config: dict[str, Any]) -> tuple[float, int]:
 
 
 def resimulate(
-    config: dict[str, Any], x0: np.ndarray, horizon: float, realism
+    config: dict[str, Any], x0: np.ndarray, horizon: float, robot
 ) -> tuple[dict[str, float], Run]:
     """``controllers.simulate`` from x0 with the trial's V, gains, mode, period, limits and tolerances."""
-    from controllers import GradientGains, Limits, Settings, simulate
+    from controllers import GradientGains, Settings, simulate
     from lyapopt.candidates import get_family
 
     v = config["V"]
@@ -163,10 +163,9 @@ def resimulate(
         mode=config["mode"],
         dt_ctrl=dt,
         horizon=max(horizon, dt * block),
-        limits=Limits(config["max_linear"], config["max_angular"]),
         tol_position=config["tol_position"],
         tol_heading=config["tol_heading"],
-        realism=realism,
+        robot=robot,
         block=block,
         log=True,
     )
@@ -245,9 +244,12 @@ def run(args: argparse.Namespace) -> int:
     config, real, real_metrics = _bag_trial(args) if kind == "rosbag2" else _csv_trial(args)
     if args.mode:
         config = {**config, "mode": args.mode}
-    realism = realism_from_args(args)
+    from controllers.profiles import from_json
+
+    trial_robot = from_json(config["robot"], "the trial's robot profile") if "robot" in config else None
+    robot = robot_from_args(args, trial_robot)
     horizon = float(max(real.t_x[-1], real.t_u[-1]))
-    sim_metrics, sim = resimulate(config, real.x[0], horizon, realism)
+    sim_metrics, sim = resimulate(config, real.x[0], horizon, robot)
     dev = deviation(real, sim)
     if args.plot:
         plot_compare(args.plot, real, sim, config, f"{config['source']}, {config['mode']}")

@@ -17,11 +17,13 @@ from ._common import (
     CLIError,
     add_format_options,
     add_problem_options,
+    add_robot_options,
     check_writable,
     emit,
     parse_float,
     parse_floats,
     render,
+    robot_from_args,
 )
 
 DEFAULT_RULE = "gauss:32"
@@ -58,6 +60,7 @@ def add_parser(sub) -> None:
     p.add_argument("--mode", choices=("sampling", "continuous"), default="sampling", help="closed-loop mode")
     p.add_argument("--T", default="60", help="closed loop: horizon, s (default 60)")
     p.add_argument("--dt-ctrl", default="0.0005", help="closed loop: controller period, s (default 0.0005)")
+    add_robot_options(p)
     p.add_argument(
         "--export-best",
         metavar="FILE",
@@ -202,10 +205,11 @@ def export_document(family, params, best: int, row: dict, problem, settings, pre
         omega=preset.omega,
         mode=settings.mode,
         period=settings.dt_ctrl,
-        max_linear=settings.limits.max_linear,
-        max_angular=settings.limits.max_angular,
+        max_linear=settings.robot.max_linear,
+        max_angular=settings.robot.max_angular,
         tol_position=settings.tol_position,
         tol_heading=settings.tol_heading,
+        robot=settings.robot.to_json(),
     )
     search = {
         "selection": EXPORT_RULE,
@@ -245,6 +249,7 @@ def add_closed_loop(args: argparse.Namespace, family: Family, params: dict, rows
             horizon=parse_float(args.T, "--T"),
             tol_position=preset.tol_position,
             tol_heading=preset.tol_heading,
+            robot=robot_from_args(args),
         )
         starts = ring_starts(args.starts)
     except ValueError as exc:

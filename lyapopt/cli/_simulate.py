@@ -12,13 +12,13 @@ from .. import vfile
 from ..candidates import VALPHA
 from ._common import (
     CLIError,
-    add_realism_options,
+    add_robot_options,
     check_writable,
     emit,
     parse_float,
     parse_floats,
-    realism_from_args,
     render,
+    robot_from_args,
 )
 
 
@@ -36,10 +36,7 @@ def add_parser(sub) -> None:
     p.add_argument("--x0", help="initial state X,Y,TH (m, m, rad; default the published -0.5,-0.5,0)")
     p.add_argument("--T", default="60", help="horizon, s (default 60)")
     p.add_argument("--dt-ctrl", default="0.0005", help="controller period, s (default 0.0005)")
-    p.add_argument("--limits", choices=("box", "diamond"), default="box", help="input saturation")
-    p.add_argument("--max-linear", default="0.22", help="m/s (default 0.22)")
-    p.add_argument("--max-angular", default="2.84", help="rad/s (default 2.84)")
-    add_realism_options(p)
+    add_robot_options(p, default_text="the V file's profile, else burger")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--plot", help="PNG with path, states and inputs per mode")
     p.add_argument("--csv", help="CSV with one row per logged time step (every 10 ms)")
@@ -48,7 +45,8 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from controllers import GradientGains, Limits, Settings, get_preset, simulate
+    from controllers import GradientGains, Settings, get_preset, simulate
+    from controllers.profiles import controller_profile
     from controllers.laws import AicardiGains, AstolfiGains, check_gradient_gains
     from controllers.plots import plot_runs
 
@@ -60,13 +58,7 @@ def run(args: argparse.Namespace) -> int:
     tol_p, tol_h = preset.tol_position, preset.tol_heading
     modes = ["sampling", "continuous"] if args.mode == "both" else [args.mode]
     dt = parse_float(args.dt_ctrl, "--dt-ctrl")
-    limits = Limits(
-        parse_float(args.max_linear, "--max-linear"),
-        parse_float(args.max_angular, "--max-angular"),
-        args.limits == "diamond",
-    )
-    if limits.max_linear <= 0 or limits.max_angular <= 0:
-        raise CLIError("--max-linear and --max-angular must be > 0")
+    ctrl = None
     if args.vfile:
         vf = vfile.load(args.vfile)
         family, params = vf.family, vf.params
@@ -74,7 +66,6 @@ def run(args: argparse.Namespace) -> int:
         if ctrl:
             gamma, k1, k2, omega = ctrl["gamma"], ctrl["k1"], ctrl["k2"], ctrl["omega"]
             tol_p, tol_h = ctrl["tol_position"], ctrl["tol_heading"]
-            limits = limits._replace(max_linear=ctrl["max_linear"], max_angular=ctrl["max_angular"])
             if args.mode == "both" and "mode" in ctrl:
                 modes = [ctrl["mode"]]
             dt = ctrl.get("period", dt)
@@ -84,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
         x0 = tuple(parse_floats(args.x0, "--x0"))
         if len(x0) != 3:
             raise CLIError(f"--x0: expected X,Y,TH, got {args.x0!r}")
-    realism = realism_from_args(args)
+    robot = robot_from_args(args, controller_profile(ctrl))
     horizon = parse_float(args.T, "--T")
     if args.controller == "astolfi":
         gains, modes = AstolfiGains(3.0, 8.0, -1.5), ["-"]
@@ -101,10 +92,9 @@ def run(args: argparse.Namespace) -> int:
                 mode=mode if mode != "-" else "sampling",
                 dt_ctrl=dt,
                 horizon=horizon,
-                limits=limits,
+                robot=robot,
                 tol_position=tol_p,
                 tol_heading=tol_h,
-                realism=realism,
                 block=block,
                 log=True,
             )
@@ -132,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
         runs.append({"label": label, "t": t, "x": x, "u": u, "t_conv": m["t_conv"]})
         logs.append((mode, t, x, u_raw, u))
     if args.plot:
-        plot_runs(args.plot, runs, limits)
+        plot_runs(args.plot, runs, robot)
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
             w = csv.writer(fh)

@@ -8,24 +8,27 @@ import math
 import os
 import sys
 
-from ._common import CLIError, check_writable, emit, parse_float, render
+from ._common import CLIError, add_robot_options, check_writable, emit, parse_float, render, robot_from_args
 
 HELP = """\
 Search a full positive-definite quadratic V (largest eigenvalue 1, eigenvalue ratio <= kappa_max)
 together with gamma, k1 (k2 = 4 / k1), eps = 2 pi / omega and the closed-loop mode for robust
-closed-loop convergence from a start set, with CMA-ES within a wall-clock budget. Every
-configuration is simulated from every start (and, with --realism, under a fixed set of realism
-samples); its objective is a robust statistic of the effective times to the tolerance (a run that
+closed-loop convergence from a start set, with CMA-ES within a wall-clock budget, under a robot
+profile (default burger: the TurtleBot3's firmware path, docs/robot-profile.md). Every
+configuration is simulated from every start (and, with --realism, under a fixed set of samples
+around the profile's pose and latency fields); its objective is a robust statistic of the effective times to the tolerance (a run that
 does not converge within the objective horizon T counts T (1 + log10 d), d its final error in
 tolerances) plus an optional chattering weight. The result is written as a V file with a
 'controller' section (runs unchanged in 'lyapopt simulate --V FILE' and in the robot node),
-a report of the tuned configuration beside P1..P4 on the same starts over the full horizon
-(ideal model and the realism robot), the history (CSV) and its plot.
+a report of the tuned configuration beside P1..P4 and the polar baselines on the same starts over
+the full horizon (the ideal box, the profile, and the profile in the field: 10 ms command latency,
+1 mm pose noise, poses at 20 Hz), the history (CSV) and its plot (docs/tune.md).
 """
 
 REPORT_COLUMNS = (
     "config",
     "model",
+    "robot",
     "mode",
     "tol_position",
     "converged",
@@ -61,14 +64,15 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--kappa-max", default="16", help="bound on the eigenvalue ratio of P, > 1 (default 16)")
     p.add_argument(
-        "--realism", action="store_true", help="score on realism samples instead of the ideal model"
+        "--realism",
+        action="store_true",
+        help="also score on samples around the profile's pose and latency fields (the profile is the first)",
     )
     p.add_argument("--realism-samples", type=int, default=4, help="with --realism: samples, >= 1 (default 4)")
     p.add_argument("--population", type=int, default=16, help="CMA-ES population, >= 4 (default 16)")
     p.add_argument("--tol-position", default="0.005", help="m (default 0.005, P1)")
     p.add_argument("--tol-heading", default="0.05", help="rad (default 0.05)")
-    p.add_argument("--max-linear", default="0.22", help="m/s (default 0.22, Burger)")
-    p.add_argument("--max-angular", default="2.84", help="rad/s (default 2.84, Burger)")
+    add_robot_options(p)
     p.add_argument("--out", default="tuned.json", help="V file to write (default tuned.json)")
     p.add_argument("--report", help="report JSON (default: OUT with .report.json)")
     p.add_argument("--history", help="history CSV (default: OUT with .history.csv)")
@@ -92,9 +96,7 @@ def _ranged(text: str, flag: str, lo: float, hi: float, *, open_lo: bool = False
 
 def _options(args: argparse.Namespace):
     """Validate every flag at the boundary; returns (space, objective, options, paths)."""
-    from controllers.robot import Limits
-
-    from ..tune import Objective, Space, TuneOptions, get_starts, realism_samples
+    from controllers.tune import Objective, Space, TuneOptions, get_starts, realism_samples
 
     budget = _ranged(args.budget_s, "--budget-s", 0.0, 1e7, open_lo=True)
     horizon = _ranged(args.T, "--T", 1.0, 600.0)
@@ -104,10 +106,7 @@ def _options(args: argparse.Namespace):
     weight = _ranged(args.chattering_weight, "--chattering-weight", 0.0, 1e3)
     tol_p = _ranged(args.tol_position, "--tol-position", 0.0, 1.0, open_lo=True)
     tol_h = _ranged(args.tol_heading, "--tol-heading", 0.0, math.pi, open_lo=True)
-    limits = Limits(
-        _ranged(args.max_linear, "--max-linear", 0.0, 10.0, open_lo=True),
-        _ranged(args.max_angular, "--max-angular", 0.0, 100.0, open_lo=True),
-    )
+    robot = robot_from_args(args)
     if args.population < 4 or args.population > 1024:
         raise CLIError(f"--population: must be in [4, 1024], got {args.population}")
     if args.realism_samples < 1 or args.realism_samples > 64:
@@ -118,17 +117,14 @@ def _options(args: argparse.Namespace):
         starts = get_starts(args.starts)
     except (ValueError, OSError) as exc:
         raise CLIError(f"--starts: {exc}") from None
-    samples = realism_samples(args.realism_samples, args.seed, dt) if args.realism else None
-    from controllers import Realism
-
+    robots = realism_samples(robot, args.realism_samples, args.seed, dt) if args.realism else (robot,)
     objective = Objective(
         starts=starts,
         horizon=t_obj,
         dt_ctrl=dt,
-        limits=limits,
         tol_position=tol_p,
         tol_heading=tol_h,
-        realism=samples or (Realism(),),
+        robots=robots,
         statistic=args.statistic,
         chattering_weight=weight,
         seed=args.seed,
@@ -157,7 +153,7 @@ def _search_section(result, objective, opts, args, horizon) -> dict:
         "chattering_weight": objective.chattering_weight,
         "starts": args.starts,
         "start_count": int(len(objective.starts)),
-        "realism_samples": [dataclasses.asdict(r) for r in objective.realism] if args.realism else None,
+        "robots": [r.to_json() for r in objective.robots],
         "population": opts.population,
         "modes_raced": list(opts.modes),
         "race_fraction": opts.race_fraction,
@@ -165,7 +161,7 @@ def _search_section(result, objective, opts, args, horizon) -> dict:
         "best_objective": result.value,
         "generations": result.generations,
         "configurations": result.evaluations,
-        "runs": result.evaluations * len(objective.starts) * len(objective.realism),
+        "runs": result.evaluations * len(objective.starts) * len(objective.robots),
         "budget_s": opts.budget_s,
         "seconds": round(result.seconds, 3),
         "interrupted": result.interrupted,
@@ -217,7 +213,7 @@ def _shared_clock():
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..tune import report, tune
+    from controllers.tune import report, tune
 
     space, objective, opts, paths, horizon = _options(args)
     for key, flag in (("out", "--out"), ("report", "--report"), ("history", "--history"), ("plot", "--plot")):
@@ -249,7 +245,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"lyapopt: interrupted: wrote the best so far to {paths['out']}", file=sys.stderr)
         return 130
     rows = report.report_rows(full, result.configs, result.mode, horizon=horizon)
-    met = report.targets_met(rows, objective.limits)
+    met = report.targets_met(rows, objective.robot)
     budget_curve = {
         f"{s}": report.best_at(result.history, s) for s in CHECKPOINTS if s <= opts.budget_s * 1.001
     }

@@ -1,6 +1,7 @@
-"""What ``lyapopt tune`` hands back: the tuned configuration beside the published P1 to P4 on the
-same start set (full horizon, ideal model and the realism robot), the V file with its
-``controller`` section, and the search history (CSV and plot)."""
+"""What ``lyapopt tune`` hands back: the tuned configuration beside the published P1 to P4 and the
+polar baselines on the same start set (full horizon; the ideal box, the tuning profile, and the
+tuning profile in the field: docs/tune.md), the V file with its ``controller`` section (and the
+profile it was tuned under), and the search history (CSV and plot)."""
 
 from __future__ import annotations
 
@@ -11,22 +12,36 @@ from typing import Any
 
 import numpy as np
 
-from controllers import PRESETS, Realism
-from controllers.presets import Preset
+from lyapopt import vfile
+from lyapopt.candidates import QUADRATIC, VALPHA
+from lyapopt.optimize import measured_constraint
+from lyapopt.problem import Problem
 
-from .. import vfile
-from ..candidates import QUADRATIC, VALPHA
-from ..optimize import measured_constraint
-from ..problem import Problem
-from .objective import ROBOT, Objective, evaluate
+from ..laws import AicardiGains, AstolfiGains
+from ..presets import PRESETS, Preset
+from ..profiles import IDEAL, RobotProfile
+from ..simulator import Settings, simulate
+from .objective import Objective, evaluate, field_robot
 from .search import TuneResult
 from .space import Configs
 
-MODELS: dict[str, Realism] = {"ideal": Realism(), "robot": ROBOT}
 REPORT_HORIZON = 60.0  # s
 
-# The issue's targets on the start set (s): every start converges; median and worst bounds.
-TARGETS = {"ideal": {"median": 8.0, "worst": 12.0}, "robot": {"median": 12.0, "worst": math.inf}}
+# Targets on the start set (s), per model: every start converges; median and worst bounds.
+TARGETS = {"ideal": {"median": 8.0, "worst": 12.0}, "field": {"median": 9.0, "worst": 11.0}}
+
+# The polar baselines (docs/math.md section 6), each on the same starts and profile
+BASELINES: dict[str, tuple[str, object]] = {
+    "astolfi (3, 8, -1.5)": ("astolfi", AstolfiGains(3.0, 8.0, -1.5)),
+    "astolfi (9, 15, -3)": ("astolfi", AstolfiGains(9.0, 15.0, -3.0)),
+    "aicardi (1, 2, 1)": ("aicardi", AicardiGains(1.0, 2.0, 1.0)),
+}
+
+
+def models(robot: RobotProfile) -> dict[str, RobotProfile]:
+    """The robots of the report: the ideal box, the tuning profile, and the profile in the field
+    (10 ms command latency, 1 mm pose noise, poses at 20 Hz: :func:`objective.field_robot`)."""
+    return {"ideal": IDEAL, "profile": robot, "field": field_robot(robot)}
 
 
 def preset_configs(preset: Preset) -> Configs:
@@ -44,20 +59,34 @@ def _summary(
     name: str, model: str, mode: str, objective: Objective, configs: Configs, family, horizon: float
 ) -> dict[str, Any]:
     ev = evaluate(objective, configs, mode, horizon=horizon, family=family)
-    t = ev.t_conv[0]
+    return _row(name, model, mode, objective, ev.t_conv[0], ev.chattering[0], ev.max_u1[0], ev.max_u2[0])
+
+
+def _row(name, model, mode, objective: Objective, t, chattering, max_u1, max_u2) -> dict[str, Any]:
     return {
         "config": name,
         "model": model,
+        "robot": objective.robot.name,
         "mode": mode,
         "tol_position": objective.tol_position,
         "converged": int(np.isfinite(t).sum()),
         "starts": int(t.size),
         "median_t_conv": float(np.median(t)),
         "worst_t_conv": float(np.max(t)),
-        "chattering": float(np.median(ev.chattering[0])),
-        "max_u1": float(ev.max_u1[0].max()),
-        "max_u2": float(ev.max_u2[0].max()),
+        "chattering": float(np.median(chattering)),
+        "max_u1": float(np.max(max_u1)),
+        "max_u2": float(np.max(max_u2)),
     }
+
+
+def baseline_row(name: str, model: str, objective: Objective, horizon: float) -> dict[str, Any]:
+    """A polar baseline of BASELINES from the objective's starts under its robot."""
+    controller, gains = BASELINES[name]
+    settings = dataclasses.replace(
+        objective.settings("sampling", objective.robot, horizon), controller=controller
+    )
+    m, _ = simulate(settings, objective.starts, gains=gains, seed=objective.seed, shard=objective.shard)
+    return _row(name, model, "-", objective, *(np.asarray(a) for a in (m.t_conv, m.chattering, m.max_u1, m.max_u2)))
 
 
 def report_rows(
@@ -67,32 +96,34 @@ def report_rows(
     presets=tuple(PRESETS.values()),
     horizon: float = REPORT_HORIZON,
 ) -> list[dict]:
-    """Tuned configuration and the presets (each with its published tolerance, sampling mode, at
-    the tuning controller period) over ``horizon`` s, under each of MODELS; one run per start."""
+    """Tuned configuration, the presets (each with its published tolerance, sampling mode, at the
+    tuning controller period) and the BASELINES (at the tuning tolerance) over ``horizon`` s, under
+    each of :func:`models`; one run per start."""
     rows = []
-    for model, realism in MODELS.items():
-        obj = dataclasses.replace(objective, realism=(realism,))
+    for model, robot in models(objective.robot).items():
+        obj = dataclasses.replace(objective, robots=(robot,))
         rows.append(_summary("tuned", model, mode, obj, configs, QUADRATIC, horizon))
         for p in presets:
             obj_p = dataclasses.replace(obj, tol_position=p.tol_position, tol_heading=p.tol_heading)
             rows.append(_summary(p.name, model, "sampling", obj_p, preset_configs(p), VALPHA, horizon))
+        rows += [baseline_row(name, model, obj, horizon) for name in BASELINES]
     return rows
 
 
-def targets_met(rows: list[dict], limits) -> dict[str, bool]:
-    """Per model: the tuned row converges from every start within the median and worst bounds
-    of TARGETS and its applied inputs stay within the limits."""
+def targets_met(rows: list[dict], robot: RobotProfile) -> dict[str, bool]:
+    """Per model with a target: the tuned row converges from every start within the median and
+    worst bounds of TARGETS and its applied inputs stay within the profile's box."""
     out = {}
     for row in rows:
-        if row["config"] != "tuned":
+        if row["config"] != "tuned" or row["model"] not in TARGETS:
             continue
         goal = TARGETS[row["model"]]
         out[row["model"]] = bool(
             row["converged"] == row["starts"]
             and row["median_t_conv"] <= goal["median"]
             and row["worst_t_conv"] <= goal["worst"]
-            and row["max_u1"] <= limits.max_linear * (1 + 1e-12)
-            and row["max_u2"] <= limits.max_angular * (1 + 1e-12)
+            and row["max_u1"] <= robot.max_linear * (1 + 1e-12)
+            and row["max_u2"] <= robot.max_angular * (1 + 1e-12)
         )
     return out
 
@@ -127,10 +158,11 @@ def document(
         omega=float(c.omega[0]),
         mode=result.mode,
         period=objective.dt_ctrl,
-        max_linear=objective.limits.max_linear,
-        max_angular=objective.limits.max_angular,
+        max_linear=objective.robot.max_linear,
+        max_angular=objective.robot.max_angular,
         tol_position=objective.tol_position,
         tol_heading=objective.tol_heading,
+        robot=objective.robot.to_json(),
     )
     return doc
 

@@ -1,7 +1,8 @@
-"""The robust closed-loop objective of ``lyapopt tune`` (MATH.md sections 2, 4 and 5).
+"""The robust closed-loop objective of ``lyapopt tune`` (docs/math.md sections 2, 4 and 5, docs/tune.md).
 
-Every configuration is simulated from every start of the start set (and, with realism, under every
-realism sample); each run gives an *effective time*
+Every configuration is simulated from every start of the start set under every robot of the
+objective (the ``--robot`` profile, and with realism also samples around its pose and latency
+fields); each run gives an *effective time*
 
     t_eff = t_conv                                   if the run reaches the tolerance within T,
     t_eff = T (1 + log10 max(1, d)),  d = max(e / tol_position, h / tol_heading)   otherwise,
@@ -13,14 +14,14 @@ robust statistic of its effective times (default ``cvar``: the mean of the worst
 ``chattering_weight`` times the median chattering (m/s^2, the simulator's total variation of u_1
 per second of motion):
 
-    f = statistic(t_eff over starts x realism samples) + w_chat * median(chattering).
+    f = statistic(t_eff over starts x robots) + w_chat * median(chattering).
 
 Realism samples are common random numbers: drawn once from a seed and held fixed over the whole
-search, each with its own noise seed, so every configuration meets the same robots (truncation,
-latencies, dead zone, noise level). The pose-noise sequence of a run is fixed by the sample's seed
+search, each with its own noise seed, so every configuration meets the same robots (latencies,
+pose rate, dead zone, noise level). The pose-noise sequence of a run is fixed by the sample's seed
 and the run's place in the batch (population slot, start): it repeats over generations but differs
 between slots, since the simulator derives one key per run from the seed. Each sample is a
-static ``controllers.Realism``, hence its own simulator call (and compile).
+static ``controllers.RobotProfile``, hence its own simulator call (and compile).
 """
 
 from __future__ import annotations
@@ -31,23 +32,31 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers import GradientGains, Realism, Settings, simulate
-from controllers.robot import Limits
+from lyapopt.candidates import QUADRATIC
+from lyapopt.errors import InputError
 
-from ..candidates import QUADRATIC
+from ..laws import GradientGains
+from ..profiles import BURGER, RobotProfile
+from ..simulator import Settings, simulate
 from .space import Configs
 
-# The robot of the issue's realism target: TurtleBot3 driver truncation to 0.01, 10 ms pose
-# latency (motion capture to controller), 1 mm pose noise.
-ROBOT = Realism(truncate=True, pose_latency=0.01, pose_noise=0.001)
 
-# Ranges of the random realism samples (uniform; latencies rounded to the controller period).
-REALISM_RANGES = {
-    "pose_latency": (0.0, 0.02),  # s
-    "command_latency": (0.0, 0.01),  # s
-    "pose_noise": (0.0, 0.002),  # m
-    "heading_noise": (0.0, 0.01),  # rad
-    "dead_zone": (0.0, 0.005),  # m/s
+def field_robot(robot: RobotProfile = BURGER) -> RobotProfile:
+    """``robot`` as it meets the field: 10 ms command latency, 1 mm pose noise and poses at 20 Hz
+    (a pose source slower and noisier than the controller), the conditions tune reports under."""
+    return robot.replace(
+        name=f"{robot.name}+field", command_latency=0.01, pose_noise=0.001, pose_rate_hz=20.0
+    )
+
+
+# Realism samples around the base profile: each field uniform in [0, 2 max(base, floor)]
+# (latencies rounded to the controller period); a pose rate, when the base has one, in [0.5, 2] x.
+REALISM_FLOORS = {
+    "pose_latency": 0.01,  # s
+    "command_latency": 0.005,  # s
+    "pose_noise": 0.001,  # m
+    "pose_heading_noise": 0.005,  # rad
+    "dead_zone": 0.0025,  # m/s
 }
 
 
@@ -73,18 +82,24 @@ def effective_times(
     return np.where(np.isfinite(t_conv), t_conv, penalty)
 
 
-def realism_samples(count: int, seed: int, dt_ctrl: float) -> tuple[Realism, ...]:
-    """The fixed robustness set: ROBOT first, then count - 1 draws from REALISM_RANGES (all with
-    command truncation), latencies rounded to whole controller periods."""
+def _base_value(robot: RobotProfile, key: str) -> float:
+    return getattr(robot.pose, key[5:]) if key.startswith("pose_") else getattr(robot, key)
+
+
+def realism_samples(base: RobotProfile, count: int, seed: int, dt_ctrl: float) -> tuple[RobotProfile, ...]:
+    """The fixed robustness set: ``base`` first, then count - 1 draws around its pose and latency
+    fields (REALISM_FLOORS), latencies rounded to whole controller periods."""
     if count < 1:
-        raise ValueError(f"realism samples must be >= 1, got {count}")
+        raise InputError(f"realism samples must be >= 1, got {count}")
     rng = np.random.default_rng(seed)
-    out = [ROBOT]
-    for _ in range(count - 1):
-        draw = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in REALISM_RANGES.items()}
+    out = [base]
+    for i in range(count - 1):
+        draw = {k: float(rng.uniform(0.0, 2.0 * max(_base_value(base, k), floor))) for k, floor in REALISM_FLOORS.items()}
         for k in ("pose_latency", "command_latency"):
             draw[k] = round(draw[k] / dt_ctrl) * dt_ctrl
-        out.append(Realism(truncate=True, **draw))
+        if base.pose.rate_hz is not None:
+            draw["pose_rate_hz"] = float(base.pose.rate_hz * rng.uniform(0.5, 2.0))
+        out.append(base.replace(name=f"{base.name}+sample{i + 1}", **draw))
     return tuple(out)
 
 
@@ -97,15 +112,14 @@ def block_for(dt_ctrl: float) -> int:
 @dataclass(frozen=True, eq=False)
 class Objective:
     """What a configuration is scored on: starts (S, 3), horizon T (s), controller period,
-    limits, tolerance, realism samples (R), statistic and chattering weight."""
+    tolerance, robots (R profiles: the base and any realism samples), statistic and chattering weight."""
 
     starts: np.ndarray
     horizon: float = 25.0  # s
     dt_ctrl: float = 0.002  # s
-    limits: Limits = Limits()
     tol_position: float = 0.005  # m
     tol_heading: float = 0.05  # rad
-    realism: tuple[Realism, ...] = (Realism(),)
+    robots: tuple[RobotProfile, ...] = (BURGER,)
     statistic: str = "cvar"
     chattering_weight: float = 0.0  # s per m/s^2
     seed: int = 0
@@ -113,24 +127,28 @@ class Objective:
 
     def __post_init__(self) -> None:
         if self.statistic not in STATISTICS:
-            raise ValueError(f"statistic must be one of {', '.join(STATISTICS)}, got {self.statistic!r}")
-        if not self.realism:
-            raise ValueError("realism must hold at least one sample")
+            raise InputError(f"statistic must be one of {', '.join(STATISTICS)}, got {self.statistic!r}")
+        if not self.robots:
+            raise InputError("robots must hold at least one profile")
+
+    @property
+    def robot(self) -> RobotProfile:
+        """The base profile (the first of ``robots``)."""
+        return self.robots[0]
 
     @property
     def block(self) -> int:
         return block_for(self.dt_ctrl)
 
-    def settings(self, mode: str, realism: Realism, horizon: float | None = None) -> Settings:
+    def settings(self, mode: str, robot: RobotProfile, horizon: float | None = None) -> Settings:
         return Settings(
             controller="gradient",
             mode=mode,
             dt_ctrl=self.dt_ctrl,
             horizon=self.horizon if horizon is None else horizon,
-            limits=self.limits,
+            robot=robot,
             tol_position=self.tol_position,
             tol_heading=self.tol_heading,
-            realism=realism,
             block=self.block,
         )
 
@@ -154,16 +172,16 @@ class Evaluation:
 def evaluate(
     objective: Objective, configs: Configs, mode: str, horizon: float | None = None, family=QUADRATIC
 ) -> Evaluation:
-    """Simulate every configuration from every start under every realism sample (one simulator
-    call per sample, sharded over all devices) and score it."""
+    """Simulate every configuration from every start under every robot of the objective (one
+    simulator call per robot, sharded over all devices) and score it."""
     count = len(configs.gamma)
     n = len(objective.starts)
     x0 = np.tile(objective.starts, (count, 1))
     v_params = {k: np.repeat(np.asarray(v), n) for k, v in configs.v_params.items()}
     gains = GradientGains(*(np.repeat(g, n) for g in (configs.gamma, configs.k1, configs.k2, configs.omega)))
     parts = []
-    for i, realism in enumerate(objective.realism):
-        settings = objective.settings(mode, realism, horizon)
+    for i, robot in enumerate(objective.robots):
+        settings = objective.settings(mode, robot, horizon)
         m, _ = simulate(
             settings,
             x0,

@@ -1,16 +1,16 @@
-"""Closed-loop tuning of V and the controller gains (``lyapopt tune``; MATH.md sections 2, 4, 5).
+"""Closed-loop tuning of V and the controller gains (``lyapopt tune``; docs/math.md sections 2, 4, 5; docs/tune.md).
 
 ``space`` (V and gains as one vector), ``starts`` (ring32 and other start sets), ``objective``
 (effective times, robust statistic, realism samples), ``search`` (CMA-ES within a budget),
 ``report`` (tuned vs P1..P4, the V file, history).
 """
 
-from .objective import ROBOT as ROBOT
 from .objective import STATISTICS as STATISTICS
 from .objective import Evaluation as Evaluation
 from .objective import Objective as Objective
 from .objective import effective_times as effective_times
 from .objective import evaluate as evaluate
+from .objective import field_robot as field_robot
 from .objective import realism_samples as realism_samples
 from .search import TuneOptions as TuneOptions
 from .search import TuneResult as TuneResult

@@ -110,7 +110,7 @@ def _evaluate_safely(objective: Objective, configs: Configs, mode: str) -> tuple
     try:
         return evaluate(objective, configs, mode), False
     except FloatingPointError:
-        c, n = len(configs.gamma), len(objective.starts) * len(objective.realism)
+        c, n = len(configs.gamma), len(objective.starts) * len(objective.robots)
         full = np.full((c, n), np.inf)
         return Evaluation(full, full, full, full, full, np.full(c, FAILED)), True
 

@@ -1,0 +1,246 @@
+"""Robot profiles: everything between the command the controller publishes and the motion of the
+wheels, as one frozen, validated, JSON-serialisable object (docs/robot-profile.md).
+
+``burger`` is the TurtleBot3 Burger's firmware path (docs/robot.md, "The firmware path"): the
+driver truncates the command to 0.01 steps, the board clamps each wheel to 265 goal-velocity units
+(0.2097 m/s) and casts it to whole units (0.00079 m/s). ``ideal`` is the box |u_1| <= 0.22,
+|u_2| <= 2.84 with no imperfection, for reproducing the published experiment. The model that
+applies a profile is :mod:`controllers.robot`; this module only describes and validates.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+from lyapopt.errors import InputError
+
+SCHEMA = "lyapopt.robot/1"
+
+# TurtleBot3 Burger (docs/robot.md): velocity limits of its own tools, wheel separation, firmware
+BURGER_MAX_LINEAR = 0.22  # m/s
+BURGER_MAX_ANGULAR = 2.84  # rad/s
+BURGER_SEPARATION = 0.160  # m
+VELOCITY_CONSTANT = 1263.632956882  # goal-velocity units per m/s of wheel speed (XL430, 0.033 m wheel)
+WHEEL_LIMIT_UNITS = 265  # LIMIT_X_MAX_VELOCITY
+BURGER_WHEEL_LIMIT = WHEEL_LIMIT_UNITS / VELOCITY_CONSTANT  # 0.2097 m/s per wheel
+BURGER_WHEEL_QUANTUM = 1.0 / VELOCITY_CONSTANT  # 0.00079 m/s, one goal-velocity unit
+DRIVER_TRUNCATION = 0.01  # int32(v * 100): steps of 0.01 m/s and 0.01 rad/s
+
+
+@dataclass(frozen=True)
+class PoseModel:
+    """How the controller sees the pose: at ``rate_hz`` (None: a fresh pose at every controller
+    update), ``latency`` s old, with Gaussian noise of standard deviation ``noise`` (m, on x and y)
+    and ``heading_noise`` (rad)."""
+
+    rate_hz: float | None = None
+    latency: float = 0.0
+    noise: float = 0.0
+    heading_noise: float = 0.0
+
+
+@dataclass(frozen=True)
+class RobotProfile:
+    """The robot between the published command and the wheels (docs/robot-profile.md).
+
+    Order of the model (:func:`controllers.robot.published` and :func:`controllers.robot.wheels`):
+    the controller clips to the box (max_linear, max_angular) and then each wheel to
+    ``wheel_limit`` as the firmware would, and publishes that; after ``command_latency`` the driver
+    truncates it toward zero to steps of ``truncate``; the board computes the wheel speeds
+    v -/+ omega d / 2, clamps each to ``wheel_limit``, cuts it to whole ``wheel_quantum`` units;
+    a wheel commanded below ``dead_zone`` does not turn; each wheel follows its command at most at
+    ``wheel_acceleration``; the robot moves at ``linear_scale`` and ``angular_scale`` times the
+    speeds the wheels imply.
+    """
+
+    name: str = "burger"
+    separation: float = BURGER_SEPARATION  # m
+    max_linear: float = BURGER_MAX_LINEAR  # m/s
+    max_angular: float = BURGER_MAX_ANGULAR  # rad/s
+    truncate: float = DRIVER_TRUNCATION  # step, m/s and rad/s; 0 = none
+    wheel_limit: float | None = BURGER_WHEEL_LIMIT  # m/s per wheel; None = none
+    wheel_quantum: float = BURGER_WHEEL_QUANTUM  # m/s; 0 = none
+    wheel_acceleration: float | None = None  # m/s^2 per wheel; None = unlimited
+    dead_zone: float = 0.0  # m/s per wheel
+    command_latency: float = 0.0  # s
+    linear_scale: float = 1.0  # true / commanded
+    angular_scale: float = 1.0
+    pose: PoseModel = field(default_factory=PoseModel)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    def replace(self, **changes: Any) -> RobotProfile:
+        """A copy with fields changed; ``pose_rate_hz``, ``pose_latency``, ``pose_noise`` and
+        ``pose_heading_noise`` change the pose model's fields."""
+        pose = {k[5:]: changes.pop(k) for k in list(changes) if k.startswith("pose_")}
+        if pose:
+            changes["pose"] = dataclasses.replace(changes.get("pose", self.pose), **pose)
+        return dataclasses.replace(self, **changes)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"schema": SCHEMA, **dataclasses.asdict(self)}
+
+    @property
+    def ideal(self) -> bool:
+        """True when the robot is exactly the box with no imperfection."""
+        return dataclasses.replace(self, name=IDEAL.name) == IDEAL
+
+
+# (field, lower bound, upper bound, unit, lower bound open); None fields are checked when set
+_RANGES: tuple[tuple[str, float, float, str, bool], ...] = (
+    ("separation", 0.0, 10.0, "m", True),
+    ("max_linear", 0.0, 10.0, "m/s", True),
+    ("max_angular", 0.0, 100.0, "rad/s", True),
+    ("truncate", 0.0, 1.0, "step (0 = none)", False),
+    ("wheel_limit", 0.0, 10.0, "m/s (null = none)", True),
+    ("wheel_quantum", 0.0, 0.1, "m/s (0 = none)", False),
+    ("wheel_acceleration", 0.0, 1e4, "m/s^2 (null = unlimited)", True),
+    ("dead_zone", 0.0, 1.0, "m/s", False),
+    ("command_latency", 0.0, 1.0, "s", False),
+    ("linear_scale", 0.0, 10.0, "", True),
+    ("angular_scale", 0.0, 10.0, "", True),
+)
+_POSE_RANGES: tuple[tuple[str, float, float, str, bool], ...] = (
+    ("rate_hz", 0.0, 1e5, "Hz (null = every controller update)", True),
+    ("latency", 0.0, 1.0, "s", False),
+    ("noise", 0.0, 1.0, "m", False),
+    ("heading_noise", 0.0, math.pi, "rad", False),
+)
+_OPTIONAL = ("wheel_limit", "wheel_acceleration", "rate_hz")
+
+
+def _check_range(where: str, value: Any, lo: float, hi: float, unit: str, open_lo: bool) -> None:
+    bracket = "(" if open_lo else "["
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or value < lo or value > hi or (open_lo and value == lo):
+        raise InputError(f"robot profile: field '{where}' must be a number in {bracket}{lo:g}, {hi:g}] {unit}, got {value!r}".rstrip())
+
+
+def validate(profile: RobotProfile) -> None:
+    """Every field in its range; errors name the field, the allowed range and the value."""
+    if not isinstance(profile.name, str) or not profile.name:
+        raise InputError(f"robot profile: field 'name' must be a non-empty string, got {profile.name!r}")
+    for name, lo, hi, unit, open_lo in _RANGES:
+        value = getattr(profile, name)
+        if value is None and name in _OPTIONAL:
+            continue
+        _check_range(name, value, lo, hi, unit, open_lo)
+    if not isinstance(profile.pose, PoseModel):
+        raise InputError(f"robot profile: field 'pose' must be a pose model, got {profile.pose!r}")
+    for name, lo, hi, unit, open_lo in _POSE_RANGES:
+        value = getattr(profile.pose, name)
+        if value is None and name in _OPTIONAL:
+            continue
+        _check_range(f"pose.{name}", value, lo, hi, unit, open_lo)
+    if profile.wheel_limit is not None and profile.wheel_quantum > profile.wheel_limit:
+        raise InputError(
+            f"robot profile: field 'wheel_quantum' ({profile.wheel_quantum:g} m/s) must not exceed "
+            f"'wheel_limit' ({profile.wheel_limit:g} m/s)"
+        )
+
+
+def from_json(doc: Any, where: str = "robot profile") -> RobotProfile:
+    """A profile from its JSON object; every missing, unknown or bad key is named."""
+    if not isinstance(doc, dict):
+        raise InputError(f"{where}: expected a JSON object, got {type(doc).__name__}")
+    if doc.get("schema") != SCHEMA:
+        raise InputError(f"{where}: field 'schema' must be {SCHEMA!r}, got {doc.get('schema')!r}")
+    names = [f.name for f in dataclasses.fields(RobotProfile)]
+    unknown = sorted(set(doc) - set(names) - {"schema"})
+    if unknown:
+        raise InputError(f"{where}: unknown keys {unknown}; allowed: schema, {', '.join(names)}")
+    missing = [n for n in names if n not in doc]
+    if missing:
+        raise InputError(f"{where}: missing keys {missing}")
+    pose = doc["pose"]
+    pose_names = [f.name for f in dataclasses.fields(PoseModel)]
+    if not isinstance(pose, dict):
+        raise InputError(f"{where}: field 'pose' must be an object with keys {', '.join(pose_names)}")
+    bad = sorted(set(pose) ^ set(pose_names))
+    if bad:
+        raise InputError(f"{where}: field 'pose' must have exactly the keys {', '.join(pose_names)}; wrong: {bad}")
+    values = {n: doc[n] for n in names if n != "pose"}
+    try:
+        return RobotProfile(**values, pose=PoseModel(**pose))
+    except InputError as exc:
+        raise InputError(str(exc).replace("robot profile", where, 1)) from None
+
+
+IDEAL = RobotProfile(
+    name="ideal", truncate=0.0, wheel_limit=None, wheel_quantum=0.0, wheel_acceleration=None
+)
+BURGER = RobotProfile()
+PROFILES: dict[str, RobotProfile] = {"burger": BURGER, "ideal": IDEAL}
+
+
+def load(path: str) -> RobotProfile:
+    """A profile file (JSON, schema lyapopt.robot/1)."""
+    try:
+        with open(path) as fh:
+            doc = json.load(fh)
+    except OSError as exc:
+        raise InputError(f"robot profile {path!r}: cannot read: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"robot profile {path!r}: not valid JSON: {exc}") from None
+    return from_json(doc, f"robot profile {path!r}")
+
+
+def save(profile: RobotProfile, path: str) -> None:
+    tmp = path + ".tmp"
+    with open(tmp, "w") as fh:
+        json.dump(profile.to_json(), fh, indent=2)
+        fh.write("\n")
+    os.replace(tmp, path)
+
+
+def get_profile(spec: str) -> RobotProfile:
+    """A shipped profile by name (PROFILES) or a profile file."""
+    if spec in PROFILES:
+        return PROFILES[spec]
+    if os.path.exists(spec) or spec.endswith(".json"):
+        return load(spec)
+    raise InputError(f"--robot: unknown profile {spec!r}; use one of {', '.join(PROFILES)} or a profile JSON file")
+
+
+def controller_profile(controller: dict[str, Any] | None, default: RobotProfile = BURGER) -> RobotProfile:
+    """The robot profile a V file's ``controller`` section records (docs/vfile.md), validated;
+    without one, ``default`` with the section's box (max_linear, max_angular)."""
+    if not controller:
+        return default
+    if "robot" in controller:
+        return from_json(controller["robot"], "field 'controller.robot'")
+    return default.replace(max_linear=controller["max_linear"], max_angular=controller["max_angular"])
+
+
+# the fields a command-line override may set: flag -> (field for RobotProfile.replace, unit, optional)
+OVERRIDES: dict[str, tuple[str, str, bool]] = {
+    "max-linear": ("max_linear", "m/s, the box the controller saturates u_1 to", False),
+    "max-angular": ("max_angular", "rad/s, the box the controller saturates u_2 to", False),
+    "truncate": ("truncate", "driver truncation step toward zero (0 = none)", False),
+    "wheel-limit": ("wheel_limit", "m/s per wheel, the firmware clamp (none = no clamp)", True),
+    "wheel-quantum": ("wheel_quantum", "m/s, the firmware's wheel-speed unit (0 = none)", False),
+    "wheel-acceleration": ("wheel_acceleration", "m/s^2 per wheel (none = unlimited)", True),
+    "dead-zone": ("dead_zone", "m/s, wheel speeds below this do not turn the wheel", False),
+    "command-latency": ("command_latency", "s, delay before a command reaches the wheels", False),
+    "linear-scale": ("linear_scale", "true / commanded linear speed", False),
+    "angular-scale": ("angular_scale", "true / commanded angular speed", False),
+    "pose-rate-hz": ("pose_rate_hz", "Hz, pose updates (none = every controller update)", True),
+    "pose-latency": ("pose_latency", "s, age of the pose the controller sees", False),
+    "pose-noise": ("pose_noise", "m, standard deviation of the pose noise on x, y", False),
+    "heading-noise": ("pose_heading_noise", "rad, standard deviation of the heading noise", False),
+}
+
+
+def with_overrides(profile: RobotProfile, values: dict[str, float | None]) -> RobotProfile:
+    """``profile`` with the fields of ``values`` (keys of OVERRIDES' fields) changed; the name
+    records what changed (``burger+command_latency``)."""
+    if not values:
+        return profile
+    changed = "+".join(k.replace("pose_heading_noise", "heading_noise") for k in values)
+    return profile.replace(name=f"{profile.name}+{changed}", **values)

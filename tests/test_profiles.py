@@ -1,0 +1,186 @@
+"""Robot profiles: validation of every field and of profile files, the firmware path against a
+hand computation (docs/robot.md, "The firmware path"), and the simulator under a profile."""
+
+import dataclasses
+import json
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from controllers import BURGER, IDEAL, RobotProfile, get_profile
+from controllers.presets import simulate_preset
+from controllers.profiles import (
+    BURGER_WHEEL_LIMIT,
+    BURGER_WHEEL_QUANTUM,
+    OVERRIDES,
+    PoseModel,
+    controller_profile,
+    from_json,
+    load,
+    save,
+)
+from controllers.robot import accelerate, applied, motion, published, wheel_commands
+from lyapopt.errors import InputError
+
+C = 1263.632956882  # VELOCITY_CONSTANT_VALUE, goal-velocity units per m/s
+
+
+def test_burger_constants_are_the_firmware_units():
+    assert BURGER_WHEEL_LIMIT == pytest.approx(0.2097, abs=5e-5) and BURGER_WHEEL_LIMIT * C == pytest.approx(265)
+    assert BURGER_WHEEL_QUANTUM == pytest.approx(0.00079, abs=5e-6)
+    assert BURGER.truncate == 0.01 and BURGER.separation == 0.16 and BURGER.name == "burger"
+    assert IDEAL.wheel_limit is None and IDEAL.truncate == 0 and IDEAL.wheel_quantum == 0 and IDEAL.ideal
+
+
+def firmware_by_hand(v: float, w: float) -> tuple[float, float]:
+    """The driver and the OpenCR firmware, step by step in plain Python: int32(v * 100) / 100,
+    wheel = v -/+ w d / 2, times C, clamped to +-265, cast to int32, back to m/s."""
+    v, w = int(v * 100) / 100, int(w * 100) / 100
+    right, left = v + w * 0.08, v - w * 0.08
+    units = [int(max(-265.0, min(265.0, s * C))) for s in (right, left)]
+    return units[0] / C, units[1] / C
+
+
+def test_a_command_outside_the_diamond_changes_direction_as_the_firmware_does():
+    # v = 0.22 with omega = 2.84: the right wheel would need 0.4472 m/s and is clamped
+    u = jnp.array([0.22, 2.84])
+    wheels = np.asarray(wheel_commands(u, BURGER))
+    right, left = firmware_by_hand(0.22, 2.84)
+    np.testing.assert_allclose(wheels, [right, left], rtol=0, atol=1e-15)
+    assert right == pytest.approx(265 / C) and left == pytest.approx(-9 / C)  # int(-0.0072 * C) = -9
+    v, w = np.asarray(motion(wheel_commands(u, BURGER), BURGER))
+    assert v == pytest.approx((265 - 9) / C / 2) and w == pytest.approx((265 + 9) / C / 0.16)
+    # the direction changed: omega / v is 13.4 commanded, 26.8 applied
+    assert w / v == pytest.approx(2.0 * 274 / 256 / 0.16, rel=1e-12)
+    # at v = 0.22 the robot cannot turn toward the commanded side with both wheels
+    assert np.asarray(applied(jnp.array([0.22, 0.0]), BURGER))[1] == 0.0
+
+
+@given(st.floats(-0.5, 0.5), st.floats(-6, 6))
+def test_firmware_path_equals_the_hand_computation(v, w):
+    wheels = np.asarray(wheel_commands(jnp.array([v, w]), BURGER))
+    np.testing.assert_allclose(wheels, firmware_by_hand(v, w), rtol=0, atol=1e-15)
+
+
+@given(st.floats(-1, 1), st.floats(-10, 10))
+def test_the_published_command_is_never_clipped_by_the_firmware(v, w):
+    pub = published(jnp.array([v, w]), BURGER)
+    right, left = np.asarray(wheel_commands(pub, BURGER.replace(truncate=0.0, wheel_quantum=0.0)))
+    expected = np.asarray(pub)
+    np.testing.assert_allclose([0.5 * (right + left), (right - left) / 0.16], expected, atol=1e-15)
+
+
+def test_ideal_profile_is_the_box():
+    u = jnp.array([0.5, -5.0])
+    np.testing.assert_array_equal(np.asarray(applied(published(u, IDEAL), IDEAL)), [0.22, -2.84])
+
+
+def test_acceleration_limits_each_wheel_per_period():
+    robot = IDEAL.replace(wheel_acceleration=2.0)
+    out = np.asarray(accelerate(jnp.array([0.0, 0.1]), jnp.array([0.2, 0.1]), robot, 0.01))
+    np.testing.assert_allclose(out, [0.02, 0.1])
+
+
+def test_scales_multiply_the_motion():
+    robot = IDEAL.replace(linear_scale=0.9, angular_scale=1.1)
+    np.testing.assert_allclose(np.asarray(applied(jnp.array([0.1, 1.0]), robot)), [0.09, 1.1], rtol=1e-14)
+
+
+FIELDS = [
+    ("separation", 0.0), ("separation", -1.0), ("max_linear", 0.0), ("max_angular", math.inf),
+    ("truncate", -0.01), ("wheel_limit", 0.0), ("wheel_quantum", -1e-3), ("wheel_acceleration", 0.0),
+    ("dead_zone", -0.1), ("command_latency", 2.0), ("linear_scale", 0.0), ("angular_scale", math.nan),
+    ("name", ""), ("wheel_limit", "fast"),
+]
+
+
+@pytest.mark.parametrize("field,value", FIELDS)
+def test_every_bad_field_is_named(field, value):
+    with pytest.raises(InputError, match=f"'{field}'"):
+        dataclasses.replace(BURGER, **{field: value})
+
+
+@pytest.mark.parametrize(
+    "field,value", [("rate_hz", 0.0), ("latency", -0.01), ("noise", -1.0), ("heading_noise", 4.0)]
+)
+def test_every_bad_pose_field_is_named(field, value):
+    with pytest.raises(InputError, match=f"'pose.{field}'"):
+        RobotProfile(pose=PoseModel(**{field: value}))
+
+
+def test_quantum_above_the_wheel_limit_is_refused():
+    with pytest.raises(InputError, match="wheel_quantum"):
+        BURGER.replace(wheel_quantum=0.3)
+
+
+def test_profile_files_round_trip_and_bad_files_name_the_field(tmp_path):
+    path = tmp_path / "robot.json"
+    custom = BURGER.replace(name="mine", command_latency=0.02, wheel_acceleration=3.0, pose_rate_hz=50.0)
+    save(custom, str(path))
+    assert load(str(path)) == custom and get_profile(str(path)) == custom
+    assert json.loads(path.read_text())["schema"] == "lyapopt.robot/1"
+    doc = custom.to_json()
+    for change, message in (
+        ({"schema": "x"}, "field 'schema' must be 'lyapopt.robot/1'"),
+        ({"colour": 1}, "unknown keys \\['colour'\\]"),
+        ({"pose": {"rate_hz": 1.0}}, "field 'pose' must have exactly the keys"),
+        ({"wheel_limit": -1}, "field 'wheel_limit' must be a number in"),
+        ({"pose": {**doc["pose"], "latency": "slow"}}, "field 'pose.latency'"),
+    ):
+        path.write_text(json.dumps({**doc, **change}))
+        with pytest.raises(InputError, match=message):
+            load(str(path))
+    missing = {k: v for k, v in doc.items() if k != "truncate"}
+    path.write_text(json.dumps(missing))
+    with pytest.raises(InputError, match="missing keys \\['truncate'\\]"):
+        load(str(path))
+    path.write_text("{not json")
+    with pytest.raises(InputError, match="not valid JSON"):
+        load(str(path))
+    with pytest.raises(InputError, match="unknown profile 'turtle'"):
+        get_profile("turtle")
+    with pytest.raises(InputError, match="cannot read"):
+        get_profile(str(tmp_path / "absent.json"))
+
+
+def test_every_override_flag_names_a_real_field():
+    for flag, (field, _, optional) in OVERRIDES.items():
+        value = None if optional else 0.5 if "scale" in field else 0.01
+        changed = BURGER.replace(**{field: value})
+        key = field[5:] if field.startswith("pose_") else field
+        obj = changed.pose if field.startswith("pose_") else changed
+        assert getattr(obj, key) == value, flag
+
+
+def test_controller_section_profile():
+    assert controller_profile(None) == BURGER
+    assert controller_profile({"max_linear": 0.2, "max_angular": 2.0}) == BURGER.replace(max_linear=0.2, max_angular=2.0)
+    assert controller_profile({"robot": IDEAL.to_json(), "max_linear": 0.22, "max_angular": 2.84}) == IDEAL
+    with pytest.raises(InputError, match="field 'controller.robot'"):
+        controller_profile({"robot": {**IDEAL.to_json(), "truncate": -1}})
+
+
+def test_burger_is_slower_than_the_box_and_its_motion_stays_within_the_wheels():
+    ideal, _ = simulate_preset("P3", mode="sampling", horizon=60.0, robot=IDEAL)
+    burger, traj = simulate_preset("P3", mode="sampling", horizon=60.0, robot=BURGER, log=True)
+    assert float(ideal.t_conv[0]) == pytest.approx(45.823, abs=1e-6)
+    assert float(burger.t_conv[0]) > float(ideal.t_conv[0]) + 5.0
+    u = np.asarray(traj.u)[0]
+    wheels = np.abs(np.stack([u[:, 0] + 0.08 * u[:, 1], u[:, 0] - 0.08 * u[:, 1]]))
+    assert wheels.max() <= BURGER_WHEEL_LIMIT * (1 + 1e-12)
+    # whole quanta after 0.01 truncation: every applied wheel speed is an integer number of units
+    units = wheels * C
+    assert np.max(np.abs(units - np.round(units))) < 1e-6
+
+
+def test_pose_rate_holds_the_pose_between_updates():
+    fast, _ = simulate_preset("P3", mode="continuous", horizon=20.0, robot=IDEAL)
+    slow, _ = simulate_preset("P3", mode="continuous", horizon=20.0, robot=IDEAL.replace(pose_rate_hz=20.0))
+    assert float(fast.path_length[0]) != float(slow.path_length[0])
+    # a rate equal to the controller's is the same as a pose at every update
+    same, _ = simulate_preset("P3", mode="continuous", horizon=20.0, robot=IDEAL.replace(pose_rate_hz=2000.0))
+    assert float(same.path_length[0]) == float(fast.path_length[0])
