@@ -1,0 +1,133 @@
+"""The documentation is part of the repository: every docs/ page the files cite exists, nothing
+points outside the repository, the node's parameter table is generated from its declarations,
+and the README is a short front door whose quick start stays two commands."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DOC_REF = re.compile(r"(?<![\w./-])(?:\.\./)?docs/[\w./-]*\w\.md")
+README_LIMIT = 16000  # bytes
+
+
+def tracked_files() -> list[str]:
+    try:
+        out = subprocess.run(
+            ["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True, text=True
+        ).stdout
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("not a git checkout")
+    return [p for p in out.split("\0") if p and os.path.isfile(os.path.join(ROOT, p))]
+
+
+def read(path: str) -> str:
+    with open(os.path.join(ROOT, path), encoding="utf-8", errors="replace") as fh:
+        return fh.read()
+
+
+def test_every_cited_docs_page_exists():
+    missing = {}
+    for path in tracked_files():
+        for ref in DOC_REF.findall(read(path)):
+            target = os.path.normpath(os.path.join(ROOT, ref.removeprefix("../")))
+            if not os.path.isfile(target):
+                missing.setdefault(ref, path)
+    assert not missing, f"cited but absent (page: first file citing it): {missing}"
+
+
+def test_docs_index_links_resolve():
+    index = read("docs/README.md")
+    for link in re.findall(r"\]\(([^)#]+)\)", index):
+        assert os.path.isfile(os.path.join(ROOT, "docs", link)), link
+
+
+def test_nothing_points_outside_the_repository():
+    offenders = [
+        f"{path}:{n}"
+        for path in tracked_files()
+        for n, line in enumerate(read(path).splitlines(), 1)
+        if "../shared" in line or "shared/spec" in line
+    ]
+    assert not offenders, f"references outside the repository: {offenders}"
+
+
+def test_the_parameter_table_in_docs_deploy_is_generated_from_the_declarations():
+    paramdoc = pytest.importorskip("lyapopt_tb3.paramdoc")
+    documented = paramdoc.current_table(read("docs/deploy.md"))
+    assert documented == paramdoc.parameter_table(), (
+        "docs/deploy.md's parameter table is stale: run python -m lyapopt_tb3.paramdoc --write"
+    )
+
+
+def test_parameter_table_has_one_row_per_declared_parameter():
+    params = pytest.importorskip("lyapopt_tb3.params")
+    paramdoc = pytest.importorskip("lyapopt_tb3.paramdoc")
+    rows = paramdoc.parameter_table().splitlines()[2:]
+    assert [r.split("|")[1].strip().strip("`") for r in rows] == [p.name for p in params.PARAMETERS]
+    for row in rows:
+        assert row.count("|") - row.count("\\|") == 6, row
+
+
+def test_replace_table_round_trips():
+    paramdoc = pytest.importorskip("lyapopt_tb3.paramdoc")
+    doc = f"intro\n{paramdoc.BEGIN}\nold\n{paramdoc.END}\nrest\n"
+    new = paramdoc.replace_table(doc, "| a |\n")
+    assert new == f"intro\n{paramdoc.BEGIN}\n| a |\n{paramdoc.END}\nrest\n"
+    assert paramdoc.current_table(new) == "| a |\n"
+    with pytest.raises(ValueError, match="parameters:begin"):
+        paramdoc.replace_table("no markers", "")
+
+
+def _sections(markdown: str) -> list[tuple[str, str]]:
+    """(heading, body) of each ``## `` section, outside fenced code blocks."""
+    sections, fenced = [], False
+    for line in markdown.splitlines():
+        if line.startswith("```"):
+            fenced = not fenced
+        if not fenced and line.startswith("## "):
+            sections.append((line[3:].strip(), []))
+        elif sections:
+            sections[-1][1].append(line)
+    return [(h, "\n".join(body)) for h, body in sections]
+
+
+def test_readme_quick_start_is_the_first_section_with_exactly_two_bash_blocks():
+    sections = _sections(read("README.md"))
+    assert sections and sections[0][0] == "Quick start", [h for h, _ in sections[:3]]
+    body = sections[0][1]
+    blocks = re.findall(r"^```bash\n(.*?)^```", body, flags=re.S | re.M)
+    assert len(blocks) == 2, blocks
+    assert body.count("```") == 4, "the quick start holds nothing but the two bash blocks as code"
+    assert blocks[0].strip() == "pip install -e . && lyapopt optimize-V"
+    assert blocks[1].strip() == "pip install -e '.[test]' && python -m pytest -q"
+
+
+def test_readme_is_short():
+    size = os.path.getsize(os.path.join(ROOT, "README.md"))
+    assert size <= README_LIMIT, f"README.md is {size} bytes; move detail to docs/ (limit {README_LIMIT})"
+
+
+def test_math_keeps_the_section_numbers_code_cites():
+    headings = re.findall(r"^## (\d+)\. ", read("docs/math.md"), flags=re.M)
+    assert headings == ["1", "2", "3", "4", "5", "6"]
+
+
+@pytest.mark.parametrize(
+    "heading",
+    [
+        "TurtleBot3 Burger",
+        "The firmware path",
+        "cmd_vel message type",
+        "Pose sources",
+        "rclpy without a ROS installation",
+        "Shutdown",
+        "Recording",
+    ],
+)
+def test_robot_keeps_the_headings_code_cites(heading):
+    assert re.search(rf"^## {re.escape(heading)}$", read("docs/robot.md"), flags=re.M), heading
