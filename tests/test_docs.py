@@ -13,6 +13,9 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DOC_REF = re.compile(r"(?<![\w./-])(?:\.\./)?docs/[\w./-]*\w\.md")
 README_LIMIT = 16000  # bytes
+# folders beside the repository that a clone does not have; spelt in pieces so that this file
+# does not match itself
+OUTSIDE = ("../" + "shared", "shared" + "/spec")
 
 
 def tracked_files() -> list[str]:
@@ -51,7 +54,7 @@ def test_nothing_points_outside_the_repository():
         f"{path}:{n}"
         for path in tracked_files()
         for n, line in enumerate(read(path).splitlines(), 1)
-        if "../shared" in line or "shared/spec" in line
+        if any(needle in line for needle in OUTSIDE)
     ]
     assert not offenders, f"references outside the repository: {offenders}"
 
