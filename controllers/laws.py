@@ -70,6 +70,12 @@ def gradient_control(grad_v: GradV, x: jax.Array, t: jax.Array, gains: GradientG
     return oscillating_input(bracket_coefficients(grad_v(x), x, gains.gamma), t, gains)
 
 
+def reached(x: jax.Array, tol_position: float, tol_heading: float) -> jax.Array:
+    """The stopping rule (docs/math.md section 5): x1^2 + x2^2 <= tol_position^2 and
+    |x3| <= tol_heading. x of shape (3,) or (3, B); the simulator, the node and compare use it."""
+    return (x[0] ** 2 + x[1] ** 2 <= tol_position**2) & (jnp.abs(x[2]) <= tol_heading)
+
+
 def wrap(angle: jax.Array) -> jax.Array:
     """Angle wrapped to (-pi, pi]."""
     return jnp.arctan2(jnp.sin(angle), jnp.cos(angle))

@@ -11,7 +11,6 @@ import jax.numpy as jnp
 from .profiles import RobotProfile
 
 
-
 def unicycle_step(x: jax.Array, u: jax.Array, h: jax.Array) -> jax.Array:
     """Exact solution after time h with u constant (docs/math.md section 2); straight line as u_2 -> 0.
 

@@ -2,26 +2,28 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .laws import GradientGains
-from .presets import PUBLISHED_START, Preset
+from .presets import Preset
 from .simulator import Settings, simulate
+from .starts import ring_starts as ring_starts
 
-RING_RADIUS = 0.707  # m
 
-
-def ring_starts(n: int, radius: float = RING_RADIUS) -> np.ndarray:
-    """The published start plus n - 1 positions equally spaced on a circle of ``radius`` around the
-    goal (angles 0, 360/(n-1), ... degrees), heading 0; shape (n, 3)."""
-    if n < 1:
-        raise ValueError(f"--starts must be >= 1, got {n}")
-    ang = 2 * math.pi * np.arange(n - 1) / max(n - 1, 1)
-    ring = np.stack([radius * np.cos(ang), radius * np.sin(ang), np.zeros(n - 1)], axis=1)
-    return np.concatenate([np.array([PUBLISHED_START]), ring])
-
+def summarize_runs(t_conv, chattering, max_u1, max_u2) -> dict:
+    """One candidate's runs (arrays over its starts): converged count, median and worst t_conv
+    (inf when a start does not converge), median chattering, largest applied inputs. The summary
+    that ``score --closed-loop`` and ``tune``'s report print."""
+    t = np.asarray(t_conv, dtype=float)
+    return {
+        "converged": int(np.isfinite(t).sum()),
+        "starts": int(t.size),
+        "median_t_conv": float(np.median(t)),
+        "worst_t_conv": float(np.max(t)),
+        "chattering": float(np.median(chattering)),
+        "max_u1": float(np.max(max_u1)),
+        "max_u2": float(np.max(max_u2)),
+    }
 
 def closed_loop_scores(V, params: dict, preset: Preset, settings: Settings, starts: np.ndarray) -> list[dict]:
     """Per candidate (leading axis of params): converged count, median and worst t_conv (inf when
@@ -32,20 +34,8 @@ def closed_loop_scores(V, params: dict, preset: Preset, settings: Settings, star
     x0 = np.tile(starts, (count, 1))
     gains = GradientGains(preset.gamma, preset.k1, preset.k2, preset.omega)
     m, _ = simulate(settings, x0, V=V, v_params=tiled, gains=gains, shard=True)
-    t = np.asarray(m.t_conv).reshape(count, n)
-    chat = np.asarray(m.chattering).reshape(count, n)
-    return [
-        {
-            "converged": int(np.isfinite(t[c]).sum()),
-            "starts": n,
-            "median_t_conv": float(np.median(t[c])),
-            "worst_t_conv": float(np.max(t[c])),
-            "chattering": float(np.median(chat[c])),
-            "max_u1": float(np.asarray(m.max_u1).reshape(count, n)[c].max()),
-            "max_u2": float(np.asarray(m.max_u2).reshape(count, n)[c].max()),
-        }
-        for c in range(count)
-    ]
+    per = {k: np.asarray(getattr(m, k)).reshape(count, n) for k in ("t_conv", "chattering", "max_u1", "max_u2")}
+    return [summarize_runs(*(per[k][c] for k in ("t_conv", "chattering", "max_u1", "max_u2"))) for c in range(count)]
 
 
 def pareto_mask(points: np.ndarray) -> np.ndarray:

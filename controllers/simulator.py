@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple
 
 import jax
@@ -37,6 +37,7 @@ from .laws import (
     combine,
     oscillating_input,
     oscillation_amplitudes,
+    reached,
 )
 from .profiles import BURGER, RobotProfile
 from .robot import drive, max_turn_rate, published, unicycle_step_carried
@@ -44,6 +45,13 @@ from .robot import drive, max_turn_rate, published, unicycle_step_carried
 CONTROLLERS = ("gradient", "astolfi", "aicardi")
 MODES = ("sampling", "continuous")
 PRECISIONS = ("float64", "float32")
+LOG_INTERVAL = 0.01  # s, the default block: one logged sample and one metrics reduction per 10 ms
+
+
+def block_for(dt_ctrl: float) -> int:
+    """Controller updates per block: LOG_INTERVAL of updates (at least one), the block that
+    ``lyapopt simulate``, ``tune`` and ``compare`` use, so that their numbers agree."""
+    return max(1, int(round(LOG_INTERVAL / dt_ctrl)))
 
 
 @dataclass(frozen=True)
@@ -224,7 +232,6 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
     coefficients, command = _laws(settings, V, v_params, gains)
     sampling = settings.controller == "gradient" and settings.mode == "sampling"
     series = 0.5 * max_turn_rate(robot) * h <= 0.01
-    tol_p2 = settings.tol_position**2
     gradient = settings.controller == "gradient"
     if gradient:
         step_angle = exact_gains.omega * h
@@ -252,11 +259,9 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         def step(s: _Step, noise):
             t = s.k * h
             s, x_meas = observe(s, noise)
-            reached = (x_meas[0] ** 2 + x_meas[1] ** 2 <= tol_p2) & (
-                jnp.abs(x_meas[2]) <= settings.tol_heading
-            )
-            newly = reached & ~s.done
-            done = s.done | reached
+            hit = reached(x_meas, settings.tol_position, settings.tol_heading)
+            newly = hit & ~s.done
+            done = s.done | hit
             u_law = combine(a, amp, s.phase) if sampling else command(x_meas, t)
             u_raw = jnp.where(done, 0.0, u_law)
             u_sat = published(u_raw, robot)

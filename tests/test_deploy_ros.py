@@ -24,9 +24,13 @@ from lyapopt_tb3.harness import NODE, SIM, Driver, Process, domain_id, isolate
 os.environ["ROS_DOMAIN_ID"] = str(domain_id())  # one domain per test run, before rclpy starts
 isolate()
 
-from controllers import IDEAL, get_preset  # noqa: E402
-from controllers.profiles import RobotProfile  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+from controllers import BURGER, IDEAL, get_preset  # noqa: E402
 from controllers.presets import simulate_preset  # noqa: E402
+from controllers.profiles import RobotProfile  # noqa: E402
+from controllers.robot import applied, published  # noqa: E402
+from controllers.simulator import block_for  # noqa: E402
 
 BURGER_YAML = str(Path(__file__).resolve().parents[1] / "deploy" / "config" / "burger.yaml")
 SECOND = 1_000_000_000
@@ -54,7 +58,7 @@ def _wait_summary(log_dir: Path, ended: str, node: Process, timeout: float) -> d
 
 
 def _simulated(preset: str, mode: str, dt: float, horizon: float, robot: RobotProfile = IDEAL):
-    block = 1 if horizon < 5 else max(1, round(0.01 / dt))
+    block = 1 if horizon < 5 else block_for(dt)
     m, tr = simulate_preset(
         preset, mode=mode, dt_ctrl=dt, horizon=horizon, robot=robot, block=block, log=True
     )
@@ -92,6 +96,7 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
         pose_topic="/t1/odom",
         rate_hz=100.0,
         update_on_pose=False,
+        robot="ideal",  # the simulated robot is the box with the driver's truncation
     )
     with Process(SIM, robot_params) as robot, Process(NODE, params, params_file=BURGER_YAML) as node:
         reached = _wait_summary(tmp_path, "reached", node, timeout=120)
@@ -134,10 +139,12 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
 )
 def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mode, stamped, executor, sig):
     """The driver publishes /clock and the simulator's poses; the node's command for each (pose,
-    time) equals the simulator's to 1e-12 (TwistStamped and Twist, both executors). Then SIGINT or
+    time) equals the simulator's to 1e-12 under the default burger profile: the published command is
+    the simulator's, and through the firmware path it is the simulator's motion (TwistStamped and
+    Twist, both executors). Then SIGINT or
     SIGTERM: the last command is zero and the node exits 0 (ROBOT.md, "Shutdown pitfall")."""
     dt = 0.02
-    _, (t, x, u_raw, u) = _simulated("P1", mode, dt, 0.9)
+    _, (t, x, u_raw, u) = _simulated("P1", mode, dt, 0.9, BURGER)
     params = _node_params(
         "t2",
         tmp_path,
@@ -179,8 +186,11 @@ def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mod
         assert np.all(got[:, 3] == t0 + np.round(t * SECOND)), (
             "header stamps are the node's (simulated) clock"
         )
-    assert np.max(np.abs(got[:, 1:3] - u)) <= 1e-12
+    pub = np.asarray(published(jnp.asarray(u_raw.T), BURGER)).T
+    assert np.max(np.abs(got[:, 1:3] - pub)) <= 1e-12
+    assert np.max(np.abs(np.asarray(applied(jnp.asarray(got[:, 1:3].T), BURGER)).T - u)) <= 1e-12
     assert np.any(np.abs(u_raw[:, 1]) > 2.84), "saturation is exercised"
+    assert np.any(np.abs(pub[:, 0]) + 0.08 * np.abs(pub[:, 1]) < np.abs(u_raw[:, 0]) + 0.08 * np.minimum(np.abs(u_raw[:, 1]), 2.84) - 1e-6), "the wheel clamp is exercised"
     assert len(d.received()) - start >= len(t)
     log = trial.read_trial(glob.glob(str(tmp_path / "trial-*.csv"))[0])
     c = log.columns

@@ -19,7 +19,6 @@ from controllers.profiles import (
     OVERRIDES,
     PoseModel,
     controller_profile,
-    from_json,
     load,
     save,
 )

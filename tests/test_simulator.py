@@ -12,9 +12,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from controllers import (
+    IDEAL,
     AicardiGains,
     AstolfiGains,
-    IDEAL,
     GradientGains,
     Settings,
     get_preset,

@@ -9,16 +9,13 @@ import numpy as np
 import pytest
 
 from controllers import BURGER, IDEAL, GradientGains, Settings, simulate
-from lyapopt import vfile
-from lyapopt.candidates import QUADRATIC
-from lyapopt.cli import main
 from controllers.tune import (
-    field_robot,
     Objective,
     Space,
     TuneOptions,
     effective_times,
     evaluate,
+    field_robot,
     get_starts,
     realism_samples,
     ring32,
@@ -27,6 +24,9 @@ from controllers.tune import (
 from controllers.tune.objective import STATISTICS
 from controllers.tune.report import BASELINES, best_at, targets_met
 from controllers.tune.space import quantise_eps
+from lyapopt import vfile
+from lyapopt.candidates import QUADRATIC
+from lyapopt.cli import main
 
 FOUR = np.array([[0.3, 0.0, 0.0], [0.0, 0.3, np.pi / 2], [-0.3, 0.0, np.pi], [0.0, -0.3, -np.pi / 2]])
 

@@ -13,7 +13,7 @@ SCRIPT = textwrap.dedent(
     import numpy as np
     from controllers import IDEAL, BURGER
     from controllers.tune import Objective, Space, evaluate, field_robot
-    from controllers.tune.starts import ring8
+    from controllers.starts import ring8
 
     assert jax.device_count() == 2, jax.devices()
     space = Space()

@@ -5,6 +5,9 @@
 ``report`` (tuned vs P1..P4, the V file, history).
 """
 
+from ..starts import START_SETS as START_SETS
+from ..starts import get_starts as get_starts
+from ..starts import ring32 as ring32
 from .objective import STATISTICS as STATISTICS
 from .objective import Evaluation as Evaluation
 from .objective import Objective as Objective
@@ -17,6 +20,3 @@ from .search import TuneResult as TuneResult
 from .search import tune as tune
 from .space import Configs as Configs
 from .space import Space as Space
-from .starts import START_SETS as START_SETS
-from .starts import get_starts as get_starts
-from .starts import ring32 as ring32

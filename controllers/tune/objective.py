@@ -37,16 +37,15 @@ from lyapopt.errors import InputError
 
 from ..laws import GradientGains
 from ..profiles import BURGER, RobotProfile
-from ..simulator import Settings, simulate
+from ..simulator import Settings, block_for, simulate
 from .space import Configs
 
 
 def field_robot(robot: RobotProfile = BURGER) -> RobotProfile:
     """``robot`` as it meets the field: 10 ms command latency, 1 mm pose noise and poses at 20 Hz
     (a pose source slower and noisier than the controller), the conditions tune reports under."""
-    return robot.replace(
-        name=f"{robot.name}+field", command_latency=0.01, pose_noise=0.001, pose_rate_hz=20.0
-    )
+    name = robot.name if robot.name.endswith("+field") else f"{robot.name}+field"
+    return robot.replace(name=name, command_latency=0.01, pose_noise=0.001, pose_rate_hz=20.0)
 
 
 # Realism samples around the base profile: each field uniform in [0, 2 max(base, floor)]
@@ -103,10 +102,6 @@ def realism_samples(base: RobotProfile, count: int, seed: int, dt_ctrl: float) -
     return tuple(out)
 
 
-def block_for(dt_ctrl: float) -> int:
-    """Controller updates per block: 10 ms of updates, as ``lyapopt simulate`` uses, so that a
-    tuned file re-simulates to the same numbers."""
-    return max(1, int(round(0.01 / dt_ctrl)))
 
 
 @dataclass(frozen=True, eq=False)

@@ -14,13 +14,15 @@ import numpy as np
 
 from lyapopt import vfile
 from lyapopt.candidates import QUADRATIC, VALPHA
+from lyapopt.jsonsafe import json_safe
 from lyapopt.optimize import measured_constraint
 from lyapopt.problem import Problem
 
 from ..laws import AicardiGains, AstolfiGains
 from ..presets import PRESETS, Preset
 from ..profiles import IDEAL, RobotProfile
-from ..simulator import Settings, simulate
+from ..scoring import summarize_runs
+from ..simulator import simulate
 from .objective import Objective, evaluate, field_robot
 from .search import TuneResult
 from .space import Configs
@@ -63,20 +65,8 @@ def _summary(
 
 
 def _row(name, model, mode, objective: Objective, t, chattering, max_u1, max_u2) -> dict[str, Any]:
-    return {
-        "config": name,
-        "model": model,
-        "robot": objective.robot.name,
-        "mode": mode,
-        "tol_position": objective.tol_position,
-        "converged": int(np.isfinite(t).sum()),
-        "starts": int(t.size),
-        "median_t_conv": float(np.median(t)),
-        "worst_t_conv": float(np.max(t)),
-        "chattering": float(np.median(chattering)),
-        "max_u1": float(np.max(max_u1)),
-        "max_u2": float(np.max(max_u2)),
-    }
+    head = {"config": name, "model": model, "robot": objective.robot.name, "mode": mode}
+    return {**head, "tol_position": objective.tol_position, **summarize_runs(t, chattering, max_u1, max_u2)}
 
 
 def baseline_row(name: str, model: str, objective: Objective, horizon: float) -> dict[str, Any]:
@@ -130,7 +120,7 @@ def targets_met(rows: list[dict], robot: RobotProfile) -> dict[str, bool]:
 
 def json_rows(rows: list[dict]) -> list[dict]:
     """Rows for JSON: times that never happened (inf) become null."""
-    return [{k: (None if isinstance(v, float) and math.isinf(v) else v) for k, v in r.items()} for r in rows]
+    return json_safe(rows)
 
 
 def document(

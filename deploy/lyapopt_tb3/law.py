@@ -7,7 +7,7 @@ One update at trial time t (s) with the pose x (3,) in goal coordinates:
     j      = floor(t / eps)                                  eps = 2 pi / omega
     a      = -gamma F^-1(x) grad V(x)    sampling: only when j changed (held on [j eps, (j+1) eps))
                                           continuous: at every update
-    reached = hypot(x1, x2) <= tol_position and |x3| <= tol_heading   (then u = 0 for good)
+    reached = x1^2 + x2^2 <= tol_position^2 and |x3| <= tol_heading   (then u = 0 for good)
     u_raw  = a_1 + k1 sqrt(omega |a_12|) sign(a_12) cos(omega t), a_2 + k2 sqrt(omega |a_12|) sin(omega t)
     u      = published(u_raw, robot)    the box, then each wheel clipped as the firmware does
 
@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import lyapopt  # noqa: F401  (float64)
-from controllers.laws import GradientGains, bracket_coefficients, oscillating_input
+from controllers.laws import GradientGains, bracket_coefficients, oscillating_input, reached
 from controllers.profiles import RobotProfile
 from controllers.robot import published
 
@@ -77,15 +77,15 @@ def _core(law: Law) -> Callable:
         x, t, a_held, period_held = packed[0:3], packed[3], packed[4:7], packed[7]
         done_before = packed[8] > 0.5
         period = jnp.floor(t / eps + 1e-9)  # the simulator's guard against rounding at t = j eps
-        reached = (jnp.hypot(x[0], x[1]) <= law.tol_position) & (jnp.abs(x[2]) <= law.tol_heading)
-        done = done_before | reached
+        hit = reached(x, law.tol_position, law.tol_heading)
+        done = done_before | hit
         grad_v = jax.grad(law.V, argnums=1)(v_params, x)
         fresh = bracket_coefficients(grad_v, x, law.gains.gamma)
         refresh = ~done_before & ((period > period_held) if sampling else True)
         a = jnp.where(refresh, fresh, a_held)
         u_raw = jnp.where(done, 0.0, oscillating_input(a, t, law.gains))
         u = published(u_raw, law.robot)
-        flags = jnp.stack([period, done, reached & ~done_before]).astype(x.dtype)
+        flags = jnp.stack([period, done, hit & ~done_before]).astype(x.dtype)
         return jnp.concatenate([a, u_raw, u, law.V(v_params, x)[None], flags])
 
     return jax.jit(core)

@@ -61,7 +61,7 @@ def add_robot_options(p: argparse.ArgumentParser, noise: bool = True, default_te
         "--robot",
         help=f"robot profile: {' | '.join(PROFILES)} or a profile JSON file (default {default_text})",
     )
-    for flag, (_, text, optional) in OVERRIDES.items():
+    for flag, (_, text, _) in OVERRIDES.items():
         if noise or "noise" not in flag:
             kwargs = {"nargs": "?", "const": "0.01"} if flag == "truncate" else {}
             p.add_argument(f"--{flag}", help=f"override: {text}", **kwargs)

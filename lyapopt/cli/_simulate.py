@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import argparse
 import csv
-import math
 
 import numpy as np
 
 from .. import vfile
 from ..candidates import VALPHA
+from ..jsonsafe import json_safe
 from ._common import (
     CLIError,
     add_robot_options,
@@ -46,9 +46,10 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from controllers import GradientGains, Settings, get_preset, simulate
-    from controllers.profiles import controller_profile
     from controllers.laws import AicardiGains, AstolfiGains, check_gradient_gains
     from controllers.plots import plot_runs
+    from controllers.profiles import controller_profile
+    from controllers.simulator import Metrics, block_for
 
     for path, what in ((args.plot, "--plot"), (args.csv, "--csv"), (args.out, "--out")):
         check_writable(path, what)
@@ -83,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         gains, modes = AicardiGains(1.0, 2.0, 1.0), ["-"]
     else:
         gains = GradientGains(gamma, k1, k2, omega)
-    block = max(1, int(round(0.01 / dt)))
+    block = block_for(dt)
     rows, runs, logs = [], [], []
     for mode in modes:
         try:
@@ -114,6 +115,7 @@ def run(args: argparse.Namespace) -> int:
                 "preset": preset.name if not args.vfile else args.vfile,
                 "mode": mode,
                 "controller": args.controller,
+                "robot": robot.name,
                 **m,
             }
         )
@@ -130,24 +132,9 @@ def run(args: argparse.Namespace) -> int:
             for mode, t, x, u_raw, u in logs:
                 for i in range(len(t)):
                     w.writerow([mode, f"{t[i]:.6f}", *(f"{v:.9g}" for v in (*x[i], *u_raw[i], *u[i]))])
-    keys = [
-        "preset",
-        "mode",
-        "controller",
-        "t_conv",
-        "final_error",
-        "path_length",
-        "chattering",
-        "max_u1",
-        "max_u2",
-        "saturated_fraction",
-    ]
-    out_rows = [
-        {k: (r[k] if not (isinstance(r[k], float) and math.isinf(r[k])) else None) for k in keys}
-        for r in rows
-    ]
+    keys = ["preset", "mode", "controller", "robot", *Metrics._fields]
     if args.format == "json":
-        emit(render(out_rows, "json"), args.out)
+        emit(render(json_safe([{k: r[k] for k in keys} for r in rows]), "json"), args.out)
     else:
         emit(render([{k: r[k] for k in keys} for r in rows], "table", keys), args.out)
     return 0

@@ -64,6 +64,13 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--kappa-max", default="16", help="bound on the eigenvalue ratio of P, > 1 (default 16)")
     p.add_argument(
+        "--score-under",
+        choices=("both", "profile", "field"),
+        default="both",
+        help="robots of the objective: the profile as given, the profile in the field (10 ms command "
+        "latency, 1 mm pose noise, poses at 20 Hz), or both pooled (default)",
+    )
+    p.add_argument(
         "--realism",
         action="store_true",
         help="also score on samples around the profile's pose and latency fields (the profile is the first)",
@@ -96,7 +103,7 @@ def _ranged(text: str, flag: str, lo: float, hi: float, *, open_lo: bool = False
 
 def _options(args: argparse.Namespace):
     """Validate every flag at the boundary; returns (space, objective, options, paths)."""
-    from controllers.tune import Objective, Space, TuneOptions, get_starts, realism_samples
+    from controllers.tune import Objective, Space, TuneOptions, field_robot, get_starts, realism_samples
 
     budget = _ranged(args.budget_s, "--budget-s", 0.0, 1e7, open_lo=True)
     horizon = _ranged(args.T, "--T", 1.0, 600.0)
@@ -117,7 +124,10 @@ def _options(args: argparse.Namespace):
         starts = get_starts(args.starts)
     except (ValueError, OSError) as exc:
         raise CLIError(f"--starts: {exc}") from None
-    robots = realism_samples(robot, args.realism_samples, args.seed, dt) if args.realism else (robot,)
+    bases = {"profile": (robot,), "field": (field_robot(robot),), "both": (robot, field_robot(robot))}
+    robots = bases[args.score_under]
+    if args.realism:
+        robots = robots + realism_samples(robots[-1], args.realism_samples, args.seed, dt)[1:]
     objective = Objective(
         starts=starts,
         horizon=t_obj,

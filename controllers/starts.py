@@ -1,4 +1,5 @@
-"""Start sets for closed-loop tuning: the initial states every configuration is scored from.
+"""Start sets for closed-loop scoring and tuning: the initial states every candidate or
+configuration is simulated from.
 
 ``ring32`` (the default of ``lyapopt tune``): 8 positions on the circle of radius 0.707 m around
 the goal (the distance of the published start, MATH.md section 5), at angles 0, 45, ..., 315
@@ -13,6 +14,8 @@ import os
 from collections.abc import Callable
 
 import numpy as np
+
+from lyapopt.errors import InputError
 
 RING_RADIUS = 0.707  # m
 RING_ANGLES = tuple(range(0, 360, 45))  # degrees, position on the ring
@@ -35,10 +38,19 @@ def ring32() -> np.ndarray:
 
 
 def published() -> np.ndarray:
-    """The published start (-0.5, -0.5, 0) alone, shape (1, 3) (MATH.md section 5)."""
-    from controllers.presets import PUBLISHED_START
+    """The published start (-0.5, -0.5, 0) alone, shape (1, 3) (docs/math.md section 5)."""
+    from .presets import PUBLISHED_START
 
     return np.array([PUBLISHED_START], dtype=float)
+
+
+def ring_starts(n: int, radius: float = RING_RADIUS) -> np.ndarray:
+    """The start set of ``score --closed-loop``: the published start plus n - 1 positions equally
+    spaced on the ring (bearings 0, 360/(n-1), ... degrees), heading 0; shape (n, 3)."""
+    if n < 1:
+        raise InputError(f"--starts must be >= 1, got {n}")
+    angles = tuple(360.0 * i / max(n - 1, 1) for i in range(n - 1))
+    return np.concatenate([published(), ring(radius, angles, headings=(0,)).reshape(-1, 3)])
 
 
 def ring8() -> np.ndarray:
@@ -63,12 +75,12 @@ def load_csv(path: str) -> np.ndarray:
             except ValueError:
                 if i == 1 and not rows:
                     continue  # header
-                raise ValueError(f"{path}: row {i}: expected numbers x,y,theta, got {row!r}") from None
+                raise InputError(f"{path}: row {i}: expected numbers x,y,theta, got {row!r}") from None
             if len(values) != 3 or not all(math.isfinite(v) for v in values):
-                raise ValueError(f"{path}: row {i}: expected three finite numbers x,y,theta, got {row!r}")
+                raise InputError(f"{path}: row {i}: expected three finite numbers x,y,theta, got {row!r}")
             rows.append(values)
     if not rows:
-        raise ValueError(f"{path}: no starts (expected rows x,y,theta)")
+        raise InputError(f"{path}: no starts (expected rows x,y,theta)")
     return np.array(rows, dtype=float)
 
 
@@ -78,6 +90,6 @@ def get_starts(spec: str) -> np.ndarray:
         return START_SETS[spec]()
     if os.path.exists(spec):
         return load_csv(spec)
-    raise ValueError(
+    raise InputError(
         f"unknown start set {spec!r}: use one of {', '.join(START_SETS)} or a CSV file x,y,theta"
     )
