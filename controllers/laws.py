@@ -4,12 +4,13 @@ node both call these (batch with ``jax.vmap``)."""
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from lyapopt.errors import InputError
+from lyapopt.oscillation import check_k1_k2
 from lyapopt.systems import Unicycle
 
 GradV = Callable[[jax.Array], jax.Array]  # x (3,) -> grad V(x) (3,)
@@ -76,9 +77,10 @@ def reached(x: jax.Array, tol_position: float, tol_heading: float) -> jax.Array:
     return (x[0] ** 2 + x[1] ** 2 <= tol_position**2) & (jnp.abs(x[2]) <= tol_heading)
 
 
-def wrap(angle: jax.Array) -> jax.Array:
-    """Angle wrapped to (-pi, pi]."""
-    return jnp.arctan2(jnp.sin(angle), jnp.cos(angle))
+def wrap(angle: jax.Array, xp: Any = jnp) -> jax.Array:
+    """Angle wrapped to (-pi, pi]; ``xp=numpy`` for plain floats outside JAX (the node's pose
+    callback, where a JAX dispatch would cost about 0.1 ms)."""
+    return xp.arctan2(xp.sin(angle), xp.cos(angle))
 
 
 def astolfi_control(x: jax.Array, gains: AstolfiGains) -> jax.Array:
@@ -110,7 +112,4 @@ def check_gradient_gains(gamma: float, k1: float, k2: float, omega: float) -> No
     for name, value in (("gamma", gamma), ("k1", k1), ("k2", k2), ("omega", omega)):
         if not (jnp.isfinite(value) and value > 0):
             raise InputError(f"{name} must be a finite number > 0, got {value}")
-    if abs(k1 * k2 - 4.0) > 1e-9:
-        raise InputError(
-            f"k1 * k2 must equal 4 (MATH.md section 2), got k1 = {k1:g}, k2 = {k2:g}, product {k1 * k2:g}"
-        )
+    check_k1_k2(k1, k2)

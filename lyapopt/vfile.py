@@ -23,6 +23,7 @@ import numpy as np
 from .candidates import Family, get_family
 from .domain import Box
 from .inputs import BoxInputs, DiffDrive, InputSet, Unbounded
+from .oscillation import check_k1_k2
 from .problem import Problem
 from .quadrature import parse_rule
 from .systems import get_system
@@ -127,11 +128,7 @@ def parse_controller(d: Any) -> dict[str, Any]:
         out[key] = _finite(_field(d, key, (int, float), "controller."), name, 0.0, strict_lo=True)
     if out["period"] > 1.0:
         raise VFileError(f"field 'controller.period' must be in (0, 1] s, got {out['period']!r}")
-    if abs(out["k1"] * out["k2"] - 4.0) > 1e-9:
-        raise VFileError(
-            f"fields 'controller.k1' * 'controller.k2' must equal 4 (MATH.md section 2), got "
-            f"{out['k1']:g} * {out['k2']:g} = {out['k1'] * out['k2']:g}"
-        )
+    check_k1_k2(out["k1"], out["k2"], ("fields 'controller.k1'", "'controller.k2'"), VFileError)
     result = {key: out[key] for key in CONTROLLER_KEYS}
     if "robot" in d:
         # the profile's fields are validated by controllers.profiles.from_json where it is used;

@@ -1,7 +1,7 @@
-"""Poses to controller states (ROBOT.md, "Pose sources"). Pure functions of plain floats, so the
+"""Poses to controller states (docs/robot.md, "Pose sources"). Pure functions of plain floats, so the
 rclpy callbacks stay thin and the geometry is tested without ROS.
 
-The state is the unicycle's x = (x1, x2, x3) in goal coordinates (MATH.md section 2): the axle
+The state is the unicycle's x = (x1, x2, x3) in goal coordinates (docs/math.md section 2): the axle
 centre relative to the goal, rotated into the goal's heading, and the heading error wrapped to
 (-pi, pi].
 """
@@ -9,6 +9,10 @@ centre relative to the goal, rotated into the goal's heading, and the heading er
 from __future__ import annotations
 
 import math
+
+import numpy as np
+
+from controllers.laws import wrap
 
 
 def yaw_from_quaternion(qx: float, qy: float, qz: float, qw: float) -> float:
@@ -19,11 +23,6 @@ def yaw_from_quaternion(qx: float, qy: float, qz: float, qw: float) -> float:
 def quaternion_from_yaw(yaw: float) -> tuple[float, float, float, float]:
     """(qx, qy, qz, qw) of a rotation by yaw about z."""
     return 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)
-
-
-def wrap(angle: float) -> float:
-    """Angle wrapped to (-pi, pi]."""
-    return math.atan2(math.sin(angle), math.cos(angle))
 
 
 def valid_pose(px: float, py: float, qx: float, qy: float, qz: float, qw: float) -> bool:
@@ -47,4 +46,4 @@ def goal_state(
     gx, gy, gyaw = goal
     c, s = math.cos(gyaw), math.sin(gyaw)
     dx, dy = cx - gx, cy - gy
-    return c * dx + s * dy, -s * dx + c * dy, wrap(yaw - gyaw)
+    return c * dx + s * dy, -s * dx + c * dy, float(wrap(yaw - gyaw, np))

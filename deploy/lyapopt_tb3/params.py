@@ -18,6 +18,7 @@ import numpy as np
 from controllers.laws import GradientGains
 from controllers.presets import get_preset
 from controllers.profiles import controller_profile, get_profile
+from lyapopt.oscillation import check_k1_k2
 
 from .law import Law
 
@@ -291,10 +292,7 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
     values = {k: (defaults[k] if v is None else v) for k, v in values.items()}
     mode = _choice(values, "mode", ("sampling", "continuous"))
     gains = {name: _number(values, name, 0.0, math.inf) for name in ("gamma", "k1", "k2", "omega")}
-    if abs(gains["k1"] * gains["k2"] - 4.0) > 1e-9:
-        raise ParameterError(
-            f"parameters 'k1' * 'k2' must equal 4 (MATH.md section 2), got {gains['k1']:g} * {gains['k2']:g}"
-        )
+    check_k1_k2(gains["k1"], gains["k2"], ("parameters 'k1'", "'k2'"), ParameterError)
     box = {"max_linear": _number(values, "max_linear", 0.0, 10.0), "max_angular": _number(values, "max_angular", 0.0, 50.0)}
     if (box["max_linear"], box["max_angular"]) != (robot.max_linear, robot.max_angular):
         robot = robot.replace(name=f"{robot.name}+max_linear+max_angular", **box)
