@@ -56,6 +56,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=64, help="Gauss-Legendre nodes per axis (default 64)")
     ap.add_argument("--batch", type=int, default=None, help="candidates in the batch (default 1024)")
     args = ap.parse_args()
+    lyapopt.configure()
     batch = args.batch or (128 if args.quick else 1024)
     repeat = 2 if args.quick else 3
     domain = lyapopt.Box.cube()

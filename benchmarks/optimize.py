@@ -15,6 +15,7 @@ import time
 import jax.numpy as jnp
 import numpy as np
 
+import lyapopt
 from lyapopt.candidates import VALPHA, get_family
 from lyapopt.optimize import SearchOptions, optimize_V
 from lyapopt.optimize.parameterisation import embed_quadratic
@@ -55,6 +56,7 @@ def main() -> None:
     ap.add_argument("--kappa", type=float, nargs="+", default=[16.0])
     ap.add_argument("--families", nargs="+", default=["valpha", "diag", "quadratic", "sos", "sosnet"])
     args = ap.parse_args()
+    lyapopt.configure()
     rows = [run(f, k, args.quick) for k in args.kappa for f in args.families]
     ref = Problem().score(VALPHA, {"alpha": np.array([4.0])}, progress=False)
     print(f"published V_4 (kappa 16): J = {ref.value[0]:.6f}")

@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 
+import lyapopt
 from controllers import Limits, Realism
 from controllers.presets import simulate_preset
 
@@ -63,6 +64,7 @@ def main() -> None:
     ap.add_argument("--periods", type=float, nargs="+", default=[5e-4, 1e-4])
     ap.add_argument("--realism-preset", default="P3")
     args = ap.parse_args()
+    lyapopt.configure()
     t0 = time.perf_counter()
     table = {}
     print(f"t_conv from the published start, horizon {args.T:g} s ('none': not within the horizon)\n")

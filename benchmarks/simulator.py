@@ -15,18 +15,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
 
+import jax
 import numpy as np
 
-if "--devices" in sys.argv:  # must be set before jax is imported
-    n = sys.argv[sys.argv.index("--devices") + 1]
-    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={n}"
-
-import lyapopt  # noqa: E402, F401  (before jax: one CPU device per core)
-from controllers import GradientGains, Settings, get_preset, simulate  # noqa: E402
-from lyapopt.candidates import VALPHA  # noqa: E402
+import lyapopt
+from controllers import GradientGains, Settings, get_preset, simulate
+from lyapopt.candidates import VALPHA
 
 
 def numpy_p1(x0: np.ndarray, steps: int, h: float, preset) -> np.ndarray:
@@ -99,7 +95,7 @@ def main() -> None:
         "--devices", type=int, default=None, help="forced host devices (default: lyapopt's, one per core)"
     )
     args = ap.parse_args()
-    import jax  # after lyapopt, which sets the CPU device count
+    lyapopt.configure(args.devices)  # before the first JAX computation: float64, the device count
 
     horizon = args.T or (2.0 if args.quick else 10.0)
     preset = get_preset("P1")

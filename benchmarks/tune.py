@@ -21,6 +21,9 @@ import time
 
 
 def worker(horizon: float, target: float, budget: float, repeats: int) -> dict:
+    import lyapopt  # float64; the device count comes from XLA_FLAGS (see spawn)
+
+    lyapopt.configure()
     import jax
     import numpy as np
 

@@ -16,3 +16,8 @@ class InputError(ValueError):
 class ResourceError(InputError):
     """An input whose memory or time would exceed the machine: the message gives the estimate
     and the limit."""
+
+
+class ConfigurationError(RuntimeError):
+    """The program has not configured JAX the way a computation needs (e.g. float64 is off):
+    the message says which call turns it on. Not an input error: a caller's setup is wrong."""

@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._config import require_x64
 from .domain import Box
 from .inputs import InputSet, Unbounded, residual
 from .quadrature import GaussLegendre, MonteCarlo, PointNodes, Rule, Sobol, TensorNodes
@@ -233,7 +234,8 @@ def admissibility_batch(
         V: V(params, x) -> scalar for one candidate and one state x of shape (n,).
         params: a pytree whose leaves have a leading candidate axis of equal length C.
         system, domain, rule, inputs, q: the problem; q > 0.
-        dtype: float64 (default, needs jax_enable_x64) or float32.
+        dtype: float64 (default; needs jax_enable_x64, see :func:`lyapopt.configure`, else
+            :class:`lyapopt.errors.ConfigurationError`) or float32.
         chunk_candidates: candidates per compiled call (default: sized to the rule).
         progress: called with the number of candidates finished after each chunk.
 
@@ -244,7 +246,9 @@ def admissibility_batch(
         raise ValueError(f"q must be a finite number > 0, got {q}")
     if domain.n != system.n:
         raise ValueError(f"domain has {domain.n} axes but system {system.name} has n = {system.n}")
-    dtype = jnp.dtype(dtype or jnp.result_type(float))
+    dtype = jnp.dtype(dtype if dtype is not None else np.float64)
+    if dtype == np.float64:
+        require_x64("admissibility")
     leaves = jax.tree_util.tree_leaves(params)
     count = int(np.shape(leaves[0])[0]) if leaves else 1
     if not leaves:

@@ -219,6 +219,7 @@ def test_bad_q_and_mismatched_domain_are_rejected():
 def test_256_cubed_nodes_run_in_bounded_memory():
     code = (
         "import resource, lyapopt\n"
+        "lyapopt.configure()\n"
         "from lyapopt.systems import UNICYCLE\n"
         "e = lyapopt.admissibility(lambda x: 2*x[0]**2 + x[1]**2 + x[2]**2, UNICYCLE, lyapopt.Box.cube(),"
         " rule=lyapopt.GaussLegendre(256))\n"

@@ -21,6 +21,7 @@ WORKER = textwrap.dedent(
     jax.distributed.initialize(coordinator_address=sys.argv[2], num_processes=2, process_id=int(sys.argv[1]))
     import numpy as np
     import lyapopt
+    lyapopt.configure(cpu_devices=1)  # float64; one CPU device per process
     from controllers import GradientGains, Settings, simulate
     from lyapopt.candidates import VALPHA
     x0 = np.random.default_rng(0).normal(size=(5, 3)) * 0.3

@@ -10,6 +10,8 @@ SCRIPT = textwrap.dedent(
     """
     import json, dataclasses
     import jax
+    import lyapopt
+    lyapopt.configure()  # float64; the device count comes from XLA_FLAGS
     import numpy as np
     from controllers import Realism
     from lyapopt.tune import ROBOT, Objective, Space, evaluate

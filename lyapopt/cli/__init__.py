@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 
+from .._config import configure
 from . import _compare, _optimize, _score, _simulate, _table, _tune
 from ._common import CLIError, Parser
 
@@ -26,6 +27,7 @@ def build_parser() -> Parser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    configure()
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

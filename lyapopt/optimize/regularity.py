@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._config import require_x64
 from ..candidates import Family, Params
 from ..domain import Box
 
@@ -91,6 +92,7 @@ def measured_constraint(
     exact eigenvalues of P for quadratic families, else V/||x||^2 on a ``per_axis`` grid of X,
     2048 points at |x| = 1e-3 and the Hessian at 0. Without ``kappa_max`` the bound is the
     measured kappa itself (no bound was imposed)."""
+    require_x64("measured_constraint")
     dense = jnp.asarray(check_points(domain, per_axis, shell=2048))
     cond = condition(family, {k: jnp.asarray(v) for k, v in params.items()}, dense)
     kappa = float(cond.kappa)

@@ -21,6 +21,7 @@ import numpy as np
 import optax
 from tqdm import tqdm
 
+from .._config import require_x64
 from ..candidates import Family, Params
 from ..functional import tensor_mean
 from ..problem import Problem
@@ -178,6 +179,7 @@ def optimize_V(
     values from the exact eigenvalues (quadratics) or a dense check set. Raises
     :class:`ConstraintViolation` (carrying the result) when the constraint does not hold.
     """
+    require_x64("optimize_V")
     t0 = time.perf_counter()
     param = parameterise(family, opts.kappa_max)
     loss = _objective(param, problem, opts)
