@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
+
 
 @dataclass(frozen=True)
 class Box:
@@ -16,14 +18,14 @@ class Box:
 
     def __post_init__(self) -> None:
         if len(self.lo) != len(self.hi) or not self.lo:
-            raise ValueError(
+            raise InputError(
                 f"domain: lo and hi need the same positive length, got {len(self.lo)} and {len(self.hi)}"
             )
         for i, (a, b) in enumerate(zip(self.lo, self.hi)):
             if not (np.isfinite(a) and np.isfinite(b)):
-                raise ValueError(f"domain: axis {i + 1} bounds must be finite, got [{a}, {b}]")
+                raise InputError(f"domain: axis {i + 1} bounds must be finite, got [{a}, {b}]")
             if not a < b:
-                raise ValueError(f"domain: axis {i + 1} is empty or inverted, got [{a}, {b}]; need lo < hi")
+                raise InputError(f"domain: axis {i + 1} is empty or inverted, got [{a}, {b}]; need lo < hi")
         object.__setattr__(self, "lo", tuple(float(a) for a in self.lo))
         object.__setattr__(self, "hi", tuple(float(b) for b in self.hi))
 

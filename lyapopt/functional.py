@@ -25,6 +25,7 @@ import numpy as np
 
 from ._config import require_x64
 from .domain import Box
+from .errors import InputError
 from .inputs import InputSet, Unbounded, residual
 from .quadrature import GaussLegendre, MonteCarlo, PointNodes, Rule, Sobol, TensorNodes
 from .systems import ControlAffineSystem
@@ -243,9 +244,9 @@ def admissibility_batch(
         Estimate with value and error of shape (C,).
     """
     if not (q > 0 and math.isfinite(q)):
-        raise ValueError(f"q must be a finite number > 0, got {q}")
+        raise InputError(f"q must be a finite number > 0, got {q}")
     if domain.n != system.n:
-        raise ValueError(f"domain has {domain.n} axes but system {system.name} has n = {system.n}")
+        raise InputError(f"domain has {domain.n} axes but system {system.name} has n = {system.n}")
     dtype = jnp.dtype(dtype if dtype is not None else np.float64)
     if dtype == np.float64:
         require_x64("admissibility")

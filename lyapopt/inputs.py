@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .errors import InputError
 from .systems import ControlAffineSystem
 
 
@@ -36,10 +37,10 @@ class BoxInputs:
 
     def __post_init__(self) -> None:
         if len(self.bounds) != 2:
-            raise ValueError(f"U box: need 2 bounds (B1,B2), got {len(self.bounds)}")
+            raise InputError(f"U box: need 2 bounds (B1,B2), got {len(self.bounds)}")
         for i, b in enumerate(self.bounds):
             if not (np.isfinite(b) and b > 0):
-                raise ValueError(f"U box: bound B{i + 1} must be a finite number > 0, got {b}")
+                raise InputError(f"U box: bound B{i + 1} must be a finite number > 0, got {b}")
 
     def vertices(self) -> np.ndarray:
         b1, b2 = self.bounds
@@ -62,7 +63,7 @@ class DiffDrive:
     def __post_init__(self) -> None:
         for name, val in (("V (wheel speed limit)", self.v_wheel), ("D (wheel separation)", self.separation)):
             if not (np.isfinite(val) and val > 0):
-                raise ValueError(f"U diffdrive: {name} must be a finite number > 0, got {val}")
+                raise InputError(f"U diffdrive: {name} must be a finite number > 0, got {val}")
 
     def vertices(self) -> np.ndarray:
         v, w = self.v_wheel, 2.0 * self.v_wheel / self.separation
@@ -126,7 +127,7 @@ def residual(system: ControlAffineSystem, inputs: InputSet, x: jax.Array, p: jax
     if isinstance(inputs, Unbounded):
         return system.rho(x, p)
     if system.m != 2:
-        raise ValueError(
+        raise InputError(
             f"U {inputs.describe()}: bounded input sets need a system with 2 inputs, "
             f"{system.name} has {system.m}"
         )

@@ -11,6 +11,7 @@ from tqdm import tqdm
 
 from .candidates import Family, Params
 from .domain import PUBLISHED_DOMAIN, Box
+from .errors import InputError
 from .functional import Estimate, admissibility_batch
 from .inputs import InputSet, Unbounded
 from .quadrature import GaussLegendre, Rule
@@ -33,7 +34,7 @@ class Problem:
     ) -> Estimate:
         """J and its error for a batch of candidates of one family (params with a leading axis)."""
         if family.n != self.system.n:
-            raise ValueError(
+            raise InputError(
                 f"family {family.name} is for n = {family.n} states, "
                 f"system {self.system.name} has {self.system.n}"
             )

@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .domain import Box
+from .errors import InputError
 
 
 class TensorNodes(NamedTuple):
@@ -92,7 +93,7 @@ class GaussLegendre:
 
     def __post_init__(self) -> None:
         if not isinstance(self.n, (int, np.integer)) or self.n < 4:
-            raise ValueError(f"rule gauss:N needs an integer N >= 4 (nodes per axis), got {self.n}")
+            raise InputError(f"rule gauss:N needs an integer N >= 4 (nodes per axis), got {self.n}")
 
     def _axes(self, domain: Box, n: int) -> TensorNodes:
         at = self.split_at if self.split_at is not None else (0.0,) * domain.n
@@ -119,7 +120,7 @@ class MidpointGrid:
 
     def __post_init__(self) -> None:
         if not isinstance(self.n, (int, np.integer)) or self.n < 2:
-            raise ValueError(f"rule grid:N needs an integer N >= 2 (cells per axis), got {self.n}")
+            raise InputError(f"rule grid:N needs an integer N >= 2 (cells per axis), got {self.n}")
 
     @staticmethod
     def _axes(domain: Box, n: int) -> TensorNodes:
@@ -150,7 +151,7 @@ class MonteCarlo:
 
     def __post_init__(self) -> None:
         if not isinstance(self.n, (int, np.integer)) or self.n < 16:
-            raise ValueError(f"rule mc:N needs an integer N >= 16 (points), got {self.n}")
+            raise InputError(f"rule mc:N needs an integer N >= 16 (points), got {self.n}")
 
     def points(self, domain: Box) -> PointNodes:
         rng = np.random.default_rng(self.seed)
@@ -182,7 +183,7 @@ class Sobol:
         n = self.n
         ok = isinstance(n, (int, np.integer)) and n >= 16 * self.groups and (n & (n - 1)) == 0
         if not ok:
-            raise ValueError(f"rule sobol:N needs N a power of two >= {16 * self.groups}, got {self.n}")
+            raise InputError(f"rule sobol:N needs N a power of two >= {16 * self.groups}, got {self.n}")
 
     def points(self, domain: Box) -> PointNodes:
         from scipy.stats import qmc
@@ -216,11 +217,11 @@ def parse_rule(text: str, seed: int = 0) -> Rule:
     kinds = {"gauss": GaussLegendre, "grid": MidpointGrid, "mc": MonteCarlo, "sobol": Sobol}
     name, sep, count = text.partition(":")
     if name not in kinds or not sep:
-        raise ValueError(f"--rule: expected one of gauss:N, grid:N, mc:N, sobol:N, got {text!r}")
+        raise InputError(f"--rule: expected one of gauss:N, grid:N, mc:N, sobol:N, got {text!r}")
     try:
         n = int(count)
     except ValueError:
-        raise ValueError(f"--rule {text!r}: N must be an integer, got {count!r}") from None
+        raise InputError(f"--rule {text!r}: N must be an integer, got {count!r}") from None
     if kinds[name] in (MonteCarlo, Sobol):
         return kinds[name](n, seed=seed)
     return kinds[name](n)

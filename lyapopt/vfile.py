@@ -22,6 +22,7 @@ import numpy as np
 
 from .candidates import Family, get_family
 from .domain import Box
+from .errors import InputError
 from .inputs import BoxInputs, DiffDrive, InputSet, Unbounded
 from .problem import Problem
 from .quadrature import parse_rule
@@ -30,7 +31,7 @@ from .systems import get_system
 SCHEMA = "lyapopt.V/1"
 
 
-class VFileError(ValueError):
+class VFileError(InputError):
     """A V file that cannot be read or does not follow the schema; the message names the field."""
 
 
@@ -232,17 +233,17 @@ def parse(doc: Any) -> VFile:
     name = _field(doc, "family", str)
     try:
         family = get_family(name, **options)
-    except ValueError as exc:
+    except InputError as exc:
         raise VFileError(f"field 'family': {exc}") from None
     raw_params = _field(doc, "params", dict)
     try:
         params = family.validate(raw_params)
-    except ValueError as exc:
+    except InputError as exc:
         raise VFileError(f"field 'params': {exc}") from None
     system_name = _field(doc, "system", str)
     try:
         system = get_system(system_name)
-    except ValueError as exc:
+    except InputError as exc:
         raise VFileError(f"field 'system': {exc}") from None
     dom = _field(doc, "domain", list)
     if len(dom) != system.n or not all(isinstance(p, list) and len(p) == 2 for p in dom):
@@ -252,14 +253,14 @@ def parse(doc: Any) -> VFile:
             tuple(_finite(p[0], f"domain[{i}][0]") for i, p in enumerate(dom)),
             tuple(_finite(p[1], f"domain[{i}][1]") for i, p in enumerate(dom)),
         )
-    except ValueError as exc:
+    except InputError as exc:
         raise VFileError(f"field 'domain': {exc}") from None
     inputs = inputs_from_json(_field(doc, "U", dict))
     q = _finite(_field(doc, "q", (int, float)), "q", 0.0, strict_lo=True)
     rule_text = _field(doc, "rule", str)
     try:
         rule = parse_rule(rule_text)
-    except ValueError as exc:
+    except InputError as exc:
         raise VFileError(f"field 'rule': {exc}") from None
     J = _finite(_field(doc, "J", (int, float)), "J", 0.0)
     J_err = _finite(_field(doc, "J_err", (int, float)), "J_err", 0.0)

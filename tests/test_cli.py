@@ -5,10 +5,13 @@ import io
 import json
 import shutil
 import subprocess
+import sys
 
 import pytest
 
+import lyapopt.cli
 from lyapopt.cli import main
+from lyapopt.errors import InputError
 from lyapopt.reference import PUBLISHED_TABLE
 
 
@@ -153,3 +156,38 @@ def test_console_script_prints_no_traceback():
     assert proc.stderr.strip() == (
         "lyapopt: error: family diag: parameter c2 = -1 is not allowed; it must be a finite number > 0"
     )
+
+
+@pytest.mark.parametrize(
+    "bug", [ValueError("internal shape mismatch"), OSError(28, "No space left on device")]
+)
+def test_a_bug_is_not_reported_as_bad_input(monkeypatch, bug):
+    """Only the boundary's own errors (InputError and its subclasses) are one line and exit 2;
+    any other exception propagates, so the traceback shows the bug."""
+
+    def fail(args):
+        raise bug
+
+    monkeypatch.setattr(lyapopt.cli._table, "run", fail)
+    with pytest.raises(type(bug)):
+        main(["table"])
+
+
+def test_an_input_error_from_the_core_is_one_line_and_exit_2(monkeypatch, capsys):
+    def fail(args):
+        raise InputError("family diag: parameter c1 = 0 is not allowed")
+
+    monkeypatch.setattr(lyapopt.cli._table, "run", fail)
+    code, out, err = run(capsys, "table")
+    assert code == 2 and out == ""
+    assert err == "lyapopt: error: family diag: parameter c1 = 0 is not allowed\n"
+
+
+def test_the_v_file_records_the_command_line_that_was_parsed(tmp_path, capsys, monkeypatch):
+    """main(argv) writes argv into the provenance, not the argv of the calling process."""
+    monkeypatch.setattr(sys, "argv", ["pytest", "-q", "unrelated"])
+    out = tmp_path / "V.json"
+    argv = ["optimize-V", "--family", "valpha", "--steps", "10", "--starts", "2", "--out", str(out)]
+    code, _, _ = run(capsys, *argv)
+    assert code == 0
+    assert json.loads(out.read_text())["provenance"]["command"] == "lyapopt " + " ".join(argv)

@@ -11,6 +11,8 @@ from typing import Any
 import jax
 import numpy as np
 
+from ..errors import InputError
+
 Params = dict[str, Any]
 
 
@@ -57,7 +59,7 @@ class Family:
         for s in self.specs:
             if s.name == name:
                 return s
-        raise ValueError(
+        raise InputError(
             f"family {self.name}: unknown parameter {name!r}; allowed: {', '.join(self.param_names)}"
         )
 
@@ -69,30 +71,30 @@ class Family:
         """
         unknown = sorted(set(params) - set(self.param_names))
         if unknown:
-            raise ValueError(
+            raise InputError(
                 f"family {self.name}: unknown parameter {unknown[0]!r}; "
                 f"allowed: {', '.join(self.param_names)}"
             )
         missing = [n for n in self.param_names if n not in params]
         if missing:
-            raise ValueError(f"family {self.name}: missing parameter {missing[0]!r}")
+            raise InputError(f"family {self.name}: missing parameter {missing[0]!r}")
         out: Params = {}
         for s in self.specs:
             try:
                 a = np.asarray(params[s.name], dtype=float)
             except (TypeError, ValueError):
-                raise ValueError(
+                raise InputError(
                     f"family {self.name}: parameter {s.name} must be numeric, got {params[s.name]!r}"
                 ) from None
             shape = a.shape[1:] if batched else a.shape
             if tuple(shape) != tuple(s.shape):
-                raise ValueError(
+                raise InputError(
                     f"family {self.name}: parameter {s.name} must have shape {s.shape}, got {tuple(shape)}"
                 )
             bad = ~np.isfinite(a) | ((a <= 0) if s.positive else False)
             if np.any(bad):
                 value = a[bad].flat[0]
-                raise ValueError(
+                raise InputError(
                     f"family {self.name}: parameter {s.name} = {value:g} is not allowed; "
                     f"it must be {s.allowed()}"
                 )
@@ -138,11 +140,11 @@ def get_family(name: str, **options: Any) -> Family:
         try:
             return _build(name, tuple(sorted({**defaults, **options}.items())))
         except TypeError as exc:
-            raise ValueError(f"family {name}: bad options {options}: {exc}") from None
+            raise InputError(f"family {name}: bad options {options}: {exc}") from None
     if name not in FAMILIES:
-        raise ValueError(f"unknown family {name!r}; known: {', '.join(sorted(FAMILIES))}")
+        raise InputError(f"unknown family {name!r}; known: {', '.join(sorted(FAMILIES))}")
     if options:
-        raise ValueError(f"family {name} takes no options, got {sorted(options)}")
+        raise InputError(f"family {name} takes no options, got {sorted(options)}")
     return FAMILIES[name]
 
 

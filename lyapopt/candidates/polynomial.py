@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..errors import InputError
 from ._family import Family, Params, ParamSpec
 
 SOS_EPS = 1e-2  # example value of eps in Q = L L^T + eps I: V >= eps ||m(x)||^2 > 0 for x != 0
@@ -45,7 +46,7 @@ def sos_family(degree: int = 2, n: int = 3) -> Family:
     degree 1 gives quadratics, degree 2 quartics. Positive definite for every L.
     """
     if not (isinstance(degree, (int, np.integer)) and 1 <= degree <= 4):
-        raise ValueError(f"sos: degree must be an integer in 1..4, got {degree}")
+        raise InputError(f"sos: degree must be an integer in 1..4, got {degree}")
     exps = monomial_exponents(n, int(degree))
     size = len(exps)
 
@@ -85,7 +86,7 @@ def sosnet_family(width: int = 16, depth: int = 2, n: int = 3) -> Family:
     """V(x) = ||phi(x) - phi(0)||^2 + eps ||x||^2, phi a tanh MLP (plain JAX pytree)."""
     for name, value, lo, hi in (("width", width, 1, 256), ("depth", depth, 1, 8)):
         if not (isinstance(value, (int, np.integer)) and lo <= value <= hi):
-            raise ValueError(f"sosnet: {name} must be an integer in {lo}..{hi}, got {value}")
+            raise InputError(f"sosnet: {name} must be an integer in {lo}..{hi}, got {value}")
     width, depth = int(width), int(depth)
     shapes = []
     fan_in = n

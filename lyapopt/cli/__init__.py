@@ -5,8 +5,10 @@ from __future__ import annotations
 import sys
 
 from .._config import configure
+from ..errors import InputError
 from . import _compare, _optimize, _score, _simulate, _table, _tune
-from ._common import CLIError, Parser
+from ._common import CLIError as CLIError
+from ._common import Parser
 
 COMMANDS = {
     "optimize-V": _optimize,
@@ -27,15 +29,17 @@ def build_parser() -> Parser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    configure()
+    """Run one command; ``argv`` defaults to ``sys.argv[1:]``. Returns the exit status: 0, 2 for a
+    bad input (:class:`lyapopt.errors.InputError`, one line on stderr), 3 for a non-finite result,
+    130 when interrupted. Any other exception is a bug and propagates with its traceback."""
+    argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     parser = build_parser()
     try:
+        configure()
         args = parser.parse_args(argv)
+        args.argv = argv  # the command line actually run, for the V file's provenance
         return COMMANDS[args.command].run(args) or 0
-    except (CLIError, ValueError) as exc:
-        print(f"lyapopt: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
+    except InputError as exc:  # CLIError, VFileError, ResourceError: the user's input, one line
         print(f"lyapopt: error: {exc}", file=sys.stderr)
         return 2
     except FloatingPointError as exc:

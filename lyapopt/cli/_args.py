@@ -6,6 +6,7 @@ import argparse
 
 import jax.numpy as jnp
 
+from ..errors import InputError
 from ..problem import Problem
 from ..quadrature import parse_rule
 from ._common import CLIError, parse_domain, parse_inputs, parse_q
@@ -14,7 +15,7 @@ from ._common import CLIError, parse_domain, parse_inputs, parse_q
 def problem_from_args(args: argparse.Namespace, default_rule: str) -> Problem:
     try:
         rule = parse_rule(args.rule or default_rule, seed=args.seed)
-    except ValueError as exc:
+    except InputError as exc:
         raise CLIError(str(exc)) from None
     return Problem(
         domain=parse_domain(args.domain),

@@ -14,10 +14,11 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 from ..domain import Box
+from ..errors import InputError
 from ..inputs import BoxInputs, DiffDrive, InputSet, Unbounded
 
 
-class CLIError(Exception):
+class CLIError(InputError):
     """A bad input: reported as one line, exit status 2."""
 
 

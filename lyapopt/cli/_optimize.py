@@ -10,6 +10,7 @@ import numpy as np
 
 from .. import vfile
 from ..candidates import VALPHA, get_family
+from ..errors import InputError
 from ..optimize import ConstraintViolation, SearchOptions, SearchResult, optimize_V
 from ..optimize.parameterisation import embed_quadratic
 from ..optimize.report import plot_history, write_history_csv
@@ -76,7 +77,7 @@ def _options(args, family) -> SearchOptions:
     rich = family.name in ("sos", "sosnet")
     try:
         train_rule = parse_rule(args.train_rule)
-    except ValueError as exc:
+    except InputError as exc:
         raise CLIError(f"--train-rule: {exc}") from None
     if not isinstance(train_rule, (GaussLegendre, MidpointGrid)):
         raise CLIError("--train-rule: must be a tensor rule (gauss:N or grid:N)")
@@ -146,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     family = _family(args)
     problem = problem_from_args(args, "gauss:64")
     opts = _options(args, family)
-    argv = sys.argv[1:]
+    argv = args.argv
     init = None
     if family.name in ("sos", "sosnet"):
         print("warm start: searching the full quadratic first", file=sys.stderr)

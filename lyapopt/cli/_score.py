@@ -225,7 +225,7 @@ def export_document(family, params, best: int, row: dict, problem, settings, pre
         row["J"],
         row["J_err"],
         measured_constraint(family, chosen, problem.domain),
-        vfile.provenance(sys.argv[1:]),
+        vfile.provenance(args.argv),
         search,
     )
     doc["controller"] = controller
@@ -237,8 +237,8 @@ def add_closed_loop(args: argparse.Namespace, family: Family, params: dict, rows
     from controllers import Settings, get_preset
     from controllers.scoring import closed_loop_scores, pareto_mask, ring_starts
 
-    preset = get_preset(args.preset)
     try:
+        preset = get_preset(args.preset)
         settings = Settings(
             mode=args.mode,
             dt_ctrl=parse_float(args.dt_ctrl, "--dt-ctrl"),
@@ -247,7 +247,7 @@ def add_closed_loop(args: argparse.Namespace, family: Family, params: dict, rows
             tol_heading=preset.tol_heading,
         )
         starts = ring_starts(args.starts)
-    except ValueError as exc:
+    except ValueError as exc:  # controllers' validators (InputError is a ValueError)
         raise CLIError(str(exc)) from None
     scores = closed_loop_scores(family.V, params, preset, settings, starts)
     objectives = np.array([[r["J"], s["median_t_conv"], s["chattering"]] for r, s in zip(rows, scores)])

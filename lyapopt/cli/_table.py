@@ -7,6 +7,7 @@ import argparse
 import numpy as np
 
 from ..candidates import DIAG
+from ..errors import InputError
 from ..problem import Problem
 from ..quadrature import parse_rule
 from ..reference import PUBLISHED_TABLE
@@ -51,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     check_writable(args.out, "--out")
     try:
         rule = parse_rule(args.rule)
-    except ValueError as exc:
+    except InputError as exc:
         raise CLIError(str(exc)) from None
     rows = table_rows(Problem(rule=rule))
     if args.format == "table":

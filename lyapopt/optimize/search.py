@@ -23,6 +23,7 @@ from tqdm import tqdm
 
 from .._config import require_x64
 from ..candidates import Family, Params
+from ..errors import InputError
 from ..functional import tensor_mean
 from ..problem import Problem
 from ..quadrature import GaussLegendre, TensorRule
@@ -63,15 +64,15 @@ class SearchOptions:
 
     def __post_init__(self) -> None:
         if self.kappa_max is not None and not (math.isfinite(self.kappa_max) and self.kappa_max > 1):
-            raise ValueError(f"--kappa-max must be a finite number > 1, got {self.kappa_max}")
+            raise InputError(f"--kappa-max must be a finite number > 1, got {self.kappa_max}")
         if self.optimizer not in ("adam", "lbfgs"):
-            raise ValueError(f"optimizer must be adam or lbfgs, got {self.optimizer!r}")
+            raise InputError(f"optimizer must be adam or lbfgs, got {self.optimizer!r}")
         for name in ("steps", "starts"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
-                raise ValueError(f"--{name} must be an integer >= 1, got {value}")
+                raise InputError(f"--{name} must be an integer >= 1, got {value}")
         if not (self.learning_rate > 0 and math.isfinite(self.learning_rate)):
-            raise ValueError(f"learning rate must be > 0, got {self.learning_rate}")
+            raise InputError(f"learning rate must be > 0, got {self.learning_rate}")
 
 
 @dataclass

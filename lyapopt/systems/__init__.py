@@ -1,5 +1,6 @@
 """Driftless control-affine systems and their registry (MATH.md section 1)."""
 
+from ..errors import InputError
 from ._base import ControlAffineSystem as ControlAffineSystem
 from ._base import lie_bracket as lie_bracket
 from ._base import make_system as make_system
@@ -16,4 +17,4 @@ def get_system(name: str) -> ControlAffineSystem:
     try:
         return SYSTEMS[name]
     except KeyError:
-        raise ValueError(f"unknown system {name!r}; known: {', '.join(sorted(SYSTEMS))}") from None
+        raise InputError(f"unknown system {name!r}; known: {', '.join(sorted(SYSTEMS))}") from None

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
+from ..errors import InputError
+
 VectorField = Callable[[jax.Array], jax.Array]  # x: (n,) -> (n,)
 
 
@@ -92,5 +94,5 @@ def make_system(
     """Build a general system from its vector fields (no closed forms: everything via autodiff)."""
     names = tuple(state_names) or tuple(f"x{i + 1}" for i in range(n))
     if len(names) != n:
-        raise ValueError(f"state_names has {len(names)} entries, expected n = {n}")
+        raise InputError(f"state_names has {len(names)} entries, expected n = {n}")
     return ControlAffineSystem(name, tuple(fields), n, names, tuple(brackets))
