@@ -27,12 +27,11 @@ from ._config import require_x64
 from .domain import Box
 from .errors import InputError
 from .inputs import InputSet, Unbounded, residual
-from .quadrature import GaussLegendre, MonteCarlo, PointNodes, Rule, Sobol, TensorNodes
+from .quadrature import POINTS_PER_STEP as POINTS_PER_STEP
+from .quadrature import GaussLegendre, MonteCarlo, PointNodes, Rule, Sobol, TensorNodes, check_memory
 from .systems import ControlAffineSystem
 
 ParamV = Callable[[Any, jax.Array], jax.Array]  # V(params, x) -> scalar, x of shape (n,)
-
-POINTS_PER_STEP = 2**18  # points evaluated by one lax.map step: bounds memory
 
 
 class Estimate(NamedTuple):
@@ -258,6 +257,7 @@ def admissibility_batch(
     if chunk_candidates is None:
         chunk_candidates = _default_chunk(rule, domain)
     chunk = min(count, chunk_candidates)
+    check_memory(rule, domain.n, chunk)  # before any allocation: the nodes and one chunk's steps
     values, errors = [], []
     for start in range(0, count, chunk):
         stop = min(start + chunk, count)

@@ -9,18 +9,27 @@ Every rule yields a *primary* node set, whose mean is reported, and a way to est
   scrambled groups for Sobol, i.e. randomised quasi-Monte Carlo).
 
 Weights are normalised so that they sum to 1: the rules compute (1 / mu(X)) * integral.
+
+Memory: before a rule's nodes are built for a domain, and before J is evaluated with it,
+:func:`check_memory` estimates the memory the nodes and the evaluation need and raises
+:class:`lyapopt.errors.ResourceError` when the estimate exceeds :func:`memory_limit` (a quarter of
+the machine's memory), instead of letting the kernel kill the process or NumPy fail half-way.
 """
 
 from __future__ import annotations
 
 import functools
+import math
+import os
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from .domain import Box
-from .errors import InputError
+from .errors import InputError, ResourceError
+
+POINTS_PER_STEP = 2**18  # (point, candidate) pairs evaluated by one lax.map step: bounds memory
 
 
 class TensorNodes(NamedTuple):
@@ -103,9 +112,11 @@ class GaussLegendre:
         return TensorNodes(tuple(p[0] for p in pieces), tuple(p[1] for p in pieces))
 
     def primary(self, domain: Box) -> TensorNodes:
+        check_memory(self, domain.n)
         return self._axes(domain, self.n)
 
     def reference(self, domain: Box) -> TensorNodes:
+        check_memory(self, domain.n)
         return self._axes(domain, self.n // 2)
 
     def describe(self) -> str:
@@ -132,9 +143,11 @@ class MidpointGrid:
         return TensorNodes(tuple(nodes), tuple(weights))
 
     def primary(self, domain: Box) -> TensorNodes:
+        check_memory(self, domain.n)
         return self._axes(domain, self.n)
 
     def reference(self, domain: Box) -> TensorNodes:
+        check_memory(self, domain.n)
         return self._axes(domain, self.n // 2)
 
     def describe(self) -> str:
@@ -154,6 +167,7 @@ class MonteCarlo:
             raise InputError(f"rule mc:N needs an integer N >= 16 (points), got {self.n}")
 
     def points(self, domain: Box) -> PointNodes:
+        check_memory(self, domain.n)
         rng = np.random.default_rng(self.seed)
         per = -(-self.n // self.groups)
         u = rng.random((self.groups, per, domain.n))
@@ -188,6 +202,7 @@ class Sobol:
     def points(self, domain: Box) -> PointNodes:
         from scipy.stats import qmc
 
+        check_memory(self, domain.n)
         per = self.n // self.groups
         seeds = np.random.SeedSequence(self.seed).spawn(self.groups)
         groups = [
@@ -210,6 +225,96 @@ def _scale(u: np.ndarray, domain: Box) -> np.ndarray:
 
 Rule = GaussLegendre | MidpointGrid | MonteCarlo | Sobol
 TensorRule = GaussLegendre | MidpointGrid
+
+
+MEMORY_FRACTION = 0.25  # of the machine's memory (or the cgroup's limit) that one rule may use
+BYTES_PER_PAIR = 1024  # evaluation memory per (point, candidate) pair in a step: XLA's memory
+# analysis of _batch_tensor/_batch_points measured 90-930 B (diag unbounded .. sosnet diffdrive)
+BYTES_PER_FLOAT = 8
+_GIB = 2.0**30
+
+
+def _machine_memory() -> tuple[int, str]:
+    """Physical memory in bytes, or the cgroup (container) limit where that is smaller."""
+    total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    where = "the machine's memory"
+    for path in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        try:
+            with open(path) as fh:
+                text = fh.read().strip()
+        except OSError:
+            continue
+        if text.isdigit() and 0 < int(text) < total:
+            total, where = int(text), "the container's memory limit"
+        break
+    return total, where
+
+
+def memory_limit() -> tuple[float, str]:
+    """(bytes, explanation): what one rule's nodes and evaluation may use.
+
+    ``LYAPOPT_MEMORY_LIMIT_GIB`` sets it in GiB; otherwise it is MEMORY_FRACTION (a quarter) of the
+    machine's physical memory (``os.sysconf``), or of the cgroup memory limit where that is smaller.
+    """
+    env = os.environ.get("LYAPOPT_MEMORY_LIMIT_GIB")
+    if env:
+        try:
+            gib = float(env)
+        except ValueError:
+            gib = math.nan
+        if not (math.isfinite(gib) and gib > 0):
+            raise InputError(f"LYAPOPT_MEMORY_LIMIT_GIB must be a finite number > 0 (GiB), got {env!r}")
+        return gib * _GIB, "set by LYAPOPT_MEMORY_LIMIT_GIB"
+    total, where = _machine_memory()
+    return (
+        MEMORY_FRACTION * total,
+        f"a quarter of {where}, {total / _GIB:.3g} GiB; LYAPOPT_MEMORY_LIMIT_GIB overrides",
+    )
+
+
+def memory_estimate(rule: Rule, n: int, candidates: int = 1, differentiated: bool = False) -> float:
+    """Bytes that ``rule`` needs on an ``n``-dimensional box: its nodes and weights, and the
+    evaluation of J for ``candidates`` candidates per compiled call, as
+    :mod:`lyapopt.functional` batches it.
+
+    - tensor rules: the 1-D nodes (Gauss-Legendre: NumPy's n x n companion matrix and its
+      eigenvalue copy), the plane of the first n - 1 axes (meshgrids, stacked points, weights),
+      and one step of max(plane x candidates, POINTS_PER_STEP) pairs of BYTES_PER_PAIR;
+    - random rules: the points and weights (four copies: drawn, scaled, on the device, padded)
+      and one step of POINTS_PER_STEP pairs;
+    - ``differentiated`` (the optimiser's training rule): reverse mode keeps every pair of the
+      rule alive for the backward pass, so all points x candidates count.
+    """
+    candidates = max(1, int(candidates))
+    if isinstance(rule, (MonteCarlo, Sobol)):
+        points = float(rule.n)
+        nodes = 4 * points * (n + 1) * BYTES_PER_FLOAT
+        pairs = points * candidates if differentiated else min(points * candidates, POINTS_PER_STEP)
+        return nodes + pairs * BYTES_PER_PAIR
+    per_axis = float(rule.n)
+    plane = per_axis ** (n - 1)
+    nodes = 2 * per_axis * per_axis * BYTES_PER_FLOAT if isinstance(rule, GaussLegendre) else 0.0
+    nodes += (3 * (n - 1) + 2) * plane * BYTES_PER_FLOAT
+    if differentiated:
+        pairs = plane * per_axis * candidates
+    else:
+        pairs = min(max(plane * candidates, POINTS_PER_STEP), plane * per_axis * candidates)
+    return nodes + pairs * BYTES_PER_PAIR
+
+
+def check_memory(rule: Rule, n: int, candidates: int = 1, differentiated: bool = False) -> None:
+    """Raise :class:`lyapopt.errors.ResourceError` when :func:`memory_estimate` exceeds
+    :func:`memory_limit`; the message gives the rule, its point count, the estimate and the limit."""
+    need = memory_estimate(rule, n, candidates, differentiated)
+    limit, why = memory_limit()
+    if need <= limit:
+        return
+    points = float(rule.n) if isinstance(rule, (MonteCarlo, Sobol)) else float(rule.n) ** n
+    per = f" x {candidates} candidates" if candidates > 1 else ""
+    raise ResourceError(
+        f"rule {rule.describe()}: {points:.3g} quadrature points on {n} axes{per} need about "
+        f"{need / _GIB:.3g} GiB; the limit is {limit / _GIB:.3g} GiB ({why}): choose a smaller N"
+    )
 
 
 def parse_rule(text: str, seed: int = 0) -> Rule:

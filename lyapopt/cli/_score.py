@@ -12,6 +12,8 @@ import numpy as np
 
 from .. import vfile
 from ..candidates import FAMILIES, Family, get_family
+from ..errors import ResourceError
+from ..quadrature import memory_limit
 from ._args import problem_from_args
 from ._common import (
     CLIError,
@@ -91,6 +93,14 @@ def parse_params(family: Family, items: list[str]) -> dict[str, list[float]]:
 
 def product(values: dict[str, list[float]]) -> dict[str, np.ndarray]:
     names = list(values)
+    count = math.prod(len(v) for v in values.values())
+    need = count * (2 * len(names) + 8) * 8.0  # the product, validated params, results and rows
+    limit, why = memory_limit()
+    if need > limit:
+        raise ResourceError(
+            f"--param: {count:.3g} candidates (the Cartesian product of the values) need about "
+            f"{need / 2**30:.3g} GiB; the limit is {limit / 2**30:.3g} GiB ({why})"
+        )
     combos = np.array(list(itertools.product(*(values[n] for n in names))), dtype=float)
     return {n: combos[:, i] for i, n in enumerate(names)}
 

@@ -26,7 +26,7 @@ from ..candidates import Family, Params
 from ..errors import InputError
 from ..functional import tensor_mean
 from ..problem import Problem
-from ..quadrature import GaussLegendre, TensorRule
+from ..quadrature import GaussLegendre, TensorRule, check_memory
 from .parameterisation import Parameterisation, initial_thetas, parameterise
 from .regularity import check_points, condition, constraint_method, normalise
 
@@ -181,6 +181,8 @@ def optimize_V(
     :class:`ConstraintViolation` (carrying the result) when the constraint does not hold.
     """
     require_x64("optimize_V")
+    # reverse mode keeps every point of the training rule for every start alive
+    check_memory(opts.train_rule, problem.domain.n, opts.starts, differentiated=True)
     t0 = time.perf_counter()
     param = parameterise(family, opts.kappa_max)
     loss = _objective(param, problem, opts)
