@@ -18,13 +18,17 @@ import argparse
 import glob
 import json
 import math
+import os
 import signal
+import sys
 import tempfile
 import time
 
 import numpy as np
 from lyapopt_tb3 import trial
-from lyapopt_tb3.harness import NODE, Driver, Process, isolate
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "tests"))
+from ros_harness import NODE, Driver, Process, isolate  # noqa: E402  (tests/ros_harness.py)
 
 
 def measure(rate_hz: float, seconds: float, pose_hz: float, executor: str) -> dict:

@@ -1,6 +1,6 @@
 """lyapopt on a TurtleBot3 (ROBOT.md): the rclpy controller node ``lyapopt-tb3`` (``node``), the
 simulated Burger ``lyapopt-tb3-sim`` (``sim``) and the trial logs (``trial``).
 
-Only ``node``, ``sim``, ``_ros`` and ``harness`` import rclpy; ``law``, ``params``, ``convert`` and
+Only ``node``, ``sim`` and ``_ros`` import rclpy; ``law``, ``params``, ``convert`` and
 ``trial`` are plain Python/JAX, so ``lyapopt compare`` reads logs without ROS.
 """
