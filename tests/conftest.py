@@ -1,8 +1,10 @@
+import importlib.util
 import os
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
 import hypothesis
+import pytest
 
 import lyapopt
 
@@ -10,3 +12,21 @@ lyapopt.configure()  # float64 and one CPU device per core, as the command line 
 
 hypothesis.settings.register_profile("ci", max_examples=60, deadline=None, derandomize=True)
 hypothesis.settings.load_profile("ci")
+
+ROS_MODULES = ("rclpy", "geometry_msgs", "nav_msgs", "rosgraph_msgs", "rosbags")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests marked ``ros`` are skipped, with the reason, where the ROS wheels are missing.
+
+    ``find_spec`` looks the modules up without importing them: ``-m "not ros"`` never loads rclpy.
+    """
+    missing = [m for m in ROS_MODULES if importlib.util.find_spec(m) is None]
+    if not missing:
+        return
+    skip = pytest.mark.skip(
+        reason=f"needs the ROS wheels (pip install -e '.[deploy]'): {', '.join(missing)} missing"
+    )
+    for item in items:
+        if item.get_closest_marker("ros") is not None:
+            item.add_marker(skip)

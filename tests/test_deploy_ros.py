@@ -21,6 +21,8 @@ import pytest
 from lyapopt_tb3 import trial
 from ros_harness import NODE, SIM, Driver, Process, domain_id, isolate
 
+pytestmark = pytest.mark.ros  # every test runs nodes over rclpy (and test_compare reads rosbags)
+
 os.environ["ROS_DOMAIN_ID"] = str(domain_id())  # one domain per test run, before rclpy starts
 isolate()
 
