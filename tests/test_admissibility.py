@@ -80,10 +80,11 @@ def test_gauss_converges_fast_with_the_split_and_slowly_without():
 
 @pytest.mark.parametrize("rule", [MidpointGrid(21), GaussLegendre(21, split=False)])
 def test_no_nan_when_the_grid_hits_the_origin(rule):
+    """The origin (grad V = 0) is a node: it is left out of the mean, so J is right, not NaN
+    (admissibility raises FloatingPointError on a non-finite J, so there is nothing else to check)."""
     nodes = rule.primary(CUBE).nodes
     assert all(np.any(np.abs(n) < 1e-15) for n in nodes)  # the origin is a node
     est = table(rule)
-    assert np.all(np.isfinite(est.value)) and np.all(np.isfinite(est.error))
     assert np.all(np.abs(est.value - CONVERGED) <= est.error + 1e-10)
 
 

@@ -395,10 +395,12 @@ def test_float32_control_changes_metrics_within_the_stated_tolerance(mode, t_tol
         assert np.max(np.abs(b - a) / np.maximum(np.abs(a), 1e-3)) <= rel_tol, name
 
 
-def test_published_presets_regression():
-    """t_conv from the published start at 0.5 ms, as the first (vmapped, per-field) simulator
-    measured them; the batch-last rewrite reproduces them exactly (path lengths to 1e-13 in
-    sampling mode). Guards every change of the simulator's arithmetic."""
+def test_golden_preset_t_conv_from_the_published_start():
+    """Golden regression, not a published value: t_conv of P1, P2, P3 from the published start
+    at 0.5 ms are this code's own earlier outputs (the first, vmapped per-field simulator; the
+    batch-last rewrite reproduced them exactly, path lengths to 1e-13 in sampling mode). They pin
+    the simulator's arithmetic to 1e-6 s, so any change of it shows here; a deliberate change
+    updates the numbers, with the reason in the commit."""
     expected = {
         ("P1", "sampling"): 49.0595,
         ("P2", "sampling"): 50.0665,

@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -53,9 +54,11 @@ def test_brockett_bracket_is_the_constant_2e3():
     np.testing.assert_allclose(b, [0.0, 0.0, 2.0], atol=1e-12)
 
 
-def test_kinematic_car_has_four_states_and_a_finite_rho():
+def test_kinematic_car_rho_is_the_normal_component_of_p():
     x = jnp.array([0.1, 0.2, 0.3, 0.4])
     p = jnp.array([1.0, -2.0, 0.5, 0.3])
-    assert KINEMATIC_CAR.input_matrix(x).shape == (4, 2)
-    assert np.isfinite(float(KINEMATIC_CAR.rho(x, p)))
+    F = np.array([[np.cos(0.3), 0.0], [np.sin(0.3), 0.0], [np.tan(0.4), 0.0], [0.0, 1.0]])  # wheelbase 1
+    np.testing.assert_allclose(KINEMATIC_CAR.input_matrix(x), F, atol=1e-15)
+    u, *_ = np.linalg.lstsq(F, -np.asarray(p), rcond=None)
+    assert float(KINEMATIC_CAR.rho(x, p)) == pytest.approx(np.linalg.norm(F @ u + np.asarray(p)), abs=1e-12)
     assert jax.jit(KINEMATIC_CAR.extended_matrix)(x).shape == (4, 3)
