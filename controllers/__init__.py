@@ -1,8 +1,6 @@
 """Control laws, robot profiles and the closed-loop simulator (docs/math.md sections 2, 5 and 6,
 docs/robot-profile.md)."""
 
-import lyapopt  # noqa: F401  (float64)
-
 from .laws import AicardiGains as AicardiGains
 from .laws import AstolfiGains as AstolfiGains
 from .laws import GradientGains as GradientGains

@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from lyapopt import require_x64
 from lyapopt.errors import InputError
 
 from .laws import (
@@ -498,6 +499,7 @@ def simulate(
     Returns:
         Metrics with arrays of shape (B,), and the Trajectory (B, blocks, ...) when settings.log.
     """
+    require_x64("controllers.simulate")
     x0 = jnp.asarray(x0, dtype=jnp.float64)
     if x0.ndim != 2 or x0.shape[1] != 3:
         raise InputError(f"x0 must have shape (B, 3), got {x0.shape}")

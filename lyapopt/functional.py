@@ -23,14 +23,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._config import require_x64
 from .domain import Box
+from .errors import InputError
 from .inputs import InputSet, Unbounded, residual
-from .quadrature import GaussLegendre, MonteCarlo, PointNodes, Rule, Sobol, TensorNodes
+from .quadrature import POINTS_PER_STEP as POINTS_PER_STEP
+from .quadrature import GaussLegendre, MonteCarlo, PointNodes, Rule, Sobol, TensorNodes, check_memory
 from .systems import ControlAffineSystem
 
 ParamV = Callable[[Any, jax.Array], jax.Array]  # V(params, x) -> scalar, x of shape (n,)
-
-POINTS_PER_STEP = 2**18  # points evaluated by one lax.map step: bounds memory
 
 
 class Estimate(NamedTuple):
@@ -233,7 +234,8 @@ def admissibility_batch(
         V: V(params, x) -> scalar for one candidate and one state x of shape (n,).
         params: a pytree whose leaves have a leading candidate axis of equal length C.
         system, domain, rule, inputs, q: the problem; q > 0.
-        dtype: float64 (default, needs jax_enable_x64) or float32.
+        dtype: float64 (default; needs jax_enable_x64, see :func:`lyapopt.configure`, else
+            :class:`lyapopt.errors.ConfigurationError`) or float32.
         chunk_candidates: candidates per compiled call (default: sized to the rule).
         progress: called with the number of candidates finished after each chunk.
 
@@ -241,10 +243,12 @@ def admissibility_batch(
         Estimate with value and error of shape (C,).
     """
     if not (q > 0 and math.isfinite(q)):
-        raise ValueError(f"q must be a finite number > 0, got {q}")
+        raise InputError(f"q must be a finite number > 0, got {q}")
     if domain.n != system.n:
-        raise ValueError(f"domain has {domain.n} axes but system {system.name} has n = {system.n}")
-    dtype = jnp.dtype(dtype or jnp.result_type(float))
+        raise InputError(f"domain has {domain.n} axes but system {system.name} has n = {system.n}")
+    dtype = jnp.dtype(dtype if dtype is not None else np.float64)
+    if dtype == np.float64:
+        require_x64("admissibility")
     leaves = jax.tree_util.tree_leaves(params)
     count = int(np.shape(leaves[0])[0]) if leaves else 1
     if not leaves:
@@ -253,6 +257,7 @@ def admissibility_batch(
     if chunk_candidates is None:
         chunk_candidates = _default_chunk(rule, domain)
     chunk = min(count, chunk_candidates)
+    check_memory(rule, domain.n, chunk)  # before any allocation: the nodes and one chunk's steps
     values, errors = [], []
     for start in range(0, count, chunk):
         stop = min(start + chunk, count)

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import lyapopt  # noqa: F401  (float64)
+from lyapopt import require_x64
 from controllers.laws import GradientGains, bracket_coefficients, oscillating_input, reached
 from controllers.profiles import RobotProfile
 from controllers.robot import published
@@ -96,6 +96,7 @@ def make_update(law: Law) -> Callable[[LawState, np.ndarray, float], tuple[LawSt
     tick is as fast as the others. Raises FloatingPointError rather than return a NaN command."""
     if law.mode not in MODES:
         raise ValueError(f"mode must be sampling or continuous, got {law.mode!r}")
+    require_x64("the robot node's control law")
     core = _core(law)
     params = jax.device_put({k: jnp.asarray(v, jnp.float64) for k, v in law.v_params.items()})
 

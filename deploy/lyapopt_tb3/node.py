@@ -238,6 +238,9 @@ def run(args: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import lyapopt
+
+    lyapopt.configure()
     return _ros.console_main(NAME, PARAMETERS, run, argv)
 
 

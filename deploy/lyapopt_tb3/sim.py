@@ -104,7 +104,6 @@ def make_advance(max_linear: float, max_angular: float, truncate: bool):
     import jax
     import jax.numpy as jnp
 
-    import lyapopt  # noqa: F401  (float64)
     from controllers.profiles import IDEAL
     from controllers.robot import applied, published, unicycle_step
 
@@ -226,6 +225,9 @@ def run(args: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import lyapopt
+
+    lyapopt.configure()
     return _ros.console_main(NAME, PARAMETERS, run, argv)
 
 

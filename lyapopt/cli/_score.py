@@ -12,6 +12,8 @@ import numpy as np
 
 from .. import vfile
 from ..candidates import FAMILIES, Family, get_family
+from ..errors import ResourceError
+from ..quadrature import memory_limit
 from ._args import problem_from_args
 from ._common import (
     CLIError,
@@ -94,6 +96,14 @@ def parse_params(family: Family, items: list[str]) -> dict[str, list[float]]:
 
 def product(values: dict[str, list[float]]) -> dict[str, np.ndarray]:
     names = list(values)
+    count = math.prod(len(v) for v in values.values())
+    need = count * (2 * len(names) + 8) * 8.0  # the product, validated params, results and rows
+    limit, why = memory_limit()
+    if need > limit:
+        raise ResourceError(
+            f"--param: {count:.3g} candidates (the Cartesian product of the values) need about "
+            f"{need / 2**30:.3g} GiB; the limit is {limit / 2**30:.3g} GiB ({why})"
+        )
     combos = np.array(list(itertools.product(*(values[n] for n in names))), dtype=float)
     return {n: combos[:, i] for i, n in enumerate(names)}
 
@@ -229,7 +239,7 @@ def export_document(family, params, best: int, row: dict, problem, settings, pre
         row["J"],
         row["J_err"],
         measured_constraint(family, chosen, problem.domain),
-        vfile.provenance(sys.argv[1:]),
+        vfile.provenance(args.argv),
         search,
     )
     doc["controller"] = controller
@@ -241,8 +251,8 @@ def add_closed_loop(args: argparse.Namespace, family: Family, params: dict, rows
     from controllers import Settings, get_preset
     from controllers.scoring import closed_loop_scores, pareto_mask, ring_starts
 
-    preset = get_preset(args.preset)
     try:
+        preset = get_preset(args.preset)
         settings = Settings(
             mode=args.mode,
             dt_ctrl=parse_float(args.dt_ctrl, "--dt-ctrl"),
@@ -252,7 +262,7 @@ def add_closed_loop(args: argparse.Namespace, family: Family, params: dict, rows
             robot=robot_from_args(args),
         )
         starts = ring_starts(args.starts)
-    except ValueError as exc:
+    except ValueError as exc:  # controllers' validators (InputError is a ValueError)
         raise CLIError(str(exc)) from None
     scores = closed_loop_scores(family.V, params, preset, settings, starts)
     objectives = np.array([[r["J"], s["median_t_conv"], s["chattering"]] for r, s in zip(rows, scores)])
