@@ -1,0 +1,222 @@
+"""The layers and their one-way dependencies: core (lyapopt without its command line) <
+controllers < lyapopt_tb3 (the robot package) < lyapopt.cli (the top).
+
+A lower layer never imports a higher one: checked at run time (each layer imported in a fresh
+interpreter, then sys.modules inspected) and statically (every ``import`` in a lower layer's
+source, inside functions too, since a lazy import is still a dependency). ROS (rclpy and its
+message packages, rosbags) is used only by the robot package's node modules and the tests.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# the core, listed explicitly: a new module must be placed in a layer on purpose
+CORE = (
+    "lyapopt",
+    "lyapopt._config",
+    "lyapopt.errors",
+    "lyapopt.domain",
+    "lyapopt.systems",
+    "lyapopt.systems._base",
+    "lyapopt.systems.others",
+    "lyapopt.systems.unicycle",
+    "lyapopt.inputs",
+    "lyapopt.quadrature",
+    "lyapopt.functional",
+    "lyapopt.candidates",
+    "lyapopt.candidates._family",
+    "lyapopt.candidates.polynomial",
+    "lyapopt.candidates.quadratic",
+    "lyapopt.optimize",
+    "lyapopt.optimize.parameterisation",
+    "lyapopt.optimize.regularity",
+    "lyapopt.optimize.report",
+    "lyapopt.optimize.search",
+    "lyapopt.problem",
+    "lyapopt.reference",
+    "lyapopt.vfile",
+)
+TOP = ("lyapopt.cli", "lyapopt.__main__")  # the command line may import every layer
+ROS = ("rclpy", "rcl_interfaces", "geometry_msgs", "nav_msgs", "rosgraph_msgs", "rosbags")
+
+FORBIDDEN = {  # layer -> the packages it must not import
+    "core": ("controllers", "lyapopt_tb3", "lyapopt.cli", *ROS),
+    "controllers": ("lyapopt_tb3", "lyapopt.cli", *ROS),
+    "lyapopt_tb3": ("lyapopt.cli",),
+}
+
+
+def _module_files() -> dict[str, Path]:
+    """Every module of the three packages, by dotted name."""
+    out = {}
+    for base, package in ((ROOT, "lyapopt"), (ROOT, "controllers"), (ROOT / "deploy", "lyapopt_tb3")):
+        for path in sorted((base / package).rglob("*.py")):
+            parts = path.relative_to(base).with_suffix("").parts
+            name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+            out[name] = path
+    return out
+
+
+MODULES = _module_files()
+NAMED = {f for names in FORBIDDEN.values() for f in names}
+
+
+def _under(name: str, package: str) -> bool:
+    return name == package or name.startswith(package + ".")
+
+
+def layer_of(name: str) -> str:
+    if any(_under(name, t) for t in TOP):
+        return "top"
+    if _under(name, "controllers"):
+        return "controllers"
+    if _under(name, "lyapopt_tb3"):
+        return "lyapopt_tb3"
+    return "core" if name in CORE else "unplaced"
+
+
+def imports_of(name: str, path: Path, top_level_only: bool = False) -> set[str]:
+    """The absolute module names a module imports (relative imports resolved; ``from a import b``
+    gives a, and a.b where that is a module of ours or a forbidden package)."""
+    tree = ast.parse(path.read_text(), str(path))
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    nodes = ast.walk(tree) if not top_level_only else _top_level(tree.body)
+    found = set()
+    for node in nodes:
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                parts = package.split(".")
+                base = ".".join(parts[: len(parts) - node.level + 1])
+                mod = f"{base}.{node.module}" if node.module else base
+            else:
+                mod = node.module
+            found.add(mod)
+            found |= {f"{mod}.{a.name}" for a in node.names} & (MODULES.keys() | NAMED)
+    return found
+
+
+def _top_level(body):
+    """Statements run at import time: the module body, with if/try/with blocks opened."""
+    for stmt in body:
+        yield stmt
+        for field in ("body", "orelse", "finalbody", "handlers"):
+            inner = getattr(stmt, field, None)
+            if isinstance(inner, list) and not isinstance(stmt, (ast.FunctionDef, ast.ClassDef)):
+                yield from _top_level(inner)
+
+
+def _hits(names: set[str], forbidden: tuple[str, ...]) -> list[str]:
+    return sorted(n for n in names if any(_under(n, f) for f in forbidden))
+
+
+def test_every_module_is_in_a_layer_and_lyapopt_tune_is_gone():
+    """lyapopt.tune imports the simulator, so it is not core: it belongs in controllers.tune."""
+    unplaced = [n for n in MODULES if layer_of(n) == "unplaced"]
+    assert unplaced == [], f"modules in no layer (lyapopt.tune belongs in controllers.tune): {unplaced}"
+    assert importlib.util.find_spec("lyapopt.tune") is None
+
+
+@pytest.mark.parametrize("layer", sorted(FORBIDDEN))
+def test_no_module_imports_a_higher_layer_anywhere_in_its_source(layer):
+    bad = {
+        name: _hits(imports_of(name, path), FORBIDDEN[layer])
+        for name, path in MODULES.items()
+        if layer_of(name) == layer or (layer == "core" and layer_of(name) == "unplaced")
+    }
+    bad = {k: v for k, v in bad.items() if v}
+    assert bad == {}, f"{layer} modules importing a higher layer: {json.dumps(bad, indent=1)}"
+
+
+def _needs_ros(name: str, seen: frozenset = frozenset()) -> bool:
+    """True when importing the module imports ROS (directly or through a sibling) at import time."""
+    names = imports_of(name, MODULES[name], top_level_only=True)
+    if _hits(names, ROS):
+        return True
+    return any(n in MODULES and n != name and n not in seen and _needs_ros(n, seen | {name}) for n in names)
+
+
+CHECK = textwrap.dedent(
+    """
+    import importlib, json, sys
+    modules, forbidden = json.loads(sys.argv[1]), json.loads(sys.argv[2])
+    blame = {}
+    for name in modules:
+        importlib.import_module(name)
+        for loaded in list(sys.modules):
+            if any(loaded == f or loaded.startswith(f + ".") for f in forbidden):
+                blame.setdefault(loaded.split(".")[0] if loaded.split(".")[0] != "lyapopt" else loaded, name)
+    print(json.dumps(blame))
+    """
+)
+
+
+def _fresh_import(modules: list[str], forbidden: tuple[str, ...]) -> dict[str, str]:
+    """Import ``modules`` in order in a new interpreter; {forbidden package: the first module
+    after whose import it was loaded}."""
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), str(ROOT / "deploy"), env.get("PYTHONPATH", "")])
+    proc = subprocess.run(
+        [sys.executable, "-c", CHECK, json.dumps(modules), json.dumps(list(forbidden))],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        env=env,
+        cwd=ROOT,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_importing_the_core_loads_no_higher_layer():
+    blame = _fresh_import(list(CORE), FORBIDDEN["core"])
+    assert blame == {}, f"forbidden package: the core module whose import loaded it: {blame}"
+
+
+def test_importing_controllers_loads_neither_the_robot_package_nor_the_cli_nor_ros():
+    modules = [n for n in MODULES if layer_of(n) == "controllers"]
+    assert "controllers.simulator" in modules
+    blame = _fresh_import(modules, FORBIDDEN["controllers"])
+    assert blame == {}, f"forbidden package: the controllers module whose import loaded it: {blame}"
+
+
+def test_importing_the_plain_robot_modules_loads_no_cli_and_no_ros():
+    modules = [n for n in MODULES if layer_of(n) == "lyapopt_tb3" and not _needs_ros(n)]
+    assert {"lyapopt_tb3.law", "lyapopt_tb3.params", "lyapopt_tb3.trial"} <= set(modules)
+    blame = _fresh_import(modules, (*FORBIDDEN["lyapopt_tb3"], *ROS))
+    assert blame == {}, f"forbidden package: the lyapopt_tb3 module whose import loaded it: {blame}"
+
+
+@pytest.mark.ros
+def test_importing_the_ros_nodes_loads_no_cli():
+    modules = [n for n in MODULES if layer_of(n) == "lyapopt_tb3" and _needs_ros(n)]
+    assert {"lyapopt_tb3.node", "lyapopt_tb3.sim", "lyapopt_tb3._ros"} <= set(modules)
+    blame = _fresh_import(modules, FORBIDDEN["lyapopt_tb3"])
+    assert blame == {}, f"forbidden package: the lyapopt_tb3 module whose import loaded it: {blame}"
+
+
+def test_the_scanner_sees_lazy_and_relative_imports():
+    """The static check is only as good as its scanner: it must find imports inside functions
+    and resolve relative ones (the command line, the top layer, has both)."""
+    assert "controllers" in imports_of("lyapopt.cli._common", MODULES["lyapopt.cli._common"])  # in a function
+    assert "lyapopt.cli._compare" in imports_of(
+        "lyapopt.cli", MODULES["lyapopt.cli"]
+    )  # from . import _compare
+    assert "lyapopt.domain" in imports_of(
+        "lyapopt.cli._common", MODULES["lyapopt.cli._common"]
+    )  # from ..domain
+    assert "lyapopt_tb3.trial" in imports_of("lyapopt.cli._compare", MODULES["lyapopt.cli._compare"])
+    assert _needs_ros("lyapopt_tb3.node") and not _needs_ros("lyapopt_tb3.law")
