@@ -27,6 +27,9 @@ CORE = (
     "lyapopt",
     "lyapopt._config",
     "lyapopt.errors",
+    "lyapopt.jsonsafe",
+    "lyapopt.oscillation",
+    "lyapopt.resources",
     "lyapopt.domain",
     "lyapopt.systems",
     "lyapopt.systems._base",
@@ -211,7 +214,7 @@ def test_importing_the_ros_nodes_loads_no_cli():
 def test_the_scanner_sees_lazy_and_relative_imports():
     """The static check is only as good as its scanner: it must find imports inside functions
     and resolve relative ones (the command line, the top layer, has both)."""
-    assert "controllers" in imports_of("lyapopt.cli._common", MODULES["lyapopt.cli._common"])  # in a function
+    assert "controllers.profiles" in imports_of("lyapopt.cli._common", MODULES["lyapopt.cli._common"])  # in a function
     assert "lyapopt.cli._compare" in imports_of(
         "lyapopt.cli", MODULES["lyapopt.cli"]
     )  # from . import _compare
