@@ -1,4 +1,4 @@
-"""Throughput of J_X on the unicycle with a diagonal quadratic (issue: core benchmark).
+"""Throughput of J_X on the unicycle with a diagonal quadratic.
 
 Measures points per second of J_X[V] (value and error estimate, i.e. the primary Gauss-Legendre
 rule with n nodes per axis plus its n/2 reference rule) for one candidate and for a batch of

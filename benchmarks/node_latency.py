@@ -1,5 +1,5 @@
 """lyapopt-tb3: time from a pose message's arrival to the cmd_vel publish, and the achieved control
-rate, at rate_hz 500 and 2000 (issue: deploy; target p99 < 1 ms at 500 Hz).
+rate, at rate_hz 500 and 2000 (target p99 < 1 ms at 500 Hz).
 
 The node runs as its own process in real time (no simulated clock) on loopback with an isolated
 ROS_DOMAIN_ID; this script publishes PoseStamped at --pose-hz (motion capture rates) for

@@ -1,4 +1,4 @@
-"""J reached by optimize-V per family and kappa_max, with wall-clock times (issue: optimize-V).
+"""J reached by optimize-V per family and kappa_max, with wall-clock times.
 
     python benchmarks/optimize.py [--quick] [--kappa 16 ...]
 

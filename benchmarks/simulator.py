@@ -1,4 +1,4 @@
-"""Closed-loop throughput: state-steps per second for a batch of P1 sampling runs (issue: simulator).
+"""Closed-loop throughput: state-steps per second for a batch of P1 sampling runs.
 
 Compares the jitted, vmapped simulator with a plain vectorised NumPy implementation of the same
 step (sampling-mode gradient law, box saturation, stopping rule, exact integration, the same

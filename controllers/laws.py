@@ -1,5 +1,5 @@
-"""Control laws: the gradient-flow-approximation controller (MATH.md section 2) and the polar
-baselines (MATH.md section 6). Pure JAX functions of one state; the simulator and the robot
+"""Control laws: the gradient-flow-approximation controller (docs/math.md section 2) and the polar
+baselines (docs/math.md section 6). Pure JAX functions of one state; the simulator and the robot
 node both call these (batch with ``jax.vmap``)."""
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ class GradientGains(NamedTuple):
 
 
 class AstolfiGains(NamedTuple):
-    """k_rho > 0, k_alpha > k_rho, k_beta < 0 (MATH.md section 6)."""
+    """k_rho > 0, k_alpha > k_rho, k_beta < 0 (docs/math.md section 6)."""
 
     k_rho: jax.Array
     k_alpha: jax.Array
@@ -34,7 +34,7 @@ class AstolfiGains(NamedTuple):
 
 
 class AicardiGains(NamedTuple):
-    """g, k, h > 0 (MATH.md section 6)."""
+    """g, k, h > 0 (docs/math.md section 6)."""
 
     g: jax.Array
     k: jax.Array
@@ -42,26 +42,26 @@ class AicardiGains(NamedTuple):
 
 
 def bracket_coefficients(grad_v: jax.Array, x: jax.Array, gamma: jax.Array) -> jax.Array:
-    """a(x) = (a_1, a_2, a_12) = -gamma F^-1(x) grad V(x)^T (MATH.md section 2)."""
+    """a(x) = (a_1, a_2, a_12) = -gamma F^-1(x) grad V(x)^T (docs/math.md section 2)."""
     return -gamma * (Unicycle.extended_matrix_inverse(x) @ grad_v)
 
 
 def oscillation_amplitudes(a: jax.Array, gains: GradientGains) -> jax.Array:
     """(k1 sqrt(omega |a_12|) sign(a_12), k2 sqrt(omega |a_12|)): the factors of cos(omega t) and
-    sin(omega t) in u (MATH.md section 2). Works on a of shape (3,) or (3, B)."""
+    sin(omega t) in u (docs/math.md section 2). Works on a of shape (3,) or (3, B)."""
     amp = jnp.sqrt(gains.omega * jnp.abs(a[2]))
     return jnp.stack([gains.k1 * amp * jnp.sign(a[2]), gains.k2 * amp])
 
 
 def combine(a: jax.Array, amplitudes: jax.Array, cos_sin: jax.Array) -> jax.Array:
     """u = (a_1, a_2) + amplitudes * (cos(omega t), sin(omega t)); the simulator passes a carried
-    (cos, sin) pair, the robot node the direct one (MATH.md section 2)."""
+    (cos, sin) pair, the robot node the direct one (docs/math.md section 2)."""
     return a[:2] + amplitudes * cos_sin
 
 
 def oscillating_input(a: jax.Array, t: jax.Array, gains: GradientGains) -> jax.Array:
     """u_1 = a_1 + k1 sqrt(omega |a_12|) sign(a_12) cos(omega t),
-    u_2 = a_2 + k2 sqrt(omega |a_12|) sin(omega t)  (MATH.md section 2)."""
+    u_2 = a_2 + k2 sqrt(omega |a_12|) sin(omega t)  (docs/math.md section 2)."""
     phase = gains.omega * t
     return combine(a, oscillation_amplitudes(a, gains), jnp.stack([jnp.cos(phase), jnp.sin(phase)]))
 
@@ -85,7 +85,7 @@ def wrap(angle: jax.Array, xp: Any = jnp) -> jax.Array:
 
 def astolfi_control(x: jax.Array, gains: AstolfiGains) -> jax.Array:
     """Polar law u_1 = k_rho rho, u_2 = k_alpha alpha + k_beta beta, driving backwards when the
-    goal is behind (|alpha| > pi/2) (MATH.md section 6)."""
+    goal is behind (|alpha| > pi/2) (docs/math.md section 6)."""
     rho = jnp.hypot(x[0], x[1])
     alpha = wrap(jnp.arctan2(-x[1], -x[0]) - x[2])
     backwards = jnp.abs(alpha) > jnp.pi / 2
@@ -97,7 +97,7 @@ def astolfi_control(x: jax.Array, gains: AstolfiGains) -> jax.Array:
 
 def aicardi_control(x: jax.Array, gains: AicardiGains) -> jax.Array:
     """Aicardi et al. 1995: e = rho, theta = atan2(-x2, -x1), a = wrap(theta - x3),
-    u_1 = g e cos a, u_2 = k a + g cos(a) sinc(a) (a + h theta) (MATH.md section 6)."""
+    u_1 = g e cos a, u_2 = k a + g cos(a) sinc(a) (a + h theta) (docs/math.md section 6)."""
     e = jnp.hypot(x[0], x[1])
     theta = jnp.arctan2(-x[1], -x[0])
     a = wrap(theta - x[2])

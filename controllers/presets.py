@@ -1,4 +1,4 @@
-"""The published parameter sets P1 to P4 (MATH.md section 5)."""
+"""The published parameter sets P1 to P4 (docs/math.md section 5)."""
 
 from __future__ import annotations
 

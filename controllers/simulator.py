@@ -9,7 +9,7 @@ the robot's motion, held until the next update. ``lax.scan`` runs blocks of ``bl
 ``vmap`` runs a batch of (candidate, initial condition, gains) triples in one call. Metrics are
 accumulated in the scan, trajectories are returned only when asked for, one sample per block.
 
-Sampling mode (pi_eps solutions, MATH.md section 2): a(x) is evaluated at t_j = j eps and held on
+Sampling mode (pi_eps solutions, docs/math.md section 2): a(x) is evaluated at t_j = j eps and held on
 [j eps, (j+1) eps) while the oscillations run on; continuous mode re-evaluates a at every update.
 Once the pose is within the tolerance the robot holds still for the rest of the run.
 """

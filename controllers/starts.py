@@ -2,7 +2,7 @@
 configuration is simulated from.
 
 ``ring32`` (the default of ``lyapopt tune``): 8 positions on the circle of radius 0.707 m around
-the goal (the distance of the published start, MATH.md section 5), at angles 0, 45, ..., 315
+the goal (the distance of the published start, docs/math.md section 5), at angles 0, 45, ..., 315
 degrees, times 4 headings 0, 90, 180 and -90 degrees; position-major order, shape (32, 3).
 """
 

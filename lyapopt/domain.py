@@ -1,4 +1,4 @@
-"""The state domain X: an axis-aligned box in R^n (MATH.md section 3)."""
+"""The state domain X: an axis-aligned box in R^n (docs/math.md section 3)."""
 
 from __future__ import annotations
 

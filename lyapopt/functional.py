@@ -1,4 +1,4 @@
-"""The admissibility functional J_X[V] (MATH.md section 3).
+"""The admissibility functional J_X[V] (docs/math.md section 3).
 
     J_X[V] = (1 / mu(X)) * Integral_X  inf_{u in U} ||F_m(x) u + grad V(x)||^q / ||grad V(x)||^q dx
 
@@ -228,7 +228,7 @@ def admissibility_batch(
     chunk_candidates: int | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> Estimate:
-    """J_X[V(params_c, .)] for a batch of candidates c sharing one V (MATH.md section 3).
+    """J_X[V(params_c, .)] for a batch of candidates c sharing one V (docs/math.md section 3).
 
     Args:
         V: V(params, x) -> scalar for one candidate and one state x of shape (n,).
@@ -284,7 +284,7 @@ def admissibility(
     q: float = 2.0,
     dtype: Any = None,
 ) -> Estimate:
-    """J_X[V] for one JAX-callable V(x) (MATH.md section 3); value and error are 0-d arrays."""
+    """J_X[V] for one JAX-callable V(x) (docs/math.md section 3); value and error are 0-d arrays."""
     est = admissibility_batch(
         _WithoutParams(V), {}, system, domain, rule=rule, inputs=inputs, q=q, dtype=dtype
     )

@@ -1,7 +1,7 @@
-"""Input sets U and the pointwise infimum inf_{u in U} ||F_m(x) u + p|| (MATH.md section 3).
+"""Input sets U and the pointwise infimum inf_{u in U} ||F_m(x) u + p|| (docs/math.md section 3).
 
 U = R^m uses the system's rho (closed form or projection). Bounded sets are convex polygons in
-R^2 (a box |u_i| <= b_i, or the differential-drive diamond |u_1| + (d/2)|u_2| <= v of ROBOT.md);
+R^2 (a box |u_i| <= b_i, or the differential-drive diamond |u_1| + (d/2)|u_2| <= v of docs/robot.md);
 their infimum is computed exactly: the unconstrained minimiser if it is feasible, otherwise the
 best point on the polygon's edges (each a one-dimensional clipped least-squares problem).
 """

@@ -20,7 +20,7 @@ from .systems import UNICYCLE, ControlAffineSystem
 
 @dataclass(frozen=True)
 class Problem:
-    """Everything J_X[V] depends on besides V (MATH.md section 3). Defaults: the published setting."""
+    """Everything J_X[V] depends on besides V (docs/math.md section 3). Defaults: the published setting."""
 
     system: ControlAffineSystem = UNICYCLE
     domain: Box = PUBLISHED_DOMAIN

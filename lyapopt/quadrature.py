@@ -1,4 +1,4 @@
-"""Quadrature rules for the mean of a function over a box X (MATH.md section 3).
+"""Quadrature rules for the mean of a function over a box X (docs/math.md section 3).
 
 Every rule yields a *primary* node set, whose mean is reported, and a way to estimate its error:
 - tensor rules (Gauss-Legendre, midpoint grid) also give a *reference* rule of half the order;

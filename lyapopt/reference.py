@@ -1,4 +1,4 @@
-"""The published reference table of MATH.md section 3 (X = [-1,1]^3, U = R^2, q = 2)."""
+"""The published reference table of docs/math.md section 3 (X = [-1,1]^3, U = R^2, q = 2)."""
 
 from typing import NamedTuple
 
@@ -8,7 +8,7 @@ class TableRow(NamedTuple):
     c2: float
     c3: float
     published: float  # the paper's value, 4 decimals
-    converged: float  # the integral to 10 digits (MATH.md)
+    converged: float  # the integral to 10 digits (docs/math.md)
 
 
 PUBLISHED_TABLE: tuple[TableRow, ...] = (

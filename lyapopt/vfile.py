@@ -1,6 +1,6 @@
 """The V file: a chosen candidate with everything needed to re-score and deploy it (JSON).
 
-Schema ``lyapopt.V/1`` (README, "The V file"):
+Schema ``lyapopt.V/1`` (docs/vfile.md):
 
     schema, family, family_options, params, matrix (quadratic families), system, domain, U, q,
     rule, J, J_err, constraint {kappa_max, mu, kappa, lower, upper, method, satisfied},
@@ -83,7 +83,7 @@ def controller_section(
     tol_heading: float,
     robot: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The ``controller`` object of a V file: the gradient-flow law (MATH.md section 2) with its
+    """The ``controller`` object of a V file: the gradient-flow law (docs/math.md section 2) with its
     gains, closed-loop mode, controller period (s), input bounds and stopping tolerances, and the
     robot profile (its JSON object) it was tuned or scored under. Validated on the way out, so a
     written file always loads."""

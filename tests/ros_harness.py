@@ -1,8 +1,8 @@
-"""Running the nodes for tests and benchmarks, as launch_testing would (it has no wheels, ROBOT.md):
+"""Running the nodes for tests and benchmarks, as launch_testing would (it has no wheels, docs/robot.md):
 node processes with an isolated ROS environment, and ``Driver``, an in-process rclpy node that
 plays the robot (publishes /clock and poses, records the commands).
 
-Isolation (ROBOT.md): ROS_DOMAIN_ID derived from the process id, discovery on localhost only.
+Isolation (docs/robot.md): ROS_DOMAIN_ID derived from the process id, discovery on localhost only.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The robot node's pure parts (deploy/lyapopt_tb3): the control update against the simulator
-(parity to 1e-12, MATH.md section 2), the trial metrics against the simulator's Metrics, pose
-conversions (ROBOT.md, "Pose sources"), parameter validation and the trial log format."""
+(parity to 1e-12, docs/math.md section 2), the trial metrics against the simulator's Metrics, pose
+conversions (docs/robot.md, "Pose sources"), parameter validation and the trial log format."""
 
 from __future__ import annotations
 
@@ -240,7 +240,7 @@ def test_every_parameter_is_documented():
         p.description and p.allowed and p.kind in ("string", "double", "bool", "double_array")
         for p in PARAMETERS
     )
-    # doubles for every number (ROBOT.md: -p rate_hz:=500.0)
+    # doubles for every number (docs/robot.md: -p rate_hz:=500.0)
     assert {p.name for p in PARAMETERS if p.kind == "double"} >= {
         "rate_hz",
         "pose_timeout",

@@ -1,4 +1,4 @@
-"""lyapopt-tb3 over real ROS 2 (rclpy, rmw_fastrtps_cpp on loopback; ROBOT.md): the node and the
+"""lyapopt-tb3 over real ROS 2 (rclpy, rmw_fastrtps_cpp on loopback; docs/robot.md): the node and the
 simulated Burger as real processes, or the node against ``Driver``, an in-process rclpy node that
 plays the robot with its own /clock. Every test asserts numbers: convergence against
 ``controllers.simulate``, command parity with the simulator, zeros where the robot must stop."""
@@ -144,7 +144,7 @@ def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mod
     time) equals the simulator's to 1e-12 under the default burger profile: the published command is
     the simulator's, and through the firmware path it is the simulator's motion (TwistStamped and
     Twist, both executors). Then SIGINT or
-    SIGTERM: the last command is zero and the node exits 0 (ROBOT.md, "Shutdown pitfall")."""
+    SIGTERM: the last command is zero and the node exits 0 (docs/robot.md, "Shutdown")."""
     dt = 0.02
     _, (t, x, u_raw, u) = _simulated("P1", mode, dt, 0.9, BURGER)
     params = _node_params(

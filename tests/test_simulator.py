@@ -273,7 +273,7 @@ def test_score_closed_loop_matches_simulate_and_marks_the_front(capsys):
 
 def test_export_best_writes_the_rule_winner_and_simulate_reproduces_it(capsys, tmp_path):
     """alpha = 1 and 2 both converge from 3 starts; alpha = 2 has the lower median (33.8 vs 48.0 s
-    over 5 starts, measured): it is exported, its controller section has exactly the issue's keys,
+    over 5 starts, measured): it is exported, its controller section has exactly the documented keys (docs/vfile.md),
     and `simulate --V` from the published start gives the t_conv that score measured there."""
     from lyapopt import vfile
 
@@ -380,7 +380,7 @@ def test_chunked_batch_equals_one_chunk():
 
 @pytest.mark.parametrize("mode,t_tol,rel_tol", [("sampling", 1e-9, 1e-6), ("continuous", 0.01, 0.02)])
 def test_float32_control_changes_metrics_within_the_stated_tolerance(mode, t_tol, rel_tol):
-    """precision="float32" (README: sampling mode t_conv identical, other metrics within 1e-6;
+    """precision="float32" (docs/results.md: sampling mode t_conv identical, other metrics within 1e-6;
     continuous mode t_conv within 0.01 s, other metrics within 2%; measured 2e-3 s and 1.0%)."""
     p3 = get_preset("P3")
     kw = dict(mode=mode, horizon=50.0, tol_position=p3.tol_position, robot=IDEAL)

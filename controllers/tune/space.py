@@ -5,7 +5,7 @@ A point z of the space (shape (D,), D = 9) holds
     z = (s1, s2, s3, r1, r2, r3, log gamma, log k1, log eps)
 
 and decodes to V = x^T P x with P = R diag(l) R^T (the ``quadratic`` family), l_i = exp(s_i - max s),
-so that the largest eigenvalue of P is 1 (MATH.md section 4: J and the closed loop see V only
+so that the largest eigenvalue of P is 1 (docs/math.md section 4: J and the closed loop see V only
 through gamma V, so the scale of V is fixed and gamma carries it); each s_i lies in an interval of
 width log kappa_max, so the eigenvalue ratio of P never exceeds kappa_max (the regularity
 constraint of section 4). The gains are gamma, k1 and k2 = 4 / k1 (k1 k2 = 4, section 2) and

@@ -2,7 +2,7 @@
 
     ros2 launch lyapopt_tb3 lyapopt_tb3.launch.py spec:=/path/V.json pose_topic:=/vrpn_mocap/burger/pose
 
-Arguments override the YAML; ``stamped`` is left to the node's default from ROS_DISTRO (ROBOT.md).
+Arguments override the YAML; ``stamped`` is left to the node's default from ROS_DISTRO (docs/robot.md).
 """
 
 from launch import LaunchDescription

@@ -1,5 +1,5 @@
 """rclpy plumbing shared by the controller node and the simulated robot: parameter declaration
-from a ``params.Param`` table, velocity messages, and the shutdown sequence of ROBOT.md
+from a ``params.Param`` table, velocity messages, and the shutdown sequence of docs/robot.md
 ("Shutdown pitfall"): rclpy's own signal handlers are off, SIGINT and SIGTERM set a flag that the
 spin loop checks, and the caller publishes zero before the node is destroyed."""
 
@@ -34,7 +34,7 @@ EXAMPLES = {
     "bool": "true or false",
     "double_array": "a double array, e.g. [0.0, 0.0, 0.0]",
 }
-# the robot's cmd_vel subscriber is reliable, depth 10 (ROBOT.md)
+# the robot's cmd_vel subscriber is reliable, depth 10 (docs/robot.md)
 CMD_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
@@ -128,7 +128,7 @@ class StopFlag:
 
 
 def init(args: list[str] | None) -> tuple[Context, StopFlag]:
-    """rclpy.init without rclpy's signal handlers (ROBOT.md), then ours."""
+    """rclpy.init without rclpy's signal handlers (docs/robot.md), then ours."""
     context = Context()
     rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
     return context, StopFlag()

@@ -25,10 +25,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lyapopt import require_x64
 from controllers.laws import GradientGains, bracket_coefficients, oscillating_input, reached
 from controllers.profiles import RobotProfile
 from controllers.robot import published
+from lyapopt import require_x64
 
 MODES = ("sampling", "continuous")
 

@@ -1,8 +1,8 @@
 """``lyapopt-tb3``: the controller node. Converts pose messages to goal-frame states, calls the
-shared control law (``law.make_update``, MATH.md section 2) and publishes saturated velocity
+shared control law (``law.make_update``, docs/math.md section 2) and publishes saturated velocity
 commands; logs every update (``trial``).
 
-Safety (ROBOT.md: the TurtleBot3 has no cmd_vel timeout, so the controller must stop it):
+Safety (docs/robot.md: the TurtleBot3 has no cmd_vel timeout, so the controller must stop it):
 zero while no pose has arrived, when the last valid pose is older than ``pose_timeout`` (resumes
 when poses return), once the goal tolerance is reached (for good), on SIGINT and SIGTERM, and on
 any exception in the loop. Poses with NaN or inf are rejected. Time is the node's clock only, so

@@ -1,9 +1,9 @@
 """The controller node's parameters: declarations (name, type, default, description, range) and
 their validation into a ``Config``. Pure Python: the node declares these with rclpy, the tests call
-``resolve`` directly. ROBOT.md says what the robot needs (stamped cmd_vel, QoS, pose sources).
+``resolve`` directly. docs/robot.md says what the robot needs (stamped cmd_vel, QoS, pose sources).
 
 A default of None means "declared without a value": the V file's ``controller`` section, or else
-the preset (MATH.md section 5), supplies it.
+the preset (docs/math.md section 5), supplies it.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from lyapopt.oscillation import check_k1_k2
 
 from .law import Law
 
-# distributions whose TurtleBot3 bring-up takes geometry_msgs/Twist (ROBOT.md); later ones take TwistStamped
+# distributions whose TurtleBot3 bring-up takes geometry_msgs/Twist (docs/robot.md); later ones take TwistStamped
 UNSTAMPED_DISTROS = ("dashing", "eloquent", "foxy", "galactic", "humble", "iron")
 DEFAULT_RATE_HZ = 500.0
 
@@ -50,7 +50,7 @@ PARAMETERS: tuple[Param, ...] = (
         "preset",
         "string",
         "P1",
-        "published parameter set used when spec is empty (MATH.md section 5)",
+        "published parameter set used when spec is empty (docs/math.md section 5)",
         "P1, P2, P3 or P4",
     ),
     Param(
@@ -150,7 +150,7 @@ class ParameterError(ValueError):
 
 
 def default_stamped(distro: str | None) -> bool:
-    """TwistStamped unless ROS_DISTRO names Humble or older (ROBOT.md). The pip wheels are Jazzy,
+    """TwistStamped unless ROS_DISTRO names Humble or older (docs/robot.md). The pip wheels are Jazzy,
     so an unset ROS_DISTRO means stamped."""
     return (distro or "jazzy").strip().lower() not in UNSTAMPED_DISTROS
 

@@ -1,4 +1,4 @@
-"""Candidate families and their registry (MATH.md sections 3 and 4)."""
+"""Candidate families and their registry (docs/math.md sections 3 and 4)."""
 
 from ._family import FAMILIES as FAMILIES
 from ._family import Family as Family

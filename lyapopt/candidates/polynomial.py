@@ -1,4 +1,4 @@
-"""Sum-of-squares candidate families: SOS polynomials and sum-of-squares networks (issue: optimize-V)."""
+"""Sum-of-squares candidate families: SOS polynomials and sum-of-squares networks."""
 
 from __future__ import annotations
 

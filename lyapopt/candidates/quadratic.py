@@ -18,7 +18,7 @@ def diagonal_matrix(params: Params) -> jax.Array:
 
 
 def diagonal_V(params: Params, x: jax.Array) -> jax.Array:
-    """V = c1 x1^2 + c2 x2^2 + c3 x3^2, c_i > 0 (the published table, MATH.md section 3)."""
+    """V = c1 x1^2 + c2 x2^2 + c3 x3^2, c_i > 0 (the published table, docs/math.md section 3)."""
     return params["c1"] * x[0] ** 2 + params["c2"] * x[1] ** 2 + params["c3"] * x[2] ** 2
 
 
@@ -29,7 +29,7 @@ def valpha_matrix(params: Params) -> jax.Array:
 
 
 def valpha_V(params: Params, x: jax.Array) -> jax.Array:
-    """V_alpha = alpha (x1^2 + x3^2) + x2^2 / alpha, alpha > 0 (MATH.md section 3)."""
+    """V_alpha = alpha (x1^2 + x3^2) + x2^2 / alpha, alpha > 0 (docs/math.md section 3)."""
     a = params["alpha"]
     return a * (x[0] ** 2 + x[2] ** 2) + x[1] ** 2 / a
 

@@ -66,7 +66,7 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--export-best",
         metavar="FILE",
-        help="closed loop: write the best candidate (EXPORT_RULE in the README) as a V file with a "
+        help="closed loop: write the best candidate (the rule in docs/commands.md) as a V file with a "
         "controller section",
     )
     add_problem_options(p)

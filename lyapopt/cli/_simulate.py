@@ -27,7 +27,7 @@ def add_parser(sub) -> None:
         "simulate",
         help="simulate the closed loop (presets P1..P4, a V file, or a baseline controller)",
         description="Simulate the unicycle in closed loop with exact integration under zero-order hold "
-        "at the controller period. Defaults: the published experiment (MATH.md section 5).",
+        "at the controller period. Defaults: the published experiment (docs/math.md section 5).",
     )
     p.add_argument("--preset", default="P1", help="P1..P4 (default P1)")
     p.add_argument("--mode", choices=("sampling", "continuous", "both"), default="both")

@@ -1,4 +1,4 @@
-"""``lyapopt table``: the published table of MATH.md section 3, recomputed."""
+"""``lyapopt table``: the published table of docs/math.md section 3, recomputed."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ def add_parser(sub) -> None:
         "table",
         help="recompute the published J_X table (X = [-1,1]^3, U = R^2, q = 2)",
         description="Recompute the published table of J_X[V] for V = c1 x1^2 + c2 x2^2 + c3 x3^2 "
-        "(MATH.md section 3) with an error estimate per row.",
+        "(docs/math.md section 3) with an error estimate per row.",
     )
     p.add_argument("--rule", default=DEFAULT_RULE, help=f"quadrature rule (default {DEFAULT_RULE})")
     add_format_options(p)

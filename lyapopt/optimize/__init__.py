@@ -1,4 +1,4 @@
-"""Well-posed search over positive-definite candidate families (MATH.md section 4)."""
+"""Well-posed search over positive-definite candidate families (docs/math.md section 4)."""
 
 from .parameterisation import Parameterisation as Parameterisation
 from .parameterisation import parameterise as parameterise

@@ -1,4 +1,4 @@
-"""The regularity constraint that makes the search well posed (MATH.md section 4).
+"""The regularity constraint that makes the search well posed (docs/math.md section 4).
 
 For every family the constraint is a bound on the *condition* of V relative to ||x||^2 on X:
 
@@ -88,7 +88,7 @@ def constraint_method(family: Family, per_axis: int, n: int) -> str:
 def measured_constraint(
     family: Family, params: Params, domain: Box, kappa_max: float | None = None, per_axis: int = 41
 ) -> dict:
-    """The V file's ``constraint`` object for given parameters, as measured (MATH.md section 4):
+    """The V file's ``constraint`` object for given parameters, as measured (docs/math.md section 4):
     exact eigenvalues of P for quadratic families, else V/||x||^2 on a ``per_axis`` grid of X,
     2048 points at |x| = 1e-3 and the Hessian at 0. Without ``kappa_max`` the bound is the
     measured kappa itself (no bound was imposed)."""

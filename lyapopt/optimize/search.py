@@ -1,4 +1,4 @@
-"""Gradient search for a V of low J_X under the regularity constraint (MATH.md section 4).
+"""Gradient search for a V of low J_X under the regularity constraint (docs/math.md section 4).
 
     minimise  J_train(V_theta) + w * max(0, log kappa(V_theta) - log(margin * kappa_max))^2
 

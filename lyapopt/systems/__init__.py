@@ -1,4 +1,4 @@
-"""Driftless control-affine systems and their registry (MATH.md section 1)."""
+"""Driftless control-affine systems and their registry (docs/math.md section 1)."""
 
 from ..errors import InputError
 from ._base import ControlAffineSystem as ControlAffineSystem

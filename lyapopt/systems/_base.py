@@ -1,4 +1,4 @@
-"""Driftless control-affine systems dx/dt = sum_i u_i f_i(x) (MATH.md section 1)."""
+"""Driftless control-affine systems dx/dt = sum_i u_i f_i(x) (docs/math.md section 1)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ VectorField = Callable[[jax.Array], jax.Array]  # x: (n,) -> (n,)
 
 
 def lie_bracket(f: VectorField, g: VectorField) -> VectorField:
-    """[f, g](x) = Dg(x) f(x) - Df(x) g(x), the convention of MATH.md section 1.
+    """[f, g](x) = Dg(x) f(x) - Df(x) g(x), the convention of docs/math.md section 1.
 
     Jacobians come from ``jax.jacfwd``; the result is again a vector field.
     """
@@ -57,12 +57,12 @@ class ControlAffineSystem:
         return tuple(lie_bracket(self.fields[i], self.fields[j]) for i, j in self.brackets)
 
     def extended_matrix(self, x: jax.Array) -> jax.Array:
-        """F(x) = (f_1, ..., f_m, [f_i, f_j], ...)(x) (MATH.md section 1), shape (n, m + #brackets)."""
+        """F(x) = (f_1, ..., f_m, [f_i, f_j], ...)(x) (docs/math.md section 1), shape (n, m + #brackets)."""
         cols = [f(x) for f in self.fields] + [b(x) for b in self.bracket_fields()]
         return jnp.stack(cols, axis=-1)
 
     def rho(self, x: jax.Array, p: jax.Array) -> jax.Array:
-        """rho(x, p) = inf_{u in R^m} ||F_m(x) u + p|| = ||(I - F_m F_m^+) p|| (MATH.md section 3).
+        """rho(x, p) = inf_{u in R^m} ||F_m(x) u + p|| = ||(I - F_m F_m^+) p|| (docs/math.md section 3).
 
         General form: the length of the component of p normal to span{f_i(x)}.
         Subclasses may override this with a closed form that must agree with
