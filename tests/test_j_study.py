@@ -1,0 +1,72 @@
+"""benchmarks/j_vs_closed_loop.py: the rank-correlation helpers and the modified functionals."""
+
+import importlib.util
+import math
+import os
+
+import numpy as np
+import pytest
+
+from lyapopt.inputs import BoxInputs, DiffDrive
+
+_PATH = os.path.join(os.path.dirname(__file__), os.pardir, "benchmarks", "j_vs_closed_loop.py")
+_spec = importlib.util.spec_from_file_location("j_vs_closed_loop", _PATH)
+study = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(study)
+
+
+def test_ranks_inf_last_and_ties_averaged():
+    r = study.ranks(np.array([3.0, np.inf, 1.0, np.inf, 3.0]))
+    np.testing.assert_array_equal(r, [2.5, 4.5, 1.0, 4.5, 2.5])
+    with pytest.raises(ValueError):
+        study.ranks(np.array([1.0, np.nan]))
+
+
+def test_spearman():
+    # a non-converged candidate (inf) counts as the slowest
+    assert study.spearman([0.1, 0.2, 0.3], [1.0, 5.0, np.inf]) == pytest.approx(1.0)
+    assert study.spearman([0.1, 0.2, 0.3], [np.inf, 5.0, 1.0]) == pytest.approx(-1.0)
+    # ties: ranks (1, 2.5, 2.5) against (1, 2, 3): rho = 0.866...
+    assert study.spearman([1.0, 2.0, 3.0], [1.0, np.inf, np.inf]) == pytest.approx(math.sqrt(3) / 2)
+    # all runs failed: nothing to rank
+    assert study.spearman([1.0, 2.0, 3.0], [np.inf, np.inf, np.inf]) is None
+
+
+def _diag(*c):
+    return np.diag(np.array(c, dtype=float))[None]
+
+
+def test_j_bounded_scaled_reduces_to_j_x():
+    """With a bound no gradient reaches, J_U^gamma is J_X; V_1 gives exactly 1/3 (docs/math.md section 3)."""
+    P = np.concatenate([_diag(1, 1, 1), _diag(2, 1, 1)])
+    jx = study.j_x(P, n=16).value
+    np.testing.assert_allclose(jx, [1 / 3, 0.3056330046], atol=1e-5)
+    loose = study.j_bounded_scaled(P, 0.05, BoxInputs((1e3, 1e3)), n=16)
+    np.testing.assert_allclose(loose.value, jx, atol=1e-9)
+    wide = study.j_bounded_scaled(P, 0.05, DiffDrive(1e3, 0.16), n=16)
+    np.testing.assert_allclose(wide.value, jx, atol=1e-9)
+
+
+def test_j_bounded_scaled_saturates_towards_one():
+    """gamma grad V far outside U: almost none of the flow can be followed, J_U^gamma -> 1."""
+    huge = study.j_bounded_scaled(_diag(1, 1, 1), 1e4, DiffDrive(0.2, 0.16), n=8).value[0]
+    assert 0.99 < huge <= 1.0
+    # and it never lies below J_X (a smaller U can only increase the infimum)
+    mid = study.j_bounded_scaled(_diag(1, 1, 1), 0.5, DiffDrive(0.2, 0.16), n=8).value[0]
+    assert 1 / 3 - 1e-9 <= mid <= huge
+
+
+def test_slowest_descent_closed_form():
+    """T_slow = max of x^T P x / (4 x^T P^2 x) = 1 / (4 lambda_min): exactly 1 / (4 c) for P = c I,
+    and within a few per cent (the nodes miss the eigenvector) for a diagonal P."""
+    T = study.slowest_descent(np.concatenate([_diag(1, 1, 1), _diag(2, 2, 2), _diag(1.5, 0.5, 1.0)]), n=16)
+    np.testing.assert_allclose(T[:2], [0.25, 0.125], rtol=1e-12)
+    assert 0.5 * 0.95 < T[2] <= 0.5
+
+
+def test_candidates_normalised():
+    P, labels = study.sample_candidates(3, 3, 2, seed=1)
+    assert len(P) == 8 and labels.count("valpha") == 2
+    np.testing.assert_allclose(np.trace(P, axis1=1, axis2=2), 3.0)
+    assert np.all(np.linalg.eigvalsh(P) > 0)
+    np.testing.assert_allclose(P[3], np.eye(3))  # V_1 is the first quadratic
