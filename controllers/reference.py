@@ -22,14 +22,14 @@ from typing import Any
 
 import numpy as np
 
+from .laws import wrap
 from .profiles import RobotProfile
 
 ARRIVED = 1e-12  # m: a start this close to the goal position needs rotation only
 
 
-def wrap(angle: np.ndarray) -> np.ndarray:
-    """Angle wrapped to (-pi, pi] (pi stays pi)."""
-    return np.arctan2(np.sin(angle), np.cos(angle))
+def _wrap(angle):
+    return wrap(angle, np)
 
 
 def nominal_limits(profile: RobotProfile) -> tuple[float, float]:
@@ -86,23 +86,23 @@ def rotate_drive_rotate(starts: np.ndarray, v_max: float, omega_max: float) -> d
 
     With D = sqrt(x^2 + y^2) and phi = atan2(-y, -x) the bearing of the goal seen from the start:
 
-        forward:  t_f = (|wrap(phi - theta)| + |wrap(phi)|) / omega_max + D / v_max
-        reverse:  t_r = (|wrap(phi + pi - theta)| + |wrap(phi + pi)|) / omega_max + D / v_max
+        forward:  t_f = (|_wrap(phi - theta)| + |_wrap(phi)|) / omega_max + D / v_max
+        reverse:  t_r = (|_wrap(phi + pi - theta)| + |_wrap(phi + pi)|) / omega_max + D / v_max
         t = min(t_f, t_r)
 
     (turn to face the goal, or away from it, by the shorter way round; drive; turn to heading 0).
-    At the goal position (D <= ARRIVED, where phi is meaningless) the rotation is |wrap(theta)| and
-    t = |wrap(theta)| / omega_max + D / v_max.
+    At the goal position (D <= ARRIVED, where phi is meaningless) the rotation is |_wrap(theta)| and
+    t = |_wrap(theta)| / omega_max + D / v_max.
 
     Returns arrays of shape (S,): ``time`` (s), ``reverse`` (bool, the reverse plan is the faster
     one), ``rotation`` (rad, the plan's total in-place rotation) and ``distance`` (m).
     """
     d, phi, theta = _polar(starts)
     arrived = d <= ARRIVED
-    rot_f = np.abs(wrap(phi - theta)) + np.abs(wrap(phi))
-    rot_r = np.abs(wrap(phi + np.pi - theta)) + np.abs(wrap(phi + np.pi))
+    rot_f = np.abs(_wrap(phi - theta)) + np.abs(_wrap(phi))
+    rot_r = np.abs(_wrap(phi + np.pi - theta)) + np.abs(_wrap(phi + np.pi))
     reverse = rot_r < rot_f
-    rotation = np.where(arrived, np.abs(wrap(theta)), np.minimum(rot_f, rot_r))
+    rotation = np.where(arrived, np.abs(_wrap(theta)), np.minimum(rot_f, rot_r))
     time = rotation / omega_max + d / v_max
     return {"time": time, "reverse": reverse & ~arrived, "rotation": rotation, "distance": d}
 
@@ -139,7 +139,7 @@ def speed_bounds(profile: RobotProfile) -> dict[str, float]:
 def lower_bound(starts: np.ndarray, profile: RobotProfile) -> np.ndarray:
     """A time no path of the robot from the start to (0, 0, 0) can beat, shape (S,), s.
 
-    Claim. Let D = sqrt(x^2 + y^2), A = |wrap(theta)|, and v_b, omega_b, W as in
+    Claim. Let D = sqrt(x^2 + y^2), A = |_wrap(theta)|, and v_b, omega_b, W as in
     :func:`speed_bounds`, s_l, s_a the profile's linear and angular scales. Every motion from
     (x, y, theta) to (0, 0, 0) takes at least
 
@@ -149,7 +149,7 @@ def lower_bound(starts: np.ndarray, profile: RobotProfile) -> np.ndarray:
     goal (any path: curves, cusps, reversing). (i) The position moves at speed |v|, so its path
     length is at least the straight distance: int_0^T |v| dt >= D. (ii) The heading changes at rate
     omega and must end at 0, i.e. int_0^T omega dt = -theta + 2 pi k for some integer k, hence
-    int_0^T |omega| dt >= min_k |theta - 2 pi k| = |wrap(theta)| = A. (iii) |v| <= v_b and
+    int_0^T |omega| dt >= min_k |theta - 2 pi k| = |_wrap(theta)| = A. (iii) |v| <= v_b and
     |omega| <= omega_b pointwise give T v_b >= D and T omega_b >= A. (iv) The diamond
     |v| / s_l + (d/2) |omega| / s_a <= W, integrated, gives T W >= D / s_l + (d/2) A / s_a.
     T is at least each of the three, hence at least their maximum.
@@ -162,7 +162,7 @@ def lower_bound(starts: np.ndarray, profile: RobotProfile) -> np.ndarray:
     """
     d, _, theta = _polar(starts)
     b = speed_bounds(profile)
-    a = np.abs(wrap(theta))
+    a = np.abs(_wrap(theta))
     t = np.maximum(d / b["v"], a / b["omega"])
     if math.isfinite(b["wheel_limit"]):
         diamond = (d / profile.linear_scale + 0.5 * profile.separation * a / profile.angular_scale) / b["wheel_limit"]

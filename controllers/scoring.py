@@ -6,15 +6,21 @@ import numpy as np
 
 from .laws import GradientGains
 from .presets import Preset
+from .reference import ratio_summary, reference_times
 from .simulator import Settings, simulate
 from .starts import ring_starts as ring_starts
 
 
-def summarize_runs(t_conv, chattering, max_u1, max_u2) -> dict:
+def summarize_runs(t_conv, chattering, max_u1, max_u2, reference=None) -> dict:
     """One candidate's runs (arrays over its starts): converged count, median and worst t_conv
-    (inf when a start does not converge), median chattering, largest applied inputs. The summary
-    that ``score --closed-loop`` and ``tune``'s report print."""
+    (inf when a start does not converge), median chattering, largest applied inputs, and with
+    ``reference`` (the time reference per start, :mod:`controllers.reference`) the median and worst
+    of t_conv / reference. The summary that ``score --closed-loop`` and ``tune``'s report print."""
     t = np.asarray(t_conv, dtype=float)
+    ratio = {}
+    if reference is not None:
+        r = ratio_summary(t, reference)
+        ratio = {"median_ratio": float(r["median_ratio"]), "worst_ratio": float(r["worst_ratio"])}
     return {
         "converged": int(np.isfinite(t).sum()),
         "starts": int(t.size),
@@ -23,6 +29,7 @@ def summarize_runs(t_conv, chattering, max_u1, max_u2) -> dict:
         "chattering": float(np.median(chattering)),
         "max_u1": float(np.max(max_u1)),
         "max_u2": float(np.max(max_u2)),
+        **ratio,
     }
 
 def closed_loop_scores(V, params: dict, preset: Preset, settings: Settings, starts: np.ndarray) -> list[dict]:
@@ -35,7 +42,9 @@ def closed_loop_scores(V, params: dict, preset: Preset, settings: Settings, star
     gains = GradientGains(preset.gamma, preset.k1, preset.k2, preset.omega)
     m, _ = simulate(settings, x0, V=V, v_params=tiled, gains=gains, shard=True)
     per = {k: np.asarray(getattr(m, k)).reshape(count, n) for k in ("t_conv", "chattering", "max_u1", "max_u2")}
-    return [summarize_runs(*(per[k][c] for k in ("t_conv", "chattering", "max_u1", "max_u2"))) for c in range(count)]
+    reference = reference_times(starts, settings.robot)["rotate_drive_rotate"]
+    keys = ("t_conv", "chattering", "max_u1", "max_u2")
+    return [summarize_runs(*(per[k][c] for k in keys), reference=reference) for c in range(count)]
 
 
 def pareto_mask(points: np.ndarray) -> np.ndarray:

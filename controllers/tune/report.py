@@ -21,6 +21,7 @@ from lyapopt.problem import Problem
 from ..laws import AicardiGains, AstolfiGains
 from ..presets import PRESETS, Preset
 from ..profiles import IDEAL, RobotProfile
+from ..reference import reference_times
 from ..scoring import summarize_runs
 from ..simulator import simulate
 from .objective import Objective, evaluate, field_robot
@@ -66,7 +67,9 @@ def _summary(
 
 def _row(name, model, mode, objective: Objective, t, chattering, max_u1, max_u2) -> dict[str, Any]:
     head = {"config": name, "model": model, "robot": objective.robot.name, "mode": mode}
-    return {**head, "tol_position": objective.tol_position, **summarize_runs(t, chattering, max_u1, max_u2)}
+    reference = reference_times(objective.starts, objective.robot)["rotate_drive_rotate"]
+    summary = summarize_runs(t, chattering, max_u1, max_u2, reference=reference)
+    return {**head, "tol_position": objective.tol_position, **summary}
 
 
 def baseline_row(name: str, model: str, objective: Objective, horizon: float) -> dict[str, Any]:

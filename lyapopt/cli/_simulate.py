@@ -49,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
     from controllers.laws import AicardiGains, AstolfiGains, check_gradient_gains
     from controllers.plots import plot_runs
     from controllers.profiles import controller_profile
+    from controllers.reference import ratios, reference_times
     from controllers.simulator import Metrics, block_for
 
     for path, what in ((args.plot, "--plot"), (args.csv, "--csv"), (args.out, "--out")):
@@ -110,6 +111,8 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
         )
         m = {k: float(np.asarray(v)[0]) for k, v in metrics._asdict().items()}
+        t_ref = float(reference_times(np.array([x0]), robot)["rotate_drive_rotate"][0])
+        m["t_reference"], m["ratio"] = t_ref, float(ratios(m["t_conv"], t_ref))
         rows.append(
             {
                 "preset": preset.name if not args.vfile else args.vfile,
@@ -132,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
             for mode, t, x, u_raw, u in logs:
                 for i in range(len(t)):
                     w.writerow([mode, f"{t[i]:.6f}", *(f"{v:.9g}" for v in (*x[i], *u_raw[i], *u[i]))])
-    keys = ["preset", "mode", "controller", "robot", *Metrics._fields]
+    keys = ["preset", "mode", "controller", "robot", *Metrics._fields, "t_reference", "ratio"]
     if args.format == "json":
         emit(render(json_safe([{k: r[k] for k in keys} for r in rows]), "json"), args.out)
     else:

@@ -35,6 +35,8 @@ REPORT_COLUMNS = (
     "starts",
     "median_t_conv",
     "worst_t_conv",
+    "median_ratio",
+    "worst_ratio",
     "chattering",
     "max_u1",
     "max_u2",
