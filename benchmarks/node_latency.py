@@ -23,7 +23,7 @@ import tempfile
 import time
 
 import numpy as np
-from lyapopt_tb3 import trial
+from controllers import trial
 from lyapopt_tb3.harness import NODE, Driver, Process, isolate
 
 

@@ -11,6 +11,12 @@ import jax.numpy as jnp
 from .profiles import RobotProfile
 
 
+def _trunc(x: jax.Array) -> jax.Array:
+    """jnp.trunc with the gradient of the identity (straight through): the same values (trunc(x) - x
+    is exact in float64 for |x| < 2**52), so that ``identify`` can differentiate a replay through
+    the driver's truncation and the wheel quantum; nothing else differentiates through the robot."""
+    return x + jax.lax.stop_gradient(jnp.trunc(x) - x)
+
 
 def unicycle_step(x: jax.Array, u: jax.Array, h: jax.Array) -> jax.Array:
     """Exact solution after time h with u constant (docs/math.md section 2); straight line as u_2 -> 0.
@@ -95,7 +101,7 @@ def published(u: jax.Array, profile: RobotProfile) -> jax.Array:
 def truncate_command(u: jax.Array, step: float = 0.01) -> jax.Array:
     """int32(u / step) * step: the TurtleBot3 driver's truncation toward zero (docs/robot.md);
     multiplied by 1 / step as the driver does (int32(v * 100) for step 0.01)."""
-    return jnp.trunc(u * (1.0 / step)) * step
+    return _trunc(u * (1.0 / step)) * step
 
 
 def wheel_commands(u: jax.Array, profile: RobotProfile) -> jax.Array:
@@ -111,7 +117,7 @@ def wheel_commands(u: jax.Array, profile: RobotProfile) -> jax.Array:
         units = wheels * (1.0 / q)
         if lim is not None:
             units = jnp.clip(units, -lim / q, lim / q)
-        wheels = jnp.trunc(units) * q
+        wheels = _trunc(units) * q
     elif lim is not None:
         wheels = jnp.clip(wheels, -lim, lim)
     if profile.dead_zone > 0:
@@ -143,9 +149,14 @@ def works_per_wheel(profile: RobotProfile) -> bool:
     )
 
 
+def _is_one(value) -> bool:
+    """value == 1 for a Python number; False for a traced value (``identify`` fits the scales)."""
+    return isinstance(value, (int, float)) and value == 1.0
+
+
 def scaled(u: jax.Array, profile: RobotProfile) -> jax.Array:
     """(linear_scale u_1, angular_scale u_2)."""
-    if profile.linear_scale == 1.0 and profile.angular_scale == 1.0:
+    if _is_one(profile.linear_scale) and _is_one(profile.angular_scale):
         return u
     return jnp.stack([profile.linear_scale * u[0], profile.angular_scale * u[1]])
 

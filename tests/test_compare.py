@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 import pytest
-from lyapopt_tb3 import trial
+from controllers import trial
 from lyapopt_tb3.harness import NODE, SIM, Driver, Process, domain_id, isolate
 
 os.environ["ROS_DOMAIN_ID"] = str(domain_id())

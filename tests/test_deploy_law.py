@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from lyapopt_tb3 import convert, trial
+from controllers import trial
+from lyapopt_tb3 import convert
 from lyapopt_tb3.law import Law, LawState, make_update
 from lyapopt_tb3.params import PARAMETERS, ParameterError, default_stamped, resolve
 

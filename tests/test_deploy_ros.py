@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from lyapopt_tb3 import trial
+from controllers import trial
 from lyapopt_tb3.harness import NODE, SIM, Driver, Process, domain_id, isolate
 
 os.environ["ROS_DOMAIN_ID"] = str(domain_id())  # one domain per test run, before rclpy starts

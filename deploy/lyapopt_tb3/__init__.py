@@ -1,6 +1,7 @@
-"""lyapopt on a TurtleBot3 (ROBOT.md): the rclpy controller node ``lyapopt-tb3`` (``node``), the
-simulated Burger ``lyapopt-tb3-sim`` (``sim``) and the trial logs (``trial``).
+"""lyapopt on a TurtleBot3 (ROBOT.md): the rclpy controller node ``lyapopt-tb3`` (``node``) and the
+simulated Burger ``lyapopt-tb3-sim`` (``sim``). The trial logs and the recordings readers are
+``controllers.trial`` and ``controllers.recordings`` (no ROS).
 
-Only ``node``, ``sim``, ``_ros`` and ``harness`` import rclpy; ``law``, ``params``, ``convert`` and
-``trial`` are plain Python/JAX, so ``lyapopt compare`` reads logs without ROS.
+Only ``node``, ``sim``, ``_ros`` and ``harness`` import rclpy; ``law``, ``params`` and ``convert``
+are plain Python/JAX, so ``lyapopt compare`` reads logs without ROS.
 """

@@ -23,7 +23,9 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
-from . import _ros, trial
+from controllers import trial
+
+from . import _ros
 from .convert import goal_state, valid_pose, yaw_from_quaternion
 from .params import PARAMETERS, Config, ParameterError, resolve
 

@@ -69,7 +69,7 @@ def add_parser(sub) -> None:
 
 
 def _csv_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
-    from lyapopt_tb3 import trial
+    from controllers import trial
 
     try:
         log = trial.read_trial(args.log)
@@ -104,7 +104,8 @@ def _bag_config(args) -> dict[str, Any]:
 
 def _bag_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
     """States from the poses, in goal coordinates; t = 0 at the first non-zero command."""
-    from lyapopt_tb3 import bag, trial
+    from controllers import trial
+    from lyapopt_tb3 import bag
     from lyapopt_tb3.convert import goal_state
 
     config = _bag_config(args)

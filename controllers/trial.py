@@ -1,7 +1,8 @@
 """Trial logs: one CSV per trial (one row per controller update) and a JSON summary, and the
 closed-loop metrics of ``controllers.simulator.Metrics`` computed from logged updates.
 
-No rclpy here: ``lyapopt compare`` reads these files without ROS.
+No rclpy here (``controllers`` never imports it): ``lyapopt compare`` and ``identify`` read these
+files without ROS.
 
 CSV layout: a first line ``# lyapopt-tb3 trial {json}`` with the resolved parameters
 (``params.Config.to_json``), then a header row and the rows of ``COLUMNS``: t (s since the
