@@ -49,6 +49,7 @@ class Problem(NamedTuple):
     tau: np.ndarray  # (N,) pose times
     pose: np.ndarray  # (N, 3), yaw unwrapped
     window: float
+    u_raw: np.ndarray  # (M, 2) as recorded
 
 
 class Fit(NamedTuple):
@@ -103,7 +104,7 @@ def prepare(rec: Recording, profile: RobotProfile, step: float = 0.004, window: 
     n = int(math.ceil((tau[-1] - t0) / step)) + 1
     if n > 2_000_000:
         raise InputError(f"the recording is {tau[-1]:.0f} s long: {n} replay steps of {step:g} s are too many")
-    return Problem(ref, step, t0, n, t_cmd, u, tau, pose, window)
+    return Problem(ref, step, t0, n, t_cmd, u, tau, pose, window, np.asarray(rec.u, float))
 
 
 def window_anchors(prob: Problem) -> np.ndarray:
@@ -224,7 +225,7 @@ def unmoved(prob: Problem, v_fit: np.ndarray, latency: float) -> dict[str, float
     moving = (speed >= STILL_SPEED) | (turn >= STILL_TURN)
     start = prob.t_cmd + latency
     stop = np.append(prob.t_cmd[1:], tau[-1]) + latency
-    nonzero = (np.abs(prob.u[:, 0]) >= ZERO_COMMAND) | (np.abs(prob.u[:, 1]) >= ZERO_COMMAND)
+    nonzero = (np.abs(prob.u_raw[:, 0]) >= ZERO_COMMAND) | (np.abs(prob.u_raw[:, 1]) >= ZERO_COMMAND)
     count, time, explained = 0, 0.0, 0
     for i in np.flatnonzero(nonzero & (start >= tau[0]) & (stop <= tau[-1]) & (stop > start)):
         lo = max(int(np.searchsorted(tau, start[i], side="right")) - 1, 0)

@@ -144,3 +144,32 @@ def test_compare_rejects_what_it_cannot_read(tmp_path, recorded, capsys):
     assert "not a lyapopt-tb3 trial log" in err[0]
     assert "--cmd-topic: the bag has no topic '/nothing'" in err[1]
     assert "--rate-hz must be in [1, 10000]" in err[2]
+
+
+@pytest.mark.ros
+def test_compare_a_third_party_gazebo_recording_draws_and_measures_the_real_path(tmp_path):
+    """Teleop-like Twist commands at 5 Hz of up to 0.6 m/s (recording time only), odometry at
+    29 Hz stamped in simulated time, a topic of a type with no definition, as a bare .mcap: the
+    real path is the robot's 6 m, and the deviation from the re-simulated P1 is not 0."""
+    import shutil
+
+    from controllers.identify import replay_recording
+    from controllers.profiles import IDEAL
+    from controllers.recordings import Recording
+    from test_identify import write_bag
+
+    rng = np.random.default_rng(3)
+    t_cmd = np.arange(0.0, 14.0, 0.2)
+    u = np.stack([rng.uniform(0.3, 0.6, t_cmd.size), rng.uniform(-0.8, 0.8, t_cmd.size)], axis=1)
+    t_pose = np.arange(0.0, 14.0, 1 / 29)
+    tc, tp = (t_cmd * 1e9).astype(np.int64) + 5_000_000, (t_pose * 1e9).astype(np.int64)
+    fast = IDEAL.replace(max_linear=1.0)
+    pose = replay_recording(fast, tc, u, tp, (1.0, 2.0, 0.3))
+    write_bag(tmp_path / "gz", Recording("x", "/odom", tp, pose, "/cmd_vel", tc, u), stamped=False, log_offset=1_700_000_000 * 10**9)
+    bare = tmp_path / "gazebo.mcap"
+    shutil.copy(next((tmp_path / "gz").glob("*.mcap")), bare)
+    doc = _compare([str(bare), "--plot", str(tmp_path / "gz.png")], tmp_path / "gz.json")
+    assert doc["real"]["path_length"] == pytest.approx(float(np.sum(np.abs(u[:-1, 0]) * 0.2)), rel=0.02)
+    assert doc["real"]["path_length"] > 5.5
+    assert doc["deviation"]["max_m"] > 0.5 and doc["deviation"]["rms_m"] > 0.1
+    assert (tmp_path / "gz.png").stat().st_size > 20_000

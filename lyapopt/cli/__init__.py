@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from . import _compare, _optimize, _score, _simulate, _table, _tune
+from . import _compare, _identify, _optimize, _score, _simulate, _table, _tune
 from ._common import CLIError, Parser
 
 COMMANDS = {
@@ -13,6 +13,7 @@ COMMANDS = {
     "score": _score,
     "simulate": _simulate,
     "compare": _compare,
+    "identify": _identify,
     "tune": _tune,
 }
 

@@ -53,7 +53,7 @@ def add_parser(sub) -> None:
         "simulated metrics side by side. A CSV of lyapopt-tb3 carries its parameters; for a rosbag2 "
         "recording give them with --preset or --V and --rate-hz (the node's defaults otherwise).",
     )
-    p.add_argument("log", help="trial CSV of lyapopt-tb3, or a rosbag2 folder / .mcap file")
+    p.add_argument("log", help="trial CSV of lyapopt-tb3, a rosbag2 folder, or a .mcap / .db3 file (no metadata.yaml needed)")
     p.add_argument("--preset", help="P1..P4 (rosbag2 input; default P1)")
     p.add_argument("--V", dest="vfile", help="V file (rosbag2 input): its controller section sets the gains")
     p.add_argument("--mode", choices=("sampling", "continuous"), help="override the trial's mode")
@@ -105,11 +105,11 @@ def _bag_config(args) -> dict[str, Any]:
 def _bag_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
     """States from the poses, in goal coordinates; t = 0 at the first non-zero command."""
     from controllers import trial
-    from lyapopt_tb3 import bag
+    from controllers.recordings import read_bag
     from lyapopt_tb3.convert import goal_state
 
     config = _bag_config(args)
-    rec = bag.read_bag(args.log, args.pose_topic, args.cmd_topic)
+    rec = read_bag(args.log, args.pose_topic, args.cmd_topic)
     # the trial starts at the first non-zero command for which the bag has a pose
     moving = np.flatnonzero(np.any(rec.u != 0, axis=1) & (rec.t_cmd >= rec.t_pose[0]))
     if moving.size == 0:
@@ -121,6 +121,9 @@ def _bag_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
     # from the last pose before the first command to the last command (then the node stopped)
     start = int(np.searchsorted(rec.t_pose, t0, side="right")) - 1
     stop = int(np.searchsorted(rec.t_pose, rec.t_cmd[-1], side="right"))
+    stop = max(stop, min(start + 2, len(rec.t_pose)))  # never less than a path
+    if stop - start < 2:
+        raise CLIError(f"{args.log}: fewer than 2 poses on {rec.pose_topic} from the first command on: no path to compare")
     t_x = (rec.t_pose[start:stop] - t0) * 1e-9
     x = x[start:stop]
     t_x[0] = 0.0  # the last pose before the first command is the start
@@ -183,12 +186,15 @@ def resimulate(
 
 
 def deviation(real: Run, sim: Run) -> dict[str, float]:
-    """Distance between the real and the simulated position at the real pose times (m)."""
-    t = real.t_x[real.t_x <= sim.t_x[-1]]
+    """Distance between the real and the simulated position at the real pose times (m): the
+    simulation, which starts from the real start in the goal frame, interpolated at each real
+    pose time up to the end of both."""
+    keep = (real.t_x >= sim.t_x[0]) & (real.t_x <= sim.t_x[-1])
+    t = real.t_x[keep]
     if t.size == 0:
         return {"max_m": math.nan, "rms_m": math.nan}
     xs = np.stack([np.interp(t, sim.t_x, sim.x[:, i]) for i in range(2)], axis=1)
-    d = np.hypot(*(real.x[: t.size, :2] - xs).T)
+    d = np.hypot(*(real.x[keep, :2] - xs).T)
     return {"max_m": float(d.max()), "rms_m": float(np.sqrt(np.mean(d**2)))}
 
 
@@ -239,7 +245,7 @@ def run(args: argparse.Namespace) -> int:
 
     for path, what in ((args.plot, "--plot"), (args.out, "--out")):
         check_writable(path, what)
-    from lyapopt_tb3.bag import is_bag
+    from controllers.recordings import is_bag
 
     kind = "rosbag2" if is_bag(args.log) else "csv"
     config, real, real_metrics = _bag_trial(args) if kind == "rosbag2" else _csv_trial(args)

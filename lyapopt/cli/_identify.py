@@ -1,0 +1,127 @@
+"""``lyapopt identify``: fit a robot profile to a recorded run (docs/identify.md). The recorded
+command stream is replayed open loop through the profile and the chosen fields are fitted to the
+recorded poses over re-anchored windows (``controllers.identify``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+import numpy as np
+
+from ._common import CLIError, add_robot_options, check_writable, emit, parse_float, render, robot_from_args
+
+KEYS = ("rms_error_m", "max_error_m", "baseline_rms_error_m", "duration_s", "commands", "poses")
+
+
+def add_parser(sub) -> None:
+    from controllers.identify import FIELDS
+
+    p = sub.add_parser(
+        "identify",
+        help="fit a robot profile to a recording (trial CSV, rosbag2 folder or .mcap)",
+        description="Replay the recorded commands open loop through a robot profile and fit its "
+        "command latency, wheel limit, wheel acceleration and scales to the recorded poses, over "
+        "windows each restarted from the recorded pose at its start (docs/identify.md).",
+    )
+    p.add_argument("recording", help="trial CSV of lyapopt-tb3, a rosbag2 folder, or a .mcap / .db3 file")
+    p.add_argument("--pose-topic", help="the Odometry or PoseStamped topic (default: the only one)")
+    p.add_argument("--cmd-topic", help="the Twist or TwistStamped topic (default: the only one)")
+    p.add_argument("--fit", default=",".join(FIELDS), help=f"fields to fit, comma-separated (default {','.join(FIELDS)})")
+    p.add_argument("--window", default="1.5", help="s, length of the re-anchored windows (default 1.5)")
+    p.add_argument("--step", default="0.004", help="s, replay step (default 0.004)")
+    p.add_argument("--heading-weight", default="0.1", help="m/rad, weight of the heading residual (default 0.1)")
+    add_robot_options(p, noise=False, default_text="burger")
+    p.add_argument("--format", choices=("table", "json"), default="table")
+    p.add_argument("--out", help="write the fitted profile (JSON, schema lyapopt.robot/1) to this file")
+    p.add_argument("--plot", help="PNG: recorded and replayed paths, position error over time")
+
+
+def _positive(text: str, what: str, hi: float) -> float:
+    v = parse_float(text, what)
+    if not (0 < v <= hi):
+        raise CLIError(f"{what} must be in (0, {hi:g}], got {v:g}")
+    return v
+
+
+def plot_identify(path: str, fit, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = fit.plot
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
+    ax = axes[0]
+    ax.plot(d["pose"][:, 0], d["pose"][:, 1], lw=1.2, label="recorded")
+    ax.plot(d["whole"][:, 0], d["whole"][:, 1], "--", lw=0.9, label="replayed, fitted")
+    ax.plot(d["baseline_whole"][:, 0], d["baseline_whole"][:, 1], ":", lw=0.9, label="replayed, unfitted")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax = axes[1]
+    c = d["counted"]
+    ax.plot(d["tau"][c], d["window_error"][c] * 1000, lw=0.8, label="fitted (windows)")
+    ax.plot(d["tau"][c], d["baseline_window_error"][c] * 1000, lw=0.8, alpha=0.7, label="unfitted (windows)")
+    whole = np.hypot(*(d["whole"][:, :2] - d["pose"][:, :2]).T)
+    ax.plot(d["tau"], whole * 1000, lw=0.8, label="fitted (whole recording)")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("position error (mm)")
+    ax.legend(fontsize=8)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    from controllers import profiles
+    from controllers.identify import identify, parse_fields
+    from controllers.recordings import read_recording
+
+    for path, what in ((args.plot, "--plot"), (args.out, "--out")):
+        check_writable(path, what)
+    fields = parse_fields(args.fit)
+    window = _positive(args.window, "--window", 600.0)
+    step = _positive(args.step, "--step", 0.1)
+    weight = parse_float(args.heading_weight, "--heading-weight")
+    if weight < 0:
+        raise CLIError(f"--heading-weight must be >= 0, got {weight:g}")
+    base = robot_from_args(args)
+    rec = read_recording(args.recording, args.pose_topic, args.cmd_topic)
+    fit = identify(rec, base, fields, step=step, window=window, heading_weight=weight)
+    if args.out:
+        profiles.save(fit.profile, args.out)
+    if args.plot:
+        plot_identify(args.plot, fit, f"{args.recording}: {fit.profile.name}")
+    r = fit.report
+    if args.format == "json":
+        doc = {"profile": fit.profile.to_json(), **{k: r[k] for k in KEYS}}
+        doc.update({k: v for k, v in r.items() if k not in doc})
+        doc["recording"] = {"path": args.recording, "kind": rec.kind, "pose_topic": rec.pose_topic, "cmd_topic": rec.cmd_topic, "clock": rec.clock, "skipped": [list(s) for s in rec.skipped]}
+        print(json.dumps(doc, indent=2, default=float))
+        return 0
+    rows = []
+    for f in fields:
+        start = getattr(base, f)
+        rows.append({"field": f, "start": "none" if start is None else start, "fitted": fit.values[f], "stderr": fit.stderr[f]})
+    head = (
+        f"{args.recording} ({rec.kind}, {rec.clock} clock): {r['poses']} poses on {rec.pose_topic}, "
+        f"{r['commands']} commands on {rec.cmd_topic}, {r['duration_s']:.2f} s, {r['windows']} windows of {window:g} s\n"
+    )
+    tail = (
+        f"\nwindow position error: rms {r['rms_error_m'] * 1000:.2f} mm, max {r['max_error_m'] * 1000:.2f} mm "
+        f"(unfitted {base.name}: rms {r['baseline_rms_error_m'] * 1000:.2f} mm, max {r['baseline_max_error_m'] * 1000:.2f} mm)\n"
+        f"whole recording from its first pose: rms {r['whole_rms_error_m'] * 1000:.2f} mm "
+        f"(unfitted {r['baseline_whole_rms_error_m'] * 1000:.2f} mm)\n"
+        f"commands while the robot did not move: {r['unmoved_commands']} ({r['unmoved_s']:.2f} s), "
+        f"{r['unmoved_explained']} of them still in the fitted replay\n"
+    )
+    if rec.skipped:
+        tail += f"topics not read: {', '.join(f'{t} ({m})' for t, m in rec.skipped)}\n"
+    print(head + render(rows, "table", ["field", "start", "fitted", "stderr"]) + tail, end="")
+    return 0

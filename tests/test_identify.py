@@ -1,0 +1,173 @@
+"""``lyapopt identify`` (docs/identify.md): synthetic recordings replayed through a known profile
+are recovered; bags with unknown message types, bare .mcap files, and the errors."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+
+import numpy as np
+import pytest
+
+from controllers.identify import identify, replay_recording
+from controllers.profiles import BURGER, get_profile
+from controllers.recordings import Recording
+from lyapopt.cli import main
+
+
+def _commands(seed: int = 0, seconds: float = 20.0, period: float = 0.05, hold: float = 0.5):
+    """Commands every ``period`` s, a new random level every ``hold`` s, up to the Burger's box."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, seconds, period)
+    n = int(seconds / hold) + 1
+    lv, la = rng.uniform(-0.05, 0.22, n), rng.uniform(-2.5, 2.5, n)
+    k = (t / hold).astype(int)
+    return t, np.stack([lv[k], la[k]], axis=1)
+
+
+def synthetic(truth, seed=0, x0=(0.3, -0.2, 0.5), pose_hz=30.0, seconds=20.0):
+    t_cmd, u = _commands(seed, seconds)
+    t_pose = np.arange(0.02, seconds, 1.0 / pose_hz)
+    tc, tp = (t_cmd * 1e9).astype(np.int64), (t_pose * 1e9).astype(np.int64)
+    pose = replay_recording(truth, tc, u, tp, x0)
+    return Recording("synthetic", "/odom", tp, pose, "/cmd_vel", tc, u)
+
+
+def test_a_synthetic_recording_is_recovered_exactly():
+    truth = BURGER.replace(command_latency=0.05, wheel_limit=0.18, linear_scale=0.9, angular_scale=1.1)
+    fields = ("command_latency", "wheel_limit", "linear_scale", "angular_scale")
+    fit = identify(synthetic(truth), BURGER, fields)
+    for f in fields:
+        assert fit.values[f] == pytest.approx(getattr(truth, f), abs=1e-3), f
+    assert fit.report["rms_error_m"] < 1e-4 < 0.01 < fit.report["baseline_rms_error_m"]
+    assert fit.profile.name == "burger+fitted" and fit.profile.wheel_acceleration is None
+
+
+def test_an_acceleration_limit_is_recovered_with_the_latency_it_trades_against():
+    """Latency and a wheel acceleration limit both delay the response: their joint fit is looser
+    (docs/identify.md, "Limits")."""
+    truth = BURGER.replace(
+        command_latency=0.05, wheel_limit=0.18, wheel_acceleration=1.5, linear_scale=0.9, angular_scale=1.1
+    )
+    fit = identify(synthetic(truth), BURGER)
+    v = fit.values
+    assert v["command_latency"] == pytest.approx(0.05, abs=0.012)
+    assert v["wheel_acceleration"] == pytest.approx(1.5, rel=0.15)
+    assert v["wheel_limit"] == pytest.approx(0.18, abs=0.002)
+    assert v["linear_scale"] == pytest.approx(0.9, abs=0.005)
+    assert v["angular_scale"] == pytest.approx(1.1, abs=0.005)
+    assert fit.report["rms_error_m"] < 0.1 * fit.report["baseline_rms_error_m"]
+
+
+def test_commands_the_robot_does_not_answer_are_counted():
+    """Commands below the driver's 0.01 truncation do not move the robot."""
+    t = np.arange(0.0, 6.0, 0.05)
+    u = np.where((t >= 2.0)[:, None] & (t < 4.0)[:, None], [0.005, 0.004], [0.1, 0.5])
+    tc = (t * 1e9).astype(np.int64)
+    tp = (np.arange(0.01, 6.0, 1 / 30) * 1e9).astype(np.int64)
+    pose = replay_recording(BURGER, tc, u, tp, (0, 0, 0))
+    fit = identify(Recording("synthetic", "/odom", tp, pose, "/cmd_vel", tc, u), BURGER, ("linear_scale",))
+    r = fit.report
+    assert 35 <= r["unmoved_commands"] <= 41 and r["unmoved_s"] == pytest.approx(2.0, abs=0.15)
+    assert r["unmoved_explained"] == r["unmoved_commands"]
+
+
+# --- bags written with rosbags (pure Python, no rclpy) ---------------------------------------
+
+CUSTOM = "gazebo_msgs/msg/LinkStatesLike"
+CUSTOM_DEF = "string[] name\nfloat64[] value\n"
+
+
+def write_bag(folder, rec: Recording, stamped=True, unknown=True, poses=True, commands=True, log_offset=0):
+    """rec as an MCAP rosbag2 (Odometry on /odom, Twist(Stamped) on /cmd_vel), plus a topic of a
+    custom type the reader has no definition for. Messages are recorded at their stamp +
+    ``log_offset`` ns (a Gazebo run: odometry stamped in simulated time, recorded in wall time)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg(CUSTOM_DEF, CUSTOM))
+    T = store.types
+    Time = T["builtin_interfaces/msg/Time"]
+    Header = T["std_msgs/msg/Header"]
+    V3 = T["geometry_msgs/msg/Vector3"]
+    Tw = T["geometry_msgs/msg/Twist"]
+
+    def header(ns):
+        return Header(stamp=Time(sec=int(ns // 10**9), nanosec=int(ns % 10**9)), frame_id="odom")
+
+    with Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        if poses:
+            c = w.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=store)
+            for ns, (x, y, yaw) in zip(rec.t_pose, rec.pose):
+                P = T["geometry_msgs/msg/Pose"](
+                    position=T["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+                    orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)),
+                )
+                msg = T["nav_msgs/msg/Odometry"](
+                    header=header(ns),
+                    child_frame_id="base",
+                    pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=P, covariance=np.zeros(36)),
+                    twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=Tw(linear=V3(x=0.0, y=0.0, z=0.0), angular=V3(x=0.0, y=0.0, z=0.0)), covariance=np.zeros(36)),
+                )
+                w.write(c, int(ns) + log_offset, store.serialize_cdr(msg, "nav_msgs/msg/Odometry"))
+        if commands:
+            kind = "geometry_msgs/msg/TwistStamped" if stamped else "geometry_msgs/msg/Twist"
+            c = w.add_connection("/cmd_vel", kind, typestore=store)
+            for ns, (v, om) in zip(rec.t_cmd, rec.u):
+                tw = Tw(linear=V3(x=v, y=0.0, z=0.0), angular=V3(x=0.0, y=0.0, z=om))
+                msg = T[kind](header=header(ns), twist=tw) if stamped else tw
+                w.write(c, int(ns) + log_offset, store.serialize_cdr(msg, kind))
+        if unknown:
+            c = w.add_connection("/gazebo/link_states", CUSTOM, typestore=store)
+            for ns in rec.t_pose[::10]:
+                w.write(c, int(ns) + log_offset, store.serialize_cdr(T[CUSTOM](name=["a"], value=np.array([1.0])), CUSTOM))
+
+
+def _identify_json(args, capsys) -> dict:
+    capsys.readouterr()
+    assert main(["identify", *args, "--format", "json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.ros
+def test_a_bare_mcap_with_an_unknown_type_is_read_and_fitted(tmp_path, capsys):
+    pytest.importorskip("rosbags")
+    truth = BURGER.replace(command_latency=0.04, linear_scale=0.92)
+    rec = synthetic(truth, seed=1, seconds=12.0)
+    write_bag(tmp_path / "bag", rec, stamped=False)  # Twist: no header, the recording times are used
+    bare = tmp_path / "bare.mcap"
+    shutil.copy(next((tmp_path / "bag").glob("*.mcap")), bare)
+    out = tmp_path / "fitted.json"
+    doc = _identify_json([str(bare), "--fit", "command_latency,linear_scale", "--out", str(out)], capsys)
+    assert set(("profile", "rms_error_m", "max_error_m", "baseline_rms_error_m", "duration_s", "commands", "poses")) <= set(doc)
+    assert doc["profile"]["schema"] == "lyapopt.robot/1" and doc["profile"]["name"] == "burger+fitted"
+    assert doc["profile"]["command_latency"] == pytest.approx(0.04, abs=1e-3)
+    assert doc["profile"]["linear_scale"] == pytest.approx(0.92, abs=1e-3)
+    assert doc["commands"] == len(rec.t_cmd) and doc["poses"] == len(rec.t_pose)
+    assert doc["recording"]["skipped"] == [["/gazebo/link_states", CUSTOM]]
+    assert get_profile(str(out)).linear_scale == pytest.approx(0.92, abs=1e-3)
+    # the folder reads the same; the table names the skipped topic
+    assert main(["identify", str(tmp_path / "bag"), "--fit", "linear_scale", "--robot", str(out), "--plot", str(tmp_path / "p.png")]) == 0
+    table = capsys.readouterr().out
+    assert "linear_scale" in table and "/gazebo/link_states" in table and (tmp_path / "p.png").stat().st_size > 10_000
+
+
+@pytest.mark.ros
+def test_a_recording_without_commands_or_poses_is_one_line_exit_2(tmp_path, capsys):
+    pytest.importorskip("rosbags")
+    rec = synthetic(BURGER, seconds=3.0)
+    write_bag(tmp_path / "nocmd", rec, commands=False)
+    write_bag(tmp_path / "nopose", rec, poses=False)
+    capsys.readouterr()
+    assert main(["identify", str(tmp_path / "nocmd")]) == 2
+    assert main(["identify", str(tmp_path / "nopose")]) == 2
+    assert main(["identify", str(tmp_path / "nopose"), "--fit", "latency"]) == 2
+    assert main(["compare", str(tmp_path / "nocmd")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 4
+    assert "no commands" in err[0] and "Twist" in err[0]
+    assert "no poses" in err[1] and "Odometry" in err[1]
+    assert "--fit: unknown field 'latency'" in err[2]
+    assert "no commands" in err[3]
