@@ -25,7 +25,8 @@ import tempfile
 import time
 
 import numpy as np
-from lyapopt_tb3 import trial
+
+from controllers import trial
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "tests"))
 from ros_harness import NODE, Driver, Process, isolate  # noqa: E402  (tests/ros_harness.py)

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from lyapopt_tb3 import convert, trial
+from lyapopt_tb3 import convert
 from lyapopt_tb3.law import Law, LawState, make_update
 from lyapopt_tb3.params import PARAMETERS, ParameterError, default_stamped, resolve
 
-from controllers import BURGER, IDEAL, GradientGains, get_preset
+from controllers import BURGER, IDEAL, GradientGains, get_preset, trial
 from controllers.presets import simulate_preset
 from controllers.robot import applied, published, unicycle_step
 from lyapopt import vfile

@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from lyapopt_tb3 import trial
 from ros_harness import NODE, SIM, Driver, Process, domain_id, isolate
+
+from controllers import trial
 
 pytestmark = pytest.mark.ros  # every test runs nodes over rclpy (and test_compare reads rosbags)
 

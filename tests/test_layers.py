@@ -198,7 +198,7 @@ def test_importing_controllers_loads_neither_the_robot_package_nor_the_cli_nor_r
 
 def test_importing_the_plain_robot_modules_loads_no_cli_and_no_ros():
     modules = [n for n in MODULES if layer_of(n) == "lyapopt_tb3" and not _needs_ros(n)]
-    assert {"lyapopt_tb3.law", "lyapopt_tb3.params", "lyapopt_tb3.trial"} <= set(modules)
+    assert {"lyapopt_tb3.law", "lyapopt_tb3.params", "lyapopt_tb3.convert"} <= set(modules)
     blame = _fresh_import(modules, (*FORBIDDEN["lyapopt_tb3"], *ROS))
     assert blame == {}, f"forbidden package: the lyapopt_tb3 module whose import loaded it: {blame}"
 
@@ -221,5 +221,5 @@ def test_the_scanner_sees_lazy_and_relative_imports():
     assert "lyapopt.domain" in imports_of(
         "lyapopt.cli._common", MODULES["lyapopt.cli._common"]
     )  # from ..domain
-    assert "lyapopt_tb3.trial" in imports_of("lyapopt.cli._compare", MODULES["lyapopt.cli._compare"])
+    assert "controllers.trial" in imports_of("lyapopt.cli._compare", MODULES["lyapopt.cli._compare"])
     assert _needs_ros("lyapopt_tb3.node") and not _needs_ros("lyapopt_tb3.law")

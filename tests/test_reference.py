@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from controllers.tune.starts import ring32
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -15,7 +16,6 @@ from controllers.reference import (
     reference_times,
     rotate_drive_rotate,
 )
-from controllers.tune.starts import ring32
 
 W_BURGER = 2 * BURGER_WHEEL_LIMIT / 0.16  # 2.62 rad/s
 

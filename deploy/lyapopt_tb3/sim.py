@@ -2,8 +2,8 @@
 
 Subscribes to cmd_vel (Twist or TwistStamped, reliable depth 10 as the robot), applies the
 Burger's limits (``controllers.robot.saturate``) and the driver's 0.01 truncation
-(``truncate_command``, ROBOT.md), integrates the unicycle exactly under zero-order hold
-(``unicycle_step``, MATH.md section 2) in steps of 1 / rate_hz simulated seconds, and after each
+(``truncate_command``, docs/robot.md), integrates the unicycle exactly under zero-order hold
+(``unicycle_step``, docs/math.md section 2) in steps of 1 / rate_hz simulated seconds, and after each
 step publishes /odom (nav_msgs/Odometry), a PoseStamped and, with ``clock_factor`` > 0, /clock:
 simulated time then runs at clock_factor times real time and nodes with use_sim_time follow it.
 """

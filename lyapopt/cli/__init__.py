@@ -6,7 +6,7 @@ import sys
 
 from .._config import configure
 from ..errors import InputError
-from . import _compare, _optimize, _score, _simulate, _table, _tune
+from . import _compare, _identify, _optimize, _score, _simulate, _table, _tune
 from ._common import CLIError as CLIError
 from ._common import Parser
 
@@ -16,6 +16,7 @@ COMMANDS = {
     "score": _score,
     "simulate": _simulate,
     "compare": _compare,
+    "identify": _identify,
     "tune": _tune,
 }
 
