@@ -191,7 +191,7 @@ def slowest_descent(P: np.ndarray, n: int = NODES) -> np.ndarray:
 
 
 def starts_for(radii: tuple[float, ...]) -> np.ndarray:
-    from controllers.tune.starts import ring
+    from controllers.starts import ring
 
     return np.concatenate([ring(radius=r) for r in radii])
 

@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-from controllers.tune.starts import ring32
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -16,6 +15,7 @@ from controllers.reference import (
     reference_times,
     rotate_drive_rotate,
 )
+from controllers.starts import ring32
 
 W_BURGER = 2 * BURGER_WHEEL_LIMIT / 0.16  # 2.62 rad/s
 
