@@ -171,3 +171,71 @@ def test_a_recording_without_commands_or_poses_is_one_line_exit_2(tmp_path, caps
     assert "no poses" in err[1] and "Odometry" in err[1]
     assert "--fit: unknown field 'latency'" in err[2]
     assert "no commands" in err[3]
+
+
+@pytest.mark.ros
+def test_identify_recovers_a_simulated_robot_it_was_not_told(tmp_path, capsys):
+    """lyapopt-tb3-sim with a command latency of 0.03 s, a wheel limit of 0.18 m/s and a linear
+    scale of 0.9, driven by a scripted publisher of varied commands (20 Hz, a new level every
+    0.5 s); rosbags writes the recording; identify starts from burger (no wheel quantum: the
+    simulated box has none)."""
+    pytest.importorskip("rclpy")
+    import os
+    import signal
+    import time
+
+    from lyapopt_tb3.harness import SIM, Driver, Process, domain_id, isolate
+
+    os.environ["ROS_DOMAIN_ID"] = str(domain_id())
+    isolate()
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+    topics = {"/t11/odom": (Odometry, reliable), "/t11/cmd_vel": (TwistStamped, reliable)}
+    sim = {
+        "clock_factor": 2.0, "rate_hz": 250.0, "x0": [0.4, -1.0, 1.0],
+        "odom_topic": "/t11/odom", "pose_topic": "/t11/pose", "cmd_topic": "/t11/cmd_vel",
+        "command_latency": 0.03, "wheel_limit": 0.18, "linear_scale": 0.9,
+    }
+    t_cmd, u = _commands(seed=5, seconds=14.0)
+    with Driver(cmd_topic="/t11/other", clock=False, raw_topics=topics) as d:
+        pub = d.node.create_publisher(TwistStamped, "/t11/cmd_vel", reliable)
+        with Process(SIM, sim) as robot:
+            assert d.wait_publisher("/t11/odom", 60), robot.output()
+            while d.node.get_clock().now().nanoseconds == 0:
+                time.sleep(0.01)
+            t0 = d.node.get_clock().now().nanoseconds
+            k = 0
+            while k < len(t_cmd):
+                now = d.node.get_clock().now().nanoseconds
+                if now - t0 >= t_cmd[k] * 1e9:
+                    msg = TwistStamped()
+                    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, 1_000_000_000)
+                    msg.twist.linear.x, msg.twist.angular.z = float(u[k, 0]), float(u[k, 1])
+                    pub.publish(msg)
+                    k += 1
+                assert robot.proc.poll() is None, robot.output()
+                time.sleep(0.002)
+            time.sleep(0.5)
+            assert robot.stop(signal.SIGINT) == 0
+        raw = {topic: list(m) for topic, m in d.raw.items()}
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(tmp_path / "bag", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        for topic, kind in (("/t11/odom", "nav_msgs/msg/Odometry"), ("/t11/cmd_vel", "geometry_msgs/msg/TwistStamped")):
+            c = w.add_connection(topic, kind, typestore=store)
+            for stamp, data in raw[topic]:
+                w.write(c, stamp, data)
+    mcap = str(next((tmp_path / "bag").glob("*.mcap")))
+    fields = "command_latency,wheel_limit,linear_scale,angular_scale"
+    doc = _identify_json([mcap, "--wheel-quantum", "0", "--fit", fields], capsys)
+    p = doc["profile"]
+    print("identify:", {f: p[f] for f in fields.split(",")}, doc["rms_error_m"], doc["baseline_rms_error_m"])
+    assert p["command_latency"] == pytest.approx(0.03, abs=0.01)
+    assert p["wheel_limit"] == pytest.approx(0.18, abs=0.003)
+    assert p["linear_scale"] == pytest.approx(0.9, abs=0.01)
+    assert p["angular_scale"] == pytest.approx(1.0, abs=0.01)
+    assert doc["rms_error_m"] < 0.2 * doc["baseline_rms_error_m"]

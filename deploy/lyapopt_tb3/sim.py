@@ -1,15 +1,21 @@
 """``lyapopt-tb3-sim``: a simulated TurtleBot3 Burger for tests and dry runs.
 
-Subscribes to cmd_vel (Twist or TwistStamped, reliable depth 10 as the robot), applies the
-Burger's limits (``controllers.robot.saturate``) and the driver's 0.01 truncation
-(``truncate_command``, ROBOT.md), integrates the unicycle exactly under zero-order hold
-(``unicycle_step``, MATH.md section 2) in steps of 1 / rate_hz simulated seconds, and after each
-step publishes /odom (nav_msgs/Odometry), a PoseStamped and, with ``clock_factor`` > 0, /clock:
+Subscribes to cmd_vel (Twist or TwistStamped, reliable depth 10 as the robot) and drives a robot
+profile (docs/robot-profile.md): each command is clipped to the box (max_linear, max_angular) and
+queued with its arrival time; every integration step applies ``controllers.robot.drive`` to the
+command that arrived ``command_latency`` ago (driver truncation, wheel clamp, quantum, dead zone,
+acceleration, scales; the wheel speeds carried from step to step) and integrates the unicycle
+exactly under zero-order hold (``unicycle_step``, docs/math.md section 2) in steps of 1 / rate_hz
+simulated seconds. The default robot is the box with the driver's 0.01 truncation (as before
+profiles: the tests of the node compare against the ideal simulator); ``robot:=burger`` or a
+profile file gives the firmware path, and the five override parameters change one field each.
+After each step it publishes /odom (nav_msgs/Odometry), a PoseStamped and, with ``clock_factor`` > 0, /clock:
 simulated time then runs at clock_factor times real time and nodes with use_sim_time follow it.
 """
 
 from __future__ import annotations
 
+import collections
 import math
 import sys
 import time
@@ -71,6 +77,25 @@ PARAMETERS: tuple[Param, ...] = (
         "truncate commands to 0.01 steps as the TurtleBot3 driver does",
         "true or false",
     ),
+    Param(
+        "robot",
+        "string",
+        "",
+        "robot profile: burger, ideal or a profile JSON file; empty: the box (max_linear, max_angular) "
+        "with the driver's truncation (truncate) and nothing else",
+        "'', burger, ideal or a file",
+    ),
+    Param("command_latency", "double", -1.0, "s before a command reaches the wheels (-1: the profile's)", "-1 or [0, 1]"),
+    Param("wheel_limit", "double", -1.0, "m/s per wheel, the firmware clamp (-1: the profile's; 0: none)", "-1, 0 or (0, 10]"),
+    Param(
+        "wheel_acceleration",
+        "double",
+        -1.0,
+        "m/s^2 per wheel (-1: the profile's; 0: unlimited)",
+        "-1, 0 or (0, 10000]",
+    ),
+    Param("linear_scale", "double", -1.0, "true / commanded linear speed (-1: the profile's)", "-1 or (0, 10]"),
+    Param("angular_scale", "double", -1.0, "true / commanded angular speed (-1: the profile's)", "-1 or (0, 10]"),
     Param("frame_id", "string", "odom", "frame of the published poses", "a frame name"),
     Param("child_frame_id", "string", "base_footprint", "frame of the robot in Odometry", "a frame name"),
 )
@@ -92,6 +117,11 @@ def _check(values: dict) -> dict:
             raise ParameterError(
                 f"parameter '{name}' must be in {'(' if open_lo else '['}{lo:g}, {hi:g}], got {v!r}"
             )
+    for name in OVERRIDE_FIELDS:
+        v = values[name]
+        if not math.isfinite(v) or (v < 0 and v != -1.0):
+            raise ParameterError(f"parameter '{name}' must be -1 (the profile's) or a value in its range, got {v!r}")
+    values["profile"] = sim_profile(values)
     if values["stamped"] is None:
         import os
 
@@ -99,23 +129,51 @@ def _check(values: dict) -> dict:
     return values
 
 
-def make_advance(max_linear: float, max_angular: float, truncate: bool):
-    """x_next = unicycle_step(x, truncate(saturate(u)), h), jitted; returns (x_next, u applied)."""
+OVERRIDE_FIELDS = ("command_latency", "wheel_limit", "wheel_acceleration", "linear_scale", "angular_scale")
+
+
+def sim_profile(values: dict):
+    """The simulated robot's profile from the parameters; ParameterError names a bad one."""
+    from controllers.profiles import IDEAL, get_profile
+    from lyapopt.errors import InputError
+
+    try:
+        if values["robot"]:
+            robot = get_profile(values["robot"])
+            if not values["truncate"]:
+                robot = robot.replace(truncate=0.0)
+        else:
+            robot = IDEAL.replace(name="box", truncate=0.01 if values["truncate"] else 0.0)
+        robot = robot.replace(max_linear=values["max_linear"], max_angular=values["max_angular"])
+        changes = {}
+        for name in OVERRIDE_FIELDS:
+            v = values[name]
+            if v == -1.0:
+                continue
+            changes[name] = None if (v == 0 and name in ("wheel_limit", "wheel_acceleration")) else v
+        if changes:
+            robot = robot.replace(name=robot.name + "+" + "+".join(changes), **changes)
+        return robot
+    except InputError as exc:
+        raise ParameterError(f"parameter 'robot': {exc}") from None
+
+
+def make_advance(robot):
+    """(x, wheels, u) -> (x after h, wheels, true (v, omega)), jitted: u clipped to the box, then
+    ``drive`` (the command here is the one that has reached the robot)."""
     import jax
     import jax.numpy as jnp
 
     import lyapopt  # noqa: F401  (float64)
-    from controllers.profiles import IDEAL
-    from controllers.robot import applied, published, unicycle_step
-
-    robot = IDEAL.replace(max_linear=max_linear, max_angular=max_angular, truncate=0.01 if truncate else 0.0)
+    from controllers.robot import drive, unicycle_step
 
     @jax.jit
-    def advance(x, u, h):
-        u_applied = applied(published(u, robot), robot)
-        return jnp.concatenate([unicycle_step(x, u_applied, h), u_applied])
+    def advance(x, wheels, u, h):
+        u = jnp.stack([jnp.clip(u[0], -robot.max_linear, robot.max_linear), jnp.clip(u[1], -robot.max_angular, robot.max_angular)])
+        v, wheels = drive(u, wheels, robot, h)
+        return jnp.concatenate([unicycle_step(x, v, h), wheels, v])
 
-    advance(jnp.zeros(3), jnp.zeros(2), 1e-3).block_until_ready()
+    advance(jnp.zeros(3), jnp.zeros(2), jnp.zeros(2), 1e-3).block_until_ready()
     return advance
 
 
@@ -127,9 +185,13 @@ class SimRobot(Node):
         import numpy as np
 
         self._np = np
-        self._advance = make_advance(p["max_linear"], p["max_angular"], p["truncate"])
+        self.robot = p["profile"]
+        self._advance = make_advance(self.robot)
         self.x = np.asarray(p["x0"], dtype=np.float64)
-        self.u_cmd = np.zeros(2)
+        self.wheels = np.zeros(2)
+        self.u_cmd = np.zeros(2)  # the command that has reached the robot
+        self._queue: collections.deque = collections.deque()  # (arrival ns, command)
+        self._latency_ns = round(self.robot.command_latency * 1e9)
         self.u_applied = (0.0, 0.0)
         self.h = 1.0 / p["rate_hz"]
         self.sim_ns = 0
@@ -156,21 +218,24 @@ class SimRobot(Node):
         self.create_timer(wall, self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._publish_state(self._now_ns())
         self.get_logger().info(
-            f"Burger at {list(p['x0'])}, {kind.__name__} on {p['cmd_topic']}, poses on {p['odom_topic']} and "
+            f"robot {self.robot.name} at {list(p['x0'])}, {kind.__name__} on {p['cmd_topic']}, poses on {p['odom_topic']} and "
             f"{p['pose_topic']}, {p['rate_hz']:g} steps/s"
             + (f", /clock at {p['clock_factor']:g} x real time" if self._clock_pub else ", real time")
         )
 
     def _on_cmd(self, msg) -> None:
-        self.u_cmd = self._np.array(_ros.twist_of(msg), dtype=float)
+        self._queue.append((self._now_ns(), self._np.array(_ros.twist_of(msg), dtype=float)))
         self.commands += 1
 
     def _now_ns(self) -> int:
         return self.sim_ns if self._clock_pub else self.get_clock().now().nanoseconds
 
     def _on_tick(self) -> None:
-        out = self._np.asarray(self._advance(self.x, self.u_cmd, self.h))
-        self.x, self.u_applied = out[:3], (float(out[3]), float(out[4]))
+        due = self._now_ns() - self._latency_ns
+        while self._queue and self._queue[0][0] <= due:
+            self.u_cmd = self._queue.popleft()[1]
+        out = self._np.asarray(self._advance(self.x, self.wheels, self.u_cmd, self.h))
+        self.x, self.wheels, self.u_applied = out[:3], out[3:5], (float(out[5]), float(out[6]))
         self.steps += 1
         self.sim_ns = round(self.steps * self.h * 1e9)
         if self._clock_pub:
