@@ -7,9 +7,10 @@ rclpy). Poses: nav_msgs/Odometry or geometry_msgs/PoseStamped; commands: geometr
 TwistStamped. Topics of other types, including types with no known definition (gazebo_msgs/...),
 are listed in ``Recording.skipped`` and never deserialised.
 
-Times: the header stamps when every pose and every command carries a non-zero stamp and the two
-streams' stamps overlap in time (one clock); otherwise the recording times of both streams
-(a Twist has no header, and its recording time is not on a Gazebo odometry's simulated clock).
+Times: the header stamps when both streams carry non-zero stamps and these overlap in time (one
+clock; a message with a zero stamp then takes its recording time); otherwise the recording times
+of both streams (a Twist has no header, and its recording time is not on a Gazebo odometry's
+simulated clock).
 """
 
 from __future__ import annotations
@@ -203,10 +204,14 @@ def read_bag(path: str, pose_topic: str | None = None, cmd_topic: str | None = N
             f"{len(rows['u'])} on {cmds[0].topic}"
         )
     tp, tc = np.asarray(rows["tp"], np.int64), np.asarray(rows["tc"], np.int64)
-    one_clock = (tp > 0).all() and (tc > 0).all() and max(tp.min(), tc.min()) <= min(tp.max(), tc.max()) + 10**9
+    sp, sc = tp[tp > 0], tc[tc > 0]
+    one_clock = sp.size > 0 and sc.size > 0 and max(sp.min(), sc.min()) <= min(sp.max(), sc.max()) + 10**9
     clock = "header" if one_clock else "recorded"
-    if not one_clock:
-        tp, tc = np.asarray(rows["lp"], np.int64), np.asarray(rows["lc"], np.int64)
+    lp, lc = np.asarray(rows["lp"], np.int64), np.asarray(rows["lc"], np.int64)
+    if one_clock:  # a message without a stamp takes its recording time
+        tp, tc = np.where(tp > 0, tp, lp), np.where(tc > 0, tc, lc)
+    else:
+        tp, tc = lp, lc
     op, oc = np.argsort(tp, kind="stable"), np.argsort(tc, kind="stable")
     return Recording(
         kind,

@@ -142,7 +142,7 @@ def test_compare_rejects_what_it_cannot_read(tmp_path, recorded, capsys):
     assert main(["compare", mcap, "--rate-hz", "0"]) == 2
     err = capsys.readouterr().err.splitlines()
     assert "not a lyapopt-tb3 trial log" in err[0]
-    assert "--cmd-topic: the bag has no topic '/nothing'" in err[1]
+    assert "--cmd-topic: the recording has no topic '/nothing'" in err[1]
     assert "--rate-hz must be in [1, 10000]" in err[2]
 
 
