@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from lyapopt.errors import InputError
+
 from .laws import wrap
 from .profiles import RobotProfile
 
@@ -76,7 +78,7 @@ def limits(profile: RobotProfile, firmware: bool = False) -> tuple[float, float]
 def _polar(starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     starts = np.asarray(starts, dtype=float)
     if starts.ndim != 2 or starts.shape[1] != 3:
-        raise ValueError(f"starts must have shape (S, 3), got {starts.shape}")
+        raise InputError(f"starts must have shape (S, 3), got {starts.shape}")
     x, y, theta = starts.T
     return np.hypot(x, y), np.arctan2(-y, -x), theta
 

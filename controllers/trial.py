@@ -22,6 +22,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from lyapopt.errors import InputError
+
 HEADER_PREFIX = "# lyapopt-tb3 trial "
 SCHEMA = "lyapopt.trial/1"
 COLUMNS = (
@@ -176,22 +178,22 @@ def read_trial(path: str) -> Trial:
     with open(path) as fh:
         first = fh.readline()
         if not first.startswith(HEADER_PREFIX):
-            raise ValueError(
+            raise InputError(
                 f"{path}: not a lyapopt-tb3 trial log (first line must start with {HEADER_PREFIX.strip()!r})"
             )
         try:
             config = json.loads(first[len(HEADER_PREFIX) :])
         except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: the parameter line is not valid JSON: {exc}") from None
+            raise InputError(f"{path}: the parameter line is not valid JSON: {exc}") from None
         header = fh.readline().strip().split(",")
         if tuple(header) != COLUMNS:
-            raise ValueError(f"{path}: expected the columns {','.join(COLUMNS)}, got {','.join(header)}")
+            raise InputError(f"{path}: expected the columns {','.join(COLUMNS)}, got {','.join(header)}")
         rows = [line.rstrip("\n").split(",") for line in fh if line.strip()]
     if not rows:
-        raise ValueError(f"{path}: the trial has no updates")
+        raise InputError(f"{path}: the trial has no updates")
     if any(len(r) != len(COLUMNS) for r in rows):
         bad = next(i for i, r in enumerate(rows) if len(r) != len(COLUMNS))
-        raise ValueError(f"{path}: row {bad + 3} has {len(rows[bad])} fields, expected {len(COLUMNS)}")
+        raise InputError(f"{path}: row {bad + 3} has {len(rows[bad])} fields, expected {len(COLUMNS)}")
     cols = list(zip(*rows))
     columns = {}
     for name, values in zip(COLUMNS, cols):

@@ -149,9 +149,10 @@ class Driver:
         isolate()
         import rclpy
         from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+        from lyapopt_tb3._ros import RELIABLE
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+        from rclpy.qos import qos_profile_sensor_data
         from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
 
@@ -163,7 +164,7 @@ class Driver:
             [Parameter("use_sim_time", value=True)] if (not clock if sim_time is None else sim_time) else []
         )
         self.node = rclpy.create_node("lyapopt_test_driver", context=self.context, parameter_overrides=follow)
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        reliable = RELIABLE
         self._clock_pub = self.node.create_publisher(Clock, "/clock", reliable) if clock else None
         self._pose_pub = self.node.create_publisher(PoseStamped, pose_topic, qos_profile_sensor_data)
         self._PoseStamped, self._Clock = PoseStamped, Clock

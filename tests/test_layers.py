@@ -52,11 +52,14 @@ CORE = (
     "lyapopt.vfile",
 )
 TOP = ("lyapopt.cli", "lyapopt.__main__")  # the command line may import every layer
-ROS = ("rclpy", "rcl_interfaces", "geometry_msgs", "nav_msgs", "rosgraph_msgs", "rosbags")
+RCLPY = ("rclpy", "rcl_interfaces", "geometry_msgs", "nav_msgs", "rosgraph_msgs")
+ROS = (*RCLPY, "rosbags")
 
 FORBIDDEN = {  # layer -> the packages it must not import
     "core": ("controllers", "lyapopt_tb3", "lyapopt.cli", *ROS),
-    "controllers": ("lyapopt_tb3", "lyapopt.cli", *ROS),
+    # the recording readers (controllers.recordings) use the pure-Python rosbags inside functions;
+    # importing controllers still loads none of ROS (checked at run time below)
+    "controllers": ("lyapopt_tb3", "lyapopt.cli", *RCLPY),
     "lyapopt_tb3": ("lyapopt.cli",),
 }
 
@@ -192,7 +195,7 @@ def test_importing_the_core_loads_no_higher_layer():
 def test_importing_controllers_loads_neither_the_robot_package_nor_the_cli_nor_ros():
     modules = [n for n in MODULES if layer_of(n) == "controllers"]
     assert "controllers.simulator" in modules
-    blame = _fresh_import(modules, FORBIDDEN["controllers"])
+    blame = _fresh_import(modules, (*FORBIDDEN["controllers"], "rosbags"))
     assert blame == {}, f"forbidden package: the controllers module whose import loaded it: {blame}"
 
 

@@ -209,3 +209,24 @@ def test_optimize_bad_input_exit_2(argv, message, capsys):
     code = main(argv)
     err = capsys.readouterr().err
     assert code == 2 and message in err and err.count("\n") == 1, err
+
+
+def test_parameterisation_is_a_property_of_the_family_not_of_its_name():
+    """A user family called "diag" is searched as what it is (log coordinates under a penalty),
+    and the diagonal quadratic under another name keeps its eigenvalue box by construction."""
+    import dataclasses
+
+    from lyapopt.candidates import DIAG
+    from lyapopt.candidates._family import ParamSpec, callable_family
+    from lyapopt.optimize.parameterisation import parameterise
+
+    impostor = callable_family(
+        "diag", lambda p, x: p["a"] * (x @ x), (ParamSpec("a", positive=True),)
+    )
+    assert not parameterise(impostor, 16.0).by_construction
+    renamed = dataclasses.replace(DIAG, name="my-diag")
+    param = parameterise(renamed, 16.0)
+    assert param.by_construction
+    prm = param.to_params({"u": jnp.array([0.0, -10.0, -1.0])})
+    lam = np.array([float(prm[k]) for k in ("c1", "c2", "c3")])
+    assert lam.max() == pytest.approx(1.0) and lam.max() / lam.min() == pytest.approx(16.0, rel=1e-8)

@@ -24,6 +24,7 @@ from controllers.laws import bracket_coefficients, check_gradient_gains, oscilla
 from controllers.presets import simulate_preset
 from controllers.profiles import BURGER
 from controllers.robot import published, truncate_command, unicycle_step
+from controllers.simulator import Metrics
 from lyapopt.candidates import VALPHA
 from lyapopt.cli import main
 
@@ -147,14 +148,14 @@ def test_batch_equals_one_by_one():
             )
 
 
-def test_realism_changes_the_run_and_stays_finite():
+def test_imperfections_change_the_run():
     ideal, _ = run(horizon=5.0)
     real, _ = run(
         horizon=5.0,
         robot=BURGER.replace(pose_latency=0.01, pose_noise=0.001, dead_zone=0.005),
     )
     assert float(real.path_length[0]) != float(ideal.path_length[0])
-    assert all(np.isfinite(np.asarray(v)[0]) or np.isinf(np.asarray(v)[0]) for v in real)
+    assert float(real.max_u1[0]) <= BURGER.wheel_limit and float(ideal.max_u1[0]) == 0.22
 
 
 @pytest.mark.parametrize(
@@ -204,13 +205,10 @@ def test_simulate_command_json_plot_and_csv(tmp_path, capsys):
         "preset",
         "mode",
         "controller",
-        "t_conv",
-        "final_error",
-        "path_length",
-        "chattering",
-        "max_u1",
-        "max_u2",
-        "saturated_fraction",
+        "robot",
+        *Metrics._fields,
+        "t_reference",
+        "ratio",
     }
     assert rows[0]["t_conv"] is None  # 5 s is too short to converge: JSON null, not Infinity
     assert plot.stat().st_size > 20_000
@@ -267,7 +265,8 @@ def test_score_closed_loop_matches_simulate_and_marks_the_front(capsys):
     rows = json.loads(capsys.readouterr().out)
     assert code == 0 and len(rows) == 2
     assert {"converged", "median_t_conv", "worst_t_conv", "chattering", "pareto"} <= set(rows[0])
-    assert abs(rows[0]["median_t_conv"] - 49.0595) < 1e-3  # alpha = 1 from the published start is P1
+    p1, _ = run(horizon=60.0)  # alpha = 1 from the published start is P1
+    assert rows[0]["median_t_conv"] == pytest.approx(float(p1.t_conv[0]), abs=1e-9)
     assert all(r["pareto"] for r in rows)  # alpha = 2: lower J, alpha = 1: lower chattering
 
 
@@ -372,8 +371,8 @@ def _ring_runs(settings, preset=P1, n=7):
 
 
 def test_chunked_batch_equals_one_chunk():
-    full = _ring_runs(Settings(horizon=4.0))
-    chunked = _ring_runs(Settings(horizon=4.0, chunk=3))  # 7 runs: chunks of 3, 3 and 1 + 2 padding
+    full = _ring_runs(Settings(horizon=4.0, robot=IDEAL))
+    chunked = _ring_runs(Settings(horizon=4.0, chunk=3, robot=IDEAL))  # 7 runs: chunks of 3, 3 and 1 + 2 padding
     for name in full._fields:
         np.testing.assert_array_equal(np.asarray(getattr(full, name)), np.asarray(getattr(chunked, name)))
 

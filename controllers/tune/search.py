@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 from cmaes import CMA
 
+from lyapopt.errors import InputError
+
 from .objective import Evaluation, Objective, evaluate
 from .space import Configs, Space
 
@@ -47,13 +49,13 @@ class TuneOptions:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.budget_s) and self.budget_s > 0):
-            raise ValueError(f"budget_s must be a finite number > 0, got {self.budget_s}")
+            raise InputError(f"budget_s must be a finite number > 0, got {self.budget_s}")
         if not self.modes or any(m not in ("sampling", "continuous") for m in self.modes):
-            raise ValueError(f"modes must be sampling and/or continuous, got {self.modes}")
+            raise InputError(f"modes must be sampling and/or continuous, got {self.modes}")
         if not 0 <= self.race_fraction <= 1:
-            raise ValueError(f"race_fraction must be in [0, 1], got {self.race_fraction}")
+            raise InputError(f"race_fraction must be in [0, 1], got {self.race_fraction}")
         if self.population < 4:
-            raise ValueError(f"population must be >= 4, got {self.population}")
+            raise InputError(f"population must be >= 4, got {self.population}")
 
 
 @dataclass

@@ -25,6 +25,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from lyapopt.errors import InputError
+
 NAMES = ("s1", "s2", "s3", "r1", "r2", "r3", "log_gamma", "log_k1", "log_eps")
 
 
@@ -52,13 +54,13 @@ class Space:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.kappa_max) and self.kappa_max > 1):
-            raise ValueError(f"kappa_max must be a finite number > 1, got {self.kappa_max}")
+            raise InputError(f"kappa_max must be a finite number > 1, got {self.kappa_max}")
         for name in ("gamma", "k1", "eps"):
             lo, hi = getattr(self, name)
             if not (0 < lo < hi and math.isfinite(hi)):
-                raise ValueError(f"{name} range must satisfy 0 < lo < hi < inf, got ({lo}, {hi})")
+                raise InputError(f"{name} range must satisfy 0 < lo < hi < inf, got ({lo}, {hi})")
         if self.eps[1] < self.dt_ctrl * self.block:
-            raise ValueError(f"eps range ends below one block ({self.dt_ctrl * self.block:g} s)")
+            raise InputError(f"eps range ends below one block ({self.dt_ctrl * self.block:g} s)")
 
     @property
     def dim(self) -> int:

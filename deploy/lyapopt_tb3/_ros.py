@@ -34,8 +34,9 @@ EXAMPLES = {
     "bool": "true or false",
     "double_array": "a double array, e.g. [0.0, 0.0, 0.0]",
 }
-# the robot's cmd_vel subscriber is reliable, depth 10 (docs/robot.md)
-CMD_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# reliable, depth 10: the robot's cmd_vel subscriber (docs/robot.md), odometry and /clock
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+CMD_QOS = RELIABLE
 
 
 def usage(name: str, table: Iterable[Param]) -> str:

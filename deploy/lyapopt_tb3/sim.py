@@ -24,7 +24,7 @@ from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from . import _ros
@@ -198,16 +198,16 @@ class SimRobot(Node):
         self.commands = 0
         kind = TwistStamped if p["stamped"] else Twist
         self.create_subscription(
-            kind, p["cmd_topic"], self._on_cmd, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+            kind, p["cmd_topic"], self._on_cmd, _ros.RELIABLE
         )
         self._odom_pub = self.create_publisher(
-            Odometry, p["odom_topic"], QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+            Odometry, p["odom_topic"], _ros.RELIABLE
         )
         self._pose_pub = self.create_publisher(PoseStamped, p["pose_topic"], qos_profile_sensor_data)
         self._clock_pub = None
         if p["clock_factor"] > 0:
             self._clock_pub = self.create_publisher(
-                ClockMsg, "/clock", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+                ClockMsg, "/clock", _ros.RELIABLE
             )
         self._odom, self._pose, self._clock = Odometry(), PoseStamped(), ClockMsg()
         self._odom.header.frame_id = self._pose.header.frame_id = p["frame_id"]

@@ -39,6 +39,13 @@ class Family:
 
     Families hash by identity, so ``V`` can be a static argument of jitted code.
     ``matrix(params)``, when given, returns the symmetric P with V(x) = x^T P x.
+
+    How the optimiser searches the family is a property of the family, never of its name
+    (docs/math.md section 4): ``eigenvalues`` names the parameters that are P's eigenvalues, whose
+    ratio the search bounds by construction; ``ratio_root`` names a parameter a whose square is
+    the eigenvalue ratio (V_alpha); ``from_quadratic(P)`` gives parameters whose V is close to
+    x^T P x (a warm start from the quadratic search); ``search_starts`` is the default batch of
+    starts. A family with none of these is searched in log coordinates under a penalty.
     """
 
     name: str
@@ -50,6 +57,10 @@ class Family:
     example: Mapping[str, Any] = field(default_factory=dict)
     options: Mapping[str, Any] = field(default_factory=dict)  # construction options (e.g. degree)
     scale: Callable[[Params, Any], Params] | None = None  # params of c * V, for normalisation
+    eigenvalues: tuple[str, ...] = ()
+    ratio_root: str | None = None
+    from_quadratic: Callable[[np.ndarray], Params] | None = None
+    search_starts: int = 16
 
     @property
     def param_names(self) -> tuple[str, ...]:

@@ -59,6 +59,13 @@ def sos_family(degree: int = 2, n: int = 3) -> Family:
         return {"L": params["L"] * jnp.sqrt(c), "eps": params["eps"] * c}
 
     example = {"L": np.eye(size), "eps": SOS_EPS}
+
+    def from_quadratic(P: np.ndarray) -> Params:
+        """The degree-1 block of L a Cholesky factor of P: V = x^T P x + eps ||m(x)||^2."""
+        L = np.zeros((size, size))
+        L[:n, :n] = np.linalg.cholesky(np.asarray(P, dtype=float))
+        return {"L": L, "eps": 1e-3 * float(np.min(np.linalg.eigvalsh(P)))}
+
     return Family(
         "sos",
         V,
@@ -71,6 +78,7 @@ def sos_family(degree: int = 2, n: int = 3) -> Family:
         example=example,
         options={"degree": int(degree)},
         scale=scale,
+        from_quadratic=from_quadratic,
     )
 
 
@@ -110,6 +118,24 @@ def sosnet_family(width: int = 16, depth: int = 2, n: int = 3) -> Family:
         for name, shape in shapes
     }
     example["eps"] = SOSNET_EPS
+
+    def from_quadratic(P: np.ndarray, scale: float = 0.05) -> Params:
+        """A first layer so small that tanh is linear: V ~ x^T P x + eps ||x||^2; each later
+        layer passes the first n channels on unchanged."""
+        chol = np.linalg.cholesky(np.asarray(P, dtype=float))
+        params: Params = {}
+        fan_in = n
+        for k in range(depth):
+            W = np.zeros((width, fan_in))
+            W[:n, :n] = (chol.T if k == 0 else np.eye(n)) * (scale if k == 0 else 1.0)
+            params[f"W{k}"], params[f"b{k}"] = W, np.zeros(width)
+            fan_in = width
+        out = np.zeros((width, width))
+        out[:n, :n] = np.eye(n) / scale
+        params[f"W{depth}"] = out
+        params["eps"] = 1e-3 * float(np.min(np.linalg.eigvalsh(P)))
+        return params
+
     return Family(
         "sosnet",
         V,
@@ -120,4 +146,6 @@ def sosnet_family(width: int = 16, depth: int = 2, n: int = 3) -> Family:
         example=example,
         options={"width": width, "depth": depth},
         scale=scale,
+        from_quadratic=from_quadratic,
+        search_starts=8,
     )

@@ -75,6 +75,7 @@ DIAG = Family(
     matrix=diagonal_matrix,
     example={"c1": 1.0, "c2": 1.0, "c3": 1.0},
     scale=_scale_keys("c1", "c2", "c3"),
+    eigenvalues=("c1", "c2", "c3"),
 )
 
 VALPHA = Family(
@@ -84,6 +85,7 @@ VALPHA = Family(
     description="V_alpha = alpha (x1^2 + x3^2) + x2^2 / alpha",
     matrix=valpha_matrix,
     example={"alpha": 4.0},
+    ratio_root="alpha",  # eigenvalues alpha and 1 / alpha: ratio alpha^2
 )
 
 QUADRATIC = Family(
@@ -95,4 +97,5 @@ QUADRATIC = Family(
     matrix=full_matrix,
     example={"l1": 1.0, "l2": 1.0, "l3": 1.0, "r1": 0.0, "r2": 0.0, "r3": 0.0},
     scale=_scale_keys("l1", "l2", "l3"),
+    eigenvalues=("l1", "l2", "l3"),
 )

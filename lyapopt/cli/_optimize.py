@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import inspect
 import os
 import sys
 
 import numpy as np
 
 from .. import vfile
-from ..candidates import VALPHA, get_family
+from ..candidates import FAMILIES, VALPHA, get_family
+from ..candidates._family import FACTORIES
 from ..errors import InputError
 from ..optimize import ConstraintViolation, SearchOptions, SearchResult, optimize_V
 from ..optimize.parameterisation import embed_quadratic
@@ -20,7 +22,6 @@ from ..quadrature import GaussLegendre, MidpointGrid, parse_rule
 from ._args import problem_from_args
 from ._common import CLIError, add_problem_options, check_writable, parse_float, render
 
-FAMILY_CHOICES = ("quadratic", "diag", "valpha", "sos", "sosnet")
 PUBLISHED_ALPHAS = (1.0, 4.0, 10.0)
 
 HELP = """\
@@ -43,7 +44,7 @@ def add_parser(sub) -> None:
         description=HELP,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--family", choices=FAMILY_CHOICES, default="quadratic")
+    p.add_argument("--family", choices=sorted(FAMILIES), default="quadratic")
     p.add_argument(
         "--degree", type=int, default=2, help="sos: monomial degree d (V has degree 2d; default 2)"
     )
@@ -63,18 +64,17 @@ def add_parser(sub) -> None:
 
 
 def _family(args):
-    if args.family == "sos":
-        return get_family("sos", degree=args.degree)
-    if args.family == "sosnet":
-        return get_family("sosnet", width=args.width, depth=args.depth)
-    return get_family(args.family)
+    """The registered family, built with the options its factory takes (--degree, --width, ...)."""
+    factory = FACTORIES.get(args.family)
+    names = inspect.signature(factory).parameters if factory else ()
+    return get_family(args.family, **{k: getattr(args, k) for k in names if hasattr(args, k)})
 
 
 def _options(args, family) -> SearchOptions:
     kappa_max = parse_float(args.kappa_max, "--kappa-max")
     if kappa_max <= 1:
         raise CLIError(f"--kappa-max: must be > 1, got {args.kappa_max}")
-    rich = family.name in ("sos", "sosnet")
+    rich = family.from_quadratic is not None  # warm-started from the quadratic search
     try:
         train_rule = parse_rule(args.train_rule)
     except InputError as exc:
@@ -86,7 +86,7 @@ def _options(args, family) -> SearchOptions:
         kappa_max=kappa_max,
         optimizer=args.optimizer,
         steps=args.steps if args.steps is not None else 600,
-        starts=args.starts if args.starts is not None else (8 if family.name == "sosnet" else 16),
+        starts=args.starts if args.starts is not None else family.search_starts,
         seed=args.seed,
         learning_rate=lr,
         spread=0.1 if rich else 0.5,
@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
     opts = _options(args, family)
     argv = args.argv
     init = None
-    if family.name in ("sos", "sosnet"):
+    if family.from_quadratic is not None:
         print("warm start: searching the full quadratic first", file=sys.stderr)
         quad = optimize_V(
             get_family("quadratic"),

@@ -245,7 +245,7 @@ def run(args: argparse.Namespace) -> int:
         # the report's simulations are sharded too: run them alongside process 0, write nothing
         report.report_rows(full, result.configs, result.mode, horizon=horizon)
         return 0
-    command = sys.argv[1:] if sys.argv[1:2] == ["tune"] else ["tune"]
+    command = args.argv
     search = _search_section(result, objective, opts, args, horizon)
     vfile_doc = report.document(result, objective, space.kappa_max, command, search)
     from .. import vfile

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..candidates import Family, Params
+from ..errors import InputError
 
 Theta = dict[str, Any]
 
@@ -47,10 +48,9 @@ def _box_log_eigs(u: jax.Array, log_kappa: float) -> jax.Array:
 
 def parameterise(family: Family, kappa_max: float | None) -> Parameterisation:
     """The search coordinates for ``family``; ``kappa_max`` None: no constraint (ill-posed)."""
-    name = family.name
-    if kappa_max is not None and name in ("diag", "quadratic"):
+    if kappa_max is not None and family.eigenvalues:
         log_kappa = math.log(kappa_max) * (1 - 1e-10)  # the bound holds despite eigvalsh rounding
-        keys = ("c1", "c2", "c3") if name == "diag" else ("l1", "l2", "l3")
+        keys = family.eigenvalues
         rest = tuple(k for k in family.param_names if k not in keys)
 
         def to_params(theta: Theta) -> Params:
@@ -66,16 +66,15 @@ def parameterise(family: Family, kappa_max: float | None) -> Parameterisation:
             return dict(theta, u=_box_log_eigs(theta["u"], log_kappa))
 
         return Parameterisation(family, to_params, from_params, True, project)
-    if kappa_max is not None and name == "valpha":
-        half_log = (
-            0.5 * math.log(kappa_max) * (1 - 1e-10)
-        )  # eigenvalues alpha, 1/alpha: ratio alpha^2 <= kappa_max
+    if kappa_max is not None and family.ratio_root is not None:
+        root = family.ratio_root
+        half_log = 0.5 * math.log(kappa_max) * (1 - 1e-10)  # ratio root^2 <= kappa_max
 
         def to_params(theta: Theta) -> Params:
-            return {"alpha": jnp.exp(jnp.clip(theta["u"], -half_log, half_log))}
+            return {root: jnp.exp(jnp.clip(theta["u"], -half_log, half_log))}
 
         def from_params(params: Params) -> Theta:
-            return {"u": jnp.asarray(np.clip(np.log(float(params["alpha"])), -half_log, half_log))}
+            return {"u": jnp.asarray(np.clip(np.log(float(params[root])), -half_log, half_log))}
 
         def project(theta: Theta) -> Theta:
             return {"u": jnp.clip(theta["u"], -half_log, half_log)}
@@ -112,33 +111,9 @@ def initial_thetas(
     return jax.tree_util.tree_unflatten(tree, out)
 
 
-def embed_quadratic(family: Family, P: np.ndarray, scale: float = 0.05) -> Params:
-    """Params of ``family`` whose V is (close to) x^T P x: warm start for the richer families.
-
-    sos: the degree-1 block of L is a Cholesky factor of P (V = x^T P x + eps ||m(x)||^2);
-    sosnet: a first layer so small that tanh is linear, V ~ x^T P x + eps ||x||^2.
-    """
-    chol = np.linalg.cholesky(np.asarray(P, dtype=float))
-    n = chol.shape[0]
-    if family.name == "sos":
-        size = family.specs[0].shape[0]
-        L = np.zeros((size, size))
-        L[:n, :n] = chol
-        return {"L": L, "eps": 1e-3 * float(np.min(np.linalg.eigvalsh(P)))}
-    if family.name == "sosnet":
-        depth = int(family.options["depth"])
-        width = int(family.options["width"])
-        params: Params = {}
-        fan_in = n
-        for k in range(depth):
-            W = np.zeros((width, fan_in))
-            W[:n, :n] = (chol.T if k == 0 else np.eye(n)) * (scale if k == 0 else 1.0)
-            params[f"W{k}"], params[f"b{k}"] = W, np.zeros(width)
-            fan_in = width
-        # tanh(u) ~ u for small u: each later layer passes the first n channels on unchanged
-        out = np.zeros((width, width))
-        out[:n, :n] = np.eye(n) / scale
-        params[f"W{depth}"] = out
-        params["eps"] = 1e-3 * float(np.min(np.linalg.eigvalsh(P)))
-        return params
-    raise ValueError(f"family {family.name}: no quadratic warm start")
+def embed_quadratic(family: Family, P: np.ndarray) -> Params:
+    """Params of ``family`` whose V is (close to) x^T P x: the family's ``from_quadratic``, the
+    warm start of the richer families from the quadratic search."""
+    if family.from_quadratic is None:
+        raise InputError(f"family {family.name}: no quadratic warm start")
+    return family.from_quadratic(np.asarray(P, dtype=float))
