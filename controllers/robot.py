@@ -95,7 +95,9 @@ def published(u: jax.Array, profile: RobotProfile) -> jax.Array:
         return u
     lim = profile.wheel_limit
     right, left = to_wheels(u, profile.separation)
-    return from_wheels(jnp.clip(right, -lim, lim), jnp.clip(left, -lim, lim), profile.separation)
+    clipped = from_wheels(jnp.clip(right, -lim, lim), jnp.clip(left, -lim, lim), profile.separation)
+    # a command inside the diamond is published as it is, not through a rounding round trip
+    return jnp.where((jnp.abs(right) > lim) | (jnp.abs(left) > lim), clipped, u)
 
 
 def truncate_command(u: jax.Array, step: float = 0.01) -> jax.Array:

@@ -67,9 +67,18 @@ class Accumulator(NamedTuple):
 
 
 def accumulate(
-    acc: Accumulator, t: float, u_raw: tuple[float, float], u: tuple[float, float], status: str
+    acc: Accumulator,
+    t: float,
+    u_raw: tuple[float, float],
+    u: tuple[float, float],
+    status: str,
+    u_applied: tuple[float, float] | None = None,
 ) -> Accumulator:
-    """Add one update at time t (s): the previous command held on [t_prev, t), then this one."""
+    """Add one update at time t (s): the previous command held on [t_prev, t), then this one.
+    ``u`` is the published command (saturation: u != u_raw); the motion metrics (path, effort,
+    chattering, largest inputs) use ``u_applied``, the motion the robot profile predicts for it
+    (default u), as the simulator's metrics use the applied motion."""
+    applied = u if u_applied is None else u_applied
     path, effort, active_time = acc.path, acc.effort, acc.active_time
     if not math.isnan(acc.t_prev):
         dt = t - acc.t_prev
@@ -80,13 +89,13 @@ def accumulate(
     saturated = moving and (abs(u[0] - u_raw[0]) > 1e-12 or abs(u[1] - u_raw[1]) > 1e-12)
     return Accumulator(
         t_prev=t,
-        u_prev=(u[0], u[1]),
+        u_prev=(applied[0], applied[1]),
         moving_prev=moving,
         path=path,
         effort=effort,
-        tv=acc.tv + abs(u[0] - acc.u_prev[0]),
-        max_u1=max(acc.max_u1, abs(u[0])),
-        max_u2=max(acc.max_u2, abs(u[1])),
+        tv=acc.tv + abs(applied[0] - acc.u_prev[0]),
+        max_u1=max(acc.max_u1, abs(applied[0])),
+        max_u2=max(acc.max_u2, abs(applied[1])),
         saturated=acc.saturated + saturated,
         active_updates=acc.active_updates + moving,
         active_time=active_time,
@@ -112,20 +121,21 @@ def summarize(acc: Accumulator, t_end: float, x_end: tuple[float, float, float])
 
 
 def metrics_of(
-    t: np.ndarray, u_raw: np.ndarray, u: np.ndarray, status: np.ndarray, t_end: float, x_end
+    t: np.ndarray,
+    u_raw: np.ndarray,
+    u: np.ndarray,
+    status: np.ndarray,
+    t_end: float,
+    x_end,
+    u_applied: np.ndarray | None = None,
 ) -> dict[str, float]:
-    """``summarize`` over arrays of logged updates (t (N,), u_raw (N, 2), u (N, 2), status (N,))."""
+    """``summarize`` over arrays of logged updates (t (N,), u_raw (N, 2), u (N, 2), status (N,),
+    and optionally the applied motion u_applied (N, 2): see :func:`accumulate`)."""
     acc = Accumulator()
+    applied = u if u_applied is None else u_applied
     for k in range(len(t)):
-        acc = accumulate(acc, float(t[k]), tuple(u_raw[k]), tuple(u[k]), str(status[k]))
+        acc = accumulate(acc, float(t[k]), tuple(u_raw[k]), tuple(u[k]), str(status[k]), tuple(applied[k]))
     return summarize(acc, float(t_end), tuple(float(v) for v in x_end))
-
-
-def json_safe(metrics: dict[str, float]) -> dict[str, float | None]:
-    """inf and NaN as null (``t_conv`` is null when the tolerance was never reached)."""
-    return {
-        k: (v if isinstance(v, (int, str, bool)) or math.isfinite(v) else None) for k, v in metrics.items()
-    }
 
 
 def new_paths(log_dir: str, now: datetime.datetime | None = None) -> tuple[str, str]:

@@ -27,9 +27,10 @@ SIM_SECONDS = 10.0
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    """P3 for 10 simulated seconds (no truncation on the robot, so the node's published commands
-    are the applied ones); the driver records /t9/odom and /t9/cmd_vel as serialized CDR, in
-    simulated time, and writes them to an MCAP bag."""
+    """P3 for 10 simulated seconds, the node and the simulated robot both under the default burger
+    profile (the node publishes the box-and-wheel-clipped command, the robot applies the firmware
+    path to it); the driver records /t9/odom and /t9/cmd_vel as serialized CDR, in simulated
+    time, and writes them to an MCAP bag."""
     from geometry_msgs.msg import TwistStamped
     from nav_msgs.msg import Odometry
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -42,7 +43,7 @@ def recorded(tmp_path_factory):
     robot_params = {
         "clock_factor": 2.0,
         "rate_hz": 200.0,
-        "truncate": False,
+        "robot": "burger",
         "odom_topic": "/t9/odom",
         "pose_topic": "/t9/pose",
         "cmd_topic": "/t9/cmd_vel",
@@ -108,10 +109,11 @@ def test_compare_a_node_csv_with_the_simulator(recorded, capsys):
     # an exact 10 ms grid: the oscillation-dominated effort differs most
     for name, rel in (("path_length", 0.03), ("effort", 0.06), ("final_error", 0.05)):
         assert real[name] == pytest.approx(sim[name], rel=rel), (name, real, sim)
+    # burger: 0.2097 m/s published, truncated to 0.20, cast to 252 wheel units
     assert (
         real["path_length"] > 0.5
-        and real["max_u1"] == pytest.approx(0.22)
-        and sim["max_u1"] == pytest.approx(0.22)
+        and real["max_u1"] == pytest.approx(252 / 1263.632956882)
+        and sim["max_u1"] == pytest.approx(252 / 1263.632956882)
     )
     assert plot.stat().st_size > 20_000
     assert main(["compare", csv]) == 0
@@ -123,7 +125,7 @@ def test_compare_an_mcap_recording_gives_the_same_comparison(recorded):
     root, csv, mcap, counts = recorded
     assert counts["/t9/odom"] > 1000 and counts["/t9/cmd_vel"] > 500
     from_csv = _compare([csv], root / "a.json")
-    from_bag = _compare([mcap, "--preset", "P3", "--rate-hz", "100.0"], root / "b.json")
+    from_bag = _compare([mcap, "--preset", "P3", "--rate-hz", "100.0", "--robot", "burger"], root / "b.json")
     assert from_bag["kind"] == "rosbag2" and from_bag["parameters"]["pose_topic"] == "/odom"
     # the bag's trial starts at its first command after its first pose: the node's state then
     c = trial.read_trial(csv).columns

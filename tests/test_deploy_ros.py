@@ -81,10 +81,11 @@ def _node_params(name: str, log_dir: Path, **extra) -> dict:
 
 def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
     """P3 in sampling mode at 100 Hz from the published start, the node following the simulated
-    Burger's /clock at 4 x real time (Burger YAML, overridden for odometry): it reaches the 3 cm /
-    0.05 rad tolerance, at the simulator's time for the same period with the driver's truncation,
-    along the simulated path."""
+    Burger's /clock at 4 x real time (Burger YAML, overridden for odometry), node and robot under
+    the default burger profile (the robot runs the firmware path): it reaches the 3 cm / 0.05 rad
+    tolerance at the simulator's time under burger for the same period, along the simulated path."""
     robot_params = {
+        "robot": "burger",
         "clock_factor": 4.0,
         "rate_hz": 200.0,
         "odom_topic": "/t1/odom",
@@ -99,7 +100,6 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
         pose_topic="/t1/odom",
         rate_hz=100.0,
         update_on_pose=False,
-        robot="ideal",  # the simulated robot is the box with the driver's truncation
     )
     with Process(SIM, robot_params) as robot, Process(NODE, params, params_file=BURGER_YAML) as node:
         reached = _wait_summary(tmp_path, "reached", node, timeout=120)
@@ -115,20 +115,21 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
         and ros["config"]["max_linear"] == 0.22
     )
     m = ros["metrics"]
-    sim, _ = _simulated("P3", "sampling", 0.01, 60.0, IDEAL.replace(truncate=0.01))
+    sim, _ = _simulated("P3", "sampling", 0.01, 70.0, BURGER)
     t_sim = float(sim.t_conv[0])
-    assert 50.0 < t_sim < 54.0
+    assert 55.0 < t_sim < 59.0
     # the loop over ROS adds up to a step of command latency: convergence may slip by one period (1 s)
     assert abs(m["t_conv"] - t_sim) <= 1.5, (m, t_sim)
     assert m["final_error"] <= 0.03 and m["final_heading"] <= 0.05
-    assert m["max_u1"] <= 0.22 + 1e-12 and m["max_u2"] <= 2.84 + 1e-12
-    assert 0 < m["saturated_fraction"] < 0.1
+    # the applied motion stays within the wheels; the wheel clamp acts on most updates (0.76 in the simulator)
+    assert m["max_u1"] <= BURGER.wheel_limit + 1e-12 and m["max_u2"] <= 2 * BURGER.wheel_limit / 0.16 + 1e-12
+    assert abs(m["saturated_fraction"] - float(sim.saturated_fraction[0])) < 0.1
     # the robot really stopped there: its last pose is the node's last pose
     log = trial.read_trial(str(tmp_path / ros["csv"]))
     assert np.all(log.columns["u1"][log.columns["status"] == "reached"] == 0.0)
     from lyapopt.cli._compare import deviation, resimulate
 
-    _, path = resimulate(log.config, np.array(ros["start"]["x"]), 60.0, IDEAL.replace(truncate=0.01))
+    _, path = resimulate(log.config, np.array(ros["start"]["x"]), 70.0, BURGER)
     c = log.columns
     real = type(path)(
         c["t"], np.stack([c["x1"], c["x2"], c["x3"]], 1), c["t"], np.stack([c["u1"], c["u2"]], 1)

@@ -184,7 +184,7 @@ def test_identify_recovers_a_simulated_robot_it_was_not_told(tmp_path, capsys):
     import signal
     import time
 
-    from lyapopt_tb3.harness import SIM, Driver, Process, domain_id, isolate
+    from ros_harness import SIM, Driver, Process, domain_id, isolate
 
     os.environ["ROS_DOMAIN_ID"] = str(domain_id())
     isolate()

@@ -27,7 +27,7 @@ import numpy as np
 
 from controllers.laws import GradientGains, bracket_coefficients, oscillating_input, reached
 from controllers.profiles import RobotProfile
-from controllers.robot import published
+from controllers.robot import applied, published
 from lyapopt import require_x64
 
 MODES = ("sampling", "continuous")
@@ -56,20 +56,22 @@ class LawState(NamedTuple):
 
 
 class Update(NamedTuple):
-    """One controller update: a (3,), the raw and the saturated command (2,) (m/s, rad/s), V(x),
-    and whether the tolerance was reached at this update (the first time)."""
+    """One controller update: a (3,), the raw and the saturated (published) command (2,) (m/s,
+    rad/s), V(x), whether the tolerance was reached at this update (the first time), and the
+    motion the robot profile predicts for the published command (its firmware path)."""
 
     a: tuple[float, float, float]
     u_raw: tuple[float, float]
     u: tuple[float, float]
     V: float
     reached: bool
+    u_applied: tuple[float, float]
 
 
 def _core(law: Law) -> Callable:
     """The jitted update on one packed float64 vector (one transfer each way, which is most of the
     cost of a call): in [x (3), t, a_held (3), period_held, done_before], out [a (3), u_raw (2),
-    u (2), V, period, done, reached]."""
+    u (2), V, period, done, reached, u_applied (2)]."""
     eps = 2.0 * math.pi / float(law.gains.omega)
     sampling = law.mode == "sampling"
 
@@ -86,7 +88,7 @@ def _core(law: Law) -> Callable:
         u_raw = jnp.where(done, 0.0, oscillating_input(a, t, law.gains))
         u = published(u_raw, law.robot)
         flags = jnp.stack([period, done, hit & ~done_before]).astype(x.dtype)
-        return jnp.concatenate([a, u_raw, u, law.V(v_params, x)[None], flags])
+        return jnp.concatenate([a, u_raw, u, law.V(v_params, x)[None], flags, applied(u, law.robot)])
 
     return jax.jit(core)
 
@@ -107,7 +109,7 @@ def make_update(law: Law) -> Callable[[LawState, np.ndarray, float], tuple[LawSt
             raise FloatingPointError(f"control law gave a non-finite value at x = {list(x)}, t = {t}: {out}")
         v = out.tolist()
         a, u_raw, u = (v[0], v[1], v[2]), (v[3], v[4]), (v[5], v[6])
-        return LawState(a, int(v[8]), v[9] > 0.5), Update(a, u_raw, u, v[7], v[10] > 0.5)
+        return LawState(a, int(v[8]), v[9] > 0.5), Update(a, u_raw, u, v[7], v[10] > 0.5, (v[11], v[12]))
 
     update(LawState(), (0.0, 0.0, 0.0), 0.0)  # compile now
     return update

@@ -24,6 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
 from controllers import trial
+from lyapopt.jsonsafe import json_safe
 
 from . import _ros
 from .convert import goal_state, valid_pose, yaw_from_quaternion
@@ -128,7 +129,7 @@ class ControllerNode(Node):
         status = "reached" if self._state.done else "run"
         self.counts[source] += 1
         self._log.row(t, now * 1e-9, source, status, self.pose, up.a, up.u_raw, up.u, up.V, age_ms)
-        self._acc = trial.accumulate(self._acc, t, up.u_raw, up.u, status)
+        self._acc = trial.accumulate(self._acc, t, up.u_raw, up.u, status, up.u_applied)
         if up.reached and not was_done:
             x = self.pose
             self.get_logger().info(
@@ -177,7 +178,7 @@ class ControllerNode(Node):
             "start": self._start,
             "duration": t_end,
             "updates": dict(self.counts),
-            "metrics": trial.json_safe(metrics),
+            "metrics": json_safe(metrics),
             "config": self.config.to_json(),
         }
         trial.write_summary(self._summary_path, doc)

@@ -12,6 +12,7 @@ import numpy as np
 
 from controllers.simulator import Metrics
 
+from ..jsonsafe import json_safe
 from ._common import (
     CLIError,
     add_robot_options,
@@ -79,7 +80,16 @@ def _csv_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
     x = np.stack([c["x1"], c["x2"], c["x3"]], axis=1)
     u = np.stack([c["u1"], c["u2"]], axis=1)
     u_raw = np.stack([c["u1_raw"], c["u2_raw"]], axis=1)
-    metrics = trial.metrics_of(c["t"], u_raw, u, c["status"], c["t"][-1], x[-1])
+    # the motion metrics of the published commands as the trial's profile moves them (the
+    # simulator's definition): the node logs what it published, the robot drove what arrived
+    u_applied = None
+    if "robot" in log.config:
+        from controllers.profiles import from_json
+        from controllers.robot import applied
+
+        robot = from_json(log.config["robot"], f"{args.log}: the trial's robot profile")
+        u_applied = np.asarray(applied(np.asarray(u.T), robot)).T
+    metrics = trial.metrics_of(c["t"], u_raw, u, c["status"], c["t"][-1], x[-1], u_applied)
     return {**log.config, "start_stamp": float(c["stamp"][0])}, Run(c["t"], x, c["t"], u), metrics
 
 
@@ -102,12 +112,14 @@ def _bag_config(args) -> dict[str, Any]:
         raise CLIError(message) from None
 
 
-def _bag_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
+def _bag_trial(args, robot) -> tuple[dict[str, Any], Run, dict[str, float]]:
     """States from the poses, in goal coordinates; t = 0 at the first non-zero command."""
     from lyapopt_tb3.convert import goal_state
 
     from controllers import trial
+    from controllers.laws import reached
     from controllers.recordings import read_bag
+    from controllers.robot import applied
 
     config = _bag_config(args)
     rec = read_bag(args.log, args.pose_topic, args.cmd_topic)
@@ -130,12 +142,13 @@ def _bag_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
     t_x[0] = 0.0  # the last pose before the first command is the start
     keep = rec.t_cmd >= t0
     t_u, u = (rec.t_cmd[keep] - t0) * 1e-9, rec.u[keep]
-    inside = (np.hypot(x[:, 0], x[:, 1]) <= config["tol_position"]) & (
-        np.abs(x[:, 2]) <= config["tol_heading"]
-    )
+    inside = np.asarray(reached(x.T, config["tol_position"], config["tol_heading"]))
     t_goal = t_x[np.argmax(inside)] if inside.any() else math.inf
     status = np.where(t_u >= t_goal, "reached", "run")
-    metrics = trial.metrics_of(t_u, u, u, status, max(t_u[-1], t_x[-1]), x[-1])
+    # motion metrics of the recorded commands as they are, or as --robot moves them when given (a
+    # recording does not say which robot it drove)
+    u_applied = u if robot is None else np.asarray(applied(np.asarray(u.T), robot)).T
+    metrics = trial.metrics_of(t_u, u, u, status, max(t_u[-1], t_x[-1]), x[-1], u_applied)
     metrics["t_conv"] = t_goal
     metrics["saturated_fraction"] = math.nan  # the commands before saturation are not recorded
     return {**config, "start_stamp": t0 * 1e-9}, Run(t_x, x, t_u, u), metrics
@@ -238,10 +251,6 @@ def plot_compare(path: str, real: Run, sim: Run, config: dict[str, Any], title: 
     plt.close(fig)
 
 
-def _json_number(v: float) -> float | None:
-    return v if math.isfinite(v) else None
-
-
 def run(args: argparse.Namespace) -> int:
 
     for path, what in ((args.plot, "--plot"), (args.out, "--out")):
@@ -249,7 +258,10 @@ def run(args: argparse.Namespace) -> int:
     from controllers.recordings import is_bag
 
     kind = "rosbag2" if is_bag(args.log) else "csv"
-    config, real, real_metrics = _bag_trial(args) if kind == "rosbag2" else _csv_trial(args)
+    if kind == "rosbag2":
+        config, real, real_metrics = _bag_trial(args, robot_from_args(args) if args.robot else None)
+    else:
+        config, real, real_metrics = _csv_trial(args)
     if args.mode:
         config = {**config, "mode": args.mode}
     from controllers.profiles import from_json
@@ -268,9 +280,9 @@ def run(args: argparse.Namespace) -> int:
             "parameters": config,
             "start": real.x[0].tolist(),
             "start_stamp": config["start_stamp"],
-            "real": {k: _json_number(real_metrics[k]) for k in METRICS},
-            "simulated": {k: _json_number(sim_metrics[k]) for k in METRICS},
-            "deviation": {k: _json_number(v) for k, v in dev.items()},
+            "real": json_safe({k: real_metrics[k] for k in METRICS}),
+            "simulated": json_safe({k: sim_metrics[k] for k in METRICS}),
+            "deviation": json_safe(dev),
         }
         emit(render(doc, "json"), args.out)  # type: ignore[arg-type]
         return 0

@@ -13,6 +13,7 @@ import numpy as np
 from .. import vfile
 from ..candidates import FAMILIES, Family, get_family
 from ..errors import ResourceError
+from ..jsonsafe import json_safe
 from ..quadrature import memory_limit
 from ._args import problem_from_args
 from ._common import (
@@ -268,8 +269,6 @@ def add_closed_loop(args: argparse.Namespace, family: Family, params: dict, rows
     objectives = np.array([[r["J"], s["median_t_conv"], s["chattering"]] for r, s in zip(rows, scores)])
     objectives[~np.isfinite(objectives)] = np.finfo(float).max
     for row, score, front in zip(rows, scores, pareto_mask(objectives)):
-        row.update(
-            {k: (v if math.isfinite(v) else None) if isinstance(v, float) else v for k, v in score.items()}
-        )
+        row.update(json_safe(score))
         row["pareto"] = bool(front)
     return settings, preset
