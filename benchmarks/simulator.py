@@ -21,7 +21,7 @@ import jax
 import numpy as np
 
 import lyapopt
-from controllers import GradientGains, Settings, get_preset, simulate
+from controllers import IDEAL, GradientGains, Settings, get_preset, simulate
 from lyapopt.candidates import VALPHA
 
 
@@ -68,7 +68,8 @@ def time_jax(
     batch: int, horizon: float, preset, precision: str = "float64", repeats: int = 3, shard: bool = False
 ):
     """Best of ``repeats`` timed calls after one compiling call; (seconds, steps)."""
-    settings = Settings(horizon=horizon, tol_position=preset.tol_position, precision=precision)
+    # the ideal box: the NumPy reference below implements the same step (no firmware path)
+    settings = Settings(horizon=horizon, tol_position=preset.tol_position, precision=precision, robot=IDEAL)
     x0 = starts(batch)
     args = dict(
         V=VALPHA.V,

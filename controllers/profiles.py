@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from lyapopt.errors import InputError
+from lyapopt.validate import number_in
 
 SCHEMA = "lyapopt.robot/1"
 
@@ -116,10 +117,7 @@ _OPTIONAL = ("wheel_limit", "wheel_acceleration", "rate_hz")
 
 
 def _check_range(where: str, value: Any, lo: float, hi: float, unit: str, open_lo: bool) -> None:
-    bracket = "(" if open_lo else "["
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if not ok or value < lo or value > hi or (open_lo and value == lo):
-        raise InputError(f"robot profile: field '{where}' must be a number in {bracket}{lo:g}, {hi:g}] {unit}, got {value!r}".rstrip())
+    number_in(value, f"robot profile: field '{where}'", lo, hi, open_lo=open_lo, unit=unit)
 
 
 def validate(profile: RobotProfile) -> None:

@@ -100,6 +100,18 @@ def published(u: jax.Array, profile: RobotProfile) -> jax.Array:
     return jnp.where((jnp.abs(right) > lim) | (jnp.abs(left) > lim), clipped, u)
 
 
+def time_scale(u: jax.Array, profile: RobotProfile) -> jax.Array:
+    """s >= 1, the factor by which u exceeds the profile's limits: the box |u_1| <= max_linear,
+    |u_2| <= max_angular and, with a wheel limit, the diamond |u_1| + (d/2)|u_2| <= wheel_limit.
+    u / s is the largest command along u that the wheels execute unclipped (docs/math.md
+    section 2, "Saturation"). u of shape (2,) or (2, B)."""
+    s = jnp.maximum(jnp.abs(u[0]) / profile.max_linear, jnp.abs(u[1]) / profile.max_angular)
+    if profile.wheel_limit is not None:
+        wheel = (jnp.abs(u[0]) + 0.5 * profile.separation * jnp.abs(u[1])) / profile.wheel_limit
+        s = jnp.maximum(s, wheel)
+    return jnp.maximum(s, 1.0)
+
+
 def truncate_command(u: jax.Array, step: float = 0.01) -> jax.Array:
     """int32(u / step) * step: the TurtleBot3 driver's truncation toward zero (docs/robot.md);
     multiplied by 1 / step as the driver does (int32(v * 100) for step 0.01)."""

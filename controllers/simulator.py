@@ -27,6 +27,7 @@ import numpy as np
 
 from lyapopt import require_x64
 from lyapopt.errors import InputError
+from lyapopt.validate import number_in
 
 from .laws import (
     AicardiGains,
@@ -41,11 +42,12 @@ from .laws import (
     reached,
 )
 from .profiles import BURGER, RobotProfile
-from .robot import drive, max_turn_rate, published, unicycle_step_carried
+from .robot import drive, max_turn_rate, published, time_scale, unicycle_step_carried
 
 CONTROLLERS = ("gradient", "astolfi", "aicardi")
 MODES = ("sampling", "continuous")
 PRECISIONS = ("float64", "float32")
+SATURATIONS = ("clip", "time_scale")
 LOG_INTERVAL = 0.01  # s, the default block: one logged sample and one metrics reduction per 10 ms
 
 
@@ -64,6 +66,7 @@ class Settings:
     dt_ctrl: float = 5e-4  # s, controller period
     horizon: float = 60.0  # s
     robot: RobotProfile = BURGER
+    saturation: str = "clip"  # clip: the firmware's per-wheel clip; time_scale: slow the law's time
     tol_position: float = 0.005  # m
     tol_heading: float = 0.05  # rad
     block: int = 20  # controller updates per scan block (= logging interval)
@@ -76,15 +79,16 @@ class Settings:
             raise InputError(f"controller must be one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
         if self.mode not in MODES:
             raise InputError(f"mode must be sampling or continuous, got {self.mode!r}")
+        if self.saturation not in SATURATIONS:
+            raise InputError(f"saturation must be clip or time_scale, got {self.saturation!r}")
+        if self.saturation == "time_scale" and (self.controller != "gradient" or self.mode != "continuous"):
+            raise InputError("saturation time_scale needs the gradient controller in continuous mode")
         if not isinstance(self.robot, RobotProfile):
             raise InputError(f"robot must be a RobotProfile, got {type(self.robot).__name__}")
-        checks = (("dt_ctrl", self.dt_ctrl, 1e-6, 1.0), ("horizon", self.horizon, 1e-3, 1e5))
-        for name, value, lo, hi in checks:
-            if not (math.isfinite(value) and lo <= value <= hi):
-                raise InputError(f"{name} must be in [{lo:g}, {hi:g}] s, got {value}")
-        for name in ("tol_position", "tol_heading"):
-            if not getattr(self, name) > 0:
-                raise InputError(f"{name} must be > 0, got {getattr(self, name)}")
+        number_in(self.dt_ctrl, "dt_ctrl", 1e-6, 1.0, unit="s")
+        number_in(self.horizon, "horizon", 1e-3, 1e5, unit="s")
+        number_in(self.tol_position, "tol_position", 0.0, open_lo=True, unit="m")
+        number_in(self.tol_heading, "tol_heading", 0.0, open_lo=True, unit="rad")
         if self.precision not in PRECISIONS:
             raise InputError(f"precision must be float64 or float32, got {self.precision!r}")
         for name, value in (
@@ -152,6 +156,7 @@ class _State(NamedTuple):
 
     x: jax.Array  # (3, B) true state
     a: jax.Array  # (3, B) held bracket coefficients (sampling mode)
+    tau: jax.Array  # (B,) the law's own time (time_scale saturation; else unused)
     k: jax.Array  # () update index, shared by the batch
     done: jax.Array  # (B,)
     t_conv: jax.Array
@@ -181,6 +186,7 @@ class _Step(NamedTuple):
     hold: jax.Array
     cmd_buf: jax.Array
     wheels: jax.Array
+    tau: jax.Array
 
 
 def rotate(cos_sin: jax.Array, by: jax.Array) -> jax.Array:
@@ -208,10 +214,11 @@ def _laws(settings: Settings, V: Callable | None, v_params: Any, gains: Any):
         return _batched(one, (0, 1, 0))(v_params, x, gains.gamma)
 
     def continuous(x, t):
-        law = lambda prm, xx, g: oscillating_input(
-            bracket_coefficients(jax.grad(V, argnums=1)(prm, xx), xx, g.gamma), t, g
+        """t: the shared time, or the law's own time per run (B,) under time scaling."""
+        law = lambda prm, xx, g, tt: oscillating_input(
+            bracket_coefficients(jax.grad(V, argnums=1)(prm, xx), xx, g.gamma), tt, g
         )
-        return _batched(law, (0, 1, 0))(v_params, x, gains)
+        return _batched(law, (0, 1, 0, 0 if jnp.ndim(t) else None))(v_params, x, gains, t)
 
     return coefficients, continuous
 
@@ -225,6 +232,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
     batch = x0.shape[1]
     n_pose, n_cmd = settings.delay_steps(pose.latency), settings.delay_steps(robot.command_latency)
     every = settings.pose_every
+    scaled = settings.saturation == "time_scale"
     accelerating = robot.wheel_acceleration is not None
     noisy = pose.noise > 0 or pose.heading_noise > 0
     noise_scale = jnp.array([pose.noise, pose.noise, pose.heading_noise], dtype)[:, None]
@@ -263,9 +271,16 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             hit = reached(x_meas, settings.tol_position, settings.tol_heading)
             newly = hit & ~s.done
             done = s.done | hit
-            u_law = combine(a, amp, s.phase) if sampling else command(x_meas, t)
+            u_law = combine(a, amp, s.phase) if sampling else command(x_meas, s.tau if scaled else t)
             u_raw = jnp.where(done, 0.0, u_law)
-            u_sat = published(u_raw, robot)
+            if scaled:
+                # the law's time runs 1 / s as fast while its command exceeds the limits by s: the
+                # robot follows the unsaturated law's path, slower, instead of a clipped one
+                scale = time_scale(u_raw, robot)
+                u_sat = published(u_raw / scale, robot)
+                tau = s.tau + h / scale
+            else:
+                u_sat, tau = published(u_raw, robot), s.tau
             if n_cmd:
                 cmd_buf = s.cmd_buf.at[s.k % (n_cmd + 1)].set(u_sat)
                 u_arrived = cmd_buf[(s.k + 1) % (n_cmd + 1)]
@@ -283,7 +298,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             )
             new = s._replace(
                 x=x, cs=cs, phase=phase, done=done, k=s.k + 1, cmd_buf=cmd_buf,
-                wheels=wheels if accelerating else s.wheels,
+                wheels=wheels if accelerating else s.wheels, tau=tau,
             )
             return new, (u, flags, u_raw) if settings.log else (u, flags)
 
@@ -308,7 +323,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             noise = jnp.zeros((settings.block, 0), dtype)
         loop = _Step(
             x=s.x, cs=cs, phase=phase, done=s.done, k=s.k, pose_buf=s.pose_buf, hold=s.hold,
-            cmd_buf=s.cmd_buf, wheels=s.wheels,
+            cmd_buf=s.cmd_buf, wheels=s.wheels, tau=s.tau,
         )
         a = s.a
         if sampling:
@@ -331,6 +346,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             hold=loop.hold,
             cmd_buf=loop.cmd_buf,
             wheels=loop.wheels,
+            tau=loop.tau,
             t_conv=jnp.where(jnp.any(newly, axis=0), t0 + first_hit * h, s.t_conv),
             path=s.path + jnp.sum(jnp.abs(u1), axis=0) * h,
             effort=s.effort + jnp.sum(u[:, 0] ** 2 + u[:, 1] ** 2, axis=0) * h,
@@ -347,6 +363,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
     init = _State(
         x=x0,
         a=jnp.zeros((3, batch), dtype),
+        tau=jnp.zeros((batch,), x0.dtype),
         k=jnp.zeros((), jnp.int32),
         done=jnp.zeros((batch,), bool),
         t_conv=jnp.full((batch,), jnp.inf, x0.dtype),

@@ -28,6 +28,7 @@ from .oscillation import check_k1_k2
 from .problem import Problem
 from .quadrature import parse_rule
 from .systems import get_system
+from .validate import number_in
 
 SCHEMA = "lyapopt.V/1"
 
@@ -65,7 +66,9 @@ CONTROLLER_KEYS = (
     "tol_position",
     "tol_heading",
 )
-OPTIONAL_CONTROLLER_KEYS = ("robot",)  # the robot profile it was tuned or scored under (docs/robot-profile.md)
+# the robot profile it was tuned or scored under (docs/robot-profile.md), and how the law saturates
+OPTIONAL_CONTROLLER_KEYS = ("robot", "saturation")
+SATURATIONS = ("clip", "time_scale")
 ROBOT_SCHEMA = "lyapopt.robot/1"
 
 
@@ -82,6 +85,7 @@ def controller_section(
     tol_position: float,
     tol_heading: float,
     robot: dict[str, Any] | None = None,
+    saturation: str = "clip",
 ) -> dict[str, Any]:
     """The ``controller`` object of a V file: the gradient-flow law (docs/math.md section 2) with its
     gains, closed-loop mode, controller period (s), input bounds and stopping tolerances, and the
@@ -102,6 +106,8 @@ def controller_section(
     }
     if robot is not None:
         doc["robot"] = robot
+    if saturation != "clip":
+        doc["saturation"] = saturation
     return parse_controller(doc)
 
 
@@ -144,6 +150,13 @@ def parse_controller(d: Any) -> dict[str, Any]:
                     f"({robot.get(key)!r})"
                 )
         result["robot"] = robot
+    if "saturation" in d:
+        sat = d["saturation"]
+        if sat not in SATURATIONS or (sat == "time_scale" and mode != "continuous"):
+            raise VFileError(
+                f"field 'controller.saturation' must be 'clip', or 'time_scale' with mode 'continuous', got {sat!r}"
+            )
+        result["saturation"] = sat
     return result
 
 
@@ -231,11 +244,7 @@ def _field(d: dict, key: str, kind: type | tuple, where: str = "") -> Any:
 
 
 def _finite(value: Any, name: str, lo: float = -math.inf, strict_lo: bool = False) -> float:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-        raise VFileError(f"field {name!r} must be a finite number, got {value!r}")
-    if value < lo or (strict_lo and value <= lo):
-        raise VFileError(f"field {name!r} must be {'>' if strict_lo else '>='} {lo:g}, got {value!r}")
-    return float(value)
+    return number_in(value, f"field {name!r}", lo, open_lo=strict_lo, error=VFileError)
 
 
 def parse(doc: Any) -> VFile:

@@ -121,7 +121,7 @@ def test_score_bounded_input_set_and_other_rules(capsys):
         ),
         (["score", "--domain", "-1,1", "0,0", "-1,1"], "empty or inverted"),
         (["score", "--domain", "-1,1"], "expected 3 intervals"),
-        (["score", "--q", "0"], "--q: must be > 0"),
+        (["score", "--q", "0"], "--q: must be a finite number > 0"),
         (["score", "--q", "abc"], "--q: 'abc' is not a number"),
         (["score", "--param", "c1=1,x"], "--param c1: 'x' is not a number"),
         (["score", "--param", "c1"], "expected KEY=V1,V2"),

@@ -22,15 +22,17 @@ from lyapopt.candidates import VALPHA
 from lyapopt.problem import Problem
 
 
-def _simulated(preset: str, mode: str, dt: float, horizon: float, robot=IDEAL):
+def _simulated(preset: str, mode: str, dt: float, horizon: float, robot=IDEAL, saturation="clip"):
     """One simulator run logged at every update: (metrics, t, x, u_raw, u, final state)."""
-    m, tr = simulate_preset(preset, mode=mode, dt_ctrl=dt, horizon=horizon, block=1, log=True, robot=robot)
+    m, tr = simulate_preset(
+        preset, mode=mode, dt_ctrl=dt, horizon=horizon, block=1, log=True, robot=robot, saturation=saturation
+    )
     t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
     x_end = np.asarray(unicycle_step(x[-1], u[-1], dt))
     return m, t, x, u_raw, u, x_end
 
 
-def _law(preset: str, mode: str, robot=IDEAL) -> Law:
+def _law(preset: str, mode: str, robot=IDEAL, saturation="clip") -> Law:
     p = get_preset(preset)
     return Law(
         VALPHA.V,
@@ -40,6 +42,7 @@ def _law(preset: str, mode: str, robot=IDEAL) -> Law:
         robot,
         p.tol_position,
         p.tol_heading,
+        saturation,
     )
 
 
@@ -76,6 +79,24 @@ def test_node_under_burger_publishes_what_the_simulated_firmware_turns_into_the_
     wheels = np.abs(np.stack([pub[:, 0] + 0.08 * pub[:, 1], pub[:, 0] - 0.08 * pub[:, 1]]))
     assert wheels.max() <= BURGER.wheel_limit * (1 + 1e-12), "the firmware must never clip the command"
     assert np.any(np.abs(u_raw[:, 0]) + 0.08 * np.abs(u_raw[:, 1]) > BURGER.wheel_limit), "must cover clipping"
+
+
+def test_node_under_time_scaling_runs_the_simulator_law():
+    """saturation time_scale (continuous, burger): the law's own time slows by the factor its
+    command exceeds the wheels; the node's raw and published commands equal the simulator's to
+    1e-12, and no published command leaves the wheel diamond."""
+    m, t, x, u_raw, u, _ = _simulated("P3", "continuous", 5e-4, 3.0, robot=BURGER, saturation="time_scale")
+    out = _replay(_law("P3", "continuous", robot=BURGER, saturation="time_scale"), t, x)
+    assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12
+    pub = out[:, 2:4]
+    np.testing.assert_allclose(np.asarray(applied(pub.T, BURGER)).T, u, rtol=0, atol=1e-12)
+    wheels = np.abs(pub[:, 0]) + 0.08 * np.abs(pub[:, 1])
+    assert wheels.max() <= BURGER.wheel_limit * (1 + 1e-12)
+    # the direction of the raw command is kept (only its size and the law's clock change)
+    big = np.hypot(*u_raw.T) > 1e-6
+    cross = pub[big, 0] * u_raw[big, 1] - pub[big, 1] * u_raw[big, 0]
+    assert np.max(np.abs(cross)) < 1e-12 and np.all(pub[big, 0] * u_raw[big, 0] >= 0)
+    assert np.any(np.abs(u_raw[:, 0]) + 0.08 * np.abs(u_raw[:, 1]) > 1.5 * BURGER.wheel_limit), "must cover scaling"
 
 
 def test_node_stops_where_the_simulator_stops():
@@ -211,7 +232,7 @@ def test_a_v_file_without_controller_section_takes_the_preset_gains(tmp_path):
         ({"pose_timeout": -1.0}, "pose_timeout", "(0, 10]"),
         ({"max_linear": 0.0}, "max_linear", "(0, 10]"),
         ({"k1": 1.0}, "'k1' * 'k2'", "equal 4"),
-        ({"gamma": -0.05}, "gamma", "(0, inf]"),
+        ({"gamma": -0.05}, "gamma", "a finite number > 0"),
         ({"tol_heading": 4.0}, "tol_heading", "(0, 3.14159]"),
         ({"goal": [0.0, 0.0]}, "goal", "3 finite numbers"),
         ({"robot": "turtle"}, "robot", "unknown profile 'turtle'"),

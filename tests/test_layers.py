@@ -30,6 +30,7 @@ CORE = (
     "lyapopt.jsonsafe",
     "lyapopt.oscillation",
     "lyapopt.resources",
+    "lyapopt.validate",
     "lyapopt.domain",
     "lyapopt.systems",
     "lyapopt.systems._base",

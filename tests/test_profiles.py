@@ -127,7 +127,7 @@ def test_profile_files_round_trip_and_bad_files_name_the_field(tmp_path):
         ({"schema": "x"}, "field 'schema' must be 'lyapopt.robot/1'"),
         ({"colour": 1}, "unknown keys \\['colour'\\]"),
         ({"pose": {"rate_hz": 1.0}}, "field 'pose' must have exactly the keys"),
-        ({"wheel_limit": -1}, "field 'wheel_limit' must be a number in"),
+        ({"wheel_limit": -1}, "field 'wheel_limit' must be in \\(0, 10\\] m/s"),
         ({"pose": {**doc["pose"], "latency": "slow"}}, "field 'pose.latency'"),
     ):
         path.write_text(json.dumps({**doc, **change}))

@@ -222,7 +222,7 @@ def test_simulate_command_json_plot_and_csv(tmp_path, capsys):
         (["simulate", "--preset", "P9"], "unknown preset 'P9'"),
         (["simulate", "--x0", "1,2"], "--x0: expected X,Y,TH"),
         (["simulate", "--dt-ctrl", "abc"], "--dt-ctrl: 'abc' is not a number"),
-        (["simulate", "--pose-latency", "-1"], "--pose-latency: must be >= 0"),
+        (["simulate", "--pose-latency", "-1"], "--pose-latency: must be a finite number >= 0"),
         (["simulate", "--mode", "fast"], "invalid choice: 'fast'"),
         (["simulate", "--T", "0"], "horizon must be in"),
     ],
@@ -316,10 +316,13 @@ def test_best_candidate_rule():
     [
         ({"k2": 7.0}, "k1' * 'controller.k2' must equal 4"),
         ({"mode": "fast"}, "'controller.mode' must be 'sampling' or 'continuous'"),
-        ({"period": 0.0}, "'controller.period' must be > 0"),
+        ({"period": 0.0}, "'controller.period' must be a finite number > 0"),
         ({"gamma": float("nan")}, "'controller.gamma' must be a finite number"),
         ({"law": "pid"}, "'controller.law' must be 'gradient'"),
         ({"extra": 1}, "unknown keys ['extra']"),
+        ({"saturation": "scale"}, "'controller.saturation' must be 'clip', or 'time_scale'"),
+        ({"saturation": "time_scale", "mode": "sampling"}, "'time_scale' with mode 'continuous'"),
+        ({"robot": {"schema": "x"}}, "'controller.robot' must be a robot profile object"),
     ],
 )
 def test_controller_section_is_validated(change, message):
@@ -418,3 +421,18 @@ def test_latency_below_half_a_period_is_refused_and_fractions_are_float64():
     assert Settings(robot=BURGER.replace(command_latency=2.5e-4)).delay_steps(2.5e-4) == 1
     m, _ = run(horizon=2.0)
     assert np.asarray(m.saturated_fraction).dtype == np.float64
+
+
+def test_time_scaling_keeps_the_wheels_unclipped_and_beats_clipping_on_burger():
+    """P3, continuous, burger, published start: slowing the law's own time by the factor its
+    command exceeds the wheel diamond (saturation time_scale) converges at 33.198 s against
+    56.202 s when the wheels clip it (measured); its published command never needs a clip."""
+    clip, _ = run(mode="continuous", horizon=60.0, preset=get_preset("P3"), robot=BURGER)
+    scaled, traj = run(
+        mode="continuous", horizon=60.0, preset=get_preset("P3"), robot=BURGER, saturation="time_scale", log=True
+    )
+    assert float(scaled.t_conv[0]) < 0.7 * float(clip.t_conv[0])
+    u = np.asarray(traj.u)[0]
+    assert np.max(np.abs(u[:, 0]) + 0.08 * np.abs(u[:, 1])) <= BURGER.wheel_limit * (1 + 1e-12)
+    with pytest.raises(ValueError, match="time_scale needs the gradient controller in continuous mode"):
+        Settings(mode="sampling", saturation="time_scale")

@@ -115,6 +115,7 @@ class Objective:
     tol_position: float = 0.005  # m
     tol_heading: float = 0.05  # rad
     robots: tuple[RobotProfile, ...] = (BURGER,)
+    saturation: str = "clip"  # of the continuous mode (the sampling mode clips)
     statistic: str = "cvar"
     chattering_weight: float = 0.0  # s per m/s^2
     seed: int = 0
@@ -142,6 +143,7 @@ class Objective:
             dt_ctrl=self.dt_ctrl,
             horizon=self.horizon if horizon is None else horizon,
             robot=robot,
+            saturation=self.saturation if mode == "continuous" else "clip",
             tol_position=self.tol_position,
             tol_heading=self.tol_heading,
             block=self.block,

@@ -156,6 +156,7 @@ def document(
         tol_position=objective.tol_position,
         tol_heading=objective.tol_heading,
         robot=objective.robot.to_json(),
+        saturation=objective.saturation if result.mode == "continuous" else "clip",
     )
     return doc
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from controllers.laws import GradientGains, bracket_coefficients, oscillating_input, reached
 from controllers.profiles import RobotProfile
-from controllers.robot import applied, published
+from controllers.robot import applied, published, time_scale
 from lyapopt import require_x64
 
 MODES = ("sampling", "continuous")
@@ -44,15 +44,20 @@ class Law(NamedTuple):
     robot: RobotProfile
     tol_position: float  # m
     tol_heading: float  # rad
+    saturation: str = "clip"  # or time_scale: the law's time slows while its command is too large
 
 
 class LawState(NamedTuple):
     """Held bracket coefficients a (3,), the index j of the sampling period they belong to
-    (-1 before the first update) and whether the goal tolerance has been reached."""
+    (-1 before the first update), whether the goal tolerance has been reached, and for time
+    scaling the law's own time tau at the last update, that update's time and its factor s."""
 
     a: tuple[float, float, float] = (0.0, 0.0, 0.0)
     period: int = -1
     done: bool = False
+    tau: float = 0.0
+    t_prev: float = -1.0  # < 0: no update yet
+    scale: float = 1.0
 
 
 class Update(NamedTuple):
@@ -70,14 +75,21 @@ class Update(NamedTuple):
 
 def _core(law: Law) -> Callable:
     """The jitted update on one packed float64 vector (one transfer each way, which is most of the
-    cost of a call): in [x (3), t, a_held (3), period_held, done_before], out [a (3), u_raw (2),
-    u (2), V, period, done, reached, u_applied (2)]."""
+    cost of a call): in [x (3), t, a_held (3), period_held, done_before, tau_prev, t_prev,
+    scale_prev], out [a (3), u_raw (2), u (2), V, period, done, reached, u_applied (2), tau, scale].
+
+    Time scaling (the simulator's ``saturation="time_scale"``): the law runs on its own time tau,
+    tau_k = tau_(k-1) + (t_k - t_(k-1)) / s_(k-1), and publishes u_raw / s_k with s_k =
+    ``controllers.robot.time_scale(u_raw)``."""
     eps = 2.0 * math.pi / float(law.gains.omega)
     sampling = law.mode == "sampling"
+    scaled = law.saturation == "time_scale"
 
     def core(v_params, packed):
         x, t, a_held, period_held = packed[0:3], packed[3], packed[4:7], packed[7]
         done_before = packed[8] > 0.5
+        tau_prev, t_prev, scale_prev = packed[9], packed[10], packed[11]
+        tau = jnp.where(t_prev < 0, t, tau_prev + (t - t_prev) / scale_prev) if scaled else t
         period = jnp.floor(t / eps + 1e-9)  # the simulator's guard against rounding at t = j eps
         hit = reached(x, law.tol_position, law.tol_heading)
         done = done_before | hit
@@ -85,10 +97,12 @@ def _core(law: Law) -> Callable:
         fresh = bracket_coefficients(grad_v, x, law.gains.gamma)
         refresh = ~done_before & ((period > period_held) if sampling else True)
         a = jnp.where(refresh, fresh, a_held)
-        u_raw = jnp.where(done, 0.0, oscillating_input(a, t, law.gains))
-        u = published(u_raw, law.robot)
+        u_raw = jnp.where(done, 0.0, oscillating_input(a, tau, law.gains))
+        scale = time_scale(u_raw, law.robot) if scaled else jnp.ones(())
+        u = published(u_raw / scale, law.robot)
         flags = jnp.stack([period, done, hit & ~done_before]).astype(x.dtype)
-        return jnp.concatenate([a, u_raw, u, law.V(v_params, x)[None], flags, applied(u, law.robot)])
+        tail = jnp.stack([tau, scale]).astype(x.dtype)
+        return jnp.concatenate([a, u_raw, u, law.V(v_params, x)[None], flags, applied(u, law.robot), tail])
 
     return jax.jit(core)
 
@@ -98,18 +112,23 @@ def make_update(law: Law) -> Callable[[LawState, np.ndarray, float], tuple[LawSt
     tick is as fast as the others. Raises FloatingPointError rather than return a NaN command."""
     if law.mode not in MODES:
         raise ValueError(f"mode must be sampling or continuous, got {law.mode!r}")
+    if law.saturation not in ("clip", "time_scale") or (law.saturation == "time_scale" and law.mode != "continuous"):
+        raise ValueError(f"saturation must be clip, or time_scale in continuous mode, got {law.saturation!r}")
     require_x64("the robot node's control law")
     core = _core(law)
     params = jax.device_put({k: jnp.asarray(v, jnp.float64) for k, v in law.v_params.items()})
 
     def update(state: LawState, x, t: float) -> tuple[LawState, Update]:
-        packed = np.array((*x, t, *state.a, state.period, state.done), dtype=np.float64)
+        packed = np.array(
+            (*x, t, *state.a, state.period, state.done, state.tau, state.t_prev, state.scale), dtype=np.float64
+        )
         out = np.asarray(core(params, packed))
         if not np.isfinite(out).all():
             raise FloatingPointError(f"control law gave a non-finite value at x = {list(x)}, t = {t}: {out}")
         v = out.tolist()
         a, u_raw, u = (v[0], v[1], v[2]), (v[3], v[4]), (v[5], v[6])
-        return LawState(a, int(v[8]), v[9] > 0.5), Update(a, u_raw, u, v[7], v[10] > 0.5, (v[11], v[12]))
+        new = LawState(a, int(v[8]), v[9] > 0.5, v[13], float(t), v[14])
+        return new, Update(a, u_raw, u, v[7], v[10] > 0.5, (v[11], v[12]))
 
     update(LawState(), (0.0, 0.0, 0.0), 0.0)  # compile now
     return update

@@ -19,6 +19,7 @@ from controllers.laws import GradientGains
 from controllers.presets import get_preset
 from controllers.profiles import controller_profile, get_profile
 from lyapopt.oscillation import check_k1_k2
+from lyapopt.validate import number_in
 
 from .law import Law
 
@@ -117,6 +118,14 @@ PARAMETERS: tuple[Param, ...] = (
         "firmware does): burger, ideal or a profile JSON file; empty: the V file's profile, else burger",
         "burger, ideal, a readable profile file, or empty",
     ),
+    Param(
+        "saturation",
+        "string",
+        None,
+        "clip: publish the command clipped to the box and the wheels; time_scale (continuous mode): "
+        "slow the law's own time by the factor its command exceeds them (default: the V file's, else clip)",
+        "clip or time_scale",
+    ),
     Param("max_linear", "double", None, "saturation of u_1, m/s (default: the robot profile's, Burger 0.22)", "(0, 10]"),
     Param("max_angular", "double", None, "saturation of u_2, rad/s (default: the robot profile's, Burger 2.84)", "(0, 50]"),
     Param("pose_timeout", "double", 0.2, "a pose older than this stops the robot, s", "(0, 10]"),
@@ -188,6 +197,7 @@ class Config:
             "max_linear": lim.max_linear,
             "max_angular": lim.max_angular,
             "robot": lim.to_json(),
+            "saturation": self.law.saturation,
             "goal": list(self.goal),
             "pose_source": self.pose_source,
             "pose_topic": self.pose_topic,
@@ -202,13 +212,7 @@ class Config:
 
 
 def _number(values: dict, name: str, lo: float, hi: float, *, open_lo: bool = True) -> float:
-    value = values[name]
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    ok = ok and (lo < value if open_lo else lo <= value) and value <= hi
-    if not ok:
-        bracket = "(" if open_lo else "["
-        raise ParameterError(f"parameter '{name}' must be in {bracket}{lo:g}, {hi:g}], got {value!r}")
-    return float(value)
+    return number_in(values[name], f"parameter '{name}'", lo, hi, open_lo=open_lo, error=ParameterError)
 
 
 def _choice(values: dict, name: str, choices: tuple[str, ...]) -> str:
@@ -231,6 +235,8 @@ def _defaults_from_spec(path: str) -> tuple[Any, dict[str, np.ndarray], dict[str
     }
     if "period" in ctrl:
         defaults["rate_hz"] = 1.0 / ctrl["period"]
+    if "saturation" in ctrl:
+        defaults["saturation"] = ctrl["saturation"]
     v_doc = {
         "family": vf.family.name,
         "family_options": dict(vf.family.options),
@@ -284,6 +290,7 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
             raise ParameterError(f"parameter 'robot': {exc}") from None
     defaults = {
         "rate_hz": DEFAULT_RATE_HZ,
+        "saturation": "clip",
         "max_linear": robot.max_linear,
         "max_angular": robot.max_angular,
         "stamped": default_stamped(environ.get("ROS_DISTRO")),
@@ -291,6 +298,9 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
     }
     values = {k: (defaults[k] if v is None else v) for k, v in values.items()}
     mode = _choice(values, "mode", ("sampling", "continuous"))
+    saturation = _choice(values, "saturation", ("clip", "time_scale"))
+    if saturation == "time_scale" and mode != "continuous":
+        raise ParameterError("parameter 'saturation' time_scale needs mode continuous, got mode sampling")
     gains = {name: _number(values, name, 0.0, math.inf) for name in ("gamma", "k1", "k2", "omega")}
     check_k1_k2(gains["k1"], gains["k2"], ("parameters 'k1'", "'k2'"), ParameterError)
     box = {"max_linear": _number(values, "max_linear", 0.0, 10.0), "max_angular": _number(values, "max_angular", 0.0, 50.0)}
@@ -322,6 +332,7 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
         robot=robot,
         tol_position=_number(values, "tol_position", 0.0, 1.0),
         tol_heading=_number(values, "tol_heading", 0.0, math.pi),
+        saturation=saturation,
     )
     return Config(
         law=law,

@@ -16,6 +16,7 @@ from typing import Any
 from ..domain import Box
 from ..errors import InputError
 from ..inputs import BoxInputs, DiffDrive, InputSet, Unbounded
+from ..validate import number_in
 
 
 class CLIError(InputError):
@@ -47,10 +48,7 @@ def parse_float(text: str, what: str) -> float:
 
 
 def parse_nonnegative(text: str, what: str) -> float:
-    value = parse_float(text, what)
-    if value < 0:
-        raise CLIError(f"{what}: must be >= 0, got {value:g}")
-    return value
+    return number_in(parse_float(text, what), f"{what}:", 0.0, error=CLIError)
 
 
 def add_robot_options(p: argparse.ArgumentParser, noise: bool = True, default_text: str = "burger") -> None:
@@ -132,10 +130,7 @@ def parse_inputs(text: str) -> InputSet:
 
 
 def parse_q(text: str) -> float:
-    q = parse_float(text, "--q")
-    if q <= 0:
-        raise CLIError(f"--q: must be > 0, got {text}")
-    return q
+    return number_in(parse_float(text, "--q"), "--q:", 0.0, open_lo=True, error=CLIError)
 
 
 def check_writable(path: str | None, what: str) -> None:

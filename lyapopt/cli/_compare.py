@@ -10,7 +10,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from controllers.simulator import Metrics
+from controllers.simulator import Metrics, block_for
 
 from ..jsonsafe import json_safe
 from ._common import (
@@ -158,7 +158,7 @@ def _period(config: dict[str, Any]) -> tuple[float, int]:
     """The controller period (s) and updates per block: in sampling mode 2 pi / omega must be a
     whole number of periods (the simulator's rule), so the rate is rounded to the nearest such."""
     dt = 1.0 / config["rate_hz"]
-    target_block = max(1, round(0.01 / dt))
+    target_block = block_for(dt)
     if config["mode"] != "sampling":
         return dt, target_block
     per_period = max(1, round(2 * math.pi / config["omega"] / dt))
@@ -184,6 +184,7 @@ def resimulate(
         tol_position=config["tol_position"],
         tol_heading=config["tol_heading"],
         robot=robot,
+        saturation=config.get("saturation", "clip") if config["mode"] == "continuous" else "clip",
         block=block,
         log=True,
     )

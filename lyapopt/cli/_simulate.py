@@ -36,6 +36,12 @@ def add_parser(sub) -> None:
     p.add_argument("--x0", help="initial state X,Y,TH (m, m, rad; default the published -0.5,-0.5,0)")
     p.add_argument("--T", default="60", help="horizon, s (default 60)")
     p.add_argument("--dt-ctrl", default="0.0005", help="controller period, s (default 0.0005)")
+    p.add_argument(
+        "--saturation",
+        choices=("clip", "time_scale"),
+        help="clip (the wheels' clip) or time_scale (continuous: slow the law's time; default: the V "
+        "file's, else clip)",
+    )
     add_robot_options(p, default_text="the V file's profile, else burger")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--plot", help="PNG with path, states and inputs per mode")
@@ -78,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
         if len(x0) != 3:
             raise CLIError(f"--x0: expected X,Y,TH, got {args.x0!r}")
     robot = robot_from_args(args, controller_profile(ctrl))
+    saturation = args.saturation or (ctrl or {}).get("saturation", "clip")
     horizon = parse_float(args.T, "--T")
     if args.controller == "astolfi":
         gains, modes = AstolfiGains(3.0, 8.0, -1.5), ["-"]
@@ -95,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
                 dt_ctrl=dt,
                 horizon=horizon,
                 robot=robot,
+                saturation=saturation if mode == "continuous" else "clip",
                 tol_position=tol_p,
                 tol_heading=tol_h,
                 block=block,

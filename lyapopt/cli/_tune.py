@@ -8,6 +8,7 @@ import math
 import os
 import sys
 
+from ..validate import number_in
 from ._common import CLIError, add_robot_options, check_writable, emit, parse_float, render, robot_from_args
 
 HELP = """\
@@ -66,6 +67,13 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--kappa-max", default="16", help="bound on the eigenvalue ratio of P, > 1 (default 16)")
     p.add_argument(
+        "--saturation",
+        choices=("clip", "time_scale"),
+        default="clip",
+        help="how the continuous law meets the limits: clip (the wheels clip it) or time_scale (its "
+        "own time slows by the factor its command exceeds them; docs/math.md section 2)",
+    )
+    p.add_argument(
         "--score-under",
         choices=("both", "profile", "field"),
         default="both",
@@ -96,11 +104,7 @@ def add_parser(sub) -> None:
 
 
 def _ranged(text: str, flag: str, lo: float, hi: float, *, open_lo: bool = False) -> float:
-    value = parse_float(text, flag)
-    if value < lo or value > hi or (open_lo and value == lo):
-        bracket = "(" if open_lo else "["
-        raise CLIError(f"{flag}: must be in {bracket}{lo:g}, {hi:g}], got {text}")
-    return value
+    return number_in(parse_float(text, flag), f"{flag}:", lo, hi, open_lo=open_lo, error=CLIError)
 
 
 def _options(args: argparse.Namespace):
@@ -137,6 +141,7 @@ def _options(args: argparse.Namespace):
         tol_position=tol_p,
         tol_heading=tol_h,
         robots=robots,
+        saturation=args.saturation,
         statistic=args.statistic,
         chattering_weight=weight,
         seed=args.seed,
