@@ -69,9 +69,9 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--saturation",
         choices=("clip", "time_scale"),
-        default="clip",
-        help="how the continuous law meets the limits: clip (the wheels clip it) or time_scale (its "
-        "own time slows by the factor its command exceeds them; docs/math.md section 2)",
+        default="time_scale",
+        help="how the continuous law meets the limits: time_scale (default: its own time slows by the "
+        "factor its command exceeds them, docs/math.md section 2) or clip (the wheels clip it)",
     )
     p.add_argument(
         "--score-under",
