@@ -287,7 +287,11 @@ def identify(
     # confounded: both delay the response) picks the start
     grid = {"command_latency": np.arange(0.0, min(hi[fields.index("command_latency")], 0.3) + 1e-9, 0.02)
             if "command_latency" in fields else None,
-            "wheel_acceleration": np.log10([0.5, 1.0, 2.0, 4.0, 10.0, 100.0]) if "wheel_acceleration" in fields else None}
+            "wheel_acceleration": np.log10([0.5, 1.0, 2.0, 4.0, 10.0, 100.0]) if "wheel_acceleration" in fields else None,
+            # a limit above every commanded wheel speed has no gradient: scan below the largest one
+            "wheel_limit": np.unique([theta0[fields.index("wheel_limit")], *(np.array([0.6, 0.7, 0.8, 0.9]) * (
+                np.max(np.abs(prob.u[:, 0]) + 0.5 * base.separation * np.abs(prob.u[:, 1]))))])
+            if "wheel_limit" in fields else None}
     axes = [(fields.index(f), g) for f, g in grid.items() if g is not None]
     if axes:
         best = (math.inf, theta0)
