@@ -166,6 +166,9 @@ def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mod
     ):
         assert d.wait_matched(), node.output()
         d.clock(t0)
+        # the clock's jump to t0 fires the overdue timer once, with no pose yet: zero; take it
+        # before the first pose, so that it cannot be mistaken for the first pose's command
+        assert d.wait_commands(1, timeout=5.0), node.output()
         time.sleep(0.3)
         start = len(d.received())
         got = []

@@ -239,3 +239,23 @@ def test_identify_recovers_a_simulated_robot_it_was_not_told(tmp_path, capsys):
     assert p["linear_scale"] == pytest.approx(0.9, abs=0.01)
     assert p["angular_scale"] == pytest.approx(1.0, abs=0.01)
     assert doc["rms_error_m"] < 0.2 * doc["baseline_rms_error_m"]
+
+
+def test_a_wheel_limit_below_every_published_command_is_found_from_below():
+    """A node under burger publishes only commands inside the 0.2097 m/s diamond; a robot whose
+    wheels stop at 0.18 m/s is found although the start (0.2097) clips nothing (the fit scans the
+    limit below the largest commanded wheel speed)."""
+    rng = np.random.default_rng(3)
+    t_cmd = np.arange(0.0, 20.0, 0.05)
+    k = (t_cmd / 0.5).astype(int)
+    lv, la = rng.uniform(-0.1, 0.2, k.max() + 1), rng.uniform(-2.6, 2.6, k.max() + 1)
+    u = np.stack([lv[k], la[k]], axis=1)
+    wheel = np.abs(u[:, 0]) + 0.08 * np.abs(u[:, 1])
+    u = u * np.minimum(1.0, BURGER.wheel_limit / wheel)[:, None]  # inside the diamond, as published
+    truth = BURGER.replace(wheel_limit=0.18)
+    t_pose = np.arange(0.02, 20.0, 1 / 30)
+    tc, tp = (t_cmd * 1e9).astype(np.int64), (t_pose * 1e9).astype(np.int64)
+    rec = Recording("synthetic", "/odom", tp, replay_recording(truth, tc, u, tp, (0.3, -0.2, 0.5)), "/cmd_vel", tc, u)
+    fit = identify(rec, BURGER, ("wheel_limit", "linear_scale"))
+    assert fit.values["wheel_limit"] == pytest.approx(0.18, abs=1e-3)
+    assert fit.values["linear_scale"] == pytest.approx(1.0, abs=1e-3)

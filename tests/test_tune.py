@@ -236,7 +236,7 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(tmp_path, capsys):
         [
             "tune",
             "--budget-s",
-            "4",
+            "10",  # two robots (profile and field) to compile before the first generation
             "--starts",
             str(starts),
             "--objective-T",
