@@ -5,6 +5,18 @@ from __future__ import annotations
 import numpy as np
 
 
+def save_figure(fig, axes, path: str, dpi: int = 100) -> None:
+    """Grid on every panel, tight layout, write the PNG, free the figure."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    for ax in np.ravel(axes):
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
 def finish_path_axes(ax, start, title: str) -> None:
     """The x1-x2 panel's start and goal markers, equal aspect, labels, title and legend."""
     ax.plot(start[0], start[1], "go", label="start")
@@ -55,8 +67,4 @@ def plot_runs(path: str, runs: list[dict], limits) -> None:
                 ax.axhline(sgn * bound, color="r", ls="--", lw=1)
             ax.set_xlabel("t (s)")
             ax.set_ylabel(name)
-    for ax in axes.ravel():
-        ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, axes, path)

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from lyapopt.errors import InputError
+from lyapopt.jsonsafe import read_json
 from lyapopt.validate import number_in
 
 SCHEMA = "lyapopt.robot/1"
@@ -179,14 +180,7 @@ PROFILES: dict[str, RobotProfile] = {"burger": BURGER, "ideal": IDEAL}
 
 def load(path: str) -> RobotProfile:
     """A profile file (JSON, schema lyapopt.robot/1)."""
-    try:
-        with open(path) as fh:
-            doc = json.load(fh)
-    except OSError as exc:
-        raise InputError(f"robot profile {path!r}: cannot read: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"robot profile {path!r}: not valid JSON: {exc}") from None
-    return from_json(doc, f"robot profile {path!r}")
+    return from_json(read_json(path, f"robot profile {path!r}"), f"robot profile {path!r}")
 
 
 def save(profile: RobotProfile, path: str) -> None:

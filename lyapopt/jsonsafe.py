@@ -1,10 +1,25 @@
 """JSON for results: a time that never happened (inf) or a value that does not exist (NaN) is
-written as null, since JSON has neither."""
+written as null, since JSON has neither; and reading a user's JSON file with one-line errors."""
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
+
+from .errors import InputError
+
+
+def read_json(path: str, where: str | None = None, error: type[Exception] = InputError) -> Any:
+    """The JSON document in ``path``; ``error("<where>: cannot read: ...")`` or "not valid JSON"."""
+    where = path if where is None else where
+    try:
+        with open(path) as fh:
+            return json.load(fh)
+    except OSError as exc:
+        raise error(f"{where}: cannot read: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise error(f"{where}: not valid JSON: {exc}") from None
 
 
 def json_safe(value: Any) -> Any:

@@ -24,6 +24,7 @@ from .candidates import Family, get_family
 from .domain import Box
 from .errors import InputError
 from .inputs import BoxInputs, DiffDrive, InputSet, Unbounded
+from .jsonsafe import read_json
 from .oscillation import check_k1_k2
 from .problem import Problem
 from .quadrature import parse_rule
@@ -315,13 +316,7 @@ def parse(doc: Any) -> VFile:
 
 def load(path: str) -> VFile:
     """Read and validate a V file; every error names the file and the field."""
-    try:
-        with open(path) as fh:
-            doc = json.load(fh)
-    except OSError as exc:
-        raise VFileError(f"{path}: cannot read: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise VFileError(f"{path}: not valid JSON: {exc}") from None
+    doc = read_json(path, error=VFileError)
     try:
         return parse(doc)
     except VFileError as exc:

@@ -220,7 +220,7 @@ def plot_compare(path: str, real: Run, sim: Run, config: dict[str, Any], title: 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from controllers.plots import finish_path_axes
+    from controllers.plots import finish_path_axes, save_figure
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 8.5))
     ax = axes[0, 0]
@@ -245,11 +245,7 @@ def plot_compare(path: str, real: Run, sim: Run, config: dict[str, Any], title: 
         ax.set_xlabel("t (s)")
         ax.set_ylabel(name)
         ax.legend(loc="best", fontsize=8)
-    for ax in axes.ravel():
-        ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, axes, path)
 
 
 def run(args: argparse.Namespace) -> int:

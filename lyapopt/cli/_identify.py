@@ -50,6 +50,8 @@ def plot_identify(path: str, fit, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from controllers.plots import save_figure
+
     d = fit.plot
     fig, axes = plt.subplots(1, 2, figsize=(12, 5))
     ax = axes[0]
@@ -70,11 +72,7 @@ def plot_identify(path: str, fit, title: str) -> None:
     ax.set_xlabel("t (s)")
     ax.set_ylabel("position error (mm)")
     ax.legend(fontsize=8)
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, axes, path)
 
 
 def run(args: argparse.Namespace) -> int:
