@@ -27,6 +27,7 @@ import numpy as np
 
 from lyapopt import require_x64
 from lyapopt.errors import InputError
+from lyapopt.oscillation import SATURATIONS
 from lyapopt.validate import number_in
 
 from .laws import (
@@ -47,7 +48,6 @@ from .robot import drive, max_turn_rate, published, time_scale, unicycle_step_ca
 CONTROLLERS = ("gradient", "astolfi", "aicardi")
 MODES = ("sampling", "continuous")
 PRECISIONS = ("float64", "float32")
-SATURATIONS = ("clip", "time_scale")
 LOG_INTERVAL = 0.01  # s, the default block: one logged sample and one metrics reduction per 10 ms
 
 

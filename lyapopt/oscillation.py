@@ -1,11 +1,14 @@
-"""The rule on the oscillation gains of the gradient-flow-approximation law: k1 k2 = 4
-(docs/math.md section 2). One check, used by the law, the V file and the robot node."""
+"""The rules on the gradient-flow-approximation law's parameters (docs/math.md section 2): the
+oscillation gains satisfy k1 k2 = 4, and the law meets the robot's limits by clipping or, in
+continuous mode, by time scaling. One definition, used by the law, the simulator, the V file,
+the robot node and the command line."""
 
 from __future__ import annotations
 
 from .errors import InputError
 
 K1_K2 = 4.0
+SATURATIONS = ("clip", "time_scale")  # time_scale needs the continuous mode
 
 
 def check_k1_k2(k1: float, k2: float, names: tuple[str, str] = ("k1", "k2"), error: type = InputError) -> None:

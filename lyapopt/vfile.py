@@ -25,7 +25,7 @@ from .domain import Box
 from .errors import InputError
 from .inputs import BoxInputs, DiffDrive, InputSet, Unbounded
 from .jsonsafe import read_json
-from .oscillation import check_k1_k2
+from .oscillation import SATURATIONS, check_k1_k2
 from .problem import Problem
 from .quadrature import parse_rule
 from .systems import get_system
@@ -69,7 +69,6 @@ CONTROLLER_KEYS = (
 )
 # the robot profile it was tuned or scored under (docs/robot-profile.md), and how the law saturates
 OPTIONAL_CONTROLLER_KEYS = ("robot", "saturation")
-SATURATIONS = ("clip", "time_scale")
 ROBOT_SCHEMA = "lyapopt.robot/1"
 
 

@@ -29,6 +29,7 @@ from controllers.laws import GradientGains, bracket_coefficients, oscillating_in
 from controllers.profiles import RobotProfile
 from controllers.robot import applied, published, time_scale
 from lyapopt import require_x64
+from lyapopt.oscillation import SATURATIONS
 
 MODES = ("sampling", "continuous")
 
@@ -112,7 +113,7 @@ def make_update(law: Law) -> Callable[[LawState, np.ndarray, float], tuple[LawSt
     tick is as fast as the others. Raises FloatingPointError rather than return a NaN command."""
     if law.mode not in MODES:
         raise ValueError(f"mode must be sampling or continuous, got {law.mode!r}")
-    if law.saturation not in ("clip", "time_scale") or (law.saturation == "time_scale" and law.mode != "continuous"):
+    if law.saturation not in SATURATIONS or (law.saturation == "time_scale" and law.mode != "continuous"):
         raise ValueError(f"saturation must be clip, or time_scale in continuous mode, got {law.saturation!r}")
     require_x64("the robot node's control law")
     core = _core(law)

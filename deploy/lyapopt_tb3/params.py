@@ -18,7 +18,7 @@ import numpy as np
 from controllers.laws import GradientGains
 from controllers.presets import get_preset
 from controllers.profiles import controller_profile, get_profile
-from lyapopt.oscillation import check_k1_k2
+from lyapopt.oscillation import SATURATIONS, check_k1_k2
 from lyapopt.validate import number_in
 
 from .law import Law
@@ -298,7 +298,7 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
     }
     values = {k: (defaults[k] if v is None else v) for k, v in values.items()}
     mode = _choice(values, "mode", ("sampling", "continuous"))
-    saturation = _choice(values, "saturation", ("clip", "time_scale"))
+    saturation = _choice(values, "saturation", SATURATIONS)
     if saturation == "time_scale" and mode != "continuous":
         raise ParameterError("parameter 'saturation' time_scale needs mode continuous, got mode sampling")
     gains = {name: _number(values, name, 0.0, math.inf) for name in ("gamma", "k1", "k2", "omega")}

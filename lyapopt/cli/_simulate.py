@@ -10,6 +10,7 @@ import numpy as np
 from .. import vfile
 from ..candidates import VALPHA
 from ..jsonsafe import json_safe
+from ..oscillation import SATURATIONS
 from ._common import (
     CLIError,
     add_robot_options,
@@ -38,7 +39,7 @@ def add_parser(sub) -> None:
     p.add_argument("--dt-ctrl", default="0.0005", help="controller period, s (default 0.0005)")
     p.add_argument(
         "--saturation",
-        choices=("clip", "time_scale"),
+        choices=SATURATIONS,
         help="clip (the wheels' clip) or time_scale (continuous: slow the law's time; default: the V "
         "file's, else clip)",
     )

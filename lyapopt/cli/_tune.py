@@ -8,6 +8,7 @@ import math
 import os
 import sys
 
+from ..oscillation import SATURATIONS
 from ..validate import number_in
 from ._common import CLIError, add_robot_options, check_writable, emit, parse_float, render, robot_from_args
 
@@ -68,7 +69,7 @@ def add_parser(sub) -> None:
     p.add_argument("--kappa-max", default="16", help="bound on the eigenvalue ratio of P, > 1 (default 16)")
     p.add_argument(
         "--saturation",
-        choices=("clip", "time_scale"),
+        choices=SATURATIONS,
         default="time_scale",
         help="how the continuous law meets the limits: time_scale (default: its own time slows by the "
         "factor its command exceeds them, docs/math.md section 2) or clip (the wheels clip it)",
