@@ -28,10 +28,11 @@ def finish_path_axes(ax, start, title: str) -> None:
     ax.legend(loc="best", fontsize=8)
 
 
-def plot_runs(path: str, runs: list[dict], limits) -> None:
+def plot_runs(path: str, runs: list[dict], robot) -> None:
     """One column per run: x1-x2 path, states over time, u_1 and u_2 over time with the bounds.
 
-    Each run is {"label", "t", "x" (T, 3), "u" (T, 2), "t_conv"}.
+    Each run is {"label", "t", "x" (T, 3), "u" (T, 2), "t_conv"}; the bounds drawn are the robot
+    profile's box.
     """
     import matplotlib
 
@@ -59,7 +60,7 @@ def plot_runs(path: str, runs: list[dict], limits) -> None:
         ax.set_ylabel("state")
         ax.legend(loc="best", fontsize=8)
         for r, (i, bound, name) in enumerate(
-            ((0, limits.max_linear, "u1 (m/s)"), (1, limits.max_angular, "u2 (rad/s)"))
+            ((0, robot.max_linear, "u1 (m/s)"), (1, robot.max_angular, "u2 (rad/s)"))
         ):
             ax = axes[2 + r, c]
             ax.plot(t, u[:, i], lw=0.5)
