@@ -32,6 +32,28 @@ def summarize_runs(t_conv, chattering, max_u1, max_u2, reference=None) -> dict:
         **ratio,
     }
 
+def controller_section(gains: GradientGains, settings: Settings) -> dict:
+    """The V file's ``controller`` section (docs/vfile.md) of the gradient law with ``gains`` run
+    under ``settings``: its mode, period, tolerances, robot profile (by value) and saturation."""
+    from lyapopt import vfile
+
+    robot = settings.robot
+    return vfile.controller_section(
+        gamma=float(gains.gamma),
+        k1=float(gains.k1),
+        k2=float(gains.k2),
+        omega=float(gains.omega),
+        mode=settings.mode,
+        period=settings.dt_ctrl,
+        max_linear=robot.max_linear,
+        max_angular=robot.max_angular,
+        tol_position=settings.tol_position,
+        tol_heading=settings.tol_heading,
+        robot=robot.to_json(),
+        saturation=settings.saturation,
+    )
+
+
 def closed_loop_scores(V, params: dict, preset: Preset, settings: Settings, starts: np.ndarray) -> list[dict]:
     """Per candidate (leading axis of params): converged count, median and worst t_conv (inf when
     a start does not converge), median chattering, largest applied inputs; one batched call."""

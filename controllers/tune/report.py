@@ -18,11 +18,11 @@ from lyapopt.jsonsafe import json_safe
 from lyapopt.optimize import measured_constraint
 from lyapopt.problem import Problem
 
-from ..laws import AicardiGains, AstolfiGains
+from ..laws import AicardiGains, AstolfiGains, GradientGains
 from ..presets import PRESETS, Preset
 from ..profiles import IDEAL, RobotProfile
 from ..reference import reference_times
-from ..scoring import summarize_runs
+from ..scoring import controller_section, summarize_runs
 from ..simulator import simulate
 from .objective import Objective, evaluate, field_robot
 from .search import TuneResult
@@ -144,20 +144,8 @@ def document(
         QUADRATIC, params, problem, float(est.value[0]), float(est.error[0]), constraint, provenance, search
     )
     c = result.configs
-    doc["controller"] = vfile.controller_section(
-        gamma=float(c.gamma[0]),
-        k1=float(c.k1[0]),
-        k2=float(c.k2[0]),
-        omega=float(c.omega[0]),
-        mode=result.mode,
-        period=objective.dt_ctrl,
-        max_linear=objective.robot.max_linear,
-        max_angular=objective.robot.max_angular,
-        tol_position=objective.tol_position,
-        tol_heading=objective.tol_heading,
-        robot=objective.robot.to_json(),
-        saturation=objective.saturation if result.mode == "continuous" else "clip",
-    )
+    gains = GradientGains(*(float(g[0]) for g in (c.gamma, c.k1, c.k2, c.omega)))
+    doc["controller"] = controller_section(gains, objective.settings(result.mode, objective.robot))
     return doc
 
 

@@ -209,19 +209,9 @@ def export_document(family, params, best: int, row: dict, problem, settings, pre
     from ..optimize import measured_constraint
 
     chosen = {k: np.asarray(v[best], dtype=float) for k, v in params.items()}
-    controller = vfile.controller_section(
-        gamma=preset.gamma,
-        k1=preset.k1,
-        k2=preset.k2,
-        omega=preset.omega,
-        mode=settings.mode,
-        period=settings.dt_ctrl,
-        max_linear=settings.robot.max_linear,
-        max_angular=settings.robot.max_angular,
-        tol_position=settings.tol_position,
-        tol_heading=settings.tol_heading,
-        robot=settings.robot.to_json(),
-    )
+    from controllers.scoring import controller_section
+
+    controller = controller_section(preset.gains(), settings)
     search = {
         "selection": EXPORT_RULE,
         "candidates": len(next(iter(params.values()))),
