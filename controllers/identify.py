@@ -88,6 +88,10 @@ def prepare(rec: Recording, profile: RobotProfile, step: float = 0.004, window: 
         raise InputError(f"the recording has {len(rec.t_pose)} poses on {rec.pose_topic}: need at least 2")
     if len(rec.t_cmd) < 1:
         raise InputError(f"the recording has no commands on {rec.cmd_topic}")
+    for name, values in (("poses", rec.pose), ("commands", rec.u)):
+        bad = int(np.sum(~np.all(np.isfinite(np.asarray(values, float)), axis=1)))
+        if bad:
+            raise InputError(f"the recording has {bad} {name} with NaN or inf: remove them first")
     if not (0 < step <= 0.1):
         raise InputError(f"step must be in (0, 0.1] s, got {step!r}")
     if not (window > 0):

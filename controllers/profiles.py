@@ -20,8 +20,9 @@ from typing import Any
 from lyapopt.errors import InputError
 from lyapopt.jsonsafe import read_json
 from lyapopt.validate import number_in
+from lyapopt.vfile import ROBOT_SCHEMA
 
-SCHEMA = "lyapopt.robot/1"
+SCHEMA = ROBOT_SCHEMA
 
 # TurtleBot3 Burger (docs/robot.md): velocity limits of its own tools, wheel separation, firmware
 BURGER_MAX_LINEAR = 0.22  # m/s

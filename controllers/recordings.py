@@ -68,8 +68,10 @@ def read_recording(path: str, pose_topic: str | None = None, cmd_topic: str | No
 
 
 def read_trial_csv(path: str) -> Recording:
-    """A node trial CSV as a recording: the states x (goal frame) and the published u, both at
-    the node's stamp of each update."""
+    """A node trial CSV as a recording: the published u at the node's stamp of each update, and
+    the states x (goal frame) once per pose the node received (the first update that used it;
+    the node runs faster than its poses arrive, and repeating a held pose would look like a
+    robot that stops and jumps)."""
     from .trial import read_trial
 
     try:
@@ -82,8 +84,9 @@ def read_trial_csv(path: str) -> Recording:
     t = np.round(c["stamp"] * 1e9).astype(np.int64)
     pose = np.stack([c["x1"], c["x2"], c["x3"]], axis=1)
     u = np.stack([c["u1"], c["u2"]], axis=1)
+    fresh = np.concatenate([[True], np.any(pose[1:] != pose[:-1], axis=1)])
     topic = str(log.config.get("pose_topic", "x")), str(log.config.get("cmd_topic", "u"))
-    return Recording("csv", topic[0], t, pose, topic[1], t.copy(), u, "node", log.config)
+    return Recording("csv", topic[0], t[fresh], pose[fresh], topic[1], t.copy(), u, "node", log.config)
 
 
 def _pick(connections, types: tuple[str, ...], topic: str | None, what: str) -> list:

@@ -14,6 +14,7 @@ from controllers.identify import identify, replay_recording
 from controllers.profiles import BURGER, get_profile
 from controllers.recordings import Recording
 from lyapopt.cli import main
+from lyapopt.errors import InputError
 
 
 def _commands(seed: int = 0, seconds: float = 20.0, period: float = 0.05, hold: float = 0.5):
@@ -259,3 +260,11 @@ def test_a_wheel_limit_below_every_published_command_is_found_from_below():
     fit = identify(rec, BURGER, ("wheel_limit", "linear_scale"))
     assert fit.values["wheel_limit"] == pytest.approx(0.18, abs=1e-3)
     assert fit.values["linear_scale"] == pytest.approx(1.0, abs=1e-3)
+
+
+def test_a_recording_with_nan_is_refused_with_one_line():
+    rec = synthetic(BURGER)
+    pose = rec.pose.copy()
+    pose[5, 0] = np.nan
+    with pytest.raises(InputError, match="the recording has 1 poses with NaN or inf"):
+        identify(rec._replace(pose=pose), BURGER)

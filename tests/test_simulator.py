@@ -225,6 +225,7 @@ def test_simulate_command_json_plot_and_csv(tmp_path, capsys):
         (["simulate", "--pose-latency", "-1"], "--pose-latency: must be a finite number >= 0"),
         (["simulate", "--mode", "fast"], "invalid choice: 'fast'"),
         (["simulate", "--T", "0"], "horizon must be in"),
+        (["simulate", "--mode", "sampling", "--saturation", "time_scale"], "--saturation time_scale: needs"),
     ],
 )
 def test_simulate_bad_input_exit_2(argv, message, capsys):

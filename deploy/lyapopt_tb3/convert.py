@@ -13,11 +13,7 @@ import math
 import numpy as np
 
 from controllers.laws import wrap
-
-
-def yaw_from_quaternion(qx: float, qy: float, qz: float, qw: float) -> float:
-    """Rotation about z of a unit quaternion (ZYX convention), rad in (-pi, pi]."""
-    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+from controllers.recordings import yaw_from_quaternion as yaw_from_quaternion
 
 
 def quaternion_from_yaw(yaw: float) -> tuple[float, float, float, float]:

@@ -27,6 +27,8 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMsg
 
+from lyapopt.validate import number_in
+
 from . import _ros
 from .convert import quaternion_from_yaw
 from .params import Param, ParameterError, default_stamped
@@ -112,11 +114,7 @@ def _check(values: dict) -> dict:
         ("max_linear", 0.0, 10.0, True),
         ("max_angular", 0.0, 50.0, True),
     ):
-        v = values[name]
-        if not (math.isfinite(v) and (lo < v if open_lo else lo <= v) and v <= hi):
-            raise ParameterError(
-                f"parameter '{name}' must be in {'(' if open_lo else '['}{lo:g}, {hi:g}], got {v!r}"
-            )
+        number_in(values[name], f"parameter '{name}'", lo, hi, open_lo=open_lo, error=ParameterError)
     for name in OVERRIDE_FIELDS:
         v = values[name]
         if not math.isfinite(v) or (v < 0 and v != -1.0):
@@ -151,11 +149,14 @@ def sim_profile(values: dict):
             if v == -1.0:
                 continue
             changes[name] = None if (v == 0 and name in ("wheel_limit", "wheel_acceleration")) else v
-        if changes:
-            robot = robot.replace(name=robot.name + "+" + "+".join(changes), **changes)
-        return robot
     except InputError as exc:
         raise ParameterError(f"parameter 'robot': {exc}") from None
+    for name, value in changes.items():  # each override on its own, so that the error names it
+        try:
+            robot.replace(**{name: value})
+        except InputError as exc:
+            raise ParameterError(f"parameter '{name}': {exc}") from None
+    return robot.replace(name=robot.name + "+" + "+".join(changes), **changes) if changes else robot
 
 
 def make_advance(robot):

@@ -256,7 +256,10 @@ def run(args: argparse.Namespace) -> int:
 
     kind = "rosbag2" if is_bag(args.log) else "csv"
     if kind == "rosbag2":
-        config, real, real_metrics = _bag_trial(args, robot_from_args(args) if args.robot else None)
+        from controllers.profiles import OVERRIDES
+
+        told = args.robot or any(getattr(args, f.replace("-", "_"), None) is not None for f in OVERRIDES)
+        config, real, real_metrics = _bag_trial(args, robot_from_args(args) if told else None)
     else:
         config, real, real_metrics = _csv_trial(args)
     if args.mode:

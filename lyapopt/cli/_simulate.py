@@ -86,6 +86,8 @@ def run(args: argparse.Namespace) -> int:
             raise CLIError(f"--x0: expected X,Y,TH, got {args.x0!r}")
     robot = robot_from_args(args, controller_profile(ctrl))
     saturation = args.saturation or (ctrl or {}).get("saturation", "clip")
+    if args.saturation == "time_scale" and (args.controller != "gradient" or "continuous" not in modes):
+        raise CLIError("--saturation time_scale: needs the gradient controller in continuous mode (--mode continuous or both)")
     horizon = parse_float(args.T, "--T")
     if args.controller == "astolfi":
         gains, modes = AstolfiGains(3.0, 8.0, -1.5), ["-"]
