@@ -165,10 +165,11 @@ def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mod
         Process(NODE, params) as node,
     ):
         assert d.wait_matched(), node.output()
+        n0 = len(d.received())
         d.clock(t0)
-        # the clock's jump to t0 fires the overdue timer once, with no pose yet: zero; take it
-        # before the first pose, so that it cannot be mistaken for the first pose's command
-        assert d.wait_commands(1, timeout=5.0), node.output()
+        # the clock's jump to t0 may fire the overdue timer once, with no pose yet (a zero): let it
+        # arrive before the first pose, so that it cannot be taken for the first pose's command
+        d.wait_commands(n0 + 1, timeout=1.5)
         time.sleep(0.3)
         start = len(d.received())
         got = []
@@ -179,9 +180,15 @@ def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mod
             time.sleep(0.02)  # the node takes the clock before the pose
             d.pose(*x[k])
             assert d.wait_commands(before + 1, timeout=5.0), node.output()
-            time.sleep(0.005)
-            last = d.received()[-1]
-            got.append(last)
+            # a clock message can also fire the timer (a zero while no pose has come yet): wait
+            # until the commands settle, so that the last one is the answer to this pose
+            settled = len(d.received())
+            for _ in range(50):
+                time.sleep(0.02)
+                if len(d.received()) == settled:
+                    break
+                settled = len(d.received())
+            got.append(d.received()[-1])
         moving = d.received()[-1]
         node.send(sig)
         assert node.wait() == 0, node.output()
