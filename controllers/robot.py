@@ -181,15 +181,15 @@ def drive(u: jax.Array, wheels: jax.Array, profile: RobotProfile, h: float) -> t
     The one place where a profile's firmware path is applied (simulator, identify, the simulated
     robot); shapes (2,) or (2, B)."""
     if not works_per_wheel(profile):
-        u = truncate_command(u, profile.truncate) if profile.truncate > 0 else u
-        return scaled(u, profile), wheels
+        return applied(u, profile), wheels
     wheels = accelerate(wheels, wheel_commands(u, profile), profile, h)
     return motion(wheels, profile), wheels
 
 
 def applied(u_published: jax.Array, profile: RobotProfile) -> jax.Array:
     """The true (v, omega) of a published command held long enough for the wheels to follow it
-    (no latency, no acceleration limit)."""
+    (no latency, no acceleration limit); without per-wheel effects, the truncated command scaled."""
     if not works_per_wheel(profile):
-        return drive(u_published, u_published, profile, 0.0)[0]
+        u = truncate_command(u_published, profile.truncate) if profile.truncate > 0 else u_published
+        return scaled(u, profile)
     return motion(wheel_commands(u_published, profile), profile)

@@ -65,6 +65,12 @@ def add_robot_options(p: argparse.ArgumentParser, noise: bool = True, default_te
             p.add_argument(f"--{flag}", help=f"override: {text}", **kwargs)
 
 
+def add_topic_options(p: argparse.ArgumentParser) -> None:
+    """--pose-topic and --cmd-topic: which topics of a recording to read (controllers.recordings)."""
+    p.add_argument("--pose-topic", help="recording: the Odometry or PoseStamped topic (default: the only one)")
+    p.add_argument("--cmd-topic", help="recording: the Twist or TwistStamped topic (default: the only one)")
+
+
 def robot_from_args(args: argparse.Namespace, default=None):
     """The profile of --robot (else ``default``, else burger) with the overrides given."""
     from controllers.profiles import BURGER, OVERRIDES, get_profile, with_overrides

@@ -16,6 +16,7 @@ from ..jsonsafe import json_safe
 from ._common import (
     CLIError,
     add_robot_options,
+    add_topic_options,
     check_writable,
     emit,
     parse_float,
@@ -61,8 +62,7 @@ def add_parser(sub) -> None:
     p.add_argument("--rate-hz", help="controller rate of the trial, Hz (rosbag2 input; default 500)")
     p.add_argument("--goal", help="goal X,Y,YAW in the pose frame (rosbag2 input; default 0,0,0)")
     p.add_argument("--marker-offset", default="0", help="m, pose ahead of the axle centre (rosbag2 input)")
-    p.add_argument("--pose-topic", help="rosbag2: the Odometry or PoseStamped topic (default: the only one)")
-    p.add_argument("--cmd-topic", help="rosbag2: the Twist or TwistStamped topic (default: the only one)")
+    add_topic_options(p)
     add_robot_options(p, noise=False, default_text="the trial's profile, else burger")  # of the re-simulation
     p.add_argument("--plot", help="PNG: real and simulated path, states and inputs")
     p.add_argument("--format", choices=("table", "json"), default="table")

@@ -9,7 +9,15 @@ import json
 
 import numpy as np
 
-from ._common import CLIError, add_robot_options, check_writable, parse_float, render, robot_from_args
+from ._common import (
+    CLIError,
+    add_robot_options,
+    add_topic_options,
+    check_writable,
+    parse_float,
+    render,
+    robot_from_args,
+)
 
 KEYS = ("rms_error_m", "max_error_m", "baseline_rms_error_m", "duration_s", "commands", "poses")
 
@@ -25,8 +33,7 @@ def add_parser(sub) -> None:
         "windows each restarted from the recorded pose at its start (docs/identify.md).",
     )
     p.add_argument("recording", help="trial CSV of lyapopt-tb3, a rosbag2 folder, or a .mcap / .db3 file")
-    p.add_argument("--pose-topic", help="the Odometry or PoseStamped topic (default: the only one)")
-    p.add_argument("--cmd-topic", help="the Twist or TwistStamped topic (default: the only one)")
+    add_topic_options(p)
     p.add_argument("--fit", default=",".join(FIELDS), help=f"fields to fit, comma-separated (default {','.join(FIELDS)})")
     p.add_argument("--window", default="1.5", help="s, length of the re-anchored windows (default 1.5)")
     p.add_argument("--step", default="0.004", help="s, replay step (default 0.004)")
