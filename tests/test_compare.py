@@ -28,7 +28,9 @@ SIM_SECONDS = 10.0
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     """P3 for 10 simulated seconds, the node and the simulated robot both under the default burger
-    profile (the node publishes the box-and-wheel-clipped command, the robot applies the firmware
+    profile, simulated time at half real time (at 2 x, the two cores here let 1.5 % of the node's
+    10 ms updates slip to 15-20 ms and the paths part by up to 3 cm; at 0.5 x none slipped in 8 runs
+    beside a busy loop, and the paths agreed to 1.2 mm) (the node publishes the box-and-wheel-clipped command, the robot applies the firmware
     path to it); the driver records /t9/odom and /t9/cmd_vel as serialized CDR, in simulated
     time, and writes them to an MCAP bag."""
     from geometry_msgs.msg import TwistStamped
@@ -41,7 +43,7 @@ def recorded(tmp_path_factory):
     reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
     topics = {"/t9/odom": (Odometry, reliable), "/t9/cmd_vel": (TwistStamped, reliable)}
     robot_params = {
-        "clock_factor": 2.0,
+        "clock_factor": 0.5,
         "rate_hz": 200.0,
         "robot": "burger",
         "odom_topic": "/t9/odom",
@@ -73,18 +75,21 @@ def recorded(tmp_path_factory):
                 assert robot.stop(signal.SIGINT) == 0
         raw = {topic: list(messages) for topic, messages in d.raw.items()}
     store = get_typestore(Stores.ROS2_JAZZY)
-    bag = root / "bag"
-    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        for topic, msgtype in (
-            ("/t9/odom", "nav_msgs/msg/Odometry"),
-            ("/t9/cmd_vel", "geometry_msgs/msg/TwistStamped"),
-        ):
-            conn = writer.add_connection(topic, msgtype, typestore=store)
-            for stamp, data in raw[topic]:
-                writer.write(conn, stamp, data)
+    # a second bag as a recorder that subscribed to the poses 0.6 s into the trial would write it
+    first_command = min(stamp for stamp, _ in raw["/t9/cmd_vel"])
+    late = {**raw, "/t9/odom": [m for m in raw["/t9/odom"] if m[0] >= first_command + 600_000_000]}
+    for name, messages in (("bag", raw), ("late", late)):
+        with Writer(root / name, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+            for topic, msgtype in (
+                ("/t9/odom", "nav_msgs/msg/Odometry"),
+                ("/t9/cmd_vel", "geometry_msgs/msg/TwistStamped"),
+            ):
+                conn = writer.add_connection(topic, msgtype, typestore=store)
+                for stamp, data in messages[topic]:
+                    writer.write(conn, stamp, data)
     csv = glob.glob(str(root / "logs" / "trial-*.csv"))[0]
-    mcap = glob.glob(str(bag / "*.mcap"))[0]
-    return root, csv, mcap, {topic: len(m) for topic, m in raw.items()}
+    mcap, late_mcap = (glob.glob(str(root / name / "*.mcap"))[0] for name in ("bag", "late"))
+    return root, csv, mcap, {topic: len(m) for topic, m in raw.items()}, late_mcap
 
 
 def _compare(args, out) -> dict:
@@ -93,7 +98,7 @@ def _compare(args, out) -> dict:
 
 
 def test_compare_a_node_csv_with_the_simulator(recorded, capsys):
-    root, csv, _, _ = recorded
+    root, csv, _, _, _ = recorded
     plot = root / "csv.png"
     doc = _compare([csv, "--plot", str(plot)], root / "csv.json")
     real, sim = doc["real"], doc["simulated"]
@@ -122,24 +127,48 @@ def test_compare_a_node_csv_with_the_simulator(recorded, capsys):
 
 
 def test_compare_an_mcap_recording_gives_the_same_comparison(recorded):
-    root, csv, mcap, counts = recorded
+    root, csv, mcap, counts, _ = recorded
     assert counts["/t9/odom"] > 1000 and counts["/t9/cmd_vel"] > 500
     from_csv = _compare([csv], root / "a.json")
     from_bag = _compare([mcap, "--preset", "P3", "--rate-hz", "100.0", "--robot", "burger"], root / "b.json")
     assert from_bag["kind"] == "rosbag2" and from_bag["parameters"]["pose_topic"] == "/odom"
-    # the bag's trial starts at its first command after its first pose: the node's state then
+    # the bag's trial starts at the node's first command, or where the recorder's first pose came
+    # later (its subscription matched late) a whole number of oscillation periods on: the node's
+    # state there, in the law's phase at the start
     c = trial.read_trial(csv).columns
     row = int(np.argmin(np.abs(c["stamp"] - from_bag["start_stamp"])))
-    assert c["stamp"][row] == pytest.approx(from_bag["start_stamp"], abs=1e-9) and row < 50
-    assert from_bag["start"] == pytest.approx([c["x1"][row], c["x2"][row], c["x3"][row]], abs=1e-9)
+    assert c["stamp"][row] == pytest.approx(from_bag["start_stamp"], abs=1e-9)
+    periods = c["t"][row] / 1.0  # P3: omega = 2 pi
+    assert abs(periods - round(periods)) < 0.005 and row < len(c["t"]) // 2, (row, c["t"][row])
+    # the pose the node used, or (the bag cannot say which arrived first) the one stamped with its
+    # update: 5 ms of motion apart once the robot moves, the same pose at rest
+    assert from_bag["start"] == pytest.approx([c["x1"][row], c["x2"][row], c["x3"][row]], abs=1e-9 if row == 0 else 2e-3)
     assert from_bag["deviation"]["max_m"] < 0.01
-    for name in ("path_length", "effort", "max_u1", "max_u2"):
+    # the bag's trial from its start row: the same commands; from row 0 the same metrics
+    for name in ("path_length", "effort", "max_u1", "max_u2") if row == 0 else ("max_u1", "max_u2"):
         assert from_bag["real"][name] == pytest.approx(from_csv["real"][name], rel=0.03), name
     assert from_bag["real"]["saturated_fraction"] is None  # raw commands are not on the bag
 
 
+def test_a_recording_whose_poses_begin_late_starts_a_whole_period_on(recorded):
+    root, csv, _, _, late = recorded
+    doc = _compare([late, "--preset", "P3", "--rate-hz", "100.0", "--robot", "burger"], root / "late.json")
+    c = trial.read_trial(csv).columns
+    row = int(np.argmin(np.abs(c["stamp"] - doc["start_stamp"])))
+    # P3's period is 1 s (omega = 2 pi): the first update at least 0.6 s in with the start's phase
+    assert c["stamp"][row] == pytest.approx(doc["start_stamp"], abs=1e-9)
+    assert c["t"][row] == pytest.approx(1.0, abs=0.005), (row, c["t"][row])
+    assert doc["start"] == pytest.approx([c["x1"][row], c["x2"][row], c["x3"][row]], abs=2e-3)
+    assert doc["deviation"]["max_m"] < 0.01
+    # started at the first pose's update instead (0.56-1.8 s in, before this alignment) the paths
+    # parted by 9-15 cm; the path from the start row is the robot's
+    assert doc["real"]["path_length"] == pytest.approx(
+        float(np.sum(np.hypot(np.diff(c["x1"][row:]), np.diff(c["x2"][row:])))), rel=0.05
+    )
+
+
 def test_compare_rejects_what_it_cannot_read(tmp_path, recorded, capsys):
-    _, _, mcap, _ = recorded
+    _, _, mcap, _, _ = recorded
     other = tmp_path / "other.csv"
     other.write_text("t,x\n0,1\n")
     assert main(["compare", str(other)]) == 2

@@ -122,14 +122,10 @@ def _bag_trial(args, robot) -> tuple[dict[str, Any], Run, dict[str, float]]:
     from controllers.robot import applied
 
     config = _bag_config(args)
+    if args.mode:
+        config = {**config, "mode": args.mode}
     rec = read_bag(args.log, args.pose_topic, args.cmd_topic)
-    # the trial starts at the first non-zero command for which the bag has a pose
-    moving = np.flatnonzero(np.any(rec.u != 0, axis=1) & (rec.t_cmd >= rec.t_pose[0]))
-    if moving.size == 0:
-        raise CLIError(
-            f"{args.log}: no non-zero command on {rec.cmd_topic} after the first pose: nothing to compare"
-        )
-    t0 = rec.t_cmd[moving[0]]
+    t0 = trial_start(rec.t_cmd, rec.u, rec.t_pose[0], config, f"{args.log} ({rec.pose_topic}, {rec.cmd_topic})")
     x = np.array([goal_state(*p, tuple(config["goal"]), config["marker_offset"]) for p in rec.pose])
     # from the last pose before the first command to the last command (then the node stopped)
     start = int(np.searchsorted(rec.t_pose, t0, side="right")) - 1
@@ -152,6 +148,36 @@ def _bag_trial(args, robot) -> tuple[dict[str, Any], Run, dict[str, float]]:
     metrics["t_conv"] = t_goal
     metrics["saturated_fraction"] = math.nan  # the commands before saturation are not recorded
     return {**config, "start_stamp": t0 * 1e-9}, Run(t_x, x, t_u, u), metrics
+
+
+def trial_start(t_cmd: np.ndarray, u: np.ndarray, first_pose: int, config: dict[str, Any], what: str) -> int:
+    """The stamp (ns) from which a recording is re-simulated: its first non-zero command, the node's
+    first, where a pose precedes it. Where the poses begin later, the first command a whole number
+    of oscillation periods 2 pi / omega later for which a pose exists: the law's phase there is its
+    phase at the start (docs/deploy.md, "Comparing with the simulator"); under time scaling the
+    phase runs slower than the clock, so such a recording is refused."""
+    moving = np.flatnonzero(np.any(u != 0, axis=1))
+    if moving.size == 0:
+        raise CLIError(f"{what}: no non-zero command: nothing to compare")
+    first = int(t_cmd[moving[0]])
+    if first >= first_pose:
+        return first
+    if config["mode"] == "continuous" and config.get("saturation", "clip") == "time_scale":
+        raise CLIError(
+            f"{what}: the poses begin {(first_pose - first) * 1e-9:.3f} s after the first command, and "
+            "under time scaling the law's phase there is unknown: record the poses from before the node starts"
+        )
+    period = 2 * math.pi / config["omega"] * 1e9
+    half_tick = 0.5e9 / config["rate_hz"]
+    later = t_cmd[moving[0] :]
+    for n in range(1, int((int(later[-1]) - first) // period) + 1):
+        at = int(np.argmin(np.abs(later - (first + n * period))))
+        if abs(later[at] - (first + n * period)) <= half_tick and later[at] >= first_pose:
+            return int(later[at])
+    raise CLIError(
+        f"{what}: no command a whole number of oscillation periods ({period * 1e-9:g} s) after the first "
+        f"one has a pose before it (the poses begin {(first_pose - first) * 1e-9:.3f} s after it): nothing to compare"
+    )
 
 
 def _period(config: dict[str, Any]) -> tuple[float, int]:
