@@ -11,6 +11,7 @@ Prints a table and, as the last line, one JSON object.
 from __future__ import annotations
 
 import argparse
+import math
 import json
 
 import numpy as np
@@ -52,7 +53,8 @@ def main() -> None:
     for model, robot in models(controller_profile(c)).items():
         settings = Settings(
             mode=c["mode"], dt_ctrl=c["period"], horizon=args.T, robot=robot,
-            saturation=c.get("saturation", "clip"), tol_position=c["tol_position"],
+            saturation=c.get("saturation", "clip"), heading_margin=c.get("heading_margin", math.inf),
+            tol_position=c["tol_position"],
             tol_heading=c["tol_heading"], block=block_for(c["period"]),
         )  # fmt: skip
         m, _ = simulate(

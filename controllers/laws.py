@@ -71,10 +71,26 @@ def gradient_control(grad_v: GradV, x: jax.Array, t: jax.Array, gains: GradientG
     return oscillating_input(bracket_coefficients(grad_v(x), x, gains.gamma), t, gains)
 
 
+def nearest_turn(angle: jax.Array) -> jax.Array:
+    """angle - 2 pi round(angle / 2 pi), in [-pi, pi]: the heading error modulo whole turns, with
+    no trigonometric function (the simulator calls it at every update)."""
+    return angle - 2.0 * jnp.pi * jnp.round(angle / (2.0 * jnp.pi))
+
+
+def law_heading(measured: jax.Array, previous: jax.Array, margin: float) -> jax.Array:
+    """The heading error the law sees (docs/math.md section 2, "The heading the law sees"): the
+    measured one on the branch nearest the heading the law saw last, so that it runs on through
+    +-pi, and brought back by a whole turn once its size exceeds pi + margin. margin = inf: the
+    heading unwound since the start; margin = 0: the wrapped heading of the pose."""
+    h = previous + nearest_turn(measured - previous)
+    return jnp.where(jnp.abs(h) > jnp.pi + margin, nearest_turn(h), h)
+
+
 def reached(x: jax.Array, tol_position: float, tol_heading: float) -> jax.Array:
     """The stopping rule (docs/math.md section 5): x1^2 + x2^2 <= tol_position^2 and
-    |x3| <= tol_heading. x of shape (3,) or (3, B); the simulator, the node and compare use it."""
-    return (x[0] ** 2 + x[1] ** 2 <= tol_position**2) & (jnp.abs(x[2]) <= tol_heading)
+    |x3| <= tol_heading, x3 modulo whole turns. x of shape (3,) or (3, B); the simulator, the node
+    and compare use it."""
+    return (x[0] ** 2 + x[1] ** 2 <= tol_position**2) & (jnp.abs(nearest_turn(x[2])) <= tol_heading)
 
 
 def wrap(angle: jax.Array, xp: Any = jnp) -> jax.Array:

@@ -34,7 +34,8 @@ def summarize_runs(t_conv, chattering, max_u1, max_u2, reference=None) -> dict:
 
 def controller_section(gains: GradientGains, settings: Settings) -> dict:
     """The V file's ``controller`` section (docs/vfile.md) of the gradient law with ``gains`` run
-    under ``settings``: its mode, period, tolerances, robot profile (by value) and saturation."""
+    under ``settings``: its mode, period, tolerances, robot profile (by value), saturation and
+    heading margin."""
     from lyapopt import vfile
 
     robot = settings.robot
@@ -51,6 +52,7 @@ def controller_section(gains: GradientGains, settings: Settings) -> dict:
         tol_heading=settings.tol_heading,
         robot=robot.to_json(),
         saturation=settings.saturation,
+        heading_margin=settings.heading_margin,
     )
 
 

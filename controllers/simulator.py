@@ -38,6 +38,8 @@ from .laws import (
     astolfi_control,
     bracket_coefficients,
     combine,
+    law_heading,
+    nearest_turn,
     oscillating_input,
     oscillation_amplitudes,
     reached,
@@ -67,6 +69,7 @@ class Settings:
     horizon: float = 60.0  # s
     robot: RobotProfile = BURGER
     saturation: str = "clip"  # clip: the firmware's per-wheel clip; time_scale: slow the law's time
+    heading_margin: float = math.inf  # rad: the law's heading turns back by 2 pi beyond pi + this
     tol_position: float = 0.005  # m
     tol_heading: float = 0.05  # rad
     block: int = 20  # controller updates per scan block (= logging interval)
@@ -89,6 +92,8 @@ class Settings:
         number_in(self.horizon, "horizon", 1e-3, 1e5, unit="s")
         number_in(self.tol_position, "tol_position", 0.0, open_lo=True, unit="m")
         number_in(self.tol_heading, "tol_heading", 0.0, open_lo=True, unit="rad")
+        if not (self.heading_margin >= 0):  # inf allowed: the heading unwound
+            raise InputError(f"heading_margin must be >= 0 rad (inf: never turned back), got {self.heading_margin}")
         if self.precision not in PRECISIONS:
             raise InputError(f"precision must be float64 or float32, got {self.precision!r}")
         for name, value in (
@@ -126,7 +131,7 @@ class Settings:
 
 class Metrics(NamedTuple):
     """Per run. t_conv: first time within the tolerance (inf if never), s. final_error: distance
-    to the goal at the end, m; final_heading: |x3| at the end, rad. path_length: integral of
+    to the goal at the end, m; final_heading: |x3| at the end modulo whole turns, rad. path_length: integral of
     |u_1|, m. effort: integral of u_1^2 + u_2^2. chattering: total variation of the applied u_1
     per second of motion, m/s^2. max_u1, max_u2: largest applied |u|. saturated_fraction: share of
     the updates before convergence where saturation changed the command."""
@@ -169,6 +174,7 @@ class _State(NamedTuple):
     active: jax.Array  # (B,) int32
     pose_buf: jax.Array  # (pose delay + 1, 3, B)
     hold: jax.Array  # (3, B) the last pose the controller received (pose rate)
+    heading: jax.Array  # (B,) the heading the law saw last (finite heading_margin)
     cmd_buf: jax.Array  # (command delay + 1, 2, B)
     wheels: jax.Array  # (2, B) wheel speeds (right, left), m/s (wheel acceleration)
     key: jax.Array  # (B, 2) one PRNG key per run
@@ -184,6 +190,7 @@ class _Step(NamedTuple):
     k: jax.Array
     pose_buf: jax.Array
     hold: jax.Array
+    heading: jax.Array
     cmd_buf: jax.Array
     wheels: jax.Array
     tau: jax.Array
@@ -233,6 +240,8 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
     n_pose, n_cmd = settings.delay_steps(pose.latency), settings.delay_steps(robot.command_latency)
     every = settings.pose_every
     scaled = settings.saturation == "time_scale"
+    # the true heading runs on continuously: with an infinite margin it is the law's already
+    turning_back = math.isfinite(settings.heading_margin)
     accelerating = robot.wheel_acceleration is not None
     noisy = pose.noise > 0 or pose.heading_noise > 0
     noise_scale = jnp.array([pose.noise, pose.noise, pose.heading_noise], dtype)[:, None]
@@ -260,6 +269,10 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         if every > 1:
             x_meas = jnp.where((s.k - n_pose) % every == 0, x_meas, s.hold)
             s = s._replace(hold=x_meas)
+        if turning_back:
+            heading = law_heading(x_meas[2], s.heading, settings.heading_margin)
+            x_meas = x_meas.at[2].set(heading)
+            s = s._replace(heading=heading)
         return s, x_meas.astype(dtype)
 
     def step_fn(a: jax.Array, amp: jax.Array):
@@ -322,7 +335,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         else:
             noise = jnp.zeros((settings.block, 0), dtype)
         loop = _Step(
-            x=s.x, cs=cs, phase=phase, done=s.done, k=s.k, pose_buf=s.pose_buf, hold=s.hold,
+            x=s.x, cs=cs, phase=phase, done=s.done, k=s.k, pose_buf=s.pose_buf, hold=s.hold, heading=s.heading,
             cmd_buf=s.cmd_buf, wheels=s.wheels, tau=s.tau,
         )
         a = s.a
@@ -344,6 +357,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             done=loop.done,
             pose_buf=loop.pose_buf,
             hold=loop.hold,
+            heading=loop.heading,
             cmd_buf=loop.cmd_buf,
             wheels=loop.wheels,
             tau=loop.tau,
@@ -376,6 +390,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         active=jnp.zeros((batch,), jnp.int32),
         pose_buf=jnp.broadcast_to(x0, (n_pose + 1, 3, batch)),
         hold=x0,
+        heading=x0[2],
         cmd_buf=jnp.zeros((n_cmd + 1, 2, batch), dtype),
         wheels=jnp.zeros((2, batch), dtype),
         key=key,
@@ -385,7 +400,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
     metrics = Metrics(
         t_conv=s.t_conv,
         final_error=jnp.hypot(s.x[0], s.x[1]),
-        final_heading=jnp.abs(s.x[2]),
+        final_heading=jnp.abs(nearest_turn(s.x[2])),  # modulo whole turns, as the stopping rule
         path_length=s.path,
         effort=s.effort,
         chattering=s.tv / active_time,

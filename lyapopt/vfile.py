@@ -68,7 +68,7 @@ CONTROLLER_KEYS = (
     "tol_heading",
 )
 # the robot profile it was tuned or scored under (docs/robot-profile.md), and how the law saturates
-OPTIONAL_CONTROLLER_KEYS = ("robot", "saturation")
+OPTIONAL_CONTROLLER_KEYS = ("robot", "saturation", "heading_margin")
 ROBOT_SCHEMA = "lyapopt.robot/1"
 
 
@@ -86,11 +86,13 @@ def controller_section(
     tol_heading: float,
     robot: dict[str, Any] | None = None,
     saturation: str = "clip",
+    heading_margin: float = math.inf,
 ) -> dict[str, Any]:
     """The ``controller`` object of a V file: the gradient-flow law (docs/math.md section 2) with its
     gains, closed-loop mode, controller period (s), input bounds and stopping tolerances, and the
-    robot profile (its JSON object) it was tuned or scored under. Validated on the way out, so a
-    written file always loads."""
+    robot profile (its JSON object) it was tuned or scored under, and the heading margin of the law
+    (docs/math.md section 2; written only when finite: absent means the heading unwound).
+    Validated on the way out, so a written file always loads."""
     doc = {
         "law": "gradient",
         "gamma": float(gamma),
@@ -108,6 +110,8 @@ def controller_section(
         doc["robot"] = robot
     if saturation != "clip":
         doc["saturation"] = saturation
+    if math.isfinite(heading_margin):
+        doc["heading_margin"] = float(heading_margin)
     return parse_controller(doc)
 
 
@@ -157,6 +161,14 @@ def parse_controller(d: Any) -> dict[str, Any]:
                 f"field 'controller.saturation' must be 'clip', or 'time_scale' with mode 'continuous', got {sat!r}"
             )
         result["saturation"] = sat
+    if "heading_margin" in d:
+        margin = d["heading_margin"]
+        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (0 <= margin < math.inf):
+            raise VFileError(
+                f"field 'controller.heading_margin' must be a number in [0, inf) rad (absent: the heading "
+                f"unwound), got {margin!r}"
+            )
+        result["heading_margin"] = float(margin)
     return result
 
 

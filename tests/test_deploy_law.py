@@ -4,7 +4,9 @@ conversions (docs/robot.md, "Pose sources"), parameter validation and the trial 
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +22,8 @@ from controllers.robot import applied, published, unicycle_step
 from lyapopt import vfile
 from lyapopt.candidates import VALPHA
 from lyapopt.problem import Problem
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _simulated(preset: str, mode: str, dt: float, horizon: float, robot=IDEAL, saturation="clip"):
@@ -97,6 +101,64 @@ def test_node_under_time_scaling_runs_the_simulator_law():
     cross = pub[big, 0] * u_raw[big, 1] - pub[big, 1] * u_raw[big, 0]
     assert np.max(np.abs(cross)) < 1e-12 and np.all(pub[big, 0] * u_raw[big, 0] >= 0)
     assert np.any(np.abs(u_raw[:, 0]) + 0.08 * np.abs(u_raw[:, 1]) > 1.5 * BURGER.wheel_limit), "must cover scaling"
+
+
+@pytest.mark.parametrize("margin", [math.inf, 0.0, 0.5])
+def test_the_node_sees_the_simulator_heading_through_pi(margin):
+    """The tuned law of examples/tuned.json (quadratic V, time scaling, burger) from (0.5, 0.5, pi/2),
+    whose heading passes pi: the node, given the pose's wrapped heading, sees the simulator's
+    heading (``law_heading``: on through pi, a whole turn back beyond pi + margin), commands equal
+    to 1e-12 raw and published, and it stops at the simulator's update."""
+    from controllers import Settings, simulate
+    from controllers.laws import wrap
+    from lyapopt.candidates import get_family
+
+    doc = json.loads((ROOT / "examples" / "tuned.json").read_text())
+    c, family = doc["controller"], get_family(doc["family"])
+    params = family.validate(doc["params"])
+    gains = GradientGains(c["gamma"], c["k1"], c["k2"], c["omega"])
+    settings = Settings(
+        mode="continuous", dt_ctrl=0.002, horizon=9.0, robot=BURGER, saturation="time_scale",
+        heading_margin=margin, block=1, log=True,
+    )
+    m, tr = simulate(
+        settings, np.array([[0.5, 0.5, math.pi / 2]]), V=family.V,
+        v_params={k: np.asarray(v)[None] for k, v in params.items()}, gains=gains,
+    )
+    t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
+    assert np.max(np.abs(x[:, 2])) > math.pi + 0.3, "the heading must pass pi"
+    law = Law(family.V, params, gains, "continuous", BURGER, 0.005, 0.05, "time_scale", margin)
+    pose = x.copy()
+    pose[:, 2] = np.asarray(wrap(x[:, 2], np))  # what goal_state gives the node
+    out = _replay(law, t, pose)
+    # the pose's wrapped heading is the unwound one less whole turns to 1e-15 rad (rounding of
+    # arctan2 and of 2 pi k at |x3| up to 7 rad), which oscillation terms of up to 50 rad/s carry
+    # into the 12th digit: 1e-12 relative to the run's largest raw command
+    assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12 * np.max(np.abs(u_raw))
+    np.testing.assert_allclose(np.asarray(applied(out[:, 2:4].T, BURGER)).T, u, rtol=0, atol=1e-12)
+    first = np.flatnonzero(out[:, 4])
+    assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_conv[0]), abs=1e-12)
+
+
+def test_law_heading_known_answers():
+    """On through pi from the branch of the last heading; a whole turn back past pi + margin."""
+    from controllers.laws import law_heading, reached
+
+    pi = math.pi
+    cases = [  # measured (wrapped), previous, margin -> seen
+        (-pi + 0.1, pi - 0.05, math.inf, pi + 0.1),
+        (-pi + 0.1, pi - 0.05, 0.2, pi + 0.1),
+        (-pi + 0.1, pi - 0.05, 0.05, -pi + 0.1),
+        (-pi + 0.1, 2 * pi, math.inf, 3 * pi + 0.1 - 2 * pi),
+        (0.3, 4 * pi + 0.2, math.inf, 4 * pi + 0.3),
+        (0.3, 4 * pi + 0.2, 1.0, 0.3),
+        (0.3, 0.2, 0.0, 0.3),
+    ]
+    for measured, previous, margin, seen in cases:
+        assert float(law_heading(measured, previous, margin)) == pytest.approx(seen, abs=1e-12), (measured, previous, margin)
+    # the stopping rule counts whole turns as none
+    assert bool(reached(np.array([0.0, 0.0, 2 * pi + 0.01]), 0.005, 0.05))
+    assert not bool(reached(np.array([0.0, 0.0, pi]), 0.005, 0.05))
 
 
 def test_node_stops_where_the_simulator_stops():
@@ -215,6 +277,29 @@ def test_the_v_file_controller_section_gives_the_defaults(tmp_path):
     assert float(c.law.v_params["alpha"]) == 2.0
     # a given parameter beats the file
     assert resolve({"spec": c.source, "rate_hz": 100.0, "k1": 2.0, "k2": 2.0}, environ={}).rate_hz == 100.0
+
+
+def test_the_heading_margin_travels_from_the_v_file_to_the_node(tmp_path):
+    section = dict(
+        gamma=0.1, k1=1.0, k2=4.0, omega=math.pi, mode="continuous", period=0.004,
+        max_linear=0.2, max_angular=2.0, tol_position=0.01, tol_heading=0.04,
+    )  # fmt: skip
+    unwound = _v_file(tmp_path, **section)
+    assert "heading_margin" not in vfile.load(unwound).controller  # inf is the key's absence
+    assert resolve({"spec": unwound}, environ={}).law.heading_margin == math.inf
+    (tmp_path / "w").mkdir()
+    wrapped = _v_file(tmp_path / "w", **section, heading_margin=0.25)
+    c = resolve({"spec": wrapped}, environ={})
+    assert c.law.heading_margin == 0.25 and c.to_json()["heading_margin"] == 0.25
+    assert resolve({"spec": wrapped, "heading_margin": -1.0}, environ={}).law.heading_margin == math.inf
+    assert resolve({"heading_margin": 0.0}, environ={}).law.heading_margin == 0.0
+    assert resolve({}, environ={}).to_json()["heading_margin"] is None
+    with pytest.raises(ParameterError, match="parameter 'heading_margin' must be a number"):
+        resolve({"heading_margin": math.nan}, environ={})
+    for bad in (-0.1, "0.3", math.inf):
+        doc = vfile.load(wrapped)
+        with pytest.raises(vfile.VFileError, match=r"controller.heading_margin' must be a number in \[0, inf\)"):
+            vfile.parse_controller({**doc.controller, "heading_margin": bad})
 
 
 def test_a_v_file_without_controller_section_takes_the_preset_gains(tmp_path):

@@ -226,6 +226,9 @@ def test_simulate_command_json_plot_and_csv(tmp_path, capsys):
         (["simulate", "--mode", "fast"], "invalid choice: 'fast'"),
         (["simulate", "--T", "0"], "horizon must be in"),
         (["simulate", "--mode", "sampling", "--saturation", "time_scale"], "--saturation time_scale: needs"),
+        (["simulate", "--heading-margin", "-1"], "--heading-margin: must be a number >= 0 rad or 'never'"),
+        (["simulate", "--heading-margin", "wide"], "--heading-margin: 'wide' is not a number"),
+        (["tune", "--heading-margin", "nan"], "--heading-margin: 'nan' must be finite"),
     ],
 )
 def test_simulate_bad_input_exit_2(argv, message, capsys):

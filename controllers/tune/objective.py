@@ -116,6 +116,7 @@ class Objective:
     tol_heading: float = 0.05  # rad
     robots: tuple[RobotProfile, ...] = (BURGER,)
     saturation: str = "clip"  # of the continuous mode (the sampling mode clips)
+    heading_margin: float = math.inf  # rad (docs/math.md section 2; inf: the heading unwound)
     statistic: str = "cvar"
     chattering_weight: float = 0.0  # s per m/s^2
     seed: int = 0
@@ -144,6 +145,7 @@ class Objective:
             horizon=self.horizon if horizon is None else horizon,
             robot=robot,
             saturation=self.saturation if mode == "continuous" else "clip",
+            heading_margin=self.heading_margin,
             tol_position=self.tol_position,
             tol_heading=self.tol_heading,
             block=self.block,

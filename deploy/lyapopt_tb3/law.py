@@ -5,6 +5,8 @@ controller (docs/math.md section 2), built from the functions the simulator uses
 One update at trial time t (s) with the pose x (3,) in goal coordinates:
 
     j      = floor(t / eps)                                  eps = 2 pi / omega
+    x_3    = law_heading(x_3, the heading of the last update, heading_margin)   (the pose's own
+             heading at the first update: on through +-pi, a whole turn back beyond pi + margin)
     a      = -gamma F^-1(x) grad V(x)    sampling: only when j changed (held on [j eps, (j+1) eps))
                                           continuous: at every update
     reached = x1^2 + x2^2 <= tol_position^2 and |x3| <= tol_heading   (then u = 0 for good)
@@ -25,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from controllers.laws import GradientGains, bracket_coefficients, oscillating_input, reached
+from controllers.laws import GradientGains, bracket_coefficients, law_heading, oscillating_input, reached
 from controllers.profiles import RobotProfile
 from controllers.robot import applied, published, time_scale
 from lyapopt import require_x64
@@ -46,12 +48,14 @@ class Law(NamedTuple):
     tol_position: float  # m
     tol_heading: float  # rad
     saturation: str = "clip"  # or time_scale: the law's time slows while its command is too large
+    heading_margin: float = math.inf  # rad (controllers.laws.law_heading; inf: the heading unwound)
 
 
 class LawState(NamedTuple):
     """Held bracket coefficients a (3,), the index j of the sampling period they belong to
     (-1 before the first update), whether the goal tolerance has been reached, and for time
-    scaling the law's own time tau at the last update, that update's time and its factor s."""
+    scaling the law's own time tau at the last update, that update's time and its factor s, and
+    the heading the law saw at the last update (``law_heading``)."""
 
     a: tuple[float, float, float] = (0.0, 0.0, 0.0)
     period: int = -1
@@ -59,6 +63,7 @@ class LawState(NamedTuple):
     tau: float = 0.0
     t_prev: float = -1.0  # < 0: no update yet
     scale: float = 1.0
+    heading: float = 0.0  # used from the second update on (t_prev >= 0)
 
 
 class Update(NamedTuple):
@@ -77,7 +82,8 @@ class Update(NamedTuple):
 def _core(law: Law) -> Callable:
     """The jitted update on one packed float64 vector (one transfer each way, which is most of the
     cost of a call): in [x (3), t, a_held (3), period_held, done_before, tau_prev, t_prev,
-    scale_prev], out [a (3), u_raw (2), u (2), V, period, done, reached, u_applied (2), tau, scale].
+    scale_prev, heading_prev], out [a (3), u_raw (2), u (2), V, period, done, reached,
+    u_applied (2), tau, scale, heading].
 
     Time scaling (the simulator's ``saturation="time_scale"``): the law runs on its own time tau,
     tau_k = tau_(k-1) + (t_k - t_(k-1)) / s_(k-1), and publishes u_raw / s_k with s_k =
@@ -90,6 +96,8 @@ def _core(law: Law) -> Callable:
         x, t, a_held, period_held = packed[0:3], packed[3], packed[4:7], packed[7]
         done_before = packed[8] > 0.5
         tau_prev, t_prev, scale_prev = packed[9], packed[10], packed[11]
+        heading = jnp.where(t_prev < 0, x[2], law_heading(x[2], packed[12], law.heading_margin))
+        x = x.at[2].set(heading)
         tau = jnp.where(t_prev < 0, t, tau_prev + (t - t_prev) / scale_prev) if scaled else t
         period = jnp.floor(t / eps + 1e-9)  # the simulator's guard against rounding at t = j eps
         hit = reached(x, law.tol_position, law.tol_heading)
@@ -102,7 +110,7 @@ def _core(law: Law) -> Callable:
         scale = time_scale(u_raw, law.robot) if scaled else jnp.ones(())
         u = published(u_raw / scale, law.robot)
         flags = jnp.stack([period, done, hit & ~done_before]).astype(x.dtype)
-        tail = jnp.stack([tau, scale]).astype(x.dtype)
+        tail = jnp.stack([tau, scale, heading]).astype(x.dtype)
         return jnp.concatenate([a, u_raw, u, law.V(v_params, x)[None], flags, applied(u, law.robot), tail])
 
     return jax.jit(core)
@@ -121,14 +129,15 @@ def make_update(law: Law) -> Callable[[LawState, np.ndarray, float], tuple[LawSt
 
     def update(state: LawState, x, t: float) -> tuple[LawState, Update]:
         packed = np.array(
-            (*x, t, *state.a, state.period, state.done, state.tau, state.t_prev, state.scale), dtype=np.float64
+            (*x, t, *state.a, state.period, state.done, state.tau, state.t_prev, state.scale, state.heading),
+            dtype=np.float64,
         )
         out = np.asarray(core(params, packed))
         if not np.isfinite(out).all():
             raise FloatingPointError(f"control law gave a non-finite value at x = {list(x)}, t = {t}: {out}")
         v = out.tolist()
         a, u_raw, u = (v[0], v[1], v[2]), (v[3], v[4]), (v[5], v[6])
-        new = LawState(a, int(v[8]), v[9] > 0.5, v[13], float(t), v[14])
+        new = LawState(a, int(v[8]), v[9] > 0.5, v[13], float(t), v[14], v[15])
         return new, Update(a, u_raw, u, v[7], v[10] > 0.5, (v[11], v[12]))
 
     update(LawState(), (0.0, 0.0, 0.0), 0.0)  # compile now

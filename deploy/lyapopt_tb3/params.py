@@ -126,6 +126,15 @@ PARAMETERS: tuple[Param, ...] = (
         "slow the law's own time by the factor its command exceeds them (default: the V file's, else clip)",
         "clip or time_scale",
     ),
+    Param(
+        "heading_margin",
+        "double",
+        None,
+        "rad: the law's heading runs on through +-pi and turns back by a whole turn beyond pi + this "
+        "(docs/math.md section 2); negative: never (the heading unwound since the start); default: "
+        "the V file's, else never",
+        "a finite number (< 0: never)",
+    ),
     Param("max_linear", "double", None, "saturation of u_1, m/s (default: the robot profile's, Burger 0.22)", "(0, 10]"),
     Param("max_angular", "double", None, "saturation of u_2, rad/s (default: the robot profile's, Burger 2.84)", "(0, 50]"),
     Param("pose_timeout", "double", 0.2, "a pose older than this stops the robot, s", "(0, 10]"),
@@ -198,6 +207,7 @@ class Config:
             "max_angular": lim.max_angular,
             "robot": lim.to_json(),
             "saturation": self.law.saturation,
+            "heading_margin": self.law.heading_margin if math.isfinite(self.law.heading_margin) else None,
             "goal": list(self.goal),
             "pose_source": self.pose_source,
             "pose_topic": self.pose_topic,
@@ -237,6 +247,8 @@ def _defaults_from_spec(path: str) -> tuple[Any, dict[str, np.ndarray], dict[str
         defaults["rate_hz"] = 1.0 / ctrl["period"]
     if "saturation" in ctrl:
         defaults["saturation"] = ctrl["saturation"]
+    if "heading_margin" in ctrl:
+        defaults["heading_margin"] = ctrl["heading_margin"]
     v_doc = {
         "family": vf.family.name,
         "family_options": dict(vf.family.options),
@@ -291,6 +303,7 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
     defaults = {
         "rate_hz": DEFAULT_RATE_HZ,
         "saturation": "clip",
+        "heading_margin": -1.0,
         "max_linear": robot.max_linear,
         "max_angular": robot.max_angular,
         "stamped": default_stamped(environ.get("ROS_DISTRO")),
@@ -302,6 +315,9 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
     if saturation == "time_scale" and mode != "continuous":
         raise ParameterError("parameter 'saturation' time_scale needs mode continuous, got mode sampling")
     gains = {name: _number(values, name, 0.0, math.inf) for name in ("gamma", "k1", "k2", "omega")}
+    margin = values["heading_margin"]
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or math.isnan(margin):
+        raise ParameterError(f"parameter 'heading_margin' must be a number (rad; < 0: never), got {margin!r}")
     check_k1_k2(gains["k1"], gains["k2"], ("parameters 'k1'", "'k2'"), ParameterError)
     box = {"max_linear": _number(values, "max_linear", 0.0, 10.0), "max_angular": _number(values, "max_angular", 0.0, 50.0)}
     if (box["max_linear"], box["max_angular"]) != (robot.max_linear, robot.max_angular):
@@ -333,6 +349,7 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
         tol_position=_number(values, "tol_position", 0.0, 1.0),
         tol_heading=_number(values, "tol_heading", 0.0, math.pi),
         saturation=saturation,
+        heading_margin=float(margin) if margin >= 0 else math.inf,
     )
     return Config(
         law=law,

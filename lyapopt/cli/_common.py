@@ -71,6 +71,26 @@ def add_topic_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cmd-topic", help="recording: the Twist or TwistStamped topic (default: the only one)")
 
 
+def add_heading_margin_option(p, default_text: str) -> None:
+    p.add_argument(
+        "--heading-margin",
+        help="rad >= 0, or 'never': the law's heading runs on through +-pi and turns back by a whole "
+        f"turn beyond pi + this (docs/math.md section 2; default {default_text})",
+    )
+
+
+def parse_heading_margin(text: str | None, default: float = math.inf) -> float:
+    """--heading-margin: a number >= 0 (rad) or 'never' (inf); None gives ``default``."""
+    if text is None:
+        return default
+    if text.strip().lower() in ("never", "inf"):
+        return math.inf
+    value = parse_float(text, "--heading-margin")
+    if not value >= 0:
+        raise CLIError(f"--heading-margin: must be a number >= 0 rad or 'never', got {text!r}")
+    return value
+
+
 def robot_from_args(args: argparse.Namespace, default=None):
     """The profile of --robot (else ``default``, else burger) with the overrides given."""
     from controllers.profiles import BURGER, OVERRIDES, get_profile, with_overrides

@@ -211,6 +211,7 @@ def resimulate(
         tol_heading=config["tol_heading"],
         robot=robot,
         saturation=config.get("saturation", "clip") if config["mode"] == "continuous" else "clip",
+        heading_margin=math.inf if config.get("heading_margin") is None else config["heading_margin"],
         block=block,
         log=True,
     )

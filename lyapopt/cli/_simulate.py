@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 
 import numpy as np
 
@@ -13,11 +14,13 @@ from ..jsonsafe import json_safe
 from ..oscillation import SATURATIONS
 from ._common import (
     CLIError,
+    add_heading_margin_option,
     add_robot_options,
     check_writable,
     emit,
     parse_float,
     parse_floats,
+    parse_heading_margin,
     render,
     robot_from_args,
 )
@@ -43,6 +46,7 @@ def add_parser(sub) -> None:
         help="clip (the wheels' clip) or time_scale (continuous: slow the law's time; default: the V "
         "file's, else clip)",
     )
+    add_heading_margin_option(p, "the V file's, else never")
     add_robot_options(p, default_text="the V file's profile, else burger")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--plot", help="PNG with path, states and inputs per mode")
@@ -86,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
             raise CLIError(f"--x0: expected X,Y,TH, got {args.x0!r}")
     robot = robot_from_args(args, controller_profile(ctrl))
     saturation = args.saturation or (ctrl or {}).get("saturation", "clip")
+    margin = parse_heading_margin(args.heading_margin, (ctrl or {}).get("heading_margin", math.inf))
     if args.saturation == "time_scale" and (args.controller != "gradient" or "continuous" not in modes):
         raise CLIError("--saturation time_scale: needs the gradient controller in continuous mode (--mode continuous or both)")
     horizon = parse_float(args.T, "--T")
@@ -106,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
                 horizon=horizon,
                 robot=robot,
                 saturation=saturation if mode == "continuous" else "clip",
+                heading_margin=margin,
                 tol_position=tol_p,
                 tol_heading=tol_h,
                 block=block,

@@ -10,7 +10,17 @@ import sys
 
 from ..oscillation import SATURATIONS
 from ..validate import number_in
-from ._common import CLIError, add_robot_options, check_writable, emit, parse_float, render, robot_from_args
+from ._common import (
+    CLIError,
+    add_heading_margin_option,
+    add_robot_options,
+    check_writable,
+    emit,
+    parse_float,
+    parse_heading_margin,
+    render,
+    robot_from_args,
+)
 
 HELP = """\
 Search a full positive-definite quadratic V (largest eigenvalue 1, eigenvalue ratio <= kappa_max)
@@ -74,6 +84,7 @@ def add_parser(sub) -> None:
         help="how the continuous law meets the limits: time_scale (default: its own time slows by the "
         "factor its command exceeds them, docs/math.md section 2) or clip (the wheels clip it)",
     )
+    add_heading_margin_option(p, "never")
     p.add_argument(
         "--score-under",
         choices=("both", "profile", "field"),
@@ -143,6 +154,7 @@ def _options(args: argparse.Namespace):
         tol_heading=tol_h,
         robots=robots,
         saturation=args.saturation,
+        heading_margin=parse_heading_margin(args.heading_margin),
         statistic=args.statistic,
         chattering_weight=weight,
         seed=args.seed,
