@@ -11,8 +11,8 @@ Prints a table and, as the last line, one JSON object.
 from __future__ import annotations
 
 import argparse
-import math
 import json
+import math
 
 import numpy as np
 
