@@ -36,9 +36,8 @@ def numpy_p1(x0: np.ndarray, steps: int, h: float, preset) -> np.ndarray:
     per = int(round(2 * np.pi / preset.omega / h))
     for k in range(steps):
         t = k * h
-        reached = (np.hypot(x[:, 0], x[:, 1]) <= preset.tol_position) & (
-            np.abs(x[:, 2]) <= preset.tol_heading
-        )
+        heading = x[:, 2] - 2 * np.pi * np.round(x[:, 2] / (2 * np.pi))  # modulo whole turns
+        reached = (np.hypot(x[:, 0], x[:, 1]) <= preset.tol_position) & (np.abs(heading) <= preset.tol_heading)
         t_conv = np.where(reached & ~done, t, t_conv)
         done |= reached
         if k % per == 0:

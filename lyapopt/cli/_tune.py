@@ -22,6 +22,8 @@ from ._common import (
     robot_from_args,
 )
 
+DEFAULT_HEADING_MARGIN = 0.5  # rad (docs/tune.md, "The heading margin")
+
 HELP = """\
 Search a full positive-definite quadratic V (largest eigenvalue 1, eigenvalue ratio <= kappa_max)
 together with gamma, k1 (k2 = 4 / k1), eps = 2 pi / omega and the closed-loop mode for robust
@@ -84,7 +86,7 @@ def add_parser(sub) -> None:
         help="how the continuous law meets the limits: time_scale (default: its own time slows by the "
         "factor its command exceeds them, docs/math.md section 2) or clip (the wheels clip it)",
     )
-    add_heading_margin_option(p, "never")
+    add_heading_margin_option(p, "0.5: measured best of inf, 0.5 and 0, docs/tune.md")
     p.add_argument(
         "--score-under",
         choices=("both", "profile", "field"),
@@ -154,7 +156,7 @@ def _options(args: argparse.Namespace):
         tol_heading=tol_h,
         robots=robots,
         saturation=args.saturation,
-        heading_margin=parse_heading_margin(args.heading_margin),
+        heading_margin=parse_heading_margin(args.heading_margin, DEFAULT_HEADING_MARGIN),
         statistic=args.statistic,
         chattering_weight=weight,
         seed=args.seed,
