@@ -49,7 +49,10 @@ def bracket_coefficients(grad_v: jax.Array, x: jax.Array, gamma: jax.Array) -> j
 def oscillation_amplitudes(a: jax.Array, gains: GradientGains) -> jax.Array:
     """(k1 sqrt(omega |a_12|) sign(a_12), k2 sqrt(omega |a_12|)): the factors of cos(omega t) and
     sin(omega t) in u (docs/math.md section 2). Works on a of shape (3,) or (3, B)."""
-    amp = jnp.sqrt(gains.omega * jnp.abs(a[2]))
+    # sqrt has an infinite slope at 0: where a_12 = 0 exactly (a start on the goal's axis) the
+    # value is 0 and the gradient (controllers.tune.gradient) is taken as 0, not NaN
+    zero = a[2] == 0
+    amp = jnp.where(zero, 0.0, jnp.sqrt(gains.omega * jnp.where(zero, 1.0, jnp.abs(a[2]))))
     return jnp.stack([gains.k1 * amp * jnp.sign(a[2]), gains.k2 * amp])
 
 

@@ -232,7 +232,7 @@ def _laws(settings: Settings, V: Callable | None, v_params: Any, gains: Any):
 
 def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any, x0: jax.Array, key):
     """Simulate B closed loops in lock step; x0 (3, B). Returns (Metrics (B,), Trajectory or None)
-    with the batch last: Trajectory fields (blocks, ..., B)."""
+    with the batch last inside; the Trajectory is returned batch first: fields (B, blocks, ...)."""
     h = settings.dt_ctrl
     robot, pose = settings.robot, settings.robot.pose
     dtype = jnp.dtype(settings.precision)  # of the controller and the increments; x stays float64
