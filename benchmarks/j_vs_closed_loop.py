@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-import lyapopt  # noqa: F401  (float64; one CPU device per core, before jax)
+import lyapopt
 from lyapopt.candidates import ParamSpec, callable_family
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -217,6 +217,8 @@ def settings_for(quick: bool) -> list[dict[str, Any]]:
                 name=f"tuned/{profile.name}", profile=profile, mode=ctrl["mode"], dt_ctrl=ctrl["period"],
                 block=5, horizon=30.0,
                 gains=GradientGains(gamma_tuned, ctrl["k1"], ctrl["k2"], ctrl["omega"]),
+                # the tuned law as it runs: its saturation and its heading rule
+                saturation=ctrl.get("saturation", "clip"), heading_margin=ctrl.get("heading_margin", math.inf),
             )
         )
     return out
@@ -229,7 +231,8 @@ def closed_loop(P: np.ndarray, starts: np.ndarray, s: dict[str, Any], horizon_sc
     c, n = len(P), len(starts)
     settings = Settings(
         controller="gradient", mode=s["mode"], dt_ctrl=s["dt_ctrl"], horizon=s["horizon"] * horizon_scale, robot=s["profile"],
-        tol_position=0.005, tol_heading=0.05, block=s["block"],
+        tol_position=0.005, tol_heading=0.05, block=s["block"], saturation=s.get("saturation", "clip"),
+        heading_margin=s.get("heading_margin", math.inf),
     )
     m, _ = simulate(settings, np.tile(starts, (c, 1)), V=MATRIX.V, v_params={"P": np.repeat(P, n, axis=0)}, gains=s["gains"])
     t = np.asarray(m.t_conv).reshape(c, n)
@@ -298,6 +301,7 @@ def main() -> None:
     ap.add_argument("--save", default="", help="also write every per-candidate number to this .npz")
     ap.add_argument("--horizon-scale", type=float, default=None, help="times the horizons 120 s (fixed) and 30 s (tuned); default 1, full run 2.5")
     args = ap.parse_args()
+    lyapopt.configure()  # float64 and one CPU device per core, before the first computation
     t0 = time.perf_counter()
     if args.horizon_scale is None:
         args.horizon_scale = 1.0 if args.quick else 2.5
