@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple
 
@@ -57,6 +58,11 @@ def block_for(dt_ctrl: float) -> int:
     """Controller updates per block: LOG_INTERVAL of updates (at least one), the block that
     ``lyapopt simulate``, ``tune`` and ``compare`` use, so that their numbers agree."""
     return max(1, int(round(LOG_INTERVAL / dt_ctrl)))
+
+
+class RoundedToPeriod(UserWarning):
+    """A latency or pose rate of the robot profile that the simulator rounds to whole controller
+    periods by more than 1 % of its value."""
 
 
 @dataclass(frozen=True)
@@ -105,6 +111,22 @@ class Settings:
                     f"robot profile: {name} = {value:g} s rounds to 0 controller periods; it must be 0 or "
                     f">= dt_ctrl / 2 = {self.dt_ctrl / 2:g} s"
                 )
+            simulated = self.delay_steps(value) * self.dt_ctrl
+            if abs(simulated - value) > 0.01 * value:
+                warnings.warn(
+                    f"robot profile: {name} = {value:g} s is simulated as {self.delay_steps(value)} controller "
+                    f"periods = {simulated:g} s (dt_ctrl = {self.dt_ctrl:g} s)",
+                    RoundedToPeriod,
+                    stacklevel=3,
+                )
+        rate = self.robot.pose.rate_hz
+        if rate is not None and abs(1.0 / (self.pose_every * self.dt_ctrl) - rate) > 0.01 * rate:
+            warnings.warn(
+                f"robot profile: pose.rate_hz = {rate:g} Hz is simulated as a pose every {self.pose_every} "
+                f"controller periods = {1.0 / (self.pose_every * self.dt_ctrl):g} Hz (dt_ctrl = {self.dt_ctrl:g} s)",
+                RoundedToPeriod,
+                stacklevel=3,
+            )
         for name in ("block", "chunk"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):

@@ -422,7 +422,10 @@ def test_golden_preset_t_conv_from_the_published_start():
 def test_latency_below_half_a_period_is_refused_and_fractions_are_float64():
     with pytest.raises(ValueError, match="pose.latency = 0.0002 s rounds to 0 controller periods"):
         Settings(robot=BURGER.replace(pose_latency=2e-4))
-    assert Settings(robot=BURGER.replace(command_latency=2.5e-4)).delay_steps(2.5e-4) == 1
+    from controllers.simulator import RoundedToPeriod
+
+    with pytest.warns(RoundedToPeriod, match="simulated as 1 controller periods = 0.0005 s"):
+        assert Settings(robot=BURGER.replace(command_latency=2.5e-4)).delay_steps(2.5e-4) == 1
     m, _ = run(horizon=2.0)
     assert np.asarray(m.saturated_fraction).dtype == np.float64
 
@@ -440,3 +443,19 @@ def test_time_scaling_keeps_the_wheels_unclipped_and_beats_clipping_on_burger():
     assert np.max(np.abs(u[:, 0]) + 0.08 * np.abs(u[:, 1])) <= BURGER.wheel_limit * (1 + 1e-12)
     with pytest.raises(ValueError, match="time_scale needs the gradient controller in continuous mode"):
         Settings(mode="sampling", saturation="time_scale")
+
+
+def test_a_latency_or_pose_rate_off_the_controller_grid_is_warned_about():
+    """Latencies and pose rates are simulated in whole controller periods: a value more than 1 %
+    off its rounding says what is simulated instead; one on the grid says nothing."""
+    import warnings
+
+    from controllers.simulator import RoundedToPeriod
+
+    with pytest.warns(RoundedToPeriod, match=r"command_latency = 0.003 s is simulated as 2 controller periods = 0.004 s"):
+        Settings(dt_ctrl=0.002, robot=BURGER.replace(command_latency=0.003))
+    with pytest.warns(RoundedToPeriod, match=r"pose.rate_hz = 30 Hz is simulated as a pose every 17 controller periods = 29.4118 Hz"):
+        Settings(dt_ctrl=0.002, robot=BURGER.replace(pose_rate_hz=30.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Settings(dt_ctrl=0.002, robot=BURGER.replace(command_latency=0.01, pose_rate_hz=20.0, pose_latency=0.004))

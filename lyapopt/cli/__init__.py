@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import warnings
 
 from .._config import configure
 from ..errors import InputError
@@ -35,6 +36,16 @@ def main(argv: list[str] | None = None) -> int:
     130 when interrupted. Any other exception is a bug and propagates with its traceback."""
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     parser = build_parser()
+    with warnings.catch_warnings():
+        warnings.showwarning = _one_line_warning
+        return _main(parser, argv)
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"lyapopt: warning: {message}", file=sys.stderr)
+
+
+def _main(parser, argv: list[str]) -> int:
     try:
         configure()
         args = parser.parse_args(argv)
