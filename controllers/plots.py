@@ -8,7 +8,6 @@ import numpy as np
 def save_figure(fig, axes, path: str, dpi: int = 100) -> None:
     """Grid on every panel, tight layout, write the PNG, free the figure."""
     import matplotlib.pyplot as plt
-    import numpy as np
 
     for ax in np.ravel(axes):
         ax.grid(True, alpha=0.3)

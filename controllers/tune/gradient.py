@@ -34,7 +34,7 @@ from ..laws import GradientGains
 from ..profiles import RobotProfile
 from ..simulator import Settings, run_batch
 from .objective import Objective, evaluate
-from .space import Configs, Space
+from .space import Configs, Space, decode_unrounded
 
 DELTA = 1e-3  # m: smooths the distance at the goal
 
@@ -46,10 +46,7 @@ def smooth_profile(robot: RobotProfile) -> RobotProfile:
 
 def decode_jax(space: Space, z: jax.Array) -> tuple[dict[str, jax.Array], GradientGains]:
     """``Space.decode`` of one point as JAX arrays, without rounding eps (differentiable)."""
-    s = z[:3]
-    lam = jnp.exp(s - jnp.max(s))
-    v_params = {f"l{i + 1}": lam[i] for i in range(3)} | {f"r{i + 1}": z[3 + i] for i in range(3)}
-    gamma, k1, eps = jnp.exp(z[6]), jnp.exp(z[7]), jnp.exp(z[8])
+    v_params, gamma, k1, eps = decode_unrounded(z, jnp)
     return v_params, GradientGains(gamma, k1, 4.0 / k1, 2 * jnp.pi / eps)
 
 

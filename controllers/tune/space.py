@@ -87,13 +87,8 @@ class Space:
 
     def decode(self, z: np.ndarray, mode: str) -> Configs:
         """Configurations of the points z, shape (C, D) (see the module docstring)."""
-        z = np.atleast_2d(np.asarray(z, float))
-        s = z[:, :3]
-        lam = np.exp(s - s.max(axis=1, keepdims=True))
-        v_params = {f"l{i + 1}": lam[:, i] for i in range(3)}
-        v_params.update({f"r{i + 1}": z[:, 3 + i].copy() for i in range(3)})
-        gamma, k1 = np.exp(z[:, 6]), np.exp(z[:, 7])
-        eps = quantise_eps(np.exp(z[:, 8]), self.eps_grid(mode))
+        v_params, gamma, k1, eps = decode_unrounded(np.atleast_2d(np.asarray(z, float)))
+        eps = quantise_eps(eps, self.eps_grid(mode))
         return Configs(v_params, gamma, k1, 4.0 / k1, 2 * np.pi / eps, eps)
 
     def encode(self, *, gamma: float, k1: float, eps: float, eigenvalues=(1.0, 1.0, 1.0), rotation=(0, 0, 0)):
@@ -101,6 +96,15 @@ class Space:
         lam = np.log(np.asarray(eigenvalues, float))
         s = lam - 0.5 * (lam.max() + lam.min())
         return np.concatenate([s, np.asarray(rotation, float), np.log([gamma, k1, eps])])
+
+
+def decode_unrounded(z, xp=np) -> tuple[dict, object, object, object]:
+    """(V's parameters, gamma, k1, eps) of points z, shape (..., D), eps not yet on its grid;
+    ``xp=jax.numpy`` for the differentiable decoding of ``controllers.tune.gradient``."""
+    s = z[..., :3]
+    lam = xp.exp(s - xp.max(s, axis=-1, keepdims=True))
+    v_params = {f"l{i + 1}": lam[..., i] for i in range(3)} | {f"r{i + 1}": xp.array(z[..., 3 + i]) for i in range(3)}
+    return v_params, xp.exp(z[..., 6]), xp.exp(z[..., 7]), xp.exp(z[..., 8])
 
 
 def quantise_eps(eps: np.ndarray, grid: float) -> np.ndarray:

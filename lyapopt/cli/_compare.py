@@ -289,8 +289,8 @@ def run(args: argparse.Namespace) -> int:
         config, real, real_metrics = _bag_trial(args, robot_from_args(args) if told else None)
     else:
         config, real, real_metrics = _csv_trial(args)
-    if args.mode:
-        config = {**config, "mode": args.mode}
+        if args.mode:  # a recording's config has it already (its start depends on the mode)
+            config = {**config, "mode": args.mode}
     from controllers.profiles import from_json
 
     trial_robot = from_json(config["robot"], "the trial's robot profile") if "robot" in config else None
