@@ -32,10 +32,11 @@ def summarize_runs(t_conv, chattering, max_u1, max_u2, reference=None) -> dict:
         **ratio,
     }
 
+
 def controller_section(gains: GradientGains, settings: Settings) -> dict:
     """The V file's ``controller`` section (docs/vfile.md) of the gradient law with ``gains`` run
-    under ``settings``: its mode, period, tolerances, robot profile (by value), saturation and
-    heading margin."""
+    under ``settings``: its mode, period, tolerances, robot profile (by value), saturation,
+    heading margin and estimator gain."""
     from lyapopt import vfile
 
     robot = settings.robot
@@ -53,6 +54,7 @@ def controller_section(gains: GradientGains, settings: Settings) -> dict:
         robot=robot.to_json(),
         saturation=settings.saturation,
         heading_margin=settings.heading_margin,
+        estimator_gain=settings.estimator_gain,
     )
 
 
@@ -65,7 +67,9 @@ def closed_loop_scores(V, params: dict, preset: Preset, settings: Settings, star
     x0 = np.tile(starts, (count, 1))
     gains = GradientGains(preset.gamma, preset.k1, preset.k2, preset.omega)
     m, _ = simulate(settings, x0, V=V, v_params=tiled, gains=gains, shard=True)
-    per = {k: np.asarray(getattr(m, k)).reshape(count, n) for k in ("t_conv", "chattering", "max_u1", "max_u2")}
+    per = {
+        k: np.asarray(getattr(m, k)).reshape(count, n) for k in ("t_conv", "chattering", "max_u1", "max_u2")
+    }
     reference = reference_times(starts, settings.robot)["rotate_drive_rotate"]
     keys = ("t_conv", "chattering", "max_u1", "max_u2")
     return [summarize_runs(*(per[k][c] for k in keys), reference=reference) for c in range(count)]

@@ -31,6 +31,7 @@ from lyapopt.errors import InputError
 from lyapopt.oscillation import SATURATIONS
 from lyapopt.validate import number_in
 
+from .estimator import ahead, check_gain, corrected, latency_updates, predicted_pose
 from .laws import (
     AicardiGains,
     AstolfiGains,
@@ -76,6 +77,7 @@ class Settings:
     robot: RobotProfile = BURGER
     saturation: str = "clip"  # clip: the firmware's per-wheel clip; time_scale: slow the law's time
     heading_margin: float = math.inf  # rad: the law's heading turns back by 2 pi beyond pi + this
+    estimator_gain: float | None = None  # None: the law sees the pose received; else controllers.estimator
     tol_position: float = 0.005  # m
     tol_heading: float = 0.05  # rad
     block: int = 20  # controller updates per scan block (= logging interval)
@@ -92,6 +94,9 @@ class Settings:
             raise InputError(f"saturation must be clip or time_scale, got {self.saturation!r}")
         if self.saturation == "time_scale" and (self.controller != "gradient" or self.mode != "continuous"):
             raise InputError("saturation time_scale needs the gradient controller in continuous mode")
+        check_gain(self.estimator_gain)
+        if self.estimator_gain is not None and (self.controller != "gradient" or self.mode != "continuous"):
+            raise InputError("estimator_gain needs the gradient controller in continuous mode")
         if not isinstance(self.robot, RobotProfile):
             raise InputError(f"robot must be a RobotProfile, got {type(self.robot).__name__}")
         number_in(self.dt_ctrl, "dt_ctrl", 1e-6, 1.0, unit="s")
@@ -99,7 +104,9 @@ class Settings:
         number_in(self.tol_position, "tol_position", 0.0, open_lo=True, unit="m")
         number_in(self.tol_heading, "tol_heading", 0.0, open_lo=True, unit="rad")
         if not (self.heading_margin >= 0):  # inf allowed: the heading unwound
-            raise InputError(f"heading_margin must be >= 0 rad (inf: never turned back), got {self.heading_margin}")
+            raise InputError(
+                f"heading_margin must be >= 0 rad (inf: never turned back), got {self.heading_margin}"
+            )
         if self.precision not in PRECISIONS:
             raise InputError(f"precision must be float64 or float32, got {self.precision!r}")
         for name, value in (
@@ -142,7 +149,7 @@ class Settings:
 
     def delay_steps(self, seconds: float) -> int:
         """A latency in whole controller periods, rounded half up."""
-        return int(math.floor(seconds / self.dt_ctrl + 0.5 + 1e-9))
+        return latency_updates(seconds, self.dt_ctrl)
 
     @property
     def pose_every(self) -> int:
@@ -197,6 +204,7 @@ class _State(NamedTuple):
     pose_buf: jax.Array  # (pose delay + 1, 3, B)
     hold: jax.Array  # (3, B) the last pose the controller received (pose rate)
     heading: jax.Array  # (B,) the heading the law saw last (finite heading_margin)
+    estimate: jax.Array  # (3, B) the estimator's pose now (estimator_gain)
     cmd_buf: jax.Array  # (command delay + 1, 2, B)
     wheels: jax.Array  # (2, B) wheel speeds (right, left), m/s (wheel acceleration)
     key: jax.Array  # (B, 2) one PRNG key per run
@@ -213,6 +221,7 @@ class _Step(NamedTuple):
     pose_buf: jax.Array
     hold: jax.Array
     heading: jax.Array
+    estimate: jax.Array
     cmd_buf: jax.Array
     wheels: jax.Array
     tau: jax.Array
@@ -264,6 +273,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
     scaled = settings.saturation == "time_scale"
     # the true heading runs on continuously: with an infinite margin it is the law's already
     turning_back = math.isfinite(settings.heading_margin)
+    estimating = settings.estimator_gain is not None
     accelerating = robot.wheel_acceleration is not None
     noisy = pose.noise > 0 or pose.heading_noise > 0
     noise_scale = jnp.array([pose.noise, pose.noise, pose.heading_noise], dtype)[:, None]
@@ -279,8 +289,9 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         period_updates = jnp.round(2 * jnp.pi / step_angle).astype(jnp.int32)
 
     def observe(s: _Step, noise) -> tuple[_Step, jax.Array]:
-        """The pose the controller sees at update k: the true state n_pose updates ago, with noise,
-        refreshed every ``every`` updates and held in between (the profile's pose model)."""
+        """The pose the law sees at update k: the true state n_pose updates ago, with noise,
+        refreshed every ``every`` updates and held in between (the profile's pose model); with the
+        estimator, the estimate corrected by a fresh pose and carried across the command latency."""
         if n_pose:
             s = s._replace(pose_buf=s.pose_buf.at[s.k % (n_pose + 1)].set(s.x))
             x_meas = s.pose_buf[(s.k + 1) % (n_pose + 1)]
@@ -288,9 +299,21 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             x_meas = s.x
         if noisy:
             x_meas = x_meas + noise_scale * noise
+        fresh = (s.k - n_pose) % every == 0
         if every > 1:
-            x_meas = jnp.where((s.k - n_pose) % every == 0, x_meas, s.hold)
+            x_meas = jnp.where(fresh, x_meas, s.hold)
             s = s._replace(hold=x_meas)
+        if estimating:
+            x_meas = x_meas.astype(dtype)
+            x_now = jnp.where(
+                s.k == 0,
+                x_meas,
+                jnp.where(fresh, corrected(s.estimate, x_meas, settings.estimator_gain), s.estimate),
+            )
+            s = s._replace(estimate=x_now)  # moved by the arriving command in step()
+            # the commands on their way: published at updates k - n_cmd, ..., k - 1
+            in_flight = [s.cmd_buf[(s.k + 1 + j) % (n_cmd + 1)] for j in range(n_cmd)]
+            x_meas = ahead(x_now, in_flight, robot, h)
         if turning_back:
             heading = law_heading(x_meas[2], s.heading, settings.heading_margin)
             x_meas = x_meas.at[2].set(heading)
@@ -322,6 +345,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             else:
                 cmd_buf, u_arrived = s.cmd_buf, u_sat
             u, wheels = drive(u_arrived, s.wheels, robot, h)
+            estimate = predicted_pose(s.estimate, u_arrived, robot, h) if estimating else s.estimate
             # materialise u once for the fused loops below, which would each recompute it (+10%, measured)
             u = jax.lax.optimization_barrier(u)
             x, cs = unicycle_step_carried(s.x, s.cs, u, h, series)
@@ -332,8 +356,15 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
                 (clipped & ~done).astype(jnp.int8) + 2 * (~done).astype(jnp.int8) + 4 * newly.astype(jnp.int8)
             )
             new = s._replace(
-                x=x, cs=cs, phase=phase, done=done, k=s.k + 1, cmd_buf=cmd_buf,
-                wheels=wheels if accelerating else s.wheels, tau=tau,
+                x=x,
+                cs=cs,
+                phase=phase,
+                done=done,
+                k=s.k + 1,
+                cmd_buf=cmd_buf,
+                wheels=wheels if accelerating else s.wheels,
+                tau=tau,
+                estimate=estimate,
             )
             return new, (u, flags, u_raw) if settings.log else (u, flags)
 
@@ -357,8 +388,18 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         else:
             noise = jnp.zeros((settings.block, 0), dtype)
         loop = _Step(
-            x=s.x, cs=cs, phase=phase, done=s.done, k=s.k, pose_buf=s.pose_buf, hold=s.hold, heading=s.heading,
-            cmd_buf=s.cmd_buf, wheels=s.wheels, tau=s.tau,
+            x=s.x,
+            cs=cs,
+            phase=phase,
+            done=s.done,
+            k=s.k,
+            pose_buf=s.pose_buf,
+            hold=s.hold,
+            heading=s.heading,
+            estimate=s.estimate,
+            cmd_buf=s.cmd_buf,
+            wheels=s.wheels,
+            tau=s.tau,
         )
         a = s.a
         if sampling:
@@ -380,6 +421,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             pose_buf=loop.pose_buf,
             hold=loop.hold,
             heading=loop.heading,
+            estimate=loop.estimate,
             cmd_buf=loop.cmd_buf,
             wheels=loop.wheels,
             tau=loop.tau,
@@ -413,6 +455,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         pose_buf=jnp.broadcast_to(x0, (n_pose + 1, 3, batch)),
         hold=x0,
         heading=x0[2],
+        estimate=x0.astype(dtype) if estimating else jnp.zeros((3, 0), dtype),
         cmd_buf=jnp.zeros((n_cmd + 1, 2, batch), dtype),
         wheels=jnp.zeros((2, batch), dtype),
         key=key,
@@ -514,8 +557,12 @@ def check_resources(settings: Settings, batch: int) -> None:
     from lyapopt.resources import check_memory, check_work
 
     check_work(
-        float(batch) * settings.steps, MAX_STATE_STEPS, f"simulating {batch} runs x {settings.steps} updates",
-        "state-steps", 1e8, "state-steps/s",
+        float(batch) * settings.steps,
+        MAX_STATE_STEPS,
+        f"simulating {batch} runs x {settings.steps} updates",
+        "state-steps",
+        1e8,
+        "state-steps/s",
     )
     if settings.log:
         check_memory(

@@ -68,7 +68,7 @@ CONTROLLER_KEYS = (
     "tol_heading",
 )
 # the robot profile it was tuned or scored under (docs/robot-profile.md), and how the law saturates
-OPTIONAL_CONTROLLER_KEYS = ("robot", "saturation", "heading_margin")
+OPTIONAL_CONTROLLER_KEYS = ("robot", "saturation", "heading_margin", "estimator_gain")
 ROBOT_SCHEMA = "lyapopt.robot/1"
 
 
@@ -87,11 +87,13 @@ def controller_section(
     robot: dict[str, Any] | None = None,
     saturation: str = "clip",
     heading_margin: float = math.inf,
+    estimator_gain: float | None = None,
 ) -> dict[str, Any]:
     """The ``controller`` object of a V file: the gradient-flow law (docs/math.md section 2) with its
     gains, closed-loop mode, controller period (s), input bounds and stopping tolerances, and the
     robot profile (its JSON object) it was tuned or scored under, and the heading margin of the law
-    (docs/math.md section 2; written only when finite: absent means the heading unwound).
+    (docs/math.md section 2; written only when finite: absent means the heading unwound), and the
+    pose estimator's gain (docs/math.md section 2, "The pose estimate"; absent: no estimator).
     Validated on the way out, so a written file always loads."""
     doc = {
         "law": "gradient",
@@ -112,6 +114,8 @@ def controller_section(
         doc["saturation"] = saturation
     if math.isfinite(heading_margin):
         doc["heading_margin"] = float(heading_margin)
+    if estimator_gain is not None:
+        doc["estimator_gain"] = float(estimator_gain)
     return parse_controller(doc)
 
 
@@ -146,7 +150,9 @@ def parse_controller(d: Any) -> dict[str, Any]:
         # here its schema, and that the law's box is the profile's
         robot = d["robot"]
         if not isinstance(robot, dict) or robot.get("schema") != ROBOT_SCHEMA:
-            raise VFileError(f"field 'controller.robot' must be a robot profile object (schema {ROBOT_SCHEMA!r})")
+            raise VFileError(
+                f"field 'controller.robot' must be a robot profile object (schema {ROBOT_SCHEMA!r})"
+            )
         for key in ("max_linear", "max_angular"):
             if robot.get(key) != result[key]:
                 raise VFileError(
@@ -169,6 +175,19 @@ def parse_controller(d: Any) -> dict[str, Any]:
                 f"unwound), got {margin!r}"
             )
         result["heading_margin"] = float(margin)
+    if "estimator_gain" in d:
+        gain = d["estimator_gain"]
+        if (
+            isinstance(gain, bool)
+            or not isinstance(gain, (int, float))
+            or not (0 < gain <= 1)
+            or mode != "continuous"
+        ):
+            raise VFileError(
+                f"field 'controller.estimator_gain' must be a number in (0, 1] with mode 'continuous' (absent: "
+                f"no estimator), got {gain!r}"
+            )
+        result["estimator_gain"] = float(gain)
     return result
 
 

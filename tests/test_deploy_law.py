@@ -8,6 +8,8 @@ import json
 import math
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import given
@@ -18,7 +20,7 @@ from lyapopt_tb3.params import PARAMETERS, ParameterError, default_stamped, reso
 
 from controllers import BURGER, IDEAL, GradientGains, get_preset, trial
 from controllers.presets import simulate_preset
-from controllers.robot import applied, published, unicycle_step
+from controllers.robot import applied, drive, published, unicycle_step
 from lyapopt import vfile
 from lyapopt.candidates import VALPHA
 from lyapopt.problem import Problem
@@ -82,7 +84,9 @@ def test_node_under_burger_publishes_what_the_simulated_firmware_turns_into_the_
     np.testing.assert_allclose(np.asarray(applied(pub.T, BURGER)).T, u, rtol=0, atol=1e-12)
     wheels = np.abs(np.stack([pub[:, 0] + 0.08 * pub[:, 1], pub[:, 0] - 0.08 * pub[:, 1]]))
     assert wheels.max() <= BURGER.wheel_limit * (1 + 1e-12), "the firmware must never clip the command"
-    assert np.any(np.abs(u_raw[:, 0]) + 0.08 * np.abs(u_raw[:, 1]) > BURGER.wheel_limit), "must cover clipping"
+    assert np.any(np.abs(u_raw[:, 0]) + 0.08 * np.abs(u_raw[:, 1]) > BURGER.wheel_limit), (
+        "must cover clipping"
+    )
 
 
 def test_node_under_time_scaling_runs_the_simulator_law():
@@ -100,7 +104,9 @@ def test_node_under_time_scaling_runs_the_simulator_law():
     big = np.hypot(*u_raw.T) > 1e-6
     cross = pub[big, 0] * u_raw[big, 1] - pub[big, 1] * u_raw[big, 0]
     assert np.max(np.abs(cross)) < 1e-12 and np.all(pub[big, 0] * u_raw[big, 0] >= 0)
-    assert np.any(np.abs(u_raw[:, 0]) + 0.08 * np.abs(u_raw[:, 1]) > 1.5 * BURGER.wheel_limit), "must cover scaling"
+    assert np.any(np.abs(u_raw[:, 0]) + 0.08 * np.abs(u_raw[:, 1]) > 1.5 * BURGER.wheel_limit), (
+        "must cover scaling"
+    )
 
 
 @pytest.mark.parametrize("margin", [math.inf, 0.0, 0.5])
@@ -118,12 +124,21 @@ def test_the_node_sees_the_simulator_heading_through_pi(margin):
     params = family.validate(doc["params"])
     gains = GradientGains(c["gamma"], c["k1"], c["k2"], c["omega"])
     settings = Settings(
-        mode="continuous", dt_ctrl=0.002, horizon=9.0, robot=BURGER, saturation="time_scale",
-        heading_margin=margin, block=1, log=True,
+        mode="continuous",
+        dt_ctrl=0.002,
+        horizon=9.0,
+        robot=BURGER,
+        saturation="time_scale",
+        heading_margin=margin,
+        block=1,
+        log=True,
     )
     m, tr = simulate(
-        settings, np.array([[0.5, 0.5, math.pi / 2]]), V=family.V,
-        v_params={k: np.asarray(v)[None] for k, v in params.items()}, gains=gains,
+        settings,
+        np.array([[0.5, 0.5, math.pi / 2]]),
+        V=family.V,
+        v_params={k: np.asarray(v)[None] for k, v in params.items()},
+        gains=gains,
     )
     t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
     assert np.max(np.abs(x[:, 2])) > math.pi + 0.3, "the heading must pass pi"
@@ -138,6 +153,64 @@ def test_the_node_sees_the_simulator_heading_through_pi(margin):
     np.testing.assert_allclose(np.asarray(applied(out[:, 2:4].T, BURGER)).T, u, rtol=0, atol=1e-12)
     first = np.flatnonzero(out[:, 4])
     assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_conv[0]), abs=1e-12)
+
+
+def _tuned_law_doc():
+    from lyapopt.candidates import get_family
+
+    doc = json.loads((ROOT / "examples" / "tuned.json").read_text())
+    c, family = doc["controller"], get_family(doc["family"])
+    return c, family, family.validate(doc["params"])
+
+
+@pytest.mark.parametrize("gain", [1.0, 0.3])
+def test_the_node_estimator_runs_the_simulator_estimator(gain):
+    """The estimator (controllers.estimator) under 10 ms command latency, poses at 20 Hz and a
+    wheel acceleration limit it does not predict (so fresh poses correct it): given the poses the
+    simulator's controller received and whether each was fresh, the node's pose, raw and published
+    commands equal the simulator's to 1e-12, and it stops at the simulator's update."""
+    from controllers import Settings, simulate
+
+    c, family, params = _tuned_law_doc()
+    gains = GradientGains(c["gamma"], c["k1"], c["k2"], c["omega"])
+    robot = BURGER.replace(command_latency=0.01, pose_rate_hz=20.0, wheel_acceleration=3.0)
+    settings = Settings(
+        mode="continuous", dt_ctrl=0.002, horizon=9.0, robot=robot, saturation="time_scale",
+        heading_margin=0.5, estimator_gain=gain, block=1, log=True,
+    )  # fmt: skip
+    m, tr = simulate(
+        settings, np.array([[-0.5, 0.5, -math.pi / 2]]), V=family.V,
+        v_params={k: np.asarray(v)[None] for k, v in params.items()}, gains=gains,
+    )  # fmt: skip
+    t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
+    assert math.isfinite(float(m.t_conv[0])), "the run must converge"
+    law = Law(family.V, params, gains, "continuous", robot, 0.005, 0.05, "time_scale", 0.5, gain, 0.002)
+    assert law.in_flight == 5
+    update, state, out, seen = make_update(law), LawState(), [], []
+    every = settings.pose_every
+    pose = x[0]
+    for k in range(len(t)):
+        fresh = k % every == 0
+        pose = x[k] if fresh else pose
+        state, up = update(state, pose, float(t[k]), fresh)
+        out.append((*up.u_raw, *up.u, up.reached))
+        seen.append((*up.x_law[:2], *pose[:2]))
+    out = np.array(out)
+    assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12 * np.max(np.abs(u_raw))
+    # the node's published commands, 5 updates late, through the wheels: the simulator's motion
+    arrived = np.concatenate([np.zeros((5, 2)), out[:-5, 2:4]])
+    _, motion = jax.lax.scan(lambda w, c: drive(c, w, robot, 0.002)[::-1], jnp.zeros(2), jnp.asarray(arrived))
+    np.testing.assert_allclose(np.asarray(motion), u, rtol=0, atol=1e-12)
+    first = np.flatnonzero(out[:, 4])
+    assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_conv[0]), abs=1e-12)
+    # the law's pose against the true pose when its command arrives (5 updates on), while moving:
+    # the estimate's error is the unpredicted wheel acceleration, the held pose's 50 ms of motion
+    seen, moving = np.array(seen)[:-5], slice(0, first[0] - 5)
+    err = np.hypot(*(seen[:, 0:2] - x[5:, :2]).T)[moving]
+    held = np.hypot(*(seen[:, 2:4] - x[5:, :2]).T)[moving]
+    # (measured: mean 0.03 mm (gain 1), 0.12 mm (gain 0.3) against 4.1 mm; the largest, 4 mm, where the
+    # wheels spin up at the start)
+    assert np.mean(err) < 0.05 * np.mean(held) and np.max(err) < 0.5 * np.max(held)
 
 
 def test_law_heading_known_answers():
@@ -155,7 +228,11 @@ def test_law_heading_known_answers():
         (0.3, 0.2, 0.0, 0.3),
     ]
     for measured, previous, margin, seen in cases:
-        assert float(law_heading(measured, previous, margin)) == pytest.approx(seen, abs=1e-12), (measured, previous, margin)
+        assert float(law_heading(measured, previous, margin)) == pytest.approx(seen, abs=1e-12), (
+            measured,
+            previous,
+            margin,
+        )
     # the stopping rule counts whole turns as none
     assert bool(reached(np.array([0.0, 0.0, 2 * pi + 0.01]), 0.005, 0.05))
     assert not bool(reached(np.array([0.0, 0.0, pi]), 0.005, 0.05))
@@ -298,8 +375,57 @@ def test_the_heading_margin_travels_from_the_v_file_to_the_node(tmp_path):
         resolve({"heading_margin": math.nan}, environ={})
     for bad in (-0.1, "0.3", math.inf):
         doc = vfile.load(wrapped)
-        with pytest.raises(vfile.VFileError, match=r"controller.heading_margin' must be a number in \[0, inf\)"):
+        with pytest.raises(
+            vfile.VFileError, match=r"controller.heading_margin' must be a number in \[0, inf\)"
+        ):
             vfile.parse_controller({**doc.controller, "heading_margin": bad})
+
+
+def test_the_estimator_gain_travels_from_the_v_file_to_the_node(tmp_path):
+    section = dict(
+        gamma=0.1, k1=1.0, k2=4.0, omega=math.pi, mode="continuous", period=0.004,
+        max_linear=0.2, max_angular=2.0, tol_position=0.01, tol_heading=0.04,
+    )  # fmt: skip
+    plain = _v_file(tmp_path, **section)
+    assert "estimator_gain" not in vfile.load(plain).controller
+    c = resolve({"spec": plain}, environ={})
+    assert c.law.estimator_gain is None and c.law.in_flight == 0 and c.to_json()["estimator_gain"] is None
+    (tmp_path / "e").mkdir()
+    estimating = _v_file(tmp_path / "e", **section, estimator_gain=0.5)
+    c = resolve({"spec": estimating, "robot": "burger"}, environ={})
+    assert c.law.estimator_gain == 0.5 and c.law.period == 0.004 and c.to_json()["estimator_gain"] == 0.5
+    assert resolve({"spec": estimating, "estimator_gain": 0.0}, environ={}).law.estimator_gain is None
+    # 10 ms of command latency at 500 Hz: five commands on their way
+    latent = resolve({"spec": estimating, "rate_hz": 500.0}, environ={}).law._replace(
+        robot=BURGER.replace(command_latency=0.01)
+    )
+    assert latent.in_flight == 5
+    with pytest.raises(ParameterError, match="'estimator_gain' > 0 needs mode continuous"):
+        resolve({"spec": estimating, "mode": "sampling"}, environ={})
+    with pytest.raises(ParameterError, match="needs update_on_pose false"):
+        resolve({"spec": estimating, "update_on_pose": True}, environ={})
+    for bad in (0.0, 1.5, True, "0.5"):
+        doc = vfile.load(estimating)
+        with pytest.raises(
+            vfile.VFileError, match=r"controller.estimator_gain' must be a number in \(0, 1\]"
+        ):
+            vfile.parse_controller({**doc.controller, "estimator_gain": bad})
+    with pytest.raises(vfile.VFileError, match="with mode 'continuous'"):
+        vfile.parse_controller({**vfile.load(estimating).controller, "mode": "sampling"})
+
+
+def test_after_stale_poses_the_estimate_restarts_at_the_pose():
+    """The robot was held at zero: no command is on its way but zero, and the estimate is the pose
+    that resumes the run, its heading on the branch of the law's last heading."""
+    from lyapopt_tb3.law import resumed
+
+    state = LawState(
+        heading=2 * math.pi + 3.0, estimate=(1.0, 1.0, 1.0), acting=(0.1, 1.0), sent=(0.1, 0.2, 0.3, 0.4)
+    )
+    new = resumed(state, (0.2, -0.1, -3.0))
+    assert new.sent == (0.0,) * 4 and new.acting == (0.0, 0.0) and new.estimate[:2] == (0.2, -0.1)
+    assert new.estimate[2] == pytest.approx(-3.0 + 4 * math.pi, abs=1e-12)
+    assert new.heading == state.heading and new.tau == state.tau
 
 
 def test_a_v_file_without_controller_section_takes_the_preset_gains(tmp_path):
@@ -330,6 +456,8 @@ def test_a_v_file_without_controller_section_takes_the_preset_gains(tmp_path):
         ({"marker_offset": 2.0}, "marker_offset", "[-1, 1]"),
         ({"cmd_topic": ""}, "cmd_topic", "topic name"),
         ({"rate": 1.0}, "rate", "unknown parameter"),
+        ({"estimator_gain": 1.5}, "estimator_gain", "[0, 1]"),
+        ({"estimator_gain": -0.1}, "estimator_gain", "[0, 1]"),
     ],
 )
 def test_bad_parameters_name_themselves_and_the_range(given, name, allowed):

@@ -229,6 +229,13 @@ def test_simulate_command_json_plot_and_csv(tmp_path, capsys):
         (["simulate", "--heading-margin", "-1"], "--heading-margin: must be a number >= 0 rad or 'never'"),
         (["simulate", "--heading-margin", "wide"], "--heading-margin: 'wide' is not a number"),
         (["tune", "--heading-margin", "nan"], "--heading-margin: 'nan' must be finite"),
+        (["simulate", "--estimator-gain", "0"], "--estimator-gain: must be a number in (0, 1] or 'none'"),
+        (["simulate", "--estimator-gain", "2"], "--estimator-gain: must be a number in (0, 1] or 'none'"),
+        (["tune", "--estimator-gain", "x"], "--estimator-gain: 'x' is not a number"),
+        (
+            ["simulate", "--mode", "sampling", "--estimator-gain", "1"],
+            "--estimator-gain: needs the gradient controller in continuous mode",
+        ),
     ],
 )
 def test_simulate_bad_input_exit_2(argv, message, capsys):
@@ -379,7 +386,9 @@ def _ring_runs(settings, preset=P1, n=7):
 
 def test_chunked_batch_equals_one_chunk():
     full = _ring_runs(Settings(horizon=4.0, robot=IDEAL))
-    chunked = _ring_runs(Settings(horizon=4.0, chunk=3, robot=IDEAL))  # 7 runs: chunks of 3, 3 and 1 + 2 padding
+    chunked = _ring_runs(
+        Settings(horizon=4.0, chunk=3, robot=IDEAL)
+    )  # 7 runs: chunks of 3, 3 and 1 + 2 padding
     for name in full._fields:
         np.testing.assert_array_equal(np.asarray(getattr(full, name)), np.asarray(getattr(chunked, name)))
 
@@ -436,7 +445,12 @@ def test_time_scaling_keeps_the_wheels_unclipped_and_beats_clipping_on_burger():
     56.202 s when the wheels clip it (measured); its published command never needs a clip."""
     clip, _ = run(mode="continuous", horizon=60.0, preset=get_preset("P3"), robot=BURGER)
     scaled, traj = run(
-        mode="continuous", horizon=60.0, preset=get_preset("P3"), robot=BURGER, saturation="time_scale", log=True
+        mode="continuous",
+        horizon=60.0,
+        preset=get_preset("P3"),
+        robot=BURGER,
+        saturation="time_scale",
+        log=True,
     )
     assert float(scaled.t_conv[0]) < 0.7 * float(clip.t_conv[0])
     u = np.asarray(traj.u)[0]
@@ -452,10 +466,17 @@ def test_a_latency_or_pose_rate_off_the_controller_grid_is_warned_about():
 
     from controllers.simulator import RoundedToPeriod
 
-    with pytest.warns(RoundedToPeriod, match=r"command_latency = 0.003 s is simulated as 2 controller periods = 0.004 s"):
+    with pytest.warns(
+        RoundedToPeriod, match=r"command_latency = 0.003 s is simulated as 2 controller periods = 0.004 s"
+    ):
         Settings(dt_ctrl=0.002, robot=BURGER.replace(command_latency=0.003))
-    with pytest.warns(RoundedToPeriod, match=r"pose.rate_hz = 30 Hz is simulated as a pose every 17 controller periods = 29.4118 Hz"):
+    with pytest.warns(
+        RoundedToPeriod,
+        match=r"pose.rate_hz = 30 Hz is simulated as a pose every 17 controller periods = 29.4118 Hz",
+    ):
         Settings(dt_ctrl=0.002, robot=BURGER.replace(pose_rate_hz=30.0))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        Settings(dt_ctrl=0.002, robot=BURGER.replace(command_latency=0.01, pose_rate_hz=20.0, pose_latency=0.004))
+        Settings(
+            dt_ctrl=0.002, robot=BURGER.replace(command_latency=0.01, pose_rate_hz=20.0, pose_latency=0.004)
+        )

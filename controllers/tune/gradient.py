@@ -50,7 +50,9 @@ def decode_jax(space: Space, z: jax.Array) -> tuple[dict[str, jax.Array], Gradie
     return v_params, GradientGains(gamma, k1, 4.0 / k1, 2 * jnp.pi / eps)
 
 
-def surrogate_fn(space: Space, objective: Objective, horizon: float | None = None) -> Callable[[jax.Array], jax.Array]:
+def surrogate_fn(
+    space: Space, objective: Objective, horizon: float | None = None
+) -> Callable[[jax.Array], jax.Array]:
     """u (D,) in the unit box -> S (module docstring), continuous mode, jit-compatible."""
     from lyapopt.candidates import QUADRATIC
 
@@ -67,6 +69,7 @@ def surrogate_fn(space: Space, objective: Objective, horizon: float | None = Non
             robot=smooth_profile(robot),
             saturation=objective.saturation,
             heading_margin=objective.heading_margin,
+            estimator_gain=objective.estimator_gain,
             tol_position=objective.tol_position,
             tol_heading=objective.tol_heading,
             block=objective.block,
@@ -135,7 +138,11 @@ def gradient_tune(
     t0 = clock()
     step_fn = jax.jit(jax.value_and_grad(surrogate_fn(space, objective, opts.horizon)))
     optimiser = optax.adam(opts.learning_rate)
-    z0 = space.encode(gamma=opts.gamma0, k1=opts.k10, eps=opts.eps0) if opts.z0 is None else np.asarray(opts.z0)
+    z0 = (
+        space.encode(gamma=opts.gamma0, k1=opts.k10, eps=opts.eps0)
+        if opts.z0 is None
+        else np.asarray(opts.z0)
+    )
     u = jnp.asarray(space.to_unit(z0))
     state = optimiser.init(u)
     best = {"value": math.inf, "z": None}
@@ -160,11 +167,16 @@ def gradient_tune(
         true = check(u) if step % opts.check_every == 0 else math.nan
         updates, state = optimiser.update(grad, state, u)
         u = jnp.clip(optax.apply_updates(u, updates), 0.0, 1.0)
-        row = {"step": step, "seconds": clock() - t0, "surrogate": float(value), "objective": true, "best": best["value"]}
+        row = {
+            "step": step,
+            "seconds": clock() - t0,
+            "surrogate": float(value),
+            "objective": true,
+            "best": best["value"],
+        }
         history.append(row)
         if progress is not None:
             progress(row)
         step += 1
     check(u)
     return GradientResult(best["z"], best["value"], best["configs"], history, step, clock() - t0)
-

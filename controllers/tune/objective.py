@@ -93,15 +93,16 @@ def realism_samples(base: RobotProfile, count: int, seed: int, dt_ctrl: float) -
     rng = np.random.default_rng(seed)
     out = [base]
     for i in range(count - 1):
-        draw = {k: float(rng.uniform(0.0, 2.0 * max(_base_value(base, k), floor))) for k, floor in REALISM_FLOORS.items()}
+        draw = {
+            k: float(rng.uniform(0.0, 2.0 * max(_base_value(base, k), floor)))
+            for k, floor in REALISM_FLOORS.items()
+        }
         for k in ("pose_latency", "command_latency"):
             draw[k] = round(draw[k] / dt_ctrl) * dt_ctrl
         if base.pose.rate_hz is not None:
             draw["pose_rate_hz"] = float(base.pose.rate_hz * rng.uniform(0.5, 2.0))
         out.append(base.replace(name=f"{base.name}+sample{i + 1}", **draw))
     return tuple(out)
-
-
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,6 +118,7 @@ class Objective:
     robots: tuple[RobotProfile, ...] = (BURGER,)
     saturation: str = "clip"  # of the continuous mode (the sampling mode clips)
     heading_margin: float = math.inf  # rad (docs/math.md section 2; inf: the heading unwound)
+    estimator_gain: float | None = None  # of the continuous mode (controllers.estimator; None: none)
     statistic: str = "cvar"
     chattering_weight: float = 0.0  # s per m/s^2
     seed: int = 0
@@ -146,6 +148,7 @@ class Objective:
             robot=robot,
             saturation=self.saturation if mode == "continuous" else "clip",
             heading_margin=self.heading_margin,
+            estimator_gain=self.estimator_gain if mode == "continuous" else None,
             tol_position=self.tol_position,
             tol_heading=self.tol_heading,
             block=self.block,

@@ -5,6 +5,8 @@ controller (docs/math.md section 2), built from the functions the simulator uses
 One update at trial time t (s) with the pose x (3,) in goal coordinates:
 
     j      = floor(t / eps)                                  eps = 2 pi / omega
+    x      = the estimator's pose (``controllers.estimator``) when estimator_gain is set: the estimate
+             corrected by a fresh pose and carried ahead through the commands on their way
     x_3    = law_heading(x_3, the heading of the last update, heading_margin)   (the pose's own
              heading at the first update: on through +-pi, a whole turn back beyond pi + margin)
     a      = -gamma F^-1(x) grad V(x)    sampling: only when j changed (held on [j eps, (j+1) eps))
@@ -27,6 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from controllers.estimator import ahead, check_gain, corrected, latency_updates, predicted_pose
 from controllers.laws import GradientGains, bracket_coefficients, law_heading, oscillating_input, reached
 from controllers.profiles import RobotProfile
 from controllers.robot import applied, published, time_scale
@@ -49,6 +52,16 @@ class Law(NamedTuple):
     tol_heading: float  # rad
     saturation: str = "clip"  # or time_scale: the law's time slows while its command is too large
     heading_margin: float = math.inf  # rad (controllers.laws.law_heading; inf: the heading unwound)
+    estimator_gain: float | None = None  # controllers.estimator; None: the law sees the pose received
+    period: float | None = None  # s, the controller period the estimator predicts over (needs the gain)
+
+    @property
+    def in_flight(self) -> int:
+        """Commands on their way to the robot at an update: the profile's command latency in
+        whole controller periods (0 without the estimator)."""
+        if self.estimator_gain is None:
+            return 0
+        return latency_updates(self.robot.command_latency, self.period)
 
 
 class LawState(NamedTuple):
@@ -64,6 +77,9 @@ class LawState(NamedTuple):
     t_prev: float = -1.0  # < 0: no update yet
     scale: float = 1.0
     heading: float = 0.0  # used from the second update on (t_prev >= 0)
+    estimate: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the estimator's pose at the last update
+    acting: tuple[float, float] = (0.0, 0.0)  # the command acting on the robot since the last update
+    sent: tuple[float, ...] = ()  # the last Law.in_flight published commands, oldest first (u1, u2, ...)
 
 
 class Update(NamedTuple):
@@ -77,13 +93,30 @@ class Update(NamedTuple):
     V: float
     reached: bool
     u_applied: tuple[float, float]
+    x_law: tuple[float, float, float]  # the pose the law used (the estimator's, heading as the law saw it)
+
+
+def resumed(state: LawState, x) -> LawState:
+    """The state after the robot was held at zero (stale poses): the estimate restarts at the pose
+    x (its heading on the branch of the law's last heading) and no command is on its way but zero."""
+    turns = 2.0 * math.pi * round((x[2] - state.heading) / (2.0 * math.pi))
+    return state._replace(
+        estimate=(float(x[0]), float(x[1]), float(x[2] - turns)),
+        acting=(0.0, 0.0),
+        sent=(0.0,) * len(state.sent),
+    )
 
 
 def _core(law: Law) -> Callable:
     """The jitted update on one packed float64 vector (one transfer each way, which is most of the
     cost of a call): in [x (3), t, a_held (3), period_held, done_before, tau_prev, t_prev,
-    scale_prev, heading_prev], out [a (3), u_raw (2), u (2), V, period, done, reached,
-    u_applied (2), tau, scale, heading].
+    scale_prev, heading_prev, fresh, estimate (3), acting (2), sent (2 n)], out [a (3), u_raw (2),
+    u (2), V, period, done, reached, u_applied (2), tau, scale, heading, estimate (3), acting (2),
+    sent (2 n), x_law (3)].
+
+    The estimate of the last update moves by the command that acted since, over the time that has
+    passed (t - t_prev: the controller period when the timer keeps time, so that it equals the
+    simulator's step); the commands on their way move it one controller period each.
 
     Time scaling (the simulator's ``saturation="time_scale"``): the law runs on its own time tau,
     tau_k = tau_(k-1) + (t_k - t_(k-1)) / s_(k-1), and publishes u_raw / s_k with s_k =
@@ -91,11 +124,18 @@ def _core(law: Law) -> Callable:
     eps = 2.0 * math.pi / float(law.gains.omega)
     sampling = law.mode == "sampling"
     scaled = law.saturation == "time_scale"
+    n = law.in_flight
 
     def core(v_params, packed):
         x, t, a_held, period_held = packed[0:3], packed[3], packed[4:7], packed[7]
         done_before = packed[8] > 0.5
         tau_prev, t_prev, scale_prev = packed[9], packed[10], packed[11]
+        fresh, estimate, acting = packed[13] > 0.5, packed[14:17], packed[17:19]
+        sent = packed[19 : 19 + 2 * n].reshape(n, 2)
+        if law.estimator_gain is not None:
+            moved = predicted_pose(estimate, acting, law.robot, t - t_prev)
+            x_now = jnp.where(t_prev < 0, x, jnp.where(fresh, corrected(moved, x, law.estimator_gain), moved))
+            x = ahead(x_now, list(sent), law.robot, law.period)
         heading = jnp.where(t_prev < 0, x[2], law_heading(x[2], packed[12], law.heading_margin))
         x = x.at[2].set(heading)
         tau = jnp.where(t_prev < 0, t, tau_prev + (t - t_prev) / scale_prev) if scaled else t
@@ -111,7 +151,12 @@ def _core(law: Law) -> Callable:
         u = published(u_raw / scale, law.robot)
         flags = jnp.stack([period, done, hit & ~done_before]).astype(x.dtype)
         tail = jnp.stack([tau, scale, heading]).astype(x.dtype)
-        return jnp.concatenate([a, u_raw, u, law.V(v_params, x)[None], flags, applied(u, law.robot), tail])
+        if law.estimator_gain is not None:
+            # the command that acts on the robot during this period: published n updates ago
+            estimate, acting = x_now, sent[0] if n else u
+            sent = jnp.concatenate([sent[1:], u[None]]) if n else sent
+        out = [a, u_raw, u, law.V(v_params, x)[None], flags, applied(u, law.robot), tail]
+        return jnp.concatenate([*out, estimate, acting, sent.ravel(), x])
 
     return jax.jit(core)
 
@@ -123,22 +168,36 @@ def make_update(law: Law) -> Callable[[LawState, np.ndarray, float], tuple[LawSt
         raise ValueError(f"mode must be sampling or continuous, got {law.mode!r}")
     if law.saturation not in SATURATIONS or (law.saturation == "time_scale" and law.mode != "continuous"):
         raise ValueError(f"saturation must be clip, or time_scale in continuous mode, got {law.saturation!r}")
+    check_gain(law.estimator_gain)
+    if law.estimator_gain is not None:
+        if law.mode != "continuous":
+            raise ValueError("estimator_gain needs mode continuous")
+        if not (law.period is not None and law.period > 0):
+            raise ValueError(f"the estimator needs the controller period > 0 s, got {law.period}")
     require_x64("the robot node's control law")
     core = _core(law)
     params = jax.device_put({k: jnp.asarray(v, jnp.float64) for k, v in law.v_params.items()})
 
-    def update(state: LawState, x, t: float) -> tuple[LawState, Update]:
+    n = law.in_flight
+
+    def update(state: LawState, x, t: float, fresh: bool = True) -> tuple[LawState, Update]:
+        """fresh: the pose x arrived since the last update (the estimator's correction)."""
+        sent = state.sent if len(state.sent) == 2 * n else (0.0,) * (2 * n)
         packed = np.array(
-            (*x, t, *state.a, state.period, state.done, state.tau, state.t_prev, state.scale, state.heading),
+            (*x, t, *state.a, state.period, state.done, state.tau, state.t_prev, state.scale, state.heading,
+             fresh, *state.estimate, *state.acting, *sent),
             dtype=np.float64,
-        )
+        )  # fmt: skip
         out = np.asarray(core(params, packed))
         if not np.isfinite(out).all():
             raise FloatingPointError(f"control law gave a non-finite value at x = {list(x)}, t = {t}: {out}")
         v = out.tolist()
         a, u_raw, u = (v[0], v[1], v[2]), (v[3], v[4]), (v[5], v[6])
-        new = LawState(a, int(v[8]), v[9] > 0.5, v[13], float(t), v[14], v[15])
-        return new, Update(a, u_raw, u, v[7], v[10] > 0.5, (v[11], v[12]))
+        new = LawState(
+            a, int(v[8]), v[9] > 0.5, v[13], float(t), v[14], v[15], (v[16], v[17], v[18]), (v[19], v[20]),
+            tuple(v[21 : 21 + 2 * n]),
+        )  # fmt: skip
+        return new, Update(a, u_raw, u, v[7], v[10] > 0.5, (v[11], v[12]), tuple(v[21 + 2 * n : 24 + 2 * n]))
 
     update(LawState(), (0.0, 0.0, 0.0), 0.0)  # compile now
     return update

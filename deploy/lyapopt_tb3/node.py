@@ -39,9 +39,9 @@ class ControllerNode(Node):
         self.config: Config = resolve(_ros.declare(self, PARAMETERS))
         c = self.config
         _check_log_dir(c.log_dir)
-        from .law import LawState, make_update
+        from .law import LawState, make_update, resumed
 
-        self._update = make_update(c.law)
+        self._update, self._resumed = make_update(c.law), resumed
         self._state = LawState()
         self._cmd = _ros.VelocityMessage(c.stamped)
         self.publisher = self.create_publisher(self._cmd.type, c.cmd_topic, _ros.CMD_QOS)
@@ -53,6 +53,7 @@ class ControllerNode(Node):
         self._timeout_ns = int(c.pose_timeout * 1e9)
         self.pose: tuple[float, float, float] | None = None
         self._pose_ns = 0  # node clock at the pose's arrival
+        self._poses, self._poses_used = 0, 0  # poses received, and received by the last update
         self._pose_rx_ns = 0  # wall clock (rmw) at the pose's arrival, for latency only
         self._t0_ns: int | None = None
         self._last_ns = -1
@@ -83,6 +84,7 @@ class ControllerNode(Node):
         yaw = yaw_from_quaternion(q.x, q.y, q.z, q.w)
         self.pose = goal_state(p.x, p.y, yaw, self.config.goal, self.config.marker_offset)
         self._pose_ns = self.get_clock().now().nanoseconds
+        self._poses += 1
         self._pose_rx_ns = info.get("received_timestamp") or time.time_ns()
         if self.config.update_on_pose:
             self.step("pose")
@@ -121,9 +123,11 @@ class ControllerNode(Node):
             return
         if self._stale:
             self._stale = False
+            self._state = self._resumed(self._state, self.pose)
             self.get_logger().info(f"poses are back at t = {t:.3f} s: resuming")
         was_done = self._state.done
-        self._state, up = self._update(self._state, self.pose, t)
+        fresh, self._poses_used = self._poses != self._poses_used, self._poses
+        self._state, up = self._update(self._state, self.pose, t, fresh)
         self.publish(up.u[0], up.u[1], now)
         age_ms = (time.time_ns() - self._pose_rx_ns) * 1e-6
         status = "reached" if self._state.done else "run"

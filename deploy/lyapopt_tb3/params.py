@@ -106,8 +106,9 @@ PARAMETERS: tuple[Param, ...] = (
     Param(
         "update_on_pose",
         "bool",
-        True,
-        "also update at once when a pose arrives (lowest latency)",
+        None,
+        "also update at once when a pose arrives (lowest latency); default true, false with the pose "
+        "estimator (estimator_gain > 0), which predicts over the timer's period",
         "true or false",
     ),
     Param(
@@ -135,8 +136,30 @@ PARAMETERS: tuple[Param, ...] = (
         "the V file's, else never",
         "a finite number (< 0: never)",
     ),
-    Param("max_linear", "double", None, "saturation of u_1, m/s (default: the robot profile's, Burger 0.22)", "(0, 10]"),
-    Param("max_angular", "double", None, "saturation of u_2, rad/s (default: the robot profile's, Burger 2.84)", "(0, 50]"),
+    Param(
+        "estimator_gain",
+        "double",
+        None,
+        "the pose estimate the law sees (docs/math.md section 2, continuous mode): dead-reckoned from "
+        "the published commands, carried across the robot profile's command latency, and moved by this "
+        "share of the difference at each fresh pose (1: trust every pose); 0: none, the law sees the "
+        "pose received; default: the V file's, else 0",
+        "[0, 1]",
+    ),
+    Param(
+        "max_linear",
+        "double",
+        None,
+        "saturation of u_1, m/s (default: the robot profile's, Burger 0.22)",
+        "(0, 10]",
+    ),
+    Param(
+        "max_angular",
+        "double",
+        None,
+        "saturation of u_2, rad/s (default: the robot profile's, Burger 2.84)",
+        "(0, 50]",
+    ),
     Param("pose_timeout", "double", 0.2, "a pose older than this stops the robot, s", "(0, 10]"),
     Param(
         "marker_offset",
@@ -208,6 +231,7 @@ class Config:
             "robot": lim.to_json(),
             "saturation": self.law.saturation,
             "heading_margin": self.law.heading_margin if math.isfinite(self.law.heading_margin) else None,
+            "estimator_gain": self.law.estimator_gain,
             "goal": list(self.goal),
             "pose_source": self.pose_source,
             "pose_topic": self.pose_topic,
@@ -249,6 +273,8 @@ def _defaults_from_spec(path: str) -> tuple[Any, dict[str, np.ndarray], dict[str
         defaults["saturation"] = ctrl["saturation"]
     if "heading_margin" in ctrl:
         defaults["heading_margin"] = ctrl["heading_margin"]
+    if "estimator_gain" in ctrl:
+        defaults["estimator_gain"] = ctrl["estimator_gain"]
     v_doc = {
         "family": vf.family.name,
         "family_options": dict(vf.family.options),
@@ -304,6 +330,8 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
         "rate_hz": DEFAULT_RATE_HZ,
         "saturation": "clip",
         "heading_margin": -1.0,
+        "estimator_gain": 0.0,
+        "update_on_pose": None,
         "max_linear": robot.max_linear,
         "max_angular": robot.max_angular,
         "stamped": default_stamped(environ.get("ROS_DISTRO")),
@@ -319,7 +347,20 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
     if isinstance(margin, bool) or not isinstance(margin, (int, float)) or math.isnan(margin):
         raise ParameterError(f"parameter 'heading_margin' must be a number (rad; < 0: never), got {margin!r}")
     check_k1_k2(gains["k1"], gains["k2"], ("parameters 'k1'", "'k2'"), ParameterError)
-    box = {"max_linear": _number(values, "max_linear", 0.0, 10.0), "max_angular": _number(values, "max_angular", 0.0, 50.0)}
+    estimator_gain = _number(values, "estimator_gain", 0.0, 1.0, open_lo=False) or None
+    if estimator_gain is not None and mode != "continuous":
+        raise ParameterError("parameter 'estimator_gain' > 0 needs mode continuous, got mode sampling")
+    if values["update_on_pose"] is None:
+        values["update_on_pose"] = estimator_gain is None
+    if estimator_gain is not None and values["update_on_pose"] is True:
+        raise ParameterError(
+            "parameter 'estimator_gain' > 0 predicts over the timer's period: it needs update_on_pose false"
+        )
+    rate_hz = _number(values, "rate_hz", 1.0, 10000.0, open_lo=False)
+    box = {
+        "max_linear": _number(values, "max_linear", 0.0, 10.0),
+        "max_angular": _number(values, "max_angular", 0.0, 50.0),
+    }
     if (box["max_linear"], box["max_angular"]) != (robot.max_linear, robot.max_angular):
         robot = robot.replace(name=f"{robot.name}+max_linear+max_angular", **box)
     goal = values["goal"]
@@ -350,6 +391,8 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
         tol_heading=_number(values, "tol_heading", 0.0, math.pi),
         saturation=saturation,
         heading_margin=float(margin) if margin >= 0 else math.inf,
+        estimator_gain=estimator_gain,
+        period=1.0 / rate_hz,
     )
     return Config(
         law=law,
@@ -360,7 +403,7 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
         pose_topic=values["pose_topic"] or ("/odom" if pose_source == "odom" else "/pose"),
         cmd_topic=values["cmd_topic"],
         stamped=values["stamped"],
-        rate_hz=_number(values, "rate_hz", 1.0, 10000.0, open_lo=False),
+        rate_hz=rate_hz,
         update_on_pose=values["update_on_pose"],
         pose_timeout=_number(values, "pose_timeout", 0.0, 10.0),
         marker_offset=_number(values, "marker_offset", -1.0, 1.0, open_lo=False),

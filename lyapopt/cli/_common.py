@@ -67,7 +67,9 @@ def add_robot_options(p: argparse.ArgumentParser, noise: bool = True, default_te
 
 def add_topic_options(p: argparse.ArgumentParser) -> None:
     """--pose-topic and --cmd-topic: which topics of a recording to read (controllers.recordings)."""
-    p.add_argument("--pose-topic", help="recording: the Odometry or PoseStamped topic (default: the only one)")
+    p.add_argument(
+        "--pose-topic", help="recording: the Odometry or PoseStamped topic (default: the only one)"
+    )
     p.add_argument("--cmd-topic", help="recording: the Twist or TwistStamped topic (default: the only one)")
 
 
@@ -88,6 +90,27 @@ def parse_heading_margin(text: str | None, default: float = math.inf) -> float:
     value = parse_float(text, "--heading-margin")
     if not value >= 0:
         raise CLIError(f"--heading-margin: must be a number >= 0 rad or 'never', got {text!r}")
+    return value
+
+
+def add_estimator_option(p, default_text: str) -> None:
+    p.add_argument(
+        "--estimator-gain",
+        help="a number in (0, 1], or 'none': the law sees the pose estimate, dead-reckoned from the "
+        "published commands, carried across the command latency and moved by this share of the "
+        f"difference at each fresh pose (continuous mode; docs/math.md section 2; default {default_text})",
+    )
+
+
+def parse_estimator_gain(text: str | None, default: float | None = None) -> float | None:
+    """--estimator-gain: a number in (0, 1] or 'none' (no estimator); None gives ``default``."""
+    if text is None:
+        return default
+    if text.strip().lower() in ("none", "off"):
+        return None
+    value = parse_float(text, "--estimator-gain")
+    if not 0 < value <= 1:
+        raise CLIError(f"--estimator-gain: must be a number in (0, 1] or 'none', got {text!r}")
     return value
 
 

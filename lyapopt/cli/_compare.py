@@ -55,7 +55,10 @@ def add_parser(sub) -> None:
         "simulated metrics side by side. A CSV of lyapopt-tb3 carries its parameters; for a rosbag2 "
         "recording give them with --preset or --V and --rate-hz (the node's defaults otherwise).",
     )
-    p.add_argument("log", help="trial CSV of lyapopt-tb3, a rosbag2 folder, or a .mcap / .db3 file (no metadata.yaml needed)")
+    p.add_argument(
+        "log",
+        help="trial CSV of lyapopt-tb3, a rosbag2 folder, or a .mcap / .db3 file (no metadata.yaml needed)",
+    )
     p.add_argument("--preset", help="P1..P4 (rosbag2 input; default P1)")
     p.add_argument("--V", dest="vfile", help="V file (rosbag2 input): its controller section sets the gains")
     p.add_argument("--mode", choices=("sampling", "continuous"), help="override the trial's mode")
@@ -125,14 +128,18 @@ def _bag_trial(args, robot) -> tuple[dict[str, Any], Run, dict[str, float]]:
     if args.mode:
         config = {**config, "mode": args.mode}
     rec = read_bag(args.log, args.pose_topic, args.cmd_topic)
-    t0 = trial_start(rec.t_cmd, rec.u, rec.t_pose[0], config, f"{args.log} ({rec.pose_topic}, {rec.cmd_topic})")
+    t0 = trial_start(
+        rec.t_cmd, rec.u, rec.t_pose[0], config, f"{args.log} ({rec.pose_topic}, {rec.cmd_topic})"
+    )
     x = np.array([goal_state(*p, tuple(config["goal"]), config["marker_offset"]) for p in rec.pose])
     # from the last pose before the first command to the last command (then the node stopped)
     start = int(np.searchsorted(rec.t_pose, t0, side="right")) - 1
     stop = int(np.searchsorted(rec.t_pose, rec.t_cmd[-1], side="right"))
     stop = max(stop, min(start + 2, len(rec.t_pose)))  # never less than a path
     if stop - start < 2:
-        raise CLIError(f"{args.log}: fewer than 2 poses on {rec.pose_topic} from the first command on: no path to compare")
+        raise CLIError(
+            f"{args.log}: fewer than 2 poses on {rec.pose_topic} from the first command on: no path to compare"
+        )
     t_x = (rec.t_pose[start:stop] - t0) * 1e-9
     x = x[start:stop]
     t_x[0] = 0.0  # the last pose before the first command is the start
@@ -192,9 +199,7 @@ def _period(config: dict[str, Any]) -> tuple[float, int]:
     return 2 * math.pi / config["omega"] / per_period, block
 
 
-def resimulate(
-    config: dict[str, Any], x0: np.ndarray, horizon: float, robot
-) -> tuple[dict[str, float], Run]:
+def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) -> tuple[dict[str, float], Run]:
     """``controllers.simulate`` from x0 with the trial's V, gains, mode, period, limits and tolerances."""
     from controllers import GradientGains, Settings, simulate
     from lyapopt.candidates import get_family
@@ -212,6 +217,7 @@ def resimulate(
         robot=robot,
         saturation=config.get("saturation", "clip") if config["mode"] == "continuous" else "clip",
         heading_margin=math.inf if config.get("heading_margin") is None else config["heading_margin"],
+        estimator_gain=config.get("estimator_gain") if config["mode"] == "continuous" else None,
         block=block,
         log=True,
     )

@@ -14,10 +14,12 @@ from ..jsonsafe import json_safe
 from ..oscillation import SATURATIONS
 from ._common import (
     CLIError,
+    add_estimator_option,
     add_heading_margin_option,
     add_robot_options,
     check_writable,
     emit,
+    parse_estimator_gain,
     parse_float,
     parse_floats,
     parse_heading_margin,
@@ -47,6 +49,7 @@ def add_parser(sub) -> None:
         "file's, else clip)",
     )
     add_heading_margin_option(p, "the V file's, else never")
+    add_estimator_option(p, "the V file's, else none")
     add_robot_options(p, default_text="the V file's profile, else burger")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--plot", help="PNG with path, states and inputs per mode")
@@ -91,8 +94,19 @@ def run(args: argparse.Namespace) -> int:
     robot = robot_from_args(args, controller_profile(ctrl))
     saturation = args.saturation or (ctrl or {}).get("saturation", "clip")
     margin = parse_heading_margin(args.heading_margin, (ctrl or {}).get("heading_margin", math.inf))
+    estimator_gain = parse_estimator_gain(args.estimator_gain, (ctrl or {}).get("estimator_gain"))
+    if (
+        args.estimator_gain is not None
+        and estimator_gain is not None
+        and (args.controller != "gradient" or "continuous" not in modes)
+    ):
+        raise CLIError(
+            "--estimator-gain: needs the gradient controller in continuous mode (--mode continuous or both)"
+        )
     if args.saturation == "time_scale" and (args.controller != "gradient" or "continuous" not in modes):
-        raise CLIError("--saturation time_scale: needs the gradient controller in continuous mode (--mode continuous or both)")
+        raise CLIError(
+            "--saturation time_scale: needs the gradient controller in continuous mode (--mode continuous or both)"
+        )
     horizon = parse_float(args.T, "--T")
     if args.controller == "astolfi":
         gains, modes = AstolfiGains(3.0, 8.0, -1.5), ["-"]
@@ -112,6 +126,9 @@ def run(args: argparse.Namespace) -> int:
                 robot=robot,
                 saturation=saturation if mode == "continuous" else "clip",
                 heading_margin=margin,
+                estimator_gain=estimator_gain
+                if mode == "continuous" and args.controller == "gradient"
+                else None,
                 tol_position=tol_p,
                 tol_heading=tol_h,
                 block=block,

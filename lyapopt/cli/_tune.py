@@ -12,10 +12,12 @@ from ..oscillation import SATURATIONS
 from ..validate import number_in
 from ._common import (
     CLIError,
+    add_estimator_option,
     add_heading_margin_option,
     add_robot_options,
     check_writable,
     emit,
+    parse_estimator_gain,
     parse_float,
     parse_heading_margin,
     render,
@@ -23,6 +25,7 @@ from ._common import (
 )
 
 DEFAULT_HEADING_MARGIN = 0.5  # rad (docs/tune.md, "The heading margin")
+DEFAULT_ESTIMATOR_GAIN = 1.0  # trust every pose (docs/tune.md, "The pose estimate")
 
 HELP = """\
 Search a full positive-definite quadratic V (largest eigenvalue 1, eigenvalue ratio <= kappa_max)
@@ -87,6 +90,7 @@ def add_parser(sub) -> None:
         "factor its command exceeds them, docs/math.md section 2) or clip (the wheels clip it)",
     )
     add_heading_margin_option(p, "0.5: measured best of inf, 0.5 and 0, docs/tune.md")
+    add_estimator_option(p, "1: prediction only, every pose trusted, docs/tune.md")
     p.add_argument(
         "--score-under",
         choices=("both", "profile", "field"),
@@ -157,6 +161,7 @@ def _options(args: argparse.Namespace):
         robots=robots,
         saturation=args.saturation,
         heading_margin=parse_heading_margin(args.heading_margin, DEFAULT_HEADING_MARGIN),
+        estimator_gain=parse_estimator_gain(args.estimator_gain, DEFAULT_ESTIMATOR_GAIN),
         statistic=args.statistic,
         chattering_weight=weight,
         seed=args.seed,

@@ -1,0 +1,121 @@
+"""The pose estimate (controllers.estimator, docs/math.md section 2, "The pose estimate"): known
+answers for the correction and the prediction, and in the simulator: exact where the robot is its
+model, the latency's cost removed, bad settings refused."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from controllers import BURGER, IDEAL, GradientGains, Settings, simulate
+from controllers.estimator import ahead, check_gain, corrected, latency_updates, predicted_pose
+from lyapopt import vfile
+from lyapopt.errors import InputError
+
+
+def test_the_correction_moves_the_share_of_the_difference_and_keeps_the_heading_branch():
+    est = jnp.array([0.1, 0.2, 3.1])
+    z = jnp.array([0.3, 0.0, -3.1])  # 0.083 rad ahead of the estimate, across pi
+    np.testing.assert_allclose(corrected(est, z, 1.0), [0.3, 0.0, 2 * math.pi - 3.1], atol=1e-15)
+    np.testing.assert_allclose(corrected(est, z, 0.5), [0.2, 0.1, math.pi], atol=1e-15)
+    far = jnp.array([0.0, 0.0, 4 * math.pi + 0.5])  # an estimate that unwound two turns
+    assert float(corrected(far, jnp.array([0.0, 0.0, 0.3]), 1.0)[2]) == pytest.approx(4 * math.pi + 0.3)
+
+
+def test_prediction_known_answers():
+    """Pure rotation, pure translation and reverse; on the burger, through its firmware path."""
+    h, x = 0.002, jnp.array([0.0, 0.0, 0.0])
+    np.testing.assert_allclose(ahead(x, [jnp.array([0.0, 1.0])] * 5, IDEAL, h), [0.0, 0.0, 0.01], atol=1e-15)
+    np.testing.assert_allclose(ahead(x, [jnp.array([0.1, 0.0])] * 5, IDEAL, h), [0.001, 0.0, 0.0], atol=1e-15)
+    back = predicted_pose(jnp.array([0.0, 0.0, math.pi / 2]), jnp.array([-0.2, 0.0]), IDEAL, 0.01)
+    np.testing.assert_allclose(back, [0.0, -0.002, math.pi / 2], atol=1e-15)
+    # burger: 1 rad/s is +-0.08 m/s per wheel, 101 whole wheel units of 0.000791 m/s
+    q = BURGER.wheel_quantum
+    turned = ahead(x, [jnp.array([0.0, 1.0])] * 5, BURGER, h)
+    np.testing.assert_allclose(turned, [0.0, 0.0, 5 * h * math.trunc(0.08 / q) * q / 0.08], atol=1e-15)
+    # 0.3 m/s is clamped at the wheel: the burger moves at the wheel limit (whole units), not 0.3
+    fast = predicted_pose(x, jnp.array([0.3, 0.0]), BURGER, 1.0)
+    assert float(fast[0]) == pytest.approx(math.trunc(BURGER.wheel_limit / q) * q, abs=1e-12)
+    assert ahead(x, [], BURGER, h) is x
+
+
+def test_latency_in_periods_and_gain_range():
+    assert latency_updates(0.01, 0.002) == 5 and latency_updates(0.0, 0.002) == 0
+    assert latency_updates(0.003, 0.002) == 2  # half up
+    assert check_gain(None) is None and check_gain(1) == 1.0
+    for bad in (0.0, 1.01, -0.5, True, "1"):
+        with pytest.raises(InputError, match=r"estimator_gain must be in \(0, 1\]"):
+            check_gain(bad)
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _tuned_like(**kw):
+    """Settings of the tuned law of examples/tuned.json (continuous, time scaling), overridden."""
+    base = dict(
+        mode="continuous", dt_ctrl=0.002, horizon=15.0, saturation="time_scale", block=5, heading_margin=0.5
+    )
+    return Settings(**{**base, **kw}), vfile.load(str(ROOT / "examples" / "tuned.json"))
+
+
+def _run(settings, vf, x0, seed=0):
+    n, c = len(x0), vf.controller
+    return simulate(
+        settings, np.asarray(x0), V=vf.family.V,
+        v_params={k: np.repeat(np.asarray(v)[None], n, axis=0) for k, v in vf.params.items()},
+        gains=GradientGains(c["gamma"], c["k1"], c["k2"], c["omega"]), seed=seed,
+    )[0]  # fmt: skip
+
+
+@settings(max_examples=5, deadline=None)
+@given(st.floats(0.05, 1.0))
+def test_where_the_robot_is_its_model_the_estimate_changes_nothing(gain):
+    """Poses at every update, no latency, no noise, a robot without unpredicted effects: the
+    estimate is the pose, so every metric equals the run without the estimator."""
+    x0 = [[-0.5, -0.5, 0.0], [0.3, 0.6, 2.5]]
+    base, p = _tuned_like(robot=BURGER)
+    off = _run(base, p, x0)
+    on = _run(Settings(**{**base.__dict__, "estimator_gain": gain}), p, x0)
+    np.testing.assert_allclose(np.asarray(on.t_conv), np.asarray(off.t_conv), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(on.path_length), np.asarray(off.path_length), rtol=1e-9)
+
+
+@pytest.mark.parametrize("robot", [IDEAL, BURGER], ids=lambda r: r.name)
+def test_with_exact_prediction_latency_only_delays_the_run(robot):
+    """40 ms of command latency on a robot that is its model: the command the law computes at
+    update k from the predicted pose x_(k+n) acts from update k + n, so the run is the latency-free
+    run delayed by n updates, and the controller stops at the same update (t_conv, the time the
+    controller stops, equal to 1e-9 s; the stop reaches the wheels 40 ms later). Without the
+    estimator the law acts on a 40 ms old pose and the run changes."""
+    x0 = [[-0.5, -0.5, 0.0], [0.5, 0.0, math.pi / 2], [0.0, 0.6, math.pi]]
+    fast, vf = _tuned_like(robot=robot)
+    late = robot.replace(command_latency=0.04)
+    t0 = np.asarray(_run(fast, vf, x0).t_conv)
+    t_late = np.asarray(_run(_tuned_like(robot=late)[0], vf, x0).t_conv)
+    estimated = _run(_tuned_like(robot=late, estimator_gain=1.0)[0], vf, x0)
+    assert np.all(np.isfinite(t0))
+    np.testing.assert_allclose(np.asarray(estimated.t_conv), t0, rtol=0, atol=1e-9)
+    assert np.max(np.abs(t_late - t0)) > 0.03
+
+
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        (dict(estimator_gain=0.0), r"estimator_gain must be in \(0, 1\]"),
+        (dict(estimator_gain=2.0), r"estimator_gain must be in \(0, 1\]"),
+        (
+            dict(estimator_gain=0.5, mode="sampling", saturation="clip"),
+            "needs the gradient controller in continuous",
+        ),
+    ],
+)
+def test_bad_estimator_settings_name_the_field(kw, message):
+    with pytest.raises(InputError, match=message):
+        _tuned_like(**kw)
