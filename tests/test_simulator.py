@@ -232,6 +232,9 @@ def test_simulate_command_json_plot_and_csv(tmp_path, capsys):
         (["simulate", "--estimator-gain", "0"], "--estimator-gain: must be a number in (0, 1] or 'none'"),
         (["simulate", "--estimator-gain", "2"], "--estimator-gain: must be a number in (0, 1] or 'none'"),
         (["tune", "--estimator-gain", "x"], "--estimator-gain: 'x' is not a number"),
+        (["score", "--closed-loop", "--estimator-gain", "3"], "--estimator-gain: must be a number in (0, 1]"),
+        (["score", "--closed-loop", "--estimator-gain", "1"], "estimator_gain needs the gradient controller in continuous"),
+        (["score", "--closed-loop", "--heading-margin", "-2"], "--heading-margin: must be a number >= 0 rad"),
         (
             ["simulate", "--mode", "sampling", "--estimator-gain", "1"],
             "--estimator-gain: needs the gradient controller in continuous mode",

@@ -14,17 +14,22 @@ from .. import vfile
 from ..candidates import FAMILIES, Family, get_family
 from ..errors import ResourceError
 from ..jsonsafe import json_safe
+from ..oscillation import SATURATIONS
 from ..quadrature import memory_limit
 from ._args import problem_from_args
 from ._common import (
     CLIError,
+    add_estimator_option,
     add_format_options,
+    add_heading_margin_option,
     add_problem_options,
     add_robot_options,
     check_writable,
     emit,
+    parse_estimator_gain,
     parse_float,
     parse_floats,
+    parse_heading_margin,
     render,
     robot_from_args,
 )
@@ -63,6 +68,14 @@ def add_parser(sub) -> None:
     p.add_argument("--mode", choices=("sampling", "continuous"), default="sampling", help="closed-loop mode")
     p.add_argument("--T", default="60", help="closed loop: horizon, s (default 60)")
     p.add_argument("--dt-ctrl", default="0.0005", help="closed loop: controller period, s (default 0.0005)")
+    p.add_argument(
+        "--saturation",
+        choices=SATURATIONS,
+        default="clip",
+        help="closed loop: clip (default) or time_scale (continuous mode; docs/math.md section 2)",
+    )
+    add_heading_margin_option(p, "never")
+    add_estimator_option(p, "none")
     add_robot_options(p)
     p.add_argument(
         "--export-best",
@@ -251,6 +264,9 @@ def add_closed_loop(args: argparse.Namespace, family: Family, params: dict, rows
             tol_position=preset.tol_position,
             tol_heading=preset.tol_heading,
             robot=robot_from_args(args),
+            saturation=args.saturation,
+            heading_margin=parse_heading_margin(args.heading_margin),
+            estimator_gain=parse_estimator_gain(args.estimator_gain),
         )
         starts = ring_starts(args.starts)
     except ValueError as exc:  # controllers' validators (InputError is a ValueError)
