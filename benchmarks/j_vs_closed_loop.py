@@ -219,6 +219,7 @@ def settings_for(quick: bool) -> list[dict[str, Any]]:
                 gains=GradientGains(gamma_tuned, ctrl["k1"], ctrl["k2"], ctrl["omega"]),
                 # the tuned law as it runs: its saturation and its heading rule
                 saturation=ctrl.get("saturation", "clip"), heading_margin=ctrl.get("heading_margin", math.inf),
+                estimator_gain=ctrl.get("estimator_gain"),
             )
         )
     return out
@@ -232,7 +233,7 @@ def closed_loop(P: np.ndarray, starts: np.ndarray, s: dict[str, Any], horizon_sc
     settings = Settings(
         controller="gradient", mode=s["mode"], dt_ctrl=s["dt_ctrl"], horizon=s["horizon"] * horizon_scale, robot=s["profile"],
         tol_position=0.005, tol_heading=0.05, block=s["block"], saturation=s.get("saturation", "clip"),
-        heading_margin=s.get("heading_margin", math.inf),
+        heading_margin=s.get("heading_margin", math.inf), estimator_gain=s.get("estimator_gain"),
     )
     m, _ = simulate(settings, np.tile(starts, (c, 1)), V=MATRIX.V, v_params={"P": np.repeat(P, n, axis=0)}, gains=s["gains"])
     t = np.asarray(m.t_conv).reshape(c, n)

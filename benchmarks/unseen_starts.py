@@ -54,7 +54,7 @@ def main() -> None:
         settings = Settings(
             mode=c["mode"], dt_ctrl=c["period"], horizon=args.T, robot=robot,
             saturation=c.get("saturation", "clip"), heading_margin=c.get("heading_margin", math.inf),
-            estimator_gain=c.get("estimator_gain"),
+            estimator_gain=c.get("estimator_gain"), estimator_model=controller_profile(c),
             tol_position=c["tol_position"],
             tol_heading=c["tol_heading"], block=block_for(c["period"]),
         )  # fmt: skip

@@ -78,6 +78,7 @@ class Settings:
     saturation: str = "clip"  # clip: the firmware's per-wheel clip; time_scale: slow the law's time
     heading_margin: float = math.inf  # rad: the law's heading turns back by 2 pi beyond pi + this
     estimator_gain: float | None = None  # None: the law sees the pose received; else controllers.estimator
+    estimator_model: RobotProfile | None = None  # the profile the estimator predicts with (None: ``robot``)
     tol_position: float = 0.005  # m
     tol_heading: float = 0.05  # rad
     block: int = 20  # controller updates per scan block (= logging interval)
@@ -95,6 +96,8 @@ class Settings:
         if self.saturation == "time_scale" and (self.controller != "gradient" or self.mode != "continuous"):
             raise InputError("saturation time_scale needs the gradient controller in continuous mode")
         check_gain(self.estimator_gain)
+        if self.estimator_model is not None and not isinstance(self.estimator_model, RobotProfile):
+            raise InputError(f"estimator_model must be a RobotProfile, got {type(self.estimator_model).__name__}")
         if self.estimator_gain is not None and (self.controller != "gradient" or self.mode != "continuous"):
             raise InputError("estimator_gain needs the gradient controller in continuous mode")
         if not isinstance(self.robot, RobotProfile):
@@ -205,7 +208,7 @@ class _State(NamedTuple):
     hold: jax.Array  # (3, B) the last pose the controller received (pose rate)
     heading: jax.Array  # (B,) the heading the law saw last (finite heading_margin)
     estimate: jax.Array  # (3, B) the estimator's pose now (estimator_gain)
-    cmd_buf: jax.Array  # (command delay + 1, 2, B)
+    cmd_buf: jax.Array  # (max(command delay, the estimator model's) + 1, 2, B): the published commands
     wheels: jax.Array  # (2, B) wheel speeds (right, left), m/s (wheel acceleration)
     key: jax.Array  # (B, 2) one PRNG key per run
 
@@ -274,6 +277,10 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
     # the true heading runs on continuously: with an infinite margin it is the law's already
     turning_back = math.isfinite(settings.heading_margin)
     estimating = settings.estimator_gain is not None
+    # the estimator knows its robot only through its model: the node's V-file profile, not the plant
+    model = settings.estimator_model or robot
+    n_model = settings.delay_steps(model.command_latency) if estimating else 0
+    n_buf = max(n_cmd, n_model) + 1  # published commands kept: slot k % n_buf holds update k's
     accelerating = robot.wheel_acceleration is not None
     noisy = pose.noise > 0 or pose.heading_noise > 0
     noise_scale = jnp.array([pose.noise, pose.noise, pose.heading_noise], dtype)[:, None]
@@ -311,9 +318,9 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
                 jnp.where(fresh, corrected(s.estimate, x_meas, settings.estimator_gain), s.estimate),
             )
             s = s._replace(estimate=x_now)  # moved by the arriving command in step()
-            # the commands on their way: published at updates k - n_cmd, ..., k - 1
-            in_flight = [s.cmd_buf[(s.k + 1 + j) % (n_cmd + 1)] for j in range(n_cmd)]
-            x_meas = ahead(x_now, in_flight, robot, h)
+            # the commands on their way as the model has it: published at updates k - n_model, ..., k - 1
+            in_flight = [s.cmd_buf[(s.k - n_model + j) % n_buf] for j in range(n_model)]
+            x_meas = ahead(x_now, in_flight, model, h)
         if turning_back:
             heading = law_heading(x_meas[2], s.heading, settings.heading_margin)
             x_meas = x_meas.at[2].set(heading)
@@ -339,13 +346,17 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
                 tau = s.tau + h / scale
             else:
                 u_sat, tau = published(u_raw, robot), s.tau
-            if n_cmd:
-                cmd_buf = s.cmd_buf.at[s.k % (n_cmd + 1)].set(u_sat)
-                u_arrived = cmd_buf[(s.k + 1) % (n_cmd + 1)]
+            if n_buf > 1:
+                cmd_buf = s.cmd_buf.at[s.k % n_buf].set(u_sat)
+                u_arrived = cmd_buf[(s.k - n_cmd) % n_buf] if n_cmd else u_sat
             else:
                 cmd_buf, u_arrived = s.cmd_buf, u_sat
             u, wheels = drive(u_arrived, s.wheels, robot, h)
-            estimate = predicted_pose(s.estimate, u_arrived, robot, h) if estimating else s.estimate
+            if estimating:  # moved by the command the model believes acts now
+                u_model = cmd_buf[(s.k - n_model) % n_buf] if n_model else u_sat
+                estimate = predicted_pose(s.estimate, u_model, model, h)
+            else:
+                estimate = s.estimate
             # materialise u once for the fused loops below, which would each recompute it (+10%, measured)
             u = jax.lax.optimization_barrier(u)
             x, cs = unicycle_step_carried(s.x, s.cs, u, h, series)
@@ -456,7 +467,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         hold=x0,
         heading=x0[2],
         estimate=x0.astype(dtype) if estimating else jnp.zeros((3, 0), dtype),
-        cmd_buf=jnp.zeros((n_cmd + 1, 2, batch), dtype),
+        cmd_buf=jnp.zeros((n_buf, 2, batch), dtype),
         wheels=jnp.zeros((2, batch), dtype),
         key=key,
     )

@@ -177,16 +177,12 @@ def parse_controller(d: Any) -> dict[str, Any]:
         result["heading_margin"] = float(margin)
     if "estimator_gain" in d:
         gain = d["estimator_gain"]
-        if (
-            isinstance(gain, bool)
-            or not isinstance(gain, (int, float))
-            or not (0 < gain <= 1)
-            or mode != "continuous"
-        ):
+        if isinstance(gain, bool) or not isinstance(gain, (int, float)) or not (0 < gain <= 1):
             raise VFileError(
-                f"field 'controller.estimator_gain' must be a number in (0, 1] with mode 'continuous' (absent: "
-                f"no estimator), got {gain!r}"
+                f"field 'controller.estimator_gain' must be a number in (0, 1] (absent: no estimator), got {gain!r}"
             )
+        if mode != "continuous":
+            raise VFileError(f"field 'controller.estimator_gain' needs mode 'continuous', got mode {mode!r}")
         result["estimator_gain"] = float(gain)
     return result
 

@@ -163,19 +163,22 @@ def _tuned_law_doc():
     return c, family, family.validate(doc["params"])
 
 
+@pytest.mark.parametrize("latency, saturation", [(0.01, "time_scale"), (0.0, "time_scale"), (0.006, "clip")])
 @pytest.mark.parametrize("gain", [1.0, 0.3])
-def test_the_node_estimator_runs_the_simulator_estimator(gain):
-    """The estimator (controllers.estimator) under 10 ms command latency, poses at 20 Hz and a
-    wheel acceleration limit it does not predict (so fresh poses correct it): given the poses the
-    simulator's controller received and whether each was fresh, the node's pose, raw and published
-    commands equal the simulator's to 1e-12, and it stops at the simulator's update."""
+def test_the_node_estimator_runs_the_simulator_estimator(gain, latency, saturation):
+    """The estimator (controllers.estimator) under 10 ms, 6 ms or no command latency, with time
+    scaling or clipping, poses at 20 Hz and a wheel acceleration limit it does not predict (so fresh poses
+    correct it): given the poses the simulator's controller received and whether each was fresh,
+    the node's raw and published commands equal the simulator's to 1e-12, it stops at the
+    simulator's update, and the pose it acts on is closer to the robot's than the pose received."""
     from controllers import Settings, simulate
 
     c, family, params = _tuned_law_doc()
     gains = GradientGains(c["gamma"], c["k1"], c["k2"], c["omega"])
-    robot = BURGER.replace(command_latency=0.01, pose_rate_hz=20.0, wheel_acceleration=3.0)
+    robot = BURGER.replace(command_latency=latency, pose_rate_hz=20.0, wheel_acceleration=3.0)
+    n = round(latency / 0.002)
     settings = Settings(
-        mode="continuous", dt_ctrl=0.002, horizon=9.0, robot=robot, saturation="time_scale",
+        mode="continuous", dt_ctrl=0.002, horizon=12.0, robot=robot, saturation=saturation,
         heading_margin=0.5, estimator_gain=gain, block=1, log=True,
     )  # fmt: skip
     m, tr = simulate(
@@ -183,9 +186,10 @@ def test_the_node_estimator_runs_the_simulator_estimator(gain):
         v_params={k: np.asarray(v)[None] for k, v in params.items()}, gains=gains,
     )  # fmt: skip
     t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
-    assert math.isfinite(float(m.t_conv[0])), "the run must converge"
-    law = Law(family.V, params, gains, "continuous", robot, 0.005, 0.05, "time_scale", 0.5, gain, 0.002)
-    assert law.in_flight == 5
+    converged = math.isfinite(float(m.t_conv[0]))
+    assert converged or saturation == "clip", "the run must converge"  # the tuned law clipped: slower
+    law = Law(family.V, params, gains, "continuous", robot, 0.005, 0.05, saturation, 0.5, gain, 0.002)
+    assert law.in_flight == n
     update, state, out, seen = make_update(law), LawState(), [], []
     every = settings.pose_every
     pose = x[0]
@@ -197,20 +201,26 @@ def test_the_node_estimator_runs_the_simulator_estimator(gain):
         seen.append((*up.x_law[:2], *pose[:2]))
     out = np.array(out)
     assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12 * np.max(np.abs(u_raw))
-    # the node's published commands, 5 updates late, through the wheels: the simulator's motion
-    arrived = np.concatenate([np.zeros((5, 2)), out[:-5, 2:4]])
+    # the node's published commands, n updates late, through the wheels: the simulator's motion
+    arrived = np.concatenate([np.zeros((n, 2)), out[: len(out) - n, 2:4]])
     _, motion = jax.lax.scan(lambda w, c: drive(c, w, robot, 0.002)[::-1], jnp.zeros(2), jnp.asarray(arrived))
     np.testing.assert_allclose(np.asarray(motion), u, rtol=0, atol=1e-12)
     first = np.flatnonzero(out[:, 4])
-    assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_conv[0]), abs=1e-12)
-    # the law's pose against the true pose when its command arrives (5 updates on), while moving:
-    # the estimate's error is the unpredicted wheel acceleration, the held pose's 50 ms of motion
-    seen, moving = np.array(seen)[:-5], slice(0, first[0] - 5)
-    err = np.hypot(*(seen[:, 0:2] - x[5:, :2]).T)[moving]
-    held = np.hypot(*(seen[:, 2:4] - x[5:, :2]).T)[moving]
-    # (measured: mean 0.03 mm (gain 1), 0.12 mm (gain 0.3) against 4.1 mm; the largest, 4 mm, where the
-    # wheels spin up at the start)
-    assert np.mean(err) < 0.05 * np.mean(held) and np.max(err) < 0.5 * np.max(held)
+    if converged:
+        assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_conv[0]), abs=1e-12)
+    else:
+        first = [len(t)]
+    # the law's pose against the true pose when its command arrives (n updates on), while moving:
+    # the estimate's error is the unpredicted wheel acceleration, the held pose's up to 60 ms of motion
+    seen, moving = np.array(seen)[: len(seen) - n], slice(0, first[0] - n)
+    err = np.hypot(*(seen[:, 0:2] - x[n:, :2]).T)[moving]
+    held = np.hypot(*(seen[:, 2:4] - x[n:, :2]).T)[moving]
+    # (measured, time scaling: mean 0.03 mm (gain 1), 0.12 mm (gain 0.3) against 4.1 mm, the largest
+    # 4 mm where the wheels spin up at the start; clipping switches the wheels all the time, so the
+    # unpredicted acceleration costs more: mean 0.5 mm (gain 1), 1.2 mm (gain 0.3) against 2.7 mm,
+    # the largest 5.7 against 5.5 mm; there only the parity is asserted)
+    if saturation == "time_scale":
+        assert np.mean(err) < 0.05 * np.mean(held) and np.max(err) < 0.5 * np.max(held)
 
 
 def test_law_heading_known_answers():
@@ -410,8 +420,19 @@ def test_the_estimator_gain_travels_from_the_v_file_to_the_node(tmp_path):
             vfile.VFileError, match=r"controller.estimator_gain' must be a number in \(0, 1\]"
         ):
             vfile.parse_controller({**doc.controller, "estimator_gain": bad})
-    with pytest.raises(vfile.VFileError, match="with mode 'continuous'"):
+    with pytest.raises(vfile.VFileError, match="estimator_gain' needs mode 'continuous', got mode 'sampling'"):
         vfile.parse_controller({**vfile.load(estimating).controller, "mode": "sampling"})
+
+
+def test_the_launch_parameters_run_the_tuned_file():
+    """deploy/config/burger.yaml with examples/tuned.json (the documented launch): it resolves,
+    with the file's estimator and the timer-only updates the estimator needs."""
+    yaml = pytest.importorskip("yaml")  # comes with the ROS wheels
+    doc = yaml.safe_load((ROOT / "deploy" / "config" / "burger.yaml").read_text())
+    given = dict(doc["lyapopt_tb3"]["ros__parameters"], spec=str(ROOT / "examples" / "tuned.json"))
+    c = resolve(given, environ={})
+    assert c.law.estimator_gain == 1.0 and c.update_on_pose is False and c.law.mode == "continuous"
+    assert resolve({**given, "spec": ""}, environ={}).update_on_pose is True  # the preset: no estimator
 
 
 def test_after_stale_poses_the_estimate_restarts_at_the_pose():

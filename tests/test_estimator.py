@@ -10,8 +10,6 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from controllers import BURGER, IDEAL, GradientGains, Settings, simulate
 from controllers.estimator import ahead, check_gain, corrected, latency_updates, predicted_pose
@@ -74,8 +72,7 @@ def _run(settings, vf, x0, seed=0):
     )[0]  # fmt: skip
 
 
-@settings(max_examples=5, deadline=None)
-@given(st.floats(0.05, 1.0))
+@pytest.mark.parametrize("gain", [0.05, 0.5, 1.0])
 def test_where_the_robot_is_its_model_the_estimate_changes_nothing(gain):
     """Poses at every update, no latency, no noise, a robot without unpredicted effects: the
     estimate is the pose, so every metric equals the run without the estimator."""
@@ -119,3 +116,19 @@ def test_with_exact_prediction_latency_only_delays_the_run(robot):
 def test_bad_estimator_settings_name_the_field(kw, message):
     with pytest.raises(InputError, match=message):
         _tuned_like(**kw)
+
+
+def test_the_estimator_predicts_with_its_model_not_with_the_robot():
+    """The node knows its robot only through the V file's profile (Settings.estimator_model): a
+    model without the robot's 40 ms of latency predicts nothing across it, and the run is not the
+    delayed latency-free run any more; a model with it (or none: the robot itself) restores it."""
+    x0 = [[-0.5, -0.5, 0.0], [0.5, 0.0, math.pi / 2], [0.0, 0.6, math.pi]]
+    fast, vf = _tuned_like(robot=IDEAL)
+    late = IDEAL.replace(command_latency=0.04)
+    t0 = np.asarray(_run(fast, vf, x0).t_conv)
+    told = _run(_tuned_like(robot=late, estimator_gain=1.0, estimator_model=late)[0], vf, x0)
+    blind = _run(_tuned_like(robot=late, estimator_gain=1.0, estimator_model=IDEAL)[0], vf, x0)
+    np.testing.assert_allclose(np.asarray(told.t_conv), t0, rtol=0, atol=1e-9)
+    assert np.max(np.abs(np.asarray(blind.t_conv) - t0)) > 0.03
+    with pytest.raises(InputError, match="estimator_model must be a RobotProfile"):
+        _tuned_like(estimator_gain=1.0, estimator_model="burger")

@@ -70,6 +70,7 @@ def surrogate_fn(
             saturation=objective.saturation,
             heading_margin=objective.heading_margin,
             estimator_gain=objective.estimator_gain,
+            estimator_model=objective.estimator_model,
             tol_position=objective.tol_position,
             tol_heading=objective.tol_heading,
             block=objective.block,

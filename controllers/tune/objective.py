@@ -119,6 +119,9 @@ class Objective:
     saturation: str = "clip"  # of the continuous mode (the sampling mode clips)
     heading_margin: float = math.inf  # rad (docs/math.md section 2; inf: the heading unwound)
     estimator_gain: float | None = None  # of the continuous mode (controllers.estimator; None: none)
+    # what the estimator knows of the robot: the profile the V file records and the node predicts
+    # with (None: each robot of the objective itself, a controller that knows every robot exactly)
+    estimator_model: RobotProfile | None = None
     statistic: str = "cvar"
     chattering_weight: float = 0.0  # s per m/s^2
     seed: int = 0
@@ -149,6 +152,7 @@ class Objective:
             saturation=self.saturation if mode == "continuous" else "clip",
             heading_margin=self.heading_margin,
             estimator_gain=self.estimator_gain if mode == "continuous" else None,
+            estimator_model=self.estimator_model,
             tol_position=self.tol_position,
             tol_heading=self.tol_heading,
             block=self.block,

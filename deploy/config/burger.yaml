@@ -13,5 +13,5 @@ lyapopt_tb3:
     goal: [0.0, 0.0, 0.0]  # x (m), y (m), yaw (rad) in the motion-capture frame
     marker_offset: 0.0     # m, marker centre ahead of the axle centre
     pose_timeout: 0.1      # s; motion capture publishes at 100 Hz or more
-    update_on_pose: true
+    # update_on_pose: left to its default: true, false with the pose estimate (estimator_gain > 0)
     log_dir: "lyapopt_trials"

@@ -110,6 +110,8 @@ class ControllerNode(Node):
         if self.pose is None or now < self._last_ns:
             self.publish(0.0, 0.0, now)
             return
+        if now == self._last_ns and self.config.law.estimator_gain is not None:
+            return  # no time has passed (simulated time): the estimator moves one period per update
         self._last_ns = now
         stale = now - self._pose_ns > self._timeout_ns
         if self._t0_ns is None:
@@ -135,10 +137,10 @@ class ControllerNode(Node):
         self._log.row(t, now * 1e-9, source, status, self.pose, up.a, up.u_raw, up.u, up.V, age_ms)
         self._acc = trial.accumulate(self._acc, t, up.u_raw, up.u, status, up.u_applied)
         if up.reached and not was_done:
-            x = self.pose
+            x = up.x_law if self.config.law.estimator_gain is not None else self.pose  # what the rule saw
             self.get_logger().info(
                 f"goal tolerance reached at t = {t:.3f} s (|x1,x2| = {math.hypot(x[0], x[1]):.4f} m, "
-                f"|x3| = {abs(x[2]):.4f} rad): holding zero"
+                f"|x3| = {abs(math.remainder(x[2], 2 * math.pi)):.4f} rad): holding zero"
             )
             self.write_summary("reached")
 

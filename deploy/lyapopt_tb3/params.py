@@ -349,7 +349,9 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
     check_k1_k2(gains["k1"], gains["k2"], ("parameters 'k1'", "'k2'"), ParameterError)
     estimator_gain = _number(values, "estimator_gain", 0.0, 1.0, open_lo=False) or None
     if estimator_gain is not None and mode != "continuous":
-        raise ParameterError("parameter 'estimator_gain' > 0 needs mode continuous, got mode sampling")
+        raise ParameterError(
+            "parameter 'estimator_gain' > 0 needs mode continuous, got mode sampling (set estimator_gain to 0)"
+        )
     if values["update_on_pose"] is None:
         values["update_on_pose"] = estimator_gain is None
     if estimator_gain is not None and values["update_on_pose"] is True:

@@ -202,6 +202,7 @@ def _period(config: dict[str, Any]) -> tuple[float, int]:
 def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) -> tuple[dict[str, float], Run]:
     """``controllers.simulate`` from x0 with the trial's V, gains, mode, period, limits and tolerances."""
     from controllers import GradientGains, Settings, simulate
+    from controllers.profiles import from_json
     from lyapopt.candidates import get_family
 
     v = config["V"]
@@ -218,6 +219,8 @@ def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) ->
         saturation=config.get("saturation", "clip") if config["mode"] == "continuous" else "clip",
         heading_margin=math.inf if config.get("heading_margin") is None else config["heading_margin"],
         estimator_gain=config.get("estimator_gain") if config["mode"] == "continuous" else None,
+        # the node predicted with its own profile, whatever the flags say the robot did
+        estimator_model=from_json(config["robot"], "the trial's robot profile") if "robot" in config else None,
         block=block,
         log=True,
     )

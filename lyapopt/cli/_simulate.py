@@ -126,9 +126,9 @@ def run(args: argparse.Namespace) -> int:
                 robot=robot,
                 saturation=saturation if mode == "continuous" else "clip",
                 heading_margin=margin,
-                estimator_gain=estimator_gain
-                if mode == "continuous" and args.controller == "gradient"
-                else None,
+                estimator_gain=estimator_gain if mode == "continuous" and args.controller == "gradient" else None,
+                # the node predicts with the V file's profile, whatever the robot does
+                estimator_model=controller_profile(ctrl) if ctrl else None,
                 tol_position=tol_p,
                 tol_heading=tol_h,
                 block=block,

@@ -162,12 +162,15 @@ def _options(args: argparse.Namespace):
         saturation=args.saturation,
         heading_margin=parse_heading_margin(args.heading_margin, DEFAULT_HEADING_MARGIN),
         estimator_gain=parse_estimator_gain(args.estimator_gain, DEFAULT_ESTIMATOR_GAIN),
+        estimator_model=robot,  # the node predicts with the V file's profile, not the field's
         statistic=args.statistic,
         chattering_weight=weight,
         seed=args.seed,
     )
     space = Space(kappa_max=kappa, dt_ctrl=dt, block=objective.block)
     modes = ("sampling", "continuous") if args.mode == "both" else (args.mode,)
+    if args.mode == "sampling" and args.estimator_gain not in (None, "none"):
+        raise CLIError("--estimator-gain: needs the continuous mode (--mode continuous or both)")
     opts = TuneOptions(budget_s=budget, modes=modes, population=args.population, seed=args.seed)
     stem = os.path.splitext(args.out)[0]
     paths = {
