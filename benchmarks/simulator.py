@@ -24,6 +24,8 @@ import lyapopt
 from controllers import IDEAL, GradientGains, Settings, get_preset, simulate
 from lyapopt.candidates import VALPHA
 
+ROUNDS = 7
+
 
 def numpy_p1(x0: np.ndarray, steps: int, h: float, preset) -> np.ndarray:
     """The same closed loop in NumPy, vectorised over the batch; returns the final states."""
@@ -63,10 +65,8 @@ def starts(batch: int) -> np.ndarray:
     return np.stack([0.7 * np.cos(ang), 0.7 * np.sin(ang), rng.uniform(-np.pi, np.pi, batch)], 1)
 
 
-def time_jax(
-    batch: int, horizon: float, preset, precision: str = "float64", repeats: int = 3, shard: bool = False
-):
-    """Best of ``repeats`` timed calls after one compiling call; (seconds, steps)."""
+def jax_run(batch: int, horizon: float, preset, precision: str = "float64", shard: bool = False):
+    """(a compiled call that simulates the batch and waits for it, its controller updates)."""
     # the ideal box: the NumPy reference below implements the same step (no firmware path)
     settings = Settings(horizon=horizon, tol_position=preset.tol_position, precision=precision, robot=IDEAL)
     x0 = starts(batch)
@@ -76,14 +76,25 @@ def time_jax(
         gains=GradientGains(preset.gamma, preset.k1, preset.k2, preset.omega),
         shard=shard,
     )
-    simulate(settings, x0, **args)  # compile
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+
+    def call():
         m, _ = simulate(settings, x0, **args)
         np.asarray(m.t_conv)
-        best = min(best, time.perf_counter() - t0)
-    return best, settings.steps
+
+    call()  # compile
+    return call, settings.steps
+
+
+def seconds(call) -> float:
+    t0 = time.perf_counter()
+    call()
+    return time.perf_counter() - t0
+
+
+def time_jax(batch: int, horizon: float, preset, precision: str = "float64", repeats: int = 3, shard: bool = False):
+    """Best of ``repeats`` timed calls after one compiling call; (seconds, steps)."""
+    call, steps = jax_run(batch, horizon, preset, precision, shard)
+    return min(seconds(call) for _ in range(repeats)), steps
 
 
 def main() -> None:
@@ -100,21 +111,27 @@ def main() -> None:
     horizon = args.T or (2.0 if args.quick else 10.0)
     preset = get_preset("P1")
     devices = jax.device_count()
-    rates = {}
-    for shard in (False, True) if devices > 1 else (False,):
-        for precision in ("float64", "float32"):
-            t, steps = time_jax(args.batch, horizon, preset, precision, shard=shard)
-            rates[(shard, precision)] = (t, args.batch * steps / t)
+    runs = {
+        (shard, precision): jax_run(args.batch, horizon, preset, precision, shard=shard)
+        for shard in ((False, True) if devices > 1 else (False,))
+        for precision in ("float64", "float32")
+    }
+    steps = next(iter(runs.values()))[1]
     np_steps = min(steps, 400)
-    t_np = np.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        numpy_p1(starts(args.batch), np_steps, 5e-4, preset)
-        t_np = min(t_np, time.perf_counter() - t0)
+    x_np = starts(args.batch)
+    runs["numpy"] = (lambda: numpy_p1(x_np, np_steps, 5e-4, preset), np_steps)
+    # the machine's speed drifts by tens of percent over seconds (a shared VM): every round times
+    # each implementation once, so that the best of each comes from the same stretch of time
+    best = {key: np.inf for key in runs}
+    for _ in range(ROUNDS):
+        for key, (call, _) in runs.items():
+            best[key] = min(best[key], seconds(call))
+    t_np = best.pop("numpy")
     np_rate = args.batch * np_steps / t_np
+    rates = {key: (best[key], args.batch * steps / best[key]) for key in best}
     print(
         f"P1 sampling, batch {args.batch}, dt_ctrl 0.5 ms, horizon {horizon:g} s ({steps} steps), "
-        f"{devices} JAX device(s), {os.cpu_count()} cores; best of 3"
+        f"{devices} JAX device(s), {os.cpu_count()} cores; best of {ROUNDS} interleaved rounds"
     )
     print(f"{'implementation':<34}{'seconds':>10}{'state-steps/s':>16}{'vs numpy':>10}")
     print(f"{'numpy float64':<34}{t_np:>10.3f}{np_rate:>16.3e}{1.0:>10.2f}   ({np_steps} steps)")

@@ -11,11 +11,11 @@ At every controller update k (period h) with estimator gain g in (0, 1]:
               (n = round(command_latency / h)), oldest first: the pose when the new command arrives
     x_est'  = x_now moved by the command that acts on the robot during this update
 
-Each move is the exact unicycle step of the motion the profile gives a published command
-(:func:`controllers.robot.applied`: truncation, wheel clamp and quantum, scales), so a robot that
-behaves as its profile says is tracked exactly between poses; the wheels' acceleration limit and
-dead zone are not predicted. g = 1 trusts every pose; g < 1 averages pose noise over about
-(2 - g) / g poses.
+Each move is the exact unicycle step of the motion the controller's profile gives a published
+command (:func:`controllers.robot.applied`: truncation, wheel clamp and quantum, dead zone,
+scales), so a robot that behaves as its profile says is tracked exactly between poses; the wheels'
+acceleration limit is not predicted, and the latency is the profile's, not the robot's. g = 1
+trusts every pose; g < 1 averages pose noise over about (2 - g) / g poses.
 """
 
 from __future__ import annotations
