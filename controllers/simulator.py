@@ -230,6 +230,10 @@ class _Step(NamedTuple):
     tau: jax.Array
 
 
+# the fields a block hands to its updates and takes back (the rest of _Step restarts per block)
+_CARRIED = tuple(f for f in _Step._fields if f not in ("cs", "phase"))
+
+
 def rotate(cos_sin: jax.Array, by: jax.Array) -> jax.Array:
     """(cos(p + d), sin(p + d)) from (cos p, sin p) and (cos d, sin d)."""
     c, s = cos_sin
@@ -398,20 +402,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             s = s._replace(key=split[:, 0])
         else:
             noise = jnp.zeros((settings.block, 0), dtype)
-        loop = _Step(
-            x=s.x,
-            cs=cs,
-            phase=phase,
-            done=s.done,
-            k=s.k,
-            pose_buf=s.pose_buf,
-            hold=s.hold,
-            heading=s.heading,
-            estimate=s.estimate,
-            cmd_buf=s.cmd_buf,
-            wheels=s.wheels,
-            tau=s.tau,
-        )
+        loop = _Step(cs=cs, phase=phase, **{f: getattr(s, f) for f in _CARRIED})
         a = s.a
         if sampling:
             # a(x) is due when a sampling period starts within this block; periods are whole
@@ -425,17 +416,8 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         first_hit = jnp.argmax(newly, axis=0)
         u1 = u[:, 0]
         s = s._replace(
-            x=loop.x,
             a=a,
-            k=loop.k,
-            done=loop.done,
-            pose_buf=loop.pose_buf,
-            hold=loop.hold,
-            heading=loop.heading,
-            estimate=loop.estimate,
-            cmd_buf=loop.cmd_buf,
-            wheels=loop.wheels,
-            tau=loop.tau,
+            **{f: getattr(loop, f) for f in _CARRIED},
             t_conv=jnp.where(jnp.any(newly, axis=0), t0 + first_hit * h, s.t_conv),
             path=s.path + jnp.sum(jnp.abs(u1), axis=0) * h,
             effort=s.effort + jnp.sum(u[:, 0] ** 2 + u[:, 1] ** 2, axis=0) * h,

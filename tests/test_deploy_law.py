@@ -334,6 +334,12 @@ def test_defaults_come_from_the_preset():
     assert resolve({"pose_source": "pose"}, environ={}).pose_topic == "/pose"
 
 
+CONTINUOUS_SECTION = dict(
+    gamma=0.1, k1=1.0, k2=4.0, omega=math.pi, mode="continuous", period=0.004,
+    max_linear=0.2, max_angular=2.0, tol_position=0.01, tol_heading=0.04,
+)  # fmt: skip
+
+
 def _v_file(tmp_path, **controller):
     doc = vfile.build_document(
         VALPHA,
@@ -352,10 +358,7 @@ def _v_file(tmp_path, **controller):
 
 
 def test_the_v_file_controller_section_gives_the_defaults(tmp_path):
-    section = dict(
-        gamma=0.1, k1=1.0, k2=4.0, omega=math.pi, mode="continuous", period=0.004,
-        max_linear=0.2, max_angular=2.0, tol_position=0.01, tol_heading=0.04,
-    )  # fmt: skip
+    section = dict(CONTINUOUS_SECTION)
     c = resolve({"spec": _v_file(tmp_path, **section)}, environ={})
     assert c.law.gains == GradientGains(0.1, 1.0, 4.0, math.pi)
     assert (c.law.mode, c.rate_hz, c.law.tol_position, c.law.tol_heading) == ("continuous", 250.0, 0.01, 0.04)
@@ -367,10 +370,7 @@ def test_the_v_file_controller_section_gives_the_defaults(tmp_path):
 
 
 def test_the_heading_margin_travels_from_the_v_file_to_the_node(tmp_path):
-    section = dict(
-        gamma=0.1, k1=1.0, k2=4.0, omega=math.pi, mode="continuous", period=0.004,
-        max_linear=0.2, max_angular=2.0, tol_position=0.01, tol_heading=0.04,
-    )  # fmt: skip
+    section = dict(CONTINUOUS_SECTION)
     unwound = _v_file(tmp_path, **section)
     assert "heading_margin" not in vfile.load(unwound).controller  # inf is the key's absence
     assert resolve({"spec": unwound}, environ={}).law.heading_margin == math.inf
@@ -392,10 +392,7 @@ def test_the_heading_margin_travels_from_the_v_file_to_the_node(tmp_path):
 
 
 def test_the_estimator_gain_travels_from_the_v_file_to_the_node(tmp_path):
-    section = dict(
-        gamma=0.1, k1=1.0, k2=4.0, omega=math.pi, mode="continuous", period=0.004,
-        max_linear=0.2, max_angular=2.0, tol_position=0.01, tol_heading=0.04,
-    )  # fmt: skip
+    section = dict(CONTINUOUS_SECTION)
     plain = _v_file(tmp_path, **section)
     assert "estimator_gain" not in vfile.load(plain).controller
     c = resolve({"spec": plain}, environ={})
