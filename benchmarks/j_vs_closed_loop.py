@@ -216,7 +216,9 @@ def settings_for(quick: bool) -> list[dict[str, Any]]:
             dict(
                 name=f"tuned/{profile.name}", profile=profile, mode=ctrl["mode"], dt_ctrl=ctrl["period"],
                 block=5, horizon=30.0,
-                gains=GradientGains(gamma_tuned, ctrl["k1"], ctrl["k2"], ctrl["omega"]),
+                gains=GradientGains(
+                    gamma_tuned, ctrl["k1"], ctrl["k2"], ctrl["omega"], softening=ctrl.get("softening", 0.0)
+                ),
                 # the tuned law as it runs: its saturation and its heading rule
                 saturation=ctrl.get("saturation", "clip"), heading_margin=ctrl.get("heading_margin", math.inf),
                 estimator_gain=ctrl.get("estimator_gain"),

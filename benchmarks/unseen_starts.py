@@ -30,7 +30,8 @@ def main() -> None:
     import lyapopt
 
     lyapopt.configure()
-    from controllers import GradientGains, Settings, simulate
+    from controllers import Settings, simulate
+    from controllers.laws import controller_gains
     from controllers.profiles import controller_profile
     from controllers.reference import reference_times
     from controllers.scoring import summarize_runs
@@ -63,7 +64,7 @@ def main() -> None:
             starts,
             V=vf.family.V,
             v_params={k: np.repeat(np.asarray(v)[None], n, axis=0) for k, v in vf.params.items()},
-            gains=GradientGains(c["gamma"], c["k1"], c["k2"], c["omega"]),
+            gains=controller_gains(c),
         )
         ref = reference_times(starts, robot)["rotate_drive_rotate"]
         row = {"model": model, "robot": robot.name}

@@ -55,6 +55,7 @@ def controller_section(gains: GradientGains, settings: Settings) -> dict:
         saturation=settings.saturation,
         heading_margin=settings.heading_margin,
         estimator_gain=settings.estimator_gain,
+        softening=float(gains.softening),
     )
 
 

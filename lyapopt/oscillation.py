@@ -11,6 +11,14 @@ K1_K2 = 4.0
 SATURATIONS = ("clip", "time_scale")  # time_scale needs the continuous mode
 
 
+def check_softening(value, name: str = "softening", error: type = InputError) -> float:
+    """The oscillation amplitude's softening delta (docs/math.md section 2, "Softened amplitude"):
+    a finite number >= 0 (0: the published amplitude)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 <= value < float("inf")):
+        raise error(f"{name} must be a finite number >= 0 (0: the published amplitude), got {value!r}")
+    return float(value)
+
+
 def check_k1_k2(k1: float, k2: float, names: tuple[str, str] = ("k1", "k2"), error: type = InputError) -> None:
     """Raise ``error`` naming both fields unless k1 k2 = 4 (to 1e-9)."""
     if abs(k1 * k2 - K1_K2) > 1e-9:

@@ -25,7 +25,7 @@ from .domain import Box
 from .errors import InputError
 from .inputs import BoxInputs, DiffDrive, InputSet, Unbounded
 from .jsonsafe import read_json
-from .oscillation import SATURATIONS, check_k1_k2
+from .oscillation import SATURATIONS, check_k1_k2, check_softening
 from .problem import Problem
 from .quadrature import parse_rule
 from .systems import get_system
@@ -68,7 +68,7 @@ CONTROLLER_KEYS = (
     "tol_heading",
 )
 # the robot profile it was tuned or scored under (docs/robot-profile.md), and how the law saturates
-OPTIONAL_CONTROLLER_KEYS = ("robot", "saturation", "heading_margin", "estimator_gain")
+OPTIONAL_CONTROLLER_KEYS = ("robot", "saturation", "heading_margin", "estimator_gain", "softening")
 ROBOT_SCHEMA = "lyapopt.robot/1"
 
 
@@ -88,6 +88,7 @@ def controller_section(
     saturation: str = "clip",
     heading_margin: float = math.inf,
     estimator_gain: float | None = None,
+    softening: float = 0.0,
 ) -> dict[str, Any]:
     """The ``controller`` object of a V file: the gradient-flow law (docs/math.md section 2) with its
     gains, closed-loop mode, controller period (s), input bounds and stopping tolerances, and the
@@ -116,6 +117,8 @@ def controller_section(
         doc["heading_margin"] = float(heading_margin)
     if estimator_gain is not None:
         doc["estimator_gain"] = float(estimator_gain)
+    if softening:
+        doc["softening"] = float(softening)
     return parse_controller(doc)
 
 
@@ -184,6 +187,8 @@ def parse_controller(d: Any) -> dict[str, Any]:
         if mode != "continuous":
             raise VFileError(f"field 'controller.estimator_gain' needs mode 'continuous', got mode {mode!r}")
         result["estimator_gain"] = float(gain)
+    if "softening" in d:
+        result["softening"] = check_softening(d["softening"], "field 'controller.softening'", VFileError)
     return result
 
 

@@ -19,6 +19,7 @@ from lyapopt_tb3.law import Law, LawState, make_update
 from lyapopt_tb3.params import PARAMETERS, ParameterError, default_stamped, resolve
 
 from controllers import BURGER, IDEAL, GradientGains, get_preset, trial
+from controllers.laws import controller_gains
 from controllers.presets import simulate_preset
 from controllers.robot import applied, drive, published, unicycle_step
 from lyapopt import vfile
@@ -122,7 +123,7 @@ def test_the_node_sees_the_simulator_heading_through_pi(margin):
     doc = json.loads((ROOT / "examples" / "tuned.json").read_text())
     c, family = doc["controller"], get_family(doc["family"])
     params = family.validate(doc["params"])
-    gains = GradientGains(c["gamma"], c["k1"], c["k2"], c["omega"])
+    gains = controller_gains(c)
     settings = Settings(
         mode="continuous",
         dt_ctrl=0.002,
@@ -174,7 +175,7 @@ def test_the_node_estimator_runs_the_simulator_estimator(gain, latency, saturati
     from controllers import Settings, simulate
 
     c, family, params = _tuned_law_doc()
-    gains = GradientGains(c["gamma"], c["k1"], c["k2"], c["omega"])
+    gains = controller_gains(c)
     robot = BURGER.replace(command_latency=latency, pose_rate_hz=20.0, wheel_acceleration=3.0)
     n = round(latency / 0.002)
     settings = Settings(

@@ -11,8 +11,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from controllers import BURGER, IDEAL, GradientGains, Settings, simulate
+from controllers import BURGER, IDEAL, Settings, simulate
 from controllers.estimator import ahead, check_gain, corrected, latency_updates, predicted_pose
+from controllers.laws import controller_gains
 from lyapopt import vfile
 from lyapopt.errors import InputError
 
@@ -68,7 +69,7 @@ def _run(settings, vf, x0, seed=0):
     return simulate(
         settings, np.asarray(x0), V=vf.family.V,
         v_params={k: np.repeat(np.asarray(v)[None], n, axis=0) for k, v in vf.params.items()},
-        gains=GradientGains(c["gamma"], c["k1"], c["k2"], c["omega"]), seed=seed,
+        gains=controller_gains(c), seed=seed,
     )[0]  # fmt: skip
 
 

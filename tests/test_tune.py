@@ -268,6 +268,8 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(tmp_path, capsys):
     assert {r["config"] for r in report["rows"]} == {"tuned", "P1", "P2", "P3", "P4", *BASELINES}
     assert {r["model"] for r in report["rows"]} == {"ideal", "profile", "field"}
     assert vf.controller["robot"] == IDEAL.to_json()  # the profile it was tuned under, by value
+    # the law's defaults travel with it: heading margin, pose estimate, softened amplitude
+    assert (ctrl["heading_margin"], ctrl["estimator_gain"], ctrl["softening"]) == (0.5, 1.0, 0.01)
     # the file runs unchanged in lyapopt simulate (under its own profile) and gives the report's
     # time from that start
     code = main(["simulate", "--V", str(out), "--x0", "-0.3,-0.3,0", "--T", "10", "--format", "json"])

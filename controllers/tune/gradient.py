@@ -82,6 +82,7 @@ def surrogate_fn(
     def value(u: jax.Array) -> jax.Array:
         z = bounds[:, 0] + jnp.clip(u, 0.0, 1.0) * (bounds[:, 1] - bounds[:, 0])
         v_one, g_one = decode_jax(space, z)
+        g_one = g_one._replace(softening=jnp.asarray(objective.softening))
         v_params = {k: jnp.broadcast_to(v, (n,)) for k, v in v_one.items()}
         gains = GradientGains(*(jnp.broadcast_to(g, (n,)) for g in g_one))
         total = 0.0

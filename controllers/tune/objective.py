@@ -122,6 +122,7 @@ class Objective:
     # what the estimator knows of the robot: the profile the V file records and the node predicts
     # with (None: each robot of the objective itself, a controller that knows every robot exactly)
     estimator_model: RobotProfile | None = None
+    softening: float = 0.0  # of the oscillation amplitude (controllers.laws.oscillation_amplitudes)
     statistic: str = "cvar"
     chattering_weight: float = 0.0  # s per m/s^2
     seed: int = 0
@@ -184,7 +185,10 @@ def evaluate(
     n = len(objective.starts)
     x0 = np.tile(objective.starts, (count, 1))
     v_params = {k: np.repeat(np.asarray(v), n) for k, v in configs.v_params.items()}
-    gains = GradientGains(*(np.repeat(g, n) for g in (configs.gamma, configs.k1, configs.k2, configs.omega)))
+    gains = GradientGains(
+        *(np.repeat(g, n) for g in (configs.gamma, configs.k1, configs.k2, configs.omega)),
+        softening=np.full(count * n, objective.softening),
+    )
     parts = []
     for i, robot in enumerate(objective.robots):
         settings = objective.settings(mode, robot, horizon)

@@ -144,7 +144,7 @@ def document(
         QUADRATIC, params, problem, float(est.value[0]), float(est.error[0]), constraint, provenance, search
     )
     c = result.configs
-    gains = GradientGains(*(float(g[0]) for g in (c.gamma, c.k1, c.k2, c.omega)))
+    gains = GradientGains(*(float(g[0]) for g in (c.gamma, c.k1, c.k2, c.omega)), softening=objective.softening)
     doc["controller"] = controller_section(gains, objective.settings(result.mode, objective.robot))
     return doc
 

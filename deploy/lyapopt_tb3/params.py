@@ -18,7 +18,7 @@ import numpy as np
 from controllers.laws import GradientGains
 from controllers.presets import get_preset
 from controllers.profiles import controller_profile, get_profile
-from lyapopt.oscillation import SATURATIONS, check_k1_k2
+from lyapopt.oscillation import SATURATIONS, check_k1_k2, check_softening
 from lyapopt.validate import number_in
 
 from .law import Law
@@ -137,6 +137,14 @@ PARAMETERS: tuple[Param, ...] = (
         "a finite number (< 0: never)",
     ),
     Param(
+        "softening",
+        "double",
+        None,
+        "delta of the oscillation amplitude sqrt(omega) (sqrt(|a_12| + delta) - sqrt(delta)) (docs/math.md "
+        "section 2); 0: the published sqrt(omega |a_12|); default: the V file's, else 0",
+        "a finite number >= 0",
+    ),
+    Param(
         "estimator_gain",
         "double",
         None,
@@ -232,6 +240,7 @@ class Config:
             "saturation": self.law.saturation,
             "heading_margin": self.law.heading_margin if math.isfinite(self.law.heading_margin) else None,
             "estimator_gain": self.law.estimator_gain,
+            "softening": float(g.softening),
             "goal": list(self.goal),
             "pose_source": self.pose_source,
             "pose_topic": self.pose_topic,
@@ -275,6 +284,8 @@ def _defaults_from_spec(path: str) -> tuple[Any, dict[str, np.ndarray], dict[str
         defaults["heading_margin"] = ctrl["heading_margin"]
     if "estimator_gain" in ctrl:
         defaults["estimator_gain"] = ctrl["estimator_gain"]
+    if "softening" in ctrl:
+        defaults["softening"] = ctrl["softening"]
     v_doc = {
         "family": vf.family.name,
         "family_options": dict(vf.family.options),
@@ -331,6 +342,7 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
         "saturation": "clip",
         "heading_margin": -1.0,
         "estimator_gain": 0.0,
+        "softening": 0.0,
         "update_on_pose": None,
         "max_linear": robot.max_linear,
         "max_angular": robot.max_angular,
@@ -347,6 +359,7 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
     if isinstance(margin, bool) or not isinstance(margin, (int, float)) or math.isnan(margin):
         raise ParameterError(f"parameter 'heading_margin' must be a number (rad; < 0: never), got {margin!r}")
     check_k1_k2(gains["k1"], gains["k2"], ("parameters 'k1'", "'k2'"), ParameterError)
+    gains["softening"] = check_softening(values["softening"], "parameter 'softening'", ParameterError)
     estimator_gain = _number(values, "estimator_gain", 0.0, 1.0, open_lo=False) or None
     if estimator_gain is not None and mode != "continuous":
         raise ParameterError(

@@ -201,7 +201,8 @@ def _period(config: dict[str, Any]) -> tuple[float, int]:
 
 def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) -> tuple[dict[str, float], Run]:
     """``controllers.simulate`` from x0 with the trial's V, gains, mode, period, limits and tolerances."""
-    from controllers import GradientGains, Settings, simulate
+    from controllers import Settings, simulate
+    from controllers.laws import controller_gains
     from controllers.profiles import from_json
     from lyapopt.candidates import get_family
 
@@ -224,7 +225,7 @@ def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) ->
         block=block,
         log=True,
     )
-    gains = GradientGains(config["gamma"], config["k1"], config["k2"], config["omega"])
+    gains = controller_gains(config)
     metrics, traj = simulate(
         settings,
         np.asarray(x0, float)[None],

@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.controller == "aicardi":
         gains, modes = AicardiGains(1.0, 2.0, 1.0), ["-"]
     else:
-        gains = GradientGains(gamma, k1, k2, omega)
+        gains = GradientGains(gamma, k1, k2, omega, softening=(ctrl or {}).get("softening", 0.0))
     block = block_for(dt)
     rows, runs, logs = [], [], []
     for mode in modes:

@@ -26,6 +26,7 @@ from ._common import (
 
 DEFAULT_HEADING_MARGIN = 0.5  # rad (docs/tune.md, "The heading margin")
 DEFAULT_ESTIMATOR_GAIN = 1.0  # trust every pose (docs/tune.md, "The pose estimate")
+DEFAULT_SOFTENING = 0.01  # of the oscillation amplitude (docs/tune.md, "The softened amplitude")
 
 HELP = """\
 Search a full positive-definite quadratic V (largest eigenvalue 1, eigenvalue ratio <= kappa_max)
@@ -91,6 +92,12 @@ def add_parser(sub) -> None:
     )
     add_heading_margin_option(p, "0.5: measured best of inf, 0.5 and 0, docs/tune.md")
     add_estimator_option(p, "1: prediction only, every pose trusted, docs/tune.md")
+    p.add_argument(
+        "--softening",
+        default=str(DEFAULT_SOFTENING),
+        help="delta >= 0 of the oscillation amplitude sqrt(omega) (sqrt(|a_12| + delta) - sqrt(delta)) "
+        f"(docs/math.md section 2; 0: the published law; default {DEFAULT_SOFTENING:g}, docs/tune.md)",
+    )
     p.add_argument(
         "--score-under",
         choices=("both", "profile", "field"),
@@ -163,6 +170,7 @@ def _options(args: argparse.Namespace):
         heading_margin=parse_heading_margin(args.heading_margin, DEFAULT_HEADING_MARGIN),
         estimator_gain=parse_estimator_gain(args.estimator_gain, DEFAULT_ESTIMATOR_GAIN),
         estimator_model=robot,  # the node predicts with the V file's profile, not the field's
+        softening=_ranged(args.softening, "--softening", 0.0, 1e6),
         statistic=args.statistic,
         chattering_weight=weight,
         seed=args.seed,
