@@ -30,9 +30,11 @@ def main() -> None:
     from controllers.tune.gradient import GradientOptions, gradient_tune
 
     budget = 20.0 if args.quick else args.budget_s
+    # the default tune's objective (lyapopt/cli/_tune.py): its law, and the estimator knowing the profile only
     objective = Objective(
-        starts=ring32(), horizon=25.0, robots=(BURGER, field_robot()), saturation="time_scale", heading_margin=0.5
-    )
+        starts=ring32(), horizon=25.0, robots=(BURGER, field_robot()), saturation="time_scale", heading_margin=0.5,
+        estimator_gain=1.0, estimator_model=BURGER, softening=0.01,
+    )  # fmt: skip
     space = Space(dt_ctrl=0.002, block=objective.block)
     cma = tune(space, objective, TuneOptions(budget_s=budget, modes=("continuous",)))
     grad = gradient_tune(
