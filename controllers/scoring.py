@@ -36,7 +36,7 @@ def summarize_runs(t_conv, chattering, max_u1, max_u2, reference=None) -> dict:
 def controller_section(gains: GradientGains, settings: Settings) -> dict:
     """The V file's ``controller`` section (docs/vfile.md) of the gradient law with ``gains`` run
     under ``settings``: its mode, period, tolerances, robot profile (by value), saturation,
-    heading margin and estimator gain."""
+    heading margin, estimator gain and the gains' softening."""
     from lyapopt import vfile
 
     robot = settings.robot

@@ -20,6 +20,7 @@ rounds it), and the best true value is what the tuner returns, so the two tuners
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -32,8 +33,9 @@ import numpy as np
 
 from ..laws import GradientGains
 from ..profiles import RobotProfile
-from ..simulator import Settings, run_batch
+from ..simulator import run_batch
 from .objective import Objective, evaluate
+from .search import TuneOptions
 from .space import Configs, Space, decode_unrounded
 
 DELTA = 1e-3  # m: smooths the distance at the goal
@@ -61,21 +63,9 @@ def surrogate_fn(
     bounds = jnp.asarray(space.bounds())
     weight = objective.tol_position / objective.tol_heading
     keys = jax.random.split(jax.random.PRNGKey(objective.seed), n)
+    # the objective's own settings (one mapping from Objective to Settings), logged, on smooth robots
     settings = [
-        Settings(
-            mode="continuous",
-            dt_ctrl=objective.dt_ctrl,
-            horizon=objective.horizon if horizon is None else horizon,
-            robot=smooth_profile(robot),
-            saturation=objective.saturation,
-            heading_margin=objective.heading_margin,
-            estimator_gain=objective.estimator_gain,
-            estimator_model=objective.estimator_model,
-            tol_position=objective.tol_position,
-            tol_heading=objective.tol_heading,
-            block=objective.block,
-            log=True,
-        )
+        dataclasses.replace(objective.settings("continuous", smooth_profile(robot), horizon), log=True)
         for robot in objective.robots
     ]
 
@@ -106,9 +96,9 @@ class GradientOptions:
     budget_s: float = 60.0
     learning_rate: float = 0.02
     check_every: int = 5
-    gamma0: float = 1.0
-    k10: float = 0.5
-    eps0: float = 1.0
+    gamma0: float = TuneOptions.gamma0  # the CMA-ES search's starting point
+    k10: float = TuneOptions.k10
+    eps0: float = TuneOptions.eps0
     horizon: float | None = None
     max_steps: int | None = None
     z0: tuple[float, ...] | None = None  # a starting point of the space instead (e.g. a CMA-ES result)
