@@ -30,7 +30,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from controllers.estimator import ahead, check_gain, corrected, latency_updates, predicted_pose
-from controllers.laws import GradientGains, bracket_coefficients, law_heading, oscillating_input, reached
+from controllers.laws import (
+    GradientGains,
+    bracket_coefficients,
+    law_heading,
+    nearest_turn,
+    oscillating_input,
+    reached,
+)
 from controllers.profiles import RobotProfile
 from controllers.robot import applied, published, time_scale
 from lyapopt import require_x64
@@ -99,9 +106,9 @@ class Update(NamedTuple):
 def resumed(state: LawState, x) -> LawState:
     """The state after the robot was held at zero (stale poses): the estimate restarts at the pose
     x (its heading on the branch of the law's last heading) and no command is on its way but zero."""
-    turns = 2.0 * math.pi * round((x[2] - state.heading) / (2.0 * math.pi))
+    heading = state.heading + float(nearest_turn(x[2] - state.heading))  # law_heading's first step
     return state._replace(
-        estimate=(float(x[0]), float(x[1]), float(x[2] - turns)),
+        estimate=(float(x[0]), float(x[1]), heading),
         acting=(0.0, 0.0),
         sent=(0.0,) * len(state.sent),
     )
