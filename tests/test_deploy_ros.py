@@ -224,12 +224,16 @@ def test_stale_pose_stops_the_robot_and_poses_bring_it_back(tmp_path):
         assert d.wait_matched(), node.output()
         d.clock(t0)
         time.sleep(0.3)
+        # lockstep: each clock tick fires the timer once; waiting for its command keeps a loaded
+        # machine (CI) from batching ticks, which would leave fewer commands than the test counts
         for k in range(210):
+            before = len(d.received())
             d.clock(t0 + k * step)
             if k < 100 or k >= 160:
                 d.pose(*x0)
             if k == 50:
                 d.pose(math.nan, 0.0, 0.0)
+            assert d.wait_commands(before + 1, timeout=5.0), node.output()
             time.sleep(0.004)
         time.sleep(0.2)
         node.stop(signal.SIGINT)
