@@ -199,7 +199,7 @@ def starts_for(radii: tuple[float, ...]) -> np.ndarray:
 def settings_for(quick: bool) -> list[dict[str, Any]]:
     from controllers.laws import GradientGains
     from controllers.presets import get_preset
-    from controllers.profiles import BURGER, IDEAL
+    from controllers.profiles import BURGER, IDEAL, controller_profile
 
     p1 = get_preset("P1")
     ctrl, p_tuned = tuned_controller()
@@ -222,6 +222,8 @@ def settings_for(quick: bool) -> list[dict[str, Any]]:
                 # the tuned law as it runs: its saturation and its heading rule
                 saturation=ctrl.get("saturation", "clip"), heading_margin=ctrl.get("heading_margin", math.inf),
                 estimator_gain=ctrl.get("estimator_gain"),
+                # the estimate predicts with the V file's profile, as the node does, on either plant
+                estimator_model=controller_profile(ctrl),
             )
         )
     return out
@@ -236,6 +238,7 @@ def closed_loop(P: np.ndarray, starts: np.ndarray, s: dict[str, Any], horizon_sc
         controller="gradient", mode=s["mode"], dt_ctrl=s["dt_ctrl"], horizon=s["horizon"] * horizon_scale, robot=s["profile"],
         tol_position=0.005, tol_heading=0.05, block=s["block"], saturation=s.get("saturation", "clip"),
         heading_margin=s.get("heading_margin", math.inf), estimator_gain=s.get("estimator_gain"),
+        estimator_model=s.get("estimator_model"),
     )
     m, _ = simulate(settings, np.tile(starts, (c, 1)), V=MATRIX.V, v_params={"P": np.repeat(P, n, axis=0)}, gains=s["gains"])
     t = np.asarray(m.t_conv).reshape(c, n)

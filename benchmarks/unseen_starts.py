@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 
 import numpy as np
 
@@ -30,12 +29,12 @@ def main() -> None:
     import lyapopt
 
     lyapopt.configure()
-    from controllers import Settings, simulate
+    from controllers import simulate
     from controllers.laws import controller_gains
     from controllers.profiles import controller_profile
     from controllers.reference import reference_times
     from controllers.scoring import summarize_runs
-    from controllers.simulator import block_for
+    from controllers.simulator import controller_settings
     from controllers.tune.report import models
     from lyapopt import vfile
     from lyapopt.jsonsafe import json_safe
@@ -52,13 +51,7 @@ def main() -> None:
     n = len(starts)
     rows = []
     for model, robot in models(controller_profile(c)).items():
-        settings = Settings(
-            mode=c["mode"], dt_ctrl=c["period"], horizon=args.T, robot=robot,
-            saturation=c.get("saturation", "clip"), heading_margin=c.get("heading_margin", math.inf),
-            estimator_gain=c.get("estimator_gain"), estimator_model=controller_profile(c),
-            tol_position=c["tol_position"],
-            tol_heading=c["tol_heading"], block=block_for(c["period"]),
-        )  # fmt: skip
+        settings = controller_settings(c, robot, args.T)
         m, _ = simulate(
             settings,
             starts,

@@ -161,6 +161,36 @@ class Settings:
         return 1 if rate is None else max(1, int(math.floor(1.0 / (rate * self.dt_ctrl) + 0.5 + 1e-9)))
 
 
+def controller_settings(controller: dict[str, Any], robot: RobotProfile, horizon: float, **overrides: Any) -> Settings:
+    """The Settings a V file's ``controller`` section (docs/vfile.md) runs under on ``robot``: its
+    mode, period, tolerances, saturation, heading rule and pose estimate, the estimate predicting
+    with the section's own profile (as the robot node does, whatever ``robot`` is), the logging
+    block of ``block_for``. ``overrides`` replace any field (a shorter period, log=True, ...)."""
+    from .profiles import controller_profile
+
+    c = controller
+    continuous = c["mode"] == "continuous"
+    margin = c.get("heading_margin")
+    fields: dict[str, Any] = dict(
+        controller="gradient",
+        mode=c["mode"],
+        dt_ctrl=c["period"],
+        horizon=horizon,
+        robot=robot,
+        saturation=c.get("saturation", "clip") if continuous else "clip",
+        heading_margin=math.inf if margin is None else margin,
+        estimator_gain=c.get("estimator_gain") if continuous else None,
+        estimator_model=controller_profile(c),
+        tol_position=c["tol_position"],
+        tol_heading=c["tol_heading"],
+        block=block_for(c["period"]),
+    )
+    unknown = set(overrides) - set(Settings.__dataclass_fields__)
+    if unknown:
+        raise InputError(f"controller_settings: unknown Settings field(s) {', '.join(sorted(unknown))}")
+    return Settings(**(fields | overrides))
+
+
 class Metrics(NamedTuple):
     """Per run. t_conv: first time within the tolerance (inf if never), s. final_error: distance
     to the goal at the end, m; final_heading: |x3| at the end modulo whole turns, rad. path_length: integral of

@@ -483,3 +483,26 @@ def test_a_latency_or_pose_rate_off_the_controller_grid_is_warned_about():
         Settings(
             dt_ctrl=0.002, robot=BURGER.replace(command_latency=0.01, pose_rate_hz=20.0, pose_latency=0.004)
         )
+
+
+def test_controller_settings_reads_a_vfile_section(tmp_path):
+    """controller_settings maps every field of a V file's controller section (docs/vfile.md) onto
+    Settings; the estimate predicts with the section's profile whatever the plant; the sampling
+    mode clips and has no estimate; an unknown override is refused by name."""
+    from pathlib import Path
+
+    from controllers.profiles import IDEAL, controller_profile
+    from controllers.simulator import controller_settings
+    from lyapopt.errors import InputError
+
+    c = json.loads((Path(__file__).parents[1] / "examples" / "tuned.json").read_text())["controller"]
+    s = controller_settings(c, IDEAL, 7.0)
+    assert (s.controller, s.mode, s.dt_ctrl, s.horizon, s.robot) == ("gradient", "continuous", 0.002, 7.0, IDEAL)
+    assert (s.saturation, s.heading_margin, s.estimator_gain) == ("time_scale", 0.5, 1.0)
+    assert s.estimator_model == controller_profile(c) and s.estimator_model.name == "burger"
+    assert (s.tol_position, s.tol_heading, s.block, s.log) == (0.005, 0.05, 5, False)
+    sampling = dict(c, mode="sampling", heading_margin=None)
+    s = controller_settings(sampling, BURGER, 3.0, log=True)
+    assert (s.saturation, s.estimator_gain, s.heading_margin, s.log) == ("clip", None, math.inf, True)
+    with pytest.raises(InputError, match="unknown Settings field.*horizn"):
+        controller_settings(c, BURGER, 3.0, horizn=2.0)
