@@ -68,7 +68,10 @@ def starts(batch: int) -> np.ndarray:
 def jax_run(batch: int, horizon: float, preset, precision: str = "float64", shard: bool = False):
     """(a compiled call that simulates the batch and waits for it, its controller updates)."""
     # the ideal box: the NumPy reference below implements the same step (no firmware path)
-    settings = Settings(horizon=horizon, tol_position=preset.tol_position, precision=precision, robot=IDEAL)
+    # every block of the horizon, as the NumPy reference runs it (no early stop of settled chunks)
+    settings = Settings(
+        horizon=horizon, tol_position=preset.tol_position, precision=precision, robot=IDEAL, stop_settled=False
+    )
     x0 = starts(batch)
     args = dict(
         V=VALPHA.V,

@@ -4,8 +4,12 @@ For each device count a fresh process (``XLA_FLAGS=--xla_force_host_platform_dev
 evaluates one CMA-ES population (16 configurations x ring32, continuous mode, the objective
 horizon T) with the batch sharded over its devices: closed-loop runs per second after the compile,
 and state-steps per second. It then runs ``controllers.tune.tune`` from the default start and reports
-the wall-clock seconds until the best objective first reaches ``--target``. The last line is one
-JSON object.
+the wall-clock seconds until the best objective first reaches ``--target``. On the default
+device count it also times one population of the default ``lyapopt tune`` objective (profile and
+field pooled, time scaling, heading margin, pose estimate, softening; T = 25 s) drawn around the
+default search's start and around ``examples/tuned.json`` (as late in a search), with the
+simulator's early stop of settled chunks on and off (``Settings.stop_settled``). The last line is
+one JSON object.
 
     python benchmarks/tune.py [--quick] [--target S] [--budget S]
 """
@@ -57,6 +61,84 @@ def worker(horizon: float, target: float, budget: float, repeats: int) -> dict:
     }
 
 
+def full_horizon(objective):
+    """A copy of ``objective`` whose simulations run every block of the horizon (stop_settled=False)."""
+    import dataclasses
+
+    from controllers.tune import Objective
+
+    class FullHorizon(Objective):
+        def settings(self, *args, **kwargs):
+            return dataclasses.replace(super().settings(*args, **kwargs), stop_settled=False)
+
+    return FullHorizon(**{f.name: getattr(objective, f.name) for f in dataclasses.fields(objective)})
+
+
+def default_objective_rates(repeats: int) -> dict:
+    """runs/s of one population (16 x ring32 x 2 robots) of the default tune objective, early stop
+    on and off, around the search's start point and around examples/tuned.json."""
+    import pathlib
+
+    import lyapopt
+
+    lyapopt.configure()
+    import numpy as np
+
+    from controllers.profiles import BURGER
+    from controllers.tune import Objective, Space, TuneOptions, evaluate, field_robot, ring32
+    from lyapopt import vfile
+    from lyapopt.cli._tune import DEFAULT_ESTIMATOR_GAIN, DEFAULT_HEADING_MARGIN, DEFAULT_SOFTENING
+
+    objective = Objective(
+        starts=ring32(),
+        horizon=25.0,
+        robots=(BURGER, field_robot(BURGER)),
+        saturation="time_scale",
+        heading_margin=DEFAULT_HEADING_MARGIN,
+        estimator_gain=DEFAULT_ESTIMATOR_GAIN,
+        estimator_model=BURGER,
+        softening=DEFAULT_SOFTENING,
+    )
+    space, start = Space(), TuneOptions()
+    vf = vfile.load(str(pathlib.Path(__file__).parents[1] / "examples" / "tuned.json"))
+    c, p = vf.controller, vf.params
+    centres = {
+        "start": space.encode(gamma=start.gamma0, k1=start.k10, eps=start.eps0),
+        "tuned": space.encode(
+            gamma=c["gamma"],
+            k1=c["k1"],
+            eps=2 * np.pi / c["omega"],
+            eigenvalues=(p["l1"], p["l2"], p["l3"]),
+            rotation=(p["r1"], p["r2"], p["r3"]),
+        ),
+    }
+    rng = np.random.default_rng(0)
+    runs = 16 * len(objective.starts) * len(objective.robots)
+    out = {}
+    for name, z0 in centres.items():
+        u = np.clip(space.to_unit(z0) + rng.normal(0.0, 0.005, (16, space.dim)), 0.0, 1.0)
+        configs = space.decode(space.from_unit(u), "continuous")
+        pair = {"stop": objective, "full": full_horizon(objective)}
+        best = dict.fromkeys(pair, float("inf"))
+        for obj in pair.values():
+            evaluate(obj, configs, "continuous")  # compile
+        for _ in range(repeats):  # interleaved: both timed in the same stretch of the machine's speed
+            for label, obj in pair.items():
+                best[label] = min(best[label], _timed(evaluate, obj, configs, "continuous"))
+        row = {f"{label}_runs_per_s": runs / t for label, t in best.items()}
+        ev = evaluate(objective, configs, "continuous")
+        row["converged"] = float(np.mean(np.isfinite(ev.t_conv)))
+        row["speedup"] = row["stop_runs_per_s"] / row["full_runs_per_s"]
+        out[name] = row
+    return out
+
+
+def _timed(call, *args) -> float:
+    t0 = time.perf_counter()
+    call(*args)
+    return time.perf_counter() - t0
+
+
 def spawn(devices: int, args) -> dict:
     env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}", JAX_PLATFORMS="cpu")
     cmd = [sys.executable, __file__, "--worker", "--T", str(args.T), "--target", str(args.target)]
@@ -86,6 +168,7 @@ def main() -> None:
         print(json.dumps(worker(args.T, args.target, args.budget, args.repeats)))
         return
     results = {str(n): spawn(n, args) for n in (1, 2)}
+    rates = default_objective_rates(args.repeats)
     print(
         f"{'devices':>7}  {'runs/s':>9}  {'state-steps/s':>13}  {'gen (s)':>7}  {'to target (s)':>13}  best"
     )
@@ -94,6 +177,13 @@ def main() -> None:
         print(
             f"{n:>7}  {r['runs_per_s']:9.0f}  {r['state_steps_per_s']:13.3g}  {r['generation_s']:7.3f}  "
             f"{tt:>13}  {r['best_objective']:.3f}"
+        )
+    print("default tune objective, one population (16 x ring32 x profile and field), runs/s:")
+    print(f"{'around':>7}  {'converged':>9}  {'early stop':>10}  {'full horizon':>12}  speedup")
+    for name, r in rates.items():
+        print(
+            f"{name:>7}  {r['converged']:9.2f}  {r['stop_runs_per_s']:10.0f}  {r['full_runs_per_s']:12.0f}  "
+            f"{r['speedup']:.2f}"
         )
     summary = {
         "benchmark": "tune",
@@ -105,6 +195,7 @@ def main() -> None:
         "starts": 32,
         "devices": results,
         "speedup_2_vs_1": results["2"]["runs_per_s"] / results["1"]["runs_per_s"],
+        "default_objective": rates,
         "cpu_count": os.cpu_count(),
     }
     print(json.dumps(summary))

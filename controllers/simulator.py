@@ -8,6 +8,8 @@ it (at its rate, delayed, noisy), computes u and publishes it saturated as the r
 the robot's motion, held until the next update. ``lax.scan`` runs blocks of ``block`` updates (the logging interval);
 ``vmap`` runs a batch of (candidate, initial condition, gains) triples in one call. Metrics are
 accumulated in the scan, trajectories are returned only when asked for, one sample per block.
+Without a trajectory the blocks stop early once every run of a chunk has stopped, no command is on
+its way and the wheels stand still; the metrics are then those of the full horizon, bit for bit.
 
 Sampling mode (pi_eps solutions, docs/math.md section 2): a(x) is evaluated at t_j = j eps and held on
 [j eps, (j+1) eps) while the oscillations run on; continuous mode re-evaluates a at every update.
@@ -85,6 +87,7 @@ class Settings:
     log: bool = False  # return one trajectory sample per block
     precision: str = "float64"  # of the control law and the step increments (the state is float64)
     chunk: int = 128  # runs simulated in lock step; 128 keeps the loop state in L1 (benchmarks/README.md)
+    stop_settled: bool = True  # without log: a chunk stops once nothing moves (same result; False: full horizon)
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -137,6 +140,8 @@ class Settings:
                 RoundedToPeriod,
                 stacklevel=3,
             )
+        if not isinstance(self.stop_settled, bool):
+            raise InputError(f"stop_settled must be True or False, got {self.stop_settled!r}")
         for name in ("block", "chunk"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
@@ -483,7 +488,23 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         wheels=jnp.zeros((2, batch), dtype),
         key=key,
     )
-    s, traj = jax.lax.scan(block, init, None, length=settings.blocks)
+    if settings.log or not settings.stop_settled:
+        s, traj = jax.lax.scan(block, init, None, length=settings.blocks)
+    else:
+        # without a trajectory the blocks stop once nothing can change any more: every run has
+        # stopped, no command is on its way and the wheels stand still (x, and so every metric, is
+        # then fixed: the result equals the full horizon's bit for bit, tested)
+        def moving(carry):
+            s, b = carry
+            settled = jnp.all(s.done) & jnp.all(s.cmd_buf == 0) & jnp.all(s.wheels == 0)
+            return (b < settings.blocks) & ~settled
+
+        def next_block(carry):
+            s, b = carry
+            return block(s, None)[0], b + 1
+
+        s, _ = jax.lax.while_loop(moving, next_block, (init, jnp.zeros((), jnp.int32)))
+        traj = None
     active_time = jnp.maximum(s.active * h, h)
     metrics = Metrics(
         t_conv=s.t_conv,

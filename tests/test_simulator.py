@@ -506,3 +506,39 @@ def test_controller_settings_reads_a_vfile_section(tmp_path):
     assert (s.saturation, s.estimator_gain, s.heading_margin, s.log) == ("clip", None, math.inf, True)
     with pytest.raises(InputError, match="unknown Settings field.*horizn"):
         controller_settings(c, BURGER, 3.0, horizn=2.0)
+
+
+@pytest.mark.parametrize("horizon", [14.0, 3.0])
+def test_stopping_once_settled_equals_the_full_horizon_bit_for_bit(horizon):
+    """Without a trajectory the simulator stops when every run has stopped, no command is on its
+    way and the wheels stand still (``stop_settled``, the default). The tuned law in the field with unpredicted wheel acceleration
+    (10 ms of commands in flight and wheels still turning when a run stops): every metric equals
+    the logged run over the whole horizon, bit for bit; at 3 s not every run has stopped."""
+    from pathlib import Path
+
+    from controllers.laws import controller_gains
+    from controllers.simulator import controller_settings
+    from controllers.tune import field_robot
+    from lyapopt import vfile
+
+    vf = vfile.load(str(Path(__file__).parents[1] / "examples" / "tuned.json"))
+    c = vf.controller
+    robot = field_robot().replace(wheel_acceleration=1.5)
+    x0 = np.array([[0.5, 0.5, 1.5], [-0.4, 0.2, 0.0], [0.1, -0.6, 3.0], [0.3, 0.0, -2.0]])
+    runs = {}
+    for log, stop in ((False, True), (True, True), (False, False)):
+        m, _ = simulate(
+            controller_settings(c, robot, horizon, log=log, stop_settled=stop),
+            x0,
+            V=vf.family.V,
+            v_params={k: np.repeat(np.asarray(v)[None], len(x0), axis=0) for k, v in vf.params.items()},
+            gains=controller_gains(c),
+        )
+        runs[log, stop] = m
+    t = np.asarray(runs[True, True].t_conv)
+    assert np.all(np.isfinite(t)) if horizon > 10 else not np.all(np.isfinite(t)), t
+    for name in Metrics._fields:
+        for other in ((True, True), (False, False)):
+            np.testing.assert_array_equal(
+                np.asarray(getattr(runs[False, True], name)), np.asarray(getattr(runs[other], name)), name
+            )
