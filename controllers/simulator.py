@@ -87,7 +87,9 @@ class Settings:
     log: bool = False  # return one trajectory sample per block
     precision: str = "float64"  # of the control law and the step increments (the state is float64)
     chunk: int = 128  # runs simulated in lock step; 128 keeps the loop state in L1 (benchmarks/README.md)
-    stop_settled: bool = True  # without log: a chunk stops once nothing moves (same result; False: full horizon)
+    # without log: a chunk stops once nothing moves (same result); False: every block of the horizon
+    # (a lax.scan, as reverse-mode differentiation needs; log=True runs it too)
+    stop_settled: bool = True
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
