@@ -187,11 +187,12 @@ def controller_settings(controller: dict[str, Any], robot: RobotProfile, horizon
         saturation=c.get("saturation", "clip") if continuous else "clip",
         heading_margin=math.inf if margin is None else margin,
         estimator_gain=c.get("estimator_gain") if continuous else None,
-        estimator_model=controller_profile(c),
         tol_position=c["tol_position"],
         tol_heading=c["tol_heading"],
         block=block_for(c["period"]),
     )
+    if "estimator_model" not in overrides:
+        fields["estimator_model"] = controller_profile(c)
     unknown = set(overrides) - set(Settings.__dataclass_fields__)
     if unknown:
         raise InputError(f"controller_settings: unknown Settings field(s) {', '.join(sorted(unknown))}")

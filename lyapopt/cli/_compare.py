@@ -201,29 +201,20 @@ def _period(config: dict[str, Any]) -> tuple[float, int]:
 
 def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) -> tuple[dict[str, float], Run]:
     """``controllers.simulate`` from x0 with the trial's V, gains, mode, period, limits and tolerances."""
-    from controllers import Settings, simulate
+    from controllers import simulate
     from controllers.laws import controller_gains
     from controllers.profiles import from_json
+    from controllers.simulator import controller_settings
     from lyapopt.candidates import get_family
 
     v = config["V"]
     family = get_family(v["family"], **v.get("family_options", {}))
     params = family.validate(v["params"])
     dt, block = _period(config)
-    settings = Settings(
-        mode=config["mode"],
-        dt_ctrl=dt,
-        horizon=max(horizon, dt * block),
-        tol_position=config["tol_position"],
-        tol_heading=config["tol_heading"],
-        robot=robot,
-        saturation=config.get("saturation", "clip") if config["mode"] == "continuous" else "clip",
-        heading_margin=math.inf if config.get("heading_margin") is None else config["heading_margin"],
-        estimator_gain=config.get("estimator_gain") if config["mode"] == "continuous" else None,
-        # the node predicted with its own profile, whatever the flags say the robot did
-        estimator_model=from_json(config["robot"], "the trial's robot profile") if "robot" in config else None,
-        block=block,
-        log=True,
+    # the node predicted with its own profile, whatever the flags say the robot did
+    model = from_json(config["robot"], "the trial's robot profile") if "robot" in config else None
+    settings = controller_settings(
+        {**config, "period": dt}, robot, max(horizon, dt * block), block=block, log=True, estimator_model=model
     )
     gains = controller_gains(config)
     metrics, traj = simulate(
