@@ -25,7 +25,7 @@ from collections.abc import Sequence
 
 import jax
 
-from lyapopt.errors import InputError
+from lyapopt.oscillation import check_estimator_gain
 
 from .laws import nearest_turn
 from .profiles import RobotProfile
@@ -33,14 +33,8 @@ from .robot import applied, unicycle_step
 
 
 def check_gain(gain: float | None, name: str = "estimator_gain") -> float | None:
-    """None (no estimator) or a number in (0, 1]."""
-    if gain is None:
-        return None
-    if not (isinstance(gain, (int, float)) and not isinstance(gain, bool) and 0 < gain <= 1):
-        raise InputError(
-            f"{name} must be in (0, 1] (1: trust every pose) or absent for no estimator, got {gain!r}"
-        )
-    return float(gain)
+    """None (no estimator) or a number in (0, 1] (:func:`lyapopt.oscillation.check_estimator_gain`)."""
+    return None if gain is None else check_estimator_gain(gain, name, off="; None: no estimator")
 
 
 def latency_updates(seconds: float, period: float) -> int:

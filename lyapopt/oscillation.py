@@ -19,6 +19,14 @@ def check_softening(value, name: str = "softening", error: type = InputError) ->
     return float(value)
 
 
+def check_estimator_gain(value, name: str = "estimator_gain", error: type = InputError, off: str = "") -> float:
+    """The pose estimate's gain g (docs/math.md section 2, "The pose estimate"): a number in (0, 1]
+    (1: trust every pose); ``off`` says how "no estimator" is written where the value is read."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 < value <= 1):
+        raise error(f"{name} must be a number in (0, 1] (1: trust every pose{off}), got {value!r}")
+    return float(value)
+
+
 def check_k1_k2(k1: float, k2: float, names: tuple[str, str] = ("k1", "k2"), error: type = InputError) -> None:
     """Raise ``error`` naming both fields unless k1 k2 = 4 (to 1e-9)."""
     if abs(k1 * k2 - K1_K2) > 1e-9:

@@ -25,7 +25,7 @@ from .domain import Box
 from .errors import InputError
 from .inputs import BoxInputs, DiffDrive, InputSet, Unbounded
 from .jsonsafe import read_json
-from .oscillation import SATURATIONS, check_k1_k2, check_softening
+from .oscillation import SATURATIONS, check_estimator_gain, check_k1_k2, check_softening
 from .problem import Problem
 from .quadrature import parse_rule
 from .systems import get_system
@@ -179,14 +179,12 @@ def parse_controller(d: Any) -> dict[str, Any]:
             )
         result["heading_margin"] = float(margin)
     if "estimator_gain" in d:
-        gain = d["estimator_gain"]
-        if isinstance(gain, bool) or not isinstance(gain, (int, float)) or not (0 < gain <= 1):
-            raise VFileError(
-                f"field 'controller.estimator_gain' must be a number in (0, 1] (absent: no estimator), got {gain!r}"
-            )
+        gain = check_estimator_gain(
+            d["estimator_gain"], "field 'controller.estimator_gain'", VFileError, off="; absent: no estimator"
+        )
         if mode != "continuous":
             raise VFileError(f"field 'controller.estimator_gain' needs mode 'continuous', got mode {mode!r}")
-        result["estimator_gain"] = float(gain)
+        result["estimator_gain"] = gain
     if "softening" in d:
         result["softening"] = check_softening(d["softening"], "field 'controller.softening'", VFileError)
     return result

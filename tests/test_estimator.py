@@ -49,7 +49,7 @@ def test_latency_in_periods_and_gain_range():
     assert latency_updates(0.003, 0.002) == 2  # half up
     assert check_gain(None) is None and check_gain(1) == 1.0
     for bad in (0.0, 1.01, -0.5, True, "1"):
-        with pytest.raises(InputError, match=r"estimator_gain must be in \(0, 1\]"):
+        with pytest.raises(InputError, match=r"estimator_gain must be a number in \(0, 1\] \(1: trust every pose; None: no estimator\)"):
             check_gain(bad)
 
 
@@ -106,8 +106,8 @@ def test_with_exact_prediction_latency_only_delays_the_run(robot):
 @pytest.mark.parametrize(
     "kw, message",
     [
-        (dict(estimator_gain=0.0), r"estimator_gain must be in \(0, 1\]"),
-        (dict(estimator_gain=2.0), r"estimator_gain must be in \(0, 1\]"),
+        (dict(estimator_gain=0.0), r"estimator_gain must be a number in \(0, 1\] \(1: trust every pose; None: no estimator\)"),
+        (dict(estimator_gain=2.0), r"estimator_gain must be a number in \(0, 1\] \(1: trust every pose; None: no estimator\)"),
         (
             dict(estimator_gain=0.5, mode="sampling", saturation="clip"),
             "needs the gradient controller in continuous",

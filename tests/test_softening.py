@@ -90,3 +90,15 @@ def test_the_node_runs_the_softened_law():
     plain = controller_gains({**c, "softening": 0.0})
     assert not np.allclose(np.asarray(oscillation_amplitudes(jnp.array([0, 0, 0.05]), gains)),
                            np.asarray(oscillation_amplitudes(jnp.array([0, 0, 0.05]), plain)))  # fmt: skip
+
+
+def test_one_estimator_gain_check_names_the_field_and_the_range():
+    """lyapopt.oscillation.check_estimator_gain serves the simulator, the V file and the CLI."""
+    from lyapopt.oscillation import check_estimator_gain
+    from lyapopt.vfile import VFileError
+
+    for ok in (1, 0.5, 1e-9):
+        assert check_estimator_gain(ok) == float(ok)
+    for bad in (0, -0.1, 1.0000001, True, "1", float("nan"), None):
+        with pytest.raises(VFileError, match=r"^field 'g' must be a number in \(0, 1\] \(1: trust every pose; x\)"):
+            check_estimator_gain(bad, "field 'g'", VFileError, off="; x")

@@ -108,10 +108,10 @@ def parse_estimator_gain(text: str | None, default: float | None = None) -> floa
         return default
     if text.strip().lower() in ("none", "off"):
         return None
+    from lyapopt.oscillation import check_estimator_gain
+
     value = parse_float(text, "--estimator-gain")
-    if not 0 < value <= 1:
-        raise CLIError(f"--estimator-gain: must be a number in (0, 1] or 'none', got {text!r}")
-    return value
+    return check_estimator_gain(value, "--estimator-gain:", CLIError, off="; 'none': no estimator")
 
 
 def robot_from_args(args: argparse.Namespace, default=None):
