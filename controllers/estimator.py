@@ -11,6 +11,10 @@ At every controller update k (period h) with estimator gain g in (0, 1]:
               (n = round(command_latency / h)), oldest first: the pose when the new command arrives
     x_est'  = x_now moved by the command that acts on the robot during this update
 
+With a pose latency of m = round(pose.latency / h) updates, a fresh pose z measures the robot at
+update k - m: x_now = x_then + g (z - x_then), x_then the x_now of update k - m, carried through the
+commands that acted at updates k - m, ..., k - 1 (the simulator and the node each keep that past).
+
 Each move is the exact unicycle step of the motion the controller's profile gives a published
 command (:func:`controllers.robot.applied`: truncation, wheel clamp and quantum, dead zone,
 scales), so a robot that behaves as its profile says is tracked exactly between poses; the wheels'

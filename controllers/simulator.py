@@ -246,6 +246,7 @@ class _State(NamedTuple):
     hold: jax.Array  # (3, B) the last pose the controller received (pose rate)
     heading: jax.Array  # (B,) the heading the law saw last (finite heading_margin)
     estimate: jax.Array  # (3, B) the estimator's pose now (estimator_gain)
+    history: jax.Array  # (pose latency of the estimator's model, 3, B): its poses of the last updates
     cmd_buf: jax.Array  # (max(command delay, the estimator model's) + 1, 2, B): the published commands
     wheels: jax.Array  # (2, B) wheel speeds (right, left), m/s (wheel acceleration)
     key: jax.Array  # (B, 2) one PRNG key per run
@@ -263,6 +264,7 @@ class _Step(NamedTuple):
     hold: jax.Array
     heading: jax.Array
     estimate: jax.Array
+    history: jax.Array
     cmd_buf: jax.Array
     wheels: jax.Array
     tau: jax.Array
@@ -322,7 +324,10 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
     # the estimator knows its robot only through its model: the node's V-file profile, not the plant
     model = settings.estimator_model or robot
     n_model = settings.delay_steps(model.command_latency) if estimating else 0
-    n_buf = max(n_cmd, n_model) + 1  # published commands kept: slot k % n_buf holds update k's
+    # a pose measures the robot m_pose updates back (the model's pose latency): the estimate of then
+    # is corrected and carried through the commands that have acted since
+    m_pose = settings.delay_steps(model.pose.latency) if estimating else 0
+    n_buf = max(n_cmd, n_model + m_pose) + 1  # published commands kept: slot k % n_buf holds update k's
     accelerating = robot.wheel_acceleration is not None
     noisy = pose.noise > 0 or pose.heading_noise > 0
     noise_scale = jnp.array([pose.noise, pose.noise, pose.heading_noise], dtype)[:, None]
@@ -354,12 +359,18 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             s = s._replace(hold=x_meas)
         if estimating:
             x_meas = x_meas.astype(dtype)
-            x_now = jnp.where(
-                s.k == 0,
-                x_meas,
-                jnp.where(fresh, corrected(s.estimate, x_meas, settings.estimator_gain), s.estimate),
-            )
+            if m_pose:
+                slot = s.k % m_pose
+                then = corrected(s.history[slot], x_meas, settings.estimator_gain)
+                # the commands that acted on the robot at updates k - m_pose, ..., k - 1, oldest first
+                acted = [s.cmd_buf[(s.k - m_pose + j - n_model) % n_buf] for j in range(m_pose)]
+                fixed = ahead(then, acted, model, h)
+            else:
+                fixed = corrected(s.estimate, x_meas, settings.estimator_gain)
+            x_now = jnp.where(s.k == 0, x_meas, jnp.where(fresh, fixed, s.estimate))
             s = s._replace(estimate=x_now)  # moved by the arriving command in step()
+            if m_pose:
+                s = s._replace(history=s.history.at[slot].set(x_now))
             # the commands on their way as the model has it: published at updates k - n_model, ..., k - 1
             in_flight = [s.cmd_buf[(s.k - n_model + j) % n_buf] for j in range(n_model)]
             x_meas = ahead(x_now, in_flight, model, h)
@@ -487,6 +498,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         hold=x0,
         heading=x0[2],
         estimate=x0.astype(dtype) if estimating else jnp.zeros((3, 0), dtype),
+        history=jnp.broadcast_to(x0.astype(dtype), (m_pose, 3, batch)),
         cmd_buf=jnp.zeros((n_buf, 2, batch), dtype),
         wheels=jnp.zeros((2, batch), dtype),
         key=key,

@@ -164,11 +164,15 @@ def _tuned_law_doc():
     return c, family, family.validate(doc["params"])
 
 
-@pytest.mark.parametrize("latency, saturation", [(0.01, "time_scale"), (0.0, "time_scale"), (0.006, "clip")])
+@pytest.mark.parametrize(
+    "latency, saturation, pose_latency",
+    [(0.01, "time_scale", 0.0), (0.0, "time_scale", 0.0), (0.006, "clip", 0.0), (0.01, "time_scale", 0.02)],
+)
 @pytest.mark.parametrize("gain", [1.0, 0.3])
-def test_the_node_estimator_runs_the_simulator_estimator(gain, latency, saturation):
+def test_the_node_estimator_runs_the_simulator_estimator(gain, latency, saturation, pose_latency):
     """The estimator (controllers.estimator) under 10 ms, 6 ms or no command latency, with time
-    scaling or clipping, poses at 20 Hz and a wheel acceleration limit it does not predict (so fresh poses
+    scaling or clipping, poses at 20 Hz (also 20 ms late: the estimate of then is corrected and
+    carried to now) and a wheel acceleration limit it does not predict (so fresh poses
     correct it): given the poses the simulator's controller received and whether each was fresh,
     the node's raw and published commands equal the simulator's to 1e-12, it stops at the
     simulator's update, and the pose it acts on is closer to the robot's than the pose received."""
@@ -176,8 +180,10 @@ def test_the_node_estimator_runs_the_simulator_estimator(gain, latency, saturati
 
     c, family, params = _tuned_law_doc()
     gains = controller_gains(c)
-    robot = BURGER.replace(command_latency=latency, pose_rate_hz=20.0, wheel_acceleration=3.0)
-    n = round(latency / 0.002)
+    robot = BURGER.replace(
+        command_latency=latency, pose_rate_hz=20.0, wheel_acceleration=3.0, pose_latency=pose_latency
+    )
+    n, lag = round(latency / 0.002), round(pose_latency / 0.002)
     settings = Settings(
         mode="continuous", dt_ctrl=0.002, horizon=12.0, robot=robot, saturation=saturation,
         heading_margin=0.5, estimator_gain=gain, block=1, log=True,
@@ -190,13 +196,13 @@ def test_the_node_estimator_runs_the_simulator_estimator(gain, latency, saturati
     converged = math.isfinite(float(m.t_conv[0]))
     assert converged or saturation == "clip", "the run must converge"  # the tuned law clipped: slower
     law = Law(family.V, params, gains, "continuous", robot, 0.005, 0.05, saturation, 0.5, gain, 0.002)
-    assert law.in_flight == n
+    assert law.in_flight == n and law.pose_delay == lag
     update, state, out, seen = make_update(law), LawState(), [], []
     every = settings.pose_every
     pose = x[0]
     for k in range(len(t)):
-        fresh = k % every == 0
-        pose = x[k] if fresh else pose
+        fresh = (k - lag) % every == 0
+        pose = x[max(k - lag, 0)] if fresh else pose
         state, up = update(state, pose, float(t[k]), fresh)
         out.append((*up.u_raw, *up.u, up.reached))
         seen.append((*up.x_law[:2], *pose[:2]))
@@ -435,16 +441,19 @@ def test_the_launch_parameters_run_the_tuned_file():
 
 def test_after_stale_poses_the_estimate_restarts_at_the_pose():
     """The robot was held at zero: no command is on its way but zero, and the estimate is the pose
-    that resumes the run, its heading on the branch of the law's last heading."""
+    that resumes the run, its heading on the branch of the law's last heading; the past the next
+    late pose corrects is that pose, still, since the last update."""
     from lyapopt_tb3.law import resumed
 
     state = LawState(
-        heading=2 * math.pi + 3.0, estimate=(1.0, 1.0, 1.0), acting=(0.1, 1.0), sent=(0.1, 0.2, 0.3, 0.4)
-    )
+        t_prev=4.0, heading=2 * math.pi + 3.0, estimate=(1.0, 1.0, 1.0), acting=(0.1, 1.0),
+        sent=(0.1, 0.2, 0.3, 0.4), history=tuple(float(v) for v in range(12)),
+    )  # fmt: skip
     new = resumed(state, (0.2, -0.1, -3.0))
     assert new.sent == (0.0,) * 4 and new.acting == (0.0, 0.0) and new.estimate[:2] == (0.2, -0.1)
     assert new.estimate[2] == pytest.approx(-3.0 + 4 * math.pi, abs=1e-12)
     assert new.heading == state.heading and new.tau == state.tau
+    assert new.history == (*new.estimate, 0.0, 0.0, 4.0) * 2
 
 
 def test_a_v_file_without_controller_section_takes_the_preset_gains(tmp_path):

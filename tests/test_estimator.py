@@ -133,3 +133,28 @@ def test_the_estimator_predicts_with_its_model_not_with_the_robot():
     assert np.max(np.abs(np.asarray(blind.t_conv) - t0)) > 0.03
     with pytest.raises(InputError, match="estimator_model must be a RobotProfile"):
         _tuned_like(estimator_gain=1.0, estimator_model="burger")
+
+
+@pytest.mark.parametrize(
+    "late",
+    [
+        BURGER.replace(pose_latency=0.02),
+        BURGER.replace(pose_latency=0.02, command_latency=0.01, pose_rate_hz=20.0),
+    ],
+    ids=["pose 20 ms", "pose 20 ms, command 10 ms, 20 Hz"],
+)
+def test_with_exact_prediction_pose_latency_costs_nothing(late):
+    """A pose that measures the robot 20 ms back corrects the estimate of 20 ms back, which is
+    then carried through the commands that have acted since: on a robot that is its model the law
+    sees the robot as it is, and the controller stops at the update of the run without any latency
+    (1e-9 s). A model without the pose latency corrects the present estimate with the old pose,
+    and the run changes."""
+    x0 = [[-0.5, -0.5, 0.0], [0.5, 0.0, math.pi / 2], [0.0, 0.6, math.pi]]
+    fast, vf = _tuned_like(robot=BURGER)
+    t0 = np.asarray(_run(fast, vf, x0).t_conv)
+    told = _run(_tuned_like(robot=late, estimator_gain=1.0, estimator_model=late)[0], vf, x0)
+    blind_model = late.replace(pose_latency=0.0)
+    blind = _run(_tuned_like(robot=late, estimator_gain=1.0, estimator_model=blind_model)[0], vf, x0)
+    assert np.all(np.isfinite(t0))
+    np.testing.assert_allclose(np.asarray(told.t_conv), t0, rtol=0, atol=1e-9)
+    assert np.max(np.abs(np.asarray(blind.t_conv) - t0)) > 0.01

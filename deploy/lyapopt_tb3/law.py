@@ -70,6 +70,14 @@ class Law(NamedTuple):
             return 0
         return latency_updates(self.robot.command_latency, self.period)
 
+    @property
+    def pose_delay(self) -> int:
+        """Updates a pose lags the robot by: the profile's pose latency in whole controller periods
+        (0 without the estimator); the estimate of that many updates back is what a pose corrects."""
+        if self.estimator_gain is None:
+            return 0
+        return latency_updates(self.robot.pose.latency, self.period)
+
 
 class LawState(NamedTuple):
     """Held bracket coefficients a (3,), the index j of the sampling period they belong to
@@ -87,6 +95,8 @@ class LawState(NamedTuple):
     estimate: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the estimator's pose at the last update
     acting: tuple[float, float] = (0.0, 0.0)  # the command acting on the robot since the last update
     sent: tuple[float, ...] = ()  # the last Law.in_flight published commands, oldest first (u1, u2, ...)
+    # the last Law.pose_delay updates, oldest first: (estimate (3), acting command (2), time) each
+    history: tuple[float, ...] = ()
 
 
 class Update(NamedTuple):
@@ -107,23 +117,27 @@ def resumed(state: LawState, x) -> LawState:
     """The state after the robot was held at zero (stale poses): the estimate restarts at the pose
     x (its heading on the branch of the law's last heading) and no command is on its way but zero."""
     heading = state.heading + float(nearest_turn(x[2] - state.heading))  # law_heading's first step
+    estimate = (float(x[0]), float(x[1]), heading)
     return state._replace(
-        estimate=(float(x[0]), float(x[1]), heading),
+        estimate=estimate,
         acting=(0.0, 0.0),
         sent=(0.0,) * len(state.sent),
+        history=(*estimate, 0.0, 0.0, state.t_prev) * (len(state.history) // 6),
     )
 
 
 def _core(law: Law) -> Callable:
     """The jitted update on one packed float64 vector (one transfer each way, which is most of the
     cost of a call): in [x (3), t, a_held (3), period_held, done_before, tau_prev, t_prev,
-    scale_prev, heading_prev, fresh, estimate (3), acting (2), sent (2 n)], out [a (3), u_raw (2),
-    u (2), V, period, done, reached, u_applied (2), tau, scale, heading, estimate (3), acting (2),
-    sent (2 n), x_law (3)].
+    scale_prev, heading_prev, fresh, estimate (3), acting (2), sent (2 n), history (6 m)], out [a (3),
+    u_raw (2), u (2), V, period, done, reached, u_applied (2), tau, scale, heading, estimate (3),
+    acting (2), sent (2 n), x_law (3), history (6 m)].
 
     The estimate of the last update moves by the command that acted since, over the time that has
     passed (t - t_prev: the controller period when the timer keeps time, so that it equals the
-    simulator's step); the commands on their way move it one controller period each.
+    simulator's step); the commands on their way move it one controller period each. With a pose
+    latency of m updates a fresh pose corrects the estimate of m updates back, which the commands
+    that acted since then carry to now, each over its own update's time.
 
     Time scaling (the simulator's ``saturation="time_scale"``): the law runs on its own time tau,
     tau_k = tau_(k-1) + (t_k - t_(k-1)) / s_(k-1), and publishes u_raw / s_k with s_k =
@@ -131,7 +145,7 @@ def _core(law: Law) -> Callable:
     eps = 2.0 * math.pi / float(law.gains.omega)
     sampling = law.mode == "sampling"
     scaled = law.saturation == "time_scale"
-    n = law.in_flight
+    n, m = law.in_flight, law.pose_delay
 
     def core(v_params, packed):
         x, t, a_held, period_held = packed[0:3], packed[3], packed[4:7], packed[7]
@@ -139,9 +153,19 @@ def _core(law: Law) -> Callable:
         tau_prev, t_prev, scale_prev = packed[9], packed[10], packed[11]
         fresh, estimate, acting = packed[13] > 0.5, packed[14:17], packed[17:19]
         sent = packed[19 : 19 + 2 * n].reshape(n, 2)
+        history = packed[19 + 2 * n : 19 + 2 * n + 6 * m].reshape(m, 6)
         if law.estimator_gain is not None:
             moved = predicted_pose(estimate, acting, law.robot, t - t_prev)
-            x_now = jnp.where(t_prev < 0, x, jnp.where(fresh, corrected(moved, x, law.estimator_gain), moved))
+            if m:
+                # the pose measured the robot m updates back: correct the estimate of then and
+                # carry it through the commands that acted since, each over its update's time
+                fixed = corrected(history[0, :3], x, law.estimator_gain)
+                times = jnp.concatenate([history[:, 5], t[None]])
+                for j in range(m):
+                    fixed = predicted_pose(fixed, history[j, 3:5], law.robot, times[j + 1] - times[j])
+            else:
+                fixed = corrected(moved, x, law.estimator_gain)
+            x_now = jnp.where(t_prev < 0, x, jnp.where(fresh, fixed, moved))
             x = ahead(x_now, list(sent), law.robot, law.period)
         heading = jnp.where(t_prev < 0, x[2], law_heading(x[2], packed[12], law.heading_margin))
         x = x.at[2].set(heading)
@@ -162,8 +186,13 @@ def _core(law: Law) -> Callable:
             # the command that acts on the robot during this period: published n updates ago
             estimate, acting = x_now, sent[0] if n else u
             sent = jnp.concatenate([sent[1:], u[None]]) if n else sent
+            if m:
+                # before the first update there is no past: m entries of this pose, no command
+                filler = jnp.tile(jnp.concatenate([x_now, jnp.zeros(2), t[None]]), (m, 1))
+                history = jnp.where(t_prev < 0, filler, history)
+                history = jnp.concatenate([history[1:], jnp.concatenate([x_now, acting, t[None]])[None]])
         out = [a, u_raw, u, law.V(v_params, x)[None], flags, applied(u, law.robot), tail]
-        return jnp.concatenate([*out, estimate, acting, sent.ravel(), x])
+        return jnp.concatenate([*out, estimate, acting, sent.ravel(), x, history.ravel()])
 
     return jax.jit(core)
 
@@ -185,14 +214,15 @@ def make_update(law: Law) -> Callable[[LawState, np.ndarray, float], tuple[LawSt
     core = _core(law)
     params = jax.device_put({k: jnp.asarray(v, jnp.float64) for k, v in law.v_params.items()})
 
-    n = law.in_flight
+    n, m = law.in_flight, law.pose_delay
 
     def update(state: LawState, x, t: float, fresh: bool = True) -> tuple[LawState, Update]:
         """fresh: the pose x arrived since the last update (the estimator's correction)."""
         sent = state.sent if len(state.sent) == 2 * n else (0.0,) * (2 * n)
+        history = state.history if len(state.history) == 6 * m else (0.0,) * (6 * m)
         packed = np.array(
             (*x, t, *state.a, state.period, state.done, state.tau, state.t_prev, state.scale, state.heading,
-             fresh, *state.estimate, *state.acting, *sent),
+             fresh, *state.estimate, *state.acting, *sent, *history),
             dtype=np.float64,
         )  # fmt: skip
         out = np.asarray(core(params, packed))
@@ -202,7 +232,7 @@ def make_update(law: Law) -> Callable[[LawState, np.ndarray, float], tuple[LawSt
         a, u_raw, u = (v[0], v[1], v[2]), (v[3], v[4]), (v[5], v[6])
         new = LawState(
             a, int(v[8]), v[9] > 0.5, v[13], float(t), v[14], v[15], (v[16], v[17], v[18]), (v[19], v[20]),
-            tuple(v[21 : 21 + 2 * n]),
+            tuple(v[21 : 21 + 2 * n]), tuple(v[24 + 2 * n : 24 + 2 * n + 6 * m]),
         )  # fmt: skip
         return new, Update(a, u_raw, u, v[7], v[10] > 0.5, (v[11], v[12]), tuple(v[21 + 2 * n : 24 + 2 * n]))
 
