@@ -149,7 +149,7 @@ PARAMETERS: tuple[Param, ...] = (
         "double",
         None,
         "the pose estimate the law sees (docs/math.md section 2, continuous mode): dead-reckoned from "
-        "the published commands, carried across the robot profile's command latency, and moved by this "
+        "the published commands, carried across the robot profile's command and pose latencies, and moved by this "
         "share of the difference at each fresh pose (1: trust every pose); 0: none, the law sees the "
         "pose received; default: the V file's, else 0",
         "[0, 1]",
