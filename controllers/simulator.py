@@ -247,7 +247,7 @@ class _State(NamedTuple):
     heading: jax.Array  # (B,) the heading the law saw last (finite heading_margin)
     estimate: jax.Array  # (3, B) the estimator's pose now (estimator_gain)
     history: jax.Array  # (pose latency of the estimator's model, 3, B): its poses of the last updates
-    cmd_buf: jax.Array  # (max(command delay, the estimator model's) + 1, 2, B): the published commands
+    cmd_buf: jax.Array  # (max(command delay, the model's command + pose delays) + 1, 2, B): published commands
     wheels: jax.Array  # (2, B) wheel speeds (right, left), m/s (wheel acceleration)
     key: jax.Array  # (B, 2) one PRNG key per run
 
@@ -370,7 +370,9 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             x_now = jnp.where(s.k == 0, x_meas, jnp.where(fresh, fixed, s.estimate))
             s = s._replace(estimate=x_now)  # moved by the arriving command in step()
             if m_pose:
-                s = s._replace(history=s.history.at[slot].set(x_now))
+                # before update m_pose the past is the first pose, as the node has it
+                past = jnp.where(s.k == 0, jnp.broadcast_to(x_now, s.history.shape), s.history)
+                s = s._replace(history=past.at[slot].set(x_now))
             # the commands on their way as the model has it: published at updates k - n_model, ..., k - 1
             in_flight = [s.cmd_buf[(s.k - n_model + j) % n_buf] for j in range(n_model)]
             x_meas = ahead(x_now, in_flight, model, h)
