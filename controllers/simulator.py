@@ -361,7 +361,8 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             x_meas = x_meas.astype(dtype)
             if m_pose:
                 slot = s.k % m_pose
-                then = corrected(s.history[slot], x_meas, settings.estimator_gain)
+                # the x_now of update k - m_pose; before update m_pose, the first one (slot 0)
+                then = corrected(s.history[jnp.where(s.k < m_pose, 0, slot)], x_meas, settings.estimator_gain)
                 # the commands that acted on the robot at updates k - m_pose, ..., k - 1, oldest first
                 acted = [s.cmd_buf[(s.k - m_pose + j - n_model) % n_buf] for j in range(m_pose)]
                 fixed = ahead(then, acted, model, h)
@@ -370,9 +371,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             x_now = jnp.where(s.k == 0, x_meas, jnp.where(fresh, fixed, s.estimate))
             s = s._replace(estimate=x_now)  # moved by the arriving command in step()
             if m_pose:
-                # before update m_pose the past is the first pose, as the node has it
-                past = jnp.where(s.k == 0, jnp.broadcast_to(x_now, s.history.shape), s.history)
-                s = s._replace(history=past.at[slot].set(x_now))
+                s = s._replace(history=s.history.at[slot].set(x_now))
             # the commands on their way as the model has it: published at updates k - n_model, ..., k - 1
             in_flight = [s.cmd_buf[(s.k - n_model + j) % n_buf] for j in range(n_model)]
             x_meas = ahead(x_now, in_flight, model, h)
@@ -500,7 +499,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         hold=x0,
         heading=x0[2],
         estimate=x0.astype(dtype) if estimating else jnp.zeros((3, 0), dtype),
-        history=jnp.broadcast_to(x0.astype(dtype), (m_pose, 3, batch)),
+        history=jnp.zeros((m_pose, 3, batch), dtype),  # each slot is written before it is read
         cmd_buf=jnp.zeros((n_buf, 2, batch), dtype),
         wheels=jnp.zeros((2, batch), dtype),
         key=key,
@@ -511,17 +510,11 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         # without a trajectory the blocks stop once nothing can change any more: every run has
         # stopped, no command is on its way and the wheels stand still (x, and so every metric, is
         # then fixed: the result equals the full horizon's bit for bit, tested)
-        def moving(carry):
-            s, b = carry
+        def moving(s: _State):
             settled = jnp.all(s.done) & jnp.all(s.cmd_buf == 0) & jnp.all(s.wheels == 0)
-            return (b < settings.blocks) & ~settled
+            return (s.k < settings.steps) & ~settled
 
-        def next_block(carry):
-            s, b = carry
-            return block(s, None)[0], b + 1
-
-        s, _ = jax.lax.while_loop(moving, next_block, (init, jnp.zeros((), jnp.int32)))
-        traj = None
+        s, traj = jax.lax.while_loop(moving, lambda s: block(s, None)[0], init), None
     active_time = jnp.maximum(s.active * h, h)
     metrics = Metrics(
         t_conv=s.t_conv,
