@@ -14,7 +14,6 @@ import argparse
 import json
 
 import lyapopt
-from controllers.profiles import BURGER
 
 
 def main() -> None:
@@ -25,18 +24,14 @@ def main() -> None:
     ap.add_argument("--surrogate-T", type=float, default=10.0, help="surrogate horizon, s (default 10)")
     args = ap.parse_args()
     lyapopt.configure()
-    from controllers.starts import ring32
-    from controllers.tune import Objective, Space, TuneOptions, field_robot, tune
+    from controllers.tune import tune
     from controllers.tune.gradient import GradientOptions, gradient_tune
+    from lyapopt.cli._tune import default_search
 
     budget = 20.0 if args.quick else args.budget_s
-    # the default tune's objective (lyapopt/cli/_tune.py): its law, and the estimator knowing the profile only
-    objective = Objective(
-        starts=ring32(), horizon=25.0, robots=(BURGER, field_robot()), saturation="time_scale", heading_margin=0.5,
-        estimator_gain=1.0, estimator_model=BURGER, softening=0.01,
-    )  # fmt: skip
-    space = Space(dt_ctrl=0.002, block=objective.block)
-    cma = tune(space, objective, TuneOptions(budget_s=budget, modes=("continuous",)))
+    # the default tune's space and objective, continuous mode only
+    space, objective, opts = default_search("--mode", "continuous", "--budget-s", repr(budget))
+    cma = tune(space, objective, opts)
     grad = gradient_tune(
         space, objective, GradientOptions(budget_s=budget, learning_rate=args.learning_rate, horizon=args.surrogate_T)
     )

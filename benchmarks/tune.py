@@ -84,22 +84,12 @@ def default_objective_rates(repeats: int) -> dict:
     lyapopt.configure()
     import numpy as np
 
-    from controllers.profiles import BURGER
-    from controllers.tune import Objective, Space, TuneOptions, evaluate, field_robot, ring32
+    from controllers.tune import TuneOptions, evaluate
     from lyapopt import vfile
-    from lyapopt.cli._tune import DEFAULT_ESTIMATOR_GAIN, DEFAULT_HEADING_MARGIN, DEFAULT_SOFTENING
+    from lyapopt.cli._tune import default_search
 
-    objective = Objective(
-        starts=ring32(),
-        horizon=25.0,
-        robots=(BURGER, field_robot(BURGER)),
-        saturation="time_scale",
-        heading_margin=DEFAULT_HEADING_MARGIN,
-        estimator_gain=DEFAULT_ESTIMATOR_GAIN,
-        estimator_model=BURGER,
-        softening=DEFAULT_SOFTENING,
-    )
-    space, start = Space(), TuneOptions()
+    space, objective, _ = default_search()
+    start = TuneOptions()
     vf = vfile.load(str(pathlib.Path(__file__).parents[1] / "examples" / "tuned.json"))
     c, p = vf.controller, vf.params
     centres = {

@@ -190,6 +190,15 @@ def _options(args: argparse.Namespace):
     return space, objective, opts, paths, horizon
 
 
+def default_search(*argv: str):
+    """(space, objective, options) of ``lyapopt tune`` with its default flags (and ``argv`` after
+    them): the benchmarks measure the search the command runs, not a copy of it."""
+    from . import build_parser
+
+    space, objective, opts, _, _ = _options(build_parser().parse_args(["tune", *argv]))
+    return space, objective, opts
+
+
 def _search_section(result, objective, opts, args, horizon) -> dict:
     import cmaes
 
