@@ -7,7 +7,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from lyapopt.candidates import FAMILIES, QUADRATIC, callable_family, get_family, register_family, rotation
+from lyapopt.candidates import (
+    FAMILIES,
+    LATERAL,
+    QUADRATIC,
+    callable_family,
+    get_family,
+    register_family,
+    rotation,
+)
 
 angle = st.floats(-4.0, 4.0)
 eig = st.floats(0.01, 100.0)
@@ -55,6 +63,30 @@ def test_full_quadratic_eigenvalues_are_its_l_parameters(l1, l2, l3, r1, r2, r3)
     params = dict(l1=l1, l2=l2, l3=l3, r1=r1, r2=r2, r3=r3)
     P = np.asarray(QUADRATIC.matrix({k: jnp.asarray(v) for k, v in params.items()}))
     np.testing.assert_allclose(np.linalg.eigvalsh(P), sorted([l1, l2, l3]), rtol=1e-9)
+
+
+@given(eig, eig, eig, angle, angle, angle, st.floats(0.001, 100.0), st.tuples(angle, angle, angle))
+def test_lateral_adds_c_times_the_squared_offset_across_the_heading(l1, l2, l3, r1, r2, r3, c, x):
+    """V = x^T P x + c (x2 cos x3 - x1 sin x3)^2 by hand, between x^T P x and x^T P x + c (x1^2 + x2^2)."""
+    quad = {k: jnp.asarray(v) for k, v in dict(l1=l1, l2=l2, l3=l3, r1=r1, r2=r2, r3=r3).items()}
+    x = np.asarray(x)
+    base = float(QUADRATIC.V(quad, jnp.asarray(x)))
+    v = float(LATERAL.V(quad | {"c": jnp.asarray(c)}, jnp.asarray(x)))
+    offset = x[1] * np.cos(x[2]) - x[0] * np.sin(x[2])
+    assert v == pytest.approx(base + c * offset**2, rel=1e-12, abs=1e-12)
+    assert base - 1e-12 <= v <= base + c * (x[0] ** 2 + x[1] ** 2) * (1 + 1e-12) + 1e-12
+
+
+def test_lateral_gradient_turns_the_unicycle_towards_the_line_through_the_goal():
+    """At x = (0, 0.5, 0.3) the line through the goal is the x2 axis: grad of c e^2 by hand. Its
+    heading component, -2 c e (x1 cos x3 + x2 sin x3), is negative, so u_2 = -gamma dV/dx3 turns the
+    heading up towards +pi/2 (backwards along that line, nearer than -pi/2)."""
+    params = {k: jnp.asarray(v) for k, v in (dict(LATERAL.example) | {"c": 2.0}).items()}
+    x = jnp.array([0.0, 0.5, 0.3])
+    g = np.asarray(jax.grad(LATERAL.V, argnums=1)(params, x)) - np.asarray(jax.grad(QUADRATIC.V, argnums=1)(params, x))
+    e = 0.5 * np.cos(0.3)
+    np.testing.assert_allclose(g, 2 * 2.0 * e * np.array([-np.sin(0.3), np.cos(0.3), -0.5 * np.sin(0.3)]), rtol=1e-12)
+    assert g[2] < 0
 
 
 def test_rotation_gradient_is_finite_at_zero():

@@ -110,12 +110,12 @@ def test_node_under_time_scaling_runs_the_simulator_law():
     )
 
 
-@pytest.mark.parametrize("margin", [math.inf, 0.0, 0.5])
-def test_the_node_sees_the_simulator_heading_through_pi(margin):
-    """The tuned law of examples/tuned.json (quadratic V, time scaling, burger) from (0.5, 0.5, pi/2),
-    whose heading passes pi: the node, given the pose's wrapped heading, sees the simulator's
-    heading (``law_heading``: on through pi, a whole turn back beyond pi + margin), commands equal
-    to 1e-12 raw and published, and it stops at the simulator's update."""
+@pytest.mark.parametrize("margin, lateral", [(math.inf, 0.0), (0.0, 0.0), (0.5, 0.0), (0.5, 5.0)])
+def test_the_node_sees_the_simulator_heading_through_pi(margin, lateral):
+    """The tuned law of examples/tuned.json (time scaling, burger) from (0.5, 0.5, pi/2), whose
+    heading passes pi, also with the lateral V (its P and c = 5): the node, given the pose's wrapped
+    heading, sees the simulator's heading (``law_heading``: on through pi, a whole turn back beyond
+    pi + margin), commands equal to 1e-12 raw and published, and it stops at the simulator's update."""
     from controllers import Settings, simulate
     from controllers.laws import wrap
     from lyapopt.candidates import get_family
@@ -123,6 +123,9 @@ def test_the_node_sees_the_simulator_heading_through_pi(margin):
     doc = json.loads((ROOT / "examples" / "tuned.json").read_text())
     c, family = doc["controller"], get_family(doc["family"])
     params = family.validate(doc["params"])
+    if lateral:
+        family = get_family("lateral")
+        params = family.validate({k: params[k] for k in get_family("quadratic").param_names} | {"c": lateral})
     gains = controller_gains(c)
     settings = Settings(
         mode="continuous",

@@ -228,7 +228,8 @@ def test_targets_check():
     assert targets_met([{**row, "model": "profile"}], BURGER) == {}  # no target for the bare profile
 
 
-def test_cli_writes_a_v_file_that_resimulates_to_the_report(tmp_path, capsys):
+@pytest.mark.parametrize("family", ["quadratic", "lateral"])
+def test_cli_writes_a_v_file_that_resimulates_to_the_report(family, tmp_path, capsys):
     starts = tmp_path / "one.csv"
     starts.write_text("-0.3,-0.3,0\n")
     out = tmp_path / "t.json"
@@ -251,6 +252,8 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(tmp_path, capsys):
             str(out),
             "--robot",
             "ideal",
+            "--family",
+            family,
         ]
     )
     captured = capsys.readouterr()
@@ -258,10 +261,14 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(tmp_path, capsys):
     assert "tuned" in captured.out and "P1" in captured.out and "targets:" in captured.out
     vf = vfile.load(str(out))
     ctrl = vf.controller
-    assert vf.family.name == "quadratic" and ctrl["mode"] == "continuous" and ctrl["period"] == 0.002
+    assert vf.family.name == family and ctrl["mode"] == "continuous" and ctrl["period"] == 0.002
     assert ctrl["k1"] * ctrl["k2"] == pytest.approx(4.0)
-    P = np.array(vf.raw["matrix"])
-    assert np.linalg.eigvalsh(P)[-1] == pytest.approx(1.0) and vf.constraint["satisfied"]
+    assert vf.constraint["satisfied"] and vf.constraint["kappa"] <= 16.0
+    if family == "quadratic":
+        assert np.linalg.eigvalsh(np.array(vf.raw["matrix"]))[-1] == pytest.approx(1.0)
+    else:  # P's largest eigenvalue 1, c within the bound that keeps kappa <= 16
+        lam = [vf.params[f"l{i}"] for i in (1, 2, 3)]
+        assert max(lam) == pytest.approx(1.0) and 0 < vf.params["c"] <= 16.0 * min(lam) - 1.0 + 1e-12
     report = json.loads((tmp_path / "t.report.json").read_text())
     tuned = [r for r in report["rows"] if r["config"] == "tuned" and r["model"] == "profile"][0]
     assert tuned["converged"] == 1 and tuned["median_t_conv"] < 10.0 and tuned["robot"] == "ideal"
@@ -324,3 +331,35 @@ def test_bad_flags_are_rejected_with_one_line(flags, needle, capsys):
     code = main(["tune", *flags])
     err = capsys.readouterr().err
     assert code == 2 and needle in err and err.count("\n") == 1
+
+
+def test_lateral_space_keeps_the_measured_ratio_within_kappa_max():
+    """Space(lateral=True): c = f (kappa_max l_min - 1) for f in [1e-3, 1], so the ratio of max to min
+    V / ||x||^2 that ``measured_constraint`` finds on X stays within kappa_max, up to f = 1."""
+    from lyapopt.candidates import LATERAL, QUADRATIC
+    from lyapopt.domain import Box
+    from lyapopt.optimize.regularity import measured_constraint
+
+    def quadratic_part(params):
+        return QUADRATIC.matrix({k: v for k, v in params.items() if k != "c"})
+
+    space = Space(kappa_max=16.0, dt_ctrl=0.002, block=5, lateral=True)
+    assert space.dim == 10 and space.family is LATERAL and space.names[-1] == "log_lateral_fraction"
+    rng = np.random.default_rng(3)
+    u = rng.uniform(size=(6, space.dim))
+    u[:2, 9] = 1.0  # the largest c
+    c = space.decode(space.from_unit(u), "continuous")
+    lam = np.stack([c.v_params[f"l{i}"] for i in (1, 2, 3)], axis=1)
+    np.testing.assert_allclose(c.v_params["c"][:2], 16.0 * lam[:2].min(axis=1) - 1.0, rtol=1e-12)
+    box = Box.cube(1.0, 3)
+    for i in range(len(u)):
+        params = {k: v[i] for k, v in c.v_params.items()}
+        m = measured_constraint(LATERAL, params, box, 16.0, per_axis=21)
+        assert m["satisfied"], (i, m)
+        # near 0, V / ||x||^2 is the Rayleigh quotient of H = P + c e2 e2^T (the Hessian / 2), whose
+        # ratio the measurement includes; (1 + c) / l_min bounds it from above
+        P = np.asarray(quadratic_part(params))
+        h = np.linalg.eigvalsh(P + params["c"] * np.outer([0, 1, 0], [0, 1, 0]))
+        assert h[-1] / h[0] * (1 - 1e-9) <= m["kappa"] <= (1 + params["c"]) / lam[i].min() * (1 + 1e-9)
+    z0 = space.encode(gamma=2.5, k1=0.5, eps=0.37, lateral_fraction=0.1)
+    assert space.decode(z0, "continuous").v_params["c"][0] == pytest.approx(0.1 * 15.0)

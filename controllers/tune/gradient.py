@@ -48,7 +48,7 @@ def smooth_profile(robot: RobotProfile) -> RobotProfile:
 
 def decode_jax(space: Space, z: jax.Array) -> tuple[dict[str, jax.Array], GradientGains]:
     """``Space.decode`` of one point as JAX arrays, without rounding eps (differentiable)."""
-    v_params, gamma, k1, eps = decode_unrounded(z, jnp)
+    v_params, gamma, k1, eps = decode_unrounded(z, space.kappa_max, jnp)
     return v_params, GradientGains(gamma, k1, 4.0 / k1, 2 * jnp.pi / eps)
 
 
@@ -56,8 +56,6 @@ def surrogate_fn(
     space: Space, objective: Objective, horizon: float | None = None
 ) -> Callable[[jax.Array], jax.Array]:
     """u (D,) in the unit box -> S (module docstring), continuous mode, jit-compatible."""
-    from lyapopt.candidates import QUADRATIC
-
     starts = jnp.asarray(objective.starts.T)
     n = starts.shape[1]
     bounds = jnp.asarray(space.bounds())
@@ -77,7 +75,7 @@ def surrogate_fn(
         gains = GradientGains(*(jnp.broadcast_to(g, (n,)) for g in g_one))
         total = 0.0
         for st in settings:
-            _, traj = run_batch(st, QUADRATIC.V, v_params, gains, starts, keys)
+            _, traj = run_batch(st, space.family.V, v_params, gains, starts, keys)
             x = traj.x  # (B, blocks, 3)
             distance = jnp.sqrt(x[..., 0] ** 2 + x[..., 1] ** 2 + DELTA**2)
             heading = jnp.sqrt(4.0 * jnp.sin(0.5 * x[..., 2]) ** 2 + DELTA**2)

@@ -140,6 +140,13 @@ class Objective:
         return self.robots[0]
 
     @property
+    def profile(self) -> RobotProfile:
+        """The profile the V file records and the robot node predicts with: ``estimator_model``
+        where given (``lyapopt tune`` gives it the profile it was given, so also under
+        ``--score-under field``), else the base profile."""
+        return self.estimator_model or self.robot
+
+    @property
     def block(self) -> int:
         return block_for(self.dt_ctrl)
 

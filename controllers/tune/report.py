@@ -88,14 +88,15 @@ def report_rows(
     mode: str,
     presets=tuple(PRESETS.values()),
     horizon: float = REPORT_HORIZON,
+    family=QUADRATIC,
 ) -> list[dict]:
-    """Tuned configuration, the presets (each with its published tolerance, sampling mode, at the
+    """Tuned configuration (its V of ``family``), the presets (each with its published tolerance, sampling mode, at the
     tuning controller period) and the BASELINES (at the tuning tolerance) over ``horizon`` s, under
     each of :func:`models`; one run per start."""
     rows = []
-    for model, robot in models(objective.robot).items():
+    for model, robot in models(objective.profile).items():
         obj = dataclasses.replace(objective, robots=(robot,))
-        rows.append(_summary("tuned", model, mode, obj, configs, QUADRATIC, horizon))
+        rows.append(_summary("tuned", model, mode, obj, configs, family, horizon))
         for p in presets:
             obj_p = dataclasses.replace(obj, tol_position=p.tol_position, tol_heading=p.tol_heading)
             rows.append(_summary(p.name, model, "sampling", obj_p, preset_configs(p), VALPHA, horizon))
@@ -133,19 +134,21 @@ def document(
     command: list[str],
     search: dict,
     problem: Problem = Problem(),
+    family=QUADRATIC,
 ) -> dict[str, Any]:
-    """The V file of the tuned configuration: the quadratic V (largest eigenvalue 1), J_X with its
-    error on ``problem``, the eigenvalue constraint, and the ``controller`` section."""
+    """The V file of the tuned configuration: its V of ``family`` (quadratic or lateral, P's largest
+    eigenvalue 1), J_X with its error on ``problem``, the regularity constraint as measured, and the
+    ``controller`` section."""
     params = {k: np.asarray(v[0], float) for k, v in result.configs.v_params.items()}
-    est = problem.score(QUADRATIC, {k: v[None] for k, v in params.items()}, progress=False)
-    constraint = measured_constraint(QUADRATIC, params, problem.domain, kappa_max)
+    est = problem.score(family, {k: v[None] for k, v in params.items()}, progress=False)
+    constraint = measured_constraint(family, params, problem.domain, kappa_max)
     provenance = vfile.provenance(command, search.get("seed"))
     doc = vfile.build_document(
-        QUADRATIC, params, problem, float(est.value[0]), float(est.error[0]), constraint, provenance, search
+        family, params, problem, float(est.value[0]), float(est.error[0]), constraint, provenance, search
     )
     c = result.configs
     gains = GradientGains(*(float(g[0]) for g in (c.gamma, c.k1, c.k2, c.omega)), softening=objective.softening)
-    doc["controller"] = controller_section(gains, objective.settings(result.mode, objective.robot))
+    doc["controller"] = controller_section(gains, objective.settings(result.mode, objective.profile))
     return doc
 
 

@@ -13,6 +13,12 @@ omega = 2 pi / eps, with eps rounded to the grid the closed loop needs: a whole 
 ``block`` controller periods in sampling mode (a(x) is refreshed at block starts), a whole number of
 controller periods in continuous mode.
 
+With ``lateral`` the space searches the ``lateral`` family, V = x^T P x + c e^2 with e the offset
+across the heading (docs/math.md section 4), and z gains a tenth coordinate, log f with f in
+[1e-3, 1]: c = f (kappa_max l_min - 1), the largest c at which the ratio max V / ||x||^2 over
+min V / ||x||^2, at most (1 + c) / l_min, stays within kappa_max. So the regularity constraint holds
+by construction for this family too.
+
 The optimiser works on u in [0, 1]^D, the box of z mapped affinely (``to_unit`` / ``from_unit``), so
 that one step size suits every coordinate.
 """
@@ -28,12 +34,14 @@ import numpy as np
 from lyapopt.errors import InputError
 
 NAMES = ("s1", "s2", "s3", "r1", "r2", "r3", "log_gamma", "log_k1", "log_eps")
+LATERAL_NAME = "log_lateral_fraction"
+LATERAL_FRACTION = (1e-3, 1.0)  # f: c as a fraction of the largest c within kappa_max
 
 
 class Configs(NamedTuple):
     """A batch of C closed-loop configurations; every array has shape (C,)."""
 
-    v_params: dict[str, np.ndarray]  # the quadratic family's l1, l2, l3, r1, r2, r3
+    v_params: dict[str, np.ndarray]  # the family's: l1, l2, l3, r1, r2, r3 (and c: ``lateral``)
     gamma: np.ndarray
     k1: np.ndarray
     k2: np.ndarray
@@ -51,6 +59,7 @@ class Space:
     gamma: tuple[float, float] = (0.01, 100.0)
     k1: tuple[float, float] = (0.1, 10.0)
     eps: tuple[float, float] = (0.02, 5.0)  # s
+    lateral: bool = False  # search the lateral family (a tenth coordinate; module docstring)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.kappa_max) and self.kappa_max > 1):
@@ -63,14 +72,27 @@ class Space:
             raise InputError(f"eps range ends below one block ({self.dt_ctrl * self.block:g} s)")
 
     @property
+    def names(self) -> tuple[str, ...]:
+        return NAMES + ((LATERAL_NAME,) if self.lateral else ())
+
+    @property
     def dim(self) -> int:
-        return len(NAMES)
+        return len(self.names)
+
+    @property
+    def family(self):
+        """The candidate family the points decode to (``quadratic``, or ``lateral``)."""
+        from lyapopt.candidates import LATERAL, QUADRATIC
+
+        return LATERAL if self.lateral else QUADRATIC
 
     def bounds(self) -> np.ndarray:
         """Lower and upper bounds of z, shape (D, 2)."""
         half = 0.5 * math.log(self.kappa_max)
         rows = [(-half, half)] * 3 + [(-math.pi, math.pi)] * 3
         rows += [tuple(math.log(v) for v in getattr(self, name)) for name in ("gamma", "k1", "eps")]
+        if self.lateral:
+            rows.append(tuple(math.log(v) for v in LATERAL_FRACTION))
         return np.array(rows, dtype=float)
 
     def to_unit(self, z: np.ndarray) -> np.ndarray:
@@ -87,23 +109,40 @@ class Space:
 
     def decode(self, z: np.ndarray, mode: str) -> Configs:
         """Configurations of the points z, shape (C, D) (see the module docstring)."""
-        v_params, gamma, k1, eps = decode_unrounded(np.atleast_2d(np.asarray(z, float)))
+        v_params, gamma, k1, eps = decode_unrounded(np.atleast_2d(np.asarray(z, float)), self.kappa_max)
         eps = quantise_eps(eps, self.eps_grid(mode))
         return Configs(v_params, gamma, k1, 4.0 / k1, 2 * np.pi / eps, eps)
 
-    def encode(self, *, gamma: float, k1: float, eps: float, eigenvalues=(1.0, 1.0, 1.0), rotation=(0, 0, 0)):
-        """The point z of given gains and V = R diag(eigenvalues) R^T (eigenvalues normalised)."""
+    def encode(
+        self,
+        *,
+        gamma: float,
+        k1: float,
+        eps: float,
+        eigenvalues=(1.0, 1.0, 1.0),
+        rotation=(0, 0, 0),
+        lateral_fraction: float = 0.02,
+    ):
+        """The point z of given gains and V = R diag(eigenvalues) R^T (eigenvalues normalised);
+        with ``lateral``, c = lateral_fraction times its largest value (module docstring)."""
         lam = np.log(np.asarray(eigenvalues, float))
         s = lam - 0.5 * (lam.max() + lam.min())
-        return np.concatenate([s, np.asarray(rotation, float), np.log([gamma, k1, eps])])
+        tail = [math.log(lateral_fraction)] if self.lateral else []
+        return np.concatenate([s, np.asarray(rotation, float), np.log([gamma, k1, eps]), tail])
 
 
-def decode_unrounded(z, xp=np) -> tuple[dict, object, object, object]:
-    """(V's parameters, gamma, k1, eps) of points z, shape (..., D), eps not yet on its grid;
-    ``xp=jax.numpy`` for the differentiable decoding of ``controllers.tune.gradient``."""
+def decode_unrounded(z, kappa_max: float, xp=np) -> tuple[dict, object, object, object]:
+    """(V's parameters, gamma, k1, eps) of points z, shape (..., D), eps not yet on its grid; a
+    tenth coordinate (``Space.lateral``) adds the lateral family's c. ``xp=jax.numpy`` for the
+    differentiable decoding of ``controllers.tune.gradient``."""
     s = z[..., :3]
     lam = xp.exp(s - xp.max(s, axis=-1, keepdims=True))
     v_params = {f"l{i + 1}": lam[..., i] for i in range(3)} | {f"r{i + 1}": xp.array(z[..., 3 + i]) for i in range(3)}
+    if z.shape[-1] > len(NAMES):
+        # (1 + c) / l_min = kappa_max at f = 1; l_min >= 1 / kappa_max, so the difference is >= 0,
+        # floored so that c stays > 0 (the family's domain) where l_min sits on its bound
+        c_max = xp.maximum(kappa_max * xp.min(lam, axis=-1) - 1.0, 1e-9)
+        v_params["c"] = xp.exp(z[..., 9]) * c_max
     return v_params, xp.exp(z[..., 6]), xp.exp(z[..., 7]), xp.exp(z[..., 8])
 
 

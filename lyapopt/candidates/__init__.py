@@ -11,11 +11,12 @@ from ._family import register_family as register_family
 from .polynomial import sos_family as sos_family
 from .polynomial import sosnet_family as sosnet_family
 from .quadratic import DIAG as DIAG
+from .quadratic import LATERAL as LATERAL
 from .quadratic import QUADRATIC as QUADRATIC
 from .quadratic import VALPHA as VALPHA
 from .quadratic import rotation as rotation
 
-for _f in (DIAG, VALPHA, QUADRATIC):
+for _f in (DIAG, VALPHA, QUADRATIC, LATERAL):
     register_family(_f)
 register_factory("sos", sos_family)
 register_factory("sosnet", sosnet_family)

@@ -60,6 +60,20 @@ def full_V(params: Params, x: jax.Array) -> jax.Array:
     return _quadratic_form(full_matrix(params), x)
 
 
+def lateral_offset(x: jax.Array) -> jax.Array:
+    """x2 cos x3 - x1 sin x3: the goal's offset across the heading (the unicycle's body frame)."""
+    return x[1] * jnp.cos(x[2]) - x[0] * jnp.sin(x[2])
+
+
+def lateral_V(params: Params, x: jax.Array) -> jax.Array:
+    """V = x^T P x + c (x2 cos x3 - x1 sin x3)^2, P as in :func:`full_matrix`, c > 0 (docs/math.md
+    section 4, "Candidate families"): the squared offset across the heading makes the gradient turn
+    the unicycle towards the line through the goal, forwards or backwards, wherever it is far from
+    the goal; near the goal the term is of higher order in the heading and x^T P x dominates.
+    x^T P x <= V <= x^T P x + c (x1^2 + x2^2), so V is positive definite for every c >= 0."""
+    return full_V(params, x) + params["c"] * lateral_offset(x) ** 2
+
+
 def _scale_keys(*keys: str):
     def scale(params: Params, c) -> Params:
         return {k: (v * c if k in keys else v) for k, v in params.items()}
@@ -98,4 +112,14 @@ QUADRATIC = Family(
     example={"l1": 1.0, "l2": 1.0, "l3": 1.0, "r1": 0.0, "r2": 0.0, "r3": 0.0},
     scale=_scale_keys("l1", "l2", "l3"),
     eigenvalues=("l1", "l2", "l3"),
+)
+
+LATERAL = Family(
+    "lateral",
+    lateral_V,
+    QUADRATIC.specs
+    + (ParamSpec("c", positive=True, description="weight of the squared lateral offset (x2 cos x3 - x1 sin x3)^2"),),
+    description="full quadratic plus c times the squared lateral offset, x^T P x + c (x2 cos x3 - x1 sin x3)^2",
+    example=dict(QUADRATIC.example) | {"c": 1.0},
+    scale=_scale_keys("l1", "l2", "l3", "c"),
 )

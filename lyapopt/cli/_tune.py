@@ -99,6 +99,14 @@ def add_parser(sub) -> None:
         f"(docs/math.md section 2; 0: the published law; default {DEFAULT_SOFTENING:g}, docs/tune.md)",
     )
     p.add_argument(
+        "--family",
+        choices=("quadratic", "lateral"),
+        default="quadratic",
+        help="V searched with the gains: quadratic x^T P x (default), or lateral, x^T P x plus c times the "
+        "squared offset across the heading, c bounded so that the ratio stays within --kappa-max "
+        "(docs/math.md section 4, docs/tune.md)",
+    )
+    p.add_argument(
         "--score-under",
         choices=("both", "profile", "field"),
         default="both",
@@ -175,7 +183,7 @@ def _options(args: argparse.Namespace):
         chattering_weight=weight,
         seed=args.seed,
     )
-    space = Space(kappa_max=kappa, dt_ctrl=dt, block=objective.block)
+    space = Space(kappa_max=kappa, dt_ctrl=dt, block=objective.block, lateral=args.family == "lateral")
     modes = ("sampling", "continuous") if args.mode == "both" else (args.mode,)
     if args.mode == "sampling" and args.estimator_gain not in (None, "none"):
         raise CLIError("--estimator-gain: needs the continuous mode (--mode continuous or both)")
@@ -288,11 +296,11 @@ def run(args: argparse.Namespace) -> int:
     full = dataclasses.replace(objective, horizon=horizon)
     if not writer:
         # the report's simulations are sharded too: run them alongside process 0, write nothing
-        report.report_rows(full, result.configs, result.mode, horizon=horizon)
+        report.report_rows(full, result.configs, result.mode, horizon=horizon, family=space.family)
         return 0
     command = args.argv
     search = _search_section(result, objective, opts, args, horizon)
-    vfile_doc = report.document(result, objective, space.kappa_max, command, search)
+    vfile_doc = report.document(result, objective, space.kappa_max, command, search, family=space.family)
     from .. import vfile
 
     vfile.write(paths["out"], vfile_doc)
@@ -301,8 +309,8 @@ def run(args: argparse.Namespace) -> int:
     if result.interrupted:
         print(f"lyapopt: interrupted: wrote the best so far to {paths['out']}", file=sys.stderr)
         return 130
-    rows = report.report_rows(full, result.configs, result.mode, horizon=horizon)
-    met = report.targets_met(rows, objective.robot)
+    rows = report.report_rows(full, result.configs, result.mode, horizon=horizon, family=space.family)
+    met = report.targets_met(rows, objective.profile)
     budget_curve = {
         f"{s}": report.best_at(result.history, s) for s in CHECKPOINTS if s <= opts.budget_s * 1.001
     }
@@ -310,7 +318,9 @@ def run(args: argparse.Namespace) -> int:
         "rows": report.json_rows(rows),
         "targets_met": met,
         "tuned": {k: v for k, v in vfile_doc["controller"].items()},
-        "matrix": vfile_doc["matrix"],
+        "family": vfile_doc["family"],
+        "params": vfile_doc["params"],
+        **({"matrix": vfile_doc["matrix"]} if "matrix" in vfile_doc else {}),  # quadratic families
         "J": vfile_doc["J"],
         "search": search,
         "best_objective_at_s": budget_curve,
