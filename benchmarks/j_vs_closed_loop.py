@@ -5,13 +5,13 @@ Candidates: quadratics V = x^T P x of three families, sampled at random and norm
 trace(P) = 3 (the trace of V_1), so that one gamma is one gain scale for all of them:
 ``diag`` (c_i log-uniform in [1/4, 4]), ``quadratic`` (eigenvalues log-uniform in [1, 16],
 eigenvalue ratio <= 16, uniformly random rotation), ``valpha`` (alpha log-uniform in [1, 10];
-alpha = 1 included). V_1 and the V of examples/tuned.json are added to the quadratic family.
+alpha = 1 included). V_1 and the V of examples/tuned_quadratic.json (the quadratic V of the previous default tune) are added to the quadratic family.
 
 For each candidate: J_X (X = [-1,1]^3, U = R^2, q = 2, octant Gauss-Legendre, 16 nodes per axis and
 octant, error from the 8-node rule), and the modified functional J_U^gamma (see
 :func:`j_bounded_scaled`) per setting. Settings (gains x robot profile):
 ``fixed`` = P1's gains (gamma 0.05, k1 0.5, k2 8, omega 2 pi, sampling); ``tuned`` = the controller
-section of examples/tuned.json (continuous mode, its gamma rescaled by trace(P_tuned) / 3 for the
+section of examples/tuned_quadratic.json (continuous mode, its gamma rescaled by trace(P_tuned) / 3 for the
 trace normalisation), each under ``controllers.profiles.IDEAL`` and ``BURGER``, tolerance 5 mm /
 0.05 rad. One batched ``controllers.simulate`` call per setting over candidates x starts (rings
 around the goal at a few radii, 8 bearings x 4 headings).
@@ -40,7 +40,8 @@ import lyapopt
 from lyapopt.candidates import ParamSpec, callable_family
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-TUNED = os.path.join(HERE, os.pardir, "examples", "tuned.json")
+# the quadratic tuned V (the study's candidates are quadratic; examples/tuned.json is lateral)
+TUNED = os.path.join(HERE, os.pardir, "examples", "tuned_quadratic.json")
 NEW = "J_U_gamma"  # the name of the modified functional in the JSON line
 FLOW = "T_slow"  # tested after the first runs: the slowest descent time constant of the gradient flow
 METRICS = ("median_t_conv", "worst_t_conv", "chattering")

@@ -100,6 +100,12 @@ def default_objective_rates(repeats: int) -> dict:
             eps=2 * np.pi / c["omega"],
             eigenvalues=(p["l1"], p["l2"], p["l3"]),
             rotation=(p["r1"], p["r2"], p["r3"]),
+            # the lateral family's c as the fraction of its largest value (controllers/tune/space.py)
+            **(
+                {"lateral_fraction": p["c"] / (space.kappa_max * min(p["l1"], p["l2"], p["l3"]) - 1.0)}
+                if space.lateral
+                else {}
+            ),
         ),
     }
     rng = np.random.default_rng(0)

@@ -110,22 +110,19 @@ def test_node_under_time_scaling_runs_the_simulator_law():
     )
 
 
-@pytest.mark.parametrize("margin, lateral", [(math.inf, 0.0), (0.0, 0.0), (0.5, 0.0), (0.5, 5.0)])
-def test_the_node_sees_the_simulator_heading_through_pi(margin, lateral):
-    """The tuned law of examples/tuned.json (time scaling, burger) from (0.5, 0.5, pi/2), whose
-    heading passes pi, also with the lateral V (its P and c = 5): the node, given the pose's wrapped
-    heading, sees the simulator's heading (``law_heading``: on through pi, a whole turn back beyond
-    pi + margin), commands equal to 1e-12 raw and published, and it stops at the simulator's update."""
+@pytest.mark.parametrize("margin", [math.inf, 0.0, 0.5])
+def test_the_node_sees_the_simulator_heading_through_pi(margin):
+    """The quadratic tuned law of examples/tuned_quadratic.json (time scaling, burger) from
+    (0.5, 0.5, pi/2), whose heading passes pi: the node, given the pose's wrapped heading, sees the
+    simulator's heading (``law_heading``: on through pi, a whole turn back beyond pi + margin),
+    commands equal to 1e-12 raw and published, and it stops at the simulator's update."""
     from controllers import Settings, simulate
     from controllers.laws import wrap
     from lyapopt.candidates import get_family
 
-    doc = json.loads((ROOT / "examples" / "tuned.json").read_text())
+    doc = json.loads((ROOT / "examples" / "tuned_quadratic.json").read_text())
     c, family = doc["controller"], get_family(doc["family"])
     params = family.validate(doc["params"])
-    if lateral:
-        family = get_family("lateral")
-        params = family.validate({k: params[k] for k in get_family("quadratic").param_names} | {"c": lateral})
     gains = controller_gains(c)
     settings = Settings(
         mode="continuous",
@@ -153,6 +150,54 @@ def test_the_node_sees_the_simulator_heading_through_pi(margin, lateral):
     # the pose's wrapped heading is the unwound one less whole turns to 1e-15 rad (rounding of
     # arctan2 and of 2 pi k at |x3| up to 7 rad), which oscillation terms of up to 50 rad/s carry
     # into the 12th digit: 1e-12 relative to the run's largest raw command
+    assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12 * np.max(np.abs(u_raw))
+    np.testing.assert_allclose(np.asarray(applied(out[:, 2:4].T, BURGER)).T, u, rtol=0, atol=1e-12)
+    first = np.flatnonzero(out[:, 4])
+    assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_conv[0]), abs=1e-12)
+
+
+@pytest.mark.parametrize("margin", [math.inf, 0.5])
+def test_the_node_runs_the_lateral_law_update_for_update(margin):
+    """The default tuned law, examples/tuned.json (lateral V with c = 34, gamma = 94, time
+    scaling, burger), from (0.5, 0.5, 3), whose heading passes pi. Its own time tau integrates
+    1 / s(u(x, tau)), and this law amplifies differences in tau: replayed free-running, the node
+    drifts from the simulator's rounding (1e-13 of the command per update) to 1e-7 after 6 s, and
+    so does a third implementation (a NumPy loop over the per-point law), while both follow the
+    simulator's own recurrence tau_(k+1) = tau_k + h / s_k to 1e-12 when fed its s_k. So the node
+    is checked update for update: each update starts from the simulator's law time and scale of the
+    update before (that recurrence over the logged commands), sees the wrapped heading, and its raw
+    and published commands equal the simulator's to 1e-12 of the largest; it stops at the
+    simulator's update."""
+    from controllers import Settings, simulate
+    from controllers.laws import wrap
+    from controllers.robot import time_scale
+    from lyapopt import vfile
+
+    vf = vfile.load(str(ROOT / "examples" / "tuned.json"))
+    assert vf.family.name == "lateral"
+    gains = controller_gains(vf.controller)
+    settings = Settings(
+        mode="continuous", dt_ctrl=0.002, horizon=9.0, robot=BURGER, saturation="time_scale",
+        heading_margin=margin, block=1, log=True,
+    )  # fmt: skip
+    m, tr = simulate(
+        settings, np.array([[0.5, 0.5, 3.0]]), V=vf.family.V,
+        v_params={k: np.asarray(v)[None] for k, v in vf.params.items()}, gains=gains,
+    )  # fmt: skip
+    t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
+    assert np.max(np.abs(x[:, 2])) > math.pi + 0.3, "the heading must pass pi"
+    assert math.isfinite(float(m.t_conv[0]))
+    scale = np.asarray(time_scale(jnp.asarray(u_raw.T), BURGER))
+    tau = np.concatenate([[0.0], np.cumsum(0.002 / scale)[:-1]])  # the simulator's recurrence
+    law = Law(vf.family.V, vf.params, gains, "continuous", BURGER, 0.005, 0.05, "time_scale", margin)
+    update, state, out = make_update(law), LawState(), []
+    for k in range(len(t)):
+        if k:
+            state = state._replace(tau=float(tau[k - 1]), scale=float(scale[k - 1]), t_prev=float(t[k - 1]))
+        pose = np.array([x[k, 0], x[k, 1], float(wrap(x[k, 2], np))])
+        state, up = update(state, pose, float(t[k]))
+        out.append((*up.u_raw, *up.u, up.reached))
+    out = np.array(out)
     assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12 * np.max(np.abs(u_raw))
     np.testing.assert_allclose(np.asarray(applied(out[:, 2:4].T, BURGER)).T, u, rtol=0, atol=1e-12)
     first = np.flatnonzero(out[:, 4])
@@ -225,12 +270,15 @@ def test_the_node_estimator_runs_the_simulator_estimator(gain, latency, saturati
     seen, moving = np.array(seen)[: len(seen) - n], slice(0, first[0] - n)
     err = np.hypot(*(seen[:, 0:2] - x[n:, :2]).T)[moving]
     held = np.hypot(*(seen[:, 2:4] - x[n:, :2]).T)[moving]
-    # (measured, time scaling: mean 0.03 mm (gain 1), 0.12 mm (gain 0.3) against 4.1 mm, the largest
-    # 4 mm where the wheels spin up at the start; clipping switches the wheels all the time, so the
-    # unpredicted acceleration costs more: mean 0.5 mm (gain 1), 1.2 mm (gain 0.3) against 2.7 mm,
-    # the largest 5.7 against 5.5 mm; there only the parity is asserted)
+    # (measured with the lateral law of examples/tuned.json, time scaling: mean 0.07 to 0.10 mm
+    # (gain 1), 0.47 to 0.50 mm (gain 0.3: it trusts each pose less) against 3.9 to 8.7 mm; the
+    # largest 2.9 to 3.8 mm (gain 1), 5.0 to 5.7 mm (gain 0.3) against 9.6 to 15.6 mm, where the
+    # wheels spin up at the start; clipping switches the wheels all the time, so the unpredicted
+    # acceleration costs more: mean 0.31 mm (gain 1), 1.68 mm (gain 0.3) against 3.1 mm, the
+    # largest 6.0 and 10.3 against 10.0 mm; there only the parity is asserted)
     if saturation == "time_scale":
-        assert np.mean(err) < 0.05 * np.mean(held) and np.max(err) < 0.5 * np.max(held)
+        mean_bound, max_bound = (0.05, 0.5) if gain == 1.0 else (0.2, 0.6)
+        assert np.mean(err) < mean_bound * np.mean(held) and np.max(err) < max_bound * np.max(held)
 
 
 def test_law_heading_known_answers():

@@ -222,9 +222,14 @@ def test_targets_check():
     assert targets_met([{**row, "converged": 31}], BURGER) == {"ideal": False}
     assert targets_met([{**row, "max_u1": 0.23}], BURGER) == {"ideal": False}
     assert targets_met(
-        [{**row, "model": "field", "median_t_conv": 8.9, "worst_t_conv": 10.9}], BURGER
+        [{**row, "model": "field", "median_t_conv": 5.99, "worst_t_conv": 7.49}], BURGER
     ) == {"field": True}
-    assert targets_met([{**row, "model": "field", "median_t_conv": 9.1}], BURGER) == {"field": False}
+    assert targets_met([{**row, "model": "field", "median_t_conv": 6.01, "worst_t_conv": 7.49}], BURGER) == {
+        "field": False
+    }
+    assert targets_met([{**row, "model": "field", "median_t_conv": 5.99, "worst_t_conv": 7.51}], BURGER) == {
+        "field": False
+    }
     assert targets_met([{**row, "model": "profile"}], BURGER) == {}  # no target for the bare profile
 
 

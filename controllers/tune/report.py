@@ -30,8 +30,10 @@ from .space import Configs
 
 REPORT_HORIZON = 60.0  # s
 
-# Targets on the start set (s), per model: every start converges; median and worst bounds.
-TARGETS = {"ideal": {"median": 8.0, "worst": 12.0}, "field": {"median": 9.0, "worst": 11.0}}
+# Targets on the start set (s), per model: every start converges; median and worst bounds. The
+# field's are those of the issue "Closed loop near the physical limit" (docs/tune.md, "Targets"):
+# 1.5 and 1.65 times the ring32 reference under burger (3.97 / 4.57 s)
+TARGETS = {"ideal": {"median": 8.0, "worst": 12.0}, "field": {"median": 6.0, "worst": 7.5}}
 
 # The polar baselines (docs/math.md section 6), each on the same starts and profile
 BASELINES: dict[str, tuple[str, object]] = {

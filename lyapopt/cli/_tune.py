@@ -27,12 +27,15 @@ from ._common import (
 DEFAULT_HEADING_MARGIN = 0.5  # rad (docs/tune.md, "The heading margin")
 DEFAULT_ESTIMATOR_GAIN = 1.0  # trust every pose (docs/tune.md, "The pose estimate")
 DEFAULT_SOFTENING = 0.01  # of the oscillation amplitude (docs/tune.md, "The softened amplitude")
+DEFAULT_KAPPA_MAX = 40.0  # of tune; optimize-V keeps 16 (docs/tune.md, "Search space")
 
 HELP = """\
-Search a full positive-definite quadratic V (largest eigenvalue 1, eigenvalue ratio <= kappa_max)
-together with gamma, k1 (k2 = 4 / k1), eps = 2 pi / omega and the closed-loop mode for robust
-closed-loop convergence from a start set, with CMA-ES within a wall-clock budget, under a robot
-profile (default burger: the TurtleBot3's firmware path, docs/robot-profile.md). Every
+Search V (default the lateral family, x^T P x + c (x2 cos x3 - x1 sin x3)^2; --family quadratic
+for x^T P x; P's largest eigenvalue 1, V's ratio kappa <= kappa_max) together with gamma, k1
+(k2 = 4 / k1), eps = 2 pi / omega and the closed-loop mode for robust closed-loop convergence from
+a start set, with CMA-ES within a wall-clock budget, under a robot profile (default burger: the
+TurtleBot3's firmware path, docs/robot-profile.md), by default in the field (10 ms command
+latency, 1 mm pose noise, poses at 20 Hz, which the controller is not told). Every
 configuration is simulated from every start (and, with --realism, under a fixed set of samples
 around the profile's pose and latency fields); its objective is a robust statistic of the effective times to the tolerance (a run that
 does not converge within the objective horizon T counts T (1 + log10 d), d its final error in
@@ -82,7 +85,12 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--dt-ctrl", default="0.002", help="controller period, s, in [0.0001, 0.01] (default 0.002)"
     )
-    p.add_argument("--kappa-max", default="16", help="bound on the eigenvalue ratio of P, > 1 (default 16)")
+    p.add_argument(
+        "--kappa-max",
+        default=str(DEFAULT_KAPPA_MAX),
+        help=f"bound on kappa(V), the ratio of max to min V / ||x||^2 (for quadratic V the eigenvalue ratio "
+        f"of P), > 1 (default {DEFAULT_KAPPA_MAX:g}: the lateral term raises kappa; docs/tune.md)",
+    )
     p.add_argument(
         "--saturation",
         choices=SATURATIONS,
@@ -100,18 +108,19 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--family",
-        choices=("quadratic", "lateral"),
-        default="quadratic",
-        help="V searched with the gains: quadratic x^T P x (default), or lateral, x^T P x plus c times the "
-        "squared offset across the heading, c bounded so that the ratio stays within --kappa-max "
+        choices=("lateral", "quadratic"),
+        default="lateral",
+        help="V searched with the gains: lateral (default), x^T P x plus c times the squared offset across "
+        "the heading, c bounded so that kappa(V) stays within --kappa-max, or quadratic x^T P x "
         "(docs/math.md section 4, docs/tune.md)",
     )
     p.add_argument(
         "--score-under",
         choices=("both", "profile", "field"),
-        default="both",
+        default="field",
         help="robots of the objective: the profile as given, the profile in the field (10 ms command "
-        "latency, 1 mm pose noise, poses at 20 Hz), or both pooled (default)",
+        "latency, 1 mm pose noise, poses at 20 Hz; the default), or both pooled; the V file records the "
+        "profile as given, which the robot node predicts with",
     )
     p.add_argument(
         "--realism",
