@@ -368,3 +368,23 @@ def test_lateral_space_keeps_the_measured_ratio_within_kappa_max():
         assert h[-1] / h[0] * (1 - 1e-9) <= m["kappa"] <= (1 + params["c"]) / lam[i].min() * (1 + 1e-9)
     z0 = space.encode(gamma=2.5, k1=0.5, eps=0.37, lateral_fraction=0.1)
     assert space.decode(z0, "continuous").v_params["c"][0] == pytest.approx(0.1 * 15.0)
+
+
+def test_evaluate_scores_a_lateral_point_with_its_c_and_refuses_a_family_that_would_drop_it():
+    """A point of Space(lateral=True) is scored with the lateral V by default (the same values as
+    family=LATERAL, not those of the quadratic part); naming a family whose parameters differ is
+    an error, not a silent loss of c."""
+    from lyapopt.candidates import LATERAL, QUADRATIC
+    from lyapopt.errors import InputError
+
+    space = Space(kappa_max=40.0, dt_ctrl=0.002, block=5, lateral=True)
+    z = space.encode(gamma=30.0, k1=0.5, eps=1.5, lateral_fraction=0.8)
+    configs = space.decode(z, "continuous")
+    objective = Objective(starts=np.array([[0.5, 0.5, 1.5], [-0.4, 0.3, 0.0]]), horizon=4.0)
+    inferred = evaluate(objective, configs, "continuous")
+    named = evaluate(objective, configs, "continuous", family=LATERAL)
+    np.testing.assert_array_equal(inferred.t_eff, named.t_eff)
+    quadratic_part = configs._replace(v_params={k: v for k, v in configs.v_params.items() if k != "c"})
+    assert not np.array_equal(evaluate(objective, quadratic_part, "continuous").t_eff, named.t_eff)
+    with pytest.raises(InputError, match="not those of family quadratic"):
+        evaluate(objective, configs, "continuous", family=QUADRATIC)

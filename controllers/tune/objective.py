@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lyapopt.candidates import QUADRATIC
+from lyapopt.candidates import LATERAL, QUADRATIC
 from lyapopt.errors import InputError
 
 from ..laws import GradientGains
@@ -184,10 +184,20 @@ class Evaluation:
 
 
 def evaluate(
-    objective: Objective, configs: Configs, mode: str, horizon: float | None = None, family=QUADRATIC
+    objective: Objective, configs: Configs, mode: str, horizon: float | None = None, family=None
 ) -> Evaluation:
     """Simulate every configuration from every start under every robot of the objective (one
-    simulator call per robot, sharded over all devices) and score it."""
+    simulator call per robot, sharded over all devices) and score it. ``family``: the V of the
+    configurations' parameters; None: the family of ``Space.decode``'s, ``lateral`` where they
+    hold c, else ``quadratic``. Parameters that are not the family's are an error (a lateral
+    point scored as a quadratic would silently lose its c)."""
+    if family is None:
+        family = LATERAL if "c" in configs.v_params else QUADRATIC
+    if set(configs.v_params) != set(family.param_names):
+        raise InputError(
+            f"evaluate: parameters {', '.join(sorted(configs.v_params))} are not those of family "
+            f"{family.name} ({', '.join(family.param_names)})"
+        )
     count = len(configs.gamma)
     n = len(objective.starts)
     x0 = np.tile(objective.starts, (count, 1))
