@@ -1,6 +1,6 @@
 """Gradient descent on a smooth surrogate against CMA-ES, at equal wall time, on the default tune
-objective (ring32, burger and burger in the field pooled, time scaling, heading margin 0.5, T = 25
-s, continuous mode), both from tune's starting point. The last line is one JSON object.
+objective (``lyapopt tune``'s defaults: ring32, the lateral V, burger in the field, time scaling,
+heading margin 0.5, T = 25 s, continuous mode), both from tune's starting point. The last line is one JSON object.
 
     python benchmarks/gradient_vs_cma.py [--budget-s 60] [--quick]
 

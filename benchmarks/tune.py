@@ -5,8 +5,8 @@ evaluates one CMA-ES population (16 configurations x ring32, continuous mode, th
 horizon T) with the batch sharded over its devices: closed-loop runs per second after the compile,
 and state-steps per second. It then runs ``controllers.tune.tune`` from the default start and reports
 the wall-clock seconds until the best objective first reaches ``--target``. On the default
-device count it also times one population of the default ``lyapopt tune`` objective (profile and
-field pooled, time scaling, heading margin, pose estimate, softening; T = 25 s) drawn around the
+device count it also times one population of the default ``lyapopt tune`` objective (the lateral
+V in the field, time scaling, heading margin, pose estimate, softening; T = 25 s) drawn around the
 default search's start and around ``examples/tuned.json`` (as late in a search), with the
 simulator's early stop of settled chunks on and off (``Settings.stop_settled``). The last line is
 one JSON object.
@@ -75,7 +75,7 @@ def full_horizon(objective):
 
 
 def default_objective_rates(repeats: int) -> dict:
-    """runs/s of one population (16 x ring32 x 2 robots) of the default tune objective, early stop
+    """runs/s of one population (16 x ring32 x the objective's robots) of the default tune objective, early stop
     on and off, around the search's start point and around examples/tuned.json."""
     import pathlib
 
@@ -174,7 +174,7 @@ def main() -> None:
             f"{n:>7}  {r['runs_per_s']:9.0f}  {r['state_steps_per_s']:13.3g}  {r['generation_s']:7.3f}  "
             f"{tt:>13}  {r['best_objective']:.3f}"
         )
-    print("default tune objective, one population (16 x ring32 x profile and field), runs/s:")
+    print("default tune objective, one population (16 x ring32 x its robots), runs/s:")
     print(f"{'around':>7}  {'converged':>9}  {'early stop':>10}  {'full horizon':>12}  speedup")
     for name, r in rates.items():
         print(

@@ -78,9 +78,10 @@ def test_lateral_adds_c_times_the_squared_offset_across_the_heading(l1, l2, l3, 
 
 
 def test_lateral_gradient_turns_the_unicycle_towards_the_line_through_the_goal():
-    """At x = (0, 0.5, 0.3) the line through the goal is the x2 axis: grad of c e^2 by hand. Its
-    heading component, -2 c e (x1 cos x3 + x2 sin x3), is negative, so u_2 = -gamma dV/dx3 turns the
-    heading up towards +pi/2 (backwards along that line, nearer than -pi/2)."""
+    """At x = (0, 0.5, 0.3) the line through the goal is the x2 axis: the gradient of c e^2 by hand.
+    Its heading component, -2 c e (x1 cos x3 + x2 sin x3), is negative: alone it would turn the
+    heading up towards +pi/2 (backwards along that line, nearer than -pi/2); with the example's
+    P = I and c = 2 the x3^2 term still wins here (the total dV/dx3 is +0.32)."""
     params = {k: jnp.asarray(v) for k, v in (dict(LATERAL.example) | {"c": 2.0}).items()}
     x = jnp.array([0.0, 0.5, 0.3])
     g = np.asarray(jax.grad(LATERAL.V, argnums=1)(params, x)) - np.asarray(jax.grad(QUADRATIC.V, argnums=1)(params, x))

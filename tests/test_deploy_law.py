@@ -190,14 +190,19 @@ def test_the_node_runs_the_lateral_law_update_for_update(margin):
     scale = np.asarray(time_scale(jnp.asarray(u_raw.T), BURGER))
     tau = np.concatenate([[0.0], np.cumsum(0.002 / scale)[:-1]])  # the simulator's recurrence
     law = Law(vf.family.V, vf.params, gains, "continuous", BURGER, 0.005, 0.05, "time_scale", margin)
-    update, state, out = make_update(law), LawState(), []
+    update, state, out, clock = make_update(law), LawState(), [], []
     for k in range(len(t)):
         if k:
             state = state._replace(tau=float(tau[k - 1]), scale=float(scale[k - 1]), t_prev=float(t[k - 1]))
         pose = np.array([x[k, 0], x[k, 1], float(wrap(x[k, 2], np))])
         state, up = update(state, pose, float(t[k]))
         out.append((*up.u_raw, *up.u, up.reached))
-    out = np.array(out)
+        clock.append((state.tau, state.scale))
+    out, clock = np.array(out), np.array(clock)
+    # the node's own step of the recurrence, from the simulator's previous law time and scale
+    np.testing.assert_allclose(clock[:, 0], tau, rtol=0, atol=1e-12)
+    moving = ~out[:, 4].astype(bool) & (np.cumsum(out[:, 4]) == 0)
+    np.testing.assert_allclose(clock[moving, 1], scale[moving], rtol=1e-12)
     assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12 * np.max(np.abs(u_raw))
     np.testing.assert_allclose(np.asarray(applied(out[:, 2:4].T, BURGER)).T, u, rtol=0, atol=1e-12)
     first = np.flatnonzero(out[:, 4])

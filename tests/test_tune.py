@@ -242,7 +242,7 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(family, tmp_path, ca
         [
             "tune",
             "--budget-s",
-            "10",  # two robots (profile and field) to compile before the first generation
+            "10",  # the field robot to compile before the first generation
             "--starts",
             str(starts),
             "--objective-T",
@@ -268,12 +268,14 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(family, tmp_path, ca
     ctrl = vf.controller
     assert vf.family.name == family and ctrl["mode"] == "continuous" and ctrl["period"] == 0.002
     assert ctrl["k1"] * ctrl["k2"] == pytest.approx(4.0)
-    assert vf.constraint["satisfied"] and vf.constraint["kappa"] <= 16.0
+    kappa_max = vf.constraint["kappa_max"]
+    assert kappa_max == {"lateral": 40.0, "quadratic": 16.0}[family]  # tune's default per family
+    assert vf.constraint["satisfied"] and vf.constraint["kappa"] <= kappa_max
     if family == "quadratic":
         assert np.linalg.eigvalsh(np.array(vf.raw["matrix"]))[-1] == pytest.approx(1.0)
-    else:  # P's largest eigenvalue 1, c within the bound that keeps kappa <= 16
+    else:  # P's largest eigenvalue 1, c within the bound that keeps kappa <= kappa_max
         lam = [vf.params[f"l{i}"] for i in (1, 2, 3)]
-        assert max(lam) == pytest.approx(1.0) and 0 < vf.params["c"] <= 16.0 * min(lam) - 1.0 + 1e-12
+        assert max(lam) == pytest.approx(1.0) and 0 < vf.params["c"] <= kappa_max * min(lam) - 1.0 + 1e-9
     report = json.loads((tmp_path / "t.report.json").read_text())
     tuned = [r for r in report["rows"] if r["config"] == "tuned" and r["model"] == "profile"][0]
     assert tuned["converged"] == 1 and tuned["median_t_conv"] < 10.0 and tuned["robot"] == "ideal"

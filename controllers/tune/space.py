@@ -1,6 +1,7 @@
-"""The search space of ``lyapopt tune``: a full quadratic V together with the controller gains.
+"""The search space of ``lyapopt tune``: V (a full quadratic, or the lateral family) together
+with the controller gains.
 
-A point z of the space (shape (D,), D = 9) holds
+A point z of the space (shape (D,), D = 9; 10 with ``lateral``) holds
 
     z = (s1, s2, s3, r1, r2, r3, log gamma, log k1, log eps)
 
@@ -17,7 +18,9 @@ With ``lateral`` the space searches the ``lateral`` family, V = x^T P x + c e^2 
 across the heading (docs/math.md section 4), and z gains a tenth coordinate, log f with f in
 [1e-3, 1]: c = f (kappa_max l_min - 1), the largest c at which the ratio max V / ||x||^2 over
 min V / ||x||^2, at most (1 + c) / l_min, stays within kappa_max. So the regularity constraint holds
-by construction for this family too.
+by construction for this family too, up to the floor of 1e-9 on the factor where l_min sits on its
+own bound 1 / kappa_max (then kappa may exceed kappa_max by 1e-9 relative, within the measured
+constraint's tolerance).
 
 The optimiser works on u in [0, 1]^D, the box of z mapped affinely (``to_unit`` / ``from_unit``), so
 that one step size suits every coordinate.

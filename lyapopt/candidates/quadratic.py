@@ -69,7 +69,7 @@ def lateral_V(params: Params, x: jax.Array) -> jax.Array:
     """V = x^T P x + c (x2 cos x3 - x1 sin x3)^2, P as in :func:`full_matrix`, c > 0 (docs/math.md
     section 4, "Candidate families"): the squared offset across the heading makes the gradient turn
     the unicycle towards the line through the goal, forwards or backwards, wherever it is far from
-    the goal; near the goal the term is of higher order in the heading and x^T P x dominates.
+    the goal; near the goal it adds about c x2^2, and its dependence on the heading is of third order.
     x^T P x <= V <= x^T P x + c (x1^2 + x2^2), so V is positive definite for every c >= 0."""
     return full_V(params, x) + params["c"] * lateral_offset(x) ** 2
 

@@ -1,4 +1,4 @@
-"""``lyapopt tune``: robust closed-loop search over a full quadratic V and the controller gains."""
+"""``lyapopt tune``: robust closed-loop search over V (lateral by default, or a full quadratic) and the controller gains."""
 
 from __future__ import annotations
 
@@ -27,7 +27,8 @@ from ._common import (
 DEFAULT_HEADING_MARGIN = 0.5  # rad (docs/tune.md, "The heading margin")
 DEFAULT_ESTIMATOR_GAIN = 1.0  # trust every pose (docs/tune.md, "The pose estimate")
 DEFAULT_SOFTENING = 0.01  # of the oscillation amplitude (docs/tune.md, "The softened amplitude")
-DEFAULT_KAPPA_MAX = 40.0  # of tune; optimize-V keeps 16 (docs/tune.md, "Search space")
+# per family: the lateral term raises kappa(V); the quadratic keeps optimize-V's 16 (docs/tune.md, "Search space")
+DEFAULT_KAPPA_MAX = {"lateral": 40.0, "quadratic": 16.0}
 
 HELP = """\
 Search V (default the lateral family, x^T P x + c (x2 cos x3 - x1 sin x3)^2; --family quadratic
@@ -87,9 +88,9 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--kappa-max",
-        default=str(DEFAULT_KAPPA_MAX),
-        help=f"bound on kappa(V), the ratio of max to min V / ||x||^2 (for quadratic V the eigenvalue ratio "
-        f"of P), > 1 (default {DEFAULT_KAPPA_MAX:g}: the lateral term raises kappa; docs/tune.md)",
+        default=None,
+        help="bound on kappa(V), the ratio of max to min V / ||x||^2 (for quadratic V the eigenvalue ratio "
+        "of P), > 1 (default: 40 for --family lateral, whose term raises kappa; 16 for quadratic; docs/tune.md)",
     )
     p.add_argument(
         "--saturation",
@@ -157,7 +158,8 @@ def _options(args: argparse.Namespace):
     horizon = _ranged(args.T, "--T", 1.0, 600.0)
     t_obj = _ranged(args.objective_T, "--objective-T", 1.0, horizon)
     dt = _ranged(args.dt_ctrl, "--dt-ctrl", 1e-4, 0.01)
-    kappa = _ranged(args.kappa_max, "--kappa-max", 1.0, 1e6, open_lo=True)
+    kappa_text = str(DEFAULT_KAPPA_MAX[args.family]) if args.kappa_max is None else args.kappa_max
+    kappa = _ranged(kappa_text, "--kappa-max", 1.0, 1e6, open_lo=True)
     weight = _ranged(args.chattering_weight, "--chattering-weight", 0.0, 1e3)
     tol_p = _ranged(args.tol_position, "--tol-position", 0.0, 1.0, open_lo=True)
     tol_h = _ranged(args.tol_heading, "--tol-heading", 0.0, math.pi, open_lo=True)
