@@ -85,6 +85,7 @@ def default_objective_rates(repeats: int) -> dict:
     import numpy as np
 
     from controllers.tune import TuneOptions, evaluate
+    from controllers.tune.space import lateral_fraction
     from lyapopt import vfile
     from lyapopt.cli._tune import default_search
 
@@ -100,9 +101,8 @@ def default_objective_rates(repeats: int) -> dict:
             eps=2 * np.pi / c["omega"],
             eigenvalues=(p["l1"], p["l2"], p["l3"]),
             rotation=(p["r1"], p["r2"], p["r3"]),
-            # the lateral family's c as the fraction of its largest value (controllers/tune/space.py)
             **(
-                {"lateral_fraction": p["c"] / (space.kappa_max * min(p["l1"], p["l2"], p["l3"]) - 1.0)}
+                {"lateral_fraction": lateral_fraction(p["c"], (p["l1"], p["l2"], p["l3"]), space.kappa_max)}
                 if space.lateral
                 else {}
             ),

@@ -32,13 +32,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lyapopt.candidates import LATERAL, QUADRATIC
 from lyapopt.errors import InputError
 
 from ..laws import GradientGains
 from ..profiles import BURGER, RobotProfile
 from ..simulator import Settings, block_for, simulate
-from .space import Configs
+from .space import Configs, decoded_family
 
 
 def field_robot(robot: RobotProfile = BURGER) -> RobotProfile:
@@ -188,11 +187,9 @@ def evaluate(
 ) -> Evaluation:
     """Simulate every configuration from every start under every robot of the objective (one
     simulator call per robot, sharded over all devices) and score it. ``family``: the V of the
-    configurations' parameters; None: the family of ``Space.decode``'s, ``lateral`` where they
-    hold c, else ``quadratic``. Parameters that are not the family's are an error (a lateral
-    point scored as a quadratic would silently lose its c)."""
-    if family is None:
-        family = LATERAL if "c" in configs.v_params else QUADRATIC
+    configurations' parameters; None: ``space.decoded_family`` of them. Parameters that are not
+    the family's are an error (a lateral point scored as a quadratic would silently lose its c)."""
+    family = family or decoded_family(configs.v_params)
     if set(configs.v_params) != set(family.param_names):
         raise InputError(
             f"evaluate: parameters {', '.join(sorted(configs.v_params))} are not those of family "

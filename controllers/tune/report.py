@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from lyapopt import vfile
-from lyapopt.candidates import QUADRATIC, VALPHA
+from lyapopt.candidates import VALPHA
 from lyapopt.jsonsafe import json_safe
 from lyapopt.optimize import measured_constraint
 from lyapopt.problem import Problem
@@ -26,7 +26,7 @@ from ..scoring import controller_section, summarize_runs
 from ..simulator import simulate
 from .objective import Objective, evaluate, field_robot
 from .search import TuneResult
-from .space import Configs
+from .space import Configs, decoded_family
 
 REPORT_HORIZON = 60.0  # s
 
@@ -90,15 +90,14 @@ def report_rows(
     mode: str,
     presets=tuple(PRESETS.values()),
     horizon: float = REPORT_HORIZON,
-    family=QUADRATIC,
 ) -> list[dict]:
-    """Tuned configuration (its V of ``family``), the presets (each with its published tolerance, sampling mode, at the
+    """Tuned configuration (its V of the family its parameters decode to), the presets (each with its published tolerance, sampling mode, at the
     tuning controller period) and the BASELINES (at the tuning tolerance) over ``horizon`` s, under
     each of :func:`models`; one run per start."""
     rows = []
     for model, robot in models(objective.profile).items():
         obj = dataclasses.replace(objective, robots=(robot,))
-        rows.append(_summary("tuned", model, mode, obj, configs, family, horizon))
+        rows.append(_summary("tuned", model, mode, obj, configs, None, horizon))
         for p in presets:
             obj_p = dataclasses.replace(obj, tol_position=p.tol_position, tol_heading=p.tol_heading)
             rows.append(_summary(p.name, model, "sampling", obj_p, preset_configs(p), VALPHA, horizon))
@@ -136,12 +135,12 @@ def document(
     command: list[str],
     search: dict,
     problem: Problem = Problem(),
-    family=QUADRATIC,
 ) -> dict[str, Any]:
-    """The V file of the tuned configuration: its V of ``family`` (quadratic or lateral, P's largest
+    """The V file of the tuned configuration: its V (quadratic or lateral, ``decoded_family``; P's largest
     eigenvalue 1), J_X with its error on ``problem``, the regularity constraint as measured, and the
     ``controller`` section."""
     params = {k: np.asarray(v[0], float) for k, v in result.configs.v_params.items()}
+    family = decoded_family(params)
     est = problem.score(family, {k: v[None] for k, v in params.items()}, progress=False)
     constraint = measured_constraint(family, params, problem.domain, kappa_max)
     provenance = vfile.provenance(command, search.get("seed"))

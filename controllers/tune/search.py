@@ -108,9 +108,9 @@ def _row(gen, seconds, inst: _Instance, ev: Evaluation, best: dict, failed: bool
     }
 
 
-def _evaluate_safely(objective: Objective, configs: Configs, mode: str, family) -> tuple[Evaluation, bool]:
+def _evaluate_safely(objective: Objective, configs: Configs, mode: str) -> tuple[Evaluation, bool]:
     try:
-        return evaluate(objective, configs, mode, family=family), False
+        return evaluate(objective, configs, mode), False
     except FloatingPointError:
         c, n = len(configs.gamma), len(objective.starts) * len(objective.robots)
         full = np.full((c, n), np.inf)
@@ -166,7 +166,7 @@ def tune(
             units = np.array([inst.cma.ask() for _ in range(inst.cma.population_size)])
             zs = space.from_unit(units)
             configs = space.decode(zs, inst.mode)
-            ev, failed = _evaluate_safely(objective, configs, inst.mode, space.family)
+            ev, failed = _evaluate_safely(objective, configs, inst.mode)
             inst.cma.tell(list(zip(units, ev.value)))
             evaluations += len(units)
             i = int(np.argmin(ev.value))

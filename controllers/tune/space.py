@@ -85,9 +85,7 @@ class Space:
     @property
     def family(self):
         """The candidate family the points decode to (``quadratic``, or ``lateral``)."""
-        from lyapopt.candidates import LATERAL, QUADRATIC
-
-        return LATERAL if self.lateral else QUADRATIC
+        return decoded_family({"c": None} if self.lateral else {})
 
     def bounds(self) -> np.ndarray:
         """Lower and upper bounds of z, shape (D, 2)."""
@@ -134,6 +132,28 @@ class Space:
         return np.concatenate([s, np.asarray(rotation, float), np.log([gamma, k1, eps]), tail])
 
 
+def decoded_family(v_params) -> object:
+    """The family of parameters that ``decode`` gave: ``lateral`` where they hold c, else
+    ``quadratic`` (the one rule ``evaluate`` and the report also follow)."""
+    from lyapopt.candidates import LATERAL, QUADRATIC
+
+    return LATERAL if "c" in v_params else QUADRATIC
+
+
+def lateral_c_max(lam_min, kappa_max: float, xp=np):
+    """The largest c of the lateral family whose bound (1 + c) / l_min stays within kappa_max,
+    P's largest eigenvalue being 1. l_min >= 1 / kappa_max, so it is >= 0; floored so that c stays
+    > 0 (the family's domain) where l_min sits on its bound."""
+    return xp.maximum(kappa_max * lam_min - 1.0, 1e-9)
+
+
+def lateral_fraction(c: float, eigenvalues, kappa_max: float) -> float:
+    """f with c = f lateral_c_max(l_min): the coordinate ``encode`` takes for a given c (eigenvalues
+    normalised to a largest of 1)."""
+    lam = np.asarray(eigenvalues, float)
+    return float(c / lateral_c_max(lam.min() / lam.max(), kappa_max))
+
+
 def decode_unrounded(z, kappa_max: float, xp=np) -> tuple[dict, object, object, object]:
     """(V's parameters, gamma, k1, eps) of points z, shape (..., D), eps not yet on its grid; a
     tenth coordinate (``Space.lateral``) adds the lateral family's c. ``xp=jax.numpy`` for the
@@ -142,10 +162,7 @@ def decode_unrounded(z, kappa_max: float, xp=np) -> tuple[dict, object, object, 
     lam = xp.exp(s - xp.max(s, axis=-1, keepdims=True))
     v_params = {f"l{i + 1}": lam[..., i] for i in range(3)} | {f"r{i + 1}": xp.array(z[..., 3 + i]) for i in range(3)}
     if z.shape[-1] > len(NAMES):
-        # (1 + c) / l_min = kappa_max at f = 1; l_min >= 1 / kappa_max, so the difference is >= 0,
-        # floored so that c stays > 0 (the family's domain) where l_min sits on its bound
-        c_max = xp.maximum(kappa_max * xp.min(lam, axis=-1) - 1.0, 1e-9)
-        v_params["c"] = xp.exp(z[..., 9]) * c_max
+        v_params["c"] = xp.exp(z[..., 9]) * lateral_c_max(xp.min(lam, axis=-1), kappa_max, xp)
     return v_params, xp.exp(z[..., 6]), xp.exp(z[..., 7]), xp.exp(z[..., 8])
 
 

@@ -307,11 +307,11 @@ def run(args: argparse.Namespace) -> int:
     full = dataclasses.replace(objective, horizon=horizon)
     if not writer:
         # the report's simulations are sharded too: run them alongside process 0, write nothing
-        report.report_rows(full, result.configs, result.mode, horizon=horizon, family=space.family)
+        report.report_rows(full, result.configs, result.mode, horizon=horizon)
         return 0
     command = args.argv
     search = _search_section(result, objective, opts, args, horizon)
-    vfile_doc = report.document(result, objective, space.kappa_max, command, search, family=space.family)
+    vfile_doc = report.document(result, objective, space.kappa_max, command, search)
     from .. import vfile
 
     vfile.write(paths["out"], vfile_doc)
@@ -320,7 +320,7 @@ def run(args: argparse.Namespace) -> int:
     if result.interrupted:
         print(f"lyapopt: interrupted: wrote the best so far to {paths['out']}", file=sys.stderr)
         return 130
-    rows = report.report_rows(full, result.configs, result.mode, horizon=horizon, family=space.family)
+    rows = report.report_rows(full, result.configs, result.mode, horizon=horizon)
     met = report.targets_met(rows, objective.profile)
     budget_curve = {
         f"{s}": report.best_at(result.history, s) for s in CHECKPOINTS if s <= opts.budget_s * 1.001
