@@ -7,7 +7,10 @@ metrics), in the same run. The last line is one JSON object.
     python benchmarks/simulator.py [--quick] [--batch 4096] [--T 10] [--devices 2]
 
 Runs on one device, and sharded over all devices (``shard=True``; lyapopt gives one CPU device per
-core by default, ``--devices N`` forces N). The JSON headline is float64 over all devices.
+core by default, ``--devices N`` forces N). The JSON headline is float64 over all devices, under
+the published stop rule (stop at once), the step the NumPy reference implements; one more row runs
+the default stop rule (approach limit, believed wheels, predicted rest, braking: docs/math.md
+section 2, "Stopping") to show its cost.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import numpy as np
 import lyapopt
 from controllers import IDEAL, GradientGains, Settings, get_preset, simulate
 from lyapopt.candidates import VALPHA
+from lyapopt.stoprule import IMMEDIATE, StopRule
 
 ROUNDS = 7
 
@@ -65,13 +69,15 @@ def starts(batch: int) -> np.ndarray:
     return np.stack([0.7 * np.cos(ang), 0.7 * np.sin(ang), rng.uniform(-np.pi, np.pi, batch)], 1)
 
 
-def jax_run(batch: int, horizon: float, preset, precision: str = "float64", shard: bool = False):
+def jax_run(batch: int, horizon: float, preset, precision: str = "float64", shard: bool = False, stop=IMMEDIATE):
     """(a compiled call that simulates the batch and waits for it, its controller updates)."""
-    # the ideal box: the NumPy reference below implements the same step (no firmware path)
-    # every block of the horizon, as the NumPy reference runs it (no early stop of settled chunks)
+    # the ideal box and the published stop rule: the NumPy reference below implements the same
+    # step (no firmware path); every block of the horizon, as the NumPy reference runs it (no
+    # early stop of settled chunks)
     settings = Settings(
-        horizon=horizon, tol_position=preset.tol_position, precision=precision, robot=IDEAL, stop_settled=False
-    )
+        horizon=horizon, tol_position=preset.tol_position, precision=precision, robot=IDEAL,
+        stop_settled=False, stop=stop,
+    )  # fmt: skip
     x0 = starts(batch)
     args = dict(
         V=VALPHA.V,
@@ -119,6 +125,8 @@ def main() -> None:
         for shard in ((False, True) if devices > 1 else (False,))
         for precision in ("float64", "float32")
     }
+    best_shard = devices > 1
+    runs["stop rule"] = jax_run(args.batch, horizon, preset, "float64", shard=best_shard, stop=StopRule())
     steps = next(iter(runs.values()))[1]
     np_steps = min(steps, 400)
     x_np = starts(args.batch)
@@ -138,9 +146,12 @@ def main() -> None:
     )
     print(f"{'implementation':<34}{'seconds':>10}{'state-steps/s':>16}{'vs numpy':>10}")
     print(f"{'numpy float64':<34}{t_np:>10.3f}{np_rate:>16.3e}{1.0:>10.2f}   ({np_steps} steps)")
+    rule_rate = rates.pop("stop rule")[1]
     for (shard, precision), (t, rate) in rates.items():
         label = f"jax {precision}{' control' if precision == 'float32' else ''}, {devices if shard else 1} device(s)"
         print(f"{label:<34}{t:>10.3f}{rate:>16.3e}{rate / np_rate:>10.2f}")
+    label = f"jax float64, default stop rule, {devices if best_shard else 1} device(s)"
+    print(f"{label:<34}{args.batch * steps / rule_rate:>10.3f}{rule_rate:>16.3e}{rule_rate / np_rate:>10.2f}")
     scaling = []
     if not args.quick:
         print("scaling (float64):")
@@ -153,7 +164,6 @@ def main() -> None:
                         {"batch": b, "horizon": T, "devices": n, "seconds": t, "steps_per_s": b * s / t}
                     )
                     print(f"  {n} device(s), batch {b:>6}, horizon {T:>5g} s: {t:8.3f} s, {b * s / t:.3e} /s")
-    best_shard = devices > 1
     head, f32 = rates[(best_shard, "float64")][1], rates[(best_shard, "float32")][1]
     print(
         json.dumps(
@@ -164,6 +174,8 @@ def main() -> None:
                 "jax_float32_steps_per_s": f32,
                 "ratio_float32": f32 / np_rate,
                 "jax_one_device_steps_per_s": rates[(False, "float64")][1],
+                "jax_stop_rule_steps_per_s": rule_rate,
+                "stop_rule_cost": 1.0 - rule_rate / head,
                 "devices": devices,
                 "scaling": scaling,
             }

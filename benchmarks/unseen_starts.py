@@ -33,7 +33,7 @@ def main() -> None:
     from controllers.laws import controller_gains
     from controllers.profiles import controller_profile
     from controllers.reference import reference_times
-    from controllers.scoring import summarize_runs
+    from controllers.scoring import stop_summary, summarize_runs
     from controllers.simulator import controller_settings
     from controllers.tune.report import models
     from lyapopt import vfile
@@ -61,11 +61,13 @@ def main() -> None:
         )
         ref = reference_times(starts, robot)["rotate_drive_rotate"]
         row = {"model": model, "robot": robot.name}
-        row.update(summarize_runs(m.t_conv, m.chattering, m.max_u1, m.max_u2, reference=ref))
+        stops = stop_summary(m.t_stop, m.final_error, m.final_heading, c["tol_position"], c["tol_heading"])
+        row.update(summarize_runs(m.t_conv, m.chattering, m.max_u1, m.max_u2, reference=ref, stops=stops))
         rows.append(row)
         print(
             f"{model:8s} {robot.name:14s} {row['converged']:3d}/{row['starts']}  median {row['median_t_conv']:.3f} s  "
-            f"worst {row['worst_t_conv']:.3f} s  ratio median {row['median_ratio']:.3f} worst {row['worst_ratio']:.3f}",
+            f"worst {row['worst_t_conv']:.3f} s  ratio median {row['median_ratio']:.3f} worst {row['worst_ratio']:.3f}  "
+            f"stops inside {100 * row['stops_inside']:.1f} %, worst {1e3 * row['worst_stop_error']:.2f} mm",
             flush=True,
         )
     print(json.dumps(json_safe({"V": args.V, "starts": n, "seed": args.seed, "rows": rows})))

@@ -11,11 +11,29 @@ from .simulator import Settings, simulate
 from .starts import ring_starts as ring_starts
 
 
-def summarize_runs(t_conv, chattering, max_u1, max_u2, reference=None) -> dict:
+def stop_summary(t_stop, final_error, final_heading, tol_position: float, tol_heading: float) -> dict:
+    """Where the runs (arrays over starts) really stop: how many stopped, the share of those whose
+    true resting pose is within the tolerance, the largest true distance to the goal among them
+    (m; inf if none stopped) and the median stop decision time (s)."""
+    t_stop, error, heading = (np.asarray(a, dtype=float) for a in (t_stop, final_error, final_heading))
+    stopped = np.isfinite(t_stop)
+    inside = stopped & (error <= tol_position) & (heading <= tol_heading)
+    count = int(stopped.sum())
+    return {
+        "stopped": count,
+        "stops_inside": float(inside.sum() / count) if count else 0.0,
+        "worst_stop_error": float(error[stopped].max()) if count else float("inf"),
+        "median_t_stop": float(np.median(t_stop)),
+    }
+
+
+def summarize_runs(t_conv, chattering, max_u1, max_u2, reference=None, stops: dict | None = None) -> dict:
     """One candidate's runs (arrays over its starts): converged count, median and worst t_conv
-    (inf when a start does not converge), median chattering, largest applied inputs, and with
-    ``reference`` (the time reference per start, :mod:`controllers.reference`) the median and worst
-    of t_conv / reference. The summary that ``score --closed-loop`` and ``tune``'s report print."""
+    (the true pose within the tolerance for good; inf when a start does not end there), median
+    chattering, largest applied inputs, with ``reference`` (the time reference per start,
+    :mod:`controllers.reference`) the median and worst of t_conv / reference, and ``stops``
+    (:func:`stop_summary`) merged in. The summary that ``score --closed-loop`` and ``tune``'s
+    report print."""
     t = np.asarray(t_conv, dtype=float)
     ratio = {}
     if reference is not None:
@@ -30,13 +48,14 @@ def summarize_runs(t_conv, chattering, max_u1, max_u2, reference=None) -> dict:
         "max_u1": float(np.max(max_u1)),
         "max_u2": float(np.max(max_u2)),
         **ratio,
+        **(stops or {}),
     }
 
 
 def controller_section(gains: GradientGains, settings: Settings) -> dict:
     """The V file's ``controller`` section (docs/vfile.md) of the gradient law with ``gains`` run
     under ``settings``: its mode, period, tolerances, robot profile (by value), saturation,
-    heading margin, estimator gain and the gains' softening."""
+    heading margin, estimator gain, the gains' softening and the stop rule."""
     from lyapopt import vfile
 
     robot = settings.robot
@@ -56,6 +75,7 @@ def controller_section(gains: GradientGains, settings: Settings) -> dict:
         heading_margin=settings.heading_margin,
         estimator_gain=settings.estimator_gain,
         softening=float(gains.softening),
+        stop=settings.stop,
     )
 
 
@@ -68,12 +88,18 @@ def closed_loop_scores(V, params: dict, preset: Preset, settings: Settings, star
     x0 = np.tile(starts, (count, 1))
     gains = GradientGains(preset.gamma, preset.k1, preset.k2, preset.omega)
     m, _ = simulate(settings, x0, V=V, v_params=tiled, gains=gains, shard=True)
-    per = {
-        k: np.asarray(getattr(m, k)).reshape(count, n) for k in ("t_conv", "chattering", "max_u1", "max_u2")
-    }
-    reference = reference_times(starts, settings.robot)["rotate_drive_rotate"]
     keys = ("t_conv", "chattering", "max_u1", "max_u2")
-    return [summarize_runs(*(per[k][c] for k in keys), reference=reference) for c in range(count)]
+    per = {k: np.asarray(v).reshape(count, n) for k, v in m._asdict().items()}
+    reference = reference_times(starts, settings.robot)["rotate_drive_rotate"]
+    tol = (settings.tol_position, settings.tol_heading)
+    return [
+        summarize_runs(
+            *(per[k][c] for k in keys),
+            reference=reference,
+            stops=stop_summary(per["t_stop"][c], per["final_error"][c], per["final_heading"][c], *tol),
+        )
+        for c in range(count)
+    ]
 
 
 def pareto_mask(points: np.ndarray) -> np.ndarray:

@@ -13,7 +13,9 @@ its way and the wheels stand still; the metrics are then those of the full horiz
 
 Sampling mode (pi_eps solutions, docs/math.md section 2): a(x) is evaluated at t_j = j eps and held on
 [j eps, (j+1) eps) while the oscillations run on; continuous mode re-evaluates a at every update.
-Once the pose is within the tolerance the robot holds still for the rest of the run.
+The stop rule (``controllers.stopping``, the node's too) decides when the controller stops and
+brakes the robot to rest; the metrics say where the robot really rests and since when its true
+pose is within the tolerance.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import numpy as np
 from lyapopt import require_x64
 from lyapopt.errors import InputError
 from lyapopt.oscillation import SATURATIONS
+from lyapopt.stoprule import StopRule, check_stop_rule
 from lyapopt.validate import number_in
 
 from .estimator import ahead, check_gain, corrected, latency_updates, predicted_pose
@@ -50,6 +53,14 @@ from .laws import (
 )
 from .profiles import BURGER, RobotProfile
 from .robot import drive, max_turn_rate, published, time_scale, unicycle_step_carried
+from .stopping import (
+    approach_scale,
+    believed_motion,
+    believed_wheels,
+    braking_command,
+    controller_stop,
+    stop_due,
+)
 
 CONTROLLERS = ("gradient", "astolfi", "aicardi")
 MODES = ("sampling", "continuous")
@@ -83,6 +94,7 @@ class Settings:
     estimator_model: RobotProfile | None = None  # the profile the estimator predicts with (None: ``robot``)
     tol_position: float = 0.005  # m
     tol_heading: float = 0.05  # rad
+    stop: StopRule = StopRule()  # when the controller stops and how it brakes (controllers.stopping)
     block: int = 20  # controller updates per scan block (= logging interval)
     log: bool = False  # return one trajectory sample per block
     precision: str = "float64"  # of the control law and the step increments (the state is float64)
@@ -142,6 +154,7 @@ class Settings:
                 RoundedToPeriod,
                 stacklevel=3,
             )
+        check_stop_rule(self.stop, self.tol_position, self.tol_heading, "stop")
         if not isinstance(self.stop_settled, bool):
             raise InputError(f"stop_settled must be True or False, got {self.stop_settled!r}")
         for name in ("block", "chunk"):
@@ -189,6 +202,7 @@ def controller_settings(controller: dict[str, Any], robot: RobotProfile, horizon
         estimator_gain=c.get("estimator_gain") if continuous else None,
         tol_position=c["tol_position"],
         tol_heading=c["tol_heading"],
+        stop=controller_stop(c),
         block=block_for(c["period"]),
     )
     if "estimator_model" not in overrides:
@@ -200,13 +214,19 @@ def controller_settings(controller: dict[str, Any], robot: RobotProfile, horizon
 
 
 class Metrics(NamedTuple):
-    """Per run. t_conv: first time within the tolerance (inf if never), s. final_error: distance
-    to the goal at the end, m; final_heading: |x3| at the end modulo whole turns, rad. path_length: integral of
-    |u_1|, m. effort: integral of u_1^2 + u_2^2. chattering: total variation of the applied u_1
-    per second of motion, m/s^2. max_u1, max_u2: largest applied |u|. saturated_fraction: share of
-    the updates before convergence where saturation changed the command."""
+    """Per run. t_conv: the time from which the true pose is within the tolerance for good, the run
+    having stopped there (inf if it ends outside or never stops), s. t_stop: the controller's stop
+    decision (inf if never), s. t_rest: the time the robot comes to rest after the stop (the end of
+    its last motion), s. final_error: true distance to the goal at the end (at rest once stopped:
+    after the commands in flight and the wheels' run-down), m; final_heading: |x3| at the end
+    modulo whole turns, rad. path_length: integral of |u_1|, m. effort: integral of u_1^2 + u_2^2.
+    chattering: total variation of the applied u_1 per second of motion, m/s^2. max_u1, max_u2:
+    largest applied |u|. saturated_fraction: share of the updates before the stop where
+    saturation changed the command."""
 
     t_conv: jax.Array
+    t_stop: jax.Array
+    t_rest: jax.Array
     final_error: jax.Array
     final_heading: jax.Array
     path_length: jax.Array
@@ -234,7 +254,9 @@ class _State(NamedTuple):
     tau: jax.Array  # (B,) the law's own time (time_scale saturation; else unused)
     k: jax.Array  # () update index, shared by the batch
     done: jax.Array  # (B,)
-    t_conv: jax.Array
+    t_stop: jax.Array
+    t_in: jax.Array  # (B,) since when the true pose has been within the tolerance (inf: outside)
+    t_rest: jax.Array  # (B,) the end of the last update in which the robot moved
     path: jax.Array
     effort: jax.Array
     tv: jax.Array
@@ -249,6 +271,7 @@ class _State(NamedTuple):
     history: jax.Array  # (pose latency of the estimator's model, 3, B): its poses of the last updates
     cmd_buf: jax.Array  # (max(command delay, the model's command + pose delays) + 1, 2, B): published commands
     wheels: jax.Array  # (2, B) wheel speeds (right, left), m/s (wheel acceleration)
+    believed: jax.Array  # (2, B) the wheel speeds the stop rule believes (controllers.stopping)
     key: jax.Array  # (B, 2) one PRNG key per run
 
 
@@ -268,6 +291,7 @@ class _Step(NamedTuple):
     cmd_buf: jax.Array
     wheels: jax.Array
     tau: jax.Array
+    believed: jax.Array
 
 
 # the fields a block hands to its updates and takes back (the rest of _Step restarts per block)
@@ -323,6 +347,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
     estimating = settings.estimator_gain is not None
     # the estimator knows its robot only through its model: the node's V-file profile, not the plant
     model = settings.estimator_model or robot
+    stop = settings.stop
     n_model = settings.delay_steps(model.command_latency) if estimating else 0
     # a pose measures the robot m_pose updates back (the model's pose latency): the estimate of then
     # is corrected and carried through the commands that have acted since
@@ -379,27 +404,33 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             heading = law_heading(x_meas[2], s.heading, settings.heading_margin)
             x_meas = x_meas.at[2].set(heading)
             s = s._replace(heading=heading)
-        return s, x_meas.astype(dtype)
+        return s, x_meas.astype(dtype), fresh
 
     def step_fn(a: jax.Array, amp: jax.Array):
         """One controller update; a and amp are held over the block (sampling mode)."""
 
         def step(s: _Step, noise):
             t = s.k * h
-            s, x_meas = observe(s, noise)
-            hit = reached(x_meas, settings.tol_position, settings.tol_heading)
+            s, x_meas, fresh = observe(s, noise)
+            believed = believed_motion(s.believed, model.separation)
+            tol = (settings.tol_position, settings.tol_heading)
+            hit = stop_due(x_meas, believed, fresh, stop, *tol, model.separation)
             newly = hit & ~s.done
             done = s.done | hit
             u_law = combine(a, amp, s.phase) if sampling else command(x_meas, s.tau if scaled else t)
             u_raw = jnp.where(done, 0.0, u_law)
+            # the approach limit: the law slowed so that the robot arrives at a speed it stops from
+            approach = approach_scale(u_raw, x_meas, stop, model.separation)
             if scaled:
                 # the law's time runs 1 / s as fast while its command exceeds the limits by s: the
                 # robot follows the unsaturated law's path, slower, instead of a clipped one
-                scale = time_scale(u_raw, robot)
+                scale = jnp.maximum(time_scale(u_raw, robot), approach)
                 u_sat = published(u_raw / scale, robot)
                 tau = s.tau + h / scale
             else:
-                u_sat, tau = published(u_raw, robot), s.tau
+                u_sat, tau = published(u_raw / approach, robot), s.tau
+            if not stop.immediate:  # stopped: the braking ramp down from the believed motion
+                u_sat = jnp.where(done, braking_command(believed, stop, model.separation, h), u_sat)
             if n_buf > 1:
                 cmd_buf = s.cmd_buf.at[s.k % n_buf].set(u_sat)
                 u_arrived = cmd_buf[(s.k - n_cmd) % n_buf] if n_cmd else u_sat
@@ -416,9 +447,16 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             x, cs = unicycle_step_carried(s.x, s.cs, u, h, series)
             phase = rotate(s.phase, step_rotation) if gradient else s.phase
             clipped = (u_sat[0] != u_raw[0]) | (u_sat[1] != u_raw[1])
-            # per-update flags for the block's metrics: 1 saturated, 2 moving, 4 newly converged
+            inside = reached(s.x, *tol)
+            moved = (u[0] != 0) | (u[1] != 0)
+            # per-update flags for the block's metrics: 1 saturated, 2 running, 4 newly stopped,
+            # 8 the true pose within the tolerance at the update's start, 16 the robot moved
             flags = (
-                (clipped & ~done).astype(jnp.int8) + 2 * (~done).astype(jnp.int8) + 4 * newly.astype(jnp.int8)
+                (clipped & ~done).astype(jnp.int8)
+                + 2 * (~done).astype(jnp.int8)
+                + 4 * newly.astype(jnp.int8)
+                + 8 * inside.astype(jnp.int8)
+                + 16 * moved.astype(jnp.int8)
             )
             new = s._replace(
                 x=x,
@@ -430,6 +468,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
                 wheels=wheels if accelerating else s.wheels,
                 tau=tau,
                 estimate=estimate,
+                believed=believed_wheels(s.believed, u_sat, stop, model.separation, h),
             )
             return new, (u, flags, u_raw) if settings.log else (u, flags)
 
@@ -465,10 +504,22 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         newly = (flags & 4) > 0
         first_hit = jnp.argmax(newly, axis=0)
         u1 = u[:, 0]
+        n_block = flags.shape[0]
+        # the last update of the block at which the true pose was outside (the robot moved), if any
+        outside, moved = (flags & 8) == 0, (flags & 16) > 0
+        last_out = n_block - 1 - jnp.argmax(outside[::-1], axis=0)
+        last_moved = n_block - 1 - jnp.argmax(moved[::-1], axis=0)
+        t_in = jnp.where(
+            jnp.any(outside, axis=0),
+            jnp.where(outside[-1], jnp.inf, t0 + (last_out + 1) * h),
+            jnp.minimum(s.t_in, t0),
+        )
         s = s._replace(
             a=a,
             **{f: getattr(loop, f) for f in _CARRIED},
-            t_conv=jnp.where(jnp.any(newly, axis=0), t0 + first_hit * h, s.t_conv),
+            t_stop=jnp.where(jnp.any(newly, axis=0), t0 + first_hit * h, s.t_stop),
+            t_in=t_in,
+            t_rest=jnp.where(jnp.any(moved, axis=0), t0 + (last_moved + 1) * h, s.t_rest),
             path=s.path + jnp.sum(jnp.abs(u1), axis=0) * h,
             effort=s.effort + jnp.sum(u[:, 0] ** 2 + u[:, 1] ** 2, axis=0) * h,
             tv=s.tv + jnp.abs(u1[0] - s.u_prev[0]) + jnp.sum(jnp.abs(jnp.diff(u1, axis=0)), axis=0),
@@ -487,7 +538,9 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         tau=jnp.zeros((batch,), x0.dtype),
         k=jnp.zeros((), jnp.int32),
         done=jnp.zeros((batch,), bool),
-        t_conv=jnp.full((batch,), jnp.inf, x0.dtype),
+        t_stop=jnp.full((batch,), jnp.inf, x0.dtype),
+        t_in=jnp.full((batch,), jnp.inf, x0.dtype),
+        t_rest=zero,
         path=zero,
         effort=zero,
         tv=zero,
@@ -502,6 +555,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         history=jnp.zeros((m_pose, 3, batch), dtype),  # each slot is written before it is read
         cmd_buf=jnp.zeros((n_buf, 2, batch), dtype),
         wheels=jnp.zeros((2, batch), dtype),
+        believed=jnp.zeros((2, batch), dtype),
         key=key,
     )
     if settings.log or not settings.stop_settled:
@@ -511,13 +565,17 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         # stopped, no command is on its way and the wheels stand still (x, and so every metric, is
         # then fixed: the result equals the full horizon's bit for bit, tested)
         def moving(s: _State):
-            settled = jnp.all(s.done) & jnp.all(s.cmd_buf == 0) & jnp.all(s.wheels == 0)
+            still = jnp.all(s.cmd_buf == 0) & jnp.all(s.wheels == 0) & jnp.all(s.believed == 0)
+            settled = jnp.all(s.done) & still
             return (s.k < settings.steps) & ~settled
 
         s, traj = jax.lax.while_loop(moving, lambda s: block(s, None)[0], init), None
     active_time = jnp.maximum(s.active * h, h)
+    at_rest = s.done & reached(s.x, settings.tol_position, settings.tol_heading)
     metrics = Metrics(
-        t_conv=s.t_conv,
+        t_conv=jnp.where(at_rest, s.t_in, jnp.inf),
+        t_stop=s.t_stop,
+        t_rest=jnp.where(s.done, s.t_rest, jnp.inf),
         final_error=jnp.hypot(s.x[0], s.x[1]),
         final_heading=jnp.abs(nearest_turn(s.x[2])),  # modulo whole turns, as the stopping rule
         path_length=s.path,

@@ -63,7 +63,9 @@ class Accumulator(NamedTuple):
     saturated: int = 0
     active_updates: int = 0
     active_time: float = 0.0
-    t_conv: float = math.inf
+    t_stop: float = math.inf  # the first update with status reached: the stop decision
+    t_in: float = math.inf  # since when the logged pose has been within the tolerance (inf: outside)
+    t_rest: float = 0.0  # the end of the last update whose command moved the robot
 
 
 def accumulate(
@@ -73,11 +75,13 @@ def accumulate(
     u: tuple[float, float],
     status: str,
     u_applied: tuple[float, float] | None = None,
+    inside: bool | None = None,
 ) -> Accumulator:
     """Add one update at time t (s): the previous command held on [t_prev, t), then this one.
     ``u`` is the published command (saturation: u != u_raw); the motion metrics (path, effort,
     chattering, largest inputs) use ``u_applied``, the motion the robot profile predicts for it
-    (default u), as the simulator's metrics use the applied motion."""
+    (default u), as the simulator's metrics use the applied motion. ``inside``: whether the logged
+    pose of this update is within the tolerance (:func:`within`; None: not known, t_conv stays inf)."""
     applied = u if u_applied is None else u_applied
     path, effort, active_time = acc.path, acc.effort, acc.active_time
     if not math.isnan(acc.t_prev):
@@ -99,16 +103,29 @@ def accumulate(
         saturated=acc.saturated + saturated,
         active_updates=acc.active_updates + moving,
         active_time=active_time,
-        t_conv=t if status == "reached" and math.isinf(acc.t_conv) else acc.t_conv,
+        t_stop=t if status == "reached" and math.isinf(acc.t_stop) else acc.t_stop,
+        t_in=(acc.t_in if math.isfinite(acc.t_in) else t) if inside else math.inf,
+        t_rest=t if acc.u_prev != (0.0, 0.0) and not math.isnan(acc.t_prev) else acc.t_rest,
     )
 
 
+def within(x: tuple[float, float, float], tol_position: float, tol_heading: float) -> bool:
+    """``controllers.laws.reached`` in plain floats (the node logs it at every update)."""
+    return math.hypot(x[0], x[1]) <= tol_position and abs(math.remainder(x[2], 2 * math.pi)) <= tol_heading
+
+
 def summarize(acc: Accumulator, t_end: float, x_end: tuple[float, float, float]) -> dict[str, float]:
-    """The Metrics fields (t_conv, final_error, final_heading, path_length, effort, chattering,
-    max_u1, max_u2, saturated_fraction), the last command held until t_end, x_end the last state."""
+    """The Metrics fields (t_conv, t_stop, t_rest, final_error, final_heading, path_length, effort,
+    chattering, max_u1, max_u2, saturated_fraction), the last command held until t_end, x_end the
+    last state. t_conv: since when the logged pose has been within the tolerance, if the run stopped
+    and ends there (inf otherwise, and where the rows did not say whether it was inside); t_rest:
+    the end of the last motion after the stop."""
     closed = accumulate(acc, t_end, acc.u_prev, acc.u_prev, "end") if not math.isnan(acc.t_prev) else acc
+    stopped = math.isfinite(acc.t_stop)
     return {
-        "t_conv": acc.t_conv,
+        "t_conv": acc.t_in if stopped else math.inf,
+        "t_stop": acc.t_stop,
+        "t_rest": acc.t_rest if stopped else math.inf,
         "final_error": math.hypot(x_end[0], x_end[1]),
         "final_heading": abs(x_end[2]),
         "path_length": closed.path,
@@ -128,13 +145,16 @@ def metrics_of(
     t_end: float,
     x_end,
     u_applied: np.ndarray | None = None,
+    inside: np.ndarray | None = None,
 ) -> dict[str, float]:
     """``summarize`` over arrays of logged updates (t (N,), u_raw (N, 2), u (N, 2), status (N,),
-    and optionally the applied motion u_applied (N, 2): see :func:`accumulate`)."""
+    and optionally the applied motion u_applied (N, 2) and whether each pose is within the
+    tolerance, inside (N,): see :func:`accumulate`)."""
     acc = Accumulator()
     applied = u if u_applied is None else u_applied
     for k in range(len(t)):
-        acc = accumulate(acc, float(t[k]), tuple(u_raw[k]), tuple(u[k]), str(status[k]), tuple(applied[k]))
+        ins = None if inside is None else bool(inside[k])
+        acc = accumulate(acc, float(t[k]), tuple(u_raw[k]), tuple(u[k]), str(status[k]), tuple(applied[k]), ins)
     return summarize(acc, float(t_end), tuple(float(v) for v in x_end))
 
 

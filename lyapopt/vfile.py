@@ -28,6 +28,7 @@ from .jsonsafe import read_json
 from .oscillation import SATURATIONS, check_estimator_gain, check_k1_k2, check_softening
 from .problem import Problem
 from .quadrature import parse_rule
+from .stoprule import StopRule, stop_rule_from_json, stop_rule_json
 from .systems import get_system
 from .validate import number_in
 
@@ -68,7 +69,7 @@ CONTROLLER_KEYS = (
     "tol_heading",
 )
 # the robot profile it was tuned or scored under (docs/robot-profile.md), and how the law saturates
-OPTIONAL_CONTROLLER_KEYS = ("robot", "saturation", "heading_margin", "estimator_gain", "softening")
+OPTIONAL_CONTROLLER_KEYS = ("robot", "saturation", "heading_margin", "estimator_gain", "softening", "stop")
 ROBOT_SCHEMA = "lyapopt.robot/1"
 
 
@@ -89,12 +90,14 @@ def controller_section(
     heading_margin: float = math.inf,
     estimator_gain: float | None = None,
     softening: float = 0.0,
+    stop: StopRule | None = None,
 ) -> dict[str, Any]:
     """The ``controller`` object of a V file: the gradient-flow law (docs/math.md section 2) with its
     gains, closed-loop mode, controller period (s), input bounds and stopping tolerances, and the
     robot profile (its JSON object) it was tuned or scored under, and the heading margin of the law
     (docs/math.md section 2; written only when finite: absent means the heading unwound), and the
-    pose estimator's gain (docs/math.md section 2, "The pose estimate"; absent: no estimator).
+    pose estimator's gain (docs/math.md section 2, "The pose estimate"; absent: no estimator), and
+    the stop rule (docs/math.md section 2, "Stopping"; None: the default rule, written out).
     Validated on the way out, so a written file always loads."""
     doc = {
         "law": "gradient",
@@ -119,6 +122,7 @@ def controller_section(
         doc["estimator_gain"] = float(estimator_gain)
     if softening:
         doc["softening"] = float(softening)
+    doc["stop"] = stop_rule_json(StopRule() if stop is None else stop)
     return parse_controller(doc)
 
 
@@ -187,6 +191,11 @@ def parse_controller(d: Any) -> dict[str, Any]:
         result["estimator_gain"] = gain
     if "softening" in d:
         result["softening"] = check_softening(d["softening"], "field 'controller.softening'", VFileError)
+    if "stop" in d:
+        rule = stop_rule_from_json(
+            d["stop"], result["tol_position"], result["tol_heading"], "field 'controller.stop'", VFileError
+        )
+        result["stop"] = stop_rule_json(rule)
     return result
 
 

@@ -153,7 +153,7 @@ def test_the_node_sees_the_simulator_heading_through_pi(margin):
     assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12 * np.max(np.abs(u_raw))
     np.testing.assert_allclose(np.asarray(applied(out[:, 2:4].T, BURGER)).T, u, rtol=0, atol=1e-12)
     first = np.flatnonzero(out[:, 4])
-    assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_conv[0]), abs=1e-12)
+    assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_stop[0]), abs=1e-12)
 
 
 @pytest.mark.parametrize("margin", [math.inf, 0.5])
@@ -206,7 +206,7 @@ def test_the_node_runs_the_lateral_law_update_for_update(margin):
     assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12 * np.max(np.abs(u_raw))
     np.testing.assert_allclose(np.asarray(applied(out[:, 2:4].T, BURGER)).T, u, rtol=0, atol=1e-12)
     first = np.flatnonzero(out[:, 4])
-    assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_conv[0]), abs=1e-12)
+    assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_stop[0]), abs=1e-12)
 
 
 def _tuned_law_doc():
@@ -267,7 +267,7 @@ def test_the_node_estimator_runs_the_simulator_estimator(gain, latency, saturati
     np.testing.assert_allclose(np.asarray(motion), u, rtol=0, atol=1e-12)
     first = np.flatnonzero(out[:, 4])
     if converged:
-        assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_conv[0]), abs=1e-12)
+        assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_stop[0]), abs=1e-12)
     else:
         first = [len(t)]
     # the law's pose against the true pose when its command arrives (n updates on), while moving:
@@ -312,14 +312,17 @@ def test_law_heading_known_answers():
 
 
 def test_node_stops_where_the_simulator_stops():
-    """P3 in sampling mode to convergence at 2 ms: the node reaches the tolerance at the same update,
-    then holds zero; every command equal to 1e-12."""
+    """P3 in sampling mode to convergence at 2 ms under the default stop rule: the node decides to
+    stop at the simulator's update, then publishes the braking ramp (the faster wheel a h slower
+    each update) down to zero and holds zero; every command equal to 1e-12."""
     m, t, x, u_raw, u, _ = _simulated("P3", "sampling", 2e-3, 50.0)
     out = _replay(_law("P3", "sampling"), t, x)
     first = np.flatnonzero(out[:, 4])
-    assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_conv[0]), abs=1e-12)
-    assert 45.0 < t[first[0]] < 47.0
-    assert np.all(out[first[0] :, 0:4] == 0.0)
+    assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_stop[0]), abs=1e-12)
+    assert 40.0 < t[first[0]] < 50.0
+    assert np.all(out[first[0] :, 0:2] == 0.0)  # the law is off
+    wheel = np.abs(out[first[0] :, 2]) + 0.08 * np.abs(out[first[0] :, 3])
+    assert np.all(np.diff(wheel) <= 1e-15) and np.all(wheel[np.flatnonzero(wheel == 0)[0] :] == 0)
     assert np.max(np.abs(out[:, 2:4] - u)) <= 1e-12
 
 
@@ -344,8 +347,10 @@ def test_trial_metrics_equal_the_simulator_metrics():
     """The node's JSON summary uses the simulator's definitions: over the simulator's own updates
     the accumulator reproduces its Metrics."""
     m, t, x, u_raw, u, x_end = _simulated("P3", "sampling", 2e-3, 50.0)
-    status = np.where(t >= float(m.t_conv[0]), "reached", "run")
-    got = trial.metrics_of(t, u_raw, u, status, len(t) * 2e-3, x_end)
+    status = np.where(t >= float(m.t_stop[0]), "reached", "run")
+    p = get_preset("P3")
+    inside = np.array([trial.within(tuple(xi), p.tol_position, p.tol_heading) for xi in x])
+    got = trial.metrics_of(t, u_raw, u, status, len(t) * 2e-3, x_end, inside=inside)
     assert set(got) >= set(m._fields)
     for name in m._fields:
         want = float(np.asarray(getattr(m, name))[0])

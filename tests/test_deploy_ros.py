@@ -107,7 +107,7 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
         assert robot.stop(signal.SIGINT) == 0, robot.output()
         node_out, robot_out = node.output(), robot.output()
     assert reached is not None, node_out[-3000:]
-    assert "goal tolerance reached at t = " in node_out and "x real time" in robot_out
+    assert "stopping at t = " in node_out and "x real time" in robot_out
     ros = _summary(tmp_path)
     assert (
         ros["ended"] == "SIGINT"

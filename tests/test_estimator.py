@@ -16,6 +16,7 @@ from controllers.estimator import ahead, check_gain, corrected, latency_updates,
 from controllers.laws import controller_gains
 from lyapopt import vfile
 from lyapopt.errors import InputError
+from lyapopt.stoprule import IMMEDIATE
 
 
 def test_the_correction_moves_the_share_of_the_difference_and_keeps_the_heading_branch():
@@ -57,10 +58,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _tuned_like(**kw):
-    """Settings of the tuned law of examples/tuned.json (continuous, time scaling), overridden."""
+    """Settings of the tuned law of examples/tuned.json (continuous, time scaling), overridden; the
+    published stop rule (stop at once, at any update), so that the stop update shows the estimate
+    alone (the default rule decides at fresh poses only: tests/test_stopping.py)."""
     base = dict(
-        mode="continuous", dt_ctrl=0.002, horizon=15.0, saturation="time_scale", block=5, heading_margin=0.5
-    )
+        mode="continuous", dt_ctrl=0.002, horizon=15.0, saturation="time_scale", block=5, heading_margin=0.5,
+        stop=IMMEDIATE,
+    )  # fmt: skip
     return Settings(**{**base, **kw}), vfile.load(str(ROOT / "examples" / "tuned.json"))
 
 
@@ -81,7 +85,7 @@ def test_where_the_robot_is_its_model_the_estimate_changes_nothing(gain):
     base, p = _tuned_like(robot=BURGER)
     off = _run(base, p, x0)
     on = _run(Settings(**{**base.__dict__, "estimator_gain": gain}), p, x0)
-    np.testing.assert_allclose(np.asarray(on.t_conv), np.asarray(off.t_conv), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(on.t_stop), np.asarray(off.t_stop), rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.asarray(on.path_length), np.asarray(off.path_length), rtol=1e-9)
 
 
@@ -89,17 +93,17 @@ def test_where_the_robot_is_its_model_the_estimate_changes_nothing(gain):
 def test_with_exact_prediction_latency_only_delays_the_run(robot):
     """40 ms of command latency on a robot that is its model: the command the law computes at
     update k from the predicted pose x_(k+n) acts from update k + n, so the run is the latency-free
-    run delayed by n updates, and the controller stops at the same update (t_conv, the time the
+    run delayed by n updates, and the controller stops at the same update (t_stop, the time the
     controller stops, equal to 1e-9 s; the stop reaches the wheels 40 ms later). Without the
     estimator the law acts on a 40 ms old pose and the run changes."""
     x0 = [[-0.5, -0.5, 0.0], [0.5, 0.0, math.pi / 2], [0.0, 0.6, math.pi]]
     fast, vf = _tuned_like(robot=robot)
     late = robot.replace(command_latency=0.04)
-    t0 = np.asarray(_run(fast, vf, x0).t_conv)
-    t_late = np.asarray(_run(_tuned_like(robot=late)[0], vf, x0).t_conv)
+    t0 = np.asarray(_run(fast, vf, x0).t_stop)
+    t_late = np.asarray(_run(_tuned_like(robot=late)[0], vf, x0).t_stop)
     estimated = _run(_tuned_like(robot=late, estimator_gain=1.0)[0], vf, x0)
     assert np.all(np.isfinite(t0))
-    np.testing.assert_allclose(np.asarray(estimated.t_conv), t0, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(estimated.t_stop), t0, rtol=0, atol=1e-9)
     assert np.max(np.abs(t_late - t0)) > 0.03
 
 
@@ -126,11 +130,11 @@ def test_the_estimator_predicts_with_its_model_not_with_the_robot():
     x0 = [[-0.5, -0.5, 0.0], [0.5, 0.0, math.pi / 2], [0.0, 0.6, math.pi]]
     fast, vf = _tuned_like(robot=IDEAL)
     late = IDEAL.replace(command_latency=0.04)
-    t0 = np.asarray(_run(fast, vf, x0).t_conv)
+    t0 = np.asarray(_run(fast, vf, x0).t_stop)
     told = _run(_tuned_like(robot=late, estimator_gain=1.0, estimator_model=late)[0], vf, x0)
     blind = _run(_tuned_like(robot=late, estimator_gain=1.0, estimator_model=IDEAL)[0], vf, x0)
-    np.testing.assert_allclose(np.asarray(told.t_conv), t0, rtol=0, atol=1e-9)
-    assert np.max(np.abs(np.asarray(blind.t_conv) - t0)) > 0.03
+    np.testing.assert_allclose(np.asarray(told.t_stop), t0, rtol=0, atol=1e-9)
+    assert np.max(np.abs(np.asarray(blind.t_stop) - t0)) > 0.03
     with pytest.raises(InputError, match="estimator_model must be a RobotProfile"):
         _tuned_like(estimator_gain=1.0, estimator_model="burger")
 
@@ -151,10 +155,10 @@ def test_with_exact_prediction_pose_latency_costs_nothing(late):
     and the run changes."""
     x0 = [[-0.5, -0.5, 0.0], [0.5, 0.0, math.pi / 2], [0.0, 0.6, math.pi]]
     fast, vf = _tuned_like(robot=BURGER)
-    t0 = np.asarray(_run(fast, vf, x0).t_conv)
+    t0 = np.asarray(_run(fast, vf, x0).t_stop)
     told = _run(_tuned_like(robot=late, estimator_gain=1.0, estimator_model=late)[0], vf, x0)
     blind_model = late.replace(pose_latency=0.0)
     blind = _run(_tuned_like(robot=late, estimator_gain=1.0, estimator_model=blind_model)[0], vf, x0)
     assert np.all(np.isfinite(t0))
-    np.testing.assert_allclose(np.asarray(told.t_conv), t0, rtol=0, atol=1e-9)
-    assert np.max(np.abs(np.asarray(blind.t_conv) - t0)) > 0.01
+    np.testing.assert_allclose(np.asarray(told.t_stop), t0, rtol=0, atol=1e-9)
+    assert np.max(np.abs(np.asarray(blind.t_stop) - t0)) > 0.01

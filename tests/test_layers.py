@@ -29,6 +29,7 @@ CORE = (
     "lyapopt.errors",
     "lyapopt.jsonsafe",
     "lyapopt.oscillation",
+    "lyapopt.stoprule",
     "lyapopt.resources",
     "lyapopt.validate",
     "lyapopt.domain",

@@ -24,6 +24,7 @@ from controllers.profiles import (
 )
 from controllers.robot import accelerate, applied, motion, published, wheel_commands
 from lyapopt.errors import InputError
+from lyapopt.stoprule import IMMEDIATE
 
 C = 1263.632956882  # VELOCITY_CONSTANT_VALUE, goal-velocity units per m/s
 
@@ -164,8 +165,9 @@ def test_controller_section_profile():
 
 
 def test_burger_is_slower_than_the_box_and_its_motion_stays_within_the_wheels():
-    ideal, _ = simulate_preset("P3", mode="sampling", horizon=60.0, robot=IDEAL)
-    burger, traj = simulate_preset("P3", mode="sampling", horizon=60.0, robot=BURGER, log=True)
+    # under the published stop rule, as the golden value was recorded (tests/test_simulator.py)
+    ideal, _ = simulate_preset("P3", mode="sampling", horizon=60.0, robot=IDEAL, stop=IMMEDIATE)
+    burger, traj = simulate_preset("P3", mode="sampling", horizon=60.0, robot=BURGER, log=True, stop=IMMEDIATE)
     assert float(ideal.t_conv[0]) == pytest.approx(45.823, abs=1e-6)
     assert float(burger.t_conv[0]) > float(ideal.t_conv[0]) + 5.0
     u = np.asarray(traj.u)[0]

@@ -27,6 +27,7 @@ from controllers.robot import published, truncate_command, unicycle_step
 from controllers.simulator import Metrics
 from lyapopt.candidates import VALPHA
 from lyapopt.cli import main
+from lyapopt.stoprule import IMMEDIATE, StopRule
 
 P1 = get_preset("P1")
 
@@ -103,12 +104,18 @@ def test_truncation_is_toward_zero_in_hundredths():
     np.testing.assert_allclose(truncate_command(jnp.array([0.129, -0.129])), [0.12, -0.12], atol=1e-15)
 
 
-def test_stopping_rule_holds_still_after_the_tolerance():
-    m, traj = run(horizon=60.0, log=True)
-    t_conv = float(m.t_conv[0])
-    assert 40 < t_conv < 55  # measured 49.06 s
+@pytest.mark.parametrize("rule", [StopRule(), IMMEDIATE])
+def test_stopping_rule_holds_still_after_the_tolerance(rule):
+    """P1 from the published start: after the stop (and, with the default rule, its braking ramp)
+    the robot holds still inside the tolerance; under the published rule on the ideal box the true
+    pose is inside from the stop on, so t_conv is the decision (49.0595 s, the golden value)."""
+    m, traj = run(horizon=60.0, log=True, stop=rule)
+    t_conv, t_stop, t_rest = (float(getattr(m, k)[0]) for k in ("t_conv", "t_stop", "t_rest"))
+    assert 40 < t_conv < 55 and t_stop <= t_rest
+    if rule == IMMEDIATE:
+        assert t_conv == t_stop == pytest.approx(49.0595, abs=1e-6)
     t, x, u = (np.asarray(a)[0] for a in (traj.t, traj.x, traj.u))
-    after = t > t_conv + 0.02
+    after = t > t_rest + 0.02
     assert np.all(u[after] == 0)
     assert np.ptp(x[after], axis=0).max() == 0
     assert math.hypot(*x[-1, :2]) <= P1.tol_position and abs(x[-1, 2]) <= P1.tol_heading
@@ -299,7 +306,7 @@ def test_export_best_writes_the_rule_winner_and_simulate_reproduces_it(capsys, t
     assert code == 0 and [r["converged"] for r in rows] == [3, 3]
     assert rows[1]["median_t_conv"] < rows[0]["median_t_conv"] and rows[1]["exported"]
     doc = json.loads(out.read_text())
-    assert list(doc["controller"]) == [*vfile.CONTROLLER_KEYS, "robot"]
+    assert list(doc["controller"]) == [*vfile.CONTROLLER_KEYS, "robot", "stop"]
     assert doc["controller"]["robot"]["name"] == "ideal"  # the profile it was scored under, by value
     assert doc["controller"]["mode"] == "sampling" and doc["controller"]["period"] == 5e-4
     assert doc["params"] == {"alpha": 2.0} and doc["constraint"]["kappa"] == pytest.approx(4.0)
@@ -418,7 +425,8 @@ def test_golden_preset_t_conv_from_the_published_start():
     at 0.5 ms are this code's own earlier outputs (the first, vmapped per-field simulator; the
     batch-last rewrite reproduced them exactly, path lengths to 1e-13 in sampling mode). They pin
     the simulator's arithmetic to 1e-6 s, so any change of it shows here; a deliberate change
-    updates the numbers, with the reason in the commit."""
+    updates the numbers, with the reason in the commit. Under the published stop rule (stop at
+    once), which they were recorded with; on the ideal box the true pose is inside from then on."""
     expected = {
         ("P1", "sampling"): 49.0595,
         ("P2", "sampling"): 50.0665,
@@ -427,8 +435,9 @@ def test_golden_preset_t_conv_from_the_published_start():
     }
     for (name, mode), t in expected.items():
         p = get_preset(name)
-        m, _ = run(mode=mode, horizon=55.0, preset=p)
+        m, _ = run(mode=mode, horizon=55.0, preset=p, stop=IMMEDIATE)
         assert float(m.t_conv[0]) == pytest.approx(t, abs=1e-6), (name, mode)
+        assert float(m.t_stop[0]) == pytest.approx(t, abs=1e-6), (name, mode)
 
 
 def test_latency_below_half_a_period_is_refused_and_fractions_are_float64():

@@ -4,7 +4,7 @@ Every configuration is simulated from every start of the start set under every r
 objective (the ``--robot`` profile, and with realism also samples around its pose and latency
 fields); each run gives an *effective time*
 
-    t_eff = t_conv                                   if the run reaches the tolerance within T,
+    t_eff = t_conv                                   if the run ends within the tolerance within T,
     t_eff = T (1 + log10 max(1, d)),  d = max(e / tol_position, h / tol_heading)   otherwise,
 
 with e, h the final position and heading errors at the objective horizon T. t_eff is continuous
@@ -172,6 +172,9 @@ class Evaluation:
 
     t_eff: np.ndarray
     t_conv: np.ndarray
+    t_stop: np.ndarray
+    final_error: np.ndarray
+    final_heading: np.ndarray
     chattering: np.ndarray
     max_u1: np.ndarray
     max_u2: np.ndarray
@@ -221,4 +224,9 @@ def evaluate(
     cat = {k: np.concatenate([p[k] for p in parts], axis=1) for k in parts[0]}
     value = STATISTICS[objective.statistic](cat["t_eff"])
     value = value + objective.chattering_weight * np.median(cat["chattering"], axis=1)
-    return Evaluation(cat["t_eff"], cat["t_conv"], cat["chattering"], cat["max_u1"], cat["max_u2"], value)
+    return Evaluation(
+        *(cat[k] for k in ("t_eff", "t_conv", "t_stop", "final_error", "final_heading", "chattering")),
+        cat["max_u1"],
+        cat["max_u2"],
+        value,
+    )

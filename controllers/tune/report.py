@@ -22,7 +22,7 @@ from ..laws import AicardiGains, AstolfiGains, GradientGains
 from ..presets import PRESETS, Preset
 from ..profiles import IDEAL, RobotProfile
 from ..reference import reference_times
-from ..scoring import controller_section, summarize_runs
+from ..scoring import controller_section, stop_summary, summarize_runs
 from ..simulator import simulate
 from .objective import Objective, evaluate, field_robot
 from .search import TuneResult
@@ -64,13 +64,18 @@ def _summary(
     name: str, model: str, mode: str, objective: Objective, configs: Configs, family, horizon: float
 ) -> dict[str, Any]:
     ev = evaluate(objective, configs, mode, horizon=horizon, family=family)
-    return _row(name, model, mode, objective, ev.t_conv[0], ev.chattering[0], ev.max_u1[0], ev.max_u2[0])
+    return _row(name, model, mode, objective, *(getattr(ev, k)[0] for k in _ROW_FIELDS))
 
 
-def _row(name, model, mode, objective: Objective, t, chattering, max_u1, max_u2) -> dict[str, Any]:
+# the per-run fields a report row summarises (controllers.simulator.Metrics, objective.Evaluation)
+_ROW_FIELDS = ("t_conv", "chattering", "max_u1", "max_u2", "t_stop", "final_error", "final_heading")
+
+
+def _row(name, model, mode, objective: Objective, t, chattering, max_u1, max_u2, t_stop, error, heading):
     head = {"config": name, "model": model, "robot": objective.robot.name, "mode": mode}
     reference = reference_times(objective.starts, objective.robot)["rotate_drive_rotate"]
-    summary = summarize_runs(t, chattering, max_u1, max_u2, reference=reference)
+    stops = stop_summary(t_stop, error, heading, objective.tol_position, objective.tol_heading)
+    summary = summarize_runs(t, chattering, max_u1, max_u2, reference=reference, stops=stops)
     return {**head, "tol_position": objective.tol_position, **summary}
 
 
@@ -81,7 +86,7 @@ def baseline_row(name: str, model: str, objective: Objective, horizon: float) ->
         objective.settings("sampling", objective.robot, horizon), controller=controller
     )
     m, _ = simulate(settings, objective.starts, gains=gains, seed=objective.seed, shard=objective.shard)
-    return _row(name, model, "-", objective, *(np.asarray(a) for a in (m.t_conv, m.chattering, m.max_u1, m.max_u2)))
+    return _row(name, model, "-", objective, *(np.asarray(getattr(m, k)) for k in _ROW_FIELDS))
 
 
 def report_rows(

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -231,9 +231,4 @@ def _take(configs: Configs, i: int) -> Configs:
 
 
 def _take_ev(ev: Evaluation, i: int) -> Evaluation:
-    return Evaluation(
-        *(
-            np.asarray(a)[i : i + 1].copy()
-            for a in (ev.t_eff, ev.t_conv, ev.chattering, ev.max_u1, ev.max_u2, ev.value)
-        )
-    )
+    return Evaluation(*(np.asarray(getattr(ev, f.name))[i : i + 1].copy() for f in fields(ev)))

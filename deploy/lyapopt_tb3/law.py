@@ -11,11 +11,15 @@ One update at trial time t (s) with the pose x (3,) in goal coordinates:
              heading at the first update: on through +-pi, a whole turn back beyond pi + margin)
     a      = -gamma F^-1(x) grad V(x)    sampling: only when j changed (held on [j eps, (j+1) eps))
                                           continuous: at every update
-    reached = x1^2 + x2^2 <= tol_position^2 and |x3| <= tol_heading   (then u = 0 for good)
+    w      = the believed wheel speeds: those of the last update moved toward the last command's
+             by at most a (t - t_prev) (``controllers.stopping.believed_wheels``)
+    stop   = ``controllers.stopping.stop_due(x, motion of w, fresh, ...)``   (then it brakes, for good)
     u_raw  = a_1 + k1 sqrt(omega |a_12|) sign(a_12) cos(omega t), a_2 + k2 sqrt(omega |a_12|) sin(omega t)
-    u      = published(u_raw, robot)    the box, then each wheel clipped as the firmware does
+    u      = published(u_raw / s, robot)    s: the approach limit's (and time scaling's) factor; the
+             box, then each wheel clipped as the firmware does; once stopped, the braking ramp
+             from the motion of w (``controllers.stopping.braking_command``)
 
-These are the simulator's rules (``controllers.simulator``): the same stopping test before the
+These are the simulator's rules (``controllers.simulator``): the same stop rule before the
 command, the same refresh at the first update of each sampling period, counted from the trial start.
 """
 
@@ -36,12 +40,13 @@ from controllers.laws import (
     law_heading,
     nearest_turn,
     oscillating_input,
-    reached,
 )
 from controllers.profiles import RobotProfile
 from controllers.robot import applied, published, time_scale
+from controllers.stopping import approach_scale, believed_motion, believed_wheels, braking_command, stop_due
 from lyapopt import require_x64
 from lyapopt.oscillation import SATURATIONS
+from lyapopt.stoprule import StopRule, check_stop_rule
 
 MODES = ("sampling", "continuous")
 
@@ -60,7 +65,9 @@ class Law(NamedTuple):
     saturation: str = "clip"  # or time_scale: the law's time slows while its command is too large
     heading_margin: float = math.inf  # rad (controllers.laws.law_heading; inf: the heading unwound)
     estimator_gain: float | None = None  # controllers.estimator; None: the law sees the pose received
-    period: float | None = None  # s, the controller period the estimator predicts over (needs the gain)
+    period: float | None = None  # s, the controller period the estimator and the braking ramp step over
+    # (None: the estimator needs none; the ramp steps over the time since the last update)
+    stop: StopRule = StopRule()  # controllers.stopping: when the law stops and how it brakes
 
     @property
     def in_flight(self) -> int:
@@ -97,6 +104,8 @@ class LawState(NamedTuple):
     sent: tuple[float, ...] = ()  # the last Law.in_flight published commands, oldest first (u1, u2, ...)
     # the last Law.pose_delay updates, oldest first: (estimate (3), acting command (2), time) each
     history: tuple[float, ...] = ()
+    wheels: tuple[float, float] = (0.0, 0.0)  # the stop rule's believed wheel speeds at the last update
+    u: tuple[float, float] = (0.0, 0.0)  # the command published at the last update
 
 
 class Update(NamedTuple):
@@ -123,15 +132,17 @@ def resumed(state: LawState, x) -> LawState:
         acting=(0.0, 0.0),
         sent=(0.0,) * len(state.sent),
         history=(*estimate, 0.0, 0.0, state.t_prev) * (len(state.history) // 6),
+        wheels=(0.0, 0.0),  # the robot was held at zero: the stop rule's wheels stand still
+        u=(0.0, 0.0),
     )
 
 
 def _core(law: Law) -> Callable:
     """The jitted update on one packed float64 vector (one transfer each way, which is most of the
     cost of a call): in [x (3), t, a_held (3), period_held, done_before, tau_prev, t_prev,
-    scale_prev, heading_prev, fresh, estimate (3), acting (2), sent (2 n), history (6 m)], out [a (3),
-    u_raw (2), u (2), V, period, done, reached, u_applied (2), tau, scale, heading, estimate (3),
-    acting (2), sent (2 n), x_law (3), history (6 m)].
+    scale_prev, heading_prev, fresh, estimate (3), acting (2), sent (2 n), history (6 m), wheels_prev (2),
+    u_prev (2)], out [a (3), u_raw (2), u (2), V, period, done, reached, u_applied (2), tau, scale,
+    heading, estimate (3), acting (2), sent (2 n), x_law (3), history (6 m), wheels (2)].
 
     The estimate of the last update moves by the command that acted since, over the time that has
     passed (t - t_prev: the controller period when the timer keeps time, so that it equals the
@@ -146,6 +157,7 @@ def _core(law: Law) -> Callable:
     sampling = law.mode == "sampling"
     scaled = law.saturation == "time_scale"
     n, m = law.in_flight, law.pose_delay
+    stop, separation = law.stop, law.robot.separation
 
     def core(v_params, packed):
         x, t, a_held, period_held = packed[0:3], packed[3], packed[4:7], packed[7]
@@ -154,6 +166,12 @@ def _core(law: Law) -> Callable:
         fresh, estimate, acting = packed[13] > 0.5, packed[14:17], packed[17:19]
         sent = packed[19 : 19 + 2 * n].reshape(n, 2)
         history = packed[19 + 2 * n : 19 + 2 * n + 6 * m].reshape(m, 6)
+        tail_in = 19 + 2 * n + 6 * m
+        wheels_prev, u_prev = packed[tail_in : tail_in + 2], packed[tail_in + 2 : tail_in + 4]
+        # the believed wheels now: the last update's, moved by the command published since
+        elapsed = jnp.maximum(t - t_prev, 0.0)
+        wheels = jnp.where(t_prev < 0, 0.0, believed_wheels(wheels_prev, u_prev, stop, separation, elapsed))
+        believed = believed_motion(wheels, separation)
         if law.estimator_gain is not None:
             moved = predicted_pose(estimate, acting, law.robot, t - t_prev)
             if m:
@@ -171,15 +189,20 @@ def _core(law: Law) -> Callable:
         x = x.at[2].set(heading)
         tau = jnp.where(t_prev < 0, t, tau_prev + (t - t_prev) / scale_prev) if scaled else t
         period = jnp.floor(t / eps + 1e-9)  # the simulator's guard against rounding at t = j eps
-        hit = reached(x, law.tol_position, law.tol_heading)
+        hit = stop_due(x, believed, fresh, stop, law.tol_position, law.tol_heading, separation)
         done = done_before | hit
         grad_v = jax.grad(law.V, argnums=1)(v_params, x)
         fresh = bracket_coefficients(grad_v, x, law.gains.gamma)
         refresh = ~done_before & ((period > period_held) if sampling else True)
         a = jnp.where(refresh, fresh, a_held)
         u_raw = jnp.where(done, 0.0, oscillating_input(a, tau, law.gains))
-        scale = time_scale(u_raw, law.robot) if scaled else jnp.ones(())
+        approach = approach_scale(u_raw, x, stop, separation)
+        scale = jnp.maximum(time_scale(u_raw, law.robot), approach) if scaled else approach
         u = published(u_raw / scale, law.robot)
+        if not stop.immediate:  # stopped: the braking ramp down from the believed motion
+            # one step of the ramp over the controller period (else over the time since the last update)
+            ramp_step = law.period if law.period else elapsed
+            u = jnp.where(done, braking_command(believed, stop, separation, ramp_step), u)
         flags = jnp.stack([period, done, hit & ~done_before]).astype(x.dtype)
         tail = jnp.stack([tau, scale, heading]).astype(x.dtype)
         if law.estimator_gain is not None:
@@ -192,7 +215,7 @@ def _core(law: Law) -> Callable:
                 history = jnp.where(t_prev < 0, filler, history)
                 history = jnp.concatenate([history[1:], jnp.concatenate([x_now, acting, t[None]])[None]])
         out = [a, u_raw, u, law.V(v_params, x)[None], flags, applied(u, law.robot), tail]
-        return jnp.concatenate([*out, estimate, acting, sent.ravel(), x, history.ravel()])
+        return jnp.concatenate([*out, estimate, acting, sent.ravel(), x, history.ravel(), wheels])
 
     return jax.jit(core)
 
@@ -210,6 +233,7 @@ def make_update(law: Law) -> Callable[[LawState, np.ndarray, float], tuple[LawSt
             raise ValueError("estimator_gain needs mode continuous")
         if not (law.period is not None and law.period > 0):
             raise ValueError(f"the estimator needs the controller period > 0 s, got {law.period}")
+    check_stop_rule(law.stop, law.tol_position, law.tol_heading, "stop", ValueError)
     require_x64("the robot node's control law")
     core = _core(law)
     params = jax.device_put({k: jnp.asarray(v, jnp.float64) for k, v in law.v_params.items()})
@@ -222,7 +246,7 @@ def make_update(law: Law) -> Callable[[LawState, np.ndarray, float], tuple[LawSt
         history = state.history if len(state.history) == 6 * m else (0.0,) * (6 * m)
         packed = np.array(
             (*x, t, *state.a, state.period, state.done, state.tau, state.t_prev, state.scale, state.heading,
-             fresh, *state.estimate, *state.acting, *sent, *history),
+             fresh, *state.estimate, *state.acting, *sent, *history, *state.wheels, *state.u),
             dtype=np.float64,
         )  # fmt: skip
         out = np.asarray(core(params, packed))
@@ -233,6 +257,7 @@ def make_update(law: Law) -> Callable[[LawState, np.ndarray, float], tuple[LawSt
         new = LawState(
             a, int(v[8]), v[9] > 0.5, v[13], float(t), v[14], v[15], (v[16], v[17], v[18]), (v[19], v[20]),
             tuple(v[21 : 21 + 2 * n]), tuple(v[24 + 2 * n : 24 + 2 * n + 6 * m]),
+            (v[24 + 2 * n + 6 * m], v[25 + 2 * n + 6 * m]), u,
         )  # fmt: skip
         return new, Update(a, u_raw, u, v[7], v[10] > 0.5, (v[11], v[12]), tuple(v[21 + 2 * n : 24 + 2 * n]))
 

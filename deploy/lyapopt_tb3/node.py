@@ -135,12 +135,15 @@ class ControllerNode(Node):
         status = "reached" if self._state.done else "run"
         self.counts[source] += 1
         self._log.row(t, now * 1e-9, source, status, self.pose, up.a, up.u_raw, up.u, up.V, age_ms)
-        self._acc = trial.accumulate(self._acc, t, up.u_raw, up.u, status, up.u_applied)
+        law = self.config.law
+        inside = trial.within(self.pose, law.tol_position, law.tol_heading)
+        self._acc = trial.accumulate(self._acc, t, up.u_raw, up.u, status, up.u_applied, inside)
         if up.reached and not was_done:
-            x = up.x_law if self.config.law.estimator_gain is not None else self.pose  # what the rule saw
+            x = up.x_law  # what the rule saw
+            rest = "holding zero" if law.stop.immediate else "braking to rest"
             self.get_logger().info(
-                f"goal tolerance reached at t = {t:.3f} s (|x1,x2| = {math.hypot(x[0], x[1]):.4f} m, "
-                f"|x3| = {abs(math.remainder(x[2], 2 * math.pi)):.4f} rad): holding zero"
+                f"stopping at t = {t:.3f} s (|x1,x2| = {math.hypot(x[0], x[1]):.4f} m, "
+                f"|x3| = {abs(math.remainder(x[2], 2 * math.pi)):.4f} rad as the law sees it): {rest}"
             )
             self.write_summary("reached")
 

@@ -18,7 +18,9 @@ import numpy as np
 from controllers.laws import GradientGains
 from controllers.presets import get_preset
 from controllers.profiles import controller_profile, get_profile
+from controllers.stopping import controller_stop
 from lyapopt.oscillation import SATURATIONS, check_k1_k2, check_softening
+from lyapopt.stoprule import IMMEDIATE, StopRule, check_stop_rule, stop_rule_json
 from lyapopt.validate import number_in
 
 from .law import Law
@@ -155,6 +157,48 @@ PARAMETERS: tuple[Param, ...] = (
         "[0, 1]",
     ),
     Param(
+        "stop_deceleration",
+        "double",
+        None,
+        "m/s^2 per wheel, the slowest wheels the stop rule is safe for (docs/math.md section 2, "
+        "\"Stopping\"): the approach speed limit, the believed wheel speeds and the braking ramp; 0: stop at "
+        "once when the pose is within the tolerance (the published rule; the other stop_ parameters are then "
+        "unused); default: the V file's, else 1",
+        "[0, 1000]",
+    ),
+    Param(
+        "stop_margin",
+        "double",
+        None,
+        "m, the position tolerance is shrunk by this for the predicted resting pose; default: the V file's, "
+        "else 0.0025",
+        "[0, tol_position)",
+    ),
+    Param(
+        "stop_heading_margin",
+        "double",
+        None,
+        "rad, the heading tolerance is shrunk by this for the predicted resting pose; default: the V "
+        "file's, else 0.01",
+        "[0, tol_heading)",
+    ),
+    Param(
+        "stop_latency",
+        "double",
+        None,
+        "s, a command latency the stop rule allows for beyond the robot profile's; default: the V file's, "
+        "else 0.01",
+        "[0, 1]",
+    ),
+    Param(
+        "stop_floor",
+        "double",
+        None,
+        "m/s, the approach speed limit at the goal (above the driver's 0.01 m/s step); default: the V "
+        "file's, else 0.02",
+        "[0, 1]",
+    ),
+    Param(
         "max_linear",
         "double",
         None,
@@ -241,6 +285,7 @@ class Config:
             "heading_margin": self.law.heading_margin if math.isfinite(self.law.heading_margin) else None,
             "estimator_gain": self.law.estimator_gain,
             "softening": float(g.softening),
+            "stop": stop_rule_json(self.law.stop),
             "goal": list(self.goal),
             "pose_source": self.pose_source,
             "pose_topic": self.pose_topic,
@@ -286,6 +331,7 @@ def _defaults_from_spec(path: str) -> tuple[Any, dict[str, np.ndarray], dict[str
         defaults["estimator_gain"] = ctrl["estimator_gain"]
     if "softening" in ctrl:
         defaults["softening"] = ctrl["softening"]
+    defaults.update(_stop_defaults(controller_stop(ctrl)))
     v_doc = {
         "family": vf.family.name,
         "family_options": dict(vf.family.options),
@@ -296,6 +342,35 @@ def _defaults_from_spec(path: str) -> tuple[Any, dict[str, np.ndarray], dict[str
     except ValueError as exc:
         raise ParameterError(f"parameter 'spec': {exc}") from None
     return vf.family, vf.params, defaults, v_doc, path, robot
+
+
+def _stop_defaults(rule: StopRule) -> dict[str, float]:
+    """The stop_ parameters of a rule (stop_deceleration 0: the published rule)."""
+    return {
+        "stop_deceleration": rule.deceleration or 0.0,
+        "stop_margin": rule.margin,
+        "stop_heading_margin": rule.heading_margin,
+        "stop_latency": rule.latency,
+        "stop_floor": rule.floor,
+    }
+
+
+def _stop_rule(values: dict, tol_position: float, tol_heading: float) -> StopRule:
+    """The StopRule of the stop_ parameters; errors name the parameter and its range."""
+    decel = _number(values, "stop_deceleration", 0.0, 1e3, open_lo=False)
+    if decel == 0:
+        return IMMEDIATE
+    rule = StopRule(
+        deceleration=decel,
+        **{f: values[f"stop_{f}"] for f in ("margin", "heading_margin", "latency", "floor")},
+    )
+    try:
+        return check_stop_rule(rule, tol_position, tol_heading, "stop", ParameterError)
+    except ParameterError as exc:  # "stop.margin must ..." -> "parameter 'stop_margin' must ..."
+        text = str(exc)
+        for f in ("heading_margin", "margin", "latency", "floor"):
+            text = text.replace(f"stop.{f}", f"parameter 'stop_{f}'")
+        raise ParameterError(text) from None
 
 
 def _defaults_from_preset(name: str):
@@ -314,6 +389,7 @@ def _defaults_from_preset(name: str):
         "tol_position": p.tol_position,
         "tol_heading": p.tol_heading,
     }
+    defaults.update(_stop_defaults(StopRule()))
     v_doc = {"family": VALPHA.name, "family_options": {}, "params": {"alpha": p.alpha}}
     return VALPHA, p.valpha_params(), defaults, v_doc, f"preset {p.name}", controller_profile(None)
 
@@ -396,18 +472,21 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
         raise ParameterError("parameter 'cmd_topic' must be a topic name, got ''")
     if not values["log_dir"]:
         raise ParameterError("parameter 'log_dir' must be a writable folder, got ''")
+    tol_position = _number(values, "tol_position", 0.0, 1.0)
+    tol_heading = _number(values, "tol_heading", 0.0, math.pi)
     law = Law(
         V=family.V,
         v_params=v_params,
         gains=GradientGains(**gains),
         mode=mode,
         robot=robot,
-        tol_position=_number(values, "tol_position", 0.0, 1.0),
-        tol_heading=_number(values, "tol_heading", 0.0, math.pi),
+        tol_position=tol_position,
+        tol_heading=tol_heading,
         saturation=saturation,
         heading_margin=float(margin) if margin >= 0 else math.inf,
         estimator_gain=estimator_gain,
         period=1.0 / rate_hz,
+        stop=_stop_rule(values, tol_position, tol_heading),
     )
     return Config(
         law=law,

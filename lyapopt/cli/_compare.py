@@ -92,7 +92,11 @@ def _csv_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
 
         robot = from_json(log.config["robot"], f"{args.log}: the trial's robot profile")
         u_applied = np.asarray(applied(np.asarray(u.T), robot)).T
-    metrics = trial.metrics_of(c["t"], u_raw, u, c["status"], c["t"][-1], x[-1], u_applied)
+    cfg = log.config
+    inside = None
+    if "tol_position" in cfg and "tol_heading" in cfg:
+        inside = np.array([trial.within(tuple(xi), cfg["tol_position"], cfg["tol_heading"]) for xi in x])
+    metrics = trial.metrics_of(c["t"], u_raw, u, c["status"], c["t"][-1], x[-1], u_applied, inside)
     return {**log.config, "start_stamp": float(c["stamp"][0])}, Run(c["t"], x, c["t"], u), metrics
 
 
@@ -146,13 +150,17 @@ def _bag_trial(args, robot) -> tuple[dict[str, Any], Run, dict[str, float]]:
     keep = rec.t_cmd >= t0
     t_u, u = (rec.t_cmd[keep] - t0) * 1e-9, rec.u[keep]
     inside = np.asarray(reached(x.T, config["tol_position"], config["tol_heading"]))
+    # a recording does not say when the node decided to stop: the first pose within the tolerance
     t_goal = t_x[np.argmax(inside)] if inside.any() else math.inf
     status = np.where(t_u >= t_goal, "reached", "run")
     # motion metrics of the recorded commands as they are, or as --robot moves them when given (a
     # recording does not say which robot it drove)
     u_applied = u if robot is None else np.asarray(applied(np.asarray(u.T), robot)).T
     metrics = trial.metrics_of(t_u, u, u, status, max(t_u[-1], t_x[-1]), x[-1], u_applied)
-    metrics["t_conv"] = t_goal
+    # t_conv: since when the poses are within the tolerance for good (the last pose inside)
+    outside = np.flatnonzero(~inside)
+    entered = 0 if outside.size == 0 else outside[-1] + 1
+    metrics["t_conv"] = t_x[entered] if inside[-1] else math.inf
     metrics["saturated_fraction"] = math.nan  # the commands before saturation are not recorded
     return {**config, "start_stamp": t0 * 1e-9}, Run(t_x, x, t_u, u), metrics
 

@@ -1,0 +1,101 @@
+"""Where a V file's controller really stops: ring32 on the Burger in the field (10 ms command
+latency, 1 mm pose noise, poses at 20 Hz) with instant wheels and with wheels that accelerate
+at 1 m/s^2, over several noise seeds, under the file's stop rule and under the published rule
+(stop at once). Per case: the share of stops whose true resting pose is inside the tolerance,
+the largest and 99th-percentile true stop distance, the mean over seeds of the median and worst
+t_conv (true pose inside for good) with their spread, and the median stop decision time. Not a
+timing benchmark: closed-loop results (docs/math.md section 2, "Stopping").
+
+    python benchmarks/stops.py [--V examples/tuned.json] [--seeds 8] [--T 60]
+
+Prints a table and, as the last line, one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+
+def _spread(values: np.ndarray) -> float:
+    """The standard deviation over seeds; inf where a seed's value is (no NaN from inf - inf)."""
+    return float(np.std(values)) if np.all(np.isfinite(values)) else float("inf")
+
+
+def main() -> None:
+    import lyapopt
+
+    lyapopt.configure()
+    from controllers import simulate
+    from controllers.laws import controller_gains
+    from controllers.profiles import controller_profile
+    from controllers.simulator import controller_settings
+    from controllers.starts import ring32
+    from controllers.tune.objective import field_robot
+    from lyapopt import vfile
+    from lyapopt.jsonsafe import json_safe
+    from lyapopt.stoprule import IMMEDIATE
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--V", default="examples/tuned.json")
+    ap.add_argument("--seeds", type=int, default=8, help="noise seeds, >= 1 (default 8)")
+    ap.add_argument("--T", type=float, default=60.0, help="horizon, s (default 60)")
+    args = ap.parse_args()
+    if args.seeds < 1:
+        ap.error(f"--seeds must be >= 1, got {args.seeds}")
+    vf = vfile.load(args.V)
+    c = vf.controller
+    starts = ring32()
+    n = len(starts)
+    kw = dict(
+        V=vf.family.V,
+        v_params={k: np.repeat(np.asarray(v)[None], n, axis=0) for k, v in vf.params.items()},
+        gains=controller_gains(c),
+    )
+    tol_p, tol_h = c["tol_position"], c["tol_heading"]
+    rows = []
+    for rule_name, over in (("file's rule", {}), ("immediate", {"stop": IMMEDIATE})):
+        for wheels, accel in (("instant", None), ("1 m/s^2", 1.0)):
+            robot = field_robot(controller_profile(c)).replace(wheel_acceleration=accel)
+            settings = controller_settings(c, robot, args.T, **over)
+            per = {k: [] for k in ("t_conv", "t_stop", "final_error", "final_heading")}
+            for seed in range(args.seeds):
+                m, _ = simulate(settings, starts, seed=seed, **kw)
+                for k in per:
+                    per[k].append(np.asarray(getattr(m, k)))
+            t, t_stop, err, head = (np.array(per[k]) for k in per)
+            stopped = np.isfinite(t_stop)
+            inside = stopped & (err <= tol_p) & (head <= tol_h)
+            median, worst = np.median(t, axis=1), np.max(t, axis=1)
+            row = {
+                "rule": rule_name,
+                "wheels": wheels,
+                "robot": robot.name,
+                "seeds": args.seeds,
+                "runs": int(t.size),
+                "stopped": int(stopped.sum()),
+                "stops_inside": float(inside.sum() / max(stopped.sum(), 1)),
+                "worst_stop_error_mm": float(err[stopped].max() * 1e3) if stopped.any() else float("inf"),
+                "p99_stop_error_mm": float(np.quantile(err[stopped], 0.99) * 1e3) if stopped.any() else float("inf"),
+                "worst_stop_heading": float(head[stopped].max()) if stopped.any() else float("inf"),
+                "median_t_conv": float(np.mean(median)),
+                "median_t_conv_sd": _spread(median),
+                "worst_t_conv": float(np.mean(worst)),
+                "worst_t_conv_sd": _spread(worst),
+                "median_t_stop": float(np.mean(np.median(t_stop, axis=1))),
+            }
+            rows.append(row)
+            print(
+                f"{rule_name:12s} {wheels:8s} inside {100 * row['stops_inside']:6.2f} %  worst "
+                f"{row['worst_stop_error_mm']:6.2f} mm  p99 {row['p99_stop_error_mm']:6.2f} mm  t_conv median "
+                f"{row['median_t_conv']:.3f} +- {row['median_t_conv_sd']:.3f} s  worst {row['worst_t_conv']:.3f} "
+                f"+- {row['worst_t_conv_sd']:.3f} s  t_stop median {row['median_t_stop']:.3f} s",
+                flush=True,
+            )
+    print(json.dumps(json_safe({"V": args.V, "rows": rows})))
+
+
+if __name__ == "__main__":
+    main()

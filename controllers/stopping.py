@@ -1,0 +1,119 @@
+"""The stop rule (docs/math.md section 2, "Stopping"): when the controller stops and how it brings
+the robot to rest, so that the robot's true pose ends within the tolerance whether its wheels
+follow a command at once or need time to. The simulator and the robot node both call these
+functions with the same :class:`lyapopt.stoprule.StopRule` (deceleration a, margins, latency
+allowance, floor).
+
+With a deceleration a, at every update with the pose x the law uses:
+
+    approach  the law's command is slowed (time scaling) so that the faster wheel is within
+              sqrt(2 a |x1, x2|) + floor: the robot arrives at a speed it can stop from
+    believed  the wheel speeds w of a robot whose wheels follow the published commands at a
+              (the slowest the rule allows for): w' = w + clip(wheels(u) - w, -a h, a h)
+    stop      at a fresh pose (between poses the estimate drifts by what the profile does not
+              model), when the resting poses from x with the believed motion, braking at a,
+              without and with the latency allowance, are within the tolerance shrunk by the margins
+    brake     from then on the command follows the believed motion down: each update it shrinks
+              along itself so that the faster wheel is a h slower, until zero; zero for good after
+
+A wheel that can follow a command at a or faster follows the ramp, so the resting pose does not
+depend on how fast the wheels really are. Without a deceleration (``IMMEDIATE``) the rule is the
+published one: u = 0 as soon as x is within the tolerance.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from lyapopt.stoprule import StopRule, stop_rule_from_json
+
+from .laws import nearest_turn, reached
+from .robot import from_wheels, to_wheels, unicycle_step
+
+
+def wheel_speed(u: jax.Array, separation: float) -> jax.Array:
+    """The faster wheel's |speed| |v| + (d/2) |omega| of u = (v, omega), m/s; u (2,) or (2, B)."""
+    return jnp.abs(u[0]) + 0.5 * separation * jnp.abs(u[1])
+
+
+def approach_scale(u: jax.Array, x: jax.Array, rule: StopRule, separation: float) -> jax.Array:
+    """s >= 1 such that u / s keeps the faster wheel within the approach limit
+    sqrt(2 a |x1, x2|) + floor at the pose x (1 without a deceleration)."""
+    if rule.deceleration is None:
+        return jnp.ones_like(u[0])
+    travel = jnp.hypot(x[0], x[1]) + 0.5 * separation * jnp.abs(nearest_turn(x[2]))
+    limit = jnp.sqrt(2.0 * rule.deceleration * travel) + rule.floor
+    return jnp.maximum(wheel_speed(u, separation) / limit, 1.0)
+
+
+def believed_wheels(wheels: jax.Array, u: jax.Array, rule: StopRule, separation: float, h: float) -> jax.Array:
+    """The believed wheel speeds (right, left) one period h after ``wheels`` under the published
+    command u, each moving toward u's by at most a h (u's own without a deceleration)."""
+    target = jnp.stack(to_wheels(u, separation))
+    if rule.deceleration is None:
+        return target
+    step = rule.deceleration * h
+    return wheels + jnp.clip(target - wheels, -step, step)
+
+
+def believed_motion(wheels: jax.Array, separation: float) -> jax.Array:
+    """(v, omega) of the believed wheel speeds."""
+    return from_wheels(wheels[0], wheels[1], separation)
+
+
+def braking_distance(u: jax.Array, rule: StopRule, separation: float) -> jax.Array:
+    """(the arc length v T / 2, the turn omega T / 2) of the braking ramp from u, T = the faster
+    wheel's speed / a: for a straight run the distance v^2 / (2 a). Zero without a deceleration."""
+    if rule.deceleration is None:
+        return jnp.zeros_like(u)
+    return u * (0.5 * wheel_speed(u, separation) / rule.deceleration)
+
+
+def resting_pose(x: jax.Array, u: jax.Array, rule: StopRule, separation: float, latency: float = 0.0) -> jax.Array:
+    """Where the robot at x moving with u comes to rest if it runs on with u for ``latency`` s
+    and then follows the braking ramp (an arc of constant curvature); x (3,) or (3, B)."""
+    if latency > 0:
+        x = unicycle_step(x, u, latency)
+    if rule.deceleration is None:
+        return x
+    return unicycle_step(x, braking_distance(u, rule, separation), 1.0)
+
+
+def stop_due(
+    x: jax.Array,
+    u: jax.Array,
+    fresh: jax.Array,
+    rule: StopRule,
+    tol_position: float,
+    tol_heading: float,
+    separation: float,
+) -> jax.Array:
+    """Whether the controller stops at this update: with a deceleration, at a fresh pose, when the
+    resting poses from x with the believed motion u, without and with the rule's latency, are
+    within the shrunk tolerance; without one, when x is within the tolerance."""
+    if rule.immediate:
+        return reached(x, tol_position, tol_heading)
+    tol_p, tol_h = tol_position - rule.margin, tol_heading - rule.heading_margin
+    inside = reached(resting_pose(x, u, rule, separation), tol_p, tol_h)
+    if rule.latency > 0:
+        inside = inside & reached(resting_pose(x, u, rule, separation, rule.latency), tol_p, tol_h)
+    return inside & fresh
+
+
+def braking_command(u: jax.Array, rule: StopRule, separation: float, h: float) -> jax.Array:
+    """The command of the braking ramp one period h after the believed motion u: u scaled so that
+    the faster wheel is a h slower, zero once it would pass zero (at once without a deceleration)."""
+    if rule.deceleration is None:
+        return jnp.zeros_like(u)
+    w = wheel_speed(u, separation)
+    step = rule.deceleration * h
+    return u * jnp.where(w > step, 1.0 - step / jnp.where(w > 0, w, 1.0), 0.0)
+
+
+def controller_stop(controller: dict) -> StopRule:
+    """The stop rule of a V file's ``controller`` section (docs/vfile.md; absent: the default)."""
+    c = controller
+    if "stop" not in c:
+        return StopRule()
+    return stop_rule_from_json(c["stop"], c["tol_position"], c["tol_heading"], "field 'controller.stop'")
