@@ -4,6 +4,7 @@ CMA-ES on a known bad configuration, the written V file, and the command line.""
 import csv
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,7 +28,9 @@ from controllers.tune.space import quantise_eps
 from lyapopt import vfile
 from lyapopt.candidates import QUADRATIC
 from lyapopt.cli import main
+from lyapopt.errors import InputError
 
+ROOT = Path(__file__).resolve().parents[1]
 FOUR = np.array([[0.3, 0.0, 0.0], [0.0, 0.3, np.pi / 2], [-0.3, 0.0, np.pi], [0.0, -0.3, -np.pi / 2]])
 
 
@@ -390,3 +393,36 @@ def test_evaluate_scores_a_lateral_point_with_its_c_and_refuses_a_family_that_wo
     assert not np.array_equal(evaluate(objective, quadratic_part, "continuous").t_eff, named.t_eff)
     with pytest.raises(InputError, match="not those of family quadratic"):
         evaluate(objective, configs, "continuous", family=QUADRATIC)
+
+
+def test_a_warm_start_scores_its_own_point_first_and_never_ends_worse():
+    """TuneOptions.init: the given point is the first candidate of the first generation, so the
+    result is at most its objective (a noise-free robot: the objective is deterministic)."""
+    space = Space()
+    objective = Objective(starts=FOUR[:2], horizon=4.0, robots=(IDEAL,))
+    z = space.encode(gamma=3.0, k1=0.6, eps=0.8)
+    start = evaluate(objective, space.decode(z, "continuous"), "continuous").value[0]
+    opts = TuneOptions(modes=("continuous",), population=4, max_generations=2, init=z, seed=3)
+    result = tune(space, objective, opts)
+    assert result.value <= start
+    with pytest.raises(InputError, match="the start point must be 9 finite numbers"):
+        tune(space, objective, TuneOptions(modes=("continuous",), max_generations=1, init=z[:5]))
+
+
+def test_init_reads_a_v_file_into_the_point_that_decodes_back_to_it(tmp_path):
+    """--init: examples/tuned.json's V and gains encode to a point of the default (lateral) space
+    whose decoding is the file again; a file of another family is refused in one line."""
+    from lyapopt.cli._common import CLIError
+    from lyapopt.cli._tune import _start_point, default_search
+
+    space = default_search()[0]
+    path = str(ROOT / "examples" / "tuned.json")
+    vf = vfile.load(path)
+    z = _start_point(path, space)
+    back = space.decode(z, vf.controller["mode"])
+    for k, v in vf.params.items():
+        assert float(back.v_params[k][0]) == pytest.approx(float(np.asarray(v)), rel=1e-9, abs=1e-12), k
+    assert float(back.gamma[0]) == pytest.approx(vf.controller["gamma"], rel=1e-12)
+    assert float(back.omega[0]) == pytest.approx(vf.controller["omega"], rel=1e-9)
+    with pytest.raises(CLIError, match="--init: .* must hold a lateral V"):
+        _start_point(str(ROOT / "examples" / "tuned_quadratic.json"), space)

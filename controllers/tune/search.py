@@ -8,7 +8,8 @@ generations in turn for the first ``race_fraction`` of the budget, after which o
 the better best value goes on. An instance that stagnates (no relative improvement of 1e-3 in
 ``patience`` generations) or that CMA-ES itself stops is restarted IPOP-style (Auger and Hansen
 2005): a uniformly random mean and twice the population. The best configuration over all
-instances is kept; Ctrl-C ends the search and returns it.
+instances is kept; Ctrl-C ends the search and returns it. ``TuneOptions.init`` warm-starts every
+instance at a given point with a quarter of the step size, that point its first candidate.
 """
 
 from __future__ import annotations
@@ -46,6 +47,9 @@ class TuneOptions:
     gamma0: float = 1.0  # initial mean: V = |x|^2, P1's k1, the published eps
     k10: float = 0.5
     eps0: float = 1.0  # s
+    # a point z of the space to start from instead (a warm start): every mode's first generation
+    # holds it, and the search starts at a quarter of sigma around it
+    init: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.budget_s) and self.budget_s > 0):
@@ -85,9 +89,11 @@ class TuneResult:
     mode_best: dict[str, float] = field(default_factory=dict)
 
 
-def _new_cma(space: Space, opts: TuneOptions, mean: np.ndarray, population: int, seed: int) -> CMA:
+def _new_cma(
+    space: Space, opts: TuneOptions, mean: np.ndarray, population: int, seed: int, sigma: float | None = None
+) -> CMA:
     bounds = np.tile([0.0, 1.0], (space.dim, 1))
-    return CMA(mean=mean, sigma=opts.sigma, bounds=bounds, seed=seed, population_size=population)
+    return CMA(mean=mean, sigma=sigma or opts.sigma, bounds=bounds, seed=seed, population_size=population)
 
 
 def _row(gen, seconds, inst: _Instance, ev: Evaluation, best: dict, failed: bool) -> dict[str, Any]:
@@ -133,9 +139,13 @@ def tune(
     """
     t0 = clock()
     rng = np.random.default_rng(opts.seed)
-    u0 = space.to_unit(space.encode(gamma=opts.gamma0, k1=opts.k10, eps=opts.eps0))
+    z0 = space.encode(gamma=opts.gamma0, k1=opts.k10, eps=opts.eps0) if opts.init is None else opts.init
+    if np.shape(z0) != (space.dim,) or not np.all(np.isfinite(z0)):
+        raise InputError(f"the start point must be {space.dim} finite numbers ({', '.join(space.names)}), got {z0}")
+    u0 = space.to_unit(z0)
+    sigma0 = opts.sigma if opts.init is None else opts.sigma / 4
     live = {
-        m: _Instance(m, _new_cma(space, opts, u0, opts.population, opts.seed + 101 * i))
+        m: _Instance(m, _new_cma(space, opts, u0, opts.population, opts.seed + 101 * i, sigma0))
         for i, m in enumerate(opts.modes)
     }
     best: dict[str, Any] = {
@@ -164,6 +174,8 @@ def tune(
             inst = list(live.values())[gen % len(live)]
             start = clock()
             units = np.array([inst.cma.ask() for _ in range(inst.cma.population_size)])
+            if opts.init is not None and inst.generations == 0 and inst.restart == 0:
+                units[0] = np.clip(u0, 0.0, 1.0)  # the warm start's own point is scored
             zs = space.from_unit(units)
             configs = space.decode(zs, inst.mode)
             ev, failed = _evaluate_safely(objective, configs, inst.mode)

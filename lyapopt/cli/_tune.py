@@ -133,6 +133,12 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--realism-samples", type=int, default=4, help="with --realism: samples, >= 1 (default 4)")
     p.add_argument("--population", type=int, default=16, help="CMA-ES population, >= 4 (default 16)")
+    p.add_argument(
+        "--init",
+        metavar="FILE",
+        help="start the search from this V file's V and gains (a warm start; its family must be --family's); "
+        "default: V = |x|^2, gamma 1, k1 0.5, eps 1 s",
+    )
     p.add_argument("--tol-position", default="0.005", help="m (default 0.005, P1)")
     p.add_argument("--tol-heading", default="0.05", help="rad (default 0.05)")
     add_robot_options(p)
@@ -201,7 +207,8 @@ def _options(args: argparse.Namespace):
     modes = ("sampling", "continuous") if args.mode == "both" else (args.mode,)
     if args.mode == "sampling" and args.estimator_gain not in (None, "none"):
         raise CLIError("--estimator-gain: needs the continuous mode (--mode continuous or both)")
-    opts = TuneOptions(budget_s=budget, modes=modes, population=args.population, seed=args.seed)
+    init = None if args.init is None else _start_point(args.init, space)
+    opts = TuneOptions(budget_s=budget, modes=modes, population=args.population, seed=args.seed, init=init)
     stem = os.path.splitext(args.out)[0]
     paths = {
         "out": args.out,
@@ -210,6 +217,38 @@ def _options(args: argparse.Namespace):
         "plot": args.plot or f"{stem}.history.png",
     }
     return space, objective, opts, paths, horizon
+
+
+def _start_point(path: str, space):
+    """The point z of the space that a V file's V and gains decode to (``--init``)."""
+    import numpy as np
+
+    from controllers.laws import controller_gains
+    from controllers.tune.space import lateral_fraction
+
+    from .. import vfile
+
+    try:
+        vf = vfile.load(path)
+    except vfile.VFileError as exc:
+        raise CLIError(f"--init: {exc}") from None
+    if vf.family.name != space.family.name or vf.controller is None:
+        raise CLIError(
+            f"--init: {path} must hold a {space.family.name} V with a controller section (--family), "
+            f"got family {vf.family.name}{'' if vf.controller else ' without one'}"
+        )
+    p, g = {k: float(np.asarray(v)) for k, v in vf.params.items()}, controller_gains(vf.controller)
+    lam = [p["l1"], p["l2"], p["l3"]]
+    extra = {"lateral_fraction": lateral_fraction(p["c"], lam, space.kappa_max)} if space.lateral else {}
+    z = space.encode(
+        gamma=g.gamma, k1=g.k1, eps=2 * math.pi / g.omega, eigenvalues=lam,
+        rotation=(p["r1"], p["r2"], p["r3"]), **extra,
+    )  # fmt: skip
+    inside = space.from_unit(space.to_unit(z))
+    if not np.allclose(inside, z, rtol=0, atol=1e-9):
+        bad = [n for n, a, b in zip(space.names, z, inside) if abs(a - b) > 1e-9]
+        raise CLIError(f"--init: {path} lies outside the search space in {', '.join(bad)} (--kappa-max, gains)")
+    return z
 
 
 def default_search(*argv: str):
