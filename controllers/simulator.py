@@ -54,12 +54,11 @@ from .laws import (
 from .profiles import BURGER, RobotProfile
 from .robot import drive, max_turn_rate, published, time_scale, unicycle_step_carried
 from .stopping import (
-    approach_scale,
     believed_motion,
     believed_wheels,
     braking_command,
     controller_stop,
-    stop_due,
+    stop_and_approach,
 )
 
 CONTROLLERS = ("gradient", "astolfi", "aicardi")
@@ -414,13 +413,13 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             s, x_meas, fresh = observe(s, noise)
             believed = believed_motion(s.believed, model.separation)
             tol = (settings.tol_position, settings.tol_heading)
-            hit = stop_due(x_meas, believed, fresh, stop, *tol, model.separation)
+            u_law = combine(a, amp, s.phase) if sampling else command(x_meas, s.tau if scaled else t)
+            # the stop decision, and the approach limit: the law slowed so that the robot arrives
+            # at a speed it stops from
+            hit, approach = stop_and_approach(x_meas, u_law, believed, fresh, stop, *tol, model.separation)
             newly = hit & ~s.done
             done = s.done | hit
-            u_law = combine(a, amp, s.phase) if sampling else command(x_meas, s.tau if scaled else t)
             u_raw = jnp.where(done, 0.0, u_law)
-            # the approach limit: the law slowed so that the robot arrives at a speed it stops from
-            approach = approach_scale(u_raw, x_meas, stop, model.separation)
             if scaled:
                 # the law's time runs 1 / s as fast while its command exceeds the limits by s: the
                 # robot follows the unsaturated law's path, slower, instead of a clipped one

@@ -95,10 +95,46 @@ def stop_due(
     if rule.immediate:
         return reached(x, tol_position, tol_heading)
     tol_p, tol_h = tol_position - rule.margin, tol_heading - rule.heading_margin
+
     inside = reached(resting_pose(x, u, rule, separation), tol_p, tol_h)
     if rule.latency > 0:
         inside = inside & reached(resting_pose(x, u, rule, separation, rule.latency), tol_p, tol_h)
     return inside & fresh
+
+
+def stop_and_approach(
+    x: jax.Array,
+    u_law: jax.Array,
+    u: jax.Array,
+    fresh: jax.Array,
+    rule: StopRule,
+    tol_position: float,
+    tol_heading: float,
+    separation: float,
+) -> tuple[jax.Array, jax.Array]:
+    """(``stop_due(x, u, fresh, ...)``, ``approach_scale(u_law, x, ...)``) of one update, the law's
+    command u_law and the believed motion u, evaluated only where some run (of a batch) is near
+    enough to the goal for either to matter: elsewhere they are False and 1 exactly (the resting
+    poses lie within the path still to go of x, and the approach limit binds only within
+    (w(u_law) - floor)^2 / (2 a) of the goal), so the far runs cost no trigonometry."""
+    if rule.immediate:
+        return reached(x, tol_position, tol_heading), approach_scale(u_law, x, rule, separation)
+    to_go = jnp.abs(braking_distance(u, rule, separation)[0]) + jnp.abs(u[0]) * rule.latency
+    reach = tol_position - rule.margin + to_go
+    zone = jnp.maximum(wheel_speed(u_law, separation) - rule.floor, 0.0) ** 2 / (2.0 * rule.deceleration)
+    r2 = x[0] ** 2 + x[1] ** 2
+    near = (fresh & (r2 <= reach**2)) | (r2 < zone**2)
+
+    def exact(_):
+        return (
+            stop_due(x, u, fresh, rule, tol_position, tol_heading, separation),
+            approach_scale(u_law, x, rule, separation),
+        )
+
+    def far(_):
+        return jnp.zeros_like(near), jnp.ones_like(r2)
+
+    return jax.lax.cond(jnp.any(near), exact, far, None)
 
 
 def braking_command(u: jax.Array, rule: StopRule, separation: float, h: float) -> jax.Array:

@@ -126,7 +126,10 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
     assert abs(m["saturated_fraction"] - float(sim.saturated_fraction[0])) < 0.1
     # the robot really stopped there: its last pose is the node's last pose
     log = trial.read_trial(str(tmp_path / ros["csv"]))
-    assert np.all(log.columns["u1"][log.columns["status"] == "reached"] == 0.0)
+    # after the stop the braking ramp: the faster wheel never speeds up, and it ends at zero
+    braking = log.columns["status"] == "reached"
+    wheel = np.abs(log.columns["u1"][braking]) + 0.08 * np.abs(log.columns["u2"][braking])
+    assert np.all(np.diff(wheel) <= 1e-12) and np.all(wheel[-10:] == 0.0)
     from lyapopt.cli._compare import deviation, resimulate
 
     _, path = resimulate(log.config, np.array(ros["start"]["x"]), 70.0, BURGER)

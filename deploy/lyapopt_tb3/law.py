@@ -43,7 +43,7 @@ from controllers.laws import (
 )
 from controllers.profiles import RobotProfile
 from controllers.robot import applied, published, time_scale
-from controllers.stopping import approach_scale, believed_motion, believed_wheels, braking_command, stop_due
+from controllers.stopping import believed_motion, believed_wheels, braking_command, stop_and_approach
 from lyapopt import require_x64
 from lyapopt.oscillation import SATURATIONS
 from lyapopt.stoprule import StopRule, check_stop_rule
@@ -189,14 +189,14 @@ def _core(law: Law) -> Callable:
         x = x.at[2].set(heading)
         tau = jnp.where(t_prev < 0, t, tau_prev + (t - t_prev) / scale_prev) if scaled else t
         period = jnp.floor(t / eps + 1e-9)  # the simulator's guard against rounding at t = j eps
-        hit = stop_due(x, believed, fresh, stop, law.tol_position, law.tol_heading, separation)
-        done = done_before | hit
         grad_v = jax.grad(law.V, argnums=1)(v_params, x)
-        fresh = bracket_coefficients(grad_v, x, law.gains.gamma)
         refresh = ~done_before & ((period > period_held) if sampling else True)
-        a = jnp.where(refresh, fresh, a_held)
-        u_raw = jnp.where(done, 0.0, oscillating_input(a, tau, law.gains))
-        approach = approach_scale(u_raw, x, stop, separation)
+        a = jnp.where(refresh, bracket_coefficients(grad_v, x, law.gains.gamma), a_held)
+        u_law = oscillating_input(a, tau, law.gains)
+        tol = (law.tol_position, law.tol_heading)
+        hit, approach = stop_and_approach(x, u_law, believed, fresh, stop, *tol, separation)
+        done = done_before | hit
+        u_raw = jnp.where(done, 0.0, u_law)
         scale = jnp.maximum(time_scale(u_raw, law.robot), approach) if scaled else approach
         u = published(u_raw / scale, law.robot)
         if not stop.immediate:  # stopped: the braking ramp down from the believed motion

@@ -140,10 +140,14 @@ class ControllerNode(Node):
         self._acc = trial.accumulate(self._acc, t, up.u_raw, up.u, status, up.u_applied, inside)
         if up.reached and not was_done:
             x = up.x_law  # what the rule saw
-            rest = "holding zero" if law.stop.immediate else "braking to rest"
+            rest = (
+                "holding zero"
+                if law.stop.immediate
+                else "its predicted resting pose is inside the tolerance less the stop margins: braking to rest"
+            )
             self.get_logger().info(
                 f"stopping at t = {t:.3f} s (|x1,x2| = {math.hypot(x[0], x[1]):.4f} m, "
-                f"|x3| = {abs(math.remainder(x[2], 2 * math.pi)):.4f} rad as the law sees it): {rest}"
+                f"|x3| = {abs(math.remainder(x[2], 2 * math.pi)):.4f} rad as the law sees it now); {rest}"
             )
             self.write_summary("reached")
 
