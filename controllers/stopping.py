@@ -7,7 +7,8 @@ allowance, floor).
 With a deceleration a, at every update with the pose x the law uses:
 
     approach  the law's command is slowed (time scaling) so that the faster wheel is within
-              sqrt(2 a |x1, x2|) + floor: the robot arrives at a speed it can stop from
+              sqrt(2 a D) + floor, D = |x1, x2| + (d/2) |x3| the wheel travel left to the goal
+              pose: the robot arrives at a speed it can stop from
     believed  the wheel speeds w of a robot whose wheels follow the published commands at a
               (the slowest the rule allows for): w' = w + clip(wheels(u) - w, -a h, a h)
     stop      at a fresh pose (between poses the estimate drifts by what the profile does not
@@ -95,7 +96,6 @@ def stop_due(
     if rule.immediate:
         return reached(x, tol_position, tol_heading)
     tol_p, tol_h = tol_position - rule.margin, tol_heading - rule.heading_margin
-
     inside = reached(resting_pose(x, u, rule, separation), tol_p, tol_h)
     if rule.latency > 0:
         inside = inside & reached(resting_pose(x, u, rule, separation, rule.latency), tol_p, tol_h)
