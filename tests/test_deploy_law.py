@@ -547,6 +547,9 @@ def test_a_v_file_without_controller_section_takes_the_preset_gains(tmp_path):
         ({"rate": 1.0}, "rate", "unknown parameter"),
         ({"estimator_gain": 1.5}, "estimator_gain", "[0, 1]"),
         ({"estimator_gain": -0.1}, "estimator_gain", "[0, 1]"),
+        ({"stop_margin": 0.005}, "parameter 'stop_margin'", "below the tolerance it shrinks (0.005 m)"),
+        ({"stop_latency": 2.0}, "parameter 'stop_latency'", "[0, 1] s"),
+        ({"stop_deceleration": -1.0}, "stop_deceleration", "[0, 1000]"),
     ],
 )
 def test_bad_parameters_name_themselves_and_the_range(given, name, allowed):
@@ -554,6 +557,25 @@ def test_bad_parameters_name_themselves_and_the_range(given, name, allowed):
         resolve(given, environ={})
     message = str(info.value)
     assert name in message and allowed in message and "\n" not in message
+
+
+def test_the_stop_rule_travels_from_the_v_file_and_the_parameters_to_the_node(tmp_path):
+    """The V file's controller.stop gives the node's rule; stop_ parameters override it;
+    stop_deceleration 0 is the published rule."""
+    from lyapopt.stoprule import IMMEDIATE, StopRule
+
+    doc = json.loads((ROOT / "examples" / "tuned.json").read_text())
+    doc["controller"]["stop"] = {"margin": 0.001, "latency": 0.02}
+    path = tmp_path / "v.json"
+    path.write_text(json.dumps(doc))
+    assert resolve({"spec": str(path)}, environ={}).law.stop == StopRule(margin=0.001, latency=0.02)
+    over = resolve({"spec": str(path), "stop_heading_margin": 0.02}, environ={}).law.stop
+    assert over == StopRule(margin=0.001, latency=0.02, heading_margin=0.02)
+    assert resolve({"stop_deceleration": 0.0}, environ={}).law.stop == IMMEDIATE
+    assert resolve({}, environ={}).law.stop == StopRule()  # the preset: the default rule
+    assert resolve({"spec": str(path)}, environ={}).to_json()["stop"] == resolve(
+        {"spec": str(path)}, environ={}
+    ).law.stop._asdict()
 
 
 def test_every_parameter_is_documented():

@@ -163,7 +163,7 @@ PARAMETERS: tuple[Param, ...] = (
         "m/s^2 per wheel, the slowest wheels the stop rule is safe for (docs/math.md section 2, "
         "\"Stopping\"): the approach speed limit, the believed wheel speeds and the braking ramp; 0: stop at "
         "once when the pose is within the tolerance (the published rule; the other stop_ parameters are then "
-        "unused); default: the V file's, else 1",
+        f"unused); default: the V file's, else {StopRule().deceleration:g}",
         "[0, 1000]",
     ),
     Param(
@@ -171,7 +171,7 @@ PARAMETERS: tuple[Param, ...] = (
         "double",
         None,
         "m, the position tolerance is shrunk by this for the predicted resting pose; default: the V file's, "
-        "else 0.0025",
+        f"else {StopRule().margin:g}",
         "[0, tol_position)",
     ),
     Param(
@@ -179,7 +179,7 @@ PARAMETERS: tuple[Param, ...] = (
         "double",
         None,
         "rad, the heading tolerance is shrunk by this for the predicted resting pose; default: the V "
-        "file's, else 0.01",
+        f"file's, else {StopRule().heading_margin:g}",
         "[0, tol_heading)",
     ),
     Param(
@@ -187,7 +187,7 @@ PARAMETERS: tuple[Param, ...] = (
         "double",
         None,
         "s, a command latency the stop rule allows for beyond the robot profile's; default: the V file's, "
-        "else 0.01",
+        f"else {StopRule().latency:g}",
         "[0, 1]",
     ),
     Param(
@@ -195,7 +195,7 @@ PARAMETERS: tuple[Param, ...] = (
         "double",
         None,
         "m/s, the approach speed limit at the goal (above the driver's 0.01 m/s step); default: the V "
-        "file's, else 0.02",
+        f"file's, else {StopRule().floor:g}",
         "[0, 1]",
     ),
     Param(
