@@ -31,6 +31,7 @@ def main() -> None:
     from controllers import simulate
     from controllers.laws import controller_gains
     from controllers.profiles import controller_profile
+    from controllers.scoring import stop_summary
     from controllers.simulator import controller_settings
     from controllers.starts import ring32
     from controllers.tune.objective import field_robot
@@ -67,7 +68,7 @@ def main() -> None:
                     per[k].append(np.asarray(getattr(m, k)))
             t, t_stop, err, head = (np.array(per[k]) for k in per)
             stopped = np.isfinite(t_stop)
-            inside = stopped & (err <= tol_p) & (head <= tol_h)
+            pooled = stop_summary(t_stop.ravel(), err.ravel(), head.ravel(), tol_p, tol_h)
             median, worst = np.median(t, axis=1), np.max(t, axis=1)
             row = {
                 "rule": rule_name,
@@ -75,9 +76,9 @@ def main() -> None:
                 "robot": robot.name,
                 "seeds": args.seeds,
                 "runs": int(t.size),
-                "stopped": int(stopped.sum()),
-                "stops_inside": float(inside.sum() / max(stopped.sum(), 1)),
-                "worst_stop_error_mm": float(err[stopped].max() * 1e3) if stopped.any() else float("inf"),
+                "stopped": pooled["stopped"],
+                "stops_inside": pooled["stops_inside"],
+                "worst_stop_error_mm": pooled["worst_stop_error"] * 1e3,
                 "p99_stop_error_mm": float(np.quantile(err[stopped], 0.99) * 1e3) if stopped.any() else float("inf"),
                 "worst_stop_heading": float(head[stopped].max()) if stopped.any() else float("inf"),
                 "median_t_conv": float(np.mean(median)),
