@@ -40,7 +40,8 @@ def wheel_speed(u: jax.Array, separation: float) -> jax.Array:
 
 def approach_scale(u: jax.Array, x: jax.Array, rule: StopRule, separation: float) -> jax.Array:
     """s >= 1 such that u / s keeps the faster wheel within the approach limit
-    sqrt(2 a |x1, x2|) + floor at the pose x (1 without a deceleration)."""
+    sqrt(2 a D) + floor at the pose x, D = |x1, x2| + (d/2) |x3 mod 2 pi| the wheel travel left to
+    the goal pose (1 without a deceleration)."""
     if rule.deceleration is None:
         return jnp.ones_like(u[0])
     travel = jnp.hypot(x[0], x[1]) + 0.5 * separation * jnp.abs(nearest_turn(x[2]))

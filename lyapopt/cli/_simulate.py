@@ -66,7 +66,6 @@ def run(args: argparse.Namespace) -> int:
     from controllers.reference import ratios, reference_times
     from controllers.simulator import Metrics, block_for
     from controllers.stopping import controller_stop
-    from lyapopt.stoprule import StopRule
 
     for path, what in ((args.plot, "--plot"), (args.csv, "--csv"), (args.out, "--out")):
         check_writable(path, what)
@@ -133,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
                 estimator_model=controller_profile(ctrl) if ctrl else None,
                 tol_position=tol_p,
                 tol_heading=tol_h,
-                stop=controller_stop(ctrl) if ctrl else StopRule(),
+                stop=controller_stop(ctrl or {}),  # absent: the default rule
                 block=block,
                 log=True,
             )
