@@ -224,7 +224,7 @@ def settings_for(quick: bool) -> list[dict[str, Any]]:
                 saturation=ctrl.get("saturation", "clip"), heading_margin=ctrl.get("heading_margin", math.inf),
                 estimator_gain=ctrl.get("estimator_gain"),
                 # the estimate predicts with the V file's profile, as the node does, on either plant
-                estimator_model=controller_profile(ctrl),
+                controller_profile=controller_profile(ctrl),
             )
         )
     return out
@@ -239,7 +239,7 @@ def closed_loop(P: np.ndarray, starts: np.ndarray, s: dict[str, Any], horizon_sc
         controller="gradient", mode=s["mode"], dt_ctrl=s["dt_ctrl"], horizon=s["horizon"] * horizon_scale, robot=s["profile"],
         tol_position=0.005, tol_heading=0.05, block=s["block"], saturation=s.get("saturation", "clip"),
         heading_margin=s.get("heading_margin", math.inf), estimator_gain=s.get("estimator_gain"),
-        estimator_model=s.get("estimator_model"),
+        controller_profile=s.get("controller_profile"),
     )
     m, _ = simulate(settings, np.tile(starts, (c, 1)), V=MATRIX.V, v_params={"P": np.repeat(P, n, axis=0)}, gains=s["gains"])
     t = np.asarray(m.t_conv).reshape(c, n)

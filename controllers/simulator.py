@@ -32,37 +32,19 @@ import numpy as np
 
 from lyapopt import require_x64
 from lyapopt.errors import InputError
-from lyapopt.oscillation import SATURATIONS
-from lyapopt.stoprule import StopRule, check_stop_rule
+from lyapopt.stoprule import StopRule
 from lyapopt.validate import number_in
 
-from .estimator import ahead, check_gain, corrected, latency_updates, predicted_pose
-from .laws import (
-    AicardiGains,
-    AstolfiGains,
-    GradientGains,
-    aicardi_control,
-    astolfi_control,
-    bracket_coefficients,
-    combine,
-    law_heading,
-    nearest_turn,
-    oscillating_input,
-    oscillation_amplitudes,
-    reached,
-)
+from .controller import LAWS, Controller, ControllerState, GradientLaw, Law, LawParams
+from .controller import init as controller_init
+from .controller import update as controller_update
+from .estimator import latency_updates
+from .laws import AicardiGains, AstolfiGains, GradientGains, nearest_turn, reached
 from .profiles import BURGER, RobotProfile
-from .robot import drive, max_turn_rate, published, time_scale, unicycle_step_carried
-from .stopping import (
-    believed_motion,
-    believed_wheels,
-    braking_command,
-    controller_stop,
-    stop_and_approach,
-)
+from .robot import drive, max_turn_rate, unicycle_step_carried
+from .stopping import controller_stop
 
-CONTROLLERS = ("gradient", "astolfi", "aicardi")
-MODES = ("sampling", "continuous")
+CONTROLLERS = tuple(LAWS)
 PRECISIONS = ("float64", "float32")
 LOG_INTERVAL = 0.01  # s, the default block: one logged sample and one metrics reduction per 10 ms
 
@@ -90,7 +72,8 @@ class Settings:
     saturation: str = "clip"  # clip: the firmware's per-wheel clip; time_scale: slow the law's time
     heading_margin: float = math.inf  # rad: the law's heading turns back by 2 pi beyond pi + this
     estimator_gain: float | None = None  # None: the law sees the pose received; else controllers.estimator
-    estimator_model: RobotProfile | None = None  # the profile the estimator predicts with (None: ``robot``)
+    # the profile the controller saturates and predicts with, as the node does (None: the plant ``robot``)
+    controller_profile: RobotProfile | None = None
     tol_position: float = 0.005  # m
     tol_heading: float = 0.05  # rad
     stop: StopRule = StopRule()  # when the controller stops and how it brakes (controllers.stopping)
@@ -105,27 +88,12 @@ class Settings:
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
             raise InputError(f"controller must be one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
-        if self.mode not in MODES:
-            raise InputError(f"mode must be sampling or continuous, got {self.mode!r}")
-        if self.saturation not in SATURATIONS:
-            raise InputError(f"saturation must be clip or time_scale, got {self.saturation!r}")
-        if self.saturation == "time_scale" and (self.controller != "gradient" or self.mode != "continuous"):
-            raise InputError("saturation time_scale needs the gradient controller in continuous mode")
-        check_gain(self.estimator_gain)
-        if self.estimator_model is not None and not isinstance(self.estimator_model, RobotProfile):
-            raise InputError(f"estimator_model must be a RobotProfile, got {type(self.estimator_model).__name__}")
-        if self.estimator_gain is not None and (self.controller != "gradient" or self.mode != "continuous"):
-            raise InputError("estimator_gain needs the gradient controller in continuous mode")
         if not isinstance(self.robot, RobotProfile):
             raise InputError(f"robot must be a RobotProfile, got {type(self.robot).__name__}")
-        number_in(self.dt_ctrl, "dt_ctrl", 1e-6, 1.0, unit="s")
         number_in(self.horizon, "horizon", 1e-3, 1e5, unit="s")
-        number_in(self.tol_position, "tol_position", 0.0, open_lo=True, unit="m")
-        number_in(self.tol_heading, "tol_heading", 0.0, open_lo=True, unit="rad")
-        if not (self.heading_margin >= 0):  # inf allowed: the heading unwound
-            raise InputError(
-                f"heading_margin must be >= 0 rad (inf: never turned back), got {self.heading_margin}"
-            )
+        if self.controller_profile is not None and not isinstance(self.controller_profile, RobotProfile):
+            raise InputError(f"controller_profile must be a RobotProfile, got {type(self.controller_profile).__name__}")
+        controller_of(self, None)  # the controller's own checks (mode, saturation, estimator, stop rule)
         if self.precision not in PRECISIONS:
             raise InputError(f"precision must be float64 or float32, got {self.precision!r}")
         for name, value in (
@@ -153,7 +121,6 @@ class Settings:
                 RoundedToPeriod,
                 stacklevel=3,
             )
-        check_stop_rule(self.stop, self.tol_position, self.tol_heading, "stop")
         if not isinstance(self.stop_settled, bool):
             raise InputError(f"stop_settled must be True or False, got {self.stop_settled!r}")
         for name in ("block", "chunk"):
@@ -204,8 +171,8 @@ def controller_settings(controller: dict[str, Any], robot: RobotProfile, horizon
         stop=controller_stop(c),
         block=block_for(c["period"]),
     )
-    if "estimator_model" not in overrides:
-        fields["estimator_model"] = controller_profile(c)
+    if "controller_profile" not in overrides:
+        fields["controller_profile"] = controller_profile(c)
     unknown = set(overrides) - set(Settings.__dataclass_fields__)
     if unknown:
         raise InputError(f"controller_settings: unknown Settings field(s) {', '.join(sorted(unknown))}")
@@ -245,14 +212,19 @@ class Trajectory(NamedTuple):
     u: jax.Array
 
 
-class _State(NamedTuple):
-    """The scan carry; every per-run array has the batch as its last (contiguous) axis."""
+class _Plant(NamedTuple):
+    """The plant's part of the carry (the robot and its pose source); batch last."""
 
     x: jax.Array  # (3, B) true state
-    a: jax.Array  # (3, B) held bracket coefficients (sampling mode)
-    tau: jax.Array  # (B,) the law's own time (time_scale saturation; else unused)
-    k: jax.Array  # () update index, shared by the batch
-    done: jax.Array  # (B,)
+    pose_buf: jax.Array  # (pose delay + 1, 3, B)
+    hold: jax.Array  # (3, B) the last pose the controller received (pose rate)
+    cmd_buf: jax.Array  # (command delay + 1, 2, B): published commands on their way
+    wheels: jax.Array  # (2, B) wheel speeds (right, left), m/s (wheel acceleration)
+
+
+class _Metrics(NamedTuple):
+    """The metrics' part of the carry, reduced once per block."""
+
     t_stop: jax.Array
     t_in: jax.Array  # (B,) since when the true pose has been within the tolerance (inf: outside)
     t_rest: jax.Array  # (B,) the end of the last update in which the robot moved
@@ -263,38 +235,28 @@ class _State(NamedTuple):
     max_u: jax.Array  # (2, B)
     saturated: jax.Array  # (B,) int32
     active: jax.Array  # (B,) int32
-    pose_buf: jax.Array  # (pose delay + 1, 3, B)
-    hold: jax.Array  # (3, B) the last pose the controller received (pose rate)
-    heading: jax.Array  # (B,) the heading the law saw last (finite heading_margin)
-    estimate: jax.Array  # (3, B) the estimator's pose now (estimator_gain)
-    history: jax.Array  # (pose latency of the estimator's model, 3, B): its poses of the last updates
-    cmd_buf: jax.Array  # (max(command delay, the model's command + pose delays) + 1, 2, B): published commands
-    wheels: jax.Array  # (2, B) wheel speeds (right, left), m/s (wheel acceleration)
-    believed: jax.Array  # (2, B) the wheel speeds the stop rule believes (controllers.stopping)
-    key: jax.Array  # (B, 2) one PRNG key per run
+
+
+class _State(NamedTuple):
+    """The scan carry: the update index (shared by the batch), the plant, the controller, the
+    metrics and one PRNG key per run (B, 2)."""
+
+    k: jax.Array
+    plant: _Plant
+    ctrl: ControllerState
+    metrics: _Metrics
+    key: jax.Array
 
 
 class _Step(NamedTuple):
-    """The carry of one controller update (the metrics are reduced once per block)."""
+    """The carry of one controller update: the state's k, plant and controller, with the true
+    heading's (cos, sin) and the oscillation's (cos, sin), which restart exactly at every block."""
 
-    x: jax.Array
+    k: jax.Array
+    plant: _Plant
+    ctrl: ControllerState
     cs: jax.Array
     phase: jax.Array
-    done: jax.Array
-    k: jax.Array
-    pose_buf: jax.Array
-    hold: jax.Array
-    heading: jax.Array
-    estimate: jax.Array
-    history: jax.Array
-    cmd_buf: jax.Array
-    wheels: jax.Array
-    tau: jax.Array
-    believed: jax.Array
-
-
-# the fields a block hands to its updates and takes back (the rest of _Step restarts per block)
-_CARRIED = tuple(f for f in _Step._fields if f not in ("cs", "phase"))
 
 
 def rotate(cos_sin: jax.Array, by: jax.Array) -> jax.Array:
@@ -303,185 +265,194 @@ def rotate(cos_sin: jax.Array, by: jax.Array) -> jax.Array:
     return jnp.stack([c * by[0] - s * by[1], s * by[0] + c * by[1]])
 
 
-def _batched(f: Callable, in_axes: tuple) -> Callable:
-    """vmap a law written for one state over the trailing batch axis (out: batch last)."""
-    return jax.vmap(f, in_axes=in_axes, out_axes=-1)
+def law_of(settings: Settings, V: Callable | None) -> Law:
+    """The control law a Settings names (the edge where the name becomes a type)."""
+    return GradientLaw(V) if settings.controller == "gradient" else LAWS[settings.controller]()
 
 
-def _laws(settings: Settings, V: Callable | None, v_params: Any, gains: Any):
-    """(coefficients(x_meas) -> a (3, B), command(x_meas, t) -> u (2, B)) for the batch."""
-    if settings.controller == "astolfi":
-        return None, lambda x, t: _batched(astolfi_control, (1, 0))(x, gains)
-    if settings.controller == "aicardi":
-        return None, lambda x, t: _batched(aicardi_control, (1, 0))(x, gains)
+def controller_of(settings: Settings, V: Callable | None) -> Controller:
+    """The controller a Settings runs: its own profile (``controller_profile``, else the plant's)
+    saturates and predicts; the plant is ``settings.robot``."""
+    return Controller(
+        law=law_of(settings, V),
+        mode=settings.mode,
+        saturation=settings.saturation,
+        profile=settings.controller_profile or settings.robot,
+        period=settings.dt_ctrl,
+        tol_position=settings.tol_position,
+        tol_heading=settings.tol_heading,
+        heading_margin=settings.heading_margin,
+        estimator_gain=settings.estimator_gain,
+        stop=settings.stop,
+    )
 
-    def coefficients(x):
-        def one(prm, xx, gamma):
-            return bracket_coefficients(jax.grad(V, argnums=1)(prm, xx), xx, gamma)
 
-        return _batched(one, (0, 1, 0))(v_params, x, gains.gamma)
+def _observe(settings: Settings, plant: _Plant, k, noise, noise_scale) -> tuple[_Plant, jax.Array, jax.Array]:
+    """The pose the controller receives at update k as the profile's pose model gives it: the true
+    state pose-latency updates ago, with noise, refreshed every ``pose_every`` updates and held in
+    between; and whether it is fresh."""
+    n_pose = settings.delay_steps(settings.robot.pose.latency)
+    if n_pose:
+        plant = plant._replace(pose_buf=plant.pose_buf.at[k % (n_pose + 1)].set(plant.x))
+        pose = plant.pose_buf[(k + 1) % (n_pose + 1)]
+    else:
+        pose = plant.x
+    if noise is not None:
+        pose = pose + noise_scale * noise
+    fresh = (k - n_pose) % settings.pose_every == 0
+    if settings.pose_every > 1:
+        pose = jnp.where(fresh, pose, plant.hold)
+        plant = plant._replace(hold=pose)
+    return plant, pose, fresh
 
-    def continuous(x, t):
-        """t: the shared time, or the law's own time per run (B,) under time scaling."""
-        law = lambda prm, xx, g, tt: oscillating_input(
-            bracket_coefficients(jax.grad(V, argnums=1)(prm, xx), xx, g.gamma), tt, g
-        )
-        return _batched(law, (0, 1, 0, 0 if jnp.ndim(t) else None))(v_params, x, gains, t)
 
-    return coefficients, continuous
+def _reduce_block(m: _Metrics, t0, h, u, flags) -> _Metrics:
+    """The metrics after a block of updates: u (block, 2, B) applied, flags (block, B) as
+    ``step`` sets them."""
+    newly = (flags & 4) > 0
+    first_hit = jnp.argmax(newly, axis=0)
+    u1 = u[:, 0]
+    n_block = flags.shape[0]
+    # the last update of the block at which the true pose was outside (the robot moved), if any
+    outside, moved = (flags & 8) == 0, (flags & 16) > 0
+    last_out = n_block - 1 - jnp.argmax(outside[::-1], axis=0)
+    last_moved = n_block - 1 - jnp.argmax(moved[::-1], axis=0)
+    t_in = jnp.where(
+        jnp.any(outside, axis=0),
+        jnp.where(outside[-1], jnp.inf, t0 + (last_out + 1) * h),
+        jnp.minimum(m.t_in, t0),
+    )
+    return _Metrics(
+        t_stop=jnp.where(jnp.any(newly, axis=0), t0 + first_hit * h, m.t_stop),
+        t_in=t_in,
+        t_rest=jnp.where(jnp.any(moved, axis=0), t0 + (last_moved + 1) * h, m.t_rest),
+        path=m.path + jnp.sum(jnp.abs(u1), axis=0) * h,
+        effort=m.effort + jnp.sum(u[:, 0] ** 2 + u[:, 1] ** 2, axis=0) * h,
+        tv=m.tv + jnp.abs(u1[0] - m.u_prev[0]) + jnp.sum(jnp.abs(jnp.diff(u1, axis=0)), axis=0),
+        u_prev=u[-1],
+        max_u=jnp.maximum(m.max_u, jnp.max(jnp.abs(u), axis=0)),
+        saturated=m.saturated + jnp.sum((flags & 1) > 0, axis=0, dtype=jnp.int32),
+        active=m.active + jnp.sum((flags & 2) > 0, axis=0, dtype=jnp.int32),
+    )
+
+
+def _final_metrics(settings: Settings, s: _State) -> Metrics:
+    m, x, h = s.metrics, s.plant.x, settings.dt_ctrl
+    done = s.ctrl.done
+    active_time = jnp.maximum(m.active * h, h)
+    at_rest = done & reached(x, settings.tol_position, settings.tol_heading)
+    return Metrics(
+        t_conv=jnp.where(at_rest, m.t_in, jnp.inf),
+        t_stop=m.t_stop,
+        t_rest=jnp.where(done, m.t_rest, jnp.inf),
+        final_error=jnp.hypot(x[0], x[1]),
+        final_heading=jnp.abs(nearest_turn(x[2])),  # modulo whole turns, as the stopping rule
+        path_length=m.path,
+        effort=m.effort,
+        chattering=m.tv / active_time,
+        max_u1=m.max_u[0],
+        max_u2=m.max_u[1],
+        saturated_fraction=m.saturated.astype(x.dtype) / jnp.maximum(m.active, 1).astype(x.dtype),
+    )
+
+
+def _initial_state(settings: Settings, ctrl: Controller, x0, key, dtype) -> _State:
+    batch = x0.shape[1]
+    zero = jnp.zeros((batch,), x0.dtype)
+    n_pose = settings.delay_steps(settings.robot.pose.latency)
+    n_cmd = settings.delay_steps(settings.robot.command_latency)
+    return _State(
+        k=jnp.zeros((), jnp.int32),
+        plant=_Plant(
+            x=x0,
+            pose_buf=jnp.broadcast_to(x0, (n_pose + 1, 3, batch)),
+            hold=x0,
+            cmd_buf=jnp.zeros((n_cmd + 1, 2, batch), dtype),
+            wheels=jnp.zeros((2, batch), dtype),
+        ),
+        ctrl=controller_init(ctrl, x0.astype(dtype), dtype),
+        metrics=_Metrics(
+            t_stop=jnp.full((batch,), jnp.inf, x0.dtype),
+            t_in=jnp.full((batch,), jnp.inf, x0.dtype),
+            t_rest=zero,
+            path=zero,
+            effort=zero,
+            tv=zero,
+            u_prev=jnp.zeros((2, batch), dtype),
+            max_u=jnp.zeros((2, batch), x0.dtype),
+            saturated=jnp.zeros((batch,), jnp.int32),
+            active=jnp.zeros((batch,), jnp.int32),
+        ),
+        key=key,
+    )
 
 
 def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any, x0: jax.Array, key):
     """Simulate B closed loops in lock step; x0 (3, B). Returns (Metrics (B,), Trajectory or None)
-    with the batch last inside; the Trajectory is returned batch first: fields (B, blocks, ...)."""
+    with the batch last inside; the Trajectory is returned batch first: fields (B, blocks, ...).
+    Each update: the plant's pose model, ``controllers.controller.update`` (the node's step), the
+    command's latency, the firmware path and the wheels (``controllers.robot.drive``), the exact
+    unicycle step."""
     h = settings.dt_ctrl
-    robot, pose = settings.robot, settings.robot.pose
+    robot, pose_model = settings.robot, settings.robot.pose
+    ctrl = controller_of(settings, V)
     dtype = jnp.dtype(settings.precision)  # of the controller and the increments; x stays float64
     batch = x0.shape[1]
-    n_pose, n_cmd = settings.delay_steps(pose.latency), settings.delay_steps(robot.command_latency)
-    every = settings.pose_every
-    scaled = settings.saturation == "time_scale"
-    # the true heading runs on continuously: with an infinite margin it is the law's already
-    turning_back = math.isfinite(settings.heading_margin)
-    estimating = settings.estimator_gain is not None
-    # the estimator knows its robot only through its model: the node's V-file profile, not the plant
-    model = settings.estimator_model or robot
-    stop = settings.stop
-    n_model = settings.delay_steps(model.command_latency) if estimating else 0
-    # a pose measures the robot m_pose updates back (the model's pose latency): the estimate of then
-    # is corrected and carried through the commands that have acted since
-    m_pose = settings.delay_steps(model.pose.latency) if estimating else 0
-    n_buf = max(n_cmd, n_model + m_pose) + 1  # published commands kept: slot k % n_buf holds update k's
+    n_cmd = settings.delay_steps(robot.command_latency)
     accelerating = robot.wheel_acceleration is not None
-    noisy = pose.noise > 0 or pose.heading_noise > 0
-    noise_scale = jnp.array([pose.noise, pose.noise, pose.heading_noise], dtype)[:, None]
+    noisy = pose_model.noise > 0 or pose_model.heading_noise > 0
+    noise_scale = jnp.array([pose_model.noise, pose_model.noise, pose_model.heading_noise], dtype)[:, None]
     exact_gains = gains  # float64: the sampling schedule and the oscillation phase
-    gains = type(gains)(*(g.astype(dtype) for g in gains))
-    coefficients, command = _laws(settings, V, v_params, gains)
-    sampling = settings.controller == "gradient" and settings.mode == "sampling"
+    params = LawParams(v_params, type(gains)(*(g.astype(dtype) for g in gains)))
     series = 0.5 * max_turn_rate(robot) * h <= 0.01
-    gradient = settings.controller == "gradient"
-    if gradient:
+    carry_phase = ctrl.sampling  # the oscillation's (cos, sin) rotated per update, exact per block
+    if carry_phase:
         step_angle = exact_gains.omega * h
         step_rotation = jnp.stack([jnp.cos(step_angle), jnp.sin(step_angle)]).astype(dtype)
-        period_updates = jnp.round(2 * jnp.pi / step_angle).astype(jnp.int32)
+    tol = (settings.tol_position, settings.tol_heading)
 
-    def observe(s: _Step, noise) -> tuple[_Step, jax.Array]:
-        """The pose the law sees at update k: the true state n_pose updates ago, with noise,
-        refreshed every ``every`` updates and held in between (the profile's pose model); with the
-        estimator, the estimate corrected by a fresh pose and carried across the command latency."""
-        if n_pose:
-            s = s._replace(pose_buf=s.pose_buf.at[s.k % (n_pose + 1)].set(s.x))
-            x_meas = s.pose_buf[(s.k + 1) % (n_pose + 1)]
+    def step(s: _Step, noise):
+        t = s.k * h
+        plant, pose, fresh = _observe(settings, s.plant, s.k, noise if noisy else None, noise_scale)
+        c, out = controller_update(
+            ctrl, params, s.ctrl, pose.astype(dtype), t, fresh, s.phase if carry_phase else None
+        )
+        u_sat = out.u
+        if n_cmd:
+            cmd_buf = plant.cmd_buf.at[s.k % (n_cmd + 1)].set(u_sat)
+            u_arrived = cmd_buf[(s.k + 1) % (n_cmd + 1)]
         else:
-            x_meas = s.x
-        if noisy:
-            x_meas = x_meas + noise_scale * noise
-        fresh = (s.k - n_pose) % every == 0
-        if every > 1:
-            x_meas = jnp.where(fresh, x_meas, s.hold)
-            s = s._replace(hold=x_meas)
-        if estimating:
-            x_meas = x_meas.astype(dtype)
-            if m_pose:
-                slot = s.k % m_pose
-                # the x_now of update k - m_pose; before update m_pose, the first one (slot 0)
-                then = corrected(s.history[jnp.where(s.k < m_pose, 0, slot)], x_meas, settings.estimator_gain)
-                # the commands that acted on the robot at updates k - m_pose, ..., k - 1, oldest first
-                acted = [s.cmd_buf[(s.k - m_pose + j - n_model) % n_buf] for j in range(m_pose)]
-                fixed = ahead(then, acted, model, h)
-            else:
-                fixed = corrected(s.estimate, x_meas, settings.estimator_gain)
-            x_now = jnp.where(s.k == 0, x_meas, jnp.where(fresh, fixed, s.estimate))
-            s = s._replace(estimate=x_now)  # moved by the arriving command in step()
-            if m_pose:
-                s = s._replace(history=s.history.at[slot].set(x_now))
-            # the commands on their way as the model has it: published at updates k - n_model, ..., k - 1
-            in_flight = [s.cmd_buf[(s.k - n_model + j) % n_buf] for j in range(n_model)]
-            x_meas = ahead(x_now, in_flight, model, h)
-        if turning_back:
-            heading = law_heading(x_meas[2], s.heading, settings.heading_margin)
-            x_meas = x_meas.at[2].set(heading)
-            s = s._replace(heading=heading)
-        return s, x_meas.astype(dtype), fresh
-
-    def step_fn(a: jax.Array, amp: jax.Array):
-        """One controller update; a and amp are held over the block (sampling mode)."""
-
-        def step(s: _Step, noise):
-            t = s.k * h
-            s, x_meas, fresh = observe(s, noise)
-            believed = believed_motion(s.believed, model.separation)
-            tol = (settings.tol_position, settings.tol_heading)
-            u_law = combine(a, amp, s.phase) if sampling else command(x_meas, s.tau if scaled else t)
-            # the stop decision, and the approach limit: the law slowed so that the robot arrives
-            # at a speed it stops from
-            hit, approach = stop_and_approach(x_meas, u_law, believed, fresh, stop, *tol, model.separation)
-            newly = hit & ~s.done
-            done = s.done | hit
-            u_raw = jnp.where(done, 0.0, u_law)
-            if scaled:
-                # the law's time runs 1 / s as fast while its command exceeds the limits by s: the
-                # robot follows the unsaturated law's path, slower, instead of a clipped one
-                scale = jnp.maximum(time_scale(u_raw, robot), approach)
-                u_sat = published(u_raw / scale, robot)
-                tau = s.tau + h / scale
-            else:
-                u_sat, tau = published(u_raw / approach, robot), s.tau
-            if not stop.immediate:  # stopped: the braking ramp down from the believed motion
-                u_sat = jnp.where(done, braking_command(believed, stop, model.separation, h), u_sat)
-            if n_buf > 1:
-                cmd_buf = s.cmd_buf.at[s.k % n_buf].set(u_sat)
-                u_arrived = cmd_buf[(s.k - n_cmd) % n_buf] if n_cmd else u_sat
-            else:
-                cmd_buf, u_arrived = s.cmd_buf, u_sat
-            u, wheels = drive(u_arrived, s.wheels, robot, h)
-            if estimating:  # moved by the command the model believes acts now
-                u_model = cmd_buf[(s.k - n_model) % n_buf] if n_model else u_sat
-                estimate = predicted_pose(s.estimate, u_model, model, h)
-            else:
-                estimate = s.estimate
-            # materialise u once for the fused loops below, which would each recompute it (+10%, measured)
-            u = jax.lax.optimization_barrier(u)
-            x, cs = unicycle_step_carried(s.x, s.cs, u, h, series)
-            phase = rotate(s.phase, step_rotation) if gradient else s.phase
-            clipped = (u_sat[0] != u_raw[0]) | (u_sat[1] != u_raw[1])
-            inside = reached(s.x, *tol)
-            moved = (u[0] != 0) | (u[1] != 0)
-            # per-update flags for the block's metrics: 1 saturated, 2 running, 4 newly stopped,
-            # 8 the true pose within the tolerance at the update's start, 16 the robot moved
-            flags = (
-                (clipped & ~done).astype(jnp.int8)
-                + 2 * (~done).astype(jnp.int8)
-                + 4 * newly.astype(jnp.int8)
-                + 8 * inside.astype(jnp.int8)
-                + 16 * moved.astype(jnp.int8)
-            )
-            new = s._replace(
-                x=x,
-                cs=cs,
-                phase=phase,
-                done=done,
-                k=s.k + 1,
-                cmd_buf=cmd_buf,
-                wheels=wheels if accelerating else s.wheels,
-                tau=tau,
-                estimate=estimate,
-                believed=believed_wheels(s.believed, u_sat, stop, model.separation, h),
-            )
-            return new, (u, flags, u_raw) if settings.log else (u, flags)
-
-        return step
+            cmd_buf, u_arrived = plant.cmd_buf, u_sat
+        u, wheels = drive(u_arrived, plant.wheels, robot, h)
+        # materialise u once for the fused loops below, which would each recompute it (+10%, measured)
+        u = jax.lax.optimization_barrier(u)
+        x, cs = unicycle_step_carried(plant.x, s.cs, u, h, series)
+        phase = rotate(s.phase, step_rotation) if carry_phase else s.phase
+        clipped = (u_sat[0] != out.u_raw[0]) | (u_sat[1] != out.u_raw[1])
+        inside = reached(plant.x, *tol)
+        moved = (u[0] != 0) | (u[1] != 0)
+        # per-update flags for the block's metrics: 1 saturated, 2 running, 4 newly stopped,
+        # 8 the true pose within the tolerance at the update's start, 16 the robot moved
+        flags = (
+            (clipped & ~c.done).astype(jnp.int8)
+            + 2 * (~c.done).astype(jnp.int8)
+            + 4 * out.stopped.astype(jnp.int8)
+            + 8 * inside.astype(jnp.int8)
+            + 16 * moved.astype(jnp.int8)
+        )
+        plant = plant._replace(x=x, cmd_buf=cmd_buf, wheels=wheels if accelerating else plant.wheels)
+        new = _Step(k=s.k + 1, plant=plant, ctrl=c, cs=cs, phase=phase)
+        return new, (u, flags, out.u_raw) if settings.log else (u, flags)
 
     def block(s: _State, _):
-        t0, x_start = s.k * h, s.x
+        t0, x_start = s.k * h, s.plant.x
         # the carried trigonometric pairs restart from their exact values at every block
-        cs = jnp.stack([jnp.cos(s.x[2]), jnp.sin(s.x[2])]).astype(dtype)
-        if gradient:
+        cs = jnp.stack([jnp.cos(x_start[2]), jnp.sin(x_start[2])]).astype(dtype)
+        if carry_phase:
             angle = exact_gains.omega * t0
             phase = jnp.stack([jnp.cos(angle), jnp.sin(angle)]).astype(dtype)
         else:
-            phase = jnp.zeros((2, batch), dtype)  # the baselines do not oscillate
+            phase = jnp.zeros((2, batch), dtype)
         if noisy:
             # one key per run, so a run's noise does not depend on the rest of the batch
             split = jax.vmap(jax.random.split)(s.key)
@@ -490,73 +461,14 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
             s = s._replace(key=split[:, 0])
         else:
             noise = jnp.zeros((settings.block, 0), dtype)
-        loop = _Step(cs=cs, phase=phase, **{f: getattr(s, f) for f in _CARRIED})
-        a = s.a
-        if sampling:
-            # a(x) is due when a sampling period starts within this block; periods are whole
-            # multiples of the block, so that is the block's first update (checked in simulate)
-            due = (s.k % period_updates == 0) & ~s.done
-            a = jnp.where(due, coefficients(observe(loop, noise[0] if noisy else None)[1]), s.a)
-        amp = oscillation_amplitudes(a, gains) if sampling else jnp.zeros((2, batch), dtype)
-        loop, out = jax.lax.scan(step_fn(a, amp), loop, noise)
-        u, flags = out[0], out[1]  # (block, 2, B), (block, B)
-        newly = (flags & 4) > 0
-        first_hit = jnp.argmax(newly, axis=0)
-        u1 = u[:, 0]
-        n_block = flags.shape[0]
-        # the last update of the block at which the true pose was outside (the robot moved), if any
-        outside, moved = (flags & 8) == 0, (flags & 16) > 0
-        last_out = n_block - 1 - jnp.argmax(outside[::-1], axis=0)
-        last_moved = n_block - 1 - jnp.argmax(moved[::-1], axis=0)
-        t_in = jnp.where(
-            jnp.any(outside, axis=0),
-            jnp.where(outside[-1], jnp.inf, t0 + (last_out + 1) * h),
-            jnp.minimum(s.t_in, t0),
-        )
+        loop, out = jax.lax.scan(step, _Step(s.k, s.plant, s.ctrl, cs, phase), noise)
         s = s._replace(
-            a=a,
-            **{f: getattr(loop, f) for f in _CARRIED},
-            t_stop=jnp.where(jnp.any(newly, axis=0), t0 + first_hit * h, s.t_stop),
-            t_in=t_in,
-            t_rest=jnp.where(jnp.any(moved, axis=0), t0 + (last_moved + 1) * h, s.t_rest),
-            path=s.path + jnp.sum(jnp.abs(u1), axis=0) * h,
-            effort=s.effort + jnp.sum(u[:, 0] ** 2 + u[:, 1] ** 2, axis=0) * h,
-            tv=s.tv + jnp.abs(u1[0] - s.u_prev[0]) + jnp.sum(jnp.abs(jnp.diff(u1, axis=0)), axis=0),
-            u_prev=u[-1],
-            max_u=jnp.maximum(s.max_u, jnp.max(jnp.abs(u), axis=0)),
-            saturated=s.saturated + jnp.sum((flags & 1) > 0, axis=0, dtype=jnp.int32),
-            active=s.active + jnp.sum((flags & 2) > 0, axis=0, dtype=jnp.int32),
+            k=loop.k, plant=loop.plant, ctrl=loop.ctrl, metrics=_reduce_block(s.metrics, t0, h, out[0], out[1])
         )
-        traj = Trajectory(t0, x_start, out[2][0], u[0]) if settings.log else None
+        traj = Trajectory(t0, x_start, out[2][0], out[0][0]) if settings.log else None
         return s, traj
 
-    zero = jnp.zeros((batch,), x0.dtype)
-    init = _State(
-        x=x0,
-        a=jnp.zeros((3, batch), dtype),
-        tau=jnp.zeros((batch,), x0.dtype),
-        k=jnp.zeros((), jnp.int32),
-        done=jnp.zeros((batch,), bool),
-        t_stop=jnp.full((batch,), jnp.inf, x0.dtype),
-        t_in=jnp.full((batch,), jnp.inf, x0.dtype),
-        t_rest=zero,
-        path=zero,
-        effort=zero,
-        tv=zero,
-        u_prev=jnp.zeros((2, batch), dtype),
-        max_u=jnp.zeros((2, batch), x0.dtype),
-        saturated=jnp.zeros((batch,), jnp.int32),
-        active=jnp.zeros((batch,), jnp.int32),
-        pose_buf=jnp.broadcast_to(x0, (n_pose + 1, 3, batch)),
-        hold=x0,
-        heading=x0[2],
-        estimate=x0.astype(dtype) if estimating else jnp.zeros((3, 0), dtype),
-        history=jnp.zeros((m_pose, 3, batch), dtype),  # each slot is written before it is read
-        cmd_buf=jnp.zeros((n_buf, 2, batch), dtype),
-        wheels=jnp.zeros((2, batch), dtype),
-        believed=jnp.zeros((2, batch), dtype),
-        key=key,
-    )
+    init = _initial_state(settings, ctrl, x0, key, dtype)
     if settings.log or not settings.stop_settled:
         s, traj = jax.lax.scan(block, init, None, length=settings.blocks)
     else:
@@ -564,26 +476,14 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         # stopped, no command is on its way and the wheels stand still (x, and so every metric, is
         # then fixed: the result equals the full horizon's bit for bit, tested)
         def moving(s: _State):
-            still = jnp.all(s.cmd_buf == 0) & jnp.all(s.wheels == 0) & jnp.all(s.believed == 0)
-            settled = jnp.all(s.done) & still
+            c = s.ctrl
+            still = jnp.all(s.plant.cmd_buf == 0) & jnp.all(s.plant.wheels == 0)
+            believed_still = jnp.all(c.wheels == 0) & jnp.all(c.u == 0)
+            settled = jnp.all(c.done) & still & believed_still
             return (s.k < settings.steps) & ~settled
 
         s, traj = jax.lax.while_loop(moving, lambda s: block(s, None)[0], init), None
-    active_time = jnp.maximum(s.active * h, h)
-    at_rest = s.done & reached(s.x, settings.tol_position, settings.tol_heading)
-    metrics = Metrics(
-        t_conv=jnp.where(at_rest, s.t_in, jnp.inf),
-        t_stop=s.t_stop,
-        t_rest=jnp.where(s.done, s.t_rest, jnp.inf),
-        final_error=jnp.hypot(s.x[0], s.x[1]),
-        final_heading=jnp.abs(nearest_turn(s.x[2])),  # modulo whole turns, as the stopping rule
-        path_length=s.path,
-        effort=s.effort,
-        chattering=s.tv / active_time,
-        max_u1=s.max_u[0],
-        max_u2=s.max_u[1],
-        saturated_fraction=s.saturated.astype(x0.dtype) / jnp.maximum(s.active, 1).astype(x0.dtype),
-    )
+    metrics = _final_metrics(settings, s)
     if traj is not None:
         # (blocks, ..., B) -> (B, blocks, ...)
         traj = Trajectory(

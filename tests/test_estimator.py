@@ -124,19 +124,19 @@ def test_bad_estimator_settings_name_the_field(kw, message):
 
 
 def test_the_estimator_predicts_with_its_model_not_with_the_robot():
-    """The node knows its robot only through the V file's profile (Settings.estimator_model): a
+    """The node knows its robot only through the V file's profile (Settings.controller_profile): a
     model without the robot's 40 ms of latency predicts nothing across it, and the run is not the
     delayed latency-free run any more; a model with it (or none: the robot itself) restores it."""
     x0 = [[-0.5, -0.5, 0.0], [0.5, 0.0, math.pi / 2], [0.0, 0.6, math.pi]]
     fast, vf = _tuned_like(robot=IDEAL)
     late = IDEAL.replace(command_latency=0.04)
     t0 = np.asarray(_run(fast, vf, x0).t_stop)
-    told = _run(_tuned_like(robot=late, estimator_gain=1.0, estimator_model=late)[0], vf, x0)
-    blind = _run(_tuned_like(robot=late, estimator_gain=1.0, estimator_model=IDEAL)[0], vf, x0)
+    told = _run(_tuned_like(robot=late, estimator_gain=1.0, controller_profile=late)[0], vf, x0)
+    blind = _run(_tuned_like(robot=late, estimator_gain=1.0, controller_profile=IDEAL)[0], vf, x0)
     np.testing.assert_allclose(np.asarray(told.t_stop), t0, rtol=0, atol=1e-9)
     assert np.max(np.abs(np.asarray(blind.t_stop) - t0)) > 0.03
-    with pytest.raises(InputError, match="estimator_model must be a RobotProfile"):
-        _tuned_like(estimator_gain=1.0, estimator_model="burger")
+    with pytest.raises(InputError, match="controller_profile must be a RobotProfile"):
+        _tuned_like(estimator_gain=1.0, controller_profile="burger")
 
 
 @pytest.mark.parametrize(
@@ -156,9 +156,9 @@ def test_with_exact_prediction_pose_latency_costs_nothing(late):
     x0 = [[-0.5, -0.5, 0.0], [0.5, 0.0, math.pi / 2], [0.0, 0.6, math.pi]]
     fast, vf = _tuned_like(robot=BURGER)
     t0 = np.asarray(_run(fast, vf, x0).t_stop)
-    told = _run(_tuned_like(robot=late, estimator_gain=1.0, estimator_model=late)[0], vf, x0)
+    told = _run(_tuned_like(robot=late, estimator_gain=1.0, controller_profile=late)[0], vf, x0)
     blind_model = late.replace(pose_latency=0.0)
-    blind = _run(_tuned_like(robot=late, estimator_gain=1.0, estimator_model=blind_model)[0], vf, x0)
+    blind = _run(_tuned_like(robot=late, estimator_gain=1.0, controller_profile=blind_model)[0], vf, x0)
     assert np.all(np.isfinite(t0))
     np.testing.assert_allclose(np.asarray(told.t_stop), t0, rtol=0, atol=1e-9)
     assert np.max(np.abs(np.asarray(blind.t_stop) - t0)) > 0.01

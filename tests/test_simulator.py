@@ -508,7 +508,7 @@ def test_controller_settings_reads_a_vfile_section(tmp_path):
     s = controller_settings(c, IDEAL, 7.0)
     assert (s.controller, s.mode, s.dt_ctrl, s.horizon, s.robot) == ("gradient", "continuous", 0.002, 7.0, IDEAL)
     assert (s.saturation, s.heading_margin, s.estimator_gain) == ("time_scale", 0.5, 1.0)
-    assert s.estimator_model == controller_profile(c) and s.estimator_model.name == "burger"
+    assert s.controller_profile == controller_profile(c) and s.controller_profile.name == "burger"
     assert (s.tol_position, s.tol_heading, s.block, s.log) == (0.005, 0.05, 5, False)
     sampling = dict(c, mode="sampling", heading_margin=None)
     s = controller_settings(sampling, BURGER, 3.0, log=True)

@@ -120,7 +120,7 @@ class Objective:
     estimator_gain: float | None = None  # of the continuous mode (controllers.estimator; None: none)
     # what the estimator knows of the robot: the profile the V file records and the node predicts
     # with (None: each robot of the objective itself, a controller that knows every robot exactly)
-    estimator_model: RobotProfile | None = None
+    controller_profile: RobotProfile | None = None
     softening: float = 0.0  # of the oscillation amplitude (controllers.laws.oscillation_amplitudes)
     statistic: str = "cvar"
     chattering_weight: float = 0.0  # s per m/s^2
@@ -140,10 +140,10 @@ class Objective:
 
     @property
     def profile(self) -> RobotProfile:
-        """The profile the V file records and the robot node predicts with: ``estimator_model``
+        """The profile the V file records and the robot node predicts with: ``controller_profile``
         where given (``lyapopt tune`` gives it the profile it was given, so also under
         ``--score-under field``), else the base profile."""
-        return self.estimator_model or self.robot
+        return self.controller_profile or self.robot
 
     @property
     def block(self) -> int:
@@ -159,7 +159,7 @@ class Objective:
             saturation=self.saturation if mode == "continuous" else "clip",
             heading_margin=self.heading_margin,
             estimator_gain=self.estimator_gain if mode == "continuous" else None,
-            estimator_model=self.estimator_model,
+            controller_profile=self.controller_profile,
             tol_position=self.tol_position,
             tol_heading=self.tol_heading,
             block=self.block,

@@ -222,7 +222,7 @@ def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) ->
     # the node predicted with its own profile, whatever the flags say the robot did
     model = from_json(config["robot"], "the trial's robot profile") if "robot" in config else None
     settings = controller_settings(
-        {**config, "period": dt}, robot, max(horizon, dt * block), block=block, log=True, estimator_model=model
+        {**config, "period": dt}, robot, max(horizon, dt * block), block=block, log=True, controller_profile=model
     )
     gains = controller_gains(config)
     metrics, traj = simulate(

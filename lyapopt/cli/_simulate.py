@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
                 heading_margin=margin,
                 estimator_gain=estimator_gain if mode == "continuous" and args.controller == "gradient" else None,
                 # the node predicts with the V file's profile, whatever the robot does
-                estimator_model=controller_profile(ctrl) if ctrl else None,
+                controller_profile=controller_profile(ctrl) if ctrl else None,
                 tol_position=tol_p,
                 tol_heading=tol_h,
                 stop=controller_stop(ctrl or {}),  # absent: the default rule

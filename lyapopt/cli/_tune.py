@@ -197,7 +197,7 @@ def _options(args: argparse.Namespace):
         saturation=args.saturation,
         heading_margin=parse_heading_margin(args.heading_margin, DEFAULT_HEADING_MARGIN),
         estimator_gain=parse_estimator_gain(args.estimator_gain, DEFAULT_ESTIMATOR_GAIN),
-        estimator_model=robot,  # the node predicts with the V file's profile, not the field's
+        controller_profile=robot,  # the node predicts with the V file's profile, not the field's
         softening=_ranged(args.softening, "--softening", 0.0, 1e6),
         statistic=args.statistic,
         chattering_weight=weight,

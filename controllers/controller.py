@@ -1,0 +1,407 @@
+"""The controller: one specification and one update, called by the simulator (a batch of runs, in
+a ``lax.scan``) and by the robot node (one run, jitted) alike (docs/architecture.md, docs/math.md
+section 2).
+
+A :class:`Controller` is what the node runs: the law (with V), its mode, how it saturates, the
+heading rule, the pose estimate, the stop rule, the period and the robot profile the controller
+*predicts and saturates with*. The plant (latency, pose model, firmware, wheels) is not in it: the
+simulator's plant and the real robot are separate (``controllers.simulator``).
+
+One update at time t with the pose z received (``fresh``: a new pose since the last update):
+
+    w      = the believed wheel speeds: the last update's moved toward its command by at most
+             a (t - t_prev)                                  (controllers.stopping.believed_wheels)
+    x      = z, or with estimator_gain the estimate corrected by a fresh z and carried ahead
+             through the commands on their way                       (controllers.estimator)
+    x_3    = law_heading(x_3, the heading of the last update, heading_margin)
+    tau    = t, or under time scaling tau_prev + (t - t_prev) / s_prev
+    a      = -gamma F^-1(x) grad V(x): sampling, at the first update of each period
+             [j eps, (j+1) eps), j = floor(t / eps), held in between; continuous, every update
+    stop   = stop_due(x, motion of w, fresh)                   (for good; controllers.stopping)
+    u_raw  = a_1 + k1 A cos(omega tau), a_2 + k2 A sin(omega tau)   (the baselines: their law)
+    u      = published(u_raw / s, profile), s the approach limit's (and time scaling's) factor;
+             once stopped, the braking ramp from the motion of w
+
+Arrays carry the batch last: a pose is (3, B), the node's B is 1. The law's parameters (V's and
+the gains) carry it first, as ``jax.vmap`` over V wants them.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from lyapopt.errors import InputError
+from lyapopt.stoprule import StopRule, check_stop_rule
+from lyapopt.validate import number_in
+
+from .estimator import ahead, check_gain, corrected, latency_updates, predicted_pose
+from .laws import (
+    AicardiGains,
+    AstolfiGains,
+    GradientGains,
+    aicardi_control,
+    astolfi_control,
+    bracket_coefficients,
+    combine,
+    law_heading,
+    oscillating_input,
+    oscillation_amplitudes,
+)
+from .profiles import BURGER, RobotProfile
+from .robot import published, time_scale
+from .stopping import believed_motion, believed_wheels, braking_command, stop_and_approach
+
+
+class Mode(enum.Enum):
+    """When a(x) is evaluated (docs/math.md section 2): held over each period eps (the published
+    pi_eps solutions) or at every update."""
+
+    SAMPLING = "sampling"
+    CONTINUOUS = "continuous"
+
+
+class Saturation(enum.Enum):
+    """How the command meets the profile's limits (docs/math.md section 2, "Saturation"): clipped
+    as the firmware clips it, or the law's time slowed by the factor its command exceeds them."""
+
+    CLIP = "clip"
+    TIME_SCALE = "time_scale"
+
+
+def named(kind: type[enum.Enum], value: Any, field: str, error: type[Exception] = InputError) -> Any:
+    """The member of ``kind`` that ``value`` is or names (the edges: CLI, V file, ROS parameters)."""
+    if isinstance(value, kind):
+        return value
+    try:
+        return kind(value)
+    except ValueError:
+        allowed = " or ".join(m.value for m in kind)
+        raise error(f"{field} must be {allowed}, got {value!r}") from None
+
+
+def _batched(f: Callable, in_axes: tuple) -> Callable:
+    """vmap a law written for one state over the batch: parameters lead, states trail."""
+    return jax.vmap(f, in_axes=in_axes, out_axes=-1)
+
+
+class LawParams(NamedTuple):
+    """The traced part of a controller: V's parameters and the gains, each leaf (B, ...)."""
+
+    v_params: Any
+    gains: Any
+
+
+@dataclass(frozen=True)
+class GradientLaw:
+    """The gradient-flow-approximation law of V(params, x) (docs/math.md section 2)."""
+
+    V: Callable[[Any, jax.Array], jax.Array]
+    name = "gradient"
+    gains_type = GradientGains
+    oscillates = True
+
+    def coefficients(self, params: LawParams, x: jax.Array) -> jax.Array:
+        """a(x) (3, B) = -gamma F^-1(x) grad V(x)."""
+
+        def one(prm, xx, gamma):
+            return bracket_coefficients(jax.grad(self.V, argnums=1)(prm, xx), xx, gamma)
+
+        return _batched(one, (0, 1, 0))(params.v_params, x, params.gains.gamma)
+
+    def command(self, params: LawParams, x: jax.Array, t: jax.Array) -> jax.Array:
+        """The continuous law u(x, t) (2, B); t shared () or per run (B,)."""
+
+        def one(prm, xx, g, tt):
+            return oscillating_input(bracket_coefficients(jax.grad(self.V, argnums=1)(prm, xx), xx, g.gamma), tt, g)
+
+        return _batched(one, (0, 1, 0, 0 if jnp.ndim(t) else None))(params.v_params, x, params.gains, t)
+
+
+@dataclass(frozen=True)
+class AstolfiLaw:
+    """The polar baseline of Astolfi (docs/math.md section 6)."""
+
+    name = "astolfi"
+    gains_type = AstolfiGains
+    oscillates = False
+
+    def command(self, params: LawParams, x: jax.Array, t: jax.Array) -> jax.Array:
+        return _batched(astolfi_control, (1, 0))(x, params.gains)
+
+
+@dataclass(frozen=True)
+class AicardiLaw:
+    """The polar baseline of Aicardi et al. (docs/math.md section 6)."""
+
+    name = "aicardi"
+    gains_type = AicardiGains
+    oscillates = False
+
+    def command(self, params: LawParams, x: jax.Array, t: jax.Array) -> jax.Array:
+        return _batched(aicardi_control, (1, 0))(x, params.gains)
+
+
+Law = GradientLaw | AstolfiLaw | AicardiLaw
+LAWS: dict[str, Callable[..., Law]] = {"gradient": GradientLaw, "astolfi": AstolfiLaw, "aicardi": AicardiLaw}
+
+
+@dataclass(frozen=True)
+class Controller:
+    """What the robot node runs (static: one compile per distinct Controller). Checked once, here;
+    the V file, the presets, the node's parameters and the command line all make one."""
+
+    law: Law
+    mode: Mode = Mode.SAMPLING
+    saturation: Saturation = Saturation.CLIP
+    profile: RobotProfile = BURGER  # the profile it saturates and predicts with (not the plant)
+    period: float = 5e-4  # s
+    tol_position: float = 0.005  # m
+    tol_heading: float = 0.05  # rad
+    heading_margin: float = math.inf  # rad (controllers.laws.law_heading; inf: the heading unwound)
+    estimator_gain: float | None = None  # controllers.estimator; None: the law sees the pose received
+    stop: StopRule = StopRule()  # controllers.stopping
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.law, (GradientLaw, AstolfiLaw, AicardiLaw)):
+            raise InputError(f"law must be one of {', '.join(LAWS)}, got {self.law!r}")
+        object.__setattr__(self, "mode", named(Mode, self.mode, "mode"))
+        object.__setattr__(self, "saturation", named(Saturation, self.saturation, "saturation"))
+        if not isinstance(self.profile, RobotProfile):
+            raise InputError(f"the controller's profile must be a RobotProfile, got {type(self.profile).__name__}")
+        number_in(self.period, "period", 1e-6, 1.0, unit="s")
+        number_in(self.tol_position, "tol_position", 0.0, open_lo=True, unit="m")
+        number_in(self.tol_heading, "tol_heading", 0.0, open_lo=True, unit="rad")
+        if not (self.heading_margin >= 0):  # inf allowed: the heading unwound
+            raise InputError(f"heading_margin must be >= 0 rad (inf: never turned back), got {self.heading_margin}")
+        check_gain(self.estimator_gain)
+        oscillating_continuous = self.law.oscillates and self.mode is Mode.CONTINUOUS
+        if self.saturation is Saturation.TIME_SCALE and not oscillating_continuous:
+            raise InputError("saturation time_scale needs the gradient controller in continuous mode")
+        if self.estimator_gain is not None and not oscillating_continuous:
+            raise InputError("estimator_gain needs the gradient controller in continuous mode")
+        check_stop_rule(self.stop, self.tol_position, self.tol_heading, "stop")
+
+    @property
+    def sampling(self) -> bool:
+        """a(x) held over each period eps (an oscillating law in sampling mode)."""
+        return self.law.oscillates and self.mode is Mode.SAMPLING
+
+    @property
+    def in_flight(self) -> int:
+        """Commands on their way to the robot at an update, as the estimator has it: the profile's
+        command latency in whole controller periods (0 without the estimator)."""
+        if self.estimator_gain is None:
+            return 0
+        return latency_updates(self.profile.command_latency, self.period)
+
+    @property
+    def pose_delay(self) -> int:
+        """Updates a pose lags the robot by, as the estimator has it (0 without the estimator)."""
+        if self.estimator_gain is None:
+            return 0
+        return latency_updates(self.profile.pose.latency, self.period)
+
+
+class ControllerState(NamedTuple):
+    """What the controller keeps between updates; every array has the batch last."""
+
+    a: jax.Array  # (3, B) the bracket coefficients of the last update (held in sampling mode)
+    amplitudes: jax.Array  # (2, B) their oscillation amplitudes
+    period: jax.Array  # (B,) the sampling period j the held a belongs to (-1: none yet)
+    done: jax.Array  # (B,) stopped (for good)
+    tau: jax.Array  # (B,) the law's own time at the last update (time scaling)
+    t_prev: jax.Array  # (B,) the time of the last update (-1: none yet)
+    scale: jax.Array  # (B,) the last update's time-scaling factor
+    heading: jax.Array  # (B,) the heading the law saw at the last update
+    estimate: jax.Array  # (3, B) the estimator's pose at the last update
+    acting: jax.Array  # (2, B) the command acting on the robot since the last update (estimator)
+    sent: jax.Array  # (in_flight, 2, B) the commands on their way, oldest first
+    past: jax.Array  # (pose_delay, 3, B) the estimator's poses of the last updates, oldest first
+    past_acting: jax.Array  # (pose_delay, 2, B) the commands that acted during them
+    past_t: jax.Array  # (pose_delay, B) their times
+    wheels: jax.Array  # (2, B) the believed wheel speeds at the last update (right, left), m/s
+    u: jax.Array  # (2, B) the command published at the last update
+
+
+class Step(NamedTuple):
+    """One update's output: a (3, B), the law's command and the published one (2, B), whether the
+    controller stopped at this update (B,), and the pose the law used (3, B)."""
+
+    a: jax.Array
+    u_raw: jax.Array
+    u: jax.Array
+    stopped: jax.Array
+    x: jax.Array
+
+
+def init(ctrl: Controller, pose: jax.Array, dtype: Any = jnp.float64) -> ControllerState:
+    """The state before the first update, for a batch of poses (3, B)."""
+    batch = pose.shape[1:]
+    zeros = lambda *shape: jnp.zeros(shape + batch, dtype)  # noqa: E731
+    n, m = ctrl.in_flight, ctrl.pose_delay
+    return ControllerState(
+        a=zeros(3),
+        amplitudes=zeros(2),
+        period=jnp.full(batch, -1.0, jnp.float64),
+        done=jnp.zeros(batch, bool),
+        tau=jnp.zeros(batch, jnp.float64),
+        t_prev=jnp.full(batch, -1.0, jnp.float64),
+        scale=jnp.ones(batch, dtype),
+        heading=jnp.asarray(pose[2], dtype),
+        estimate=jnp.asarray(pose, dtype),
+        acting=zeros(2),
+        sent=zeros(n, 2),
+        past=zeros(m, 3),
+        past_acting=zeros(m, 2),
+        past_t=jnp.zeros((m,) + batch, jnp.float64),
+        wheels=zeros(2),
+        u=zeros(2),
+    )
+
+
+def resumed(ctrl: Controller, state: ControllerState, pose: jax.Array) -> ControllerState:
+    """The state after the robot was held at zero (stale poses): the estimate restarts at the pose
+    (its heading on the branch of the law's last heading), nothing is on its way but zero, and the
+    believed wheels stand still."""
+    from .laws import nearest_turn
+
+    heading = state.heading + nearest_turn(pose[2] - state.heading)
+    estimate = jnp.concatenate([pose[:2], heading[None]]).astype(state.estimate.dtype)
+    m = ctrl.pose_delay
+    return state._replace(
+        estimate=estimate,
+        acting=jnp.zeros_like(state.acting),
+        sent=jnp.zeros_like(state.sent),
+        past=jnp.broadcast_to(estimate, state.past.shape),
+        past_acting=jnp.zeros_like(state.past_acting),
+        past_t=jnp.broadcast_to(state.t_prev, (m,) + state.t_prev.shape),
+        wheels=jnp.zeros_like(state.wheels),
+        u=jnp.zeros_like(state.u),
+    )
+
+
+def _estimate(ctrl: Controller, state: ControllerState, pose, t, elapsed, fresh, first):
+    """(x_now, the pose the law uses): the estimate moved over the time since the last update,
+    corrected by a fresh pose (of pose_delay updates back) and carried ahead through the commands on
+    their way (controllers.estimator)."""
+    prof, gain = ctrl.profile, ctrl.estimator_gain
+    moved = predicted_pose(state.estimate, state.acting, prof, elapsed)
+    if ctrl.pose_delay:
+        # the pose measured the robot m updates back: correct the estimate of then and carry it
+        # through the commands that acted since, each over its update's time
+        fixed = corrected(state.past[0], pose, gain)
+        times = jnp.concatenate([state.past_t, jnp.broadcast_to(t, state.t_prev.shape)[None]])
+        for j in range(ctrl.pose_delay):
+            fixed = predicted_pose(fixed, state.past_acting[j], prof, times[j + 1] - times[j])
+    else:
+        fixed = corrected(moved, pose, gain)
+    x_now = jnp.where(first, pose, jnp.where(fresh, fixed, moved))
+    return x_now, ahead(x_now, [state.sent[j] for j in range(ctrl.in_flight)], prof, ctrl.period)
+
+
+def _coefficients(ctrl, params, state, x, t):
+    """(a, amplitudes, period index) of a sampling law: refreshed at the first update of a period
+    (computed only when some run of the batch needs it), else held."""
+    eps = 2.0 * jnp.pi / jnp.asarray(params.gains.omega, jnp.float64)
+    j = jnp.floor(t / eps + 1e-9)  # guard against rounding at t = j eps
+    refresh = ~state.done & (j > state.period)
+
+    def fresh_a(_):
+        a = jnp.where(refresh, ctrl.law.coefficients(params, x), state.a)
+        return a, oscillation_amplitudes(a, params.gains)
+
+    a, amplitudes = jax.lax.cond(jnp.any(refresh), fresh_a, lambda _: (state.a, state.amplitudes), None)
+    return a, amplitudes, jnp.where(refresh, j, state.period)
+
+
+def update(
+    ctrl: Controller,
+    params: LawParams,
+    state: ControllerState,
+    pose: jax.Array,
+    t: jax.Array,
+    fresh: jax.Array,
+    phase: jax.Array | None = None,
+) -> tuple[ControllerState, Step]:
+    """One controller update (the module docstring). pose (3, B) in the controller's dtype, t (s)
+    shared or (B,), fresh (B,) or shared. ``phase``: (cos, sin) of omega t (2, B) when the caller
+    carries it (the simulator rotates it, with no trigonometric function); else computed from t."""
+    prof, stop, sep, h = ctrl.profile, ctrl.stop, ctrl.profile.separation, ctrl.period
+    first = state.t_prev < 0
+    elapsed = jnp.maximum(t - state.t_prev, 0.0)
+    wheels = jnp.where(first, 0.0, believed_wheels(state.wheels, state.u, stop, sep, elapsed)).astype(state.u.dtype)
+    believed = believed_motion(wheels, sep)
+    x_now = None
+    if ctrl.estimator_gain is not None:
+        x_now, x = _estimate(ctrl, state, pose, t, elapsed, fresh, first)
+    else:
+        x = pose
+    heading = jnp.where(first, x[2], law_heading(x[2], state.heading, ctrl.heading_margin))
+    x = x.at[2].set(heading)
+    scaled = ctrl.saturation is Saturation.TIME_SCALE
+    tau = jnp.where(first, t, state.tau + elapsed / state.scale) if scaled else t
+    a, amplitudes, period = state.a, state.amplitudes, state.period
+    if ctrl.sampling:
+        a, amplitudes, period = _coefficients(ctrl, params, state, x, t)
+        if phase is None:
+            omega_t = params.gains.omega * tau
+            phase = jnp.stack([jnp.cos(omega_t), jnp.sin(omega_t)])
+        u_law = combine(a, amplitudes, phase)
+    else:
+        u_law = ctrl.law.command(params, x, tau)
+    hit, approach = stop_and_approach(x, u_law, believed, fresh, stop, ctrl.tol_position, ctrl.tol_heading, sep)
+    done = state.done | hit
+    u_raw = jnp.where(done, 0.0, u_law)
+    # the law's time runs 1 / s as fast while its command exceeds the limits by s: the robot follows
+    # the unsaturated law's path, slower, instead of a clipped one
+    scale = jnp.maximum(time_scale(u_raw, prof), approach) if scaled else approach
+    u = published(u_raw / scale, prof)
+    if not stop.immediate:  # stopped: the braking ramp down from the believed motion
+        u = jnp.where(done, braking_command(believed, stop, sep, h), u)
+    new = state._replace(
+        a=a,
+        amplitudes=amplitudes,
+        period=period,
+        done=done,
+        tau=jnp.broadcast_to(tau, state.tau.shape),
+        t_prev=jnp.broadcast_to(t, state.t_prev.shape).astype(state.t_prev.dtype),
+        scale=scale.astype(state.scale.dtype),
+        heading=heading.astype(state.heading.dtype),
+        wheels=wheels,
+        u=u,
+    )
+    if ctrl.estimator_gain is not None:
+        new = _remember(ctrl, new, state, x_now, u, t, first)
+    return new, Step(a, u_raw, u, hit & ~state.done, x)
+
+
+def _remember(ctrl, new, state, x_now, u, t, first):
+    """The estimator's bookkeeping after an update: the command that acts on the robot now (the
+    one published in_flight updates ago), the commands on their way, and the past poses."""
+    n, m = ctrl.in_flight, ctrl.pose_delay
+    acting = state.sent[0] if n else u
+    sent = jnp.concatenate([state.sent[1:], u[None]]) if n else state.sent
+    past, past_acting, past_t = state.past, state.past_acting, state.past_t
+    if m:
+        t_b = jnp.broadcast_to(t, state.t_prev.shape).astype(past_t.dtype)
+        # before the first update there is no past: m entries of this pose, no command
+        past = jnp.where(first, jnp.broadcast_to(x_now, past.shape), past)
+        past_acting = jnp.where(first, 0.0, past_acting)
+        past_t = jnp.where(first, jnp.broadcast_to(t_b, past_t.shape), past_t)
+        past = jnp.concatenate([past[1:], x_now[None]])
+        past_acting = jnp.concatenate([past_acting[1:], acting[None]])
+        past_t = jnp.concatenate([past_t[1:], t_b[None]])
+    return new._replace(
+        estimate=x_now.astype(new.estimate.dtype),
+        acting=acting,
+        sent=sent,
+        past=past,
+        past_acting=past_acting,
+        past_t=past_t,
+    )
