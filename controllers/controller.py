@@ -10,7 +10,8 @@ simulator's plant and the real robot are separate (``controllers.simulator``).
 One update at time t with the pose z received (``fresh``: a new pose since the last update):
 
     w      = the believed wheel speeds: the last update's moved toward its command by at most
-             a (t - t_prev)                                  (controllers.stopping.believed_wheels)
+             a h, h the controller period (one period per update, as the timer keeps time)
+                                                             (controllers.stopping.believed_wheels)
     x      = z, or with estimator_gain the estimate corrected by a fresh z and carried ahead
              through the commands on their way                       (controllers.estimator)
     x_3    = law_heading(x_3, the heading of the last update, heading_margin)
@@ -216,7 +217,7 @@ class ControllerState(NamedTuple):
     period: jax.Array  # (B,) the sampling period j the held a belongs to (-1: none yet)
     done: jax.Array  # (B,) stopped (for good)
     tau: jax.Array  # (B,) the law's own time at the last update (time scaling)
-    t_prev: jax.Array  # (B,) the time of the last update (-1: none yet)
+    t_prev: jax.Array  # () the time of the last update, shared by the batch (-1: none yet)
     scale: jax.Array  # (B,) the last update's time-scaling factor
     heading: jax.Array  # (B,) the heading the law saw at the last update
     estimate: jax.Array  # (3, B) the estimator's pose at the last update
@@ -224,7 +225,7 @@ class ControllerState(NamedTuple):
     sent: jax.Array  # (in_flight, 2, B) the commands on their way, oldest first
     past: jax.Array  # (pose_delay, 3, B) the estimator's poses of the last updates, oldest first
     past_acting: jax.Array  # (pose_delay, 2, B) the commands that acted during them
-    past_t: jax.Array  # (pose_delay, B) their times
+    past_t: jax.Array  # (pose_delay,) their times
     wheels: jax.Array  # (2, B) the believed wheel speeds at the last update (right, left), m/s
     u: jax.Array  # (2, B) the command published at the last update
 
@@ -251,7 +252,7 @@ def init(ctrl: Controller, pose: jax.Array, dtype: Any = jnp.float64) -> Control
         period=jnp.full(batch, -1.0, jnp.float64),
         done=jnp.zeros(batch, bool),
         tau=jnp.zeros(batch, jnp.float64),
-        t_prev=jnp.full(batch, -1.0, jnp.float64),
+        t_prev=jnp.array(-1.0, jnp.float64),
         scale=jnp.ones(batch, dtype),
         heading=jnp.asarray(pose[2], dtype),
         estimate=jnp.asarray(pose, dtype),
@@ -259,7 +260,7 @@ def init(ctrl: Controller, pose: jax.Array, dtype: Any = jnp.float64) -> Control
         sent=zeros(n, 2),
         past=zeros(m, 3),
         past_acting=zeros(m, 2),
-        past_t=jnp.zeros((m,) + batch, jnp.float64),
+        past_t=jnp.zeros((m,), jnp.float64),
         wheels=zeros(2),
         u=zeros(2),
     )
@@ -280,7 +281,7 @@ def resumed(ctrl: Controller, state: ControllerState, pose: jax.Array) -> Contro
         sent=jnp.zeros_like(state.sent),
         past=jnp.broadcast_to(estimate, state.past.shape),
         past_acting=jnp.zeros_like(state.past_acting),
-        past_t=jnp.broadcast_to(state.t_prev, (m,) + state.t_prev.shape),
+        past_t=jnp.broadcast_to(state.t_prev, (m,)),
         wheels=jnp.zeros_like(state.wheels),
         u=jnp.zeros_like(state.u),
     )
@@ -296,7 +297,7 @@ def _estimate(ctrl: Controller, state: ControllerState, pose, t, elapsed, fresh,
         # the pose measured the robot m updates back: correct the estimate of then and carry it
         # through the commands that acted since, each over its update's time
         fixed = corrected(state.past[0], pose, gain)
-        times = jnp.concatenate([state.past_t, jnp.broadcast_to(t, state.t_prev.shape)[None]])
+        times = jnp.concatenate([state.past_t, jnp.asarray(t, state.past_t.dtype)[None]])
         for j in range(ctrl.pose_delay):
             fixed = predicted_pose(fixed, state.past_acting[j], prof, times[j + 1] - times[j])
     else:
@@ -328,22 +329,27 @@ def update(
     t: jax.Array,
     fresh: jax.Array,
     phase: jax.Array | None = None,
+    unwrapped: bool = False,
 ) -> tuple[ControllerState, Step]:
     """One controller update (the module docstring). pose (3, B) in the controller's dtype, t (s)
-    shared or (B,), fresh (B,) or shared. ``phase``: (cos, sin) of omega t (2, B) when the caller
-    carries it (the simulator rotates it, with no trigonometric function); else computed from t."""
+    shared by the batch, fresh () or (B,). ``phase``: (cos, sin) of omega t (2, B) when the caller
+    carries it (the simulator rotates it, with no trigonometric function); else computed from t.
+    ``unwrapped``: the pose's heading runs on continuously already (the simulator's true state), so
+    that with an infinite heading margin the heading rule is the identity and is skipped."""
     prof, stop, sep, h = ctrl.profile, ctrl.stop, ctrl.profile.separation, ctrl.period
     first = state.t_prev < 0
     elapsed = jnp.maximum(t - state.t_prev, 0.0)
-    wheels = jnp.where(first, 0.0, believed_wheels(state.wheels, state.u, stop, sep, elapsed)).astype(state.u.dtype)
-    believed = believed_motion(wheels, sep)
+    believed = believed_motion(state.wheels, sep)
     x_now = None
     if ctrl.estimator_gain is not None:
         x_now, x = _estimate(ctrl, state, pose, t, elapsed, fresh, first)
     else:
         x = pose
-    heading = jnp.where(first, x[2], law_heading(x[2], state.heading, ctrl.heading_margin))
-    x = x.at[2].set(heading)
+    if unwrapped and not math.isfinite(ctrl.heading_margin):
+        heading = x[2]
+    else:
+        heading = jnp.where(first, x[2], law_heading(x[2], state.heading, ctrl.heading_margin))
+        x = x.at[2].set(heading)
     scaled = ctrl.saturation is Saturation.TIME_SCALE
     tau = jnp.where(first, t, state.tau + elapsed / state.scale) if scaled else t
     a, amplitudes, period = state.a, state.amplitudes, state.period
@@ -369,11 +375,11 @@ def update(
         amplitudes=amplitudes,
         period=period,
         done=done,
-        tau=jnp.broadcast_to(tau, state.tau.shape),
-        t_prev=jnp.broadcast_to(t, state.t_prev.shape).astype(state.t_prev.dtype),
-        scale=scale.astype(state.scale.dtype),
+        tau=tau if scaled else state.tau,
+        t_prev=jnp.asarray(t, state.t_prev.dtype),
+        scale=scale.astype(state.scale.dtype) if scaled else state.scale,
         heading=heading.astype(state.heading.dtype),
-        wheels=wheels,
+        wheels=believed_wheels(state.wheels, u, stop, sep, h),
         u=u,
     )
     if ctrl.estimator_gain is not None:
@@ -389,7 +395,7 @@ def _remember(ctrl, new, state, x_now, u, t, first):
     sent = jnp.concatenate([state.sent[1:], u[None]]) if n else state.sent
     past, past_acting, past_t = state.past, state.past_acting, state.past_t
     if m:
-        t_b = jnp.broadcast_to(t, state.t_prev.shape).astype(past_t.dtype)
+        t_b = jnp.asarray(t, past_t.dtype)
         # before the first update there is no past: m entries of this pose, no command
         past = jnp.where(first, jnp.broadcast_to(x_now, past.shape), past)
         past_acting = jnp.where(first, 0.0, past_acting)

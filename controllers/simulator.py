@@ -90,6 +90,7 @@ class Settings:
             raise InputError(f"controller must be one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
         if not isinstance(self.robot, RobotProfile):
             raise InputError(f"robot must be a RobotProfile, got {type(self.robot).__name__}")
+        number_in(self.dt_ctrl, "dt_ctrl", 1e-6, 1.0, unit="s")
         number_in(self.horizon, "horizon", 1e-3, 1e5, unit="s")
         if self.controller_profile is not None and not isinstance(self.controller_profile, RobotProfile):
             raise InputError(f"controller_profile must be a RobotProfile, got {type(self.controller_profile).__name__}")
@@ -415,7 +416,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         t = s.k * h
         plant, pose, fresh = _observe(settings, s.plant, s.k, noise if noisy else None, noise_scale)
         c, out = controller_update(
-            ctrl, params, s.ctrl, pose.astype(dtype), t, fresh, s.phase if carry_phase else None
+            ctrl, params, s.ctrl, pose.astype(dtype), t, fresh, s.phase if carry_phase else None, unwrapped=True
         )
         u_sat = out.u
         if n_cmd:

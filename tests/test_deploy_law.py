@@ -4,6 +4,7 @@ conversions (docs/robot.md, "Pose sources"), parameter validation and the trial 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -29,6 +30,19 @@ from lyapopt.problem import Problem
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def node_law(V, v_params, gains, mode, robot, tol_position, tol_heading, saturation="clip",
+             heading_margin=math.inf, estimator_gain=None, period=5e-4, stop=None) -> Law:
+    """The node's Law as params.resolve makes it, from the fields the tests vary."""
+    from controllers.controller import Controller, GradientLaw, LawParams
+    from lyapopt.stoprule import StopRule
+
+    ctrl = Controller(
+        GradientLaw(V), mode, saturation, robot, period, tol_position, tol_heading, heading_margin,
+        estimator_gain, StopRule() if stop is None else stop,
+    )
+    return Law(ctrl, LawParams(v_params, gains))
+
+
 def _simulated(preset: str, mode: str, dt: float, horizon: float, robot=IDEAL, saturation="clip"):
     """One simulator run logged at every update: (metrics, t, x, u_raw, u, final state)."""
     m, tr = simulate_preset(
@@ -39,9 +53,9 @@ def _simulated(preset: str, mode: str, dt: float, horizon: float, robot=IDEAL, s
     return m, t, x, u_raw, u, x_end
 
 
-def _law(preset: str, mode: str, robot=IDEAL, saturation="clip") -> Law:
+def _law(preset: str, mode: str, robot=IDEAL, saturation="clip", period=5e-4) -> Law:
     p = get_preset(preset)
-    return Law(
+    return node_law(
         VALPHA.V,
         p.valpha_params(),
         GradientGains(p.gamma, p.k1, p.k2, p.omega),
@@ -50,6 +64,7 @@ def _law(preset: str, mode: str, robot=IDEAL, saturation="clip") -> Law:
         p.tol_position,
         p.tol_heading,
         saturation,
+        period=period,
     )
 
 
@@ -143,7 +158,7 @@ def test_the_node_sees_the_simulator_heading_through_pi(margin):
     )
     t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
     assert np.max(np.abs(x[:, 2])) > math.pi + 0.3, "the heading must pass pi"
-    law = Law(family.V, params, gains, "continuous", BURGER, 0.005, 0.05, "time_scale", margin)
+    law = node_law(family.V, params, gains, "continuous", BURGER, 0.005, 0.05, "time_scale", margin, period=0.002)
     pose = x.copy()
     pose[:, 2] = np.asarray(wrap(x[:, 2], np))  # what goal_state gives the node
     out = _replay(law, t, pose)
@@ -189,15 +204,16 @@ def test_the_node_runs_the_lateral_law_update_for_update(margin):
     assert math.isfinite(float(m.t_conv[0]))
     scale = np.asarray(time_scale(jnp.asarray(u_raw.T), BURGER))
     tau = np.concatenate([[0.0], np.cumsum(0.002 / scale)[:-1]])  # the simulator's recurrence
-    law = Law(vf.family.V, vf.params, gains, "continuous", BURGER, 0.005, 0.05, "time_scale", margin)
+    law = node_law(vf.family.V, vf.params, gains, "continuous", BURGER, 0.005, 0.05, "time_scale", margin, period=0.002)
     update, state, out, clock = make_update(law), LawState(), [], []
     for k in range(len(t)):
         if k:
-            state = state._replace(tau=float(tau[k - 1]), scale=float(scale[k - 1]), t_prev=float(t[k - 1]))
+            given = dict(tau=[tau[k - 1]], scale=[scale[k - 1]], t_prev=t[k - 1])
+            state = state._replace(ctrl=state.ctrl._replace(**{f: jnp.array(v) for f, v in given.items()}))
         pose = np.array([x[k, 0], x[k, 1], float(wrap(x[k, 2], np))])
         state, up = update(state, pose, float(t[k]))
         out.append((*up.u_raw, *up.u, up.reached))
-        clock.append((state.tau, state.scale))
+        clock.append((float(state.ctrl.tau[0]), float(state.ctrl.scale[0])))
     out, clock = np.array(out), np.array(clock)
     # the node's own step of the recurrence, from the simulator's previous law time and scale
     np.testing.assert_allclose(clock[:, 0], tau, rtol=0, atol=1e-12)
@@ -248,8 +264,8 @@ def test_the_node_estimator_runs_the_simulator_estimator(gain, latency, saturati
     t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
     converged = math.isfinite(float(m.t_conv[0]))
     assert converged or saturation == "clip", "the run must converge"  # the tuned law clipped: slower
-    law = Law(family.V, params, gains, "continuous", robot, 0.005, 0.05, saturation, 0.5, gain, 0.002)
-    assert law.in_flight == n and law.pose_delay == lag
+    law = node_law(family.V, params, gains, "continuous", robot, 0.005, 0.05, saturation, 0.5, gain, 0.002)
+    assert law.controller.in_flight == n and law.controller.pose_delay == lag
     update, state, out, seen = make_update(law), LawState(), [], []
     every = settings.pose_every
     pose = x[0]
@@ -316,7 +332,7 @@ def test_node_stops_where_the_simulator_stops():
     stop at the simulator's update, then publishes the braking ramp (the faster wheel a h slower
     each update) down to zero and holds zero; every command equal to 1e-12."""
     m, t, x, u_raw, u, _ = _simulated("P3", "sampling", 2e-3, 50.0)
-    out = _replay(_law("P3", "sampling"), t, x)
+    out = _replay(_law("P3", "sampling", period=2e-3), t, x)
     first = np.flatnonzero(out[:, 4])
     assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_stop[0]), abs=1e-12)
     assert 40.0 < t[first[0]] < 50.0
@@ -332,8 +348,8 @@ def test_sampling_holds_a_over_each_period():
     s0, up0 = update(LawState(), np.array([-0.5, -0.5, 0.0]), 0.0)
     s1, up1 = update(s0, np.array([0.3, 0.2, 0.1]), 0.999)
     s2, up2 = update(s1, np.array([0.3, 0.2, 0.1]), 1.0)
-    assert up1.a == up0.a and s1.period == 0
-    assert up2.a != up0.a and s2.period == 1
+    assert up1.a == up0.a and float(s1.ctrl.period[0]) == 0
+    assert up2.a != up0.a and float(s2.ctrl.period[0]) == 1
 
 
 def test_non_finite_command_is_an_error_not_a_message():
@@ -394,9 +410,9 @@ def test_invalid_poses_are_rejected(pose):
 def test_defaults_come_from_the_preset():
     c = resolve({"preset": "P3"}, environ={})
     p = get_preset("P3")
-    assert c.law.gains == GradientGains(p.gamma, p.k1, p.k2, p.omega)
-    assert (c.law.tol_position, c.law.tol_heading, c.law.mode) == (0.03, 0.05, "sampling")
-    assert (c.law.robot.max_linear, c.law.robot.max_angular) == (0.22, 2.84) and c.law.robot == BURGER
+    assert c.law.params.gains == GradientGains(p.gamma, p.k1, p.k2, p.omega)
+    assert (c.law.controller.tol_position, c.law.controller.tol_heading, c.law.controller.mode.value) == (0.03, 0.05, "sampling")
+    assert (c.law.controller.profile.max_linear, c.law.controller.profile.max_angular) == (0.22, 2.84) and c.law.controller.profile == BURGER
     assert (c.rate_hz, c.pose_topic, c.stamped) == (500.0, "/odom", True)
     assert c.to_json()["V"] == {"family": "valpha", "family_options": {}, "params": {"alpha": 4.0}}
     assert resolve({"pose_source": "pose"}, environ={}).pose_topic == "/pose"
@@ -428,11 +444,11 @@ def _v_file(tmp_path, **controller):
 def test_the_v_file_controller_section_gives_the_defaults(tmp_path):
     section = dict(CONTINUOUS_SECTION)
     c = resolve({"spec": _v_file(tmp_path, **section)}, environ={})
-    assert c.law.gains == GradientGains(0.1, 1.0, 4.0, math.pi)
-    assert (c.law.mode, c.rate_hz, c.law.tol_position, c.law.tol_heading) == ("continuous", 250.0, 0.01, 0.04)
-    assert (c.law.robot.max_linear, c.law.robot.max_angular) == (0.2, 2.0)
-    assert c.law.robot.wheel_limit == BURGER.wheel_limit  # no profile in the file: burger with its box
-    assert float(c.law.v_params["alpha"]) == 2.0
+    assert c.law.params.gains == GradientGains(0.1, 1.0, 4.0, math.pi)
+    assert (c.law.controller.mode.value, c.rate_hz, c.law.controller.tol_position, c.law.controller.tol_heading) == ("continuous", 250.0, 0.01, 0.04)
+    assert (c.law.controller.profile.max_linear, c.law.controller.profile.max_angular) == (0.2, 2.0)
+    assert c.law.controller.profile.wheel_limit == BURGER.wheel_limit  # no profile in the file: burger with its box
+    assert float(c.law.params.v_params["alpha"]) == 2.0
     # a given parameter beats the file
     assert resolve({"spec": c.source, "rate_hz": 100.0, "k1": 2.0, "k2": 2.0}, environ={}).rate_hz == 100.0
 
@@ -441,13 +457,13 @@ def test_the_heading_margin_travels_from_the_v_file_to_the_node(tmp_path):
     section = dict(CONTINUOUS_SECTION)
     unwound = _v_file(tmp_path, **section)
     assert "heading_margin" not in vfile.load(unwound).controller  # inf is the key's absence
-    assert resolve({"spec": unwound}, environ={}).law.heading_margin == math.inf
+    assert resolve({"spec": unwound}, environ={}).law.controller.heading_margin == math.inf
     (tmp_path / "w").mkdir()
     wrapped = _v_file(tmp_path / "w", **section, heading_margin=0.25)
     c = resolve({"spec": wrapped}, environ={})
-    assert c.law.heading_margin == 0.25 and c.to_json()["heading_margin"] == 0.25
-    assert resolve({"spec": wrapped, "heading_margin": -1.0}, environ={}).law.heading_margin == math.inf
-    assert resolve({"heading_margin": 0.0}, environ={}).law.heading_margin == 0.0
+    assert c.law.controller.heading_margin == 0.25 and c.to_json()["heading_margin"] == 0.25
+    assert resolve({"spec": wrapped, "heading_margin": -1.0}, environ={}).law.controller.heading_margin == math.inf
+    assert resolve({"heading_margin": 0.0}, environ={}).law.controller.heading_margin == 0.0
     assert resolve({}, environ={}).to_json()["heading_margin"] is None
     with pytest.raises(ParameterError, match="parameter 'heading_margin' must be a number"):
         resolve({"heading_margin": math.nan}, environ={})
@@ -464,15 +480,16 @@ def test_the_estimator_gain_travels_from_the_v_file_to_the_node(tmp_path):
     plain = _v_file(tmp_path, **section)
     assert "estimator_gain" not in vfile.load(plain).controller
     c = resolve({"spec": plain}, environ={})
-    assert c.law.estimator_gain is None and c.law.in_flight == 0 and c.to_json()["estimator_gain"] is None
+    assert c.law.controller.estimator_gain is None and c.law.controller.in_flight == 0 and c.to_json()["estimator_gain"] is None
     (tmp_path / "e").mkdir()
     estimating = _v_file(tmp_path / "e", **section, estimator_gain=0.5)
     c = resolve({"spec": estimating, "robot": "burger"}, environ={})
-    assert c.law.estimator_gain == 0.5 and c.law.period == 0.004 and c.to_json()["estimator_gain"] == 0.5
-    assert resolve({"spec": estimating, "estimator_gain": 0.0}, environ={}).law.estimator_gain is None
+    assert c.law.controller.estimator_gain == 0.5 and c.law.controller.period == 0.004 and c.to_json()["estimator_gain"] == 0.5
+    assert resolve({"spec": estimating, "estimator_gain": 0.0}, environ={}).law.controller.estimator_gain is None
     # 10 ms of command latency at 500 Hz: five commands on their way
-    latent = resolve({"spec": estimating, "rate_hz": 500.0}, environ={}).law._replace(
-        robot=BURGER.replace(command_latency=0.01)
+    latent = dataclasses.replace(
+        resolve({"spec": estimating, "rate_hz": 500.0}, environ={}).law.controller,
+        profile=BURGER.replace(command_latency=0.01),
     )
     assert latent.in_flight == 5
     with pytest.raises(ParameterError, match="'estimator_gain' > 0 needs mode continuous"):
@@ -496,7 +513,7 @@ def test_the_launch_parameters_run_the_tuned_file():
     doc = yaml.safe_load((ROOT / "deploy" / "config" / "burger.yaml").read_text())
     given = dict(doc["lyapopt_tb3"]["ros__parameters"], spec=str(ROOT / "examples" / "tuned.json"))
     c = resolve(given, environ={})
-    assert c.law.estimator_gain == 1.0 and c.update_on_pose is False and c.law.mode == "continuous"
+    assert c.law.controller.estimator_gain == 1.0 and c.update_on_pose is False and c.law.controller.mode.value == "continuous"
     assert resolve({**given, "spec": ""}, environ={}).update_on_pose is True  # the preset: no estimator
 
 
@@ -504,24 +521,32 @@ def test_after_stale_poses_the_estimate_restarts_at_the_pose():
     """The robot was held at zero: no command is on its way but zero, and the estimate is the pose
     that resumes the run, its heading on the branch of the law's last heading; the past the next
     late pose corrects is that pose, still, since the last update."""
-    from lyapopt_tb3.law import resumed
+    from controllers.controller import init
+    from controllers.controller import resumed as controller_resumed
 
-    state = LawState(
-        t_prev=4.0, heading=2 * math.pi + 3.0, estimate=(1.0, 1.0, 1.0), acting=(0.1, 1.0),
-        sent=(0.1, 0.2, 0.3, 0.4), history=tuple(float(v) for v in range(12)),
+    law = node_law(VALPHA.V, {"alpha": 2.0}, GradientGains(1.0, 1.0, 4.0, 1.0), "continuous",
+                   BURGER.replace(command_latency=0.004, pose_latency=0.004), 0.005, 0.05, estimator_gain=1.0,
+                   period=0.002)  # fmt: skip
+    ctrl = law.controller
+    assert (ctrl.in_flight, ctrl.pose_delay) == (2, 2)
+    state = init(ctrl, jnp.zeros((3, 1)))._replace(
+        t_prev=jnp.array(4.0), heading=jnp.array([2 * math.pi + 3.0]), estimate=jnp.ones((3, 1)),
+        acting=jnp.array([[0.1], [1.0]]), sent=jnp.full((2, 2, 1), 0.3), past=jnp.full((2, 3, 1), 5.0),
+        past_acting=jnp.full((2, 2, 1), 0.2), past_t=jnp.array([3.996, 3.998]),
     )  # fmt: skip
-    new = resumed(state, (0.2, -0.1, -3.0))
-    assert new.sent == (0.0,) * 4 and new.acting == (0.0, 0.0) and new.estimate[:2] == (0.2, -0.1)
-    assert new.estimate[2] == pytest.approx(-3.0 + 4 * math.pi, abs=1e-12)
+    new = controller_resumed(ctrl, state, jnp.array([[0.2], [-0.1], [-3.0]]))
+    assert np.all(new.sent == 0) and np.all(new.acting == 0) and np.all(new.past_acting == 0)
+    np.testing.assert_allclose(new.estimate[:, 0], [0.2, -0.1, -3.0 + 4 * math.pi], rtol=0, atol=1e-12)
     assert new.heading == state.heading and new.tau == state.tau
-    assert new.history == (*new.estimate, 0.0, 0.0, 4.0) * 2
+    np.testing.assert_array_equal(new.past, jnp.broadcast_to(new.estimate, (2, 3, 1)))
+    np.testing.assert_array_equal(new.past_t, jnp.full((2,), 4.0))
 
 
 def test_a_v_file_without_controller_section_takes_the_preset_gains(tmp_path):
     c = resolve({"spec": _v_file(tmp_path), "preset": "P3"}, environ={})
     p = get_preset("P3")
-    assert c.law.gains == GradientGains(p.gamma, p.k1, p.k2, p.omega) and c.law.tol_position == 0.03
-    assert float(c.law.v_params["alpha"]) == 2.0 and c.source.endswith("V.json")
+    assert c.law.params.gains == GradientGains(p.gamma, p.k1, p.k2, p.omega) and c.law.controller.tol_position == 0.03
+    assert float(c.law.params.v_params["alpha"]) == 2.0 and c.source.endswith("V.json")
 
 
 @pytest.mark.parametrize(
@@ -568,14 +593,14 @@ def test_the_stop_rule_travels_from_the_v_file_and_the_parameters_to_the_node(tm
     doc["controller"]["stop"] = {"margin": 0.001, "latency": 0.02}
     path = tmp_path / "v.json"
     path.write_text(json.dumps(doc))
-    assert resolve({"spec": str(path)}, environ={}).law.stop == StopRule(margin=0.001, latency=0.02)
-    over = resolve({"spec": str(path), "stop_heading_margin": 0.02}, environ={}).law.stop
+    assert resolve({"spec": str(path)}, environ={}).law.controller.stop == StopRule(margin=0.001, latency=0.02)
+    over = resolve({"spec": str(path), "stop_heading_margin": 0.02}, environ={}).law.controller.stop
     assert over == StopRule(margin=0.001, latency=0.02, heading_margin=0.02)
-    assert resolve({"stop_deceleration": 0.0}, environ={}).law.stop == IMMEDIATE
-    assert resolve({}, environ={}).law.stop == StopRule()  # the preset: the default rule
+    assert resolve({"stop_deceleration": 0.0}, environ={}).law.controller.stop == IMMEDIATE
+    assert resolve({}, environ={}).law.controller.stop == StopRule()  # the preset: the default rule
     assert resolve({"spec": str(path)}, environ={}).to_json()["stop"] == resolve(
         {"spec": str(path)}, environ={}
-    ).law.stop._asdict()
+    ).law.controller.stop._asdict()
 
 
 def test_every_parameter_is_documented():

@@ -61,7 +61,8 @@ def test_bad_softening_names_itself():
 def test_the_node_runs_the_softened_law():
     """The tuned law of examples/tuned.json with softening 0.05 (time scaling, burger), from
     (0.5, 0.5, pi/2): the node's raw commands equal the simulator's to 1e-12 of the largest."""
-    from lyapopt_tb3.law import Law, LawState, make_update
+    from lyapopt_tb3.law import LawState, make_update
+    from test_deploy_law import node_law
 
     from lyapopt.candidates import get_family
 
@@ -79,7 +80,7 @@ def test_the_node_runs_the_softened_law():
     )  # fmt: skip
     t, x, u_raw, _ = (np.asarray(a)[0] for a in tr)
     update, state, out = (
-        make_update(Law(family.V, params, gains, "continuous", BURGER, 0.005, 0.05, "time_scale", 0.5)),
+        make_update(node_law(family.V, params, gains, "continuous", BURGER, 0.005, 0.05, "time_scale", 0.5)),
         LawState(),
         [],
     )

@@ -38,10 +38,11 @@ class ControllerNode(Node):
         super().__init__("lyapopt_tb3", context=context)
         self.config: Config = resolve(_ros.declare(self, PARAMETERS))
         c = self.config
+        ctrl, gains = c.law.controller, c.law.params.gains
         _check_log_dir(c.log_dir)
         from .law import LawState, make_update, resumed
 
-        self._update, self._resumed = make_update(c.law), resumed
+        self._update, self._resumed = make_update(c.law), lambda state, x: resumed(c.law, state, x)
         self._state = LawState()
         self._cmd = _ros.VelocityMessage(c.stamped)
         self.publisher = self.create_publisher(self._cmd.type, c.cmd_topic, _ros.CMD_QOS)
@@ -64,9 +65,9 @@ class ControllerNode(Node):
         self._start: dict | None = None
         self.counts = {"timer": 0, "pose": 0, "stale": 0, "stale_events": 0, "rejected_poses": 0}
         self.get_logger().info(
-            f"{c.source}: {c.law.mode}, gamma={c.law.gains.gamma:g} k1={c.law.gains.k1:g} "
-            f"k2={c.law.gains.k2:g} omega={c.law.gains.omega:g}, limits {c.law.robot.name} robot, box {c.law.robot.max_linear:g} m/s "
-            f"{c.law.robot.max_angular:g} rad/s, {c.rate_hz:g} Hz; pose from {c.pose_topic} ({c.pose_source}); "
+            f"{c.source}: {ctrl.mode.value}, gamma={gains.gamma:g} k1={gains.k1:g} "
+            f"k2={gains.k2:g} omega={gains.omega:g}, limits {ctrl.profile.name} robot, box {ctrl.profile.max_linear:g} m/s "
+            f"{ctrl.profile.max_angular:g} rad/s, {c.rate_hz:g} Hz; pose from {c.pose_topic} ({c.pose_source}); "
             f"{self._cmd.type.__name__} on {c.cmd_topic}; logs in {c.log_dir}"
         )
 
@@ -110,7 +111,7 @@ class ControllerNode(Node):
         if self.pose is None or now < self._last_ns:
             self.publish(0.0, 0.0, now)
             return
-        if now == self._last_ns and self.config.law.estimator_gain is not None:
+        if now == self._last_ns and self.config.law.controller.estimator_gain is not None:
             return  # no time has passed (simulated time): the estimator moves one period per update
         self._last_ns = now
         stale = now - self._pose_ns > self._timeout_ns
@@ -135,7 +136,7 @@ class ControllerNode(Node):
         status = "reached" if self._state.done else "run"
         self.counts[source] += 1
         self._log.row(t, now * 1e-9, source, status, self.pose, up.a, up.u_raw, up.u, up.V, age_ms)
-        law = self.config.law
+        law = self.config.law.controller
         inside = trial.within(self.pose, law.tol_position, law.tol_heading)
         self._acc = trial.accumulate(self._acc, t, up.u_raw, up.u, status, up.u_applied, inside)
         if up.reached and not was_done:

@@ -15,12 +15,14 @@ from typing import Any
 
 import numpy as np
 
+from controllers.controller import Controller, GradientLaw, LawParams
 from controllers.laws import GradientGains
 from controllers.presets import get_preset
 from controllers.profiles import controller_profile, get_profile
 from controllers.stopping import controller_stop
 from lyapopt.oscillation import SATURATIONS, check_k1_k2, check_softening
 from lyapopt.stoprule import IMMEDIATE, StopRule, check_stop_rule, stop_rule_json
+from lyapopt.errors import InputError
 from lyapopt.validate import number_in
 
 from .law import Law
@@ -267,25 +269,25 @@ class Config:
 
     def to_json(self) -> dict[str, Any]:
         """The resolved parameters, as written at the top of every trial log."""
-        g, lim = self.law.gains, self.law.robot
+        c, g, lim = self.law.controller, self.law.params.gains, self.law.controller.profile
         return {
             "source": self.source,
             "V": self.v_doc,
-            "mode": self.law.mode,
+            "mode": c.mode.value,
             "gamma": float(g.gamma),
             "k1": float(g.k1),
             "k2": float(g.k2),
             "omega": float(g.omega),
-            "tol_position": self.law.tol_position,
-            "tol_heading": self.law.tol_heading,
+            "tol_position": c.tol_position,
+            "tol_heading": c.tol_heading,
             "max_linear": lim.max_linear,
             "max_angular": lim.max_angular,
             "robot": lim.to_json(),
-            "saturation": self.law.saturation,
-            "heading_margin": self.law.heading_margin if math.isfinite(self.law.heading_margin) else None,
-            "estimator_gain": self.law.estimator_gain,
+            "saturation": c.saturation.value,
+            "heading_margin": c.heading_margin if math.isfinite(c.heading_margin) else None,
+            "estimator_gain": c.estimator_gain,
             "softening": float(g.softening),
-            "stop": stop_rule_json(self.law.stop),
+            "stop": stop_rule_json(c.stop),
             "goal": list(self.goal),
             "pose_source": self.pose_source,
             "pose_topic": self.pose_topic,
@@ -474,20 +476,22 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
         raise ParameterError("parameter 'log_dir' must be a writable folder, got ''")
     tol_position = _number(values, "tol_position", 0.0, 1.0)
     tol_heading = _number(values, "tol_heading", 0.0, math.pi)
-    law = Law(
-        V=family.V,
-        v_params=v_params,
-        gains=GradientGains(**gains),
-        mode=mode,
-        robot=robot,
-        tol_position=tol_position,
-        tol_heading=tol_heading,
-        saturation=saturation,
-        heading_margin=float(margin) if margin >= 0 else math.inf,
-        estimator_gain=estimator_gain,
-        period=1.0 / rate_hz,
-        stop=_stop_rule(values, tol_position, tol_heading),
-    )
+    try:
+        controller = Controller(
+            law=GradientLaw(family.V),
+            mode=mode,
+            saturation=saturation,
+            profile=robot,
+            period=1.0 / rate_hz,
+            tol_position=tol_position,
+            tol_heading=tol_heading,
+            heading_margin=float(margin) if margin >= 0 else math.inf,
+            estimator_gain=estimator_gain,
+            stop=_stop_rule(values, tol_position, tol_heading),
+        )
+    except InputError as exc:
+        raise ParameterError(f"parameters: {exc}") from None
+    law = Law(controller, LawParams(v_params, GradientGains(**gains)))
     return Config(
         law=law,
         v_doc=v_doc,
