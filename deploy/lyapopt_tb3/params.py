@@ -20,9 +20,9 @@ from controllers.laws import GradientGains
 from controllers.presets import get_preset
 from controllers.profiles import controller_profile, get_profile
 from controllers.stopping import controller_stop
+from lyapopt.errors import InputError
 from lyapopt.oscillation import SATURATIONS, check_k1_k2, check_softening
 from lyapopt.stoprule import IMMEDIATE, StopRule, check_stop_rule, stop_rule_json
-from lyapopt.errors import InputError
 from lyapopt.validate import number_in
 
 from .law import Law
