@@ -115,14 +115,6 @@ class GradientLaw:
 
         return _batched(one, (0, 1, 0))(params.v_params, x, params.gains.gamma)
 
-    def command(self, params: LawParams, x: jax.Array, t: jax.Array) -> jax.Array:
-        """The continuous law u(x, t) (2, B); t shared () or per run (B,)."""
-
-        def one(prm, xx, g, tt):
-            return oscillating_input(bracket_coefficients(jax.grad(self.V, argnums=1)(prm, xx), xx, g.gamma), tt, g)
-
-        return _batched(one, (0, 1, 0, 0 if jnp.ndim(t) else None))(params.v_params, x, params.gains, t)
-
 
 @dataclass(frozen=True)
 class AstolfiLaw:
@@ -359,6 +351,9 @@ def update(
             omega_t = params.gains.omega * tau
             phase = jnp.stack([jnp.cos(omega_t), jnp.sin(omega_t)])
         u_law = combine(a, amplitudes, phase)
+    elif ctrl.law.oscillates:
+        a = ctrl.law.coefficients(params, x)
+        u_law = oscillating_input(a, tau, params.gains)
     else:
         u_law = ctrl.law.command(params, x, tau)
     hit, approach = stop_and_approach(x, u_law, believed, fresh, stop, ctrl.tol_position, ctrl.tol_heading, sep)

@@ -1,0 +1,77 @@
+"""The simulated robot (the plant), apart from the controller that drives it: the pose source the
+robot profile describes (rate, latency, noise), the command's latency, the firmware path and the
+wheels (``controllers.robot.drive``), and the exact unicycle step (docs/robot-profile.md). The
+simulator's loop calls these around ``controllers.controller.update``; the plant's profile is
+``settings.robot`` and never reaches the controller."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .robot import drive, unicycle_step_carried
+from .settings import Settings
+
+
+class PlantState(NamedTuple):
+    """The plant's part of the carry (the robot and its pose source); batch last."""
+
+    x: jax.Array  # (3, B) true state
+    pose_buf: jax.Array  # (pose delay + 1, 3, B)
+    hold: jax.Array  # (3, B) the last pose the controller received (pose rate)
+    cmd_buf: jax.Array  # (command delay + 1, 2, B): published commands on their way
+    wheels: jax.Array  # (2, B) wheel speeds (right, left), m/s (wheel acceleration)
+
+
+def plant_init(settings: Settings, x0: jax.Array, dtype) -> PlantState:
+    """The plant at rest at x0 (3, B), its pose source primed with x0."""
+    batch = x0.shape[1]
+    n_pose = settings.delay_steps(settings.robot.pose.latency)
+    n_cmd = settings.delay_steps(settings.robot.command_latency)
+    return PlantState(
+        x=x0,
+        pose_buf=jnp.broadcast_to(x0, (n_pose + 1, 3, batch)),
+        hold=x0,
+        cmd_buf=jnp.zeros((n_cmd + 1, 2, batch), dtype),
+        wheels=jnp.zeros((2, batch), dtype),
+    )
+
+
+def observe(settings: Settings, plant: PlantState, k, noise, noise_scale) -> tuple[PlantState, jax.Array, jax.Array]:
+    """The pose the controller receives at update k as the profile's pose model gives it: the true
+    state pose-latency updates ago, with noise, refreshed every ``pose_every`` updates and held in
+    between; and whether it is fresh."""
+    n_pose = settings.delay_steps(settings.robot.pose.latency)
+    if n_pose:
+        plant = plant._replace(pose_buf=plant.pose_buf.at[k % (n_pose + 1)].set(plant.x))
+        pose = plant.pose_buf[(k + 1) % (n_pose + 1)]
+    else:
+        pose = plant.x
+    if noise is not None:
+        pose = pose + noise_scale * noise
+    fresh = (k - n_pose) % settings.pose_every == 0
+    if settings.pose_every > 1:
+        pose = jnp.where(fresh, pose, plant.hold)
+        plant = plant._replace(hold=pose)
+    return plant, pose, fresh
+
+
+def plant_step(settings: Settings, series: bool, plant: PlantState, k, u_sat: jax.Array, cs: jax.Array):
+    """The published command through the plant over one period: its latency, the firmware path
+    and the wheels, the exact unicycle step (``series``: the small-angle series may be used).
+    Returns (plant, the applied u, the heading's cs)."""
+    h = settings.dt_ctrl
+    n_cmd = settings.delay_steps(settings.robot.command_latency)
+    if n_cmd:
+        cmd_buf = plant.cmd_buf.at[k % (n_cmd + 1)].set(u_sat)
+        u_arrived = cmd_buf[(k + 1) % (n_cmd + 1)]
+    else:
+        cmd_buf, u_arrived = plant.cmd_buf, u_sat
+    u, wheels = drive(u_arrived, plant.wheels, settings.robot, h)
+    # materialise u once for the fused loops below, which would each recompute it (+10%, measured)
+    u = jax.lax.optimization_barrier(u)
+    x, cs = unicycle_step_carried(plant.x, cs, u, h, series)
+    accelerating = settings.robot.wheel_acceleration is not None
+    return plant._replace(x=x, cmd_buf=cmd_buf, wheels=wheels if accelerating else plant.wheels), u, cs

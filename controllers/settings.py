@@ -1,0 +1,177 @@
+"""The simulator's options (docs/math.md section 2, docs/robot-profile.md): the plant it runs
+(``robot``), the controller it runs on it (named here, made a ``controllers.controller.Controller``
+by :func:`controller_of`: the node's own), the numerics and the logging. One compile per distinct
+Settings; :func:`controller_settings` gives those of a V file's ``controller`` section."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from lyapopt.errors import InputError
+from lyapopt.stoprule import StopRule
+from lyapopt.validate import number_in
+
+from .controller import LAWS, Controller, GradientLaw, Law
+from .estimator import latency_updates
+from .profiles import BURGER, RobotProfile
+from .stopping import controller_stop
+
+CONTROLLERS = tuple(LAWS)
+PRECISIONS = ("float64", "float32")
+LOG_INTERVAL = 0.01  # s, the default block: one logged sample and one metrics reduction per 10 ms
+
+
+def block_for(dt_ctrl: float) -> int:
+    """Controller updates per block: LOG_INTERVAL of updates (at least one), the block that
+    ``lyapopt simulate``, ``tune`` and ``compare`` use, so that their numbers agree."""
+    return max(1, int(round(LOG_INTERVAL / dt_ctrl)))
+
+
+class RoundedToPeriod(UserWarning):
+    """A latency or pose rate of the robot profile that the simulator rounds to whole controller
+    periods by more than 1 % of its value."""
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Static options of a simulation (one compile per distinct Settings)."""
+
+    controller: str = "gradient"
+    mode: str = "sampling"
+    dt_ctrl: float = 5e-4  # s, controller period
+    horizon: float = 60.0  # s
+    robot: RobotProfile = BURGER
+    saturation: str = "clip"  # clip: the firmware's per-wheel clip; time_scale: slow the law's time
+    heading_margin: float = math.inf  # rad: the law's heading turns back by 2 pi beyond pi + this
+    estimator_gain: float | None = None  # None: the law sees the pose received; else controllers.estimator
+    # the profile the controller saturates and predicts with, as the node does (None: the plant ``robot``)
+    controller_profile: RobotProfile | None = None
+    tol_position: float = 0.005  # m
+    tol_heading: float = 0.05  # rad
+    stop: StopRule = StopRule()  # when the controller stops and how it brakes (controllers.stopping)
+    block: int = 20  # controller updates per scan block (= logging interval)
+    log: bool = False  # return one trajectory sample per block
+    precision: str = "float64"  # of the control law and the step increments (the state is float64)
+    chunk: int = 128  # runs simulated in lock step; 128 keeps the loop state in L1 (benchmarks/README.md)
+    # without log: a chunk stops once nothing moves (same result); False: every block of the horizon
+    # (a lax.scan, as reverse-mode differentiation needs; log=True runs it too)
+    stop_settled: bool = True
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise InputError(f"controller must be one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
+        if not isinstance(self.robot, RobotProfile):
+            raise InputError(f"robot must be a RobotProfile, got {type(self.robot).__name__}")
+        number_in(self.dt_ctrl, "dt_ctrl", 1e-6, 1.0, unit="s")
+        number_in(self.horizon, "horizon", 1e-3, 1e5, unit="s")
+        if self.controller_profile is not None and not isinstance(self.controller_profile, RobotProfile):
+            raise InputError(f"controller_profile must be a RobotProfile, got {type(self.controller_profile).__name__}")
+        controller_of(self, None)  # the controller's own checks (mode, saturation, estimator, stop rule)
+        if self.precision not in PRECISIONS:
+            raise InputError(f"precision must be float64 or float32, got {self.precision!r}")
+        for name, value in (
+            ("pose.latency", self.robot.pose.latency),
+            ("command_latency", self.robot.command_latency),
+        ):
+            if value > 0 and self.delay_steps(value) == 0:
+                raise InputError(
+                    f"robot profile: {name} = {value:g} s rounds to 0 controller periods; it must be 0 or "
+                    f">= dt_ctrl / 2 = {self.dt_ctrl / 2:g} s"
+                )
+            simulated = self.delay_steps(value) * self.dt_ctrl
+            if abs(simulated - value) > 0.01 * value:
+                warnings.warn(
+                    f"robot profile: {name} = {value:g} s is simulated as {self.delay_steps(value)} controller "
+                    f"periods = {simulated:g} s (dt_ctrl = {self.dt_ctrl:g} s)",
+                    RoundedToPeriod,
+                    stacklevel=3,
+                )
+        rate = self.robot.pose.rate_hz
+        if rate is not None and abs(1.0 / (self.pose_every * self.dt_ctrl) - rate) > 0.01 * rate:
+            warnings.warn(
+                f"robot profile: pose.rate_hz = {rate:g} Hz is simulated as a pose every {self.pose_every} "
+                f"controller periods = {1.0 / (self.pose_every * self.dt_ctrl):g} Hz (dt_ctrl = {self.dt_ctrl:g} s)",
+                RoundedToPeriod,
+                stacklevel=3,
+            )
+        if not isinstance(self.stop_settled, bool):
+            raise InputError(f"stop_settled must be True or False, got {self.stop_settled!r}")
+        for name in ("block", "chunk"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise InputError(f"{name} must be an integer >= 1, got {value}")
+
+    @property
+    def steps(self) -> int:
+        return self.blocks * self.block
+
+    @property
+    def blocks(self) -> int:
+        return int(math.ceil(round(self.horizon / self.dt_ctrl, 6) / self.block))
+
+    def delay_steps(self, seconds: float) -> int:
+        """A latency in whole controller periods, rounded half up."""
+        return latency_updates(seconds, self.dt_ctrl)
+
+    @property
+    def pose_every(self) -> int:
+        """Controller updates per pose of the profile's pose model (>= 1; 1: a pose every update)."""
+        rate = self.robot.pose.rate_hz
+        return 1 if rate is None else max(1, int(math.floor(1.0 / (rate * self.dt_ctrl) + 0.5 + 1e-9)))
+
+
+def controller_settings(controller: dict[str, Any], robot: RobotProfile, horizon: float, **overrides: Any) -> Settings:
+    """The Settings a V file's ``controller`` section (docs/vfile.md) runs under on ``robot``: its
+    mode, period, tolerances, saturation, heading rule and pose estimate, the estimate predicting
+    with the section's own profile (as the robot node does, whatever ``robot`` is), the logging
+    block of ``block_for``. ``overrides`` replace any field (a shorter period, log=True, ...)."""
+    from .profiles import controller_profile
+
+    c = controller
+    continuous = c["mode"] == "continuous"
+    margin = c.get("heading_margin")
+    fields: dict[str, Any] = dict(
+        controller="gradient",
+        mode=c["mode"],
+        dt_ctrl=c["period"],
+        horizon=horizon,
+        robot=robot,
+        saturation=c.get("saturation", "clip") if continuous else "clip",
+        heading_margin=math.inf if margin is None else margin,
+        estimator_gain=c.get("estimator_gain") if continuous else None,
+        tol_position=c["tol_position"],
+        tol_heading=c["tol_heading"],
+        stop=controller_stop(c),
+        block=block_for(c["period"]),
+    )
+    if "controller_profile" not in overrides:
+        fields["controller_profile"] = controller_profile(c)
+    unknown = set(overrides) - set(Settings.__dataclass_fields__)
+    if unknown:
+        raise InputError(f"controller_settings: unknown Settings field(s) {', '.join(sorted(unknown))}")
+    return Settings(**(fields | overrides))
+
+
+def law_of(settings: Settings, V: Callable | None) -> Law:
+    """The control law a Settings names (the edge where the name becomes a type)."""
+    return GradientLaw(V) if settings.controller == "gradient" else LAWS[settings.controller]()
+
+
+def controller_of(settings: Settings, V: Callable | None) -> Controller:
+    """The controller a Settings runs: its own profile (``controller_profile``, else the plant's)
+    saturates and predicts; the plant is ``settings.robot``."""
+    return Controller(
+        law=law_of(settings, V),
+        mode=settings.mode,
+        saturation=settings.saturation,
+        profile=settings.controller_profile or settings.robot,
+        period=settings.dt_ctrl,
+        tol_position=settings.tol_position,
+        tol_heading=settings.tol_heading,
+        heading_margin=settings.heading_margin,
+        estimator_gain=settings.estimator_gain,
+        stop=settings.stop,
+    )
