@@ -209,11 +209,13 @@ def test_the_node_runs_the_lateral_law_update_for_update(margin):
     for k in range(len(t)):
         if k:
             given = dict(tau=[tau[k - 1]], scale=[scale[k - 1]], t_prev=t[k - 1])
-            state = state._replace(ctrl=state.ctrl._replace(**{f: jnp.array(v) for f, v in given.items()}))
+            ctrl_state = update.unpack(state.ctrl)._replace(**{f: jnp.array(v) for f, v in given.items()})
+            state = state._replace(ctrl=update.pack(ctrl_state))
         pose = np.array([x[k, 0], x[k, 1], float(wrap(x[k, 2], np))])
         state, up = update(state, pose, float(t[k]))
         out.append((*up.u_raw, *up.u, up.reached))
-        clock.append((float(state.ctrl.tau[0]), float(state.ctrl.scale[0])))
+        now = update.unpack(state.ctrl)
+        clock.append((float(now.tau[0]), float(now.scale[0])))
     out, clock = np.array(out), np.array(clock)
     # the node's own step of the recurrence, from the simulator's previous law time and scale
     np.testing.assert_allclose(clock[:, 0], tau, rtol=0, atol=1e-12)
@@ -348,8 +350,8 @@ def test_sampling_holds_a_over_each_period():
     s0, up0 = update(LawState(), np.array([-0.5, -0.5, 0.0]), 0.0)
     s1, up1 = update(s0, np.array([0.3, 0.2, 0.1]), 0.999)
     s2, up2 = update(s1, np.array([0.3, 0.2, 0.1]), 1.0)
-    assert up1.a == up0.a and float(s1.ctrl.period[0]) == 0
-    assert up2.a != up0.a and float(s2.ctrl.period[0]) == 1
+    assert up1.a == up0.a and float(update.unpack(s1.ctrl).period[0]) == 0
+    assert up2.a != up0.a and float(update.unpack(s2.ctrl).period[0]) == 1
 
 
 def test_non_finite_command_is_an_error_not_a_message():

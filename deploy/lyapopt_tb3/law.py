@@ -3,9 +3,10 @@ update (docs/math.md section 2), jitted once for one run (a batch of one) with t
 ``Controller`` and its parameters. Nothing of the law is written here: this module turns the
 node's floats into the update's arrays and back, and refuses a non-finite command.
 
-The controller's state stays on the device between updates; a call sends the pose, the time and
-whether the pose is fresh, and brings back one vector (a, u_raw, u, V(x), stopped, done, the
-motion the profile predicts for u, the pose the law used).
+A call sends one vector (the pose, the time, whether the pose is fresh, and the controller's state
+raveled by ``jax.flatten_util.ravel_pytree``) and brings back one (a, u_raw, u, V(x), stopped,
+done, the motion the profile predicts for u, the pose the law used, and the new state): one
+transfer each way, which is most of the cost of a call.
 """
 
 from __future__ import annotations
@@ -16,8 +17,9 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
-from controllers.controller import Controller, ControllerState, LawParams, init, update
+from controllers.controller import Controller, LawParams, init, update
 from controllers.controller import resumed as controller_resumed
 from controllers.robot import applied
 from lyapopt import require_x64
@@ -32,10 +34,11 @@ class Law(NamedTuple):
 
 
 class LawState(NamedTuple):
-    """The controller's state (None before the first update), whether it has stopped, and the
-    bracket coefficients of the last update (for the trial log)."""
+    """The controller's state as one float64 vector (``update.unpack`` gives the
+    ``ControllerState``; None before the first update), whether it has stopped, and the bracket
+    coefficients of the last update (for the trial log)."""
 
-    ctrl: ControllerState | None = None
+    ctrl: np.ndarray | None = None
     done: bool = False
     a: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
@@ -59,44 +62,51 @@ def _one_run(params: LawParams) -> LawParams:
     return jax.device_put(jax.tree.map(lambda a: jnp.asarray(a, jnp.float64)[None], params))
 
 
-def resumed(law: Law, state: LawState, x) -> LawState:
+def resumed(law: Law, state: LawState, x, update) -> LawState:
     """The state after the robot was held at zero (stale poses): ``controllers.controller.resumed``."""
     if state.ctrl is None:
         return state
     pose = jnp.asarray(np.asarray(x, np.float64))[:, None]
-    return state._replace(ctrl=controller_resumed(law.controller, state.ctrl, pose))
+    return state._replace(ctrl=update.pack(controller_resumed(law.controller, update.unpack(state.ctrl), pose)))
 
 
 def make_update(law: Law) -> Callable[[LawState, Any, float, bool], tuple[LawState, Update]]:
     """``update(state, x, t, fresh=True) -> (state, Update)``; compiled once, here, so that the
-    first control tick is as fast as the others. Raises FloatingPointError rather than return a
-    NaN command."""
+    first control tick is as fast as the others. One float64 vector goes in (the pose, t, fresh and
+    the state, raveled) and one comes out (the outputs and the new state): the parameters are
+    constants of the compiled update. Raises FloatingPointError rather than return a NaN command.
+    ``update.unpack(vector)`` and ``update.pack(ControllerState)`` convert the state."""
     require_x64("the robot node's control law")
     ctrl = law.controller
     params = _one_run(law.params)
     V = ctrl.law.V if ctrl.law.oscillates else None
+    first, unravel = ravel_pytree(init(ctrl, jnp.zeros((3, 1))))
+    n_out = 15
 
-    def core(prm, state, pose, t, fresh):
-        state, out = update(ctrl, prm, state, pose[:, None], t, fresh)
-        value = jax.vmap(V)(prm.v_params, out.x.T) if V is not None else jnp.zeros((1,))
+    def core(packed):
+        pose, t, fresh = packed[0:3], packed[3], packed[4] > 0.5
+        state, out = update(ctrl, params, unravel(packed[5:]), pose[:, None], t, fresh)
+        value = jax.vmap(V)(params.v_params, out.x.T) if V is not None else jnp.zeros((1,))
         flat = [out.a, out.u_raw, out.u, value[None], out.stopped[None], state.done[None]]
         flat += [applied(out.u, ctrl.profile), out.x]
-        return state, jnp.concatenate([f[:, 0].astype(jnp.float64) for f in flat])
+        return jnp.concatenate([f[:, 0].astype(jnp.float64) for f in flat] + [ravel_pytree(state)[0]])
 
     core = jax.jit(core)
-    first = init(ctrl, jnp.zeros((3, 1)))
+    first = np.asarray(first)
 
     def step(state: LawState, x, t: float, fresh: bool = True) -> tuple[LawState, Update]:
         """fresh: the pose x arrived since the last update (the estimator's correction)."""
-        ctrl_state = first if state.ctrl is None else state.ctrl
-        new, flat = core(params, ctrl_state, np.asarray(x, np.float64), float(t), bool(fresh))
-        out = np.asarray(flat)
-        if not np.isfinite(out).all():
-            raise FloatingPointError(f"control law gave a non-finite value at x = {list(x)}, t = {t}: {out}")
-        v = out.tolist()
+        flat_state = first if state.ctrl is None else state.ctrl
+        packed = np.concatenate([np.asarray(x, np.float64), (float(t), float(bool(fresh))), flat_state])
+        out = np.asarray(core(packed))
+        v = out[:n_out].tolist()
+        if not np.isfinite(v).all():
+            raise FloatingPointError(f"control law gave a non-finite value at x = {list(x)}, t = {t}: {v}")
         a = (v[0], v[1], v[2])
         up = Update(a, (v[3], v[4]), (v[5], v[6]), v[7], v[8] > 0.5, (v[10], v[11]), (v[12], v[13], v[14]))
-        return LawState(new, v[9] > 0.5, a), up
+        return LawState(out[n_out:], v[9] > 0.5, a), up
 
+    step.unpack = unravel
+    step.pack = lambda ctrl_state: np.asarray(ravel_pytree(ctrl_state)[0])
     step(LawState(), (0.0, 0.0, 0.0), 0.0)  # compile now
     return step

@@ -42,7 +42,8 @@ class ControllerNode(Node):
         _check_log_dir(c.log_dir)
         from .law import LawState, make_update, resumed
 
-        self._update, self._resumed = make_update(c.law), lambda state, x: resumed(c.law, state, x)
+        self._update = make_update(c.law)
+        self._resumed = lambda state, x: resumed(c.law, state, x, self._update)
         self._state = LawState()
         self._cmd = _ros.VelocityMessage(c.stamped)
         self.publisher = self.create_publisher(self._cmd.type, c.cmd_topic, _ros.CMD_QOS)
