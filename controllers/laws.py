@@ -62,7 +62,10 @@ def oscillation_amplitudes(a: jax.Array, gains: GradientGains) -> jax.Array:
     # value is 0 and the gradient (controllers.tune.gradient) is taken as 0, not NaN
     zero = a[2] == 0
     delta = gains.softening
-    root = jnp.sqrt(jnp.where(zero, 1.0, jnp.abs(a[2])) + delta) - jnp.sqrt(delta)
+    size = jnp.where(zero, 1.0, jnp.abs(a[2]))
+    # sqrt(|a_12| + delta) - sqrt(delta) without the cancellation of the difference for
+    # |a_12| << delta (relative error 1e-7 at |a_12| = 1e-9 delta before): |a_12| / (sum of roots)
+    root = size / (jnp.sqrt(size + delta) + jnp.sqrt(delta))
     amp = jnp.where(zero, 0.0, jnp.sqrt(gains.omega) * root)
     return jnp.stack([gains.k1 * amp * jnp.sign(a[2]), gains.k2 * amp])
 
