@@ -87,7 +87,7 @@ def default_objective_rates(repeats: int) -> dict:
     from controllers.tune import TuneOptions, evaluate
     from controllers.tune.space import lateral_fraction
     from lyapopt import vfile
-    from lyapopt.cli._tune import default_search
+    from lyapopt.cli import default_search
 
     space, objective, _ = default_search()
     start = TuneOptions()

@@ -26,8 +26,10 @@ import numpy as np
 
 from lyapopt.errors import InputError
 
+from .laws import wrap
 from .profiles import _RANGES, RobotProfile
 from .recordings import Recording
+from .robot import wheel_speed
 
 FIELDS = ("command_latency", "wheel_limit", "wheel_acceleration", "linear_scale", "angular_scale")
 ACCELERATION_START = 10.0  # m/s^2, the start of a fit of wheel_acceleration from an unlimited profile
@@ -214,7 +216,7 @@ def make_replay(prob: Problem, base: RobotProfile, fields: tuple[str, ...]):
 
 def _errors(pred: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     d = pred - pose
-    return np.hypot(d[:, 0], d[:, 1]), np.arctan2(np.sin(d[:, 2]), np.cos(d[:, 2]))
+    return np.hypot(d[:, 0], d[:, 1]), wrap(d[:, 2], np)
 
 
 def unmoved(prob: Problem, v_fit: np.ndarray, latency: float) -> dict[str, float]:
@@ -280,7 +282,7 @@ def identify(
     def residuals(theta):
         pred = replay(theta)[0][counted]
         d = pred - pose
-        dyaw = jnp.arctan2(jnp.sin(d[:, 2]), jnp.cos(d[:, 2]))
+        dyaw = wrap(d[:, 2])
         return jnp.concatenate([d[:, 0], d[:, 1], heading_weight * dyaw])
 
     res = jax.jit(residuals)
@@ -294,7 +296,7 @@ def identify(
             "wheel_acceleration": np.log10([0.5, 1.0, 2.0, 4.0, 10.0, 100.0]) if "wheel_acceleration" in fields else None,
             # a limit above every commanded wheel speed has no gradient: scan below the largest one
             "wheel_limit": np.unique([theta0[fields.index("wheel_limit")], *(np.array([0.6, 0.7, 0.8, 0.9]) * (
-                np.max(np.abs(prob.u[:, 0]) + 0.5 * base.separation * np.abs(prob.u[:, 1]))))])
+                float(np.max(wheel_speed(prob.u.T, base.separation)))))])
             if "wheel_limit" in fields else None}
     axes = [(fields.index(f), g) for f, g in grid.items() if g is not None]
     if axes:

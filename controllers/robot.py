@@ -79,6 +79,12 @@ def from_wheels(right: jax.Array, left: jax.Array, separation: float) -> jax.Arr
     return jnp.stack([0.5 * (right + left), (right - left) / separation])
 
 
+def wheel_speed(u: jax.Array, separation: float) -> jax.Array:
+    """The faster wheel's |speed| |v| + (d/2) |omega| of u = (v, omega), m/s; u (2,) or (2, B):
+    the wheel diamond |u_1| + (d/2) |u_2| <= limit is wheel_speed(u, d) <= limit."""
+    return jnp.abs(u[0]) + 0.5 * separation * jnp.abs(u[1])
+
+
 def published(u: jax.Array, profile: RobotProfile) -> jax.Array:
     """The command the controller publishes: u clipped to the box |u_1| <= max_linear,
     |u_2| <= max_angular, then each wheel clipped to wheel_limit exactly as the firmware clips it
@@ -107,7 +113,7 @@ def time_scale(u: jax.Array, profile: RobotProfile) -> jax.Array:
     section 2, "Saturation"). u of shape (2,) or (2, B)."""
     s = jnp.maximum(jnp.abs(u[0]) / profile.max_linear, jnp.abs(u[1]) / profile.max_angular)
     if profile.wheel_limit is not None:
-        wheel = (jnp.abs(u[0]) + 0.5 * profile.separation * jnp.abs(u[1])) / profile.wheel_limit
+        wheel = wheel_speed(u, profile.separation) / profile.wheel_limit
         s = jnp.maximum(s, wheel)
     return jnp.maximum(s, 1.0)
 

@@ -30,12 +30,7 @@ import jax.numpy as jnp
 from lyapopt.stoprule import StopRule, stop_rule_from_json
 
 from .laws import nearest_turn, reached
-from .robot import from_wheels, to_wheels, unicycle_step
-
-
-def wheel_speed(u: jax.Array, separation: float) -> jax.Array:
-    """The faster wheel's |speed| |v| + (d/2) |omega| of u = (v, omega), m/s; u (2,) or (2, B)."""
-    return jnp.abs(u[0]) + 0.5 * separation * jnp.abs(u[1])
+from .robot import from_wheels, to_wheels, unicycle_step, wheel_speed
 
 
 def approach_scale(u: jax.Array, x: jax.Array, rule: StopRule, separation: float) -> jax.Array:

@@ -19,8 +19,6 @@ the machine's memory), instead of letting the kernel kill the process or NumPy f
 from __future__ import annotations
 
 import functools
-import math
-import os
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -28,6 +26,7 @@ import numpy as np
 
 from .domain import Box
 from .errors import InputError, ResourceError
+from .resources import GIB, memory_limit
 
 POINTS_PER_STEP = 2**18  # (point, candidate) pairs evaluated by one lax.map step: bounds memory
 
@@ -227,49 +226,9 @@ Rule = GaussLegendre | MidpointGrid | MonteCarlo | Sobol
 TensorRule = GaussLegendre | MidpointGrid
 
 
-MEMORY_FRACTION = 0.25  # of the machine's memory (or the cgroup's limit) that one rule may use
 BYTES_PER_PAIR = 1024  # evaluation memory per (point, candidate) pair in a step: XLA's memory
 # analysis of _batch_tensor/_batch_points measured 90-930 B (diag unbounded .. sosnet diffdrive)
 BYTES_PER_FLOAT = 8
-_GIB = 2.0**30
-
-
-def _machine_memory() -> tuple[int, str]:
-    """Physical memory in bytes, or the cgroup (container) limit where that is smaller."""
-    total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    where = "the machine's memory"
-    for path in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
-        try:
-            with open(path) as fh:
-                text = fh.read().strip()
-        except OSError:
-            continue
-        if text.isdigit() and 0 < int(text) < total:
-            total, where = int(text), "the container's memory limit"
-        break
-    return total, where
-
-
-def memory_limit() -> tuple[float, str]:
-    """(bytes, explanation): what one rule's nodes and evaluation may use.
-
-    ``LYAPOPT_MEMORY_LIMIT_GIB`` sets it in GiB; otherwise it is MEMORY_FRACTION (a quarter) of the
-    machine's physical memory (``os.sysconf``), or of the cgroup memory limit where that is smaller.
-    """
-    env = os.environ.get("LYAPOPT_MEMORY_LIMIT_GIB")
-    if env:
-        try:
-            gib = float(env)
-        except ValueError:
-            gib = math.nan
-        if not (math.isfinite(gib) and gib > 0):
-            raise InputError(f"LYAPOPT_MEMORY_LIMIT_GIB must be a finite number > 0 (GiB), got {env!r}")
-        return gib * _GIB, "set by LYAPOPT_MEMORY_LIMIT_GIB"
-    total, where = _machine_memory()
-    return (
-        MEMORY_FRACTION * total,
-        f"a quarter of {where}, {total / _GIB:.3g} GiB; LYAPOPT_MEMORY_LIMIT_GIB overrides",
-    )
 
 
 def memory_estimate(rule: Rule, n: int, candidates: int = 1, differentiated: bool = False) -> float:
@@ -313,7 +272,7 @@ def check_memory(rule: Rule, n: int, candidates: int = 1, differentiated: bool =
     per = f" x {candidates} candidates" if candidates > 1 else ""
     raise ResourceError(
         f"rule {rule.describe()}: {points:.3g} quadrature points on {n} axes{per} need about "
-        f"{need / _GIB:.3g} GiB; the limit is {limit / _GIB:.3g} GiB ({why}): choose a smaller N"
+        f"{need / GIB:.3g} GiB; the limit is {limit / GIB:.3g} GiB ({why}): choose a smaller N"
     )
 
 

@@ -13,7 +13,8 @@ from lyapopt.errors import InputError, ResourceError
 from lyapopt.functional import _default_chunk
 from lyapopt.optimize import SearchOptions, optimize_V
 from lyapopt.problem import Problem
-from lyapopt.quadrature import check_memory, memory_estimate, memory_limit, parse_rule
+from lyapopt.quadrature import check_memory, memory_estimate, parse_rule
+from lyapopt.resources import memory_limit
 from lyapopt.systems import UNICYCLE
 
 

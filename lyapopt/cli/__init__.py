@@ -10,6 +10,7 @@ from ..errors import InputError
 from . import _compare, _identify, _optimize, _score, _simulate, _table, _tune
 from ._common import CLIError as CLIError
 from ._common import Parser
+from ._tune import default_search as default_search
 
 COMMANDS = {
     "optimize-V": _optimize,

@@ -15,7 +15,7 @@ from ..candidates import FAMILIES, Family, get_family
 from ..errors import ResourceError
 from ..jsonsafe import json_safe
 from ..oscillation import SATURATIONS
-from ..quadrature import memory_limit
+from ..resources import memory_limit
 from ._args import problem_from_args
 from ._common import (
     CLIError,
