@@ -117,27 +117,31 @@ class GradientLaw:
 
 
 @dataclass(frozen=True)
-class AstolfiLaw:
+class _PolarLaw:
+    """A polar baseline: u = control(x, gains) at every update, no oscillation."""
+
+    oscillates = False
+
+    def command(self, params: LawParams, x: jax.Array, t: jax.Array) -> jax.Array:
+        return _batched(self.control, (1, 0))(x, params.gains)
+
+
+@dataclass(frozen=True)
+class AstolfiLaw(_PolarLaw):
     """The polar baseline of Astolfi (docs/math.md section 6)."""
 
     name = "astolfi"
     gains_type = AstolfiGains
-    oscillates = False
-
-    def command(self, params: LawParams, x: jax.Array, t: jax.Array) -> jax.Array:
-        return _batched(astolfi_control, (1, 0))(x, params.gains)
+    control = staticmethod(astolfi_control)
 
 
 @dataclass(frozen=True)
-class AicardiLaw:
+class AicardiLaw(_PolarLaw):
     """The polar baseline of Aicardi et al. (docs/math.md section 6)."""
 
     name = "aicardi"
     gains_type = AicardiGains
-    oscillates = False
-
-    def command(self, params: LawParams, x: jax.Array, t: jax.Array) -> jax.Array:
-        return _batched(aicardi_control, (1, 0))(x, params.gains)
+    control = staticmethod(aicardi_control)
 
 
 Law = GradientLaw | AstolfiLaw | AicardiLaw
