@@ -396,9 +396,9 @@ def _defaults_from_preset(name: str):
     return VALPHA, p.valpha_params(), defaults, v_doc, f"preset {p.name}", controller_profile(None)
 
 
-def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Config:
-    """Validate the parameters the node was given (None: not given) and fill the rest from the
-    V file, the preset and the defaults. Raises ParameterError naming the first bad parameter."""
+def _filled(given: dict[str, Any], environ) -> tuple[dict[str, Any], Any, Any, dict, str, Any]:
+    """Every parameter's value: given, else the V file's, else the preset's, else the default;
+    with the V (family, parameters, its record) and the robot profile they name."""
     environ = os.environ if environ is None else environ
     unknown = sorted(set(given) - {p.name for p in PARAMETERS})
     if unknown:
@@ -428,6 +428,11 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
         **defaults,
     }
     values = {k: (defaults[k] if v is None else v) for k, v in values.items()}
+    return values, family, v_params, v_doc, source, robot
+
+
+def _controller(values: dict[str, Any], family, v_params, robot) -> tuple[Law, float]:
+    """The node's Law (the Controller, checked, and its parameters) and its rate, Hz."""
     mode = _choice(values, "mode", ("sampling", "continuous"))
     saturation = _choice(values, "saturation", SATURATIONS)
     if saturation == "time_scale" and mode != "continuous":
@@ -456,6 +461,28 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
     }
     if (box["max_linear"], box["max_angular"]) != (robot.max_linear, robot.max_angular):
         robot = robot.replace(name=f"{robot.name}+max_linear+max_angular", **box)
+    tol_position = _number(values, "tol_position", 0.0, 1.0)
+    tol_heading = _number(values, "tol_heading", 0.0, math.pi)
+    try:
+        controller = Controller(
+            law=GradientLaw(family.V),
+            mode=mode,
+            saturation=saturation,
+            profile=robot,
+            period=1.0 / rate_hz,
+            tol_position=tol_position,
+            tol_heading=tol_heading,
+            heading_margin=float(margin) if margin >= 0 else math.inf,
+            estimator_gain=estimator_gain,
+            stop=_stop_rule(values, tol_position, tol_heading),
+        )
+    except InputError as exc:
+        raise ParameterError(f"parameters: {exc}") from None
+    return Law(controller, LawParams(v_params, GradientGains(**gains))), rate_hz
+
+
+def _checked_io(values: dict[str, Any]) -> tuple[tuple[float, float, float], str]:
+    """The goal and the pose source; the topics, flags and log folder checked."""
     goal = values["goal"]
     if not (
         isinstance(goal, (list, tuple))
@@ -474,29 +501,20 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
         raise ParameterError("parameter 'cmd_topic' must be a topic name, got ''")
     if not values["log_dir"]:
         raise ParameterError("parameter 'log_dir' must be a writable folder, got ''")
-    tol_position = _number(values, "tol_position", 0.0, 1.0)
-    tol_heading = _number(values, "tol_heading", 0.0, math.pi)
-    try:
-        controller = Controller(
-            law=GradientLaw(family.V),
-            mode=mode,
-            saturation=saturation,
-            profile=robot,
-            period=1.0 / rate_hz,
-            tol_position=tol_position,
-            tol_heading=tol_heading,
-            heading_margin=float(margin) if margin >= 0 else math.inf,
-            estimator_gain=estimator_gain,
-            stop=_stop_rule(values, tol_position, tol_heading),
-        )
-    except InputError as exc:
-        raise ParameterError(f"parameters: {exc}") from None
-    law = Law(controller, LawParams(v_params, GradientGains(**gains)))
+    return tuple(float(g) for g in goal), pose_source
+
+
+def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Config:
+    """Validate the parameters the node was given (None: not given) and fill the rest from the
+    V file, the preset and the defaults. Raises ParameterError naming the first bad parameter."""
+    values, family, v_params, v_doc, source, robot = _filled(given, os.environ if environ is None else environ)
+    law, rate_hz = _controller(values, family, v_params, robot)
+    goal, pose_source = _checked_io(values)
     return Config(
         law=law,
         v_doc=v_doc,
         source=source,
-        goal=tuple(float(g) for g in goal),
+        goal=goal,
         pose_source=pose_source,
         pose_topic=values["pose_topic"] or ("/odom" if pose_source == "odom" else "/pose"),
         cmd_topic=values["cmd_topic"],
