@@ -58,21 +58,16 @@ def add_parser(sub) -> None:
     p.add_argument("--out", help="write the metrics to this file")
 
 
-def run(args: argparse.Namespace) -> int:
-    from controllers import GradientGains, Settings, get_preset, simulate
+def _law_of(args: argparse.Namespace):
+    """What to run, from the flags, the preset and the V file: (family, params, gains, modes, dt,
+    tolerances, the V file's controller section or None, x0)."""
+    from controllers import GradientGains, get_preset
     from controllers.laws import AicardiGains, AstolfiGains, check_gradient_gains
-    from controllers.plots import plot_runs
-    from controllers.profiles import controller_profile
-    from controllers.reference import ratios, reference_times
-    from controllers.simulator import Metrics, block_for
-    from controllers.stopping import controller_stop
 
-    for path, what in ((args.plot, "--plot"), (args.csv, "--csv"), (args.out, "--out")):
-        check_writable(path, what)
     preset = get_preset(args.preset)
     family, params = VALPHA, {"alpha": np.array(preset.alpha)}
     gamma, k1, k2, omega = preset.gamma, preset.k1, preset.k2, preset.omega
-    tol_p, tol_h = preset.tol_position, preset.tol_heading
+    tol = (preset.tol_position, preset.tol_heading)
     modes = ["sampling", "continuous"] if args.mode == "both" else [args.mode]
     dt = parse_float(args.dt_ctrl, "--dt-ctrl")
     ctrl = None
@@ -82,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
         ctrl = vf.controller
         if ctrl:
             gamma, k1, k2, omega = ctrl["gamma"], ctrl["k1"], ctrl["k2"], ctrl["omega"]
-            tol_p, tol_h = ctrl["tol_position"], ctrl["tol_heading"]
+            tol = (ctrl["tol_position"], ctrl["tol_heading"])
             if args.mode == "both" and "mode" in ctrl:
                 modes = [ctrl["mode"]]
             dt = ctrl.get("period", dt)
@@ -92,30 +87,55 @@ def run(args: argparse.Namespace) -> int:
         x0 = tuple(parse_floats(args.x0, "--x0"))
         if len(x0) != 3:
             raise CLIError(f"--x0: expected X,Y,TH, got {args.x0!r}")
-    robot = robot_from_args(args, controller_profile(ctrl))
-    saturation = args.saturation or (ctrl or {}).get("saturation", "clip")
-    margin = parse_heading_margin(args.heading_margin, (ctrl or {}).get("heading_margin", math.inf))
-    estimator_gain = parse_estimator_gain(args.estimator_gain, (ctrl or {}).get("estimator_gain"))
-    if (
-        args.estimator_gain is not None
-        and estimator_gain is not None
-        and (args.controller != "gradient" or "continuous" not in modes)
-    ):
-        raise CLIError(
-            "--estimator-gain: needs the gradient controller in continuous mode (--mode continuous or both)"
-        )
-    if args.saturation == "time_scale" and (args.controller != "gradient" or "continuous" not in modes):
-        raise CLIError(
-            "--saturation time_scale: needs the gradient controller in continuous mode (--mode continuous or both)"
-        )
-    horizon = parse_float(args.T, "--T")
     if args.controller == "astolfi":
         gains, modes = AstolfiGains(3.0, 8.0, -1.5), ["-"]
     elif args.controller == "aicardi":
         gains, modes = AicardiGains(1.0, 2.0, 1.0), ["-"]
     else:
         gains = GradientGains(gamma, k1, k2, omega, softening=(ctrl or {}).get("softening", 0.0))
-    block = block_for(dt)
+    return family, params, gains, modes, dt, tol, ctrl, x0, preset
+
+
+def _checked_options(args: argparse.Namespace, ctrl, modes) -> tuple[str, float, float | None]:
+    """(saturation, heading margin, estimator gain) from the flags over the V file's section."""
+    saturation = args.saturation or (ctrl or {}).get("saturation", "clip")
+    margin = parse_heading_margin(args.heading_margin, (ctrl or {}).get("heading_margin", math.inf))
+    estimator_gain = parse_estimator_gain(args.estimator_gain, (ctrl or {}).get("estimator_gain"))
+    continuous_gradient = args.controller == "gradient" and "continuous" in modes
+    if args.estimator_gain is not None and estimator_gain is not None and not continuous_gradient:
+        raise CLIError(
+            "--estimator-gain: needs the gradient controller in continuous mode (--mode continuous or both)"
+        )
+    if args.saturation == "time_scale" and not continuous_gradient:
+        raise CLIError(
+            "--saturation time_scale: needs the gradient controller in continuous mode (--mode continuous or both)"
+        )
+    return saturation, margin, estimator_gain
+
+
+def _write_csv(path: str, logs: list) -> None:
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["mode", "t", "x", "y", "theta", "u1_raw", "u2_raw", "u1", "u2"])
+        for mode, t, x, u_raw, u in logs:
+            for i in range(len(t)):
+                w.writerow([mode, f"{t[i]:.6f}", *(f"{v:.9g}" for v in (*x[i], *u_raw[i], *u[i]))])
+
+
+def run(args: argparse.Namespace) -> int:
+    from controllers import Settings, simulate
+    from controllers.plots import plot_runs
+    from controllers.profiles import controller_profile
+    from controllers.reference import ratios, reference_times
+    from controllers.simulator import Metrics, block_for
+    from controllers.stopping import controller_stop
+
+    for path, what in ((args.plot, "--plot"), (args.csv, "--csv"), (args.out, "--out")):
+        check_writable(path, what)
+    family, params, gains, modes, dt, (tol_p, tol_h), ctrl, x0, preset = _law_of(args)
+    robot = robot_from_args(args, controller_profile(ctrl))
+    saturation, margin, estimator_gain = _checked_options(args, ctrl, modes)
+    horizon = parse_float(args.T, "--T")
     rows, runs, logs = [], [], []
     for mode in modes:
         try:
@@ -128,12 +148,12 @@ def run(args: argparse.Namespace) -> int:
                 saturation=saturation if mode == "continuous" else "clip",
                 heading_margin=margin,
                 estimator_gain=estimator_gain if mode == "continuous" and args.controller == "gradient" else None,
-                # the node predicts with the V file's profile, whatever the robot does
+                # the controller saturates and predicts with the V file's profile, whatever the robot does
                 controller_profile=controller_profile(ctrl) if ctrl else None,
                 tol_position=tol_p,
                 tol_heading=tol_h,
                 stop=controller_stop(ctrl or {}),  # absent: the default rule
-                block=block,
+                block=block_for(dt),
                 log=True,
             )
         except ValueError as exc:
@@ -149,15 +169,8 @@ def run(args: argparse.Namespace) -> int:
         m = {k: float(np.asarray(v)[0]) for k, v in metrics._asdict().items()}
         t_ref = float(reference_times(np.array([x0]), robot)["rotate_drive_rotate"][0])
         m["t_reference"], m["ratio"] = t_ref, float(ratios(m["t_conv"], t_ref))
-        rows.append(
-            {
-                "preset": preset.name if not args.vfile else args.vfile,
-                "mode": mode,
-                "controller": args.controller,
-                "robot": robot.name,
-                **m,
-            }
-        )
+        name = preset.name if not args.vfile else args.vfile
+        rows.append({"preset": name, "mode": mode, "controller": args.controller, "robot": robot.name, **m})
         t, x, u_raw, u = (np.asarray(a)[0] for a in traj)
         label = f"{args.controller}, {mode}" if mode != "-" else args.controller
         runs.append({"label": label, "t": t, "x": x, "u": u, "t_conv": m["t_conv"]})
@@ -165,12 +178,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         plot_runs(args.plot, runs, robot)
     if args.csv:
-        with open(args.csv, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["mode", "t", "x", "y", "theta", "u1_raw", "u2_raw", "u1", "u2"])
-            for mode, t, x, u_raw, u in logs:
-                for i in range(len(t)):
-                    w.writerow([mode, f"{t[i]:.6f}", *(f"{v:.9g}" for v in (*x[i], *u_raw[i], *u[i]))])
+        _write_csv(args.csv, logs)
     keys = ["preset", "mode", "controller", "robot", *Metrics._fields, "t_reference", "ratio"]
     if args.format == "json":
         emit(render(json_safe([{k: r[k] for k in keys} for r in rows]), "json"), args.out)
