@@ -266,9 +266,7 @@ def resumed(ctrl: Controller, state: ControllerState, pose: jax.Array) -> Contro
     """The state after the robot was held at zero (stale poses): the estimate restarts at the pose
     (its heading on the branch of the law's last heading), nothing is on its way but zero, and the
     believed wheels stand still."""
-    from .laws import nearest_turn
-
-    heading = state.heading + nearest_turn(pose[2] - state.heading)
+    heading = law_heading(pose[2], state.heading, math.inf)  # its branch nearest the last heading
     estimate = jnp.concatenate([pose[:2], heading[None]]).astype(state.estimate.dtype)
     m = ctrl.pose_delay
     return state._replace(
