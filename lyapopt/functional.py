@@ -28,7 +28,7 @@ from .domain import Box
 from .errors import InputError
 from .inputs import InputSet, Unbounded, residual
 from .quadrature import POINTS_PER_STEP as POINTS_PER_STEP
-from .quadrature import GaussLegendre, MonteCarlo, PointNodes, Rule, Sobol, TensorNodes, check_memory
+from .quadrature import GaussLegendre, PointNodes, Rule, TensorNodes, check_memory
 from .systems import ControlAffineSystem
 
 ParamV = Callable[[Any, jax.Array], jax.Array]  # V(params, x) -> scalar, x of shape (n,)
@@ -164,55 +164,25 @@ def _check_finite(values: np.ndarray, what: str) -> None:
 
 
 def _evaluate_chunk(V, params, system, domain, rule, inputs, q, dtype):
-    """Value and error for one chunk of candidates (leading axis of every leaf of params)."""
+    """Value and error for one chunk of candidates (leading axis of every leaf of params), as
+    the rule estimates them (lyapopt.quadrature)."""
     params = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), params)
-    if isinstance(rule, (MonteCarlo, Sobol)):
-        pn: PointNodes = rule.points(domain)
-        sums = np.asarray(
-            _batch_points(
-                V, system, inputs, q, params, jnp.asarray(pn.points, dtype), jnp.asarray(pn.weights, dtype)
-            )
-        )  # (C, G, 3)
-        s1, s0, s2 = sums[..., 0], sums[..., 1], sums[..., 2]
-        groups = pn.weights.shape[0]
-        if isinstance(rule, MonteCarlo):
-            value = s1.sum(1) / s0.sum(1)
-            second = s2.sum(1) / s0.sum(1)
-            n_valid = s0.sum(1) / groups * pn.size
-            var = np.maximum(second - value**2, 0.0) * n_valid / np.maximum(n_valid - 1.0, 1.0)
-            error = np.sqrt(var / n_valid)
-        else:
-            means = s1 / s0
-            value = means.mean(1)
-            error = means.std(1, ddof=1) / math.sqrt(groups)
-        return value, error
-    prim, ref = rule.primary(domain), rule.reference(domain)
-    value = np.asarray(
-        _batch_tensor(V, system, inputs, q, params, _as_jnp(prim.nodes, dtype), _as_jnp(prim.weights, dtype))
-    )
-    coarse = np.asarray(
-        _batch_tensor(V, system, inputs, q, params, _as_jnp(ref.nodes, dtype), _as_jnp(ref.weights, dtype))
-    )
-    return value, np.abs(value - coarse)
 
+    def group_sums(pn: PointNodes) -> np.ndarray:  # (C, G, 3)
+        points, weights = jnp.asarray(pn.points, dtype), jnp.asarray(pn.weights, dtype)
+        return np.asarray(_batch_points(V, system, inputs, q, params, points, weights))
 
-def _default_chunk(rule: Rule, domain: Box) -> int:
-    """Candidates per compiled call: keeps one step near POINTS_PER_STEP points.
+    def mean(nodes: TensorNodes) -> np.ndarray:  # (C,)
+        return np.asarray(
+            _batch_tensor(V, system, inputs, q, params, _as_jnp(nodes.nodes, dtype), _as_jnp(nodes.weights, dtype))
+        )
 
-    Measured on 2 CPU cores (64^3 Gauss-Legendre): 64 candidates per call run ~2.5x faster per
-    point than 1024, whose (candidates x plane) arrays no longer stay in cache.
-    """
-    if isinstance(rule, (MonteCarlo, Sobol)):
-        return 64
-    plane = rule.primary(domain).size // len(rule.primary(domain).weights[-1])
-    return int(np.clip(POINTS_PER_STEP // plane, 1, 256))
+    return rule.value_and_error(domain, mean, group_sums)
 
 
 def rule_size(rule: Rule, domain: Box) -> int:
     """Number of integrand evaluations of the primary rule."""
-    if isinstance(rule, (MonteCarlo, Sobol)):
-        return int(rule.n)
-    return rule.primary(domain).size
+    return rule.size(domain.n)
 
 
 def admissibility_batch(
@@ -255,7 +225,7 @@ def admissibility_batch(
         params = jnp.zeros((1,), dtype)
     size = rule_size(rule, domain)
     if chunk_candidates is None:
-        chunk_candidates = _default_chunk(rule, domain)
+        chunk_candidates = rule.chunk(domain)
     chunk = min(count, chunk_candidates)
     check_memory(rule, domain.n, chunk)  # before any allocation: the nodes and one chunk's steps
     values, errors = [], []

@@ -19,6 +19,8 @@ the machine's memory), instead of letting the kernel kill the process or NumPy f
 from __future__ import annotations
 
 import functools
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -88,8 +90,96 @@ def _split_axis(n: int, lo: float, hi: float, at: float | None) -> tuple[np.ndar
     return x, w / w.sum()
 
 
+class TensorRule:
+    """A tensor-product rule (n nodes per axis): its mean is the primary rule's, its error
+    |Q_primary - Q_reference| with the reference of n // 2 nodes per axis (module docstring)."""
+
+    n: int
+    differentiable = True  # a fixed node set: the optimiser can train on it
+    _companion = False  # its 1-D nodes come from NumPy's n x n companion matrix
+
+    def primary(self, domain: Box) -> TensorNodes:
+        check_memory(self, domain.n)
+        return self._axes(domain, self.n)
+
+    def reference(self, domain: Box) -> TensorNodes:
+        check_memory(self, domain.n)
+        return self._axes(domain, self.n // 2)
+
+    def size(self, n: int) -> int:
+        """Integrand evaluations of the primary rule on an n-dimensional box."""
+        return int(self.n) ** n
+
+    def value_and_error(
+        self, domain: Box, mean: Callable[[TensorNodes], np.ndarray], group_sums: Callable | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(Q_primary, |Q_primary - Q_reference|) per candidate; ``mean(nodes)`` is the weighted mean
+        of every candidate's integrand over a tensor node set (``group_sums`` is the random rules')."""
+        value = mean(self.primary(domain))
+        return value, np.abs(value - mean(self.reference(domain)))
+
+    def chunk(self, domain: Box) -> int:
+        """Candidates per compiled call: one lax.map step near POINTS_PER_STEP points.
+
+        Measured on 2 CPU cores (64^3 Gauss-Legendre): 64 candidates per call run ~2.5x faster per
+        point than 1024, whose (candidates x plane) arrays no longer stay in cache."""
+        plane = int(self.n) ** (domain.n - 1)
+        return int(np.clip(POINTS_PER_STEP // plane, 1, 256))
+
+    def memory_estimate(self, n: int, candidates: int = 1, differentiated: bool = False) -> float:
+        """Bytes on an n-dimensional box (:func:`memory_estimate`): the 1-D nodes (with the
+        companion matrix and its eigenvalue copy where the rule has one), the plane of the first
+        n - 1 axes (meshgrids, stacked points, weights), and one step of max(plane x candidates,
+        POINTS_PER_STEP) pairs of BYTES_PER_PAIR (all pairs when differentiated)."""
+        per_axis = float(self.n)
+        plane = per_axis ** (n - 1)
+        nodes = 2 * per_axis * per_axis * BYTES_PER_FLOAT if self._companion else 0.0
+        nodes += (3 * (n - 1) + 2) * plane * BYTES_PER_FLOAT
+        if differentiated:
+            pairs = plane * per_axis * candidates
+        else:
+            pairs = min(max(plane * candidates, POINTS_PER_STEP), plane * per_axis * candidates)
+        return nodes + pairs * BYTES_PER_PAIR
+
+
+class RandomRule:
+    """Scattered points in independent replicate groups (module docstring): the error is a
+    standard error, of the points (Monte Carlo) or of the groups (Sobol)."""
+
+    n: int
+    seed: int
+    groups: int
+    differentiable = False  # its nodes are a sample: the optimiser trains on a tensor rule
+
+    def size(self, n: int) -> int:
+        """Integrand evaluations on an n-dimensional box."""
+        return int(self.n)
+
+    def value_and_error(
+        self, domain: Box, mean: Callable | None, group_sums: Callable[[PointNodes], np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, standard error) per candidate; ``group_sums(points)`` gives, per candidate and
+        group, the sums (sum w f, sum w, sum w f^2) over the group's points where f is finite
+        (``mean`` is the tensor rules')."""
+        pn = self.points(domain)
+        return self._from_sums(np.asarray(group_sums(pn)), pn)
+
+    def chunk(self, domain: Box) -> int:
+        """Candidates per compiled call."""
+        return 64
+
+    def memory_estimate(self, n: int, candidates: int = 1, differentiated: bool = False) -> float:
+        """Bytes on an n-dimensional box (:func:`memory_estimate`): the points and weights (four
+        copies: drawn, scaled, on the device, padded) and one step of POINTS_PER_STEP pairs (all
+        pairs when differentiated)."""
+        points = float(self.n)
+        nodes = 4 * points * (n + 1) * BYTES_PER_FLOAT
+        pairs = points * candidates if differentiated else min(points * candidates, POINTS_PER_STEP)
+        return nodes + pairs * BYTES_PER_PAIR
+
+
 @dataclass(frozen=True)
-class GaussLegendre:
+class GaussLegendre(TensorRule):
     """Tensor Gauss-Legendre with n nodes per axis, split at ``split_at`` (default: the origin).
 
     Reference rule: the same with n // 2 nodes per axis.
@@ -110,20 +200,14 @@ class GaussLegendre:
         ]
         return TensorNodes(tuple(p[0] for p in pieces), tuple(p[1] for p in pieces))
 
-    def primary(self, domain: Box) -> TensorNodes:
-        check_memory(self, domain.n)
-        return self._axes(domain, self.n)
-
-    def reference(self, domain: Box) -> TensorNodes:
-        check_memory(self, domain.n)
-        return self._axes(domain, self.n // 2)
+    _companion = True
 
     def describe(self) -> str:
         return f"gauss:{self.n}"
 
 
 @dataclass(frozen=True)
-class MidpointGrid:
+class MidpointGrid(TensorRule):
     """Uniform midpoint grid with n cells per axis; reference rule: n // 2 cells per axis."""
 
     n: int = 101
@@ -141,20 +225,12 @@ class MidpointGrid:
             weights.append(np.full(n, 1.0 / n))
         return TensorNodes(tuple(nodes), tuple(weights))
 
-    def primary(self, domain: Box) -> TensorNodes:
-        check_memory(self, domain.n)
-        return self._axes(domain, self.n)
-
-    def reference(self, domain: Box) -> TensorNodes:
-        check_memory(self, domain.n)
-        return self._axes(domain, self.n // 2)
-
     def describe(self) -> str:
         return f"grid:{self.n}"
 
 
 @dataclass(frozen=True)
-class MonteCarlo:
+class MonteCarlo(RandomRule):
     """n independent uniform points; error estimate: the sample standard error of the mean."""
 
     n: int = 2**18
@@ -175,12 +251,20 @@ class MonteCarlo:
         w /= w.sum(axis=1, keepdims=True)
         return PointNodes(_scale(u, domain), w)
 
+    @staticmethod
+    def _from_sums(sums: np.ndarray, pn: PointNodes) -> tuple[np.ndarray, np.ndarray]:
+        s1, s0, s2 = sums[..., 0].sum(1), sums[..., 1].sum(1), sums[..., 2].sum(1)
+        value, second = s1 / s0, s2 / s0
+        n_valid = s0 / pn.weights.shape[0] * pn.size  # the finite points
+        var = np.maximum(second - value**2, 0.0) * n_valid / np.maximum(n_valid - 1.0, 1.0)
+        return value, np.sqrt(var / n_valid)
+
     def describe(self) -> str:
         return f"mc:{self.n}"
 
 
 @dataclass(frozen=True)
-class Sobol:
+class Sobol(RandomRule):
     """Scrambled Sobol points in ``groups`` independent scrambles of n / groups points each.
 
     Error estimate: standard error over the groups (randomised quasi-Monte Carlo).
@@ -213,6 +297,11 @@ class Sobol:
         u = np.stack(groups)
         return PointNodes(_scale(u, domain), np.full((self.groups, per), 1.0 / per))
 
+    @staticmethod
+    def _from_sums(sums: np.ndarray, pn: PointNodes) -> tuple[np.ndarray, np.ndarray]:
+        means = sums[..., 0] / sums[..., 1]  # (C, G): each scramble's mean
+        return means.mean(1), means.std(1, ddof=1) / math.sqrt(pn.weights.shape[0])
+
     def describe(self) -> str:
         return f"sobol:{self.n}"
 
@@ -222,8 +311,7 @@ def _scale(u: np.ndarray, domain: Box) -> np.ndarray:
     return lo + (hi - lo) * u
 
 
-Rule = GaussLegendre | MidpointGrid | MonteCarlo | Sobol
-TensorRule = GaussLegendre | MidpointGrid
+Rule = TensorRule | RandomRule
 
 
 BYTES_PER_PAIR = 1024  # evaluation memory per (point, candidate) pair in a step: XLA's memory
@@ -234,31 +322,10 @@ BYTES_PER_FLOAT = 8
 def memory_estimate(rule: Rule, n: int, candidates: int = 1, differentiated: bool = False) -> float:
     """Bytes that ``rule`` needs on an ``n``-dimensional box: its nodes and weights, and the
     evaluation of J for ``candidates`` candidates per compiled call, as
-    :mod:`lyapopt.functional` batches it.
-
-    - tensor rules: the 1-D nodes (Gauss-Legendre: NumPy's n x n companion matrix and its
-      eigenvalue copy), the plane of the first n - 1 axes (meshgrids, stacked points, weights),
-      and one step of max(plane x candidates, POINTS_PER_STEP) pairs of BYTES_PER_PAIR;
-    - random rules: the points and weights (four copies: drawn, scaled, on the device, padded)
-      and one step of POINTS_PER_STEP pairs;
-    - ``differentiated`` (the optimiser's training rule): reverse mode keeps every pair of the
-      rule alive for the backward pass, so all points x candidates count.
-    """
-    candidates = max(1, int(candidates))
-    if isinstance(rule, (MonteCarlo, Sobol)):
-        points = float(rule.n)
-        nodes = 4 * points * (n + 1) * BYTES_PER_FLOAT
-        pairs = points * candidates if differentiated else min(points * candidates, POINTS_PER_STEP)
-        return nodes + pairs * BYTES_PER_PAIR
-    per_axis = float(rule.n)
-    plane = per_axis ** (n - 1)
-    nodes = 2 * per_axis * per_axis * BYTES_PER_FLOAT if isinstance(rule, GaussLegendre) else 0.0
-    nodes += (3 * (n - 1) + 2) * plane * BYTES_PER_FLOAT
-    if differentiated:
-        pairs = plane * per_axis * candidates
-    else:
-        pairs = min(max(plane * candidates, POINTS_PER_STEP), plane * per_axis * candidates)
-    return nodes + pairs * BYTES_PER_PAIR
+    :mod:`lyapopt.functional` batches it (each rule's ``memory_estimate``). ``differentiated``
+    (the optimiser's training rule): reverse mode keeps every pair of the rule alive for the
+    backward pass, so all points x candidates count."""
+    return rule.memory_estimate(n, max(1, int(candidates)), differentiated)
 
 
 def check_memory(rule: Rule, n: int, candidates: int = 1, differentiated: bool = False) -> None:
@@ -268,7 +335,7 @@ def check_memory(rule: Rule, n: int, candidates: int = 1, differentiated: bool =
     limit, why = memory_limit()
     if need <= limit:
         return
-    points = float(rule.n) if isinstance(rule, (MonteCarlo, Sobol)) else float(rule.n) ** n
+    points = float(rule.size(n))
     per = f" x {candidates} candidates" if candidates > 1 else ""
     raise ResourceError(
         f"rule {rule.describe()}: {points:.3g} quadrature points on {n} axes{per} need about "
@@ -286,6 +353,6 @@ def parse_rule(text: str, seed: int = 0) -> Rule:
         n = int(count)
     except ValueError:
         raise InputError(f"--rule {text!r}: N must be an integer, got {count!r}") from None
-    if kinds[name] in (MonteCarlo, Sobol):
+    if issubclass(kinds[name], RandomRule):
         return kinds[name](n, seed=seed)
     return kinds[name](n)

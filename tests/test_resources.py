@@ -10,7 +10,6 @@ from lyapopt import Box, GaussLegendre, MidpointGrid, MonteCarlo, Sobol, admissi
 from lyapopt.candidates import get_family
 from lyapopt.cli import main
 from lyapopt.errors import InputError, ResourceError
-from lyapopt.functional import _default_chunk
 from lyapopt.optimize import SearchOptions, optimize_V
 from lyapopt.problem import Problem
 from lyapopt.quadrature import check_memory, memory_estimate, parse_rule
@@ -47,7 +46,7 @@ def test_a_rule_beyond_the_machine_is_one_line_and_exit_2_quickly(capsys, rule, 
 )
 def test_rules_of_normal_size_are_not_refused(rule, n):
     rule = parse_rule(rule)
-    check_memory(rule, n, candidates=_default_chunk(rule, Box.cube(1.0, n)))  # as admissibility_batch
+    check_memory(rule, n, candidates=rule.chunk(Box.cube(1.0, n)))  # as admissibility_batch
 
 
 def test_the_estimate_grows_with_the_rule_and_the_limit_is_a_quarter_of_memory(monkeypatch):

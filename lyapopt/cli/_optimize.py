@@ -18,7 +18,7 @@ from ..optimize.parameterisation import embed_quadratic
 from ..optimize.report import plot_history, write_history_csv
 from ..optimize.search import PENALTY_MARGIN
 from ..problem import Problem
-from ..quadrature import GaussLegendre, MidpointGrid, parse_rule
+from ..quadrature import parse_rule
 from ._args import problem_from_args
 from ._common import CLIError, add_problem_options, check_writable, parse_float, render
 
@@ -79,7 +79,7 @@ def _options(args, family) -> SearchOptions:
         train_rule = parse_rule(args.train_rule)
     except InputError as exc:
         raise CLIError(f"--train-rule: {exc}") from None
-    if not isinstance(train_rule, (GaussLegendre, MidpointGrid)):
+    if not train_rule.differentiable:
         raise CLIError("--train-rule: must be a tensor rule (gauss:N or grid:N)")
     lr = parse_float(args.lr, "--lr") if args.lr is not None else (0.01 if rich else 0.5)
     return SearchOptions(
