@@ -107,6 +107,11 @@ class GradientLaw:
     gains_type = GradientGains
     oscillates = True
 
+    @classmethod
+    def of(cls, V: Callable | None) -> GradientLaw:
+        """The law of V (a law type and a V make the law: ``settings.law_of``)."""
+        return cls(V)
+
     def coefficients(self, params: LawParams, x: jax.Array) -> jax.Array:
         """a(x) (3, B) = -gamma F^-1(x) grad V(x)."""
 
@@ -121,6 +126,11 @@ class _PolarLaw:
     """A polar baseline: u = control(x, gains) at every update, no oscillation."""
 
     oscillates = False
+
+    @classmethod
+    def of(cls, V: Callable | None) -> _PolarLaw:
+        """The law (it has no V)."""
+        return cls()
 
     def command(self, params: LawParams, x: jax.Array, t: jax.Array) -> jax.Array:
         return _batched(self.control, (1, 0))(x, params.gains)
@@ -145,7 +155,16 @@ class AicardiLaw(_PolarLaw):
 
 
 Law = GradientLaw | AstolfiLaw | AicardiLaw
-LAWS: dict[str, Callable[..., Law]] = {"gradient": GradientLaw, "astolfi": AstolfiLaw, "aicardi": AicardiLaw}
+LAWS: dict[str, type[Law]] = {"gradient": GradientLaw, "astolfi": AstolfiLaw, "aicardi": AicardiLaw}
+
+
+def law_type(value: Any, field: str = "controller", error: type[Exception] = InputError) -> type[Law]:
+    """The law type that ``value`` is or names (the edges: CLI, V file, ROS parameters)."""
+    if isinstance(value, type) and value in LAWS.values():
+        return value
+    if isinstance(value, str) and value in LAWS:
+        return LAWS[value]
+    raise error(f"{field} must be one of {', '.join(LAWS)}, got {value!r}")
 
 
 @dataclass(frozen=True)

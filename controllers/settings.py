@@ -14,7 +14,7 @@ from lyapopt.errors import InputError
 from lyapopt.stoprule import StopRule
 from lyapopt.validate import number_in
 
-from .controller import LAWS, Controller, GradientLaw, Law
+from .controller import LAWS, Controller, GradientLaw, Law, Mode, Saturation, law_type, named
 from .estimator import latency_updates
 from .profiles import BURGER, RobotProfile
 from .stopping import controller_stop
@@ -39,12 +39,13 @@ class RoundedToPeriod(UserWarning):
 class Settings:
     """Static options of a simulation (one compile per distinct Settings)."""
 
-    controller: str = "gradient"
-    mode: str = "sampling"
+    # the three below take a type or its name (names map to types here, once)
+    controller: type[Law] = GradientLaw  # the law's type (controllers.controller.LAWS)
+    mode: Mode = Mode.SAMPLING
     dt_ctrl: float = 5e-4  # s, controller period
     horizon: float = 60.0  # s
     robot: RobotProfile = BURGER
-    saturation: str = "clip"  # clip: the firmware's per-wheel clip; time_scale: slow the law's time
+    saturation: Saturation = Saturation.CLIP  # CLIP: the firmware's per-wheel clip; TIME_SCALE: slow the law's time
     heading_margin: float = math.inf  # rad: the law's heading turns back by 2 pi beyond pi + this
     estimator_gain: float | None = None  # None: the law sees the pose received; else controllers.estimator
     # the profile the controller saturates and predicts with, as the node does (None: the plant ``robot``)
@@ -61,8 +62,9 @@ class Settings:
     stop_settled: bool = True
 
     def __post_init__(self) -> None:
-        if self.controller not in CONTROLLERS:
-            raise InputError(f"controller must be one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
+        object.__setattr__(self, "controller", law_type(self.controller))
+        object.__setattr__(self, "mode", named(Mode, self.mode, "mode"))
+        object.__setattr__(self, "saturation", named(Saturation, self.saturation, "saturation"))
         if not isinstance(self.robot, RobotProfile):
             raise InputError(f"robot must be a RobotProfile, got {type(self.robot).__name__}")
         number_in(self.dt_ctrl, "dt_ctrl", 1e-6, 1.0, unit="s")
@@ -131,17 +133,14 @@ def controller_settings(controller: dict[str, Any], robot: RobotProfile, horizon
     from .profiles import controller_profile
 
     c = controller
-    continuous = c["mode"] == "continuous"
     margin = c.get("heading_margin")
     fields: dict[str, Any] = dict(
-        controller="gradient",
-        mode=c["mode"],
+        controller=GradientLaw,
         dt_ctrl=c["period"],
         horizon=horizon,
         robot=robot,
-        saturation=c.get("saturation", "clip") if continuous else "clip",
+        **of_mode(c["mode"], c.get("saturation", Saturation.CLIP), c.get("estimator_gain")),
         heading_margin=math.inf if margin is None else margin,
-        estimator_gain=c.get("estimator_gain") if continuous else None,
         tol_position=c["tol_position"],
         tol_heading=c["tol_heading"],
         stop=controller_stop(c),
@@ -155,9 +154,19 @@ def controller_settings(controller: dict[str, Any], robot: RobotProfile, horizon
     return Settings(**(fields | overrides))
 
 
+def of_mode(mode: Mode | str, saturation: Saturation | str, estimator_gain: float | None) -> dict[str, Any]:
+    """The mode, saturation and estimator gain a mode runs with, as Settings fields: continuous
+    mode keeps the saturation and the estimator asked for, sampling mode clips and has no
+    estimator (the one place that rule is written for the callers that set both modes)."""
+    mode = named(Mode, mode, "mode")
+    if mode is Mode.CONTINUOUS:
+        return dict(mode=mode, saturation=named(Saturation, saturation, "saturation"), estimator_gain=estimator_gain)
+    return dict(mode=mode, saturation=Saturation.CLIP, estimator_gain=None)
+
+
 def law_of(settings: Settings, V: Callable | None) -> Law:
-    """The control law a Settings names (the edge where the name becomes a type)."""
-    return GradientLaw(V) if settings.controller == "gradient" else LAWS[settings.controller]()
+    """The control law a Settings runs: its law type with V (ignored by the baselines)."""
+    return settings.controller.of(V)
 
 
 def controller_of(settings: Settings, V: Callable | None) -> Controller:

@@ -28,7 +28,7 @@ import numpy as np
 from lyapopt import require_x64
 from lyapopt.errors import InputError
 
-from .controller import Controller, ControllerState, LawParams
+from .controller import Controller, ControllerState, LawParams, Mode
 from .controller import init as controller_init
 from .controller import update as controller_update
 from .laws import AicardiGains, AstolfiGains, GradientGains, nearest_turn, reached
@@ -405,10 +405,10 @@ def simulate(
     check_resources(settings, batch)
     dtype = jnp.dtype(settings.precision)
     gains = type(gains)(*(jnp.broadcast_to(jnp.asarray(g, jnp.float64), (batch,)) for g in gains))
-    if settings.controller == "gradient":
+    if settings.controller.oscillates:
         if V is None:
             raise InputError("the gradient controller needs V and v_params")
-        if settings.mode == "sampling":
+        if settings.mode is Mode.SAMPLING:
             period = 2 * np.pi / np.asarray(gains.omega)
             ratio = period / settings.dt_ctrl
             if np.any(np.abs(ratio - np.round(ratio)) > 1e-6 * ratio):

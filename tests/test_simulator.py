@@ -500,19 +500,20 @@ def test_controller_settings_reads_a_vfile_section(tmp_path):
     mode clips and has no estimate; an unknown override is refused by name."""
     from pathlib import Path
 
+    from controllers.controller import GradientLaw, Mode, Saturation
     from controllers.profiles import IDEAL, controller_profile
     from controllers.simulator import controller_settings
     from lyapopt.errors import InputError
 
     c = json.loads((Path(__file__).parents[1] / "examples" / "tuned.json").read_text())["controller"]
     s = controller_settings(c, IDEAL, 7.0)
-    assert (s.controller, s.mode, s.dt_ctrl, s.horizon, s.robot) == ("gradient", "continuous", 0.002, 7.0, IDEAL)
-    assert (s.saturation, s.heading_margin, s.estimator_gain) == ("time_scale", 0.5, 1.0)
+    assert (s.controller, s.mode, s.dt_ctrl, s.horizon, s.robot) == (GradientLaw, Mode.CONTINUOUS, 0.002, 7.0, IDEAL)
+    assert (s.saturation, s.heading_margin, s.estimator_gain) == (Saturation.TIME_SCALE, 0.5, 1.0)
     assert s.controller_profile == controller_profile(c) and s.controller_profile.name == "burger"
     assert (s.tol_position, s.tol_heading, s.block, s.log) == (0.005, 0.05, 5, False)
     sampling = dict(c, mode="sampling", heading_margin=None)
     s = controller_settings(sampling, BURGER, 3.0, log=True)
-    assert (s.saturation, s.estimator_gain, s.heading_margin, s.log) == ("clip", None, math.inf, True)
+    assert (s.saturation, s.estimator_gain, s.heading_margin, s.log) == (Saturation.CLIP, None, math.inf, True)
     with pytest.raises(InputError, match="unknown Settings field.*horizn"):
         controller_settings(c, BURGER, 3.0, horizn=2.0)
 

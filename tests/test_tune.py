@@ -186,7 +186,7 @@ def test_modes_race_then_the_better_one_goes_on():
     objective = Objective(starts=FOUR[:2], horizon=2.0)
     opts = TuneOptions(budget_s=10.0, race_fraction=0.5, population=4, seed=0)
     result = tune(space, objective, opts)
-    winner = min(result.mode_best, key=result.mode_best.get)
+    winner = min(result.mode_best, key=result.mode_best.get).value  # the history is JSON: modes by name
     starts = [0.0] + [r["seconds"] for r in result.history[:-1]]  # when each generation began
     race = [r["mode"] for r, t in zip(result.history, starts) if t < 5.0 - 0.2]
     after = {r["mode"] for r, t in zip(result.history, starts) if t > 5.0 + 0.2}

@@ -34,8 +34,10 @@ import numpy as np
 
 from lyapopt.errors import InputError
 
+from ..controller import Mode, Saturation, named
 from ..laws import GradientGains
 from ..profiles import BURGER, RobotProfile
+from ..settings import of_mode
 from ..simulator import Settings, block_for, simulate
 from .space import Configs, decoded_family
 
@@ -115,7 +117,7 @@ class Objective:
     tol_position: float = 0.005  # m
     tol_heading: float = 0.05  # rad
     robots: tuple[RobotProfile, ...] = (BURGER,)
-    saturation: str = "clip"  # of the continuous mode (the sampling mode clips)
+    saturation: Saturation = Saturation.CLIP  # of the continuous mode (the sampling mode clips); or its name
     heading_margin: float = math.inf  # rad (docs/math.md section 2; inf: the heading unwound)
     estimator_gain: float | None = None  # of the continuous mode (controllers.estimator; None: none)
     # what the estimator knows of the robot: the profile the V file records and the node predicts
@@ -128,6 +130,7 @@ class Objective:
     shard: bool = True  # split each batch over all JAX devices
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "saturation", named(Saturation, self.saturation, "saturation"))
         if self.statistic not in STATISTICS:
             raise InputError(f"statistic must be one of {', '.join(STATISTICS)}, got {self.statistic!r}")
         if not self.robots:
@@ -149,16 +152,13 @@ class Objective:
     def block(self) -> int:
         return block_for(self.dt_ctrl)
 
-    def settings(self, mode: str, robot: RobotProfile, horizon: float | None = None) -> Settings:
+    def settings(self, mode: Mode | str, robot: RobotProfile, horizon: float | None = None) -> Settings:
         return Settings(
-            controller="gradient",
-            mode=mode,
+            **of_mode(mode, self.saturation, self.estimator_gain),
             dt_ctrl=self.dt_ctrl,
             horizon=self.horizon if horizon is None else horizon,
             robot=robot,
-            saturation=self.saturation if mode == "continuous" else "clip",
             heading_margin=self.heading_margin,
-            estimator_gain=self.estimator_gain if mode == "continuous" else None,
             controller_profile=self.controller_profile,
             tol_position=self.tol_position,
             tol_heading=self.tol_heading,

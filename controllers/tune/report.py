@@ -18,6 +18,7 @@ from lyapopt.jsonsafe import json_safe
 from lyapopt.optimize import measured_constraint
 from lyapopt.problem import Problem
 
+from ..controller import Mode
 from ..laws import AicardiGains, AstolfiGains, GradientGains
 from ..presets import PRESETS, Preset
 from ..profiles import IDEAL, RobotProfile
@@ -72,6 +73,7 @@ _ROW_FIELDS = ("t_conv", "chattering", "max_u1", "max_u2", "t_stop", "final_erro
 
 
 def _row(name, model, mode, objective: Objective, t, chattering, max_u1, max_u2, t_stop, error, heading):
+    mode = mode.value if isinstance(mode, Mode) else mode  # a row is JSON; "-": a baseline
     head = {"config": name, "model": model, "robot": objective.robot.name, "mode": mode}
     reference = reference_times(objective.starts, objective.robot)["rotate_drive_rotate"]
     stops = stop_summary(t_stop, error, heading, objective.tol_position, objective.tol_heading)

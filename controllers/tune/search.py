@@ -25,6 +25,7 @@ from cmaes import CMA
 
 from lyapopt.errors import InputError
 
+from ..controller import Mode, named
 from .objective import Evaluation, Objective, evaluate
 from .space import Configs, Space
 
@@ -36,7 +37,7 @@ class TuneOptions:
     """Budget (s of wall clock, compiles included), modes to race, CMA-ES settings."""
 
     budget_s: float = 600.0
-    modes: tuple[str, ...] = ("sampling", "continuous")
+    modes: tuple[Mode, ...] = (Mode.SAMPLING, Mode.CONTINUOUS)  # or their names
     race_fraction: float = 0.25
     population: int = 16
     sigma: float = 0.2  # initial step size in the unit cube
@@ -54,8 +55,12 @@ class TuneOptions:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.budget_s) and self.budget_s > 0):
             raise InputError(f"budget_s must be a finite number > 0, got {self.budget_s}")
-        if not self.modes or any(m not in ("sampling", "continuous") for m in self.modes):
-            raise InputError(f"modes must be sampling and/or continuous, got {self.modes}")
+        if isinstance(self.modes, (str, Mode)) or not self.modes:
+            raise InputError(f"modes must be a tuple of sampling and/or continuous, got {self.modes!r}")
+        modes = tuple(named(Mode, m, "modes") for m in self.modes)
+        if len(set(modes)) != len(modes):
+            raise InputError(f"modes must not repeat, got {self.modes}")
+        object.__setattr__(self, "modes", modes)
         if not 0 <= self.race_fraction <= 1:
             raise InputError(f"race_fraction must be in [0, 1], got {self.race_fraction}")
         if self.population < 4:
@@ -64,7 +69,7 @@ class TuneOptions:
 
 @dataclass
 class _Instance:
-    mode: str
+    mode: Mode
     cma: CMA
     restart: int = 0
     best: float = math.inf
@@ -73,12 +78,26 @@ class _Instance:
 
 
 @dataclass
+class _Best:
+    """The best configuration so far, over all instances."""
+
+    value: float = math.inf
+    mode: Mode | None = None
+    converged: int = 0
+    median_t: float = math.inf
+    worst_t: float = math.inf
+    z: np.ndarray | None = None
+    configs: Configs | None = None
+    evaluation: Evaluation | None = None
+
+
+@dataclass
 class TuneResult:
     """The best configuration found, its evaluation on the objective, and the history."""
 
     value: float
     z: np.ndarray
-    mode: str
+    mode: Mode
     configs: Configs
     evaluation: Evaluation
     history: list[dict[str, Any]]
@@ -86,7 +105,7 @@ class TuneResult:
     evaluations: int
     seconds: float
     interrupted: bool
-    mode_best: dict[str, float] = field(default_factory=dict)
+    mode_best: dict[Mode, float] = field(default_factory=dict)
 
 
 def _new_cma(
@@ -96,31 +115,85 @@ def _new_cma(
     return CMA(mean=mean, sigma=sigma or opts.sigma, bounds=bounds, seed=seed, population_size=population)
 
 
-def _row(gen, seconds, inst: _Instance, ev: Evaluation, best: dict, failed: bool) -> dict[str, Any]:
+def _row(gen, seconds, inst: _Instance, ev: Evaluation, best: _Best, failed: bool) -> dict[str, Any]:
+    """One history row (JSON: modes by name)."""
     return {
         "generation": gen,
         "seconds": round(seconds, 3),
-        "mode": inst.mode,
+        "mode": inst.mode.value,
         "restart": inst.restart,
         "population": inst.cma.population_size,
         "gen_best": float(np.min(ev.value)),
         "gen_median": float(np.median(ev.value)),
-        "best": best["value"],
-        "best_mode": best["mode"],
-        "best_converged": best["converged"],
-        "best_median_t": best["median_t"],
-        "best_worst_t": best["worst_t"],
+        "best": best.value,
+        "best_mode": best.mode.value if best.mode else "",
+        "best_converged": best.converged,
+        "best_median_t": best.median_t,
+        "best_worst_t": best.worst_t,
         "failed": int(failed),
     }
 
 
-def _evaluate_safely(objective: Objective, configs: Configs, mode: str) -> tuple[Evaluation, bool]:
+def _evaluate_safely(objective: Objective, configs: Configs, mode: Mode) -> tuple[Evaluation, bool]:
     try:
         return evaluate(objective, configs, mode), False
     except FloatingPointError:
         c, n = len(configs.gamma), len(objective.starts) * len(objective.robots)
         full = np.full((c, n), np.inf)
         return Evaluation(full, full, full, full, full, np.full(c, FAILED)), True
+
+
+def _start(space: Space, opts: TuneOptions) -> tuple[np.ndarray, dict[Mode, _Instance]]:
+    """The start point in the unit cube and one CMA-ES instance per mode around it."""
+    z0 = space.encode(gamma=opts.gamma0, k1=opts.k10, eps=opts.eps0) if opts.init is None else opts.init
+    if np.shape(z0) != (space.dim,) or not np.all(np.isfinite(z0)):
+        raise InputError(f"the start point must be {space.dim} finite numbers ({', '.join(space.names)}), got {z0}")
+    u0 = space.to_unit(z0)
+    sigma0 = opts.sigma if opts.init is None else opts.sigma / 4
+    live = {
+        m: _Instance(m, _new_cma(space, opts, u0, opts.population, opts.seed + 101 * i, sigma0))
+        for i, m in enumerate(opts.modes)
+    }
+    return u0, live
+
+
+def _generation(space: Space, objective: Objective, opts: TuneOptions, inst: _Instance, u0: np.ndarray):
+    """Ask the instance for a population, score it, tell it: (points z, configs, evaluation, failed)."""
+    units = np.array([inst.cma.ask() for _ in range(inst.cma.population_size)])
+    if opts.init is not None and inst.generations == 0 and inst.restart == 0:
+        units[0] = np.clip(u0, 0.0, 1.0)  # the warm start's own point is scored
+    zs = space.from_unit(units)
+    configs = space.decode(zs, inst.mode)
+    ev, failed = _evaluate_safely(objective, configs, inst.mode)
+    inst.cma.tell(list(zip(units, ev.value)))
+    return zs, configs, ev, failed
+
+
+def _kept(best: _Best, inst: _Instance, zs, configs: Configs, ev: Evaluation) -> _Best:
+    """The best so far after the instance's generation (updates the instance's own best)."""
+    i = int(np.argmin(ev.value))
+    value = float(ev.value[i])
+    if value < inst.best - 1e-3 * abs(inst.best) or not math.isfinite(inst.best):
+        inst.last_gain = inst.generations
+    inst.best = min(inst.best, value)
+    inst.generations += 1
+    if value >= best.value:
+        return best
+    t = ev.t_conv[i]
+    return _Best(
+        value, inst.mode, int(np.isfinite(t).sum()), float(np.median(t)), float(np.max(t)),
+        zs[i].copy(), _take(configs, i), _take_ev(ev, i),
+    )  # fmt: skip
+
+
+def _restart_if_stalled(inst: _Instance, space: Space, opts: TuneOptions, rng: np.random.Generator) -> None:
+    """IPOP: a stopped or stagnant instance restarts at a random mean with twice the population."""
+    if inst.cma.should_stop() or inst.generations - inst.last_gain >= opts.patience:
+        population = min(2 * inst.cma.population_size, opts.max_population)
+        mean = rng.uniform(0.1, 0.9, space.dim)
+        inst.cma = _new_cma(space, opts, mean, population, opts.seed + 7919 * (inst.restart + 1))
+        inst.restart += 1
+        inst.best, inst.last_gain, inst.generations = math.inf, 0, 0
 
 
 def tune(
@@ -139,23 +212,8 @@ def tune(
     """
     t0 = clock()
     rng = np.random.default_rng(opts.seed)
-    z0 = space.encode(gamma=opts.gamma0, k1=opts.k10, eps=opts.eps0) if opts.init is None else opts.init
-    if np.shape(z0) != (space.dim,) or not np.all(np.isfinite(z0)):
-        raise InputError(f"the start point must be {space.dim} finite numbers ({', '.join(space.names)}), got {z0}")
-    u0 = space.to_unit(z0)
-    sigma0 = opts.sigma if opts.init is None else opts.sigma / 4
-    live = {
-        m: _Instance(m, _new_cma(space, opts, u0, opts.population, opts.seed + 101 * i, sigma0))
-        for i, m in enumerate(opts.modes)
-    }
-    best: dict[str, Any] = {
-        "value": math.inf,
-        "mode": "",
-        "converged": 0,
-        "median_t": math.inf,
-        "worst_t": math.inf,
-    }
-    kept: dict[str, Any] = {}
+    u0, live = _start(space, opts)
+    best = _Best()
     mode_best = {m: math.inf for m in opts.modes}
     history: list[dict[str, Any]] = []
     gen = evaluations = 0
@@ -164,67 +222,33 @@ def tune(
     try:
         while True:
             elapsed = clock() - t0
-            if elapsed + last_duration > opts.budget_s and gen > 0:
-                break
-            if opts.max_generations is not None and gen >= opts.max_generations:
+            if (elapsed + last_duration > opts.budget_s and gen > 0) or gen >= (opts.max_generations or math.inf):
                 break
             if len(live) > 1 and elapsed >= opts.race_fraction * opts.budget_s:
                 winner = min(live, key=lambda m: mode_best[m])
                 live = {winner: live[winner]}
             inst = list(live.values())[gen % len(live)]
             start = clock()
-            units = np.array([inst.cma.ask() for _ in range(inst.cma.population_size)])
-            if opts.init is not None and inst.generations == 0 and inst.restart == 0:
-                units[0] = np.clip(u0, 0.0, 1.0)  # the warm start's own point is scored
-            zs = space.from_unit(units)
-            configs = space.decode(zs, inst.mode)
-            ev, failed = _evaluate_safely(objective, configs, inst.mode)
-            inst.cma.tell(list(zip(units, ev.value)))
-            evaluations += len(units)
-            i = int(np.argmin(ev.value))
-            value = float(ev.value[i])
-            mode_best[inst.mode] = min(mode_best[inst.mode], value)
-            if value < inst.best - 1e-3 * abs(inst.best) or not math.isfinite(inst.best):
-                inst.last_gain = inst.generations
-            inst.best = min(inst.best, value)
-            inst.generations += 1
-            if value < best["value"]:
-                t = ev.t_conv[i]
-                best = {
-                    "value": value,
-                    "mode": inst.mode,
-                    "converged": int(np.isfinite(t).sum()),
-                    "median_t": float(np.median(t)),
-                    "worst_t": float(np.max(t)),
-                }
-                kept = {
-                    "z": zs[i].copy(),
-                    "mode": inst.mode,
-                    "configs": _take(configs, i),
-                    "ev": _take_ev(ev, i),
-                }
+            zs, configs, ev, failed = _generation(space, objective, opts, inst, u0)
+            evaluations += len(zs)
+            mode_best[inst.mode] = min(mode_best[inst.mode], float(np.min(ev.value)))
+            best = _kept(best, inst, zs, configs, ev)
             last_duration = clock() - start
-            row = _row(gen, clock() - t0, inst, ev, best, failed)
-            history.append(row)
+            history.append(_row(gen, clock() - t0, inst, ev, best, failed))
             if progress is not None:
-                progress(row)
+                progress(history[-1])
             gen += 1
-            if inst.cma.should_stop() or inst.generations - inst.last_gain >= opts.patience:
-                population = min(2 * inst.cma.population_size, opts.max_population)
-                mean = rng.uniform(0.1, 0.9, space.dim)
-                inst.cma = _new_cma(space, opts, mean, population, opts.seed + 7919 * (inst.restart + 1))
-                inst.restart += 1
-                inst.best, inst.last_gain, inst.generations = math.inf, 0, 0
+            _restart_if_stalled(inst, space, opts, rng)
     except KeyboardInterrupt:
         interrupted = True
-    if not kept:
+    if best.z is None:
         raise KeyboardInterrupt if interrupted else RuntimeError("tune: no generation finished")
     return TuneResult(
-        value=best["value"],
-        z=kept["z"],
-        mode=kept["mode"],
-        configs=kept["configs"],
-        evaluation=kept["ev"],
+        value=best.value,
+        z=best.z,
+        mode=best.mode,
+        configs=best.configs,
+        evaluation=best.evaluation,
         history=history,
         generations=gen,
         evaluations=evaluations,

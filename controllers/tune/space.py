@@ -36,6 +36,8 @@ import numpy as np
 
 from lyapopt.errors import InputError
 
+from ..controller import Mode, named
+
 NAMES = ("s1", "s2", "s3", "r1", "r2", "r3", "log_gamma", "log_k1", "log_eps")
 LATERAL_NAME = "log_lateral_fraction"
 LATERAL_FRACTION = (1e-3, 1.0)  # f: c as a fraction of the largest c within kappa_max
@@ -104,11 +106,11 @@ class Space:
         b = self.bounds()
         return b[:, 0] + np.clip(np.asarray(u, float), 0.0, 1.0) * (b[:, 1] - b[:, 0])
 
-    def eps_grid(self, mode: str) -> float:
+    def eps_grid(self, mode: Mode | str) -> float:
         """The quantum of eps (s): ``block`` controller periods in sampling mode, one otherwise."""
-        return self.dt_ctrl * (self.block if mode == "sampling" else 1)
+        return self.dt_ctrl * (self.block if named(Mode, mode, "mode") is Mode.SAMPLING else 1)
 
-    def decode(self, z: np.ndarray, mode: str) -> Configs:
+    def decode(self, z: np.ndarray, mode: Mode | str) -> Configs:
         """Configurations of the points z, shape (C, D) (see the module docstring)."""
         v_params, gamma, k1, eps = decode_unrounded(np.atleast_2d(np.asarray(z, float)), self.kappa_max)
         eps = quantise_eps(eps, self.eps_grid(mode))

@@ -127,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
     from controllers.plots import plot_runs
     from controllers.profiles import controller_profile
     from controllers.reference import ratios, reference_times
+    from controllers.settings import of_mode
     from controllers.simulator import Metrics, block_for
     from controllers.stopping import controller_stop
 
@@ -141,13 +142,11 @@ def run(args: argparse.Namespace) -> int:
         try:
             settings = Settings(
                 controller=args.controller,
-                mode=mode if mode != "-" else "sampling",
+                **of_mode(mode if mode != "-" else "sampling", saturation, estimator_gain),
                 dt_ctrl=dt,
                 horizon=horizon,
                 robot=robot,
-                saturation=saturation if mode == "continuous" else "clip",
                 heading_margin=margin,
-                estimator_gain=estimator_gain if mode == "continuous" and args.controller == "gradient" else None,
                 # the controller saturates and predicts with the V file's profile, whatever the robot does
                 controller_profile=controller_profile(ctrl) if ctrl else None,
                 tol_position=tol_p,
