@@ -131,7 +131,9 @@ def test_compare_an_mcap_recording_gives_the_same_comparison(recorded):
     assert counts["/t9/odom"] > 1000 and counts["/t9/cmd_vel"] > 500
     from_csv = _compare([csv], root / "a.json")
     from_bag = _compare([mcap, "--preset", "P3", "--rate-hz", "100.0", "--robot", "burger"], root / "b.json")
-    assert from_bag["kind"] == "rosbag2" and from_bag["parameters"]["pose_topic"] == "/odom"
+    # the topics it read (found by type: the recording's own names)
+    assert from_bag["kind"] == "rosbag2" and from_bag["parameters"]["pose_topic"] == "/t9/odom"
+    assert from_bag["parameters"]["cmd_topic"] == "/t9/cmd_vel"
     # the bag's trial starts at the node's first command, or where the recorder's first pose came
     # later (its subscription matched late) a whole number of oscillation periods on: the node's
     # state there, in the law's phase at the start

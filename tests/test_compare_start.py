@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from lyapopt.cli._common import CLIError
-from lyapopt.cli._compare import trial_start
+from controllers.comparison import trial_start
+from lyapopt.errors import InputError
 
 SAMPLING = {"mode": "sampling", "omega": 2 * math.pi, "rate_hz": 100.0}
 MS = 1_000_000
@@ -43,13 +43,49 @@ def test_under_time_scaling_late_poses_are_refused_by_name():
     t, u = _commands()
     config = {**SAMPLING, "mode": "continuous", "saturation": "time_scale"}
     assert trial_start(t, u, 0, config, "bag") == t[3]  # poses from the start: no phase to find
-    with pytest.raises(CLIError, match=r"bag: the poses begin 0\.500 s after the first command.*time scaling"):
+    with pytest.raises(InputError, match=r"bag: the poses begin 0\.500 s after the first command.*time scaling"):
         trial_start(t, u, int(t[3] + 500 * MS), config, "bag")
 
 
 def test_poses_after_the_last_whole_period_and_no_commands_are_refused():
     t, u = _commands(seconds=1.5)
-    with pytest.raises(CLIError, match=r"no command a whole number of oscillation periods \(1 s\)"):
+    with pytest.raises(InputError, match=r"no command a whole number of oscillation periods \(1 s\)"):
         trial_start(t, u, int(t[3] + 1_200 * MS), SAMPLING, "bag")
-    with pytest.raises(CLIError, match="no non-zero command"):
+    with pytest.raises(InputError, match="no non-zero command"):
         trial_start(t, np.zeros_like(u), 0, SAMPLING, "bag")
+
+
+@pytest.mark.parametrize("preset, spec", [("P1", ""), ("P3", ""), ("P2", "examples/tuned.json"), ("P1", "examples/tuned_quadratic.json")])
+def test_a_recording_is_read_with_the_parameters_the_node_resolves(preset, spec):
+    """compare reads a rosbag2 recording (which carries no parameters) with the controller a node
+    given only the preset, the V file, the rate and the goal runs: every key compare reads equals
+    the node's own resolution of them."""
+    from pathlib import Path
+
+    from lyapopt_tb3.params import resolve
+
+    from controllers.comparison import recorded_config
+
+    spec = str(Path(__file__).parents[1] / spec) if spec else ""
+    ours = recorded_config(preset, spec, rate_hz=250.0, goal=(1.0, -0.5, 0.3), marker_offset=0.02)
+    node = resolve(
+        {"preset": preset, "spec": spec, "rate_hz": 250.0, "goal": [1.0, -0.5, 0.3], "marker_offset": 0.02}, environ={}
+    ).to_json()
+    assert set(ours) <= set(node)
+    assert {k: node[k] for k in ours} == ours
+    # without a rate: the V file's period, else the node's default
+    assert recorded_config(preset, spec)["rate_hz"] == resolve({"preset": preset, "spec": spec}, environ={}).rate_hz
+
+
+def test_bad_recording_parameters_are_refused_by_name():
+    from controllers.comparison import recorded_config
+
+    for kwargs, message in (
+        ({"rate_hz": 0.0}, r"rate_hz must be in \[1, 10000\] Hz"),
+        ({"goal": (0.0, math.nan, 0.0)}, "goal must be 3 finite numbers"),
+        ({"marker_offset": 2.0}, r"marker_offset must be in \[-1, 1\] m"),
+    ):
+        with pytest.raises(InputError, match=message):
+            recorded_config("P1", **kwargs)
+    with pytest.raises(ValueError, match="P9"):
+        recorded_config("P9")

@@ -130,7 +130,7 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
     braking = log.columns["status"] == "reached"
     wheel = np.abs(log.columns["u1"][braking]) + 0.08 * np.abs(log.columns["u2"][braking])
     assert np.all(np.diff(wheel) <= 1e-12) and np.all(wheel[-10:] == 0.0)
-    from lyapopt.cli._compare import deviation, resimulate
+    from controllers.comparison import deviation, resimulate
 
     _, path = resimulate(log.config, np.array(ros["start"]["x"]), 70.0, BURGER)
     c = log.columns

@@ -118,12 +118,20 @@ def _hand_value(objective, configs, mode):
     for c in range(len(configs.gamma)):
         t_eff, chat = [], []
         for i, robot in enumerate(objective.robots):
+            continuous = mode == "continuous"  # the law's options of the objective (tune's defaults)
             settings = Settings(
-                mode=mode, dt_ctrl=objective.dt_ctrl, horizon=objective.horizon, robot=robot, block=5
+                mode=mode,
+                dt_ctrl=objective.dt_ctrl,
+                horizon=objective.horizon,
+                robot=robot,
+                block=5,
+                saturation=objective.saturation if continuous else "clip",
+                heading_margin=objective.heading_margin,
+                estimator_gain=objective.estimator_gain if continuous else None,
             )
             n = len(objective.starts)
             params = {k: np.full(n, v[c]) for k, v in configs.v_params.items()}
-            gains = GradientGains(*(np.full(n, g[c]) for g in configs[1:5]))
+            gains = GradientGains(*(np.full(n, g[c]) for g in configs[1:5]), softening=np.full(n, objective.softening))
             m, _ = simulate(settings, objective.starts, V=QUADRATIC.V, v_params=params, gains=gains, seed=i)
             t = np.asarray(m.t_conv)
             d = np.maximum(np.asarray(m.final_error) / 0.005, np.asarray(m.final_heading) / 0.05)
@@ -426,3 +434,17 @@ def test_init_reads_a_v_file_into_the_point_that_decodes_back_to_it(tmp_path):
     assert float(back.omega[0]) == pytest.approx(vf.controller["omega"], rel=1e-9)
     with pytest.raises(CLIError, match="--init: .* must hold a lateral V"):
         _start_point(str(ROOT / "examples" / "tuned_quadratic.json"), space)
+
+
+def test_the_command_line_and_objective_share_one_set_of_defaults():
+    """``lyapopt tune``'s defaults are Objective's and Space's (lyapopt.defaults), not argparse's."""
+    from lyapopt import defaults
+    from lyapopt.cli import default_search
+
+    space, objective, _ = default_search()
+    bare = Objective(starts=objective.starts)
+    for name in ("saturation", "heading_margin", "estimator_gain", "softening", "dt_ctrl", "horizon", "statistic"):
+        assert getattr(objective, name) == getattr(bare, name), name
+    assert (objective.heading_margin, objective.estimator_gain, objective.softening) == (0.5, 1.0, 0.01)
+    assert space.kappa_max == Space(lateral=True).kappa_max == defaults.TUNE_KAPPA_MAX["lateral"] == 40.0
+    assert Space().kappa_max == default_search("--family", "quadratic")[0].kappa_max == 16.0

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lyapopt import defaults
 from lyapopt.errors import InputError
 
 from ..controller import Mode, Saturation, named
@@ -109,7 +110,8 @@ def realism_samples(base: RobotProfile, count: int, seed: int, dt_ctrl: float) -
 @dataclass(frozen=True, eq=False)
 class Objective:
     """What a configuration is scored on: starts (S, 3), horizon T (s), controller period,
-    tolerance, robots (R profiles: the base and any realism samples), statistic and chattering weight."""
+    tolerance, robots (R profiles: the base and any realism samples), the law's options (their
+    defaults those of ``lyapopt tune``), statistic and chattering weight."""
 
     starts: np.ndarray
     horizon: float = 25.0  # s
@@ -117,13 +119,13 @@ class Objective:
     tol_position: float = 0.005  # m
     tol_heading: float = 0.05  # rad
     robots: tuple[RobotProfile, ...] = (BURGER,)
-    saturation: Saturation = Saturation.CLIP  # of the continuous mode (the sampling mode clips); or its name
-    heading_margin: float = math.inf  # rad (docs/math.md section 2; inf: the heading unwound)
-    estimator_gain: float | None = None  # of the continuous mode (controllers.estimator; None: none)
+    saturation: Saturation = Saturation(defaults.TUNE_SATURATION)  # of the continuous mode (the sampling mode clips); or its name
+    heading_margin: float = defaults.TUNE_HEADING_MARGIN  # rad (docs/math.md section 2; inf: the heading unwound)
+    estimator_gain: float | None = defaults.TUNE_ESTIMATOR_GAIN  # of the continuous mode (controllers.estimator; None: none)
     # what the estimator knows of the robot: the profile the V file records and the node predicts
     # with (None: each robot of the objective itself, a controller that knows every robot exactly)
     controller_profile: RobotProfile | None = None
-    softening: float = 0.0  # of the oscillation amplitude (controllers.laws.oscillation_amplitudes)
+    softening: float = defaults.TUNE_SOFTENING  # of the oscillation amplitude (controllers.laws.oscillation_amplitudes)
     statistic: str = "cvar"
     chattering_weight: float = 0.0  # s per m/s^2
     seed: int = 0

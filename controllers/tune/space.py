@@ -34,6 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from lyapopt.defaults import TUNE_KAPPA_MAX
 from lyapopt.errors import InputError
 
 from ..controller import Mode, named
@@ -58,7 +59,7 @@ class Configs(NamedTuple):
 class Space:
     """Bounds of the search and the controller-period grid (s, rad/s, dimensionless)."""
 
-    kappa_max: float = 16.0
+    kappa_max: float | None = None  # None: lyapopt.defaults.TUNE_KAPPA_MAX of the family searched
     dt_ctrl: float = 0.002  # s, the controller period the robot node runs
     block: int = 5  # controller updates per refresh of a(x) in sampling mode
     gamma: tuple[float, float] = (0.01, 100.0)
@@ -67,6 +68,8 @@ class Space:
     lateral: bool = False  # search the lateral family (a tenth coordinate; module docstring)
 
     def __post_init__(self) -> None:
+        if self.kappa_max is None:
+            object.__setattr__(self, "kappa_max", TUNE_KAPPA_MAX["lateral" if self.lateral else "quadratic"])
         if not (math.isfinite(self.kappa_max) and self.kappa_max > 1):
             raise InputError(f"kappa_max must be a finite number > 1, got {self.kappa_max}")
         for name in ("gamma", "k1", "eps"):

@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
-from controllers.laws import wrap
+from controllers.frames import goal_state as goal_state
 from controllers.recordings import yaw_from_quaternion as yaw_from_quaternion
 
 
@@ -27,19 +25,3 @@ def valid_pose(px: float, py: float, qx: float, qy: float, qz: float, qw: float)
     if not all(math.isfinite(v) for v in values):
         return False
     return qx * qx + qy * qy + qz * qz + qw * qw > 1e-12
-
-
-def goal_state(
-    px: float, py: float, yaw: float, goal: tuple[float, float, float], marker_offset: float = 0.0
-) -> tuple[float, float, float]:
-    """x in goal coordinates from a pose (px, py, yaw) in the pose frame.
-
-    The pose is of a point ``marker_offset`` metres ahead of the axle centre along the body axis
-    (a motion-capture marker); the centre is px - d cos(yaw), py - d sin(yaw).
-    """
-    cx = px - marker_offset * math.cos(yaw)
-    cy = py - marker_offset * math.sin(yaw)
-    gx, gy, gyaw = goal
-    c, s = math.cos(gyaw), math.sin(gyaw)
-    dx, dy = cx - gx, cy - gy
-    return c * dx + s * dy, -s * dx + c * dy, float(wrap(yaw - gyaw, np))

@@ -13,12 +13,10 @@ import os
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
+from controllers.comparison import Configured, configured
 from controllers.controller import Controller, GradientLaw, LawParams
 from controllers.laws import GradientGains
-from controllers.presets import get_preset
-from controllers.profiles import controller_profile, get_profile
+from controllers.profiles import get_profile
 from controllers.stopping import controller_stop
 from lyapopt.errors import InputError
 from lyapopt.oscillation import SATURATIONS, check_k1_k2, check_softening
@@ -29,7 +27,6 @@ from .law import Law
 
 # distributions whose TurtleBot3 bring-up takes geometry_msgs/Twist (docs/robot.md); later ones take TwistStamped
 UNSTAMPED_DISTROS = ("dashing", "eloquent", "foxy", "galactic", "humble", "iron")
-DEFAULT_RATE_HZ = 500.0
 
 
 @dataclass(frozen=True)
@@ -312,38 +309,25 @@ def _choice(values: dict, name: str, choices: tuple[str, ...]) -> str:
     return value
 
 
-def _defaults_from_spec(path: str) -> tuple[Any, dict[str, np.ndarray], dict[str, Any], dict[str, Any], str]:
-    from lyapopt import vfile
+def _defaults(preset: str, spec: str) -> tuple[Configured, dict[str, Any]]:
+    """What the preset and the V file say (``controllers.comparison.configured``, which compare
+    reads recordings with too), and it as the defaults of the parameters they set."""
+    from lyapopt.vfile import VFileError
 
     try:
-        vf = vfile.load(path)
-    except vfile.VFileError as exc:
+        c = configured(preset, spec)
+    except VFileError as exc:
         raise ParameterError(f"parameter 'spec': {exc}") from None
-    ctrl = vf.controller or {}
-    defaults = {
-        k: ctrl[k] for k in ("mode", "gamma", "k1", "k2", "omega", "tol_position", "tol_heading") if k in ctrl
-    }
-    if "period" in ctrl:
-        defaults["rate_hz"] = 1.0 / ctrl["period"]
-    if "saturation" in ctrl:
-        defaults["saturation"] = ctrl["saturation"]
-    if "heading_margin" in ctrl:
-        defaults["heading_margin"] = ctrl["heading_margin"]
-    if "estimator_gain" in ctrl:
-        defaults["estimator_gain"] = ctrl["estimator_gain"]
-    if "softening" in ctrl:
-        defaults["softening"] = ctrl["softening"]
-    defaults.update(_stop_defaults(controller_stop(ctrl)))
-    v_doc = {
-        "family": vf.family.name,
-        "family_options": dict(vf.family.options),
-        "params": {k: np.asarray(v).tolist() for k, v in vf.params.items()},
-    }
-    try:
-        robot = controller_profile(ctrl)
-    except ValueError as exc:
-        raise ParameterError(f"parameter 'spec': {exc}") from None
-    return vf.family, vf.params, defaults, v_doc, path, robot
+    except ValueError:
+        raise ParameterError(f"parameter 'preset' must be one of P1, P2, P3, P4, got {preset!r}") from None
+    s = c.section
+    keys = ("mode", "gamma", "k1", "k2", "omega", "tol_position", "tol_heading", "saturation", "softening")
+    defaults = {k: s[k] for k in keys}
+    defaults["rate_hz"] = c.rate_hz
+    defaults["heading_margin"] = -1.0 if s["heading_margin"] is None else s["heading_margin"]
+    defaults["estimator_gain"] = s["estimator_gain"] or 0.0
+    defaults.update(_stop_defaults(controller_stop(s)))
+    return c, defaults
 
 
 def _stop_defaults(rule: StopRule) -> dict[str, float]:
@@ -375,27 +359,6 @@ def _stop_rule(values: dict, tol_position: float, tol_heading: float) -> StopRul
         raise ParameterError(text) from None
 
 
-def _defaults_from_preset(name: str):
-    from lyapopt.candidates import VALPHA
-
-    try:
-        p = get_preset(name)
-    except ValueError:
-        raise ParameterError(f"parameter 'preset' must be one of P1, P2, P3, P4, got {name!r}") from None
-    defaults = {
-        "mode": "sampling",
-        "gamma": p.gamma,
-        "k1": p.k1,
-        "k2": p.k2,
-        "omega": p.omega,
-        "tol_position": p.tol_position,
-        "tol_heading": p.tol_heading,
-    }
-    defaults.update(_stop_defaults(StopRule()))
-    v_doc = {"family": VALPHA.name, "family_options": {}, "params": {"alpha": p.alpha}}
-    return VALPHA, p.valpha_params(), defaults, v_doc, f"preset {p.name}", controller_profile(None)
-
-
 def _filled(given: dict[str, Any], environ) -> tuple[dict[str, Any], Any, Any, dict, str, Any]:
     """Every parameter's value: given, else the V file's, else the preset's, else the default;
     with the V (family, parameters, its record) and the robot profile they name."""
@@ -404,10 +367,9 @@ def _filled(given: dict[str, Any], environ) -> tuple[dict[str, Any], Any, Any, d
     if unknown:
         raise ParameterError(f"unknown parameter '{unknown[0]}'")
     values = {p.name: p.default if given.get(p.name) is None else given[p.name] for p in PARAMETERS}
-    family, v_params, defaults, v_doc, source, robot = _defaults_from_preset(values["preset"])
-    if values["spec"]:  # the file's V; its controller section over the preset's gains
-        family, v_params, from_file, v_doc, source, robot = _defaults_from_spec(values["spec"])
-        defaults = {**defaults, **from_file}
+    # the file's V; its controller section over the preset's gains
+    c, defaults = _defaults(values["preset"], values["spec"])
+    family, v_params, v_doc, source, robot = c.family, c.params, c.v_doc, c.source, c.robot
     if not isinstance(values["robot"], str):
         raise ParameterError(f"parameter 'robot' must be a string, got {values['robot']!r}")
     if values["robot"]:
@@ -416,11 +378,6 @@ def _filled(given: dict[str, Any], environ) -> tuple[dict[str, Any], Any, Any, d
         except ValueError as exc:
             raise ParameterError(f"parameter 'robot': {exc}") from None
     defaults = {
-        "rate_hz": DEFAULT_RATE_HZ,
-        "saturation": "clip",
-        "heading_margin": -1.0,
-        "estimator_gain": 0.0,
-        "softening": 0.0,
         "update_on_pose": None,
         "max_linear": robot.max_linear,
         "max_angular": robot.max_angular,

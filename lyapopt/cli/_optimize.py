@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 
-from .. import vfile
+from .. import defaults, vfile
 from ..candidates import FAMILIES, VALPHA, get_family
 from ..candidates._family import FACTORIES
 from ..errors import InputError
@@ -50,7 +50,9 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--width", type=int, default=16, help="sosnet: hidden width (default 16)")
     p.add_argument("--depth", type=int, default=2, help="sosnet: hidden layers (default 2)")
-    p.add_argument("--kappa-max", default="16", help="bound on kappa(V), > 1 (default 16)")
+    p.add_argument(
+        "--kappa-max", default=f"{defaults.KAPPA_MAX:g}", help=f"bound on kappa(V), > 1 (default {defaults.KAPPA_MAX:g})"
+    )
     p.add_argument("--optimizer", choices=("adam", "lbfgs"), default="adam")
     p.add_argument("--steps", type=int, default=None, help="optimiser steps (default 600)")
     p.add_argument("--starts", type=int, default=None, help="starts run as one batch (default 16; sosnet 8)")

@@ -8,6 +8,7 @@ import math
 import os
 import sys
 
+from .. import defaults
 from ..oscillation import SATURATIONS
 from ..validate import number_in
 from ._common import (
@@ -23,12 +24,6 @@ from ._common import (
     render,
     robot_from_args,
 )
-
-DEFAULT_HEADING_MARGIN = 0.5  # rad (docs/tune.md, "The heading margin")
-DEFAULT_ESTIMATOR_GAIN = 1.0  # trust every pose (docs/tune.md, "The pose estimate")
-DEFAULT_SOFTENING = 0.01  # of the oscillation amplitude (docs/tune.md, "The softened amplitude")
-# per family: the lateral term raises kappa(V); the quadratic keeps optimize-V's 16 (docs/tune.md, "Search space")
-DEFAULT_KAPPA_MAX = {"lateral": 40.0, "quadratic": 16.0}
 
 HELP = """\
 Search V (default the lateral family, x^T P x + c (x2 cos x3 - x1 sin x3)^2; --family quadratic
@@ -93,22 +88,23 @@ def add_parser(sub) -> None:
         "--kappa-max",
         default=None,
         help="bound on kappa(V), the ratio of max to min V / ||x||^2 (for quadratic V the eigenvalue ratio "
-        "of P), > 1 (default: 40 for --family lateral, whose term raises kappa; 16 for quadratic; docs/tune.md)",
+        f"of P), > 1 (default: {defaults.TUNE_KAPPA_MAX['lateral']:g} for --family lateral, whose term raises kappa; "
+        f"{defaults.TUNE_KAPPA_MAX['quadratic']:g} for quadratic; docs/tune.md)",
     )
     p.add_argument(
         "--saturation",
         choices=SATURATIONS,
-        default="time_scale",
+        default=defaults.TUNE_SATURATION,
         help="how the continuous law meets the limits: time_scale (default: its own time slows by the "
         "factor its command exceeds them, docs/math.md section 2) or clip (the wheels clip it)",
     )
-    add_heading_margin_option(p, "0.5: measured best of inf, 0.5 and 0, docs/tune.md")
-    add_estimator_option(p, "1: prediction only, every pose trusted, docs/tune.md")
+    add_heading_margin_option(p, f"{defaults.TUNE_HEADING_MARGIN:g}: measured best of inf, 0.5 and 0, docs/tune.md")
+    add_estimator_option(p, f"{defaults.TUNE_ESTIMATOR_GAIN:g}: prediction only, every pose trusted, docs/tune.md")
     p.add_argument(
         "--softening",
-        default=str(DEFAULT_SOFTENING),
+        default=str(defaults.TUNE_SOFTENING),
         help="delta >= 0 of the oscillation amplitude sqrt(omega) (sqrt(|a_12| + delta) - sqrt(delta)) "
-        f"(docs/math.md section 2; 0: the published law; default {DEFAULT_SOFTENING:g}, docs/tune.md)",
+        f"(docs/math.md section 2; 0: the published law; default {defaults.TUNE_SOFTENING:g}, docs/tune.md)",
     )
     p.add_argument(
         "--family",
@@ -167,8 +163,7 @@ def _options(args: argparse.Namespace):
     horizon = _ranged(args.T, "--T", 1.0, 600.0)
     t_obj = _ranged(args.objective_T, "--objective-T", 1.0, horizon)
     dt = _ranged(args.dt_ctrl, "--dt-ctrl", 1e-4, 0.01)
-    kappa_text = str(DEFAULT_KAPPA_MAX[args.family]) if args.kappa_max is None else args.kappa_max
-    kappa = _ranged(kappa_text, "--kappa-max", 1.0, 1e6, open_lo=True)
+    kappa = None if args.kappa_max is None else _ranged(args.kappa_max, "--kappa-max", 1.0, 1e6, open_lo=True)
     weight = _ranged(args.chattering_weight, "--chattering-weight", 0.0, 1e3)
     tol_p = _ranged(args.tol_position, "--tol-position", 0.0, 1.0, open_lo=True)
     tol_h = _ranged(args.tol_heading, "--tol-heading", 0.0, math.pi, open_lo=True)
@@ -195,8 +190,8 @@ def _options(args: argparse.Namespace):
         tol_heading=tol_h,
         robots=robots,
         saturation=args.saturation,
-        heading_margin=parse_heading_margin(args.heading_margin, DEFAULT_HEADING_MARGIN),
-        estimator_gain=parse_estimator_gain(args.estimator_gain, DEFAULT_ESTIMATOR_GAIN),
+        heading_margin=parse_heading_margin(args.heading_margin, defaults.TUNE_HEADING_MARGIN),
+        estimator_gain=parse_estimator_gain(args.estimator_gain, defaults.TUNE_ESTIMATOR_GAIN),
         controller_profile=robot,  # the node predicts with the V file's profile, not the field's
         softening=_ranged(args.softening, "--softening", 0.0, 1e6),
         statistic=args.statistic,

@@ -23,6 +23,7 @@ from tqdm import tqdm
 
 from .._config import require_x64
 from ..candidates import Family, Params
+from ..defaults import KAPPA_MAX
 from ..errors import InputError
 from ..functional import tensor_mean
 from ..problem import Problem
@@ -48,7 +49,7 @@ class ConstraintViolation(ValueError):
 class SearchOptions:
     """How to search. ``optimizer``: "adam" (cosine-decayed learning rate) or "lbfgs"."""
 
-    kappa_max: float | None = 16.0
+    kappa_max: float | None = KAPPA_MAX
     optimizer: str = "adam"
     steps: int = 600
     starts: int = 16

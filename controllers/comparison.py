@@ -1,0 +1,259 @@
+"""A recorded trial against the simulator (docs/deploy.md, "Comparing with the simulator"): the
+controller a trial ran (from its log, or for a recording from the preset or V file the node was
+given), where a recording's trial starts, the trial read as a path and its metrics, the same
+controller re-simulated from the same start, and the distance between the two paths.
+
+``lyapopt compare`` is the command line over these; the robot node fills its own parameters from
+:func:`configured` too, so a recording is re-simulated with the controller the node ran."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from lyapopt.errors import InputError
+from lyapopt.stoprule import StopRule, stop_rule_json
+
+from .controller import Mode, Saturation, named
+from .laws import controller_gains, reached
+from .profiles import controller_profile, from_json
+from .settings import block_for, controller_settings
+from .simulator import Metrics, simulate
+from .stopping import controller_stop
+
+DEFAULT_RATE_HZ = 500.0  # Hz, the node's controller rate unless the V file or a parameter sets one
+METRICS = Metrics._fields  # the simulator's metrics, in its order
+
+
+class Run(NamedTuple):
+    """A trajectory: times (s) of the states x (N, 3) and of the commands u (M, 2)."""
+
+    t_x: np.ndarray
+    x: np.ndarray
+    t_u: np.ndarray
+    u: np.ndarray
+
+
+class Configured(NamedTuple):
+    """The controller a preset and a V file name, as the node runs it unless told otherwise."""
+
+    family: Any  # V's family (lyapopt.candidates)
+    params: dict[str, np.ndarray]  # V's parameters
+    section: dict[str, Any]  # a complete V file ``controller`` section (docs/vfile.md), no period
+    v_doc: dict[str, Any]  # family, family_options, params: what rebuilds V
+    source: str  # "preset P3" or the V file's path
+    robot: Any  # the profile the controller saturates and predicts with
+    rate_hz: float
+
+
+def configured(preset: str = "P1", spec: str = "") -> Configured:
+    """The V, gains, mode, tolerances, saturation, heading margin, estimator gain, softening, stop
+    rule, profile and rate of the preset (docs/math.md section 5) and, over them, of the V file
+    ``spec``'s V and ``controller`` section where it has one; what neither says, the defaults
+    (clip, the heading unwound, no estimator, no softening, DEFAULT_RATE_HZ). Raises ValueError
+    for an unknown preset and lyapopt.vfile.VFileError for a bad file."""
+    from lyapopt import vfile
+    from lyapopt.candidates import VALPHA
+
+    from .presets import get_preset
+
+    p = get_preset(preset)
+    family, params, source = VALPHA, p.valpha_params(), f"preset {p.name}"
+    v_doc = {"family": VALPHA.name, "family_options": {}, "params": {"alpha": p.alpha}}
+    section: dict[str, Any] = dict(
+        mode=Mode.SAMPLING.value, gamma=p.gamma, k1=p.k1, k2=p.k2, omega=p.omega,
+        tol_position=p.tol_position, tol_heading=p.tol_heading,
+    )  # fmt: skip
+    ctrl: dict[str, Any] = {}
+    if spec:
+        vf = vfile.load(spec)
+        family, params, source, ctrl = vf.family, vf.params, spec, vf.controller or {}
+        v_doc = {
+            "family": vf.family.name,
+            "family_options": dict(vf.family.options),
+            "params": {k: np.asarray(v).tolist() for k, v in vf.params.items()},
+        }
+    robot = controller_profile(ctrl or None)
+    given = ("mode", "gamma", "k1", "k2", "omega", "tol_position", "tol_heading", "heading_margin", "estimator_gain")
+    section.update({k: ctrl[k] for k in given if k in ctrl})
+    section.update(
+        saturation=ctrl.get("saturation", Saturation.CLIP.value),
+        heading_margin=section.get("heading_margin"),
+        estimator_gain=section.get("estimator_gain"),
+        softening=ctrl.get("softening", 0.0),
+        stop=stop_rule_json(controller_stop(ctrl) if ctrl else StopRule()),
+        robot=robot.to_json(),
+        max_linear=robot.max_linear,
+        max_angular=robot.max_angular,
+    )
+    rate_hz = 1.0 / ctrl["period"] if "period" in ctrl else DEFAULT_RATE_HZ
+    return Configured(family, params, section, v_doc, source, robot, rate_hz)
+
+
+def recorded_config(
+    preset: str = "P1",
+    spec: str = "",
+    rate_hz: float | None = None,
+    goal: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    marker_offset: float = 0.0,
+) -> dict[str, Any]:
+    """The parameters of a recording made by a node given only these (a rosbag2 recording does not
+    carry them): the keys of a trial log's parameters that compare reads."""
+    c = configured(preset, spec)
+    rate = c.rate_hz if rate_hz is None else float(rate_hz)
+    if not (math.isfinite(rate) and 1.0 <= rate <= 10000.0):
+        raise InputError(f"rate_hz must be in [1, 10000] Hz, got {rate_hz}")
+    if len(goal) != 3 or not all(math.isfinite(g) for g in goal):
+        raise InputError(f"goal must be 3 finite numbers x, y, yaw, got {goal}")
+    if not (math.isfinite(marker_offset) and -1.0 <= marker_offset <= 1.0):
+        raise InputError(f"marker_offset must be in [-1, 1] m, got {marker_offset}")
+    return {
+        "source": c.source,
+        "V": c.v_doc,
+        **c.section,
+        "goal": [float(g) for g in goal],
+        "rate_hz": rate,
+        "marker_offset": float(marker_offset),
+    }
+
+
+def trial_start(t_cmd: np.ndarray, u: np.ndarray, first_pose: int, config: dict[str, Any], what: str) -> int:
+    """The stamp (ns) from which a recording is re-simulated: its first non-zero command, the node's
+    first, where a pose precedes it. Where the poses begin later, the first command a whole number
+    of oscillation periods 2 pi / omega later for which a pose exists: the law's phase there is its
+    phase at the start (docs/deploy.md, "Comparing with the simulator"); under time scaling the
+    phase runs slower than the clock, so such a recording is refused."""
+    moving = np.flatnonzero(np.any(u != 0, axis=1))
+    if moving.size == 0:
+        raise InputError(f"{what}: no non-zero command: nothing to compare")
+    first = int(t_cmd[moving[0]])
+    if first >= first_pose:
+        return first
+    continuous = named(Mode, config["mode"], "mode") is Mode.CONTINUOUS
+    if continuous and named(Saturation, config.get("saturation", "clip"), "saturation") is Saturation.TIME_SCALE:
+        raise InputError(
+            f"{what}: the poses begin {(first_pose - first) * 1e-9:.3f} s after the first command, and "
+            "under time scaling the law's phase there is unknown: record the poses from before the node starts"
+        )
+    period = 2 * math.pi / config["omega"] * 1e9
+    half_tick = 0.5e9 / config["rate_hz"]
+    later = t_cmd[moving[0] :]
+    for n in range(1, int((int(later[-1]) - first) // period) + 1):
+        at = int(np.argmin(np.abs(later - (first + n * period))))
+        if abs(later[at] - (first + n * period)) <= half_tick and later[at] >= first_pose:
+            return int(later[at])
+    raise InputError(
+        f"{what}: no command a whole number of oscillation periods ({period * 1e-9:g} s) after the first "
+        f"one has a pose before it (the poses begin {(first_pose - first) * 1e-9:.3f} s after it): nothing to compare"
+    )
+
+
+def bag_run(rec, config: dict[str, Any], robot, what: str) -> tuple[float, Run, dict[str, float]]:
+    """A recording (``controllers.recordings.Recording``) as the trial of ``config``: (its start,
+    s of the recording's clock; the states from the poses in goal coordinates and the commands,
+    t = 0 at :func:`trial_start`; the metrics). ``robot``: the profile that moves the recorded
+    commands for the motion metrics (None: as they are; a recording does not say which robot)."""
+    from .frames import goal_state
+    from .robot import applied
+    from .trial import metrics_of
+
+    t0 = trial_start(rec.t_cmd, rec.u, rec.t_pose[0], config, what)
+    x = np.array([goal_state(*p, tuple(config["goal"]), config["marker_offset"]) for p in rec.pose])
+    # from the last pose before the first command to the last command (then the node stopped)
+    start = int(np.searchsorted(rec.t_pose, t0, side="right")) - 1
+    stop = int(np.searchsorted(rec.t_pose, rec.t_cmd[-1], side="right"))
+    stop = max(stop, min(start + 2, len(rec.t_pose)))  # never less than a path
+    if stop - start < 2:
+        raise InputError(f"{what}: fewer than 2 poses from the first command on: no path to compare")
+    t_x = (rec.t_pose[start:stop] - t0) * 1e-9
+    x = x[start:stop]
+    t_x[0] = 0.0  # the last pose before the first command is the start
+    keep = rec.t_cmd >= t0
+    t_u, u = (rec.t_cmd[keep] - t0) * 1e-9, rec.u[keep]
+    inside = np.asarray(reached(x.T, config["tol_position"], config["tol_heading"]))
+    # a recording does not say when the node decided to stop: the first pose within the tolerance
+    t_goal = t_x[np.argmax(inside)] if inside.any() else math.inf
+    status = np.where(t_u >= t_goal, "reached", "run")
+    u_applied = u if robot is None else np.asarray(applied(np.asarray(u.T), robot)).T
+    metrics = metrics_of(t_u, u, u, status, max(t_u[-1], t_x[-1]), x[-1], u_applied)
+    # t_conv: since when the poses are within the tolerance for good (the last pose inside)
+    outside = np.flatnonzero(~inside)
+    entered = 0 if outside.size == 0 else outside[-1] + 1
+    metrics["t_conv"] = t_x[entered] if inside[-1] else math.inf
+    metrics["saturated_fraction"] = math.nan  # the commands before saturation are not recorded
+    return t0 * 1e-9, Run(t_x, x, t_u, u), metrics
+
+
+def log_run(log) -> tuple[Run, dict[str, float]]:
+    """A trial log of the node (``controllers.trial.read_trial``) as a path and its metrics: the
+    motion metrics of the published commands as the trial's profile moves them (the simulator's
+    definition: the node logs what it published, the robot drove what arrived)."""
+    from .robot import applied
+    from .trial import metrics_of, within
+
+    c, cfg = log.columns, log.config
+    x = np.stack([c["x1"], c["x2"], c["x3"]], axis=1)
+    u = np.stack([c["u1"], c["u2"]], axis=1)
+    u_raw = np.stack([c["u1_raw"], c["u2_raw"]], axis=1)
+    u_applied = None
+    if "robot" in cfg:
+        robot = from_json(cfg["robot"], "the trial's robot profile")
+        u_applied = np.asarray(applied(np.asarray(u.T), robot)).T
+    inside = None
+    if "tol_position" in cfg and "tol_heading" in cfg:
+        inside = np.array([within(tuple(xi), cfg["tol_position"], cfg["tol_heading"]) for xi in x])
+    metrics = metrics_of(c["t"], u_raw, u, c["status"], c["t"][-1], x[-1], u_applied, inside)
+    return Run(c["t"], x, c["t"], u), metrics
+
+
+def controller_period(config: dict[str, Any]) -> tuple[float, int]:
+    """The controller period (s) and updates per block of a trial's re-simulation: in sampling
+    mode 2 pi / omega must be a whole number of periods (the simulator's rule), so the rate is
+    rounded to the nearest such."""
+    dt = 1.0 / config["rate_hz"]
+    target_block = block_for(dt)
+    if named(Mode, config["mode"], "mode") is not Mode.SAMPLING:
+        return dt, target_block
+    per_period = max(1, round(2 * math.pi / config["omega"] / dt))
+    block = max(b for b in range(1, target_block + 1) if per_period % b == 0)
+    return 2 * math.pi / config["omega"] / per_period, block
+
+
+def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) -> tuple[dict[str, float], Run]:
+    """``controllers.simulate`` from x0 on ``robot`` with the trial's V, gains, mode, period,
+    limits and tolerances; the controller saturates and predicts with the trial's own profile
+    (the node's), whatever the robot is."""
+    from lyapopt.candidates import get_family
+
+    v = config["V"]
+    family = get_family(v["family"], **v.get("family_options", {}))
+    params = family.validate(v["params"])
+    dt, block = controller_period(config)
+    model = from_json(config["robot"], "the trial's robot profile") if "robot" in config else None
+    settings = controller_settings(
+        {**config, "period": dt}, robot, max(horizon, dt * block), block=block, log=True, controller_profile=model
+    )
+    metrics, traj = simulate(
+        settings,
+        np.asarray(x0, float)[None],
+        V=family.V,
+        v_params={k: np.asarray(a)[None] for k, a in params.items()},
+        gains=controller_gains(config),
+    )
+    t, x, _, u = (np.asarray(a)[0] for a in traj)
+    return {k: float(np.asarray(getattr(metrics, k))[0]) for k in METRICS}, Run(t, x, t, u)
+
+
+def deviation(real: Run, sim: Run) -> dict[str, float]:
+    """Distance between the real and the simulated position at the real pose times (m): the
+    simulation, which starts from the real start in the goal frame, interpolated at each real
+    pose time up to the end of both."""
+    keep = (real.t_x >= sim.t_x[0]) & (real.t_x <= sim.t_x[-1])
+    t = real.t_x[keep]
+    if t.size == 0:
+        return {"max_m": math.nan, "rms_m": math.nan}
+    xs = np.stack([np.interp(t, sim.t_x, sim.x[:, i]) for i in range(2)], axis=1)
+    d = np.hypot(*(real.x[keep, :2] - xs).T)
+    return {"max_m": float(d.max()), "rms_m": float(np.sqrt(np.mean(d**2)))}

@@ -1,0 +1,17 @@
+"""Defaults that the library and the command line share, in a module that imports nothing heavy
+(the command line reads them to write its --help before JAX is loaded).
+
+The law's options ``lyapopt tune`` searches with unless told (docs/tune.md): the defaults of
+``controllers.tune.Objective``, of ``lyapopt tune``'s flags and of the benchmarks. The bound on
+kappa(V) of each search (docs/tune.md, "Search space"; docs/optimize.md)."""
+
+from __future__ import annotations
+
+TUNE_SATURATION = "time_scale"  # of the continuous mode (docs/tune.md, "Saturation")
+TUNE_HEADING_MARGIN = 0.5  # rad (docs/tune.md, "The heading margin": measured best of inf, 0.5 and 0)
+TUNE_ESTIMATOR_GAIN = 1.0  # every pose trusted (docs/tune.md, "The pose estimate")
+TUNE_SOFTENING = 0.01  # of the oscillation amplitude (docs/tune.md, "The softened amplitude")
+
+KAPPA_MAX = 16.0  # optimize-V's bound on the eigenvalue ratio of P (and tune's, for x^T P x)
+# tune's, per family: the lateral term raises kappa(V)
+TUNE_KAPPA_MAX = {"lateral": 40.0, "quadratic": KAPPA_MAX}
