@@ -27,6 +27,7 @@ CORE = (
     "lyapopt",
     "lyapopt._config",
     "lyapopt.errors",
+    "lyapopt.defaults",
     "lyapopt.jsonsafe",
     "lyapopt.oscillation",
     "lyapopt.stoprule",
@@ -63,6 +64,9 @@ FORBIDDEN = {  # layer -> the packages it must not import
     # importing controllers still loads none of ROS (checked at run time below)
     "controllers": ("lyapopt_tb3", "lyapopt.cli", *RCLPY),
     "lyapopt_tb3": ("lyapopt.cli",),
+    # the command line runs the robot package's node only as its own console script: compare reads
+    # recordings with controllers.comparison, which the node fills its parameters from too
+    "top": ("lyapopt_tb3",),
 }
 
 
