@@ -258,56 +258,45 @@ def parse_fields(text: str) -> tuple[str, ...]:
     return names
 
 
-def identify(
-    rec: Recording,
-    base: RobotProfile,
-    fields: tuple[str, ...] = FIELDS,
-    step: float = 0.004,
-    window: float = 1.5,
-    heading_weight: float = 0.1,
-    max_nfev: int = 100,
-) -> Fit:
-    """Fit ``fields`` of ``base`` to ``rec`` (docs/identify.md)."""
-    import jax
-    import jax.numpy as jnp
+def _scanned_start(prob: Problem, base: RobotProfile, fields, cost, lo, hi) -> np.ndarray:
+    """The fit's start: the base's values, with the latency, the acceleration (the least convex
+    directions, and confounded: both delay the response) and the wheel limit the best of a coarse
+    scan of ``cost``."""
+    theta0 = np.clip(np.array([_start(f, base) for f in fields]), lo, hi)
+    grid = {
+        "command_latency": np.arange(0.0, min(hi[fields.index("command_latency")], 0.3) + 1e-9, 0.02)
+        if "command_latency" in fields
+        else None,
+        "wheel_acceleration": np.log10([0.5, 1.0, 2.0, 4.0, 10.0, 100.0]) if "wheel_acceleration" in fields else None,
+        # a limit above every commanded wheel speed has no gradient: scan below the largest one
+        "wheel_limit": np.unique(
+            [
+                theta0[fields.index("wheel_limit")],
+                *(np.array([0.6, 0.7, 0.8, 0.9]) * float(np.max(wheel_speed(prob.u.T, base.separation)))),
+            ]
+        )
+        if "wheel_limit" in fields
+        else None,
+    }
+    axes = [(fields.index(f), g) for f, g in grid.items() if g is not None]
+    if not axes:
+        return theta0
+    best = (math.inf, theta0)
+    for combo in itertools.product(*(g for _, g in axes)):
+        th = theta0.copy()
+        for (i, _), value in zip(axes, combo):
+            th[i] = np.clip(value, lo[i], hi[i])
+        best = min(best, (cost(th), th), key=lambda b: b[0])
+    return best[1]
+
+
+def _least_squares(res, jac, theta0, lo, hi, fields, max_nfev: int):
+    """scipy's trust-region least squares from theta0; (solution, evaluations). The replay is
+    piecewise smooth in the latency (the acceleration clamp switches as commands move across
+    steps), so the trust region can stall at a kink: restart from the best of a fine latency scan
+    around the solution until the cost stops falling."""
     from scipy.optimize import least_squares
 
-    prob = prepare(rec, base, step, window)
-    replay, warr, warr_whole = make_replay(prob, base, fields)
-    counted = warr["counted"]
-    pose = jnp.asarray(prob.pose[counted])
-    if not counted.any():
-        raise InputError("the recording has no pose after the first one: nothing to compare")
-
-    def residuals(theta):
-        pred = replay(theta)[0][counted]
-        d = pred - pose
-        dyaw = wrap(d[:, 2])
-        return jnp.concatenate([d[:, 0], d[:, 1], heading_weight * dyaw])
-
-    res = jax.jit(residuals)
-    jac = jax.jit(jax.jacfwd(residuals))
-    lo, hi = (np.array(b) for b in zip(*(_bounds(f, base) for f in fields)))
-    theta0 = np.clip(np.array([_start(f, base) for f in fields]), lo, hi)
-    # a coarse scan of the latency and the acceleration (the least convex directions, and
-    # confounded: both delay the response) picks the start
-    grid = {"command_latency": np.arange(0.0, min(hi[fields.index("command_latency")], 0.3) + 1e-9, 0.02)
-            if "command_latency" in fields else None,
-            "wheel_acceleration": np.log10([0.5, 1.0, 2.0, 4.0, 10.0, 100.0]) if "wheel_acceleration" in fields else None,
-            # a limit above every commanded wheel speed has no gradient: scan below the largest one
-            "wheel_limit": np.unique([theta0[fields.index("wheel_limit")], *(np.array([0.6, 0.7, 0.8, 0.9]) * (
-                float(np.max(wheel_speed(prob.u.T, base.separation)))))])
-            if "wheel_limit" in fields else None}
-    axes = [(fields.index(f), g) for f, g in grid.items() if g is not None]
-    if axes:
-        best = (math.inf, theta0)
-        for combo in itertools.product(*(g for _, g in axes)):
-            th = theta0.copy()
-            for (i, _), value in zip(axes, combo):
-                th[i] = np.clip(value, lo[i], hi[i])
-            cost = float(np.sum(np.asarray(res(th)) ** 2))
-            best = min(best, (cost, th), key=lambda b: b[0])
-        theta0 = best[1]
     def solve(th):
         return least_squares(
             lambda t: np.asarray(res(t)),
@@ -321,9 +310,6 @@ def identify(
             max_nfev=max_nfev,
         )
 
-    # the replay is piecewise smooth in the latency (the acceleration clamp switches as commands
-    # move across steps), so the trust region can stall at a kink: restart from the best of a
-    # fine latency scan around the solution until the cost stops falling
     sol = solve(theta0)
     nfev = sol.nfev
     for _ in range(4 if "command_latency" in fields else 0):
@@ -338,36 +324,71 @@ def identify(
         if again.cost >= sol.cost * (1 - 1e-6):
             break
         sol = again
-    theta = sol.x
-    values = {f: _value(f, theta[i]) for i, f in enumerate(fields)}
-    # standard errors from the Gauss-Newton covariance s^2 (J^T J)^-1
-    J = np.asarray(jac(theta))
-    r = np.asarray(res(theta))
+    return sol, nfev
+
+
+def _standard_errors(J: np.ndarray, r: np.ndarray, fields, values) -> dict[str, float]:
+    """From the Gauss-Newton covariance s^2 (J^T J)^-1, in each field's own unit."""
     dof = max(r.size - len(fields), 1)
     cov = np.linalg.pinv(J.T @ J) * float(r @ r) / dof
     se = np.sqrt(np.maximum(np.diag(cov), 0))
-    stderr = {f: float(se[i] * (math.log(10) * values[f] if f == "wheel_acceleration" else 1.0)) for i, f in enumerate(fields)}
+    return {f: float(se[i] * (math.log(10) * values[f] if f == "wheel_acceleration" else 1.0)) for i, f in enumerate(fields)}
+
+
+def _rms(e: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(e**2))) if e.size else math.nan
+
+
+def identify(
+    rec: Recording,
+    base: RobotProfile,
+    fields: tuple[str, ...] = FIELDS,
+    step: float = 0.004,
+    window: float = 1.5,
+    heading_weight: float = 0.1,
+    max_nfev: int = 100,
+) -> Fit:
+    """Fit ``fields`` of ``base`` to ``rec`` (docs/identify.md)."""
+    import jax
+    import jax.numpy as jnp
+
+    prob = prepare(rec, base, step, window)
+    replay, warr, _ = make_replay(prob, base, fields)
+    counted = warr["counted"]
+    pose = jnp.asarray(prob.pose[counted])
+    if not counted.any():
+        raise InputError("the recording has no pose after the first one: nothing to compare")
+
+    def residuals(theta):
+        d = replay(theta)[0][counted] - pose
+        return jnp.concatenate([d[:, 0], d[:, 1], heading_weight * wrap(d[:, 2])])
+
+    res = jax.jit(residuals)
+    jac = jax.jit(jax.jacfwd(residuals))
+    lo, hi = (np.array(b) for b in zip(*(_bounds(f, base) for f in fields)))
+    theta0 = _scanned_start(prob, base, fields, lambda th: float(np.sum(np.asarray(res(th)) ** 2)), lo, hi)
+    sol, nfev = _least_squares(res, jac, theta0, lo, hi, fields, max_nfev)
+    theta = sol.x
+    values = {f: _value(f, theta[i]) for i, f in enumerate(fields)}
+    stderr = _standard_errors(np.asarray(jac(theta)), np.asarray(res(theta)), fields, values)
     fitted = base.replace(name=f"{base.name}+fitted", **values)
 
     pw, pa, v = (np.asarray(a) for a in replay(theta))
-    base_theta = np.array([_start(f, base) for f in fields])
     base_replay = make_replay(prob, base, ())[0]  # the base profile as it is (None fields included)
     bw, ba, _ = (np.asarray(a) for a in base_replay(np.zeros(0)))
-    del base_theta
     ew, hw = _errors(pw, prob.pose)
-    ea, ha = _errors(pa, prob.pose)
+    ea, _ = _errors(pa, prob.pose)
     bew, _ = _errors(bw, prob.pose)
     bea, _ = _errors(ba, prob.pose)
-    rms = lambda e: float(np.sqrt(np.mean(e**2))) if e.size else math.nan  # noqa: E731
     report = {
-        "rms_error_m": rms(ew[counted]),
+        "rms_error_m": _rms(ew[counted]),
         "max_error_m": float(ew[counted].max()),
-        "baseline_rms_error_m": rms(bew[counted]),
+        "baseline_rms_error_m": _rms(bew[counted]),
         "baseline_max_error_m": float(bew[counted].max()),
-        "rms_heading_error_rad": rms(hw[counted]),
-        "whole_rms_error_m": rms(ea[1:]),
+        "rms_heading_error_rad": _rms(hw[counted]),
+        "whole_rms_error_m": _rms(ea[1:]),
         "whole_max_error_m": float(ea[1:].max()),
-        "baseline_whole_rms_error_m": rms(bea[1:]),
+        "baseline_whole_rms_error_m": _rms(bea[1:]),
         "duration_s": float(prob.tau[-1] - prob.tau[0]),
         "commands": int(len(prob.t_cmd)),
         "poses": int(len(prob.tau)),
@@ -377,10 +398,16 @@ def identify(
         "fitted": values,
         "stderr": stderr,
         "fit": list(fields),
-        "optimiser": {"method": "scipy.optimize.least_squares (trf)", "nfev": int(nfev), "status": int(sol.status), "message": str(sol.message)},
+        "optimiser": {
+            "method": "scipy.optimize.least_squares (trf)",
+            "nfev": int(nfev),
+            "status": int(sol.status),
+            "message": str(sol.message),
+        },
         **unmoved(prob, v, values.get("command_latency", base.command_latency)),
     }
-    plot = {"tau": prob.tau - prob.tau[0], "pose": prob.pose, "whole": pa, "baseline_whole": ba, "window_error": ew, "baseline_window_error": bew, "counted": counted}
+    plot = {"tau": prob.tau - prob.tau[0], "pose": prob.pose, "whole": pa, "baseline_whole": ba,
+            "window_error": ew, "baseline_window_error": bew, "counted": counted}  # fmt: skip
     return Fit(fitted, values, stderr, report, plot)
 
 
