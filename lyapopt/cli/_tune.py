@@ -64,26 +64,8 @@ REPORT_COLUMNS = (
 CHECKPOINTS = (60, 150, 300, 600)  # s, where the history is summarised
 
 
-def add_parser(sub) -> None:
-    p = sub.add_parser(
-        "tune",
-        help="CMA-ES search over V and the controller gains for robust closed-loop convergence",
-        description=HELP,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    p.add_argument(
-        "--starts", default="ring32", help="ring32 (default), ring8, published, or a CSV x,y,theta"
-    )
-    p.add_argument("--budget-s", default="600", help="wall-clock seconds of search, > 0 (default 600)")
-    p.add_argument("--seed", type=int, default=0, help="seed of CMA-ES and of the realism samples")
-    p.add_argument("--mode", choices=("both", "sampling", "continuous"), default="both", help="modes to race")
-    p.add_argument("--statistic", choices=("cvar", "worst", "p90", "median"), default="cvar")
-    p.add_argument("--chattering-weight", default="0", help="s per m/s^2 of median chattering, >= 0")
-    p.add_argument("--objective-T", default="25", help="objective horizon, s, in [1, T] (default 25)")
-    p.add_argument("--T", default="60", help="report horizon, s, in [1, 600] (default 60)")
-    p.add_argument(
-        "--dt-ctrl", default="0.002", help="controller period, s, in [0.0001, 0.01] (default 0.002)"
-    )
+def _add_law_options(p) -> None:
+    """The bound on V and the law's options (their defaults lyapopt.defaults, Objective's too)."""
     p.add_argument(
         "--kappa-max",
         default=None,
@@ -106,6 +88,29 @@ def add_parser(sub) -> None:
         help="delta >= 0 of the oscillation amplitude sqrt(omega) (sqrt(|a_12| + delta) - sqrt(delta)) "
         f"(docs/math.md section 2; 0: the published law; default {defaults.TUNE_SOFTENING:g}, docs/tune.md)",
     )
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "tune",
+        help="CMA-ES search over V and the controller gains for robust closed-loop convergence",
+        description=HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--starts", default="ring32", help="ring32 (default), ring8, published, or a CSV x,y,theta"
+    )
+    p.add_argument("--budget-s", default="600", help="wall-clock seconds of search, > 0 (default 600)")
+    p.add_argument("--seed", type=int, default=0, help="seed of CMA-ES and of the realism samples")
+    p.add_argument("--mode", choices=("both", "sampling", "continuous"), default="both", help="modes to race")
+    p.add_argument("--statistic", choices=("cvar", "worst", "p90", "median"), default="cvar")
+    p.add_argument("--chattering-weight", default="0", help="s per m/s^2 of median chattering, >= 0")
+    p.add_argument("--objective-T", default="25", help="objective horizon, s, in [1, T] (default 25)")
+    p.add_argument("--T", default="60", help="report horizon, s, in [1, 600] (default 60)")
+    p.add_argument(
+        "--dt-ctrl", default="0.002", help="controller period, s, in [0.0001, 0.01] (default 0.002)"
+    )
+    _add_law_options(p)
     p.add_argument(
         "--family",
         choices=("lateral", "quadratic"),

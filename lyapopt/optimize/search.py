@@ -214,17 +214,7 @@ def optimize_V(
             values, js, log_kappas = (np.asarray(a) for a in outputs)
             if initial_j is None:
                 initial_j = js[:, 0]
-            for k in range(CHUNK):
-                for s in range(opts.starts):
-                    history.append(
-                        {
-                            "step": steps_run + k,
-                            "start": s,
-                            "loss": float(values[s, k]),
-                            "J_train": float(js[s, k]),
-                            "kappa": float(np.exp(log_kappas[s, k])),
-                        }
-                    )
+            history += _history_rows(steps_run, values, js, log_kappas)
             steps_run += CHUNK
             ok = log_kappas[:, -1] <= log_limit + 1e-9
             if not np.isfinite(values).all():
@@ -249,6 +239,22 @@ def optimize_V(
     finally:
         bar.close()
     return _finish(param, problem, opts, carry, history, steps_run, initial_j, t0)
+
+
+def _history_rows(first_step: int, values, js, log_kappas) -> list[dict[str, Any]]:
+    """One row per step of a chunk and start: loss, J on the training rule, kappa."""
+    starts, steps = values.shape
+    return [
+        {
+            "step": first_step + k,
+            "start": s,
+            "loss": float(values[s, k]),
+            "J_train": float(js[s, k]),
+            "kappa": float(np.exp(log_kappas[s, k])),
+        }
+        for k in range(steps)
+        for s in range(starts)
+    ]
 
 
 class _CheckSets:
