@@ -3,7 +3,7 @@
 
 The law's options ``lyapopt tune`` searches with unless told (docs/tune.md): the defaults of
 ``controllers.tune.Objective``, of ``lyapopt tune``'s flags and of the benchmarks. The bound on
-kappa(V) of each search (docs/tune.md, "Search space"; docs/optimize.md)."""
+kappa(V) of each search (docs/tune.md, "Search space"; docs/commands.md, optimize-V)."""
 
 from __future__ import annotations
 
