@@ -32,7 +32,13 @@ from .recordings import Recording
 from .robot import wheel_speed
 
 FIELDS = ("command_latency", "wheel_limit", "wheel_acceleration", "linear_scale", "angular_scale")
-ACCELERATION_START = 10.0  # m/s^2, the start of a fit of wheel_acceleration from an unlimited profile
+# the other wheel dynamics (docs/robot-profile.md, "Wheel dynamics"), fitted when named by --fit
+DYNAMICS = ("linear_acceleration", "linear_deceleration", "angular_acceleration", "wheel_time_constant")
+FITTABLE = FIELDS + DYNAMICS
+# the accelerations are fitted as log10 (m/s^2 or rad/s^2), from 10 (100 angular) when unlimited
+LOG_FIELDS = {"wheel_acceleration": 10.0, "linear_acceleration": 10.0, "linear_deceleration": 10.0,
+              "angular_acceleration": 100.0}  # fmt: skip
+ACCELERATION_START = LOG_FIELDS["wheel_acceleration"]
 ACCELERATION_LOG10 = (-2.0, 4.0)  # the fit works on log10 of the acceleration, in this range
 STILL_SPEED = 0.005  # m/s: a recorded robot slower than this (and STILL_TURN) does not move
 STILL_TURN = 0.02  # rad/s
@@ -66,22 +72,26 @@ def _bounds(field: str, profile: RobotProfile) -> tuple[float, float]:
     lo, hi = next((lo, hi) for name, lo, hi, _, _ in _RANGES if name == field)
     if field == "wheel_limit":
         lo = max(lo, profile.wheel_quantum, 1e-4)
-    if field == "wheel_acceleration":
-        return ACCELERATION_LOG10
+    if field in LOG_FIELDS:
+        return ACCELERATION_LOG10 if field != "angular_acceleration" else (-1.0, 5.0)
+    if field == "wheel_time_constant":
+        return 1e-4, 2.0
     return (max(lo, 1e-6) if field != "command_latency" else lo), hi
 
 
 def _start(field: str, profile: RobotProfile) -> float:
     v = getattr(profile, field)
-    if field == "wheel_acceleration":
-        return math.log10(ACCELERATION_START if v is None else v)
+    if field in LOG_FIELDS:
+        return math.log10(LOG_FIELDS[field] if v is None else v)
+    if field == "wheel_time_constant":
+        return max(float(v), 0.02)
     if field == "wheel_limit" and v is None:
         return profile.max_linear + 0.5 * profile.separation * profile.max_angular
     return float(v)
 
 
 def _value(field: str, theta: float) -> float:
-    return 10.0**theta if field == "wheel_acceleration" else theta
+    return 10.0**theta if field in LOG_FIELDS else theta
 
 
 def prepare(rec: Recording, profile: RobotProfile, step: float = 0.004, window: float = 1.5) -> Problem:
@@ -250,9 +260,9 @@ def unmoved(prob: Problem, v_fit: np.ndarray, latency: float) -> dict[str, float
 def parse_fields(text: str) -> tuple[str, ...]:
     """--fit: a comma-separated subset of FIELDS."""
     names = tuple(f.strip() for f in text.split(",") if f.strip())
-    bad = [f for f in names if f not in FIELDS]
+    bad = [f for f in names if f not in FITTABLE]
     if bad or not names:
-        raise InputError(f"--fit: unknown field {bad[0]!r}; use a comma-separated subset of {','.join(FIELDS)}" if bad else f"--fit: name at least one of {','.join(FIELDS)}")
+        raise InputError(f"--fit: unknown field {bad[0]!r}; use a comma-separated subset of {','.join(FITTABLE)}" if bad else f"--fit: name at least one of {','.join(FITTABLE)}")
     if len(set(names)) != len(names):
         raise InputError(f"--fit: a field is named twice in {text!r}")
     return names
@@ -332,7 +342,7 @@ def _standard_errors(J: np.ndarray, r: np.ndarray, fields, values) -> dict[str, 
     dof = max(r.size - len(fields), 1)
     cov = np.linalg.pinv(J.T @ J) * float(r @ r) / dof
     se = np.sqrt(np.maximum(np.diag(cov), 0))
-    return {f: float(se[i] * (math.log(10) * values[f] if f == "wheel_acceleration" else 1.0)) for i, f in enumerate(fields)}
+    return {f: float(se[i] * (math.log(10) * values[f] if f in LOG_FIELDS else 1.0)) for i, f in enumerate(fields)}
 
 
 def _rms(e: np.ndarray) -> float:

@@ -11,7 +11,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .robot import drive, unicycle_step_carried
+from .robot import drive, has_dynamics, unicycle_step_carried
 from .settings import Settings
 
 
@@ -73,5 +73,5 @@ def plant_step(settings: Settings, series: bool, plant: PlantState, k, u_sat: ja
     # materialise u once for the fused loops below, which would each recompute it (+10%, measured)
     u = jax.lax.optimization_barrier(u)
     x, cs = unicycle_step_carried(plant.x, cs, u, h, series)
-    accelerating = settings.robot.wheel_acceleration is not None
-    return plant._replace(x=x, cmd_buf=cmd_buf, wheels=wheels if accelerating else plant.wheels), u, cs
+    dynamic = has_dynamics(settings.robot)
+    return plant._replace(x=x, cmd_buf=cmd_buf, wheels=wheels if dynamic else plant.wheels), u, cs

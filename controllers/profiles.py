@@ -56,9 +56,13 @@ class RobotProfile:
     ``wheel_limit`` as the firmware would, and publishes that; after ``command_latency`` the driver
     truncates it toward zero to steps of ``truncate``; the board computes the wheel speeds
     v -/+ omega d / 2, clamps each to ``wheel_limit``, cuts it to whole ``wheel_quantum`` units;
-    a wheel commanded below ``dead_zone`` does not turn; each wheel follows its command at most at
-    ``wheel_acceleration``; the robot moves at ``linear_scale`` and ``angular_scale`` times the
-    speeds the wheels imply.
+    a wheel commanded below ``dead_zone`` does not turn; the wheels follow their commands through
+    the dynamics (:func:`controllers.robot.follow`): the body's v rises by at most
+    ``linear_acceleration`` and falls by at most ``linear_deceleration`` per second and omega
+    changes by at most ``angular_acceleration`` (the Gazebo DiffDrive's speed limiter), each wheel
+    changes by at most ``wheel_acceleration``, and each wheel's speed lags its target with the
+    time constant ``wheel_time_constant``; the robot moves at ``linear_scale`` and
+    ``angular_scale`` times the speeds the wheels imply.
     """
 
     name: str = "burger"
@@ -69,6 +73,10 @@ class RobotProfile:
     wheel_limit: float | None = BURGER_WHEEL_LIMIT  # m/s per wheel; None = none
     wheel_quantum: float = BURGER_WHEEL_QUANTUM  # m/s; 0 = none
     wheel_acceleration: float | None = None  # m/s^2 per wheel; None = unlimited
+    linear_acceleration: float | None = None  # m/s^2, the largest rise of v; None = unlimited
+    linear_deceleration: float | None = None  # m/s^2, the largest fall of v; None = unlimited
+    angular_acceleration: float | None = None  # rad/s^2, the largest change of omega; None = unlimited
+    wheel_time_constant: float = 0.0  # s, first-order lag of each wheel's speed; 0 = none
     dead_zone: float = 0.0  # m/s per wheel
     command_latency: float = 0.0  # s
     linear_scale: float = 1.0  # true / commanded
@@ -104,6 +112,10 @@ _RANGES: tuple[tuple[str, float, float, str, bool], ...] = (
     ("wheel_limit", 0.0, 10.0, "m/s (null = none)", True),
     ("wheel_quantum", 0.0, 0.1, "m/s (0 = none)", False),
     ("wheel_acceleration", 0.0, 1e4, "m/s^2 (null = unlimited)", True),
+    ("linear_acceleration", 0.0, 1e4, "m/s^2 (null = unlimited)", True),
+    ("linear_deceleration", 0.0, 1e4, "m/s^2 (null = unlimited)", True),
+    ("angular_acceleration", 0.0, 1e5, "rad/s^2 (null = unlimited)", True),
+    ("wheel_time_constant", 0.0, 10.0, "s (0 = none)", False),
     ("dead_zone", 0.0, 1.0, "m/s", False),
     ("command_latency", 0.0, 1.0, "s", False),
     ("linear_scale", 0.0, 10.0, "", True),
@@ -115,7 +127,12 @@ _POSE_RANGES: tuple[tuple[str, float, float, str, bool], ...] = (
     ("noise", 0.0, 1.0, "m", False),
     ("heading_noise", 0.0, math.pi, "rad", False),
 )
-_OPTIONAL = ("wheel_limit", "wheel_acceleration", "rate_hz")
+_OPTIONAL = (
+    "wheel_limit", "wheel_acceleration", "linear_acceleration", "linear_deceleration", "angular_acceleration", "rate_hz"
+)  # fmt: skip
+# fields added after the schema was first written: a file without them has none of their effect
+ADDED_FIELDS = {"linear_acceleration": None, "linear_deceleration": None, "angular_acceleration": None,
+                "wheel_time_constant": 0.0}  # fmt: skip
 
 
 def _check_range(where: str, value: Any, lo: float, hi: float, unit: str, open_lo: bool) -> None:
@@ -155,6 +172,7 @@ def from_json(doc: Any, where: str = "robot profile") -> RobotProfile:
     unknown = sorted(set(doc) - set(names) - {"schema"})
     if unknown:
         raise InputError(f"{where}: unknown keys {unknown}; allowed: schema, {', '.join(names)}")
+    doc = {**ADDED_FIELDS, **doc}
     missing = [n for n in names if n not in doc]
     if missing:
         raise InputError(f"{where}: missing keys {missing}")
@@ -219,6 +237,10 @@ OVERRIDES: dict[str, tuple[str, str, bool]] = {
     "wheel-limit": ("wheel_limit", "m/s per wheel, the firmware clamp (none = no clamp)", True),
     "wheel-quantum": ("wheel_quantum", "m/s, the firmware's wheel-speed unit (0 = none)", False),
     "wheel-acceleration": ("wheel_acceleration", "m/s^2 per wheel (none = unlimited)", True),
+    "linear-acceleration": ("linear_acceleration", "m/s^2, the largest rise of v (none = unlimited)", True),
+    "linear-deceleration": ("linear_deceleration", "m/s^2, the largest fall of v (none = unlimited)", True),
+    "angular-acceleration": ("angular_acceleration", "rad/s^2, the largest change of omega (none = unlimited)", True),
+    "wheel-time-constant": ("wheel_time_constant", "s, first-order lag of each wheel's speed (0 = none)", False),
     "dead-zone": ("dead_zone", "m/s, wheel speeds below this do not turn the wheel", False),
     "command-latency": ("command_latency", "s, delay before a command reaches the wheels", False),
     "linear-scale": ("linear_scale", "true / commanded linear speed", False),

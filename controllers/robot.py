@@ -145,12 +145,53 @@ def wheel_commands(u: jax.Array, profile: RobotProfile) -> jax.Array:
     return wheels
 
 
-def accelerate(wheels: jax.Array, target: jax.Array, profile: RobotProfile, h: float) -> jax.Array:
-    """Each wheel moves toward its target by at most wheel_acceleration * h in one period h."""
-    if profile.wheel_acceleration is None:
+def _is_zero(value) -> bool:
+    """value == 0 for a Python number; False for a traced value (``identify`` fits it)."""
+    return isinstance(value, (int, float)) and value == 0.0
+
+
+def has_dynamics(profile: RobotProfile) -> bool:
+    """Whether the wheels take time to reach their commands (any field of :func:`follow`)."""
+    limits = (profile.wheel_acceleration, profile.linear_acceleration, profile.linear_deceleration)
+    return (
+        any(a is not None for a in limits)
+        or profile.angular_acceleration is not None
+        or not _is_zero(profile.wheel_time_constant)
+    )
+
+
+def _limited(now: jax.Array, target: jax.Array, fall, rise, h: float) -> jax.Array:
+    """now moved toward target by at most rise * h up and fall * h down (None: unlimited)."""
+    lo = -jnp.inf if fall is None else -fall * h
+    hi = jnp.inf if rise is None else rise * h
+    return now + jnp.clip(target - now, lo, hi)
+
+
+def follow(wheels: jax.Array, target: jax.Array, profile: RobotProfile, h: float) -> jax.Array:
+    """The wheel speeds (right, left) one period h after ``wheels``, following their targets
+    through the profile's dynamics (docs/robot-profile.md, "Wheel dynamics"), in this order:
+
+    1. the body's speed limiter, as Gazebo's DiffDrive applies it to the command (gz-math
+       SpeedLimiter): v rises by at most linear_acceleration h and falls by at most
+       linear_deceleration h (signed v: with only a rise limit, braking from forward motion is
+       immediate and so is speeding up backwards), omega changes by at most angular_acceleration h;
+    2. each wheel changes by at most wheel_acceleration h (Gazebo classic's max_wheel_acceleration);
+    3. each wheel's speed w lags its limited target w*: w <- w* + (w - w*) exp(-h / tau), the
+       exact first-order response with tau = wheel_time_constant over a held target.
+    Without any of them the wheels are at their targets."""
+    body = (profile.linear_acceleration, profile.linear_deceleration, profile.angular_acceleration)
+    if any(a is not None for a in body):
+        d = profile.separation
+        now, goal = from_wheels(wheels[0], wheels[1], d), from_wheels(target[0], target[1], d)
+        v = _limited(now[0], goal[0], profile.linear_deceleration, profile.linear_acceleration, h)
+        a = profile.angular_acceleration
+        omega = _limited(now[1], goal[1], a, a, h)
+        target = jnp.stack(to_wheels(jnp.stack([v, omega]), d))
+    if profile.wheel_acceleration is not None:
+        target = _limited(wheels, target, profile.wheel_acceleration, profile.wheel_acceleration, h)
+    if _is_zero(profile.wheel_time_constant):
         return target
-    step = profile.wheel_acceleration * h
-    return wheels + jnp.clip(target - wheels, -step, step)
+    return target + (wheels - target) * jnp.exp(-h / profile.wheel_time_constant)
 
 
 def motion(wheels: jax.Array, profile: RobotProfile) -> jax.Array:
@@ -165,7 +206,7 @@ def works_per_wheel(profile: RobotProfile) -> bool:
         profile.wheel_limit is not None
         or profile.wheel_quantum > 0
         or profile.dead_zone > 0
-        or profile.wheel_acceleration is not None
+        or has_dynamics(profile)
     )
 
 
@@ -188,7 +229,7 @@ def drive(u: jax.Array, wheels: jax.Array, profile: RobotProfile, h: float) -> t
     robot); shapes (2,) or (2, B)."""
     if not works_per_wheel(profile):
         return applied(u, profile), wheels
-    wheels = accelerate(wheels, wheel_commands(u, profile), profile, h)
+    wheels = follow(wheels, wheel_commands(u, profile), profile, h)
     return motion(wheels, profile), wheels
 
 

@@ -22,7 +22,7 @@ from controllers.profiles import (
     load,
     save,
 )
-from controllers.robot import accelerate, applied, motion, published, wheel_commands
+from controllers.robot import applied, follow, motion, published, wheel_commands
 from lyapopt.errors import InputError
 from lyapopt.stoprule import IMMEDIATE
 
@@ -81,8 +81,82 @@ def test_ideal_profile_is_the_box():
 
 def test_acceleration_limits_each_wheel_per_period():
     robot = IDEAL.replace(wheel_acceleration=2.0)
-    out = np.asarray(accelerate(jnp.array([0.0, 0.1]), jnp.array([0.2, 0.1]), robot, 0.01))
+    out = np.asarray(follow(jnp.array([0.0, 0.1]), jnp.array([0.2, 0.1]), robot, 0.01))
     np.testing.assert_allclose(out, [0.02, 0.1])
+
+
+def _driven(robot, u, seconds, h=0.002, wheels=(0.0, 0.0)):
+    """The true (v, omega) of every period of a command u held for ``seconds`` from ``wheels``."""
+    from controllers.robot import drive
+
+    w, out = jnp.asarray(wheels), []
+    for _ in range(int(round(seconds / h))):
+        v, w = drive(jnp.asarray(u), w, robot, h)
+        out.append(np.asarray(v))
+    return np.array(out)
+
+
+def test_a_wheel_lag_is_the_first_order_step_response():
+    """w(t) = w* (1 - exp(-t / tau)) at the end of each period, exactly (a held target)."""
+    tau, h = 0.1, 0.002
+    robot = IDEAL.replace(wheel_time_constant=tau)
+    out = _driven(robot, (0.2, 0.0), 0.5, h)
+    t = h * np.arange(1, len(out) + 1)
+    np.testing.assert_allclose(out[:, 0], 0.2 * (1.0 - np.exp(-t / tau)), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(out[:, 1], 0.0, atol=1e-15)
+
+
+def test_a_body_acceleration_limit_ramps_v_at_the_limit_and_brakes_as_gazebo_does():
+    """The Gazebo DiffDrive's max_linear_acceleration alone: v rises at exactly a until it meets
+    the command; it falls (forward braking, or speeding up backwards) at once, since gz-math's
+    SpeedLimiter leaves the lower bound at -inf; omega is not limited."""
+    robot = IDEAL.replace(linear_acceleration=1.0)
+    out = _driven(robot, (0.2, 1.0), 0.4)
+    t = 0.002 * np.arange(1, len(out) + 1)
+    np.testing.assert_allclose(out[:, 0], np.minimum(1.0 * t, 0.2), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(out[:, 1], 1.0, rtol=1e-12)
+    at_speed = IDEAL.replace(linear_acceleration=1.0)
+    stop = _driven(at_speed, (0.0, 0.0), 0.01, wheels=(0.2, 0.2))
+    np.testing.assert_allclose(stop[0], [0.0, 0.0], atol=1e-15)
+    back = _driven(at_speed, (-0.2, 0.0), 0.01)
+    np.testing.assert_allclose(back[0], [-0.2, 0.0], atol=1e-12)
+    # with a deceleration limit too, braking from 0.2 takes 0.2 / 0.5 = 0.4 s
+    both = IDEAL.replace(linear_acceleration=1.0, linear_deceleration=0.5)
+    slow = _driven(both, (0.0, 0.0), 0.5, wheels=(0.2, 0.2))
+    np.testing.assert_allclose(slow[:, 0], np.maximum(0.2 - 0.5 * 0.002 * np.arange(1, 251), 0.0), atol=1e-12)
+
+
+def test_an_angular_acceleration_limit_ramps_omega_both_ways():
+    robot = IDEAL.replace(angular_acceleration=10.0)
+    out = _driven(robot, (0.0, 2.0), 0.3)
+    t = 0.002 * np.arange(1, len(out) + 1)
+    np.testing.assert_allclose(out[:, 1], np.minimum(10.0 * t, 2.0), rtol=1e-12, atol=1e-12)
+    down = _driven(robot, (0.0, -2.0), 0.1, wheels=(0.16, -0.16))  # omega 2 rad/s
+    np.testing.assert_allclose(down[:, 1], 2.0 - 10.0 * 0.002 * np.arange(1, 51), atol=1e-12)
+
+
+def test_profiles_without_the_dynamics_fields_load_as_instant_wheels():
+    """A profile file written before the dynamics fields (V files, trial logs) has none of them."""
+    from controllers.profiles import ADDED_FIELDS, from_json
+
+    old = {k: v for k, v in BURGER.to_json().items() if k not in ADDED_FIELDS}
+    assert from_json(old) == BURGER
+    gazebo = BURGER.replace(linear_acceleration=1.0, wheel_time_constant=0.05)
+    assert from_json(gazebo.to_json()) == gazebo
+
+
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("linear_acceleration", 0.0, r"'linear_acceleration' must be in \(0, 10000\]"),
+        ("linear_deceleration", -1.0, r"'linear_deceleration' must be in \(0, 10000\]"),
+        ("angular_acceleration", math.inf, r"'angular_acceleration' must be in \(0, 100000\]"),
+        ("wheel_time_constant", -0.1, r"'wheel_time_constant' must be in \[0, 10\]"),
+    ],
+)
+def test_bad_dynamics_fields_are_refused_by_name(field, value, message):
+    with pytest.raises(InputError, match=message):
+        BURGER.replace(**{field: value})
 
 
 def test_scales_multiply_the_motion():

@@ -23,7 +23,7 @@ KEYS = ("rms_error_m", "max_error_m", "baseline_rms_error_m", "duration_s", "com
 
 
 def add_parser(sub) -> None:
-    from controllers.identify import FIELDS
+    from controllers.identify import DYNAMICS, FIELDS
 
     p = sub.add_parser(
         "identify",
@@ -34,7 +34,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument("recording", help="trial CSV of lyapopt-tb3, a rosbag2 folder, or a .mcap / .db3 file")
     add_topic_options(p)
-    p.add_argument("--fit", default=",".join(FIELDS), help=f"fields to fit, comma-separated (default {','.join(FIELDS)})")
+    p.add_argument("--fit", default=",".join(FIELDS), help=f"fields to fit, comma-separated (default {','.join(FIELDS)}; the wheel dynamics {','.join(DYNAMICS)} when named)")
     p.add_argument("--window", default="1.5", help="s, length of the re-anchored windows (default 1.5)")
     p.add_argument("--step", default="0.004", help="s, replay step (default 0.004)")
     p.add_argument("--heading-weight", default="0.1", help="m/rad, weight of the heading residual (default 0.1)")

@@ -1,0 +1,154 @@
+"""Wheels that take time: what each dynamic structure of the robot profile (docs/robot-profile.md,
+"Wheel dynamics") does to the shipped controller, and which structure identify picks from a
+recording of each.
+
+1. Closed loop: ``examples/tuned.json`` as it deploys (its own burger profile saturates and
+   predicts, with instant wheels) from the 32 ring starts on the Burger with each structure:
+   per-wheel acceleration 1 m/s^2 (Gazebo classic's ``max_wheel_acceleration``), the body's v
+   rising at most 1 m/s^2 with braking immediate (the Gazebo DiffDrive of the TurtleBot3 model,
+   ``max_linear_acceleration`` 1.0, gz-math's SpeedLimiter leaving the lower bound at -inf), the
+   same limit both ways, and a first-order wheel lag of 0.1 s. Without noise (one run decides)
+   and in the field (10 ms latency, 1 mm noise, 20 Hz poses; mean and spread over seeds 0..3).
+   Ratio: median of t_conv / the rotate-drive-rotate time at the profile's limits, per start.
+2. Identification: an open-loop drive of 30 s (straight runs at and beyond the wheel limit,
+   reversals, turns in place, arcs; commands at 20 Hz), replayed through each structure as the
+   truth (poses at 30 Hz, 1 mm noise), fitted by ``controllers.identify`` with the latency, the
+   scales and each structure's own fields in turn; the whole-run rms error of each fit.
+
+    python benchmarks/wheel_dynamics.py [--quick]
+
+The last line is one JSON object {"closed_loop": {...}, "identification": {...}}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+SEEDS = (0, 1, 2, 3)
+
+
+def plants():
+    from controllers.profiles import BURGER
+
+    return {
+        "instant": BURGER,
+        "wheel_acceleration 1": BURGER.replace(name="burger+wheel_acceleration", wheel_acceleration=1.0),
+        "gazebo linear_acceleration 1": BURGER.replace(name="burger+linear_acceleration", linear_acceleration=1.0),
+        "linear 1 both ways": BURGER.replace(
+            name="burger+linear_acceleration+deceleration", linear_acceleration=1.0, linear_deceleration=1.0
+        ),
+        "wheel lag 0.1 s": BURGER.replace(name="burger+wheel_time_constant", wheel_time_constant=0.1),
+    }
+
+
+def closed_loop(quick: bool) -> dict:
+    from controllers import simulate
+    from controllers.laws import controller_gains
+    from controllers.reference import reference_times
+    from controllers.simulator import controller_settings
+    from controllers.starts import ring32
+    from controllers.tune.objective import field_robot
+    from lyapopt import vfile
+
+    vf = vfile.load("examples/tuned.json")
+    c = vf.controller
+    starts = ring32()
+    n = len(starts)
+    kw = dict(
+        V=vf.family.V,
+        v_params={k: np.repeat(np.asarray(v)[None], n, axis=0) for k, v in vf.params.items()},
+        gains=controller_gains(c),
+    )
+    reference = reference_times(starts, plants()["instant"])["rotate_drive_rotate"]
+    out = {}
+    for name, robot in plants().items():
+        row = {}
+        for where, plant, seeds in (("no noise", robot, (0,)), ("field", field_robot(robot), SEEDS[: 2 if quick else 4])):
+            per_seed = []
+            for seed in seeds:
+                m, _ = simulate(controller_settings(c, plant, 60.0), starts, seed=seed, **kw)
+                t = np.asarray(m.t_conv)
+                per_seed.append((int(np.isfinite(t).sum()), float(np.median(t)), float(np.max(t)), float(np.median(t / reference))))
+            a = np.array(per_seed)
+            row[where] = {
+                "converged": float(a[:, 0].mean()),
+                "median_t_conv": float(a[:, 1].mean()),
+                "worst_t_conv": float(a[:, 2].mean()),
+                "median_ratio": float(a[:, 3].mean()),
+                "spread_median": float(a[:, 1].std(ddof=1)) if len(a) > 1 else 0.0,
+                "spread_worst": float(a[:, 2].std(ddof=1)) if len(a) > 1 else 0.0,
+                "seeds": len(seeds),
+            }
+            print(f"{name:30s} {where:8s} {row[where]['converged']:.0f}/32 median {row[where]['median_t_conv']:.3f} s "
+                  f"worst {row[where]['worst_t_conv']:.3f} s ratio {row[where]['median_ratio']:.2f}", flush=True)  # fmt: skip
+        out[name] = row
+    return out
+
+
+def identification_drive(seconds: float = 30.0, rate: float = 20.0) -> tuple[np.ndarray, np.ndarray]:
+    """(t_cmd ns, u (M, 2)): segments of 1.5 s of straight runs, reversals, turns and arcs."""
+    segments = [
+        (0.1, 0.0), (0.22, 0.0), (0.0, 0.0), (-0.15, 0.0), (0.0, 2.0), (0.0, -2.84), (0.15, 1.0),
+        (0.22, -1.5), (-0.1, 0.5), (0.0, 0.0), (0.2, 0.0), (-0.2, 0.0), (0.05, 2.5), (0.0, 0.0),
+        (0.12, -0.8), (0.22, 2.84), (0.0, 1.0), (-0.22, -1.0), (0.1, 0.0), (0.0, 0.0),
+    ]  # fmt: skip
+    per = int(seconds * rate / len(segments))
+    u = np.repeat(np.array(segments, float), per, axis=0)
+    t = (1e9 / rate * np.arange(len(u))).astype(np.int64) + 10**9
+    return t, u
+
+
+def identification(quick: bool) -> dict:
+    from controllers.identify import identify, replay_recording
+    from controllers.profiles import BURGER
+    from controllers.recordings import Recording
+
+    t_cmd, u = identification_drive(20.0 if quick else 30.0)
+    t_pose = np.arange(5 * 10**8, int(t_cmd[-1]) + 10**9, int(1e9 / 30)).astype(np.int64)
+    structures = {
+        "wheel_acceleration": ("wheel_acceleration",),
+        "linear_acceleration": ("linear_acceleration",),
+        "linear_acceleration+deceleration": ("linear_acceleration", "linear_deceleration"),
+        "wheel_time_constant": ("wheel_time_constant",),
+    }
+    truths = {k: v for k, v in plants().items() if k != "instant"}
+    rng = np.random.default_rng(0)
+    out = {}
+    for truth_name, truth in truths.items():
+        pose = replay_recording(truth, t_cmd, u, t_pose, (0.0, 0.0, 0.0))
+        pose = pose + rng.normal(0.0, 0.001, pose.shape) * np.array([1.0, 1.0, 0.0])
+        rec = Recording("synthetic", "/odom", t_pose, pose, "/cmd_vel", t_cmd, u)
+        row = {}
+        for s_name, fields in structures.items():
+            t0 = time.perf_counter()
+            fit = identify(rec, BURGER, ("command_latency", "linear_scale", "angular_scale", *fields))
+            row[s_name] = {
+                "whole_rms_error_m": fit.report["whole_rms_error_m"],
+                "window_rms_error_m": fit.report["rms_error_m"],
+                "fitted": {k: fit.values[k] for k in fields},
+                "seconds": round(time.perf_counter() - t0, 1),
+            }
+        best = min(row, key=lambda k: row[k]["window_rms_error_m"])
+        out[truth_name] = {"fits": row, "best": best}
+        print(f"truth {truth_name:30s} best {best:34s} "
+              + ", ".join(f"{k} {v['window_rms_error_m'] * 1e3:.2f} mm" for k, v in row.items()), flush=True)  # fmt: skip
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="2 field seeds, a 20 s drive")
+    args = ap.parse_args()
+    import lyapopt
+
+    lyapopt.configure()
+    doc = {"closed_loop": closed_loop(args.quick), "identification": identification(args.quick)}
+    print(json.dumps(doc))
+
+
+if __name__ == "__main__":
+    main()
