@@ -10,7 +10,8 @@ simulator's plant and the real robot are separate (``controllers.simulator``).
 One update at time t with the pose z received (``fresh``: a new pose since the last update):
 
     w      = the believed wheel speeds: the last update's moved toward its command by at most
-             a h, h the controller period (one period per update, as the timer keeps time)
+             a h, h the controller period (one period per update, as the timer keeps time), or
+             through the wheel dynamics of the controller's profile where it has them
                                                              (controllers.stopping.believed_wheels)
     x      = z, or with estimator_gain the estimate corrected by a fresh z and carried ahead
              through the commands on their way                       (controllers.estimator)
@@ -55,7 +56,7 @@ from .laws import (
     oscillation_amplitudes,
 )
 from .profiles import BURGER, RobotProfile
-from .robot import published, time_scale
+from .robot import has_dynamics, published, time_scale
 from .stopping import believed_motion, believed_wheels, braking_command, stop_and_approach
 
 
@@ -377,7 +378,8 @@ def update(
         u_law = oscillating_input(a, tau, params.gains)
     else:
         u_law = ctrl.law.command(params, x, tau)
-    hit, approach = stop_and_approach(x, u_law, believed, fresh, stop, ctrl.tol_position, ctrl.tol_heading, sep)
+    lag = ctrl.profile.wheel_time_constant  # the wheels of the controller's profile run on by lag (v, omega)
+    hit, approach = stop_and_approach(x, u_law, believed, fresh, stop, ctrl.tol_position, ctrl.tol_heading, sep, lag)
     done = state.done | hit
     u_raw = jnp.where(done, 0.0, u_law)
     # the law's time runs 1 / s as fast while its command exceeds the limits by s: the robot follows
@@ -385,7 +387,10 @@ def update(
     scale = jnp.maximum(time_scale(u_raw, prof), approach) if scaled else approach
     u = published(u_raw / scale, prof)
     if not stop.immediate:  # stopped: the braking ramp down from the believed motion
-        u = jnp.where(done, braking_command(believed, stop, sep, h), u)
+        ramp = believed
+        if has_dynamics(prof):  # lagging wheels trail the ramp: it runs on from its own last command
+            ramp = jnp.where(state.done, state.u, believed)
+        u = jnp.where(done, braking_command(ramp, stop, sep, h), u)
     new = state._replace(
         a=a,
         amplitudes=amplitudes,
@@ -395,7 +400,7 @@ def update(
         t_prev=jnp.asarray(t, state.t_prev.dtype),
         scale=scale.astype(state.scale.dtype) if scaled else state.scale,
         heading=heading.astype(state.heading.dtype),
-        wheels=believed_wheels(state.wheels, u, stop, sep, h),
+        wheels=believed_wheels(state.wheels, u, stop, ctrl.profile, h),
         u=u,
     )
     if ctrl.estimator_gain is not None:

@@ -10,7 +10,9 @@ With a deceleration a, at every update with the pose x the law uses:
               sqrt(2 a D) + floor, D = |x1, x2| + (d/2) |x3| the wheel travel left to the goal
               pose: the robot arrives at a speed it can stop from
     believed  the wheel speeds w of a robot whose wheels follow the published commands at a
-              (the slowest the rule allows for): w' = w + clip(wheels(u) - w, -a h, a h)
+              (the slowest the rule allows for): w' = w + clip(wheels(u) - w, -a h, a h); where
+              the controller's profile has wheel dynamics, through them instead
+              (controllers.robot.follow)
     stop      at a fresh pose (between poses the estimate drifts by what the profile does not
               model), when the resting poses from x with the believed motion, braking at a,
               without and with the latency allowance, are within the tolerance shrunk by the margins
@@ -18,7 +20,9 @@ With a deceleration a, at every update with the pose x the law uses:
               along itself so that the faster wheel is a h slower, until zero; zero for good after
 
 A wheel that can follow a command at a or faster follows the ramp, so the resting pose does not
-depend on how fast the wheels really are. Without a deceleration (``IMMEDIATE``) the rule is the
+depend on how fast the wheels really are. A wheel that lags its command with the time constant
+tau runs on by tau times its speed whatever the ramp (the integral of a first-order lag's output
+is the input's plus tau times the initial speed): the resting pose adds the arc tau (v, omega). Without a deceleration (``IMMEDIATE``) the rule is the
 published one: u = 0 as soon as x is within the tolerance.
 """
 
@@ -30,7 +34,8 @@ import jax.numpy as jnp
 from lyapopt.stoprule import StopRule, stop_rule_from_json
 
 from .laws import nearest_turn, reached
-from .robot import from_wheels, to_wheels, unicycle_step, wheel_speed
+from .profiles import RobotProfile
+from .robot import follow, from_wheels, has_dynamics, to_wheels, unicycle_step, wheel_speed
 
 
 def approach_scale(u: jax.Array, x: jax.Array, rule: StopRule, separation: float) -> jax.Array:
@@ -44,10 +49,13 @@ def approach_scale(u: jax.Array, x: jax.Array, rule: StopRule, separation: float
     return jnp.maximum(wheel_speed(u, separation) / limit, 1.0)
 
 
-def believed_wheels(wheels: jax.Array, u: jax.Array, rule: StopRule, separation: float, h: float) -> jax.Array:
+def believed_wheels(wheels: jax.Array, u: jax.Array, rule: StopRule, profile: RobotProfile, h: float) -> jax.Array:
     """The believed wheel speeds (right, left) one period h after ``wheels`` under the published
-    command u, each moving toward u's by at most a h (u's own without a deceleration)."""
-    target = jnp.stack(to_wheels(u, separation))
+    command u: through the wheel dynamics of ``profile`` (the controller's) where it has them,
+    else each moving toward u's by at most a h (u's own without a deceleration)."""
+    target = jnp.stack(to_wheels(u, profile.separation))
+    if has_dynamics(profile):
+        return follow(wheels, target, profile, h)
     if rule.deceleration is None:
         return target
     step = rule.deceleration * h
@@ -67,14 +75,17 @@ def braking_distance(u: jax.Array, rule: StopRule, separation: float) -> jax.Arr
     return u * (0.5 * wheel_speed(u, separation) / rule.deceleration)
 
 
-def resting_pose(x: jax.Array, u: jax.Array, rule: StopRule, separation: float, latency: float = 0.0) -> jax.Array:
+def resting_pose(
+    x: jax.Array, u: jax.Array, rule: StopRule, separation: float, latency: float = 0.0, lag: float = 0.0
+) -> jax.Array:
     """Where the robot at x moving with u comes to rest if it runs on with u for ``latency`` s
-    and then follows the braking ramp (an arc of constant curvature); x (3,) or (3, B)."""
+    and then follows the braking ramp with wheels that lag it by the time constant ``lag`` (an
+    arc of constant curvature: the ramp's, plus lag (v, omega)); x (3,) or (3, B)."""
     if latency > 0:
         x = unicycle_step(x, u, latency)
     if rule.deceleration is None:
         return x
-    return unicycle_step(x, braking_distance(u, rule, separation), 1.0)
+    return unicycle_step(x, braking_distance(u, rule, separation) + lag * u, 1.0)
 
 
 def stop_due(
@@ -85,16 +96,18 @@ def stop_due(
     tol_position: float,
     tol_heading: float,
     separation: float,
+    lag: float = 0.0,
 ) -> jax.Array:
     """Whether the controller stops at this update: with a deceleration, at a fresh pose, when the
-    resting poses from x with the believed motion u, without and with the rule's latency, are
-    within the shrunk tolerance; without one, when x is within the tolerance."""
+    resting poses from x with the believed motion u (wheels lagging by ``lag`` s), without and
+    with the rule's latency, are within the shrunk tolerance; without one, when x is within the
+    tolerance."""
     if rule.immediate:
         return reached(x, tol_position, tol_heading)
     tol_p, tol_h = tol_position - rule.margin, tol_heading - rule.heading_margin
-    inside = reached(resting_pose(x, u, rule, separation), tol_p, tol_h)
+    inside = reached(resting_pose(x, u, rule, separation, lag=lag), tol_p, tol_h)
     if rule.latency > 0:
-        inside = inside & reached(resting_pose(x, u, rule, separation, rule.latency), tol_p, tol_h)
+        inside = inside & reached(resting_pose(x, u, rule, separation, rule.latency, lag), tol_p, tol_h)
     return inside & fresh
 
 
@@ -107,6 +120,7 @@ def stop_and_approach(
     tol_position: float,
     tol_heading: float,
     separation: float,
+    lag: float = 0.0,
 ) -> tuple[jax.Array, jax.Array]:
     """(``stop_due(x, u, fresh, ...)``, ``approach_scale(u_law, x, ...)``) of one update, the law's
     command u_law and the believed motion u, evaluated only where some run (of a batch) is near
@@ -115,7 +129,7 @@ def stop_and_approach(
     (w(u_law) - floor)^2 / (2 a) of the goal), so the far runs cost no trigonometry."""
     if rule.immediate:
         return reached(x, tol_position, tol_heading), approach_scale(u_law, x, rule, separation)
-    to_go = jnp.abs(braking_distance(u, rule, separation)[0]) + jnp.abs(u[0]) * rule.latency
+    to_go = jnp.abs(braking_distance(u, rule, separation)[0]) + jnp.abs(u[0]) * (rule.latency + lag)
     reach = tol_position - rule.margin + to_go
     zone = jnp.maximum(wheel_speed(u_law, separation) - rule.floor, 0.0) ** 2 / (2.0 * rule.deceleration)
     r2 = x[0] ** 2 + x[1] ** 2
@@ -123,7 +137,7 @@ def stop_and_approach(
 
     def exact(_):
         return (
-            stop_due(x, u, fresh, rule, tol_position, tol_heading, separation),
+            stop_due(x, u, fresh, rule, tol_position, tol_heading, separation, lag),
             approach_scale(u_law, x, rule, separation),
         )
 

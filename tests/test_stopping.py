@@ -156,6 +156,46 @@ def test_the_braking_ramp_slows_the_faster_wheel_by_a_h_and_rests_where_predicte
     assert abs(float(x[2]) - predicted[2]) <= 2 * travel / D
 
 
+@settings(max_examples=25, deadline=None)
+@given(speed, turn, st.floats(0.02, 0.2))
+def test_wheels_that_lag_the_ramp_rest_tau_v_further_as_predicted(v, w, tau):
+    """A robot whose wheels lag their command with the time constant tau (at the command's speed
+    to begin with), driven by the braking ramp from u at a: it rests at the ramp's pose plus the
+    arc tau (v, omega), as ``resting_pose(..., lag=tau)`` says, to the ramp's discretisation and
+    the lag's tail (exp(-T / tau) of it, T the simulated run-on)."""
+    rule, h = StopRule(deceleration=1.0), 0.002
+    robot = IDEAL.replace(wheel_time_constant=tau)
+    u = jnp.array([v, w])
+    predicted = np.asarray(resting_pose(jnp.zeros(3), u, rule, D, lag=tau))
+    wheels, x, cmd = jnp.stack([v + 0.5 * D * w, v - 0.5 * D * w]), jnp.zeros(3), u
+    for _ in range(int(math.ceil(float(wheel_speed(u, D)) / (rule.deceleration * h))) + int(20 * tau / h)):
+        cmd = braking_command(cmd, rule, D, h)
+        motion, wheels = drive(cmd, wheels, robot, h)
+        x = unicycle_step(x, motion, h)
+    travel = float(wheel_speed(u, D)) * (h + tau * math.exp(-20)) + 1e-12
+    np.testing.assert_allclose(np.asarray(x)[:2], predicted[:2], rtol=0, atol=2 * travel)
+    assert abs(float(x[2]) - predicted[2]) <= 4 * travel / D
+
+
+def test_a_controller_that_knows_its_wheels_lag_stops_inside():
+    """The shipped controller on wheels that lag by 0.1 s: with its instant burger profile it
+    stops 8 mm out (the wheels run on by 0.1 s of speed); predicting through the lag (the
+    profile's wheel_time_constant: believed wheels, run-on, the ramp from its own last command)
+    every run ends inside (benchmarks/wheel_dynamics.py: 0/32 -> 32/32 on the ring)."""
+    vf = vfile.load(str(ROOT / "examples" / "tuned.json"))
+    c = vf.controller
+    starts = np.array([[0.5, 0.3, 0.0], [-0.4, 0.2, 1.0], [0.1, -0.6, -2.0]])
+    kw = dict(V=vf.family.V, v_params={k: np.repeat(np.asarray(a)[None], 3, axis=0) for k, a in vf.params.items()},
+              gains=controller_gains(c))  # fmt: skip
+    plant = BURGER.replace(name="burger+lag", wheel_time_constant=0.1)
+    instant, _ = simulate(controller_settings(c, plant, 20.0), starts, **kw)
+    knows, _ = simulate(controller_settings(c, plant, 20.0, controller_profile=plant), starts, **kw)
+    assert np.all(np.isfinite(np.asarray(instant.t_stop)))  # it stopped ...
+    assert not np.all(np.isfinite(np.asarray(instant.t_conv)))  # ... but not inside, every time
+    assert np.all(np.isfinite(np.asarray(knows.t_conv)))
+    assert np.all(np.asarray(knows.final_error) <= c["tol_position"])
+
+
 @given(st.floats(0.0, 0.3), st.floats(-math.pi, math.pi), st.floats(0.1, 5.0))
 def test_braking_distance_of_a_straight_run_is_v_abs_v_over_2a(v, heading, a):
     rule = StopRule(deceleration=a)
