@@ -51,6 +51,14 @@ def add_parser(sub) -> None:
     add_heading_margin_option(p, "the V file's, else never")
     add_estimator_option(p, "the V file's, else none")
     add_robot_options(p, default_text="the V file's profile, else burger")
+    p.add_argument(
+        "--plant",
+        choices=("kinematic", "mujoco"),
+        default="kinematic",
+        help="the robot the controller runs on: the kinematic model of the profile (default) or the "
+        "MuJoCo physics model of the Burger behind the profile's firmware path (docs/physics-plant.md; "
+        "the gradient law only)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--plot", help="PNG with path, states and inputs per mode")
     p.add_argument("--csv", help="CSV with one row per logged time step (every 10 ms)")
@@ -113,6 +121,55 @@ def _checked_options(args: argparse.Namespace, ctrl, modes) -> tuple[str, float,
     return saturation, margin, estimator_gain
 
 
+def _check_physics_plant(args: argparse.Namespace, robot) -> None:
+    """The combinations the MuJoCo plant runs: the gradient law, poses every update with no
+    latency, and no kinematic wheel model (the physics has its own); one line naming the flag."""
+    if args.plant != "mujoco":
+        return
+    if args.controller != "gradient":
+        raise CLIError(f"--plant mujoco: runs the gradient law (a preset or --V), not --controller {args.controller}")
+    unsupported = (
+        ("--pose-rate-hz", robot.pose.rate_hz is not None, "poses arrive at every update"),
+        ("--pose-latency", robot.pose.latency > 0, "poses have no latency"),
+        ("--wheel-acceleration", robot.wheel_acceleration is not None, "the servo model sets the wheels' dynamics"),
+        ("--linear-acceleration", robot.linear_acceleration is not None, "the servo model sets the wheels' dynamics"),
+        ("--linear-deceleration", robot.linear_deceleration is not None, "the servo model sets the wheels' dynamics"),
+        ("--angular-acceleration", robot.angular_acceleration is not None, "the servo model sets the wheels' dynamics"),
+        ("--wheel-time-constant", robot.wheel_time_constant > 0, "the servo model sets the wheels' dynamics"),
+        ("--linear-scale", robot.linear_scale != 1.0, "the physics sets the motion"),
+        ("--angular-scale", robot.angular_scale != 1.0, "the physics sets the motion"),
+    )
+    for flag, bad, why in unsupported:
+        if bad:
+            raise CLIError(f"--plant mujoco: {flag} is not supported ({why}); use --plant kinematic")
+
+
+def _physics_run(settings, family, params, gains, x0, robot, seed: int):
+    """One run on the MuJoCo Burger (controllers.physics): its metrics (the simulator's names) and
+    its logged (t, x, u_raw, u), u the base's measured motion."""
+    from controllers import physics
+    from controllers.controller import LawParams
+    from controllers.estimator import latency_updates
+    from controllers.settings import controller_of
+
+    controller = controller_of(settings, family.V)
+    one = LawParams({k: np.asarray(v, np.float64) for k, v in params.items()}, gains)
+    metrics, traj = physics.simulate_physics(
+        controller,
+        physics.batched(one, 1),
+        np.array([x0]),
+        settings.horizon,
+        robot,
+        seed=seed,
+        log=True,
+        command_delay=latency_updates(robot.command_latency, settings.dt_ctrl),
+        pose_noise=robot.pose.noise,
+        heading_noise=robot.pose.heading_noise,
+    )
+    m = {k: float(v[0]) for k, v in metrics.items() if k != "stopped"}
+    return m, (traj["t"][0], traj["x"][0], traj["u_raw"][0], traj["motion"][0])
+
+
 def _write_csv(path: str, logs: list) -> None:
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
@@ -136,6 +193,7 @@ def run(args: argparse.Namespace) -> int:
     family, params, gains, modes, dt, (tol_p, tol_h), ctrl, x0, preset = _law_of(args)
     robot = robot_from_args(args, controller_profile(ctrl))
     saturation, margin, estimator_gain = _checked_options(args, ctrl, modes)
+    _check_physics_plant(args, robot)
     horizon = parse_float(args.T, "--T")
     rows, runs, logs = [], [], []
     for mode in modes:
@@ -157,20 +215,25 @@ def run(args: argparse.Namespace) -> int:
             )
         except ValueError as exc:
             raise CLIError(str(exc)) from None
-        metrics, traj = simulate(
-            settings,
-            np.array([x0]),
-            V=family.V,
-            v_params={k: np.asarray(v)[None] for k, v in params.items()},
-            gains=gains,
-            seed=args.seed,
-        )
-        m = {k: float(np.asarray(v)[0]) for k, v in metrics._asdict().items()}
+        if args.plant == "mujoco":
+            m, traj = _physics_run(settings, family, params, gains, x0, robot, args.seed)
+        else:
+            metrics, traj = simulate(
+                settings,
+                np.array([x0]),
+                V=family.V,
+                v_params={k: np.asarray(v)[None] for k, v in params.items()},
+                gains=gains,
+                seed=args.seed,
+            )
+            m = {k: float(np.asarray(v)[0]) for k, v in metrics._asdict().items()}
+            traj = tuple(np.asarray(a)[0] for a in traj)
         t_ref = float(reference_times(np.array([x0]), robot)["rotate_drive_rotate"][0])
         m["t_reference"], m["ratio"] = t_ref, float(ratios(m["t_conv"], t_ref))
         name = preset.name if not args.vfile else args.vfile
-        rows.append({"preset": name, "mode": mode, "controller": args.controller, "robot": robot.name, **m})
-        t, x, u_raw, u = (np.asarray(a)[0] for a in traj)
+        robot_name = robot.name if args.plant == "kinematic" else f"mujoco:{robot.name}"
+        rows.append({"preset": name, "mode": mode, "controller": args.controller, "robot": robot_name, **m})
+        t, x, u_raw, u = traj
         label = f"{args.controller}, {mode}" if mode != "-" else args.controller
         runs.append({"label": label, "t": t, "x": x, "u": u, "t_conv": m["t_conv"]})
         logs.append((mode, t, x, u_raw, u))

@@ -1,0 +1,594 @@
+"""A MuJoCo physics plant of the TurtleBot3 Burger: a separate check of the kinematic robot model
+(docs/physics-plant.md). The closed loop is the simulator's own controller update
+(``controllers.controller.update``, jitted once for the batch, batch last); between two updates B
+MuJoCo ``MjData`` copies (one per run) are stepped through the controller period, each a rigid
+Burger rolling on a floor under gravity, its wheels driven by a model of the XL430-W250 velocity
+loop behind the firmware's wheel commands (``controllers.robot.wheel_commands``, docs/robot.md).
+
+The model, every number with its source (docs/physics-plant.md):
+
+* bodies, masses, inertias and geometry: ROBOTIS-GIT/turtlebot3 (commit da785b7, 2025-12-15),
+  ``turtlebot3_description/urdf/turtlebot3_burger.urdf`` (the former
+  ``turtlebot3_burger.urdf.xacro``, same values at commit 6594c09). base_link 0.82573504 kg,
+  inertia (ixx, iyy, izz, ixy, ixz, iyz) = (2.2124416e-3, 2.1193702e-3, 2.0064271e-3,
+  -1.2294101e-5, 3.4938785e-5, -5.0120904e-6) kg m^2 at base_link's origin, 0.010 m above the
+  floor (base_joint); collision box 0.140 x 0.140 x 0.143 m at (-0.032, 0, 0.070). Wheels
+  (wheel_left/right_joint at (0, +-0.080, 0.023), rpy (-1.57, 0, 0), axis z): 0.028498940 kg,
+  (1.1175580e-5, 1.1192413e-5, 2.0712558e-5, -4.2369783e-11, -5.9381719e-9, -1.4400107e-11)
+  kg m^2, cylinder radius 0.033 m, length 0.018 m. Caster (caster_back_joint at (-0.081, 0,
+  -0.004)): 0.005 kg, 0.001 kg m^2 on each axis; box 0.030 x 0.009 x 0.020 m. LDS
+  (scan_joint at (-0.032, 0, 0.172)): 0.114 kg, 0.001 kg m^2 on each axis, cylinder radius
+  0.055 m, length 0.0315 m at (0.015, 0, -0.0065).
+* the servo: ROBOTIS e-Manual, XL430-W250-T specifications
+  (https://emanual.robotis.com/docs/en/dxl/x/xl430-w250/#specifications): stall torque 1.4 N m
+  at 11.1 V (1.3 A) and 1.5 N m at 12.0 V (1.4 A); no-load speed 57 rev/min at 11.1 V and
+  61 rev/min at 12.0 V; velocity control by PI (control table: Velocity P Gain 100, I Gain 1000).
+
+The body frame of the base is the axle centre (base_link's x, y; the wheels' height); the pose the
+controller receives is its (x, y) and the yaw of its quaternion, unwrapped from update to update.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from lyapopt import require_x64
+from lyapopt.errors import InputError
+from lyapopt.validate import number_in
+
+from .controller import Controller, LawParams, init, update
+from .laws import controller_gains, reached
+from .profiles import BURGER, RobotProfile
+from .robot import wheel_commands
+from .settings import block_for, controller_of, controller_settings
+
+# --- the Burger (turtlebot3_burger.urdf, see the module docstring) --------------------------------
+WHEEL_RADIUS = 0.033  # m, wheel collision cylinder radius
+WHEEL_SEPARATION = 0.160  # m, 2 x 0.080 (wheel joints' y)
+WHEEL_WIDTH = 0.018  # m, wheel collision cylinder length
+AXLE_ABOVE_BASE_LINK = 0.023  # m, the wheel joints' z in base_link
+BASE_MASS = 0.82573504  # kg
+BASE_INERTIA = (2.2124416e-03, 2.1193702e-03, 2.0064271e-03, -1.2294101e-05, 3.4938785e-05, -5.0120904e-06)
+WHEEL_MASS = 2.8498940e-02  # kg
+WHEEL_INERTIA = (1.1175580e-05, 1.1192413e-05, 2.0712558e-05, -4.2369783e-11, -5.9381719e-09, -1.4400107e-11)
+CASTER_MASS = 0.005  # kg (inertia 0.001 kg m^2 per axis, as the URDF has it)
+LIDAR_MASS = 0.114  # kg (inertia 0.001 kg m^2 per axis)
+TOTAL_MASS = BASE_MASS + 2 * WHEEL_MASS + CASTER_MASS + LIDAR_MASS  # 1.0017 kg
+
+# --- the contact model (docs/physics-plant.md, "Contacts": assumptions, not from the URDF) ---------
+TIRE_FRICTION = 1.0  # sliding friction of tyre on floor (MuJoCo's default; rubber on a hard floor)
+CONTACT_SOLREF = "0.005 1"  # s, critically damped (stiffer contacts made the body chatter on its tyres)
+CONTACT_SOLIMP = "0.9 0.95 0.001"  # MuJoCo's default impedance
+NOSLIP_ITERATIONS = 3  # removes the soft friction cone's creep (docs/physics-plant.md)
+MAX_TIMESTEP = 1e-3  # s: solref's 5 ms time constant wants at least two steps, the servo loop more
+SETTLE_TIME = 0.5  # s the model rests on the floor before it is placed at a start
+REST_SPEED = (1e-6, 1e-5)  # m/s, rad/s: below both, with every run stopped, the loop ends early
+MOVING_SPEED = (1e-4, 1e-3)  # m/s, rad/s: a period with more counts as motion (t_rest)
+
+RPM = 2.0 * math.pi / 60.0  # rad/s per rev/min
+
+
+@dataclass(frozen=True)
+class Servo:
+    """The XL430-W250 in velocity mode at one supply voltage (e-Manual, module docstring): its
+    stall torque limits the torque, its no-load speed the speed target. The velocity loop is a
+    PI loop: P = stall torque / no-load speed, the motor's own torque-speed slope (a speed error
+    of the whole no-load speed calls for the stall torque, full PWM), and I for a critically
+    damped wheel under the robot's inertia and the geared rotor's (docs/physics-plant.md, "The
+    servo"). ROBOTIS publishes no rotor inertia: it is the ``mechanical_time_constant`` (assumed,
+    typical of small cored DC motors) times the motor's torque-speed slope."""
+
+    voltage: float  # V
+    stall_torque: float  # N m
+    no_load_speed: float  # rad/s at the wheel
+    mechanical_time_constant: float = 0.01  # s, assumed (not published)
+
+    @property
+    def armature(self) -> float:
+        """kg m^2, the rotor's inertia seen at the wheel: tau_m x stall torque / no-load speed."""
+        return self.mechanical_time_constant * self.p_gain
+
+    @property
+    def p_gain(self) -> float:
+        """N m s / rad: torque per wheel-speed error."""
+        return self.stall_torque / self.no_load_speed
+
+    @property
+    def i_gain(self) -> float:
+        """N m / rad: torque per wheel-angle error, critical damping P^2 / (4 J) with J the
+        armature, the wheel's axial inertia and its half of the robot's mass at the wheel radius."""
+        return self.p_gain**2 / (4.0 * self.inertia)
+
+    @property
+    def inertia(self) -> float:
+        """kg m^2 the servo drives in straight motion: armature plus ``wheel_load_inertia``."""
+        return self.armature + wheel_load_inertia()
+
+    @property
+    def time_constant(self) -> float:
+        """s, of the critically damped double pole 2 J / P of the loaded wheel."""
+        return 2.0 * self.inertia / self.p_gain
+
+
+XL430_12V = Servo(voltage=12.0, stall_torque=1.5, no_load_speed=61 * RPM)
+XL430_11V1 = Servo(voltage=11.1, stall_torque=1.4, no_load_speed=57 * RPM)
+SERVOS: dict[str, Servo] = {"12.0": XL430_12V, "11.1": XL430_11V1}
+
+
+def wheel_load_inertia() -> float:
+    """kg m^2: a wheel's axial inertia plus half the robot's mass at the wheel radius (straight
+    motion), the inertia the servo drives."""
+    return WHEEL_INERTIA[2] + 0.5 * TOTAL_MASS * WHEEL_RADIUS**2
+
+
+def _fullinertia(i: tuple[float, ...]) -> str:
+    return " ".join(f"{v:.10g}" for v in i)
+
+
+def burger_mjcf(servo: Servo = XL430_12V, timestep: float = 5e-4) -> str:
+    """The Burger in MJCF (module docstring; frames of the URDF, moved to the axle centre: base_link
+    is 0.023 m below it). Actuators per wheel: a velocity (P) and an integrated-velocity (I)
+    servo on the same joint, their sum limited to the stall torque (``actuatorfrcrange``)."""
+    z = -AXLE_ABOVE_BASE_LINK  # base_link's origin in the base frame
+    torque = servo.stall_torque
+    wheel_geom = (
+        f'<geom name="tire_{{side}}" type="ellipsoid" size="{WHEEL_RADIUS} {WHEEL_RADIUS} {WHEEL_WIDTH / 2}"'
+        f' condim="3" friction="{TIRE_FRICTION} 0.005 0.0001"/>'
+    )
+    wheels = []
+    for side, y in (("right", -WHEEL_SEPARATION / 2), ("left", WHEEL_SEPARATION / 2)):
+        wheels.append(
+            f"""
+      <body name="wheel_{side}" pos="0 {y} 0" euler="-90 0 0">
+        <joint name="wheel_{side}" type="hinge" axis="0 0 1" armature="{servo.armature:.10g}" actuatorfrclimited="true"
+               actuatorfrcrange="{-torque} {torque}"/>
+        <inertial pos="0 0 0" mass="{WHEEL_MASS}" fullinertia="{_fullinertia(WHEEL_INERTIA)}"/>
+        {wheel_geom.format(side=side)}
+      </body>"""
+        )
+    actuators = "".join(
+        f"""
+    <velocity name="p_{side}" joint="wheel_{side}" kv="{servo.p_gain:.10g}"/>
+    <intvelocity name="i_{side}" joint="wheel_{side}" kp="{servo.i_gain:.10g}" actrange="-1e9 1e9"/>"""
+        for side in ("right", "left")
+    )
+    return f"""<mujoco model="turtlebot3_burger">
+  <compiler angle="degree" inertiafromgeom="false"/>
+  <option timestep="{timestep:.10g}" integrator="implicitfast" gravity="0 0 -9.81"
+          noslip_iterations="{NOSLIP_ITERATIONS}"/>
+  <default>
+    <geom solref="{CONTACT_SOLREF}" solimp="{CONTACT_SOLIMP}"/>
+  </default>
+  <worldbody>
+    <geom name="floor" type="plane" size="0 0 1" friction="{TIRE_FRICTION} 0.005 0.0001"/>
+    <body name="base" pos="0 0 {WHEEL_RADIUS}">
+      <freejoint name="base"/>
+      <inertial pos="0 0 {z}" mass="{BASE_MASS}" fullinertia="{_fullinertia(BASE_INERTIA)}"/>
+      <geom name="base_box" type="box" pos="-0.032 0 {z + 0.070:.6g}" size="0.070 0.070 0.0715"/>
+      {"".join(wheels)}
+      <body name="caster_back" pos="-0.081 0 {z - 0.004:.6g}">
+        <inertial pos="0 0 0" mass="{CASTER_MASS}" diaginertia="0.001 0.001 0.001"/>
+        <geom name="caster" type="sphere" pos="0 0 -0.001" size="0.005" condim="1"/>
+      </body>
+      <body name="base_scan" pos="-0.032 0 {z + 0.172:.6g}">
+        <inertial pos="0 0 0" mass="{LIDAR_MASS}" diaginertia="0.001 0.001 0.001"/>
+        <geom name="lds" type="cylinder" pos="0.015 0 -0.0065" size="0.055 0.01575"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>{actuators}
+  </actuator>
+</mujoco>
+"""
+
+
+def _mujoco():
+    try:
+        import mujoco
+    except ImportError as exc:  # a required dependency (pyproject.toml); say how to get it
+        raise ImportError("the physics plant needs the mujoco package: pip install mujoco") from exc
+    return mujoco
+
+
+@functools.lru_cache(maxsize=8)
+def burger_model(servo: Servo = XL430_12V, timestep: float = 5e-4):
+    """The compiled MjModel and its resting state (qpos, act) after SETTLE_TIME on the floor at
+    the origin with the wheels held at zero."""
+    mujoco = _mujoco()
+    model = mujoco.MjModel.from_xml_string(burger_mjcf(servo, timestep))
+    data = mujoco.MjData(model)
+    mujoco.mj_step(model, data, nstep=int(round(SETTLE_TIME / timestep)))
+    return model, (data.qpos.copy(), data.act.copy())
+
+
+def yaw_of(quaternion: np.ndarray) -> np.ndarray:
+    """The heading (rad, in (-pi, pi]) of unit quaternions (w, x, y, z), shape (4,) or (4, B)."""
+    w, x, y, z = quaternion
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _yaw_quaternion(angle: float) -> np.ndarray:
+    return np.array([math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2)])
+
+
+def _quaternion_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
+
+
+def placed(model, rest: tuple[np.ndarray, np.ndarray], pose: np.ndarray):
+    """An MjData at rest at ``pose`` (x, y, heading) in goal coordinates: the resting state's height,
+    tilt, wheel angles and servo integrators, its heading replaced by the pose's."""
+    mujoco = _mujoco()
+    qpos, act = rest
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    level = _quaternion_product(_yaw_quaternion(-float(yaw_of(qpos[3:7]))), qpos[3:7])
+    data.qpos[0:2] = pose[0:2]
+    data.qpos[3:7] = _quaternion_product(_yaw_quaternion(float(pose[2])), level)
+    data.act[:] = act
+    mujoco.mj_forward(model, data)
+    return data
+
+
+def _steps_per_period(period: float, timestep: float) -> int:
+    """Physics steps per controller period; the timestep must divide the period."""
+    number_in(timestep, "timestep", 1e-5, MAX_TIMESTEP, unit="s")
+    n = round(period / timestep)
+    if n < 1 or abs(n * timestep - period) > 1e-9 * period:
+        raise InputError(
+            f"timestep must divide the controller period ({period:g} s) into whole steps of at most "
+            f"{MAX_TIMESTEP:g} s, got {timestep!r}"
+        )
+    return n
+
+
+def servo_targets(wheels: np.ndarray, servo: Servo) -> np.ndarray:
+    """The wheels' angular-speed targets (rad/s) of the firmware's wheel speeds (m/s), (2, B):
+    clipped to the servo's no-load speed."""
+    return np.clip(wheels / WHEEL_RADIUS, -servo.no_load_speed, servo.no_load_speed)
+
+
+def _set_targets(data, target_right: float, target_left: float) -> None:
+    """ctrl of the actuators p_right, i_right, p_left, i_left."""
+    data.ctrl[:] = (target_right, target_right, target_left, target_left)
+
+
+def _check_finite(datas, t: float) -> None:
+    """FloatingPointError for a run whose state is not finite or that MuJoCo had to reset."""
+    mujoco = _mujoco()
+    for i, d in enumerate(datas):
+        bad = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
+        if bad or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            raise FloatingPointError(
+                f"MuJoCo plant: run {i} became non-finite (or unstable) by t = {t:.4f} s; "
+                f"qpos = {np.array2string(d.qpos, precision=4)}"
+            )
+
+
+# --- open loop: a constant command (tests, docs/physics-plant.md) ---------------------------------
+
+
+class Held(NamedTuple):
+    """An open-loop run under a constant command: time (n,) s, the base pose (n, 3) and the
+    wheels' measured speeds joint velocity x radius (n, 2) (right, left) m/s, sampled every step,
+    and the firmware's wheel commands (2,) m/s."""
+
+    t: np.ndarray
+    pose: np.ndarray
+    wheels: np.ndarray
+    commanded: np.ndarray
+
+
+def hold_command(
+    u: tuple[float, float],
+    duration: float,
+    firmware: RobotProfile = BURGER,
+    servo: Servo = XL430_12V,
+    timestep: float = 5e-4,
+) -> Held:
+    """The Burger at rest at the origin, then ``u`` = (v, omega) held for ``duration`` s: the
+    firmware's wheel commands (``wheel_commands``) to the servos."""
+    require_x64("controllers.physics.hold_command")
+    number_in(duration, "duration", 0.0, 1e4, open_lo=True, unit="s")
+    number_in(timestep, "timestep", 1e-5, MAX_TIMESTEP, unit="s")
+    model, rest = burger_model(servo, timestep)
+    data = placed(model, rest, np.zeros(3))
+    commanded = np.asarray(wheel_commands(jnp.asarray(u, jnp.float64), firmware))
+    _set_targets(data, *servo_targets(commanded, servo))
+    mujoco = _mujoco()
+    n = int(round(duration / timestep))
+    pose, wheels, heading = np.empty((n, 3)), np.empty((n, 2)), 0.0
+    for k in range(n):
+        mujoco.mj_step(model, data)
+        heading += _wrap(yaw_of(data.qpos[3:7]) - heading)
+        pose[k] = (data.qpos[0], data.qpos[1], heading)
+        wheels[k] = data.qvel[6] * WHEEL_RADIUS, data.qvel[7] * WHEEL_RADIUS
+    _check_finite([data], duration)
+    return Held(timestep * np.arange(1, n + 1), pose, wheels, commanded)
+
+
+def _wrap(angle):
+    return np.arctan2(np.sin(angle), np.cos(angle))
+
+
+# --- the closed loop -----------------------------------------------------------------------------
+
+
+def _checked_params(params: Any, batch: int) -> LawParams:
+    """LawParams whose every leaf has the leading axis B (as the simulator's); InputError naming
+    the leaf otherwise."""
+    if not isinstance(params, LawParams):
+        raise InputError(f"params must be a controllers.controller.LawParams, got {type(params).__name__}")
+    leaves = jax.tree_util.tree_flatten_with_path(params)[0]
+    for path, leaf in leaves:
+        shape = np.shape(leaf)
+        if not shape or shape[0] != batch:
+            name = "params" + jax.tree_util.keystr(path)
+            raise InputError(f"{name} must have the leading batch axis of x0 ({batch}), got shape {shape}")
+    return jax.tree.map(lambda a: jnp.asarray(a, jnp.float64), params)
+
+
+def batched(params: LawParams, batch: int) -> LawParams:
+    """One run's LawParams (scalars, V's parameter arrays) repeated over a batch of B."""
+    return jax.tree.map(lambda a: np.repeat(np.asarray(a, np.float64)[None], batch, axis=0), params)
+
+
+def _checked_inputs(controller, x0, horizon, firmware, timestep, command_delay, pose_noise, heading_noise):
+    if not isinstance(controller, Controller):
+        raise InputError(f"controller must be a controllers.controller.Controller, got {type(controller).__name__}")
+    if not isinstance(firmware, RobotProfile):
+        raise InputError(f"firmware must be a RobotProfile, got {type(firmware).__name__}")
+    x0 = np.asarray(x0, np.float64)
+    if x0.ndim != 2 or x0.shape[1] != 3 or x0.shape[0] < 1:
+        raise InputError(f"x0 must have shape (B, 3) with B >= 1 (m, m, rad), got {x0.shape}")
+    if not np.all(np.isfinite(x0)):
+        raise InputError("x0 must be finite")
+    number_in(horizon, "horizon", 0.0, 1e5, open_lo=True, unit="s")
+    if not (isinstance(command_delay, int) and not isinstance(command_delay, bool) and 0 <= command_delay <= 1000):
+        raise InputError(f"command_delay must be an integer in [0, 1000] controller periods, got {command_delay!r}")
+    number_in(pose_noise, "pose_noise", 0.0, 1.0, unit="m")
+    number_in(heading_noise, "heading_noise", 0.0, math.pi, unit="rad")
+    return x0, _steps_per_period(controller.period, timestep)
+
+
+def _controller_step(ctrl: Controller, firmware: RobotProfile):
+    """The jitted update of the batch: (params, state, observed pose, true pose, t) -> (state,
+    rows): rows (10, B) = u_raw (2), u published (2), the firmware's wheel speeds (2, m/s),
+    stopped, done, the true pose within the tolerance at the update's start, and whether the
+    saturation changed the command."""
+
+    def step(params, state, observed, true, t):
+        state, out = update(ctrl, params, state, observed, t, jnp.asarray(True), unwrapped=True)
+        wheels = wheel_commands(out.u, firmware)
+        inside = reached(true, ctrl.tol_position, ctrl.tol_heading)
+        clipped = (out.u[0] != out.u_raw[0]) | (out.u[1] != out.u_raw[1])
+        flags = jnp.stack([out.stopped, state.done, inside, clipped]).astype(jnp.float64)
+        return state, jnp.concatenate([out.u_raw, out.u, wheels, flags])
+
+    return jax.jit(step)
+
+
+class _Tally(NamedTuple):
+    """The metrics accumulated over updates (numpy, (B,) each)."""
+
+    t_in: np.ndarray
+    t_stop: np.ndarray
+    t_rest: np.ndarray
+    path: np.ndarray
+    effort: np.ndarray
+    tv: np.ndarray
+    v_prev: np.ndarray
+    max_u: np.ndarray  # (2, B)
+    saturated: np.ndarray
+    active: np.ndarray
+
+
+def _tally_init(batch: int) -> _Tally:
+    z = np.zeros(batch)
+    return _Tally(np.full(batch, np.inf), np.full(batch, np.inf), z, z, z, z, z, np.zeros((2, batch)), z, z)
+
+
+def _tallied(m: _Tally, t: float, h: float, rows: np.ndarray, motion: np.ndarray, done_before) -> _Tally:
+    """The tally after one update at t (rows of ``_controller_step``) and the period's measured
+    base motion (v, omega) (2, B)."""
+    stopped, inside, clipped = rows[6] > 0.5, rows[8] > 0.5, rows[9] > 0.5
+    running = ~(rows[7] > 0.5)
+    moving = (np.abs(motion[0]) > MOVING_SPEED[0]) | (np.abs(motion[1]) > MOVING_SPEED[1])
+    return _Tally(
+        t_in=np.where(inside, np.minimum(m.t_in, t), np.inf),
+        t_stop=np.where(stopped & ~done_before, t, m.t_stop),
+        t_rest=np.where(moving, t + h, m.t_rest),
+        path=m.path + np.abs(motion[0]) * h,
+        effort=m.effort + (motion[0] ** 2 + motion[1] ** 2) * h,
+        tv=m.tv + np.abs(motion[0] - m.v_prev),
+        v_prev=motion[0],
+        max_u=np.maximum(m.max_u, np.abs(motion)),
+        saturated=m.saturated + (clipped & running),
+        active=m.active + running,
+    )
+
+
+def _final(m: _Tally, pose: np.ndarray, done: np.ndarray, inside_now: np.ndarray, h: float) -> dict:
+    """The metrics of the runs (docs/physics-plant.md, "Metrics"): the simulator's names
+    (``controllers.simulator.Metrics``) and ``stopped``."""
+    t_conv = np.where(inside_now, m.t_in, np.inf)
+    heading = pose[2] - 2.0 * np.pi * np.round(pose[2] / (2.0 * np.pi))
+    return {
+        "t_conv": t_conv,
+        "t_stop": m.t_stop,
+        "t_rest": np.where(done, m.t_rest, np.inf),
+        "final_error": np.hypot(pose[0], pose[1]),
+        "final_heading": np.abs(heading),
+        "path_length": m.path,
+        "effort": m.effort,
+        "chattering": m.tv / np.maximum(m.active * h, h),
+        "max_u1": m.max_u[0],
+        "max_u2": m.max_u[1],
+        "saturated_fraction": m.saturated / np.maximum(m.active, 1),
+        "stopped": done.copy(),
+    }
+
+
+def _poses(datas, headings: np.ndarray) -> np.ndarray:
+    """The true poses (3, B): the axle centre's (x, y) and the yaw unwrapped from ``headings``."""
+    q = np.array([d.qpos[0:7] for d in datas]).T
+    yaw = yaw_of(q[3:7])
+    return np.stack([q[0], q[1], headings + _wrap(yaw - headings)])
+
+
+def _motion(before: np.ndarray, after: np.ndarray, h: float) -> np.ndarray:
+    """The base's (v, omega) over a period from its poses at both ends (chord along the mean
+    heading)."""
+    d = after - before
+    mid = before[2] + 0.5 * d[2]
+    return np.stack([(d[0] * np.cos(mid) + d[1] * np.sin(mid)) / h, d[2] / h])
+
+
+def _at_rest(datas) -> bool:
+    return all(
+        np.max(np.abs(d.qvel[0:3])) < REST_SPEED[0] and np.max(np.abs(d.qvel[3:6])) < REST_SPEED[1] for d in datas
+    )
+
+
+def _advance(mujoco, model, datas, targets: np.ndarray, n_sub: int, pose: np.ndarray, h: float):
+    """One controller period of every run: the servos' targets (2, B) set, n_sub physics steps;
+    (the poses after, the base's (v, omega) over the period)."""
+    for i, d in enumerate(datas):
+        _set_targets(d, targets[0, i], targets[1, i])
+        mujoco.mj_step(model, d, nstep=n_sub)
+    after = _poses(datas, pose[2])
+    return after, _motion(pose, after, h)
+
+
+def _settled(datas, t: float, done: np.ndarray, rows: np.ndarray, in_flight: list, settle_early: bool) -> bool:
+    """At a block's end: the state checked finite, and whether the loop may end (every run
+    stopped, nothing commanded or on its way, every base at rest)."""
+    _check_finite(datas, t)
+    quiet = done.all() and not np.any(rows[2:4]) and not any(np.any(c) for c in in_flight)
+    return settle_early and quiet and _at_rest(datas)
+
+
+def simulate_physics(
+    controller: Controller,
+    params: LawParams,
+    x0: np.ndarray,
+    horizon: float,
+    firmware: RobotProfile = BURGER,
+    seed: int = 0,
+    log: bool = False,
+    *,
+    servo: Servo = XL430_12V,
+    timestep: float = 5e-4,
+    command_delay: int = 0,
+    pose_noise: float = 0.0,
+    heading_noise: float = 0.0,
+    settle_early: bool = True,
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray] | None]:
+    """B closed loops of ``controller`` on the MuJoCo Burger (docs/physics-plant.md).
+
+    Args:
+        controller: the controller (``controllers.settings.controller_of``); its period is the
+            update interval, its tolerances those of t_conv.
+        params: its LawParams, every leaf with the leading axis B (``batched`` repeats one run's).
+        x0: start poses (B, 3) in goal coordinates (goal at the origin, heading 0), m, m, rad.
+        horizon: s.
+        firmware: the profile whose ``wheel_commands`` (truncation, per-wheel clamp, quantum,
+            dead zone) turn the published command into the servos' targets.
+        seed: of the pose noise.
+        log: also return one sample per 10 ms block (``block_for``).
+        servo: the XL430 at a supply voltage (XL430_12V, XL430_11V1).
+        timestep: physics step, s; must divide the controller period.
+        command_delay: whole controller periods between publishing and the firmware.
+        pose_noise, heading_noise: standard deviations of Gaussian noise on the pose the
+            controller receives (m on x and y, rad on the heading).
+        settle_early: end once every run has stopped, nothing is on its way and every base is at
+            rest (REST_SPEED); the metrics are then those at that time.
+
+    Returns:
+        (metrics, trajectories): metrics of ``controllers.simulator.Metrics``' names plus
+        ``stopped``, arrays (B,); t_conv is the first update time from which the true pose is
+        within the tolerance up to the end (inf if it is not inside at the end). With ``log``:
+        t (B, n), x (B, n, 3) the true pose, u_raw and u (B, n, 2) the law's and the published
+        command, motion (B, n, 2) the base's measured (v, omega), wheels (B, n, 2) the measured
+        wheel speeds (right, left), m/s.
+    """
+    require_x64("controllers.physics.simulate_physics")
+    x0, n_sub = _checked_inputs(controller, x0, horizon, firmware, timestep, command_delay, pose_noise, heading_noise)
+    batch, h = x0.shape[0], controller.period
+    params = _checked_params(params, batch)
+    mujoco = _mujoco()
+    model, rest = burger_model(servo, timestep)
+    datas = [placed(model, rest, x0[i]) for i in range(batch)]
+    step = _controller_step(controller, firmware)
+    state = init(controller, jnp.asarray(x0.T))
+    rng = np.random.default_rng(seed)
+    noise_scale = np.array([pose_noise, pose_noise, heading_noise])[:, None]
+    in_flight = [np.zeros((2, batch))] * command_delay  # firmware wheel speeds on their way
+    pose = x0.T.copy()
+    tally, done = _tally_init(batch), np.zeros(batch, bool)
+    steps, block = int(math.ceil(round(horizon / h, 6))), block_for(h)
+    samples: list[tuple] = []
+    k = 0
+    for k in range(steps):
+        t = k * h
+        observed = pose + noise_scale * rng.standard_normal((3, batch)) if pose_noise or heading_noise else pose
+        state, out = step(params, state, jnp.asarray(observed), jnp.asarray(pose), t)
+        rows = np.asarray(out)
+        if not np.all(np.isfinite(rows[:6])):
+            raise FloatingPointError(f"MuJoCo plant: the controller's command became non-finite at t = {t:.4f} s")
+        in_flight.append(rows[4:6])
+        after, motion = _advance(mujoco, model, datas, servo_targets(in_flight.pop(0), servo), n_sub, pose, h)
+        if log and k % block == 0:
+            samples.append((t, pose.copy(), rows[0:2], rows[2:4], motion, _wheel_speeds(datas)))
+        tally = _tallied(tally, t, h, rows, motion, done)
+        done, pose = rows[7] > 0.5, after
+        if (k + 1) % block == 0 and _settled(datas, t + h, done, rows, in_flight, settle_early):
+            break
+    _check_finite(datas, (k + 1) * h)
+    inside_now = np.asarray(reached(jnp.asarray(pose), controller.tol_position, controller.tol_heading))
+    metrics = _final(tally, pose, done, inside_now, h)
+    return metrics, (_trajectories(samples) if log else None)
+
+
+def _wheel_speeds(datas) -> np.ndarray:
+    """Measured wheel speeds joint velocity x radius (right, left), (2, B), m/s."""
+    return np.array([[d.qvel[6] * WHEEL_RADIUS, d.qvel[7] * WHEEL_RADIUS] for d in datas]).T
+
+
+def _trajectories(samples: list[tuple]) -> dict[str, np.ndarray]:
+    """The logged samples, batch first: t (B, n), the rest (B, n, k)."""
+    t = np.array([s[0] for s in samples])
+    names = ("x", "u_raw", "u", "motion", "wheels")
+    out = {name: np.moveaxis(np.array([s[j + 1] for s in samples]), -1, 0) for j, name in enumerate(names)}
+    batch = out["x"].shape[0]
+    return {"t": np.broadcast_to(t, (batch, t.size)).copy(), **out}
+
+
+# --- a V file's controller on the physics plant (benchmarks/physics_plant.py, lyapopt simulate) ----
+
+
+def vfile_law(vf: Any, batch: int, horizon: float, robot: RobotProfile = BURGER) -> tuple[Controller, LawParams]:
+    """The controller of a V file's ``controller`` section as the node deploys it on ``robot``
+    (``controller_settings`` + ``controller_of``) and its parameters repeated over ``batch`` runs."""
+    c = vf.controller
+    if not c:
+        raise InputError("the V file has no 'controller' section (tune writes one; docs/vfile.md)")
+    controller = controller_of(controller_settings(c, robot, horizon), vf.family.V)
+    one = LawParams({k: np.asarray(v) for k, v in vf.params.items()}, controller_gains(c))
+    return controller, batched(one, batch)
