@@ -12,7 +12,7 @@ recording of each.
    Ratio: median of t_conv / the rotate-drive-rotate time at the profile's limits, per start.
 2. Identification: an open-loop drive of 30 s (straight runs at and beyond the wheel limit,
    reversals, turns in place, arcs; commands at 20 Hz), replayed through each structure as the
-   truth (poses at 30 Hz, 1 mm noise), fitted by ``controllers.identify`` with the latency, the
+   truth and driven on the MuJoCo Burger (controllers.physics; poses at 30 Hz, 1 mm noise), fitted by ``controllers.identify`` with the latency, the
    scales and each structure's own fields in turn; the whole-run rms error of each fit.
 
     python benchmarks/wheel_dynamics.py [--quick]
@@ -110,22 +110,33 @@ def identification(quick: bool) -> dict:
     t_cmd, u = identification_drive(20.0 if quick else 30.0)
     t_pose = np.arange(5 * 10**8, int(t_cmd[-1]) + 10**9, int(1e9 / 30)).astype(np.int64)
     structures = {
+        "instant": (),
         "wheel_acceleration": ("wheel_acceleration",),
         "linear_acceleration": ("linear_acceleration",),
         "linear_acceleration+deceleration": ("linear_acceleration", "linear_deceleration"),
         "wheel_time_constant": ("wheel_time_constant",),
     }
     truths = {k: v for k, v in plants().items() if k != "instant"}
+    truths["mujoco"] = None  # the physics plant (controllers.physics), its servos behind the firmware
     rng = np.random.default_rng(0)
     out = {}
     for truth_name, truth in truths.items():
-        pose = replay_recording(truth, t_cmd, u, t_pose, (0.0, 0.0, 0.0))
+        if truth is None:
+            from controllers.physics import open_loop_poses
+
+            pose = open_loop_poses(t_cmd, u, t_pose)
+        else:
+            pose = replay_recording(truth, t_cmd, u, t_pose, (0.0, 0.0, 0.0))
         pose = pose + rng.normal(0.0, 0.001, pose.shape) * np.array([1.0, 1.0, 0.0])
         rec = Recording("synthetic", "/odom", t_pose, pose, "/cmd_vel", t_cmd, u)
         row = {}
         for s_name, fields in structures.items():
             t0 = time.perf_counter()
-            fit = identify(rec, BURGER, ("command_latency", "linear_scale", "angular_scale", *fields))
+            try:
+                fit = identify(rec, BURGER, ("command_latency", "linear_scale", "angular_scale", *fields))
+            except FloatingPointError as exc:  # recorded, not hidden
+                row[s_name] = {"failed": str(exc), "window_rms_error_m": float("inf"), "whole_rms_error_m": float("inf")}
+                continue
             row[s_name] = {
                 "whole_rms_error_m": fit.report["whole_rms_error_m"],
                 "window_rms_error_m": fit.report["rms_error_m"],

@@ -75,7 +75,7 @@ def _bounds(field: str, profile: RobotProfile) -> tuple[float, float]:
     if field in LOG_FIELDS:
         return ACCELERATION_LOG10 if field != "angular_acceleration" else (-1.0, 5.0)
     if field == "wheel_time_constant":
-        return 1e-4, 2.0
+        return 1e-3, 2.0  # below a replay step (4 ms) a lag is no lag; smaller bounds overflow its gradient
     return (max(lo, 1e-6) if field != "command_latency" else lo), hi
 
 
@@ -307,11 +307,20 @@ def _least_squares(res, jac, theta0, lo, hi, fields, max_nfev: int):
     around the solution until the cost stops falling."""
     from scipy.optimize import least_squares
 
+    def finite_jac(t):
+        J = np.asarray(jac(t))
+        if not np.all(np.isfinite(J)):
+            values = ", ".join(f"{f} {_value(f, v):.4g}" for f, v in zip(fields, t))
+            raise FloatingPointError(
+                f"identify: the fit's Jacobian is not finite at {values}; fit fewer fields (--fit)"
+            )
+        return J
+
     def solve(th):
         return least_squares(
             lambda t: np.asarray(res(t)),
             th,
-            jac=lambda t: np.asarray(jac(t)),
+            jac=finite_jac,
             bounds=(lo, hi),
             x_scale="jac",
             method="trf",

@@ -323,6 +323,42 @@ def hold_command(
     return Held(timestep * np.arange(1, n + 1), pose, wheels, commanded)
 
 
+def open_loop_poses(
+    t_cmd_ns: np.ndarray,
+    u: np.ndarray,
+    t_pose_ns: np.ndarray,
+    firmware: RobotProfile = BURGER,
+    servo: Servo = XL430_12V,
+    timestep: float = 5e-4,
+) -> np.ndarray:
+    """A recording of the Burger driven open loop: each command u[i] (v, omega) from t_cmd_ns[i]
+    on through the firmware's ``wheel_commands`` to the servos, at rest at the origin before the
+    first; its poses (px, py, yaw unwrapped) at t_pose_ns (N, 3), the times in ns from the same
+    origin (0: the start of the physics). What ``controllers.identify`` fits a profile to."""
+    require_x64("controllers.physics.open_loop_poses")
+    t_cmd, t_pose = np.asarray(t_cmd_ns, np.int64), np.asarray(t_pose_ns, np.int64)
+    if len(t_cmd) != len(u) or len(t_cmd) == 0 or np.any(np.diff(t_cmd) < 0) or np.any(np.diff(t_pose) < 0):
+        raise InputError("open_loop_poses: t_cmd_ns must be sorted and as long as u (M, 2); t_pose_ns sorted")
+    number_in(timestep, "timestep", 1e-5, MAX_TIMESTEP, unit="s")
+    model, rest = burger_model(servo, timestep)
+    data = placed(model, rest, np.zeros(3))
+    wheels = np.asarray(wheel_commands(jnp.asarray(np.asarray(u, float).T), firmware)).T  # (M, 2)
+    mujoco = _mujoco()
+    out, heading, k, j, t = np.empty((len(t_pose), 3)), 0.0, -1, 0, 0.0
+    while j < len(t_pose):
+        while k + 1 < len(t_cmd) and t_cmd[k + 1] * 1e-9 <= t + 1e-12:
+            k += 1
+            _set_targets(data, *servo_targets(wheels[k], servo))
+        while j < len(t_pose) and t_pose[j] * 1e-9 <= t + 1e-12:
+            out[j] = (data.qpos[0], data.qpos[1], heading)
+            j += 1
+        mujoco.mj_step(model, data)
+        heading += _wrap(yaw_of(data.qpos[3:7]) - heading)
+        t += timestep
+    _check_finite([data], t)
+    return out
+
+
 def _wrap(angle):
     return np.arctan2(np.sin(angle), np.cos(angle))
 

@@ -194,7 +194,16 @@ IDEAL = RobotProfile(
     name="ideal", truncate=0.0, wheel_limit=None, wheel_quantum=0.0, wheel_acceleration=None
 )
 BURGER = RobotProfile()
-PROFILES: dict[str, RobotProfile] = {"burger": BURGER, "ideal": IDEAL}
+# the Burger whose wheels follow at 1 m/s^2 each, as the TurtleBot3 Gazebo classic model's
+# DiffDrive (max_wheel_acceleration 1.0): the model on which the published observations hold
+# (docs/robot-profile.md, "Wheel dynamics")
+BURGER_ACCEL = BURGER.replace(name="burger-accel", wheel_acceleration=1.0)
+# the TurtleBot3 Burger of the current Gazebo (gz-sim) model, turtlebot3_gazebo/models/
+# turtlebot3_burger/model.sdf: the Twist drives the DiffDrive directly (no driver, no firmware),
+# whose speed limiter lets v rise by at most 1 m/s^2 (max_linear_acceleration 1.0) and fall at
+# once; odometry at 30 Hz (odom_publisher_frequency)
+GAZEBO = IDEAL.replace(name="gazebo", linear_acceleration=1.0, pose_rate_hz=30.0)
+PROFILES: dict[str, RobotProfile] = {"burger": BURGER, "ideal": IDEAL, "burger-accel": BURGER_ACCEL, "gazebo": GAZEBO}
 
 
 def load(path: str) -> RobotProfile:

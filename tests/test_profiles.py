@@ -259,3 +259,37 @@ def test_pose_rate_holds_the_pose_between_updates():
     # a rate equal to the controller's is the same as a pose at every update
     same, _ = simulate_preset("P3", mode="continuous", horizon=20.0, robot=IDEAL.replace(pose_rate_hz=2000.0))
     assert float(same.path_length[0]) == float(fast.path_length[0])
+
+
+def test_the_published_observations_hold_on_the_burger_whose_wheels_accelerate_at_1():
+    """The published Experiment 1 (docs/robot-profile.md, "Wheel dynamics"): sampling P1 converges
+    and continuous P1 runs close to the pi/4 line from a third of the distance on. On
+    ``burger-accel`` (per-wheel 1 m/s^2, the Gazebo classic model) both hold; on the instant
+    ``burger`` neither does (sampling does not converge in 100 s, the path strays 0.28 m)."""
+    from controllers.presets import get_preset
+
+    p = get_preset("P1")
+    accel = get_profile("burger-accel")
+    assert accel.wheel_acceleration == 1.0 and accel.linear_acceleration is None
+
+    def off_the_line(robot, mode, horizon):
+        m, tr = simulate_preset("P1", mode=mode, robot=robot, horizon=horizon, log=True, dt_ctrl=0.002, block=5)
+        x = np.asarray(tr[1])[0]
+        r0 = math.hypot(*p.x0[:2])
+        late = np.hypot(x[:, 0], x[:, 1]) <= 2 * r0 / 3
+        d = np.abs(x[:, 0] - x[:, 1]) / math.sqrt(2)  # from the line x1 = x2 (the start is on it)
+        return float(np.asarray(m.t_conv)[0]), float(d[late].max())
+
+    t_sampling, _ = off_the_line(accel, "sampling", 100.0)
+    assert 60.0 < t_sampling < 80.0  # 70.0 s
+    _, off = off_the_line(accel, "continuous", 40.0)
+    assert off < 0.1  # 0.072 m
+    t_instant, _ = off_the_line(BURGER, "sampling", 100.0)
+    _, off_instant = off_the_line(BURGER, "continuous", 40.0)
+    assert math.isinf(t_instant) and off_instant > 0.2
+
+
+def test_the_gazebo_profile_is_the_turtlebot3_gz_model():
+    gz = get_profile("gazebo")
+    assert (gz.truncate, gz.wheel_limit, gz.linear_acceleration, gz.linear_deceleration) == (0.0, None, 1.0, None)
+    assert gz.pose.rate_hz == 30.0 and (gz.max_linear, gz.max_angular) == (0.22, 2.84)
