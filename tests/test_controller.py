@@ -94,6 +94,30 @@ def test_the_node_and_the_simulator_run_the_same_update(name):
     assert np.any(np.abs(u_raw[:, 0]) + 0.08 * np.abs(u_raw[:, 1]) > BURGER.wheel_limit), "must cover saturation"
 
 
+def test_the_node_and_the_simulator_agree_through_the_wheel_dynamics():
+    """The stop rule predicting through a profile with wheel dynamics (a lag, the Gazebo limiter)
+    and the estimator carrying 10 ms of command latency (5 commands in flight): the node's update over
+    the simulator's poses gives the law's commands to 1e-12 (the pose arrives at every update, so
+    the logged true pose is the one the controller saw)."""
+    from lyapopt_tb3.law import Law, LawState, make_update
+
+    robot = BURGER.replace(name="burger+dynamics", command_latency=0.01, wheel_time_constant=0.05, linear_acceleration=1.0)
+    settings = Settings(
+        mode="continuous", dt_ctrl=2e-3, horizon=4.0, robot=robot, block=1, log=True, estimator_gain=1.0,
+        saturation="time_scale", heading_margin=0.5, tol_position=P1.tol_position, tol_heading=P1.tol_heading,
+    )  # fmt: skip
+    _, tr = simulate(settings, np.array([PUBLISHED_START]), V=VALPHA.V, v_params={"alpha": np.array([P1.alpha])}, gains=P1.gains())
+    t, x, u_raw, _ = (np.asarray(a)[0] for a in tr)
+    step = make_update(Law(controller_of(settings, VALPHA.V), LawParams({"alpha": np.asarray(P1.alpha)}, P1.gains())))
+    state, out = LawState(), []
+    for k in range(len(t)):
+        state, up = step(state, x[k], float(t[k]))
+        out.append((*up.u_raw, *up.u))
+    out = np.array(out)
+    np.testing.assert_allclose(out[:, 0:2], u_raw, rtol=0, atol=1e-12)
+    assert np.ptp(u_raw[:, 0]) > 0.1  # the law moved (the estimate through the dynamics fed it)
+
+
 def test_the_controller_saturates_with_its_own_profile_not_the_plant():
     """The controller configured for the Burger on an ideal plant publishes Burger-limited
     commands (what the node would publish); configured for the ideal box it does not."""

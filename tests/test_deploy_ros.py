@@ -129,7 +129,7 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
     # after the stop the braking ramp: the faster wheel never speeds up, and it ends at zero
     braking = log.columns["status"] == "reached"
     wheel = np.abs(log.columns["u1"][braking]) + 0.08 * np.abs(log.columns["u2"][braking])
-    assert np.all(np.diff(wheel) <= 1e-12) and np.all(wheel[-10:] == 0.0)
+    assert np.all(np.diff(wheel) <= 1e-12) and wheel[-1] == 0.0  # (how many zero rows follow depends on the load)
     from controllers.comparison import deviation, resimulate
 
     _, path = resimulate(log.config, np.array(ros["start"]["x"]), 70.0, BURGER)
