@@ -29,9 +29,8 @@ def main() -> None:
 
     lyapopt.configure()
     from controllers import simulate
-    from controllers.laws import controller_gains
     from controllers.profiles import controller_profile
-    from controllers.scoring import stop_summary
+    from controllers.scoring import stop_summary, vfile_arguments
     from controllers.simulator import controller_settings
     from controllers.starts import ring32
     from controllers.tune.objective import field_robot
@@ -50,11 +49,7 @@ def main() -> None:
     c = vf.controller
     starts = ring32()
     n = len(starts)
-    kw = dict(
-        V=vf.family.V,
-        v_params={k: np.repeat(np.asarray(v)[None], n, axis=0) for k, v in vf.params.items()},
-        gains=controller_gains(c),
-    )
+    kw = vfile_arguments(vf, n)
     tol_p, tol_h = c["tol_position"], c["tol_heading"]
     rows = []
     for rule_name, over in (("file's rule", {}), ("immediate", {"stop": IMMEDIATE})):

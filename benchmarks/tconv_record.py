@@ -30,8 +30,8 @@ def record() -> dict:
 
     lyapopt.configure()
     from controllers import simulate
-    from controllers.laws import controller_gains
     from controllers.profiles import BURGER, IDEAL
+    from controllers.scoring import vfile_arguments
     from controllers.simulator import controller_settings
     from controllers.starts import ring32
     from controllers.tune.objective import field_robot
@@ -45,11 +45,7 @@ def record() -> dict:
             continue
         vf = vfile.load(path)
         c = vf.controller
-        kw = dict(
-            V=vf.family.V,
-            v_params={k: np.repeat(np.asarray(v)[None], n, axis=0) for k, v in vf.params.items()},
-            gains=controller_gains(c),
-        )
+        kw = vfile_arguments(vf, n)
         for robot, seeds in ((IDEAL, (0,)), (BURGER, (0,)), (field_robot(BURGER), SEEDS)):
             settings = controller_settings(c, robot, 60.0)
             for seed in seeds:

@@ -47,8 +47,8 @@ def plants():
 
 def closed_loop(quick: bool) -> dict:
     from controllers import simulate
-    from controllers.laws import controller_gains
     from controllers.reference import reference_times
+    from controllers.scoring import vfile_arguments
     from controllers.simulator import controller_settings
     from controllers.starts import ring32
     from controllers.tune.objective import field_robot
@@ -58,11 +58,7 @@ def closed_loop(quick: bool) -> dict:
     c = vf.controller
     starts = ring32()
     n = len(starts)
-    kw = dict(
-        V=vf.family.V,
-        v_params={k: np.repeat(np.asarray(v)[None], n, axis=0) for k, v in vf.params.items()},
-        gains=controller_gains(c),
-    )
+    kw = vfile_arguments(vf, n)
     reference = reference_times(starts, plants()["instant"])["rotate_drive_rotate"]
     out = {}
     for name, robot in plants().items():

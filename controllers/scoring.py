@@ -52,6 +52,18 @@ def summarize_runs(t_conv, chattering, max_u1, max_u2, reference=None, stops: di
     }
 
 
+def vfile_arguments(vf, batch: int) -> dict:
+    """``simulate``'s V, v_params (repeated over ``batch`` runs) and gains of a V file with a
+    ``controller`` section (``lyapopt.vfile.load``): the shipped V file's law over a start set."""
+    from .laws import controller_gains
+
+    return dict(
+        V=vf.family.V,
+        v_params={k: np.repeat(np.asarray(v)[None], batch, axis=0) for k, v in vf.params.items()},
+        gains=controller_gains(vf.controller),
+    )
+
+
 def controller_section(gains: GradientGains, settings: Settings) -> dict:
     """The V file's ``controller`` section (docs/vfile.md) of the gradient law with ``gains`` run
     under ``settings``: its mode, period, tolerances, robot profile (by value), saturation,

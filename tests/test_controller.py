@@ -69,23 +69,28 @@ def test_the_law_converges_from_the_published_start_within_the_burger_limits(nam
     assert float(m.max_u2[0]) <= BURGER.max_angular * (1 + 1e-12)
 
 
+def _node_commands(settings, params, t, x) -> np.ndarray:
+    """The node's jitted update over the simulator's poses x at times t: rows (u_raw, u)."""
+    from lyapopt_tb3.law import Law, LawState, make_update
+
+    step = make_update(Law(controller_of(settings, VALPHA.V), params))
+    state, out = LawState(), []
+    for k in range(len(t)):
+        state, up = step(state, x[k], float(t[k]))
+        out.append((*up.u_raw, *up.u))
+    return np.array(out)
+
+
 @pytest.mark.parametrize("name", sorted(LAWS))
 def test_the_node_and_the_simulator_run_the_same_update(name):
     """The node's jitted update over the simulator's poses and times gives the simulator's raw
     and published commands to 1e-12, and stops at the same update; every published command is
     inside the box and the wheel diamond of the controller's profile."""
-    from lyapopt_tb3.law import Law, LawState, make_update
-
     settings, m, tr = _run(name, BURGER, 4.0)
     t, x, u_raw, _ = (np.asarray(a)[0] for a in tr)
     gains = CASES[name][0]
     v_params = {"alpha": np.asarray(P1.alpha)} if name == "gradient" else jnp.zeros(())
-    step = make_update(Law(controller_of(settings, VALPHA.V), LawParams(v_params, gains)))
-    state, out = LawState(), []
-    for k in range(len(t)):
-        state, up = step(state, x[k], float(t[k]))
-        out.append((*up.u_raw, *up.u))
-    out = np.array(out)
+    out = _node_commands(settings, LawParams(v_params, gains), t, x)
     np.testing.assert_allclose(out[:, 0:2], u_raw, rtol=0, atol=1e-12)
     pub = out[:, 2:4]
     assert np.all(np.abs(pub[:, 0]) <= BURGER.max_linear) and np.all(np.abs(pub[:, 1]) <= BURGER.max_angular)
@@ -99,7 +104,6 @@ def test_the_node_and_the_simulator_agree_through_the_wheel_dynamics():
     and the estimator carrying 10 ms of command latency (5 commands in flight): the node's update over
     the simulator's poses gives the law's commands to 1e-12 (the pose arrives at every update, so
     the logged true pose is the one the controller saw)."""
-    from lyapopt_tb3.law import Law, LawState, make_update
 
     robot = BURGER.replace(name="burger+dynamics", command_latency=0.01, wheel_time_constant=0.05, linear_acceleration=1.0)
     settings = Settings(
@@ -108,12 +112,7 @@ def test_the_node_and_the_simulator_agree_through_the_wheel_dynamics():
     )  # fmt: skip
     _, tr = simulate(settings, np.array([PUBLISHED_START]), V=VALPHA.V, v_params={"alpha": np.array([P1.alpha])}, gains=P1.gains())
     t, x, u_raw, _ = (np.asarray(a)[0] for a in tr)
-    step = make_update(Law(controller_of(settings, VALPHA.V), LawParams({"alpha": np.asarray(P1.alpha)}, P1.gains())))
-    state, out = LawState(), []
-    for k in range(len(t)):
-        state, up = step(state, x[k], float(t[k]))
-        out.append((*up.u_raw, *up.u))
-    out = np.array(out)
+    out = _node_commands(settings, LawParams({"alpha": np.asarray(P1.alpha)}, P1.gains()), t, x)
     np.testing.assert_allclose(out[:, 0:2], u_raw, rtol=0, atol=1e-12)
     assert np.ptp(u_raw[:, 0]) > 0.1  # the law moved (the estimate through the dynamics fed it)
 
