@@ -15,6 +15,7 @@ import numpy as np
 
 from lyapopt.errors import InputError
 from lyapopt.stoprule import StopRule, stop_rule_json
+from lyapopt.validate import number_in
 
 from .controller import Mode, Saturation, named
 from .laws import controller_gains, reached
@@ -24,6 +25,8 @@ from .simulator import Metrics, simulate
 from .stopping import controller_stop
 
 DEFAULT_RATE_HZ = 500.0  # Hz, the node's controller rate unless the V file or a parameter sets one
+RATE_HZ_RANGE = (1.0, 10000.0)  # Hz, the rates the node runs at (its rate_hz parameter's range)
+MARKER_OFFSET_RANGE = (-1.0, 1.0)  # m, the pose's point ahead of the axle centre (marker_offset)
 METRICS = Metrics._fields  # the simulator's metrics, in its order
 
 
@@ -102,20 +105,17 @@ def recorded_config(
     """The parameters of a recording made by a node given only these (a rosbag2 recording does not
     carry them): the keys of a trial log's parameters that compare reads."""
     c = configured(preset, spec)
-    rate = c.rate_hz if rate_hz is None else float(rate_hz)
-    if not (math.isfinite(rate) and 1.0 <= rate <= 10000.0):
-        raise InputError(f"rate_hz must be in [1, 10000] Hz, got {rate_hz}")
+    rate = number_in(c.rate_hz if rate_hz is None else rate_hz, "rate_hz", *RATE_HZ_RANGE, unit="Hz")
     if len(goal) != 3 or not all(math.isfinite(g) for g in goal):
         raise InputError(f"goal must be 3 finite numbers x, y, yaw, got {goal}")
-    if not (math.isfinite(marker_offset) and -1.0 <= marker_offset <= 1.0):
-        raise InputError(f"marker_offset must be in [-1, 1] m, got {marker_offset}")
+    marker_offset = number_in(marker_offset, "marker_offset", *MARKER_OFFSET_RANGE, unit="m")
     return {
         "source": c.source,
         "V": c.v_doc,
         **c.section,
         "goal": [float(g) for g in goal],
         "rate_hz": rate,
-        "marker_offset": float(marker_offset),
+        "marker_offset": marker_offset,
     }
 
 

@@ -378,7 +378,7 @@ def update(
         u_law = oscillating_input(a, tau, params.gains)
     else:
         u_law = ctrl.law.command(params, x, tau)
-    lag = ctrl.profile.wheel_time_constant  # the wheels of the controller's profile run on by lag (v, omega)
+    lag = prof.wheel_time_constant  # the wheels of the controller's profile run on by lag (v, omega)
     hit, approach = stop_and_approach(x, u_law, believed, fresh, stop, ctrl.tol_position, ctrl.tol_heading, sep, lag)
     done = state.done | hit
     u_raw = jnp.where(done, 0.0, u_law)
@@ -400,7 +400,7 @@ def update(
         t_prev=jnp.asarray(t, state.t_prev.dtype),
         scale=scale.astype(state.scale.dtype) if scaled else state.scale,
         heading=heading.astype(state.heading.dtype),
-        wheels=believed_wheels(state.wheels, u, stop, ctrl.profile, h),
+        wheels=believed_wheels(state.wheels, u, stop, prof, h),
         u=u,
     )
     if ctrl.estimator_gain is not None:

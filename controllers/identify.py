@@ -38,7 +38,6 @@ FITTABLE = FIELDS + DYNAMICS
 # the accelerations are fitted as log10 (m/s^2 or rad/s^2), from 10 (100 angular) when unlimited
 LOG_FIELDS = {"wheel_acceleration": 10.0, "linear_acceleration": 10.0, "linear_deceleration": 10.0,
               "angular_acceleration": 100.0}  # fmt: skip
-ACCELERATION_START = LOG_FIELDS["wheel_acceleration"]
 ACCELERATION_LOG10 = (-2.0, 4.0)  # the fit works on log10 of the acceleration, in this range
 STILL_SPEED = 0.005  # m/s: a recorded robot slower than this (and STILL_TURN) does not move
 STILL_TURN = 0.02  # rad/s

@@ -44,7 +44,7 @@ from lyapopt.errors import InputError
 from lyapopt.validate import number_in
 
 from .controller import Controller, LawParams, init, update
-from .laws import controller_gains, reached
+from .laws import controller_gains, reached, wrap
 from .profiles import BURGER, RobotProfile
 from .robot import wheel_commands
 from .settings import block_for, controller_of, controller_settings
@@ -316,7 +316,7 @@ def hold_command(
     pose, wheels, heading = np.empty((n, 3)), np.empty((n, 2)), 0.0
     for k in range(n):
         mujoco.mj_step(model, data)
-        heading += _wrap(yaw_of(data.qpos[3:7]) - heading)
+        heading += wrap(yaw_of(data.qpos[3:7]) - heading, np)
         pose[k] = (data.qpos[0], data.qpos[1], heading)
         wheels[k] = data.qvel[6] * WHEEL_RADIUS, data.qvel[7] * WHEEL_RADIUS
     _check_finite([data], duration)
@@ -353,14 +353,10 @@ def open_loop_poses(
             out[j] = (data.qpos[0], data.qpos[1], heading)
             j += 1
         mujoco.mj_step(model, data)
-        heading += _wrap(yaw_of(data.qpos[3:7]) - heading)
+        heading += wrap(yaw_of(data.qpos[3:7]) - heading, np)
         t += timestep
     _check_finite([data], t)
     return out
-
-
-def _wrap(angle):
-    return np.arctan2(np.sin(angle), np.cos(angle))
 
 
 # --- the closed loop -----------------------------------------------------------------------------
@@ -485,7 +481,7 @@ def _poses(datas, headings: np.ndarray) -> np.ndarray:
     """The true poses (3, B): the axle centre's (x, y) and the yaw unwrapped from ``headings``."""
     q = np.array([d.qpos[0:7] for d in datas]).T
     yaw = yaw_of(q[3:7])
-    return np.stack([q[0], q[1], headings + _wrap(yaw - headings)])
+    return np.stack([q[0], q[1], headings + wrap(yaw - headings, np)])
 
 
 def _motion(before: np.ndarray, after: np.ndarray, h: float) -> np.ndarray:

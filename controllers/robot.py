@@ -152,16 +152,15 @@ def _is_zero(value) -> bool:
 
 def has_dynamics(profile: RobotProfile) -> bool:
     """Whether the wheels take time to reach their commands (any field of :func:`follow`)."""
-    limits = (profile.wheel_acceleration, profile.linear_acceleration, profile.linear_deceleration)
-    return (
-        any(a is not None for a in limits)
-        or profile.angular_acceleration is not None
-        or not _is_zero(profile.wheel_time_constant)
-    )
+    limits = (
+        profile.wheel_acceleration, profile.linear_acceleration, profile.linear_deceleration, profile.angular_acceleration
+    )  # fmt: skip
+    return any(a is not None for a in limits) or not _is_zero(profile.wheel_time_constant)
 
 
-def _limited(now: jax.Array, target: jax.Array, fall, rise, h: float) -> jax.Array:
-    """now moved toward target by at most rise * h up and fall * h down (None: unlimited)."""
+def rate_limited(now: jax.Array, target: jax.Array, fall, rise, h: float) -> jax.Array:
+    """now moved toward target by at most rise * h up and fall * h down (None: unlimited): every
+    acceleration limit of the model (the wheels' dynamics, the stop rule's believed wheels)."""
     lo = -jnp.inf if fall is None else -fall * h
     hi = jnp.inf if rise is None else rise * h
     return now + jnp.clip(target - now, lo, hi)
@@ -183,12 +182,12 @@ def follow(wheels: jax.Array, target: jax.Array, profile: RobotProfile, h: float
     if any(a is not None for a in body):
         d = profile.separation
         now, goal = from_wheels(wheels[0], wheels[1], d), from_wheels(target[0], target[1], d)
-        v = _limited(now[0], goal[0], profile.linear_deceleration, profile.linear_acceleration, h)
+        v = rate_limited(now[0], goal[0], profile.linear_deceleration, profile.linear_acceleration, h)
         a = profile.angular_acceleration
-        omega = _limited(now[1], goal[1], a, a, h)
+        omega = rate_limited(now[1], goal[1], a, a, h)
         target = jnp.stack(to_wheels(jnp.stack([v, omega]), d))
     if profile.wheel_acceleration is not None:
-        target = _limited(wheels, target, profile.wheel_acceleration, profile.wheel_acceleration, h)
+        target = rate_limited(wheels, target, profile.wheel_acceleration, profile.wheel_acceleration, h)
     if _is_zero(profile.wheel_time_constant):
         return target
     return target + (wheels - target) * jnp.exp(-h / profile.wheel_time_constant)

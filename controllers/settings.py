@@ -14,12 +14,11 @@ from lyapopt.errors import InputError
 from lyapopt.stoprule import StopRule
 from lyapopt.validate import number_in
 
-from .controller import LAWS, Controller, GradientLaw, Law, Mode, Saturation, law_type, named
+from .controller import Controller, GradientLaw, Law, Mode, Saturation, law_type, named
 from .estimator import latency_updates
 from .profiles import BURGER, RobotProfile
 from .stopping import controller_stop
 
-CONTROLLERS = tuple(LAWS)
 PRECISIONS = ("float64", "float32")
 LOG_INTERVAL = 0.01  # s, the default block: one logged sample and one metrics reduction per 10 ms
 

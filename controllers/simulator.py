@@ -34,7 +34,6 @@ from .controller import update as controller_update
 from .laws import AicardiGains, AstolfiGains, GradientGains, nearest_turn, reached
 from .plant import PlantState, observe, plant_init, plant_step
 from .robot import max_turn_rate
-from .settings import CONTROLLERS as CONTROLLERS
 from .settings import LOG_INTERVAL as LOG_INTERVAL
 from .settings import PRECISIONS as PRECISIONS
 from .settings import RoundedToPeriod as RoundedToPeriod

@@ -22,8 +22,9 @@ With a deceleration a, at every update with the pose x the law uses:
 A wheel that can follow a command at a or faster follows the ramp, so the resting pose does not
 depend on how fast the wheels really are. A wheel that lags its command with the time constant
 tau runs on by tau times its speed whatever the ramp (the integral of a first-order lag's output
-is the input's plus tau times the initial speed): the resting pose adds the arc tau (v, omega). Without a deceleration (``IMMEDIATE``) the rule is the
-published one: u = 0 as soon as x is within the tolerance.
+is the input's plus tau times the initial speed): the resting pose adds the arc tau (v, omega).
+Without a deceleration (``IMMEDIATE``) the rule is the published one: u = 0 as soon as x is
+within the tolerance.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ from lyapopt.stoprule import StopRule, stop_rule_from_json
 
 from .laws import nearest_turn, reached
 from .profiles import RobotProfile
-from .robot import follow, from_wheels, has_dynamics, to_wheels, unicycle_step, wheel_speed
+from .robot import follow, from_wheels, has_dynamics, rate_limited, to_wheels, unicycle_step, wheel_speed
 
 
 def approach_scale(u: jax.Array, x: jax.Array, rule: StopRule, separation: float) -> jax.Array:
@@ -58,8 +59,7 @@ def believed_wheels(wheels: jax.Array, u: jax.Array, rule: StopRule, profile: Ro
         return follow(wheels, target, profile, h)
     if rule.deceleration is None:
         return target
-    step = rule.deceleration * h
-    return wheels + jnp.clip(target - wheels, -step, step)
+    return rate_limited(wheels, target, rule.deceleration, rule.deceleration, h)
 
 
 def believed_motion(wheels: jax.Array, separation: float) -> jax.Array:

@@ -1,5 +1,6 @@
-"""Defaults that the library and the command line share, in a module that imports nothing heavy
-(the command line reads them to write its --help before JAX is loaded).
+"""Defaults that the library and the command line share, in the core, so that both layers read
+them: optimize-V's bound on kappa (core) and tune's (closed loop) are one constant, and the
+command line's --help shows what Objective and Space use.
 
 The law's options ``lyapopt tune`` searches with unless told (docs/tune.md): the defaults of
 ``controllers.tune.Objective``, of ``lyapopt tune``'s flags and of the benchmarks. The bound on

@@ -110,3 +110,20 @@ def test_a_non_finite_command_raises():
     bad = params._replace(gains=params.gains._replace(gamma=np.array([np.nan])))
     with pytest.raises(FloatingPointError, match="non-finite"):
         physics.simulate_physics(controller, bad, np.array([[0.3, 0.2, 0.0]]), 0.1)
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--controller", "astolfi"], "--plant mujoco: runs the gradient law"),
+        (["--pose-rate-hz", "20"], "--pose-rate-hz is not supported"),
+        (["--wheel-time-constant", "0.1"], "--wheel-time-constant is not supported"),
+        (["--wheel-acceleration", "1.0"], "--wheel-acceleration, --linear-acceleration"),
+    ],
+)
+def test_the_command_line_refuses_what_the_physics_plant_does_not_model(capsys, flags, message):
+    from lyapopt.cli import main
+
+    assert main(["simulate", "--plant", "mujoco", "--mode", "sampling", *flags]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1, err

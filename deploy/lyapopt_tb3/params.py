@@ -13,7 +13,7 @@ import os
 from dataclasses import dataclass
 from typing import Any
 
-from controllers.comparison import Configured, configured
+from controllers.comparison import MARKER_OFFSET_RANGE, RATE_HZ_RANGE, Configured, configured
 from controllers.controller import Controller, GradientLaw, LawParams
 from controllers.laws import GradientGains
 from controllers.profiles import get_profile
@@ -411,7 +411,7 @@ def _controller(values: dict[str, Any], family, v_params, robot) -> tuple[Law, f
         raise ParameterError(
             "parameter 'estimator_gain' > 0 predicts over the timer's period: it needs update_on_pose false"
         )
-    rate_hz = _number(values, "rate_hz", 1.0, 10000.0, open_lo=False)
+    rate_hz = _number(values, "rate_hz", *RATE_HZ_RANGE, open_lo=False)
     box = {
         "max_linear": _number(values, "max_linear", 0.0, 10.0),
         "max_angular": _number(values, "max_angular", 0.0, 50.0),
@@ -479,7 +479,7 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
         rate_hz=rate_hz,
         update_on_pose=values["update_on_pose"],
         pose_timeout=_number(values, "pose_timeout", 0.0, 10.0),
-        marker_offset=_number(values, "marker_offset", -1.0, 1.0, open_lo=False),
+        marker_offset=_number(values, "marker_offset", *MARKER_OFFSET_RANGE, open_lo=False),
         log_dir=values["log_dir"],
         executor=_choice(values, "executor", ("single", "events")),
     )

@@ -38,7 +38,9 @@ def add_parser(sub) -> None:
     p.add_argument("--preset", default="P1", help="P1..P4 (default P1)")
     p.add_argument("--mode", choices=("sampling", "continuous", "both"), default="both")
     p.add_argument("--V", dest="vfile", help="V file; its 'controller' section, when present, sets the gains")
-    p.add_argument("--controller", choices=("gradient", "astolfi", "aicardi"), default="gradient")
+    from controllers.controller import LAWS
+
+    p.add_argument("--controller", choices=tuple(LAWS), default="gradient")
     p.add_argument("--x0", help="initial state X,Y,TH (m, m, rad; default the published -0.5,-0.5,0)")
     p.add_argument("--T", default="60", help="horizon, s (default 60)")
     p.add_argument("--dt-ctrl", default="0.0005", help="controller period, s (default 0.0005)")
@@ -128,14 +130,13 @@ def _check_physics_plant(args: argparse.Namespace, robot) -> None:
         return
     if args.controller != "gradient":
         raise CLIError(f"--plant mujoco: runs the gradient law (a preset or --V), not --controller {args.controller}")
+    from controllers.robot import has_dynamics
+
+    dynamics = "--wheel-acceleration, --linear-acceleration, --linear-deceleration, --angular-acceleration, --wheel-time-constant"
     unsupported = (
         ("--pose-rate-hz", robot.pose.rate_hz is not None, "poses arrive at every update"),
         ("--pose-latency", robot.pose.latency > 0, "poses have no latency"),
-        ("--wheel-acceleration", robot.wheel_acceleration is not None, "the servo model sets the wheels' dynamics"),
-        ("--linear-acceleration", robot.linear_acceleration is not None, "the servo model sets the wheels' dynamics"),
-        ("--linear-deceleration", robot.linear_deceleration is not None, "the servo model sets the wheels' dynamics"),
-        ("--angular-acceleration", robot.angular_acceleration is not None, "the servo model sets the wheels' dynamics"),
-        ("--wheel-time-constant", robot.wheel_time_constant > 0, "the servo model sets the wheels' dynamics"),
+        (dynamics, has_dynamics(robot), "the servo model sets the wheels' dynamics"),
         ("--linear-scale", robot.linear_scale != 1.0, "the physics sets the motion"),
         ("--angular-scale", robot.angular_scale != 1.0, "the physics sets the motion"),
     )
