@@ -83,8 +83,48 @@ def _polar(starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.hypot(x, y), np.arctan2(-y, -x), theta
 
 
-def rotate_drive_rotate(starts: np.ndarray, v_max: float, omega_max: float) -> dict[str, np.ndarray]:
-    """Rotate-drive-rotate time per start at speeds v_max (m/s) and omega_max (rad/s).
+def accelerations(profile: RobotProfile) -> dict[str, float]:
+    """The true accelerations (up, down) of v (m/s^2) and omega (rad/s^2) that the profile's wheel
+    dynamics allow when driving straight and turning in place (inf: at once):
+
+        v:     up   = linear_scale  * min(wheel_acceleration, linear_acceleration)
+               down = linear_scale  * min(wheel_acceleration, linear_deceleration)
+        omega: both = angular_scale * min(2 wheel_acceleration / separation, angular_acceleration)
+
+    (None fields are inf: the Gazebo limiter with only ``linear_acceleration`` brakes at once).
+    The wheel lag ``wheel_time_constant`` is no limit on the acceleration and is not counted."""
+    inf = math.inf
+    wheel = inf if profile.wheel_acceleration is None else profile.wheel_acceleration
+    up = min(wheel, inf if profile.linear_acceleration is None else profile.linear_acceleration)
+    down = min(wheel, inf if profile.linear_deceleration is None else profile.linear_deceleration)
+    turn = min(2.0 * wheel / profile.separation, inf if profile.angular_acceleration is None else profile.angular_acceleration)
+    return {
+        "linear_up": profile.linear_scale * up,
+        "linear_down": profile.linear_scale * down,
+        "angular": profile.angular_scale * turn,
+    }
+
+
+def phase_time(distance, speed: float, up: float = math.inf, down: float = math.inf):
+    """The least time to cover ``distance`` >= 0 from rest to rest at speeds up to ``speed``,
+    speeding up at ``up`` and slowing down at ``down`` at most (inf: at once): the trapezoid
+    distance / speed + speed / (2 up) + speed / (2 down) when the top speed is reached, else the
+    triangle with peak sqrt(2 distance / (1 / up + 1 / down)); distance / speed without limits."""
+    distance = np.asarray(distance, dtype=float)
+    k = 0.5 / up + 0.5 / down  # s^2/m: distance to reach and leave ``speed`` is k speed^2
+    if k == 0.0:
+        return distance / speed
+    trapezoid = distance / speed + k * speed
+    peak = np.sqrt(distance / k)
+    return np.where(distance >= k * speed**2, trapezoid, 2.0 * k * peak)
+
+
+def rotate_drive_rotate(
+    starts: np.ndarray, v_max: float, omega_max: float, accel: dict[str, float] | None = None
+) -> dict[str, np.ndarray]:
+    """Rotate-drive-rotate time per start at speeds v_max (m/s) and omega_max (rad/s), each of the
+    three phases from rest to rest at the accelerations ``accel`` (:func:`accelerations`; None:
+    speeds reached at once, the figures of docs/math.md section 5).
 
     With D = sqrt(x^2 + y^2) and phi = atan2(-y, -x) the bearing of the goal seen from the start:
 
@@ -105,7 +145,18 @@ def rotate_drive_rotate(starts: np.ndarray, v_max: float, omega_max: float) -> d
     rot_r = np.abs(_wrap(phi + np.pi - theta)) + np.abs(_wrap(phi + np.pi))
     reverse = rot_r < rot_f
     rotation = np.where(arrived, np.abs(_wrap(theta)), np.minimum(rot_f, rot_r))
-    time = rotation / omega_max + d / v_max
+    if accel is None:
+        time = rotation / omega_max + d / v_max
+    else:
+        # the two turns are separate phases (each from rest to rest); a reverse drive speeds up
+        # backwards and brakes forwards: the same two limits, the other way round
+        first = np.where(reverse, np.abs(_wrap(phi + np.pi - theta)), np.abs(_wrap(phi - theta)))
+        last = np.where(reverse, np.abs(_wrap(phi + np.pi)), np.abs(_wrap(phi)))
+        first, last = np.where(arrived, rotation, first), np.where(arrived, 0.0, last)
+        turn = lambda a: phase_time(a, omega_max, accel["angular"], accel["angular"])  # noqa: E731
+        up, down = accel["linear_up"], accel["linear_down"]
+        drive = np.where(reverse, phase_time(d, v_max, down, up), phase_time(d, v_max, up, down))
+        time = turn(first) + drive + turn(last)
     return {"time": time, "reverse": reverse & ~arrived, "rotation": rotation, "distance": d}
 
 
@@ -173,10 +224,11 @@ def lower_bound(starts: np.ndarray, profile: RobotProfile) -> np.ndarray:
 
 
 def reference_times(starts: np.ndarray, profile: RobotProfile, firmware: bool = False) -> dict[str, np.ndarray]:
-    """Per start, shape (S,): ``rotate_drive_rotate`` (s, at :func:`limits`), ``reverse`` (bool),
+    """Per start, shape (S,): ``rotate_drive_rotate`` (s, at :func:`limits` and the profile's
+    :func:`accelerations`), ``reverse`` (bool),
     ``lower_bound`` (s, :func:`lower_bound`), and the ``v_max``, ``omega_max`` used (scalars)."""
     v, w = limits(profile, firmware)
-    rdr = rotate_drive_rotate(starts, v, w)
+    rdr = rotate_drive_rotate(starts, v, w, accelerations(profile))
     return {
         "rotate_drive_rotate": rdr["time"],
         "reverse": rdr["reverse"],

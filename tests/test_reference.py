@@ -7,10 +7,12 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from controllers.profiles import BURGER, BURGER_WHEEL_LIMIT, IDEAL
+from controllers.profiles import BURGER, BURGER_INSTANT, BURGER_WHEEL_LIMIT, GAZEBO, IDEAL
 from controllers.reference import (
+    accelerations,
     lower_bound,
     nominal_limits,
+    phase_time,
     ratio_summary,
     reference_times,
     rotate_drive_rotate,
@@ -28,7 +30,7 @@ def test_limits():
     assert (v2, w2) == (0.11, 5.68)
 
 
-@pytest.mark.parametrize("profile", [BURGER, IDEAL], ids=["burger", "ideal"])
+@pytest.mark.parametrize("profile", [BURGER_INSTANT, IDEAL], ids=["burger-instant", "ideal"])
 def test_pure_rotation(profile):
     _, w = nominal_limits(profile)
     r = reference_times(np.array([[0.0, 0.0, math.pi / 2]]), profile)
@@ -58,12 +60,37 @@ def test_sideways_start_by_hand():
 
 
 @pytest.mark.parametrize(
-    "profile, median, worst", [(BURGER, 3.97, 4.57), (IDEAL, 3.77, 4.32)], ids=["burger", "ideal"]
+    "profile, median, worst",
+    [(BURGER, 4.60, 5.20), (BURGER_INSTANT, 3.97, 4.57), (IDEAL, 3.77, 4.32)],
+    ids=["burger", "burger-instant", "ideal"],
 )
 def test_ring32_figures(profile, median, worst):
     t = reference_times(ring32(), profile)["rotate_drive_rotate"]
     assert np.median(t) == pytest.approx(median, abs=0.01)
     assert np.max(t) == pytest.approx(worst, abs=0.01)
+
+
+def test_phase_time_is_the_trapezoid_or_the_triangle():
+    # 1 m at 0.2 m/s, 1 m/s^2 both ways: 0.2 s up (0.02 m), 0.96 m at speed (4.8 s), 0.2 s down
+    assert phase_time(1.0, 0.2, 1.0, 1.0) == pytest.approx(5.2, rel=1e-12)
+    # 0.01 m is short of the top speed: a triangle, 2 sqrt(0.01 / 1)
+    assert phase_time(0.01, 0.2, 1.0, 1.0) == pytest.approx(0.2, rel=1e-12)
+    # braking at once (the Gazebo limiter): the speed-up alone, 0.2 / 2 s more than at once
+    assert phase_time(1.0, 0.2, 1.0, math.inf) == pytest.approx(5.1, rel=1e-12)
+    assert phase_time(1.0, 0.2) == 5.0 and phase_time(0.0, 0.2, 1.0, 1.0) == 0.0
+    # continuous at the switch between the two
+    edge = 0.2**2 / 1.0
+    assert phase_time(edge * (1 - 1e-12), 0.2, 1.0, 1.0) == pytest.approx(phase_time(edge, 0.2, 1.0, 1.0), rel=1e-9)
+
+
+def test_accelerations_of_the_profiles():
+    assert accelerations(BURGER) == {"linear_up": 1.0, "linear_down": 1.0, "angular": 2.0 / 0.16}
+    assert accelerations(GAZEBO) == {"linear_up": 1.0, "linear_down": math.inf, "angular": math.inf}
+    assert set(accelerations(BURGER_INSTANT).values()) == {math.inf}
+    # a turn in place of pi / 2 under burger: 2.62 rad/s reached in 0.21 s at 12.5 rad/s^2
+    _, w = nominal_limits(BURGER)
+    t = reference_times(np.array([[0.0, 0.0, math.pi / 2]]), BURGER)["rotate_drive_rotate"][0]
+    assert t == pytest.approx((math.pi / 2) / w + w / 12.5, rel=1e-12)
 
 
 def test_firmware_limits_slower_for_burger():
