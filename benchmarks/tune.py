@@ -109,7 +109,7 @@ def default_objective_rates(repeats: int) -> dict:
         ),
     }
     rng = np.random.default_rng(0)
-    runs = 16 * len(objective.starts) * len(objective.robots)
+    runs = 16 * objective.run_count
     out = {}
     for name, z0 in centres.items():
         u = np.clip(space.to_unit(z0) + rng.normal(0.0, 0.005, (16, space.dim)), 0.0, 1.0)

@@ -12,6 +12,7 @@ TUNE_SATURATION = "time_scale"  # of the continuous mode (docs/tune.md, "Saturat
 TUNE_HEADING_MARGIN = 0.5  # rad (docs/tune.md, "The heading margin": measured best of inf, 0.5 and 0)
 TUNE_ESTIMATOR_GAIN = 1.0  # every pose trusted (docs/tune.md, "The pose estimate")
 TUNE_SOFTENING = 0.01  # of the oscillation amplitude (docs/tune.md, "The softened amplitude")
+TUNE_PLANTS = 4  # the field robot and 3 drawn around it (docs/tune.md, "Robust to the plant")
 
 KAPPA_MAX = 16.0  # optimize-V's bound on the eigenvalue ratio of P (and tune's, for x^T P x)
 # tune's, per family: the lateral term raises kappa(V)

@@ -1,7 +1,7 @@
 """Closed-loop tuning of V and the controller gains (``lyapopt tune``; docs/math.md sections 2, 4, 5; docs/tune.md).
 
 ``space`` (V and gains as one vector), ``starts`` (ring32 and other start sets), ``objective``
-(effective times, robust statistic, realism samples), ``search`` (CMA-ES within a budget),
+(effective times, robust statistic, plant family, realism samples), ``search`` (CMA-ES within a budget),
 ``report`` (tuned vs P1..P4, the V file, history).
 """
 
@@ -14,6 +14,7 @@ from .objective import Objective as Objective
 from .objective import effective_times as effective_times
 from .objective import evaluate as evaluate
 from .objective import field_robot as field_robot
+from .objective import plant_family as plant_family
 from .objective import realism_samples as realism_samples
 from .search import TuneOptions as TuneOptions
 from .search import TuneResult as TuneResult

@@ -61,6 +61,38 @@ REALISM_FLOORS = {
 }
 
 
+# The plant family (docs/tune.md, "Robust to the plant"): the controller predicts with one profile,
+# the robot it drives has wheels from 0.5 m/s^2 to instant, 0 to 50 ms of command latency and
+# speeds within 5 % of the commanded. 1 / wheel_acceleration is drawn, uniform in [0, 2] s^2/m.
+PLANT_RANGES = {
+    "inverse_wheel_acceleration": (0.0, 2.0),  # s^2/m; below INSTANT_BELOW: instant wheels (None)
+    "command_latency": (0.0, 0.05),  # s
+    "linear_scale": (0.95, 1.05),
+    "angular_scale": (0.95, 1.05),
+}
+INSTANT_BELOW = 0.01  # s^2/m: a wheel that reaches 0.21 m/s within 2 ms is instant at dt 2 ms
+
+
+def plant_family(base: RobotProfile, count: int, seed: int, dt_ctrl: float) -> tuple[RobotProfile, ...]:
+    """The fixed plant family of the robust objective: ``base`` first, then count - 1 plants
+    around it drawn by Latin hypercube over PLANT_RANGES (each range cut into count - 1 strata,
+    one draw per stratum, strata paired at random), latencies rounded to whole controller periods.
+    Pose model, driver and firmware are the base's."""
+    if count < 1:
+        raise InputError(f"plants must be >= 1, got {count}")
+    n = count - 1
+    rng = np.random.default_rng(seed)
+    strata = np.stack([(rng.permutation(n) + rng.uniform(size=n)) / max(n, 1) for _ in PLANT_RANGES], axis=1)
+    out = [base]
+    for i, u in enumerate(strata):
+        draw = {k: lo + (hi - lo) * float(x) for (k, (lo, hi)), x in zip(PLANT_RANGES.items(), u)}
+        inverse = draw.pop("inverse_wheel_acceleration")
+        draw["wheel_acceleration"] = None if inverse < INSTANT_BELOW else 1.0 / inverse
+        draw["command_latency"] = round(draw["command_latency"] / dt_ctrl) * dt_ctrl
+        out.append(base.replace(name=f"{base.name}+plant{i + 1}", **draw))
+    return tuple(out)
+
+
 def _cvar(t: np.ndarray) -> np.ndarray:
     k = max(1, math.ceil(t.shape[1] / 4))
     return np.sort(t, axis=1)[:, -k:].mean(axis=1)
@@ -119,6 +151,9 @@ class Objective:
     tol_position: float = 0.005  # m
     tol_heading: float = 0.05  # rad
     robots: tuple[RobotProfile, ...] = (BURGER,)
+    # each start under one robot (a balanced random assignment fixed by the seed) instead of every
+    # start under every robot: a family of R plants costs what one does
+    split_starts: bool = False
     saturation: Saturation = Saturation(defaults.TUNE_SATURATION)  # of the continuous mode (the sampling mode clips); or its name
     heading_margin: float = defaults.TUNE_HEADING_MARGIN  # rad (docs/math.md section 2; inf: the heading unwound)
     estimator_gain: float | None = defaults.TUNE_ESTIMATOR_GAIN  # of the continuous mode (controllers.estimator; None: none)
@@ -151,6 +186,22 @@ class Objective:
         return self.controller_profile or self.robot
 
     @property
+    def runs(self) -> tuple[tuple[RobotProfile, np.ndarray], ...]:
+        """(robot, indices of the starts it runs from) for each robot; with ``split_starts`` the
+        starts are dealt out: a random permutation (seed) of them, the j-th to robot j mod R."""
+        every = np.arange(len(self.starts))
+        if not self.split_starts:
+            return tuple((r, every) for r in self.robots)
+        order = np.random.default_rng(self.seed).permutation(len(self.starts))
+        count = len(self.robots)
+        return tuple((r, np.sort(order[i::count])) for i, r in enumerate(self.robots) if len(order[i::count]))
+
+    @property
+    def run_count(self) -> int:
+        """Closed-loop runs per configuration."""
+        return sum(len(idx) for _, idx in self.runs)
+
+    @property
     def block(self) -> int:
         return block_for(self.dt_ctrl)
 
@@ -170,7 +221,8 @@ class Objective:
 
 @dataclass(frozen=True)
 class Evaluation:
-    """Per configuration and run: arrays of shape (C, R * S), runs ordered (sample, start)."""
+    """Per configuration and run: arrays of shape (C, runs), runs ordered by robot, then start
+    (``Objective.runs``)."""
 
     t_eff: np.ndarray
     t_conv: np.ndarray
@@ -190,8 +242,9 @@ class Evaluation:
 def evaluate(
     objective: Objective, configs: Configs, mode: str, horizon: float | None = None, family=None
 ) -> Evaluation:
-    """Simulate every configuration from every start under every robot of the objective (one
-    simulator call per robot, sharded over all devices) and score it. ``family``: the V of the
+    """Simulate every configuration from every start under every robot of the objective (or, with
+    ``split_starts``, from each start under its robot; one simulator call per robot, sharded over
+    all devices) and score it. ``family``: the V of the
     configurations' parameters; None: ``space.decoded_family`` of them. Parameters that are not
     the family's are an error (a lateral point scored as a quadratic would silently lose its c)."""
     family = family or decoded_family(configs.v_params)
@@ -201,15 +254,15 @@ def evaluate(
             f"{family.name} ({', '.join(family.param_names)})"
         )
     count = len(configs.gamma)
-    n = len(objective.starts)
-    x0 = np.tile(objective.starts, (count, 1))
-    v_params = {k: np.repeat(np.asarray(v), n) for k, v in configs.v_params.items()}
-    gains = GradientGains(
-        *(np.repeat(g, n) for g in (configs.gamma, configs.k1, configs.k2, configs.omega)),
-        softening=np.full(count * n, objective.softening),
-    )
     parts = []
-    for i, robot in enumerate(objective.robots):
+    for i, (robot, starts) in enumerate(objective.runs):
+        n = len(starts)
+        x0 = np.tile(objective.starts[starts], (count, 1))
+        v_params = {k: np.repeat(np.asarray(v), n) for k, v in configs.v_params.items()}
+        gains = GradientGains(
+            *(np.repeat(g, n) for g in (configs.gamma, configs.k1, configs.k2, configs.omega)),
+            softening=np.full(count * n, objective.softening),
+        )
         settings = objective.settings(mode, robot, horizon)
         m, _ = simulate(
             settings,

@@ -4,8 +4,10 @@
 CMA-ES (Hansen and Ostermeier 2001; the ``cmaes`` package's ask-and-tell ``CMA``) runs in the unit
 cube of the space, one instance per closed-loop mode. The mode is categorical and static in the
 simulator, and the best gains differ between modes, so the modes *race*: their instances take
-generations in turn for the first ``race_fraction`` of the budget, after which only the mode with
-the better best value goes on. An instance that stagnates (no relative improvement of 1e-3 in
+generations in turn until each has had ``race_generations`` of them (or the budget ends), after
+which only the mode with the better best value goes on. The race counts generations, not wall
+clock, so a mode whose first generation compiles longer, or whose runs settle later, still races;
+the budget ends the search only after every mode has had one generation. An instance that stagnates (no relative improvement of 1e-3 in
 ``patience`` generations) or that CMA-ES itself stops is restarted IPOP-style (Auger and Hansen
 2005): a uniformly random mean and twice the population. The best configuration over all
 instances is kept; Ctrl-C ends the search and returns it. ``TuneOptions.init`` warm-starts every
@@ -38,7 +40,7 @@ class TuneOptions:
 
     budget_s: float = 600.0
     modes: tuple[Mode, ...] = (Mode.SAMPLING, Mode.CONTINUOUS)  # or their names
-    race_fraction: float = 0.25
+    race_generations: int = 8  # of each mode, before the better one goes on alone
     population: int = 16
     sigma: float = 0.2  # initial step size in the unit cube
     seed: int = 0
@@ -61,8 +63,8 @@ class TuneOptions:
         if len(set(modes)) != len(modes):
             raise InputError(f"modes must not repeat, got {self.modes}")
         object.__setattr__(self, "modes", modes)
-        if not 0 <= self.race_fraction <= 1:
-            raise InputError(f"race_fraction must be in [0, 1], got {self.race_fraction}")
+        if self.race_generations < 1:
+            raise InputError(f"race_generations must be >= 1, got {self.race_generations}")
         if self.population < 4:
             raise InputError(f"population must be >= 4, got {self.population}")
 
@@ -138,7 +140,7 @@ def _evaluate_safely(objective: Objective, configs: Configs, mode: Mode) -> tupl
     try:
         return evaluate(objective, configs, mode), False
     except FloatingPointError:
-        c, n = len(configs.gamma), len(objective.starts) * len(objective.robots)
+        c, n = len(configs.gamma), objective.run_count
         full = np.full((c, n), np.inf)
         return Evaluation(full, full, full, full, full, np.full(c, FAILED)), True
 
@@ -215,6 +217,7 @@ def tune(
     u0, live = _start(space, opts)
     best = _Best()
     mode_best = {m: math.inf for m in opts.modes}
+    raced = dict.fromkeys(opts.modes, 0)  # generations of each mode
     history: list[dict[str, Any]] = []
     gen = evaluations = 0
     last_duration = 0.0
@@ -222,16 +225,18 @@ def tune(
     try:
         while True:
             elapsed = clock() - t0
-            if (elapsed + last_duration > opts.budget_s and gen > 0) or gen >= (opts.max_generations or math.inf):
+            over = elapsed + last_duration > opts.budget_s and min(raced.values()) > 0  # every mode ran once
+            if over or gen >= (opts.max_generations or math.inf):
                 break
-            if len(live) > 1 and elapsed >= opts.race_fraction * opts.budget_s:
+            if len(live) > 1 and min(raced.values()) >= opts.race_generations:
                 winner = min(live, key=lambda m: mode_best[m])
                 live = {winner: live[winner]}
-            inst = list(live.values())[gen % len(live)]
+            inst = min(live.values(), key=lambda i: raced[i.mode])  # in turn, the first mode first
             start = clock()
             zs, configs, ev, failed = _generation(space, objective, opts, inst, u0)
             evaluations += len(zs)
             mode_best[inst.mode] = min(mode_best[inst.mode], float(np.min(ev.value)))
+            raced[inst.mode] += 1
             best = _kept(best, inst, zs, configs, ev)
             last_duration = clock() - start
             history.append(_row(gen, clock() - t0, inst, ev, best, failed))

@@ -128,6 +128,20 @@ def add_parser(sub) -> None:
         "profile as given, which the robot node predicts with",
     )
     p.add_argument(
+        "--plants",
+        type=int,
+        default=defaults.TUNE_PLANTS,
+        help="plants of the robust family, in [1, 64]: the field robot and plants drawn around it with wheels "
+        "from 0.5 m/s^2 to instant, 0 to 50 ms command latency and speeds within 5 %% (the controller is told "
+        f"none of it; 1: the field robot alone; default {defaults.TUNE_PLANTS}; docs/tune.md)",
+    )
+    p.add_argument(
+        "--every-start",
+        action="store_true",
+        help="run every start under every plant (default: each start under one plant of the family, "
+        "dealt out at random, so that the family costs what one plant does)",
+    )
+    p.add_argument(
         "--realism",
         action="store_true",
         help="also score on samples around the profile's pose and latency fields (the profile is the first)",
@@ -162,7 +176,7 @@ def _ranged(text: str, flag: str, lo: float, hi: float, *, open_lo: bool = False
 
 def _options(args: argparse.Namespace):
     """Validate every flag at the boundary; returns (space, objective, options, paths)."""
-    from controllers.tune import Objective, Space, TuneOptions, field_robot, get_starts, realism_samples
+    from controllers.tune import Objective, Space, TuneOptions, field_robot, get_starts, plant_family, realism_samples
 
     budget = _ranged(args.budget_s, "--budget-s", 0.0, 1e7, open_lo=True)
     horizon = _ranged(args.T, "--T", 1.0, 600.0)
@@ -175,6 +189,8 @@ def _options(args: argparse.Namespace):
     robot = robot_from_args(args)
     if args.population < 4 or args.population > 1024:
         raise CLIError(f"--population: must be in [4, 1024], got {args.population}")
+    if args.plants < 1 or args.plants > 64:
+        raise CLIError(f"--plants: must be in [1, 64], got {args.plants}")
     if args.realism_samples < 1 or args.realism_samples > 64:
         raise CLIError(f"--realism-samples: must be in [1, 64], got {args.realism_samples}")
     if abs(round(0.01 / dt) * dt - 0.01) > 1e-9:
@@ -185,6 +201,7 @@ def _options(args: argparse.Namespace):
         raise CLIError(f"--starts: {exc}") from None
     bases = {"profile": (robot,), "field": (field_robot(robot),), "both": (robot, field_robot(robot))}
     robots = bases[args.score_under]
+    robots = robots + plant_family(robots[-1], args.plants, args.seed, dt)[1:]
     if args.realism:
         robots = robots + realism_samples(robots[-1], args.realism_samples, args.seed, dt)[1:]
     objective = Objective(
@@ -194,6 +211,7 @@ def _options(args: argparse.Namespace):
         tol_position=tol_p,
         tol_heading=tol_h,
         robots=robots,
+        split_starts=not args.every_start,
         saturation=args.saturation,
         heading_margin=parse_heading_margin(args.heading_margin, defaults.TUNE_HEADING_MARGIN),
         estimator_gain=parse_estimator_gain(args.estimator_gain, defaults.TUNE_ESTIMATOR_GAIN),
@@ -274,12 +292,12 @@ def _search_section(result, objective, opts, args, horizon) -> dict:
         "robots": [r.to_json() for r in objective.robots],
         "population": opts.population,
         "modes_raced": [m.value for m in opts.modes],
-        "race_fraction": opts.race_fraction,
+        "race_generations": opts.race_generations,
         "mode_best": {m.value: v for m, v in result.mode_best.items()},
         "best_objective": result.value,
         "generations": result.generations,
         "configurations": result.evaluations,
-        "runs": result.evaluations * len(objective.starts) * len(objective.robots),
+        "runs": result.evaluations * objective.run_count,
         "budget_s": opts.budget_s,
         "seconds": round(result.seconds, 3),
         "interrupted": result.interrupted,
