@@ -18,6 +18,7 @@ from controllers.tune import (
     evaluate,
     field_robot,
     get_starts,
+    plant_family,
     realism_samples,
     ring32,
     tune,
@@ -189,19 +190,59 @@ def test_cma_improves_a_known_bad_configuration():
     assert again.value[0] == result.value
 
 
-def test_modes_race_then_the_better_one_goes_on():
+def test_modes_race_by_generations_then_the_better_one_goes_on():
     space = Space()
     objective = Objective(starts=FOUR[:2], horizon=2.0)
-    opts = TuneOptions(budget_s=10.0, race_fraction=0.5, population=4, seed=0)
+    opts = TuneOptions(budget_s=1e6, race_generations=3, population=4, seed=0, max_generations=9)
     result = tune(space, objective, opts)
     winner = min(result.mode_best, key=result.mode_best.get).value  # the history is JSON: modes by name
-    starts = [0.0] + [r["seconds"] for r in result.history[:-1]]  # when each generation began
-    race = [r["mode"] for r, t in zip(result.history, starts) if t < 5.0 - 0.2]
-    after = {r["mode"] for r, t in zip(result.history, starts) if t > 5.0 + 0.2}
-    assert len(race) >= 2 and race == [("sampling", "continuous")[g % 2] for g in range(len(race))]
-    assert after == {winner}
-    assert result.seconds < 10.0 + 5.0  # the budget ends the search
+    modes = [r["mode"] for r in result.history]
+    # in turn, each mode 3 generations (whatever their wall clock), then the winner alone
+    assert modes[:6] == ["sampling", "continuous"] * 3
+    assert set(modes[6:]) == {winner} and len(modes) == 9
     assert best_at(result.history, 0.0) == math.inf and best_at(result.history, 1e9) == result.value
+
+
+def test_a_short_budget_ends_the_search():
+    objective = Objective(starts=FOUR[:2], horizon=2.0)
+    result = tune(Space(), objective, TuneOptions(budget_s=3.0, population=4, seed=0))
+    assert {r["mode"] for r in result.history} == {"sampling", "continuous"}  # both raced
+    assert result.seconds < 3.0 + 5.0
+
+
+def test_plant_family_is_fixed_stratified_and_starts_with_the_base():
+    base = field_robot(BURGER.replace(wheel_acceleration=1.0))
+    family = plant_family(base, 5, 0, 0.002)
+    assert family == plant_family(base, 5, 0, 0.002) and family[0] == base and len(family) == 5
+    assert family != plant_family(base, 5, 1, 0.002)
+    inverse = sorted(0.0 if r.wheel_acceleration is None else 1.0 / r.wheel_acceleration for r in family[1:])
+    # one draw in each quarter of 1 / a in [0, 2] s^2/m (an instant wheel counts 0)
+    assert [int(v // 0.5) for v in inverse] == [0, 1, 2, 3]
+    for r in family[1:]:
+        assert 0.0 <= r.command_latency <= 0.05 and abs(r.command_latency / 0.002 - round(r.command_latency / 0.002)) < 1e-9
+        assert 0.95 <= r.linear_scale <= 1.05 and 0.95 <= r.angular_scale <= 1.05
+        assert r.pose == base.pose and r.wheel_limit == base.wheel_limit and r.truncate == base.truncate
+    assert plant_family(base, 1, 0, 0.002) == (base,)
+    with pytest.raises(InputError, match="plants must be >= 1"):
+        plant_family(base, 0, 0, 0.002)
+
+
+def test_split_starts_deals_each_start_to_one_robot_and_scores_it_there():
+    robots = (IDEAL, IDEAL.replace(name="slow", wheel_acceleration=0.5))
+    split = Objective(starts=FOUR, horizon=3.0, robots=robots, split_starts=True, seed=2)
+    dealt = split.runs
+    assert sorted(np.concatenate([idx for _, idx in dealt]).tolist()) == [0, 1, 2, 3]
+    assert [len(idx) for _, idx in dealt] == [2, 2] and split.run_count == 4
+    space = Space()
+    configs = space.decode(space.from_unit(np.full((1, space.dim), 0.5)), "continuous")
+    ev = evaluate(split, configs, "continuous")
+    assert ev.t_conv.shape == (1, 4)
+    # each robot's runs are those of the same robot alone on its starts
+    col = 0
+    for robot, idx in dealt:
+        alone = evaluate(Objective(starts=FOUR[idx], horizon=3.0, robots=(robot,), seed=2 + robots.index(robot)), configs, "continuous")
+        np.testing.assert_array_equal(ev.t_eff[:, col : col + len(idx)], alone.t_eff)
+        col += len(idx)
 
 
 def test_ctrl_c_returns_the_best_so_far():
@@ -233,12 +274,12 @@ def test_targets_check():
     assert targets_met([{**row, "converged": 31}], BURGER) == {"ideal": False}
     assert targets_met([{**row, "max_u1": 0.23}], BURGER) == {"ideal": False}
     assert targets_met(
-        [{**row, "model": "field", "median_t_conv": 5.99, "worst_t_conv": 7.49}], BURGER
+        [{**row, "model": "field", "median_t_conv": 6.99, "worst_t_conv": 8.99}], BURGER
     ) == {"field": True}
-    assert targets_met([{**row, "model": "field", "median_t_conv": 6.01, "worst_t_conv": 7.49}], BURGER) == {
+    assert targets_met([{**row, "model": "field", "median_t_conv": 7.01, "worst_t_conv": 8.99}], BURGER) == {
         "field": False
     }
-    assert targets_met([{**row, "model": "field", "median_t_conv": 5.99, "worst_t_conv": 7.51}], BURGER) == {
+    assert targets_met([{**row, "model": "field", "median_t_conv": 6.99, "worst_t_conv": 9.01}], BURGER) == {
         "field": False
     }
     assert targets_met([{**row, "model": "profile"}], BURGER) == {}  # no target for the bare profile

@@ -32,9 +32,9 @@ from .space import Configs, decoded_family
 REPORT_HORIZON = 60.0  # s
 
 # Targets on the start set (s), per model: every start converges; median and worst bounds. The
-# field's are those of the issue "Closed loop near the physical limit" (docs/tune.md, "Targets"):
-# 1.5 and 1.65 times the ring32 reference under burger (3.97 / 4.57 s)
-TARGETS = {"ideal": {"median": 8.0, "worst": 12.0}, "field": {"median": 6.0, "worst": 7.5}}
+# field's are those of the issue "The wheels take time" (docs/tune.md, "Targets"): about 1.5 and
+# 1.7 times the ring32 reference under burger, whose wheels follow at 1 m/s^2 (4.60 / 5.20 s)
+TARGETS = {"ideal": {"median": 8.0, "worst": 12.0}, "field": {"median": 7.0, "worst": 9.0}}
 
 # The polar baselines (docs/math.md section 6), each on the same starts and profile
 BASELINES: dict[str, tuple[str, object]] = {
