@@ -32,16 +32,16 @@ SEEDS = (0, 1, 2, 3)
 
 
 def plants():
-    from controllers.profiles import BURGER
+    from controllers.profiles import BURGER_INSTANT as INSTANT
 
     return {
-        "instant": BURGER,
-        "wheel_acceleration 1": BURGER.replace(name="burger+wheel_acceleration", wheel_acceleration=1.0),
-        "gazebo linear_acceleration 1": BURGER.replace(name="burger+linear_acceleration", linear_acceleration=1.0),
-        "linear 1 both ways": BURGER.replace(
+        "instant": INSTANT,
+        "wheel_acceleration 1": INSTANT.replace(name="burger", wheel_acceleration=1.0),
+        "gazebo linear_acceleration 1": INSTANT.replace(name="burger+linear_acceleration", linear_acceleration=1.0),
+        "linear 1 both ways": INSTANT.replace(
             name="burger+linear_acceleration+deceleration", linear_acceleration=1.0, linear_deceleration=1.0
         ),
-        "wheel lag 0.1 s": BURGER.replace(name="burger+wheel_time_constant", wheel_time_constant=0.1),
+        "wheel lag 0.1 s": INSTANT.replace(name="burger+wheel_time_constant", wheel_time_constant=0.1),
     }
 
 
@@ -100,7 +100,7 @@ def identification_drive(seconds: float = 30.0, rate: float = 20.0) -> tuple[np.
 
 def identification(quick: bool) -> dict:
     from controllers.identify import identify, replay_recording
-    from controllers.profiles import BURGER
+    from controllers.profiles import BURGER_INSTANT
     from controllers.recordings import Recording
 
     t_cmd, u = identification_drive(20.0 if quick else 30.0)
@@ -129,7 +129,7 @@ def identification(quick: bool) -> dict:
         for s_name, fields in structures.items():
             t0 = time.perf_counter()
             try:
-                fit = identify(rec, BURGER, ("command_latency", "linear_scale", "angular_scale", *fields))
+                fit = identify(rec, BURGER_INSTANT, ("command_latency", "linear_scale", "angular_scale", *fields))
             except FloatingPointError as exc:  # recorded, not hidden
                 row[s_name] = {"failed": str(exc), "window_rms_error_m": float("inf"), "whole_rms_error_m": float("inf")}
                 continue

@@ -7,6 +7,7 @@ from .laws import GradientGains as GradientGains
 from .presets import PRESETS as PRESETS
 from .presets import get_preset as get_preset
 from .profiles import BURGER as BURGER
+from .profiles import BURGER_INSTANT as BURGER_INSTANT
 from .profiles import IDEAL as IDEAL
 from .profiles import PoseModel as PoseModel
 from .profiles import RobotProfile as RobotProfile

@@ -3,7 +3,8 @@ wheels, as one frozen, validated, JSON-serialisable object (docs/robot-profile.m
 
 ``burger`` is the TurtleBot3 Burger's firmware path (docs/robot.md, "The firmware path"): the
 driver truncates the command to 0.01 steps, the board clamps each wheel to 265 goal-velocity units
-(0.2097 m/s) and casts it to whole units (0.00079 m/s). ``ideal`` is the box |u_1| <= 0.22,
+(0.2097 m/s) and casts it to whole units (0.00079 m/s), and each wheel follows at 1 m/s^2
+(``burger-instant``: at once). ``ideal`` is the box |u_1| <= 0.22,
 |u_2| <= 2.84 with no imperfection, for reproducing the published experiment. The model that
 applies a profile is :mod:`controllers.robot`; this module only describes and validates.
 """
@@ -33,6 +34,9 @@ WHEEL_LIMIT_UNITS = 265  # LIMIT_X_MAX_VELOCITY
 BURGER_WHEEL_LIMIT = WHEEL_LIMIT_UNITS / VELOCITY_CONSTANT  # 0.2097 m/s per wheel
 BURGER_WHEEL_QUANTUM = 1.0 / VELOCITY_CONSTANT  # 0.00079 m/s, one goal-velocity unit
 DRIVER_TRUNCATION = 0.01  # int32(v * 100): steps of 0.01 m/s and 0.01 rad/s
+# per wheel, the TurtleBot3 Gazebo classic model's max_wheel_acceleration: the dynamics on which the
+# published observations hold (docs/robot-profile.md, "Wheel dynamics")
+BURGER_WHEEL_ACCELERATION = 1.0  # m/s^2
 
 
 @dataclass(frozen=True)
@@ -72,7 +76,7 @@ class RobotProfile:
     truncate: float = DRIVER_TRUNCATION  # step, m/s and rad/s; 0 = none
     wheel_limit: float | None = BURGER_WHEEL_LIMIT  # m/s per wheel; None = none
     wheel_quantum: float = BURGER_WHEEL_QUANTUM  # m/s; 0 = none
-    wheel_acceleration: float | None = None  # m/s^2 per wheel; None = unlimited
+    wheel_acceleration: float | None = BURGER_WHEEL_ACCELERATION  # m/s^2 per wheel; None = unlimited
     linear_acceleration: float | None = None  # m/s^2, the largest rise of v; None = unlimited
     linear_deceleration: float | None = None  # m/s^2, the largest fall of v; None = unlimited
     angular_acceleration: float | None = None  # rad/s^2, the largest change of omega; None = unlimited
@@ -190,20 +194,31 @@ def from_json(doc: Any, where: str = "robot profile") -> RobotProfile:
         raise InputError(str(exc).replace("robot profile", where, 1)) from None
 
 
+# the fields of the wheel dynamics (controllers.robot.follow) at their values for wheels that reach
+# every command at once
+INSTANT_WHEELS: dict[str, float | None] = {
+    "wheel_acceleration": None,
+    "linear_acceleration": None,
+    "linear_deceleration": None,
+    "angular_acceleration": None,
+    "wheel_time_constant": 0.0,
+}
+
+
 IDEAL = RobotProfile(
     name="ideal", truncate=0.0, wheel_limit=None, wheel_quantum=0.0, wheel_acceleration=None
 )
+# the Burger's firmware path with wheels that follow at 1 m/s^2 each
 BURGER = RobotProfile()
-# the Burger whose wheels follow at 1 m/s^2 each, as the TurtleBot3 Gazebo classic model's
-# DiffDrive (max_wheel_acceleration 1.0): the model on which the published observations hold
-# (docs/robot-profile.md, "Wheel dynamics")
-BURGER_ACCEL = BURGER.replace(name="burger-accel", wheel_acceleration=1.0)
+# the same with wheels that reach every command within a controller period (the default before
+# the wheel dynamics; every V file tuned on it records it in full)
+BURGER_INSTANT = BURGER.replace(name="burger-instant", wheel_acceleration=None)
 # the TurtleBot3 Burger of the current Gazebo (gz-sim) model, turtlebot3_gazebo/models/
 # turtlebot3_burger/model.sdf: the Twist drives the DiffDrive directly (no driver, no firmware),
 # whose speed limiter lets v rise by at most 1 m/s^2 (max_linear_acceleration 1.0) and fall at
 # once; odometry at 30 Hz (odom_publisher_frequency)
 GAZEBO = IDEAL.replace(name="gazebo", linear_acceleration=1.0, pose_rate_hz=30.0)
-PROFILES: dict[str, RobotProfile] = {"burger": BURGER, "ideal": IDEAL, "burger-accel": BURGER_ACCEL, "gazebo": GAZEBO}
+PROFILES: dict[str, RobotProfile] = {"burger": BURGER, "ideal": IDEAL, "burger-instant": BURGER_INSTANT, "gazebo": GAZEBO}
 
 
 def load(path: str) -> RobotProfile:

@@ -19,7 +19,7 @@ from lyapopt_tb3 import convert
 from lyapopt_tb3.law import Law, LawState, make_update
 from lyapopt_tb3.params import PARAMETERS, ParameterError, default_stamped, resolve
 
-from controllers import BURGER, IDEAL, GradientGains, get_preset, trial
+from controllers import BURGER, BURGER_INSTANT, IDEAL, GradientGains, get_preset, trial
 from controllers.laws import controller_gains
 from controllers.presets import simulate_preset
 from controllers.robot import applied, drive, published, unicycle_step
@@ -90,17 +90,17 @@ def test_node_update_equals_the_simulator_command(mode):
 
 @pytest.mark.parametrize("mode", ["sampling", "continuous"])
 def test_node_under_burger_publishes_what_the_simulated_firmware_turns_into_the_motion(mode):
-    """Under the burger profile the node publishes the box-and-wheel-clipped command; through the
+    """Under burger-instant (the firmware path, wheels at once) the node publishes the box-and-wheel-clipped command; through the
     firmware path (truncation, per-wheel clamp, quantum) it is the simulator's motion to 1e-12."""
-    m, t, x, u_raw, u, _ = _simulated("P1", mode, 5e-4, 3.0, robot=BURGER)
-    out = _replay(_law("P1", mode, robot=BURGER), t, x)
+    m, t, x, u_raw, u, _ = _simulated("P1", mode, 5e-4, 3.0, robot=BURGER_INSTANT)
+    out = _replay(_law("P1", mode, robot=BURGER_INSTANT), t, x)
     assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12
     pub = out[:, 2:4]
-    np.testing.assert_allclose(pub, np.asarray(published(u_raw.T, BURGER)).T, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(np.asarray(applied(pub.T, BURGER)).T, u, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(pub, np.asarray(published(u_raw.T, BURGER_INSTANT)).T, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(applied(pub.T, BURGER_INSTANT)).T, u, rtol=0, atol=1e-12)
     wheels = np.abs(np.stack([pub[:, 0] + 0.08 * pub[:, 1], pub[:, 0] - 0.08 * pub[:, 1]]))
-    assert wheels.max() <= BURGER.wheel_limit * (1 + 1e-12), "the firmware must never clip the command"
-    assert np.any(np.abs(u_raw[:, 0]) + 0.08 * np.abs(u_raw[:, 1]) > BURGER.wheel_limit), (
+    assert wheels.max() <= BURGER_INSTANT.wheel_limit * (1 + 1e-12), "the firmware must never clip the command"
+    assert np.any(np.abs(u_raw[:, 0]) + 0.08 * np.abs(u_raw[:, 1]) > BURGER_INSTANT.wheel_limit), (
         "must cover clipping"
     )
 
@@ -109,18 +109,18 @@ def test_node_under_time_scaling_runs_the_simulator_law():
     """saturation time_scale (continuous, burger): the law's own time slows by the factor its
     command exceeds the wheels; the node's raw and published commands equal the simulator's to
     1e-12, and no published command leaves the wheel diamond."""
-    m, t, x, u_raw, u, _ = _simulated("P3", "continuous", 5e-4, 3.0, robot=BURGER, saturation="time_scale")
-    out = _replay(_law("P3", "continuous", robot=BURGER, saturation="time_scale"), t, x)
+    m, t, x, u_raw, u, _ = _simulated("P3", "continuous", 5e-4, 3.0, robot=BURGER_INSTANT, saturation="time_scale")
+    out = _replay(_law("P3", "continuous", robot=BURGER_INSTANT, saturation="time_scale"), t, x)
     assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12
     pub = out[:, 2:4]
-    np.testing.assert_allclose(np.asarray(applied(pub.T, BURGER)).T, u, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(applied(pub.T, BURGER_INSTANT)).T, u, rtol=0, atol=1e-12)
     wheels = np.abs(pub[:, 0]) + 0.08 * np.abs(pub[:, 1])
-    assert wheels.max() <= BURGER.wheel_limit * (1 + 1e-12)
+    assert wheels.max() <= BURGER_INSTANT.wheel_limit * (1 + 1e-12)
     # the direction of the raw command is kept (only its size and the law's clock change)
     big = np.hypot(*u_raw.T) > 1e-6
     cross = pub[big, 0] * u_raw[big, 1] - pub[big, 1] * u_raw[big, 0]
     assert np.max(np.abs(cross)) < 1e-12 and np.all(pub[big, 0] * u_raw[big, 0] >= 0)
-    assert np.any(np.abs(u_raw[:, 0]) + 0.08 * np.abs(u_raw[:, 1]) > 1.5 * BURGER.wheel_limit), (
+    assert np.any(np.abs(u_raw[:, 0]) + 0.08 * np.abs(u_raw[:, 1]) > 1.5 * BURGER_INSTANT.wheel_limit), (
         "must cover scaling"
     )
 
@@ -143,7 +143,7 @@ def test_the_node_sees_the_simulator_heading_through_pi(margin):
         mode="continuous",
         dt_ctrl=0.002,
         horizon=9.0,
-        robot=BURGER,
+        robot=BURGER_INSTANT,
         saturation="time_scale",
         heading_margin=margin,
         block=1,
@@ -158,7 +158,7 @@ def test_the_node_sees_the_simulator_heading_through_pi(margin):
     )
     t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
     assert np.max(np.abs(x[:, 2])) > math.pi + 0.3, "the heading must pass pi"
-    law = node_law(family.V, params, gains, "continuous", BURGER, 0.005, 0.05, "time_scale", margin, period=0.002)
+    law = node_law(family.V, params, gains, "continuous", BURGER_INSTANT, 0.005, 0.05, "time_scale", margin, period=0.002)
     pose = x.copy()
     pose[:, 2] = np.asarray(wrap(x[:, 2], np))  # what goal_state gives the node
     out = _replay(law, t, pose)
@@ -166,7 +166,7 @@ def test_the_node_sees_the_simulator_heading_through_pi(margin):
     # arctan2 and of 2 pi k at |x3| up to 7 rad), which oscillation terms of up to 50 rad/s carry
     # into the 12th digit: 1e-12 relative to the run's largest raw command
     assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12 * np.max(np.abs(u_raw))
-    np.testing.assert_allclose(np.asarray(applied(out[:, 2:4].T, BURGER)).T, u, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(applied(out[:, 2:4].T, BURGER_INSTANT)).T, u, rtol=0, atol=1e-12)
     first = np.flatnonzero(out[:, 4])
     assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_stop[0]), abs=1e-12)
 
@@ -192,7 +192,7 @@ def test_the_node_runs_the_lateral_law_update_for_update(margin):
     assert vf.family.name == "lateral"
     gains = controller_gains(vf.controller)
     settings = Settings(
-        mode="continuous", dt_ctrl=0.002, horizon=9.0, robot=BURGER, saturation="time_scale",
+        mode="continuous", dt_ctrl=0.002, horizon=9.0, robot=BURGER_INSTANT, saturation="time_scale",
         heading_margin=margin, block=1, log=True,
     )  # fmt: skip
     m, tr = simulate(
@@ -202,9 +202,9 @@ def test_the_node_runs_the_lateral_law_update_for_update(margin):
     t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
     assert np.max(np.abs(x[:, 2])) > math.pi + 0.3, "the heading must pass pi"
     assert math.isfinite(float(m.t_conv[0]))
-    scale = np.asarray(time_scale(jnp.asarray(u_raw.T), BURGER))
+    scale = np.asarray(time_scale(jnp.asarray(u_raw.T), BURGER_INSTANT))
     tau = np.concatenate([[0.0], np.cumsum(0.002 / scale)[:-1]])  # the simulator's recurrence
-    law = node_law(vf.family.V, vf.params, gains, "continuous", BURGER, 0.005, 0.05, "time_scale", margin, period=0.002)
+    law = node_law(vf.family.V, vf.params, gains, "continuous", BURGER_INSTANT, 0.005, 0.05, "time_scale", margin, period=0.002)
     update, state, out, clock = make_update(law), LawState(), [], []
     for k in range(len(t)):
         if k:
@@ -222,7 +222,7 @@ def test_the_node_runs_the_lateral_law_update_for_update(margin):
     moving = ~out[:, 4].astype(bool) & (np.cumsum(out[:, 4]) == 0)
     np.testing.assert_allclose(clock[moving, 1], scale[moving], rtol=1e-12)
     assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12 * np.max(np.abs(u_raw))
-    np.testing.assert_allclose(np.asarray(applied(out[:, 2:4].T, BURGER)).T, u, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(applied(out[:, 2:4].T, BURGER_INSTANT)).T, u, rtol=0, atol=1e-12)
     first = np.flatnonzero(out[:, 4])
     assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_stop[0]), abs=1e-12)
 

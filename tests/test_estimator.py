@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from controllers import BURGER, IDEAL, Settings, simulate
+from controllers import BURGER_INSTANT, IDEAL, Settings, simulate
 from controllers.estimator import ahead, check_gain, corrected, latency_updates, predicted_pose
 from controllers.laws import controller_gains
 from lyapopt import vfile
@@ -36,13 +36,13 @@ def test_prediction_known_answers():
     back = predicted_pose(jnp.array([0.0, 0.0, math.pi / 2]), jnp.array([-0.2, 0.0]), IDEAL, 0.01)
     np.testing.assert_allclose(back, [0.0, -0.002, math.pi / 2], atol=1e-15)
     # burger: 1 rad/s is +-0.08 m/s per wheel, 101 whole wheel units of 0.000791 m/s
-    q = BURGER.wheel_quantum
-    turned = ahead(x, [jnp.array([0.0, 1.0])] * 5, BURGER, h)
+    q = BURGER_INSTANT.wheel_quantum
+    turned = ahead(x, [jnp.array([0.0, 1.0])] * 5, BURGER_INSTANT, h)
     np.testing.assert_allclose(turned, [0.0, 0.0, 5 * h * math.trunc(0.08 / q) * q / 0.08], atol=1e-15)
     # 0.3 m/s is clamped at the wheel: the burger moves at the wheel limit (whole units), not 0.3
-    fast = predicted_pose(x, jnp.array([0.3, 0.0]), BURGER, 1.0)
-    assert float(fast[0]) == pytest.approx(math.trunc(BURGER.wheel_limit / q) * q, abs=1e-12)
-    assert ahead(x, [], BURGER, h) is x
+    fast = predicted_pose(x, jnp.array([0.3, 0.0]), BURGER_INSTANT, 1.0)
+    assert float(fast[0]) == pytest.approx(math.trunc(BURGER_INSTANT.wheel_limit / q) * q, abs=1e-12)
+    assert ahead(x, [], BURGER_INSTANT, h) is x
 
 
 def test_latency_in_periods_and_gain_range():
@@ -82,14 +82,14 @@ def test_where_the_robot_is_its_model_the_estimate_changes_nothing(gain):
     """Poses at every update, no latency, no noise, a robot without unpredicted effects: the
     estimate is the pose, so every metric equals the run without the estimator."""
     x0 = [[-0.5, -0.5, 0.0], [0.3, 0.6, 2.5]]
-    base, p = _tuned_like(robot=BURGER)
+    base, p = _tuned_like(robot=BURGER_INSTANT)
     off = _run(base, p, x0)
     on = _run(Settings(**{**base.__dict__, "estimator_gain": gain}), p, x0)
     np.testing.assert_allclose(np.asarray(on.t_stop), np.asarray(off.t_stop), rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.asarray(on.path_length), np.asarray(off.path_length), rtol=1e-9)
 
 
-@pytest.mark.parametrize("robot", [IDEAL, BURGER], ids=lambda r: r.name)
+@pytest.mark.parametrize("robot", [IDEAL, BURGER_INSTANT], ids=lambda r: r.name)
 def test_with_exact_prediction_latency_only_delays_the_run(robot):
     """40 ms of command latency on a robot that is its model: the command the law computes at
     update k from the predicted pose x_(k+n) acts from update k + n, so the run is the latency-free
@@ -142,8 +142,8 @@ def test_the_estimator_predicts_with_its_model_not_with_the_robot():
 @pytest.mark.parametrize(
     "late",
     [
-        BURGER.replace(pose_latency=0.02),
-        BURGER.replace(pose_latency=0.02, command_latency=0.01, pose_rate_hz=20.0),
+        BURGER_INSTANT.replace(pose_latency=0.02),
+        BURGER_INSTANT.replace(pose_latency=0.02, command_latency=0.01, pose_rate_hz=20.0),
     ],
     ids=["pose 20 ms", "pose 20 ms, command 10 ms, 20 Hz"],
 )
@@ -154,7 +154,7 @@ def test_with_exact_prediction_pose_latency_costs_nothing(late):
     (1e-9 s). A model without the pose latency corrects the present estimate with the old pose,
     and the run changes."""
     x0 = [[-0.5, -0.5, 0.0], [0.5, 0.0, math.pi / 2], [0.0, 0.6, math.pi]]
-    fast, vf = _tuned_like(robot=BURGER)
+    fast, vf = _tuned_like(robot=BURGER_INSTANT)
     t0 = np.asarray(_run(fast, vf, x0).t_stop)
     told = _run(_tuned_like(robot=late, estimator_gain=1.0, controller_profile=late)[0], vf, x0)
     blind_model = late.replace(pose_latency=0.0)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from controllers.identify import identify, replay_recording
-from controllers.profiles import BURGER, get_profile
+from controllers.profiles import BURGER, BURGER_INSTANT, get_profile
 from controllers.recordings import Recording
 from lyapopt.cli import main
 from lyapopt.errors import InputError
@@ -36,13 +36,14 @@ def synthetic(truth, seed=0, x0=(0.3, -0.2, 0.5), pose_hz=30.0, seconds=20.0):
 
 
 def test_a_synthetic_recording_is_recovered_exactly():
-    truth = BURGER.replace(command_latency=0.05, wheel_limit=0.18, linear_scale=0.9, angular_scale=1.1)
+    truth = BURGER_INSTANT.replace(command_latency=0.05, wheel_limit=0.18, linear_scale=0.9, angular_scale=1.1)
     fields = ("command_latency", "wheel_limit", "linear_scale", "angular_scale")
-    fit = identify(synthetic(truth), BURGER, fields)
+    fit = identify(synthetic(truth), BURGER_INSTANT, fields)
     for f in fields:
         assert fit.values[f] == pytest.approx(getattr(truth, f), abs=1e-3), f
     assert fit.report["rms_error_m"] < 1e-4 < 0.01 < fit.report["baseline_rms_error_m"]
-    assert fit.profile.name == "burger+fitted" and fit.profile.wheel_acceleration is None
+    # a field not fitted keeps the starting profile's value
+    assert fit.profile.name == "burger-instant+fitted" and fit.profile.wheel_acceleration is None
 
 
 def test_an_acceleration_limit_is_recovered_with_the_latency_it_trades_against():
@@ -67,8 +68,8 @@ def test_commands_the_robot_does_not_answer_are_counted():
     u = np.where((t >= 2.0)[:, None] & (t < 4.0)[:, None], [0.005, 0.004], [0.1, 0.5])
     tc = (t * 1e9).astype(np.int64)
     tp = (np.arange(0.01, 6.0, 1 / 30) * 1e9).astype(np.int64)
-    pose = replay_recording(BURGER, tc, u, tp, (0, 0, 0))
-    fit = identify(Recording("synthetic", "/odom", tp, pose, "/cmd_vel", tc, u), BURGER, ("linear_scale",))
+    pose = replay_recording(BURGER_INSTANT, tc, u, tp, (0, 0, 0))
+    fit = identify(Recording("synthetic", "/odom", tp, pose, "/cmd_vel", tc, u), BURGER_INSTANT, ("linear_scale",))
     r = fit.report
     assert 35 <= r["unmoved_commands"] <= 41 and r["unmoved_s"] == pytest.approx(2.0, abs=0.15)
     assert r["unmoved_explained"] == r["unmoved_commands"]
@@ -178,8 +179,8 @@ def test_a_recording_without_commands_or_poses_is_one_line_exit_2(tmp_path, caps
 def test_identify_recovers_a_simulated_robot_it_was_not_told(tmp_path, capsys):
     """lyapopt-tb3-sim with a command latency of 0.03 s, a wheel limit of 0.18 m/s and a linear
     scale of 0.9, driven by a scripted publisher of varied commands (20 Hz, a new level every
-    0.5 s); rosbags writes the recording; identify starts from burger (no wheel quantum: the
-    simulated box has none)."""
+    0.5 s); rosbags writes the recording; identify starts from burger-instant (the simulated box's
+    wheels follow at once; no wheel quantum: it has none)."""
     pytest.importorskip("rclpy")
     import os
     import signal
@@ -232,7 +233,7 @@ def test_identify_recovers_a_simulated_robot_it_was_not_told(tmp_path, capsys):
                 w.write(c, stamp, data)
     mcap = str(next((tmp_path / "bag").glob("*.mcap")))
     fields = "command_latency,wheel_limit,linear_scale,angular_scale"
-    doc = _identify_json([mcap, "--wheel-quantum", "0", "--fit", fields], capsys)
+    doc = _identify_json([mcap, "--robot", "burger-instant", "--wheel-quantum", "0", "--fit", fields], capsys)
     p = doc["profile"]
     print("identify:", {f: p[f] for f in fields.split(",")}, doc["rms_error_m"], doc["baseline_rms_error_m"])
     assert p["command_latency"] == pytest.approx(0.03, abs=0.01)

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from controllers import BURGER, IDEAL, RobotProfile, get_profile
+from controllers import BURGER, BURGER_INSTANT, IDEAL, RobotProfile, get_profile
 from controllers.presets import simulate_preset
 from controllers.profiles import (
     BURGER_WHEEL_LIMIT,
@@ -241,7 +241,8 @@ def test_controller_section_profile():
 def test_burger_is_slower_than_the_box_and_its_motion_stays_within_the_wheels():
     # under the published stop rule, as the golden value was recorded (tests/test_simulator.py)
     ideal, _ = simulate_preset("P3", mode="sampling", horizon=60.0, robot=IDEAL, stop=IMMEDIATE)
-    burger, traj = simulate_preset("P3", mode="sampling", horizon=60.0, robot=BURGER, log=True, stop=IMMEDIATE)
+    # the firmware path alone (wheels at once: every applied speed is a firmware output)
+    burger, traj = simulate_preset("P3", mode="sampling", horizon=60.0, robot=BURGER_INSTANT, log=True, stop=IMMEDIATE)
     assert float(ideal.t_conv[0]) == pytest.approx(45.823, abs=1e-6)
     assert float(burger.t_conv[0]) > float(ideal.t_conv[0]) + 5.0
     u = np.asarray(traj.u)[0]
@@ -261,16 +262,17 @@ def test_pose_rate_holds_the_pose_between_updates():
     assert float(same.path_length[0]) == float(fast.path_length[0])
 
 
-def test_the_published_observations_hold_on_the_burger_whose_wheels_accelerate_at_1():
+def test_the_published_observations_hold_on_the_default_burger_whose_wheels_accelerate_at_1():
     """The published Experiment 1 (docs/robot-profile.md, "Wheel dynamics"): sampling P1 converges
-    and continuous P1 runs close to the pi/4 line from a third of the distance on. On
-    ``burger-accel`` (per-wheel 1 m/s^2, the Gazebo classic model) both hold; on the instant
-    ``burger`` neither does (sampling does not converge in 100 s, the path strays 0.28 m)."""
+    and continuous P1 runs close to the pi/4 line from a third of the distance on. On the default
+    ``burger`` (per-wheel 1 m/s^2, the Gazebo classic model) both hold; on ``burger-instant``
+    neither does (sampling does not converge in 100 s, the path strays 0.28 m)."""
     from controllers.presets import get_preset
 
     p = get_preset("P1")
-    accel = get_profile("burger-accel")
-    assert accel.wheel_acceleration == 1.0 and accel.linear_acceleration is None
+    accel = get_profile("burger")
+    assert accel == BURGER and accel.wheel_acceleration == 1.0 and accel.linear_acceleration is None
+    assert get_profile("burger-instant") == BURGER.replace(name="burger-instant", wheel_acceleration=None)
 
     def off_the_line(robot, mode, horizon):
         m, tr = simulate_preset("P1", mode=mode, robot=robot, horizon=horizon, log=True, dt_ctrl=0.002, block=5)
@@ -284,8 +286,8 @@ def test_the_published_observations_hold_on_the_burger_whose_wheels_accelerate_a
     assert 60.0 < t_sampling < 80.0  # 70.0 s
     _, off = off_the_line(accel, "continuous", 40.0)
     assert off < 0.1  # 0.072 m
-    t_instant, _ = off_the_line(BURGER, "sampling", 100.0)
-    _, off_instant = off_the_line(BURGER, "continuous", 40.0)
+    t_instant, _ = off_the_line(BURGER_INSTANT, "sampling", 100.0)
+    _, off_instant = off_the_line(BURGER_INSTANT, "continuous", 40.0)
     assert math.isinf(t_instant) and off_instant > 0.2
 
 

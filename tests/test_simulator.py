@@ -22,7 +22,7 @@ from controllers import (
 )
 from controllers.laws import bracket_coefficients, check_gradient_gains, oscillating_input
 from controllers.presets import simulate_preset
-from controllers.profiles import BURGER
+from controllers.profiles import BURGER, BURGER_INSTANT
 from controllers.robot import published, truncate_command, unicycle_step
 from controllers.simulator import Metrics
 from lyapopt.candidates import VALPHA
@@ -455,18 +455,18 @@ def test_time_scaling_keeps_the_wheels_unclipped_and_beats_clipping_on_burger():
     """P3, continuous, burger, published start: slowing the law's own time by the factor its
     command exceeds the wheel diamond (saturation time_scale) converges at 33.198 s against
     56.202 s when the wheels clip it (measured); its published command never needs a clip."""
-    clip, _ = run(mode="continuous", horizon=60.0, preset=get_preset("P3"), robot=BURGER)
+    clip, _ = run(mode="continuous", horizon=60.0, preset=get_preset("P3"), robot=BURGER_INSTANT)
     scaled, traj = run(
         mode="continuous",
         horizon=60.0,
         preset=get_preset("P3"),
-        robot=BURGER,
+        robot=BURGER_INSTANT,
         saturation="time_scale",
         log=True,
     )
     assert float(scaled.t_conv[0]) < 0.7 * float(clip.t_conv[0])
     u = np.asarray(traj.u)[0]
-    assert np.max(np.abs(u[:, 0]) + 0.08 * np.abs(u[:, 1])) <= BURGER.wheel_limit * (1 + 1e-12)
+    assert np.max(np.abs(u[:, 0]) + 0.08 * np.abs(u[:, 1])) <= BURGER_INSTANT.wheel_limit * (1 + 1e-12)
     with pytest.raises(ValueError, match="time_scale needs the gradient controller in continuous mode"):
         Settings(mode="sampling", saturation="time_scale")
 

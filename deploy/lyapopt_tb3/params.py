@@ -117,8 +117,8 @@ PARAMETERS: tuple[Param, ...] = (
         "string",
         "",
         "robot profile whose saturation the published command gets (box, then each wheel clipped as the "
-        "firmware does): burger, burger-accel, gazebo, ideal or a profile JSON file; empty: the V file's profile, else burger",
-        "a shipped profile (burger, burger-accel, gazebo, ideal), a readable profile file, or empty",
+        "firmware does): burger, burger-instant, gazebo, ideal or a profile JSON file; empty: the V file's profile, else burger",
+        "a shipped profile (burger, burger-instant, gazebo, ideal), a readable profile file, or empty",
     ),
     Param(
         "saturation",
