@@ -295,6 +295,60 @@ class Held(NamedTuple):
     commanded: np.ndarray
 
 
+class Burger:
+    """One MuJoCo Burger at rest at ``pose``, driven as the robot is: ``command`` turns a received
+    (v, omega) into the firmware's wheel speeds (``wheel_commands`` of ``firmware``) and sets the
+    servos' targets; ``step`` advances the physics; ``pose`` is the axle centre's (x, y) and the
+    yaw unwrapped step by step. The simulated robot of ``lyapopt-tb3-sim plant:=mujoco``."""
+
+    def __init__(
+        self,
+        pose=(0.0, 0.0, 0.0),
+        firmware: RobotProfile = BURGER,
+        servo: Servo = XL430_12V,
+        timestep: float = 5e-4,
+    ) -> None:
+        require_x64("controllers.physics.Burger")
+        number_in(timestep, "timestep", 1e-5, MAX_TIMESTEP, unit="s")
+        self.firmware, self.servo, self.timestep = firmware, servo, timestep
+        self.model, rest = burger_model(servo, timestep)
+        self.data = placed(self.model, rest, np.asarray(pose, dtype=float))
+        self.heading = float(pose[2])
+        self.time = 0.0
+
+    def command(self, u) -> np.ndarray:
+        """The firmware's wheel speeds (right, left), m/s, of a command (v, omega), now the
+        servos' targets."""
+        wheels = np.asarray(wheel_commands(jnp.asarray(u, jnp.float64), self.firmware))
+        _set_targets(self.data, *servo_targets(wheels, self.servo))
+        return wheels
+
+    def step(self, count: int = 1) -> None:
+        """``count`` physics steps; FloatingPointError if the state leaves the finite."""
+        mujoco = _mujoco()
+        for _ in range(count):
+            mujoco.mj_step(self.model, self.data)
+            self.heading += wrap(yaw_of(self.data.qpos[3:7]) - self.heading, np)
+        self.time += count * self.timestep
+        _check_finite([self.data], self.time)
+
+    def advance(self, seconds: float) -> np.ndarray:
+        """Step through ``seconds`` (a whole number of steps, else InputError); the body's
+        (v, omega) over them."""
+        before = self.pose
+        self.step(_steps_per_period(seconds, self.timestep))
+        return _motion(before[:, None], self.pose[:, None], seconds)[:, 0]
+
+    @property
+    def pose(self) -> np.ndarray:
+        return np.array([self.data.qpos[0], self.data.qpos[1], self.heading])
+
+    @property
+    def wheel_speeds(self) -> np.ndarray:
+        """The measured wheel speeds (right, left), m/s."""
+        return _wheel_speeds([self.data])[:, 0]
+
+
 def hold_command(
     u: tuple[float, float],
     duration: float,
@@ -304,22 +358,14 @@ def hold_command(
 ) -> Held:
     """The Burger at rest at the origin, then ``u`` = (v, omega) held for ``duration`` s: the
     firmware's wheel commands (``wheel_commands``) to the servos."""
-    require_x64("controllers.physics.hold_command")
     number_in(duration, "duration", 0.0, 1e4, open_lo=True, unit="s")
-    number_in(timestep, "timestep", 1e-5, MAX_TIMESTEP, unit="s")
-    model, rest = burger_model(servo, timestep)
-    data = placed(model, rest, np.zeros(3))
-    commanded = np.asarray(wheel_commands(jnp.asarray(u, jnp.float64), firmware))
-    _set_targets(data, *servo_targets(commanded, servo))
-    mujoco = _mujoco()
+    robot = Burger(firmware=firmware, servo=servo, timestep=timestep)
+    commanded = robot.command(u)
     n = int(round(duration / timestep))
-    pose, wheels, heading = np.empty((n, 3)), np.empty((n, 2)), 0.0
+    pose, wheels = np.empty((n, 3)), np.empty((n, 2))
     for k in range(n):
-        mujoco.mj_step(model, data)
-        heading += wrap(yaw_of(data.qpos[3:7]) - heading, np)
-        pose[k] = (data.qpos[0], data.qpos[1], heading)
-        wheels[k] = data.qvel[6] * WHEEL_RADIUS, data.qvel[7] * WHEEL_RADIUS
-    _check_finite([data], duration)
+        robot.step()
+        pose[k], wheels[k] = robot.pose, robot.wheel_speeds
     return Held(timestep * np.arange(1, n + 1), pose, wheels, commanded)
 
 
@@ -339,23 +385,18 @@ def open_loop_poses(
     t_cmd, t_pose = np.asarray(t_cmd_ns, np.int64), np.asarray(t_pose_ns, np.int64)
     if len(t_cmd) != len(u) or len(t_cmd) == 0 or np.any(np.diff(t_cmd) < 0) or np.any(np.diff(t_pose) < 0):
         raise InputError("open_loop_poses: t_cmd_ns must be sorted and as long as u (M, 2); t_pose_ns sorted")
-    number_in(timestep, "timestep", 1e-5, MAX_TIMESTEP, unit="s")
-    model, rest = burger_model(servo, timestep)
-    data = placed(model, rest, np.zeros(3))
-    wheels = np.asarray(wheel_commands(jnp.asarray(np.asarray(u, float).T), firmware)).T  # (M, 2)
-    mujoco = _mujoco()
-    out, heading, k, j, t = np.empty((len(t_pose), 3)), 0.0, -1, 0, 0.0
+    robot = Burger(firmware=firmware, servo=servo, timestep=timestep)
+    u = np.asarray(u, float)
+    out, k, j, t = np.empty((len(t_pose), 3)), -1, 0, 0.0
     while j < len(t_pose):
         while k + 1 < len(t_cmd) and t_cmd[k + 1] * 1e-9 <= t + 1e-12:
             k += 1
-            _set_targets(data, *servo_targets(wheels[k], servo))
+            robot.command(u[k])
         while j < len(t_pose) and t_pose[j] * 1e-9 <= t + 1e-12:
-            out[j] = (data.qpos[0], data.qpos[1], heading)
+            out[j] = robot.pose
             j += 1
-        mujoco.mj_step(model, data)
-        heading += wrap(yaw_of(data.qpos[3:7]) - heading, np)
+        robot.step()
         t += timestep
-    _check_finite([data], t)
     return out
 
 

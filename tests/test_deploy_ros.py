@@ -5,6 +5,7 @@ plays the robot with its own /clock. Every test asserts numbers: convergence aga
 
 from __future__ import annotations
 
+import dataclasses
 import glob
 import json
 import math
@@ -29,7 +30,7 @@ isolate()
 
 import jax.numpy as jnp  # noqa: E402
 
-from controllers import BURGER, IDEAL, get_preset  # noqa: E402
+from controllers import BURGER, BURGER_INSTANT, IDEAL, get_preset  # noqa: E402
 from controllers.presets import simulate_preset  # noqa: E402
 from controllers.profiles import RobotProfile  # noqa: E402
 from controllers.robot import applied, published  # noqa: E402
@@ -115,9 +116,9 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
         and ros["config"]["max_linear"] == 0.22
     )
     m = ros["metrics"]
-    sim, _ = _simulated("P3", "sampling", 0.01, 70.0, BURGER)
+    sim, _ = _simulated("P3", "sampling", 0.01, 90.0, BURGER)
     t_sim = float(sim.t_conv[0])
-    assert 55.0 < t_sim < 59.0
+    assert 68.0 < t_sim < 72.0  # 69.8 s: burger's wheels follow at 1 m/s^2 (instant: 57 s)
     # the loop over ROS adds up to a step of command latency: convergence may slip by one period (1 s)
     assert abs(m["t_conv"] - t_sim) <= 1.5, (m, t_sim)
     assert m["final_error"] <= 0.03 and m["final_heading"] <= 0.05
@@ -132,7 +133,7 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
     assert np.all(np.diff(wheel) <= 1e-12) and wheel[-1] == 0.0  # (how many zero rows follow depends on the load)
     from controllers.comparison import deviation, resimulate
 
-    _, path = resimulate(log.config, np.array(ros["start"]["x"]), 70.0, BURGER)
+    _, path = resimulate(log.config, np.array(ros["start"]["x"]), 90.0, BURGER)
     c = log.columns
     real = type(path)(
         c["t"], np.stack([c["x1"], c["x2"], c["x3"]], 1), c["t"], np.stack([c["u1"], c["u2"]], 1)
@@ -146,12 +147,13 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
 )
 def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mode, stamped, executor, sig):
     """The driver publishes /clock and the simulator's poses; the node's command for each (pose,
-    time) equals the simulator's to 1e-12 under the default burger profile: the published command is
+    time) equals the simulator's to 1e-12 under burger-instant (the firmware path, wheels at once;
+    tests/test_controller.py holds the parity through the wheel dynamics): the published command is
     the simulator's, and through the firmware path it is the simulator's motion (TwistStamped and
     Twist, both executors). Then SIGINT or
     SIGTERM: the last command is zero and the node exits 0 (docs/robot.md, "Shutdown")."""
     dt = 0.02
-    _, (t, x, u_raw, u) = _simulated("P1", mode, dt, 0.9, BURGER)
+    _, (t, x, u_raw, u) = _simulated("P1", mode, dt, 0.9, BURGER_INSTANT)
     params = _node_params(
         "t2",
         tmp_path,
@@ -161,6 +163,7 @@ def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mod
         executor=executor,
         rate_hz=1.0,
         pose_timeout=10.0,
+        robot="burger-instant",
     )
     t0 = 10 * SECOND
     with (
@@ -203,9 +206,9 @@ def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mod
         assert np.all(got[:, 3] == t0 + np.round(t * SECOND)), (
             "header stamps are the node's (simulated) clock"
         )
-    pub = np.asarray(published(jnp.asarray(u_raw.T), BURGER)).T
+    pub = np.asarray(published(jnp.asarray(u_raw.T), BURGER_INSTANT)).T
     assert np.max(np.abs(got[:, 1:3] - pub)) <= 1e-12
-    assert np.max(np.abs(np.asarray(applied(jnp.asarray(got[:, 1:3].T), BURGER)).T - u)) <= 1e-12
+    assert np.max(np.abs(np.asarray(applied(jnp.asarray(got[:, 1:3].T), BURGER_INSTANT)).T - u)) <= 1e-12
     assert np.any(np.abs(u_raw[:, 1]) > 2.84), "saturation is exercised"
     assert np.any(np.abs(pub[:, 0]) + 0.08 * np.abs(pub[:, 1]) < np.abs(u_raw[:, 0]) + 0.08 * np.minimum(np.abs(u_raw[:, 1]), 2.84) - 1e-6), "the wheel clamp is exercised"
     assert len(d.received()) - start >= len(t)
@@ -283,6 +286,43 @@ def test_an_exception_in_the_loop_publishes_zero(tmp_path):
     assert any(c[1:3] != (0.0, 0.0) for c in cmds) and cmds[-1][1:3] == (0.0, 0.0)
 
 
+def test_the_node_drives_the_mujoco_burger_over_ros_to_the_goal(tmp_path):
+    """lyapopt-tb3-sim plant:=mujoco (the MuJoCo Burger behind burger's firmware path) at 1 kHz,
+    /clock at 2 x real time; the node runs the shipped V file at 250 Hz on its odometry. It reaches
+    the V file's tolerance near the time of controllers.physics.simulate_physics at the node's period
+    from the same start, and the pose where it stops is inside."""
+    pytest.importorskip("mujoco")
+    from controllers import physics
+    from lyapopt import vfile
+
+    spec = str(Path(__file__).resolve().parents[1] / "examples" / "tuned.json")
+    x0 = [-0.5, 0.3, 1.0]
+    robot_params = {
+        "plant": "mujoco", "robot": "burger", "clock_factor": 2.0, "rate_hz": 1000.0, "x0": x0,
+        "odom_topic": "/t12/odom", "pose_topic": "/t12/pose", "cmd_topic": "/t12/cmd_vel",
+    }  # fmt: skip
+    params = _node_params("t12", tmp_path, spec=spec, pose_source="odom", pose_topic="/t12/odom", rate_hz=250.0)
+    with Process(SIM, robot_params) as robot, Process(NODE, params) as node:
+        reached = _wait_summary(tmp_path, "reached", node, timeout=120)
+        assert node.stop(signal.SIGINT) == 0, node.output()
+        assert robot.stop(signal.SIGINT) == 0, robot.output()
+        node_out, robot_out = node.output(), robot.output()
+    assert reached is not None, node_out[-3000:] + robot_out[-2000:]
+    assert "(mujoco)" in robot_out
+    m = _summary(tmp_path)["metrics"]
+    vf = vfile.load(spec)
+    controller, law = physics.vfile_law(vf, 1, 30.0)
+    controller = dataclasses.replace(controller, period=0.004)
+    sim, _ = physics.simulate_physics(controller, law, np.array([x0]), 30.0)
+    t_sim = float(sim["t_conv"][0])
+    assert math.isfinite(t_sim)
+    assert abs(m["t_conv"] - t_sim) <= 1.0, (m, t_sim)  # the loop over ROS adds latency and jitter
+    assert m["final_error"] <= controller.tol_position and m["final_heading"] <= controller.tol_heading
+    final = [float(v) for v in robot_out.rsplit("final pose [", 1)[1].split("]", 1)[0].split(",")]
+    print("over ROS on MuJoCo: t_conv", m["t_conv"], "simulate_physics", t_sim, "final pose", final)
+    assert math.hypot(final[0], final[1]) <= controller.tol_position + 1e-3  # where the robot really stops
+
+
 @pytest.mark.parametrize(
     "module, params, expected",
     [
@@ -290,6 +330,9 @@ def test_an_exception_in_the_loop_publishes_zero(tmp_path):
         (NODE, {"rate_hz": 500}, "parameter 'rate_hz' must be a double, e.g. 500.0"),
         (NODE, {"spec": "/nonexistent/V.json"}, "parameter 'spec': /nonexistent/V.json: cannot read"),
         (SIM, {"clock_factor": -1.0}, "parameter 'clock_factor' must be in [0, 1000], got -1.0"),
+        (SIM, {"plant": "gazebo"}, "parameter 'plant' must be one of kinematic, mujoco, got 'gazebo'"),
+        (SIM, {"plant": "mujoco", "rate_hz": 300.0}, "parameter 'rate_hz' must make 1 / rate_hz a whole number"),
+        (SIM, {"plant": "mujoco", "linear_scale": 0.9}, "parameter 'linear_scale' does not apply to plant mujoco"),
     ],
 )
 def test_bad_parameters_stop_the_node_with_one_line(tmp_path, module, params, expected):

@@ -118,7 +118,7 @@ def test_a_non_finite_command_raises():
         (["--controller", "astolfi"], "--plant mujoco: runs the gradient law"),
         (["--pose-rate-hz", "20"], "--pose-rate-hz is not supported"),
         (["--wheel-time-constant", "0.1"], "--wheel-time-constant is not supported"),
-        (["--wheel-acceleration", "1.0"], "--wheel-acceleration, --linear-acceleration"),
+        (["--wheel-acceleration", "1.0"], "--wheel-acceleration is not supported"),
     ],
 )
 def test_the_command_line_refuses_what_the_physics_plant_does_not_model(capsys, flags, message):

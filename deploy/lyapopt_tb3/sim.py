@@ -9,6 +9,10 @@ exactly under zero-order hold (``unicycle_step``, docs/math.md section 2) in ste
 simulated seconds. The default robot is the box with the driver's 0.01 truncation (as before
 profiles: the tests of the node compare against the ideal simulator); ``robot:=burger`` or a
 profile file gives the firmware path, and the five override parameters change one field each.
+With ``plant:=mujoco`` the robot is the MuJoCo Burger instead (``controllers.physics.Burger``,
+docs/physics-plant.md): the command that has arrived goes through the profile's firmware path
+(``wheel_commands``) to the XL430 servo models, and the physics moves the body; the profile's
+wheel dynamics and scales are the physics' own then.
 After each step it publishes /odom (nav_msgs/Odometry), a PoseStamped and, with ``clock_factor`` > 0, /clock:
 simulated time then runs at clock_factor times real time and nodes with use_sim_time follow it.
 """
@@ -98,6 +102,14 @@ PARAMETERS: tuple[Param, ...] = (
     ),
     Param("linear_scale", "double", -1.0, "true / commanded linear speed (-1: the profile's)", "-1 or (0, 10]"),
     Param("angular_scale", "double", -1.0, "true / commanded angular speed (-1: the profile's)", "-1 or (0, 10]"),
+    Param(
+        "plant",
+        "string",
+        "kinematic",
+        "kinematic: the robot profile's model (controllers.robot.drive); mujoco: the MuJoCo Burger behind "
+        "the profile's firmware path (1 / rate_hz a whole number of 0.5 ms physics steps)",
+        "kinematic or mujoco",
+    ),
     Param("frame_id", "string", "odom", "frame of the published poses", "a frame name"),
     Param("child_frame_id", "string", "base_footprint", "frame of the robot in Odometry", "a frame name"),
 )
@@ -119,6 +131,18 @@ def _check(values: dict) -> dict:
         v = values[name]
         if not math.isfinite(v) or (v < 0 and v != -1.0):
             raise ParameterError(f"parameter '{name}' must be -1 (the profile's) or a value in its range, got {v!r}")
+    if values["plant"] not in PLANTS:
+        raise ParameterError(f"parameter 'plant' must be one of {', '.join(PLANTS)}, got {values['plant']!r}")
+    if values["plant"] == "mujoco":
+        for name in PHYSICS_OWN:
+            if values[name] != -1.0:
+                raise ParameterError(f"parameter '{name}' does not apply to plant mujoco (the physics sets it); leave it -1")
+        steps = 1.0 / (values["rate_hz"] * PHYSICS_TIMESTEP)
+        if abs(steps - round(steps)) > 1e-9 * steps:
+            raise ParameterError(
+                f"parameter 'rate_hz' must make 1 / rate_hz a whole number of {PHYSICS_TIMESTEP * 1e3:g} ms physics "
+                f"steps with plant mujoco (e.g. 1000, 500, 400, 200), got {values['rate_hz']!r}"
+            )
     values["profile"] = sim_profile(values)
     if values["stamped"] is None:
         import os
@@ -128,6 +152,9 @@ def _check(values: dict) -> dict:
 
 
 OVERRIDE_FIELDS = ("command_latency", "wheel_limit", "wheel_acceleration", "linear_scale", "angular_scale")
+PLANTS = ("kinematic", "mujoco")
+PHYSICS_OWN = ("wheel_acceleration", "linear_scale", "angular_scale")  # what the MuJoCo plant decides itself
+PHYSICS_TIMESTEP = 5e-4  # s, of controllers.physics.Burger
 
 
 def sim_profile(values: dict):
@@ -169,11 +196,39 @@ def make_advance(robot):
 
     @jax.jit
     def advance(x, wheels, u, h):
-        u = jnp.stack([jnp.clip(u[0], -robot.max_linear, robot.max_linear), jnp.clip(u[1], -robot.max_angular, robot.max_angular)])
+        u = _boxed(jnp, u, robot)
         v, wheels = drive(u, wheels, robot, h)
         return jnp.concatenate([unicycle_step(x, v, h), wheels, v])
 
     advance(jnp.zeros(3), jnp.zeros(2), jnp.zeros(2), 1e-3).block_until_ready()
+    return advance
+
+
+def _boxed(xp, u, robot):
+    """u clipped to the box (max_linear, max_angular)."""
+    return xp.stack([xp.clip(u[0], -robot.max_linear, robot.max_linear), xp.clip(u[1], -robot.max_angular, robot.max_angular)])
+
+
+def make_physics_advance(robot, x0, h: float):
+    """The same step on the MuJoCo Burger (``controllers.physics.Burger`` behind ``robot``'s firmware
+    path): (x, wheels, u) -> (x after h, the measured wheel speeds, the body's (v, omega) over h)."""
+    import numpy as np
+
+    from controllers.physics import Burger
+
+    burger = Burger(x0, firmware=robot, timestep=PHYSICS_TIMESTEP)
+    burger.advance(h)  # checks that h is whole physics steps, before any command arrives
+
+    last = [None]
+
+    def advance(x, wheels, u, h):
+        u = _boxed(np, np.asarray(u, float), robot)
+        if last[0] is None or not np.array_equal(u, last[0]):  # the firmware path once per new command
+            burger.command(u)
+            last[0] = u
+        motion = burger.advance(h)
+        return np.concatenate([burger.pose, burger.wheel_speeds, motion])
+
     return advance
 
 
@@ -186,14 +241,17 @@ class SimRobot(Node):
 
         self._np = np
         self.robot = p["profile"]
-        self._advance = make_advance(self.robot)
         self.x = np.asarray(p["x0"], dtype=np.float64)
+        self.h = 1.0 / p["rate_hz"]
+        if p["plant"] == "mujoco":
+            self._advance = make_physics_advance(self.robot, self.x, self.h)
+        else:
+            self._advance = make_advance(self.robot)
         self.wheels = np.zeros(2)
         self.u_cmd = np.zeros(2)  # the command that has reached the robot
         self._queue: collections.deque = collections.deque()  # (arrival ns, command)
         self._latency_ns = round(self.robot.command_latency * 1e9)
         self.u_applied = (0.0, 0.0)
-        self.h = 1.0 / p["rate_hz"]
         self.sim_ns = 0
         self.steps = 0
         self.commands = 0
@@ -218,7 +276,7 @@ class SimRobot(Node):
         self.create_timer(wall, self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._publish_state(self._now_ns())
         self.get_logger().info(
-            f"robot {self.robot.name} at {list(p['x0'])}, {kind.__name__} on {p['cmd_topic']}, poses on {p['odom_topic']} and "
+            f"robot {self.robot.name} ({p['plant']}) at {list(p['x0'])}, {kind.__name__} on {p['cmd_topic']}, poses on {p['odom_topic']} and "
             f"{p['pose_topic']}, {p['rate_hz']:g} steps/s"
             + (f", /clock at {p['clock_factor']:g} x real time" if self._clock_pub else ", real time")
         )

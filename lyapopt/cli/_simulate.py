@@ -125,18 +125,20 @@ def _checked_options(args: argparse.Namespace, ctrl, modes) -> tuple[str, float,
 
 def _check_physics_plant(args: argparse.Namespace, robot) -> None:
     """The combinations the MuJoCo plant runs: the gradient law, poses every update with no
-    latency, and no kinematic wheel model (the physics has its own); one line naming the flag."""
+    latency, and no kinematic wheel model (the physics has its own: the profile's wheel dynamics
+    are dropped, a flag that sets one is refused); one line naming the flag."""
     if args.plant != "mujoco":
         return
     if args.controller != "gradient":
         raise CLIError(f"--plant mujoco: runs the gradient law (a preset or --V), not --controller {args.controller}")
-    from controllers.robot import has_dynamics
+    from controllers.profiles import INSTANT_WHEELS, OVERRIDES
 
-    dynamics = "--wheel-acceleration, --linear-acceleration, --linear-deceleration, --angular-acceleration, --wheel-time-constant"
+    # the profile's own wheel dynamics give way to the servo model's; a flag that sets one is refused
+    dynamics = [f"--{f}" for f, (fld, _, _) in OVERRIDES.items() if fld in INSTANT_WHEELS and getattr(args, f.replace("-", "_"), None) is not None]
     unsupported = (
         ("--pose-rate-hz", robot.pose.rate_hz is not None, "poses arrive at every update"),
         ("--pose-latency", robot.pose.latency > 0, "poses have no latency"),
-        (dynamics, has_dynamics(robot), "the servo model sets the wheels' dynamics"),
+        (", ".join(dynamics), bool(dynamics), "the servo model sets the wheels' dynamics"),
         ("--linear-scale", robot.linear_scale != 1.0, "the physics sets the motion"),
         ("--angular-scale", robot.angular_scale != 1.0, "the physics sets the motion"),
     )

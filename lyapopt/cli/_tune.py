@@ -176,7 +176,15 @@ def _ranged(text: str, flag: str, lo: float, hi: float, *, open_lo: bool = False
 
 def _options(args: argparse.Namespace):
     """Validate every flag at the boundary; returns (space, objective, options, paths)."""
-    from controllers.tune import Objective, Space, TuneOptions, field_robot, get_starts, plant_family, realism_samples
+    from controllers.tune import (
+        Objective,
+        Space,
+        TuneOptions,
+        field_robot,
+        get_starts,
+        plant_family,
+        realism_samples,
+    )
 
     budget = _ranged(args.budget_s, "--budget-s", 0.0, 1e7, open_lo=True)
     horizon = _ranged(args.T, "--T", 1.0, 600.0)
