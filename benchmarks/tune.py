@@ -6,9 +6,11 @@ horizon T) with the batch sharded over its devices: closed-loop runs per second 
 and state-steps per second. It then runs ``controllers.tune.tune`` from the default start and reports
 the wall-clock seconds until the best objective first reaches ``--target``. On the default
 device count it also times one population of the default ``lyapopt tune`` objective (the lateral
-V in the field, time scaling, heading margin, pose estimate, softening; T = 25 s) drawn around the
-default search's start and around ``examples/tuned.json`` (as late in a search), with the
-simulator's early stop of settled chunks on and off (``Settings.stop_settled``). The last line is
+V in the field and its plant family, time scaling, heading margin, pose estimate, softening; T =
+25 s) drawn around the default search's start and around ``examples/tuned.json`` (as late in a
+search), with the simulator's early stop of settled chunks on and off (``Settings.stop_settled``),
+under the default ``burger`` (wheels at 1 m/s^2) and under ``--robot burger-instant``: their ratio
+of runs/s around the tuned file is the cost of the wheel dynamics to a search. The last line is
 one JSON object.
 
     python benchmarks/tune.py [--quick] [--target S] [--budget S]
@@ -74,9 +76,10 @@ def full_horizon(objective):
     return FullHorizon(**{f.name: getattr(objective, f.name) for f in dataclasses.fields(objective)})
 
 
-def default_objective_rates(repeats: int) -> dict:
-    """runs/s of one population (16 x ring32 x the objective's robots) of the default tune objective, early stop
-    on and off, around the search's start point and around examples/tuned.json."""
+def default_objective_rates(repeats: int, *argv: str) -> dict:
+    """runs/s of one population (16 x the objective's runs) of the default tune objective (with the
+    flags ``argv``), early stop on and off, around the search's start point and around
+    examples/tuned.json."""
     import pathlib
 
     import lyapopt
@@ -89,7 +92,7 @@ def default_objective_rates(repeats: int) -> dict:
     from lyapopt import vfile
     from lyapopt.cli import default_search
 
-    space, objective, _ = default_search()
+    space, objective, _ = default_search(*argv)
     start = TuneOptions()
     vf = vfile.load(str(pathlib.Path(__file__).parents[1] / "examples" / "tuned.json"))
     c, p = vf.controller, vf.params
@@ -165,6 +168,8 @@ def main() -> None:
         return
     results = {str(n): spawn(n, args) for n in (1, 2)}
     rates = default_objective_rates(args.repeats)
+    # the default profile's wheels take time; the instant Burger beside it (the issue's ratio)
+    instant = default_objective_rates(args.repeats, "--robot", "burger-instant")
     print(
         f"{'devices':>7}  {'runs/s':>9}  {'state-steps/s':>13}  {'gen (s)':>7}  {'to target (s)':>13}  best"
     )
@@ -174,13 +179,14 @@ def main() -> None:
             f"{n:>7}  {r['runs_per_s']:9.0f}  {r['state_steps_per_s']:13.3g}  {r['generation_s']:7.3f}  "
             f"{tt:>13}  {r['best_objective']:.3f}"
         )
-    print("default tune objective, one population (16 x ring32 x its robots), runs/s:")
-    print(f"{'around':>7}  {'converged':>9}  {'early stop':>10}  {'full horizon':>12}  speedup")
-    for name, r in rates.items():
-        print(
-            f"{name:>7}  {r['converged']:9.2f}  {r['stop_runs_per_s']:10.0f}  {r['full_runs_per_s']:12.0f}  "
-            f"{r['speedup']:.2f}"
-        )
+    print("default tune objective, one population (16 x its runs), runs/s:")
+    print(f"{'robot':>14}  {'around':>7}  {'converged':>9}  {'early stop':>10}  {'full horizon':>12}  speedup")
+    for robot, table in (("burger", rates), ("burger-instant", instant)):
+        for name, r in table.items():
+            print(
+                f"{robot:>14}  {name:>7}  {r['converged']:9.2f}  {r['stop_runs_per_s']:10.0f}  "
+                f"{r['full_runs_per_s']:12.0f}  {r['speedup']:.2f}"
+            )
     summary = {
         "benchmark": "tune",
         "quick": args.quick,
@@ -192,6 +198,8 @@ def main() -> None:
         "devices": results,
         "speedup_2_vs_1": results["2"]["runs_per_s"] / results["1"]["runs_per_s"],
         "default_objective": rates,
+        "instant_objective": instant,
+        "dynamic_vs_instant_runs_per_s": rates["tuned"]["stop_runs_per_s"] / instant["tuned"]["stop_runs_per_s"],
         "cpu_count": os.cpu_count(),
     }
     print(json.dumps(summary))
