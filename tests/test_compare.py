@@ -27,8 +27,9 @@ SIM_SECONDS = 10.0
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    """P3 for 10 simulated seconds, the node and the simulated robot both under the default burger
-    profile, simulated time at half real time (at 2 x, the two cores here let 1.5 % of the node's
+    """P3 for 10 simulated seconds, the node and the simulated robot both under burger-instant (the
+    firmware path with instant wheels: this is a test of compare; with the default burger's wheel
+    dynamics on both the paths part by 6 cm in 10 s, an open finding of docs/robot-profile.md), simulated time at half real time (at 2 x, the two cores here let 1.5 % of the node's
     10 ms updates slip to 15-20 ms and the paths part by up to 3 cm; at 0.5 x none slipped in 8 runs
     beside a busy loop, and the paths agreed to 1.2 mm) (the node publishes the box-and-wheel-clipped command, the robot applies the firmware
     path to it); the driver records /t9/odom and /t9/cmd_vel as serialized CDR, in simulated
@@ -45,7 +46,7 @@ def recorded(tmp_path_factory):
     robot_params = {
         "clock_factor": 0.5,
         "rate_hz": 200.0,
-        "robot": "burger",
+        "robot": "burger-instant",
         "odom_topic": "/t9/odom",
         "pose_topic": "/t9/pose",
         "cmd_topic": "/t9/cmd_vel",
@@ -57,6 +58,7 @@ def recorded(tmp_path_factory):
         "cmd_topic": "/t9/cmd_vel",
         "rate_hz": 100.0,
         "update_on_pose": False,
+        "robot": "burger-instant",
         "log_dir": str(root / "logs"),
     }
     with Driver(cmd_topic="/t9/cmd_vel", clock=False, raw_topics=topics) as d:
@@ -130,7 +132,7 @@ def test_compare_an_mcap_recording_gives_the_same_comparison(recorded):
     root, csv, mcap, counts, _ = recorded
     assert counts["/t9/odom"] > 1000 and counts["/t9/cmd_vel"] > 500
     from_csv = _compare([csv], root / "a.json")
-    from_bag = _compare([mcap, "--preset", "P3", "--rate-hz", "100.0", "--robot", "burger"], root / "b.json")
+    from_bag = _compare([mcap, "--preset", "P3", "--rate-hz", "100.0", "--robot", "burger-instant"], root / "b.json")
     # the topics it read (found by type: the recording's own names)
     assert from_bag["kind"] == "rosbag2" and from_bag["parameters"]["pose_topic"] == "/t9/odom"
     assert from_bag["parameters"]["cmd_topic"] == "/t9/cmd_vel"
@@ -154,7 +156,7 @@ def test_compare_an_mcap_recording_gives_the_same_comparison(recorded):
 
 def test_a_recording_whose_poses_begin_late_starts_a_whole_period_on(recorded):
     root, csv, _, _, late = recorded
-    doc = _compare([late, "--preset", "P3", "--rate-hz", "100.0", "--robot", "burger"], root / "late.json")
+    doc = _compare([late, "--preset", "P3", "--rate-hz", "100.0", "--robot", "burger-instant"], root / "late.json")
     c = trial.read_trial(csv).columns
     row = int(np.argmin(np.abs(c["stamp"] - doc["start_stamp"])))
     # P3's period is 1 s (omega = 2 pi): the first update at least 0.6 s in with the start's phase

@@ -173,8 +173,8 @@ def test_the_node_sees_the_simulator_heading_through_pi(margin):
 
 @pytest.mark.parametrize("margin", [math.inf, 0.5])
 def test_the_node_runs_the_lateral_law_update_for_update(margin):
-    """The default tuned law, examples/tuned.json (lateral V with c = 34, gamma = 94, time
-    scaling, burger), from (0.5, 0.5, 3), whose heading passes pi. Its own time tau integrates
+    """The default tuned law, examples/tuned.json (lateral V, time scaling), on burger-instant from
+    (0.5, 0.5, 3), whose heading passes pi. Its own time tau integrates
     1 / s(u(x, tau)), and this law amplifies differences in tau: replayed free-running, the node
     drifts from the simulator's rounding (1e-13 of the command per update) to 1e-7 after 6 s, and
     so does a third implementation (a NumPy loop over the per-point law), while both follow the
@@ -186,6 +186,7 @@ def test_the_node_runs_the_lateral_law_update_for_update(margin):
     from controllers import Settings, simulate
     from controllers.laws import wrap
     from controllers.robot import time_scale
+    from controllers.stopping import StopRule, approach_scale
     from lyapopt import vfile
 
     vf = vfile.load(str(ROOT / "examples" / "tuned.json"))
@@ -202,7 +203,9 @@ def test_the_node_runs_the_lateral_law_update_for_update(margin):
     t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
     assert np.max(np.abs(x[:, 2])) > math.pi + 0.3, "the heading must pass pi"
     assert math.isfinite(float(m.t_conv[0]))
-    scale = np.asarray(time_scale(jnp.asarray(u_raw.T), BURGER_INSTANT))
+    # the law's s: its command over the limits, or the stop rule's approach near the goal if slower
+    approach = approach_scale(jnp.asarray(u_raw.T), jnp.asarray(x.T), StopRule(), BURGER_INSTANT.separation)
+    scale = np.maximum(np.asarray(time_scale(jnp.asarray(u_raw.T), BURGER_INSTANT)), np.asarray(approach))
     tau = np.concatenate([[0.0], np.cumsum(0.002 / scale)[:-1]])  # the simulator's recurrence
     law = node_law(vf.family.V, vf.params, gains, "continuous", BURGER_INSTANT, 0.005, 0.05, "time_scale", margin, period=0.002)
     update, state, out, clock = make_update(law), LawState(), [], []
@@ -219,12 +222,12 @@ def test_the_node_runs_the_lateral_law_update_for_update(margin):
     out, clock = np.array(out), np.array(clock)
     # the node's own step of the recurrence, from the simulator's previous law time and scale
     np.testing.assert_allclose(clock[:, 0], tau, rtol=0, atol=1e-12)
+    first = np.flatnonzero(out[:, 4])
+    assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_stop[0]), abs=1e-12)
     moving = ~out[:, 4].astype(bool) & (np.cumsum(out[:, 4]) == 0)
     np.testing.assert_allclose(clock[moving, 1], scale[moving], rtol=1e-12)
     assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12 * np.max(np.abs(u_raw))
     np.testing.assert_allclose(np.asarray(applied(out[:, 2:4].T, BURGER_INSTANT)).T, u, rtol=0, atol=1e-12)
-    first = np.flatnonzero(out[:, 4])
-    assert first.size == 1 and t[first[0]] == pytest.approx(float(m.t_stop[0]), abs=1e-12)
 
 
 def _tuned_law_doc():

@@ -178,17 +178,18 @@ def test_wheels_that_lag_the_ramp_rest_tau_v_further_as_predicted(v, w, tau):
 
 
 def test_a_controller_that_knows_its_wheels_lag_stops_inside():
-    """The shipped controller on wheels that lag by 0.1 s: with its instant burger profile it
-    stops 8 mm out (the wheels run on by 0.1 s of speed); predicting through the lag (the
-    profile's wheel_time_constant: believed wheels, run-on, the ramp from its own last command)
-    every run ends inside (benchmarks/wheel_dynamics.py: 0/32 -> 32/32 on the ring)."""
-    vf = vfile.load(str(ROOT / "examples" / "tuned.json"))
+    """A shipped controller tuned on instant wheels (examples/tuned_quadratic.json) on wheels that
+    lag by 0.1 s: told the instant burger profile it stops out (the wheels run on by 0.1 s of
+    speed); predicting through the lag (the profile's wheel_time_constant: believed wheels, run-on,
+    the ramp from its own last command) every run ends inside (the previous default on the ring,
+    benchmarks/wheel_dynamics.py: 0/32 -> 32/32)."""
+    vf = vfile.load(str(ROOT / "examples" / "tuned_quadratic.json"))
     c = vf.controller
     starts = np.array([[0.5, 0.3, 0.0], [-0.4, 0.2, 1.0], [0.1, -0.6, -2.0]])
     kw = dict(V=vf.family.V, v_params={k: np.repeat(np.asarray(a)[None], 3, axis=0) for k, a in vf.params.items()},
               gains=controller_gains(c))  # fmt: skip
     plant = BURGER_INSTANT.replace(name="burger+lag", wheel_time_constant=0.1)
-    instant, _ = simulate(controller_settings(c, plant, 20.0), starts, **kw)
+    instant, _ = simulate(controller_settings(c, plant, 20.0, controller_profile=BURGER_INSTANT), starts, **kw)
     knows, _ = simulate(controller_settings(c, plant, 20.0, controller_profile=plant), starts, **kw)
     assert np.all(np.isfinite(np.asarray(instant.t_stop)))  # it stopped ...
     assert not np.all(np.isfinite(np.asarray(instant.t_conv)))  # ... but not inside, every time
@@ -283,13 +284,14 @@ def _tuned_kw(doc: dict, n: int) -> dict:
 
 @pytest.mark.parametrize("a", [None, 1.0])
 def test_an_estimate_biased_by_an_unknown_latency_still_ends_inside(a):
-    """examples/tuned.json predicts with burger (no latency, instant wheels); the robot has 10 ms
-    of command latency, 1 mm pose noise at 20 Hz and, here, wheels at 1 m/s^2: the estimate the
-    stop decides from is biased. Under its stop rule every run ends within the tolerance; the
-    published rule, on the same runs, leaves some outside (the rule is what keeps the promise)."""
+    """examples/tuned.json predicts with burger (no latency, wheels at 1 m/s^2); the robot has 10 ms
+    of command latency, 1 mm pose noise at 20 Hz and wheels at 1 m/s^2 or, here, instant ones: the
+    estimate the stop decides from is biased. Under its stop rule every run ends within the
+    tolerance; the published rule, on the same runs, leaves some outside (the rule is what keeps
+    the promise)."""
     doc = _tuned()
     c = doc["controller"]
-    assert controller_profile(c).command_latency == 0.0 and controller_profile(c).wheel_acceleration is None
+    assert controller_profile(c).command_latency == 0.0 and controller_profile(c).wheel_acceleration == 1.0
     robot = BURGER.replace(command_latency=0.01, pose_noise=0.001, pose_rate_hz=20.0, wheel_acceleration=a)
     n = len(_STARTS)
     errors = {}

@@ -367,6 +367,39 @@ def test_cli_ctrl_c_writes_the_best_so_far(tmp_path, capsys, monkeypatch):
     assert vfile.load(str(out)).raw["search"]["interrupted"] is True
 
 
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP"])
+def test_a_terminated_tune_leaves_a_valid_v_file_and_its_history(tmp_path, sig):
+    """tune as a job scheduler stops it: the signal once generations are on disk (the history CSV
+    is written as they finish); it writes the best so far as on Ctrl-C and exits 128 + signal."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out, history = tmp_path / "t.json", tmp_path / "t.history.csv"
+    cmd = [sys.executable, "-m", "lyapopt", "tune", "--starts", "ring8", "--objective-T", "2", "--T", "2"]
+    cmd += ["--population", "4", "--plants", "1", "--budget-s", "300", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:
+            if history.exists() and len(history.read_text().splitlines()) >= 4:  # header + 3 generations
+                break
+            time.sleep(0.2)
+        assert proc.poll() is None, proc.communicate()[1][-2000:]
+        proc.send_signal(getattr(signal, sig))
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 128 + getattr(signal, sig), err[-2000:]
+    assert f"interrupted ({sig})" in err and "best so far" in err
+    vf = vfile.load(str(out))
+    rows = list(csv.DictReader(open(history)))
+    assert vf.raw["search"]["interrupted"] is True and len(rows) >= 3
+    assert vf.raw["search"]["best_objective"] == min(float(r["best"]) for r in rows)
+    assert rows[0]["mode"] == "sampling" and rows[1]["mode"] == "continuous"  # both raced
+
+
 @pytest.mark.parametrize(
     "flags, needle",
     [

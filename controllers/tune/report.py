@@ -166,14 +166,35 @@ def best_at(history: list[dict], seconds: float) -> float:
     return min(values) if values else math.inf
 
 
+class HistoryCSV:
+    """The history CSV written as the search goes: ``add(row)`` appends one generation's row
+    (search.py's history rows) and flushes it, so that a search killed at any point leaves every
+    finished generation on disk. The file is created at the first row."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self._fh = None
+        self._writer = None
+
+    def add(self, row: dict) -> None:
+        if self._writer is None:
+            self._fh = open(self.path, "w", newline="")
+            self._writer = csv.DictWriter(self._fh, fieldnames=list(row))
+            self._writer.writeheader()
+        self._writer.writerow(row)
+        self._fh.flush()
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+
+
 def write_history_csv(path: str, history: list[dict]) -> None:
-    """One row per generation (search.py's history rows)."""
-    if not history:
-        return
-    with open(path, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(history[0]))
-        writer.writeheader()
-        writer.writerows(history)
+    """One row per generation (search.py's history rows), at once."""
+    out = HistoryCSV(path)
+    for row in history:
+        out.add(row)
+    out.close()
 
 
 def plot_history(path: str, history: list[dict], title: str) -> None:

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import math
 import os
+import signal
 import sys
 
 from .. import defaults
@@ -356,8 +358,54 @@ def _shared_clock():
     return lambda: float(multihost_utils.broadcast_one_to_all(np.float64(time.perf_counter())))
 
 
-def run(args: argparse.Namespace) -> int:
+class _Stopped(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised where the search is, so that it ends as on Ctrl-C (its best kept)."""
+
+
+@contextlib.contextmanager
+def _stopped_by_signals(caught: list[int]):
+    """SIGTERM and SIGHUP end the search as Ctrl-C does; the signal's number goes to ``caught``."""
+    def handler(signum, frame):
+        caught.append(signum)
+        raise _Stopped
+
+    kinds = [getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n)]
+    before = {k: signal.signal(k, handler) for k in kinds}
+    try:
+        yield
+    finally:
+        for k, h in before.items():
+            signal.signal(k, h)
+
+
+def _search(space, objective, opts, paths, writer: bool, clock, caught: list[int]):
+    """The search with its progress bar and the history CSV written as generations finish."""
     from controllers.tune import report, tune
+
+    bar, update = _progress_bar(opts.budget_s) if writer else (None, None)
+    history = report.HistoryCSV(paths["history"]) if writer else None
+
+    def progress(row: dict) -> None:
+        history.add(row)
+        update(row)
+
+    if writer:
+        modes = " and ".join(m.value for m in opts.modes)
+        print(f"lyapopt tune: compiling the first generation of {modes} (each plant its own compile) ...", file=sys.stderr)
+    try:
+        with _stopped_by_signals(caught):
+            return tune(space, objective, opts, progress=progress if writer else None, **({"clock": clock} if clock else {}))
+    finally:
+        if bar is not None:
+            bar.close()
+        if history is not None:
+            history.close()
+
+
+def run(args: argparse.Namespace) -> int:
+    import time
+
+    from controllers.tune import report
 
     space, objective, opts, paths, horizon = _options(args)
     for key, flag in (("out", "--out"), ("report", "--report"), ("history", "--history"), ("plot", "--plot")):
@@ -366,12 +414,10 @@ def run(args: argparse.Namespace) -> int:
     if args.distributed:
         writer = _initialize_distributed()
         clock = _shared_clock()
-    bar, update = _progress_bar(opts.budget_s) if writer else (None, None)
-    try:
-        result = tune(space, objective, opts, progress=update, **({"clock": clock} if clock else {}))
-    finally:
-        if bar is not None:
-            bar.close()
+    caught: list[int] = []
+    t0 = time.perf_counter()
+    result = _search(space, objective, opts, paths, writer, clock, caught)
+    search_s = time.perf_counter() - t0
     full = dataclasses.replace(objective, horizon=horizon)
     if not writer:
         # the report's simulations are sharded too: run them alongside process 0, write nothing
@@ -383,12 +429,25 @@ def run(args: argparse.Namespace) -> int:
     from .. import vfile
 
     vfile.write(paths["out"], vfile_doc)
-    report.write_history_csv(paths["history"], result.history)
     report.plot_history(paths["plot"], result.history, f"lyapopt tune ({objective.statistic})")
     if result.interrupted:
-        print(f"lyapopt: interrupted: wrote the best so far to {paths['out']}", file=sys.stderr)
-        return 130
-    rows = report.report_rows(full, result.configs, result.mode, horizon=horizon)
+        name = signal.Signals(caught[0]).name if caught else "Ctrl-C"
+        print(f"lyapopt: interrupted ({name}): wrote the best so far to {paths['out']} and {paths['history']}", file=sys.stderr)
+        return 128 + (caught[0] if caught else signal.SIGINT)
+    print(
+        f"lyapopt tune: search done in {search_s:.0f} s; simulating the report ({len(report.models(objective.profile))} "
+        f"models x the tuned law, P1..P4 and the baselines over {horizon:g} s) ...",
+        file=sys.stderr,
+    )
+    t1 = time.perf_counter()
+    try:
+        with _stopped_by_signals(caught):
+            rows = report.report_rows(full, result.configs, result.mode, horizon=horizon)
+    except KeyboardInterrupt:
+        name = signal.Signals(caught[0]).name if caught else "Ctrl-C"
+        print(f"lyapopt: interrupted ({name}) in the report: {paths['out']} and {paths['history']} are written, the report is not", file=sys.stderr)
+        return 128 + (caught[0] if caught else signal.SIGINT)
+    report_s = time.perf_counter() - t1
     met = report.targets_met(rows, objective.profile)
     budget_curve = {
         f"{s}": report.best_at(result.history, s) for s in CHECKPOINTS if s <= opts.budget_s * 1.001
@@ -403,6 +462,7 @@ def run(args: argparse.Namespace) -> int:
         "J": vfile_doc["J"],
         "search": search,
         "best_objective_at_s": budget_curve,
+        "seconds": {"search": round(search_s, 3), "report": round(report_s, 3)},
     }
     import json
 
@@ -422,5 +482,6 @@ def run(args: argparse.Namespace) -> int:
     )
     print("best objective by budget: " + ", ".join(f"{k} s: {v:.4f}" for k, v in budget_curve.items()))
     print("targets: " + ", ".join(f"{m} {'met' if ok else 'NOT met'}" for m, ok in met.items()))
+    print(f"wall time: search {search_s:.0f} s (budget {opts.budget_s:g} s), report {report_s:.0f} s")
     print("wrote " + ", ".join(paths[k] for k in ("out", "report", "history", "plot")))
     return 0
