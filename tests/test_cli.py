@@ -146,6 +146,15 @@ def test_bad_input_is_one_line_and_exit_2(capsys, argv, message):
     assert out == ""
 
 
+def test_version_is_the_package_version(capsys):
+    import lyapopt
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--version"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"lyapopt {lyapopt.__version__}"
+
+
 def test_console_script_prints_no_traceback():
     exe = shutil.which("lyapopt")
     if exe is None:

@@ -413,6 +413,7 @@ def test_a_terminated_tune_leaves_a_valid_v_file_and_its_history(tmp_path, sig):
         (["--chattering-weight", "-1"], "--chattering-weight: must be in [0"),
         (["--population", "2"], "--population: must be in [4, 1024]"),
         (["--realism-samples", "0"], "--realism-samples: must be in [1, 64]"),
+        (["--plants", "0"], "--plants: must be in [1, 64]"),
         (["--tol-position", "0"], "--tol-position"),
         (["--starts", "ring33"], "--starts: unknown start set"),
         (["--statistic", "mean"], "invalid choice"),

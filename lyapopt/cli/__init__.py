@@ -24,7 +24,10 @@ COMMANDS = {
 
 
 def build_parser() -> Parser:
+    from .. import __version__
+
     parser = Parser(prog="lyapopt", description="Lyapunov function candidates for nonholonomic robots.")
+    parser.add_argument("--version", action="version", version=f"lyapopt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     for module in COMMANDS.values():
         module.add_parser(sub)

@@ -211,9 +211,10 @@ def _options(args: argparse.Namespace):
         raise CLIError(f"--starts: {exc}") from None
     bases = {"profile": (robot,), "field": (field_robot(robot),), "both": (robot, field_robot(robot))}
     robots = bases[args.score_under]
-    robots = robots + plant_family(robots[-1], args.plants, args.seed, dt)[1:]
+    around = robots[-1]  # the field robot under the default --score-under
+    robots = robots + plant_family(around, args.plants, args.seed, dt)[1:]
     if args.realism:
-        robots = robots + realism_samples(robots[-1], args.realism_samples, args.seed, dt)[1:]
+        robots = robots + realism_samples(around, args.realism_samples, args.seed, dt)[1:]
     objective = Objective(
         starts=starts,
         horizon=t_obj,
