@@ -155,6 +155,13 @@ def test_version_is_the_package_version(capsys):
     assert capsys.readouterr().out.strip() == f"lyapopt {lyapopt.__version__}"
 
 
+def test_a_parser_error_names_the_command_once(capsys):
+    assert main(["simulate", "--bogus"]) == 2
+    assert capsys.readouterr().err == "lyapopt: error: unrecognized arguments: --bogus\n"
+    assert main(["simulate", "--mode", "bad"]) == 2
+    assert capsys.readouterr().err.startswith("lyapopt: error: simulate: argument --mode: invalid choice: 'bad'")
+
+
 def test_console_script_prints_no_traceback():
     exe = shutil.which("lyapopt")
     if exe is None:

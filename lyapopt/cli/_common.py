@@ -34,7 +34,9 @@ class Parser(argparse.ArgumentParser):
         self._negative_number_matcher = re.compile(r"^-\.?\d")
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        raise CLIError(f"{self.prog}: {message}")
+        # main prints "lyapopt: error: "; a subcommand's parser adds its name, the root nothing
+        command = self.prog.split(" ", 1)[1] if " " in self.prog else ""
+        raise CLIError(f"{command}: {message}" if command else message)
 
 
 def parse_float(text: str, what: str) -> float:
