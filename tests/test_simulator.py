@@ -291,6 +291,16 @@ def test_score_closed_loop_matches_simulate_and_marks_the_front(capsys):
     assert all(r["pareto"] for r in rows)  # alpha = 2: lower J, alpha = 1: lower chattering
 
 
+def test_score_prints_inf_for_a_time_that_never_came_and_null_in_json(capsys):
+    argv = ["score", "--family", "diag", "--closed-loop", "--starts", "2", "--T", "2", "--rule", "gauss:16"]
+    assert main(argv) == 0
+    table = capsys.readouterr().out.splitlines()
+    header, row = table[0].split(), table[2].split()
+    assert row[header.index("median_t_conv")] == "inf" and "None" not in row  # 2 s: nothing converges
+    assert main([*argv, "--format", "json"]) == 0
+    assert json.loads(capsys.readouterr().out)[0]["median_t_conv"] is None
+
+
 def test_export_best_writes_the_rule_winner_and_simulate_reproduces_it(capsys, tmp_path):
     """alpha = 1 and 2 both converge from 3 starts; alpha = 2 has the lower median (33.8 vs 48.0 s
     over 5 starts, measured): it is exported, its controller section has exactly the documented keys (docs/vfile.md),

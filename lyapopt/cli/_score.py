@@ -175,7 +175,7 @@ def run(args: argparse.Namespace) -> int:
             doc = export_document(family, params, best, rows[best], problem, settings, preset, args)
             vfile.write(args.export_best, doc)
             rows[best]["exported"] = True
-    emit(render(rows, args.format), args.out)
+    emit(render(rows if args.format == "json" else _with_inf(rows), args.format), args.out)
     if args.export_best:
         r = rows[best]
         print(
@@ -191,6 +191,15 @@ EXPORT_RULE = (
     "worst t_conv, then lowest chattering); when none converges from every start, the most starts "
     "converged first"
 )
+
+
+# the closed-loop columns whose null (JSON) means a time or a distance that never happened
+NEVER = ("median_t_conv", "worst_t_conv", "median_ratio", "worst_ratio", "worst_stop_error", "median_t_stop")
+
+
+def _with_inf(rows: list[dict]) -> list[dict]:
+    """Rows for a table or CSV: the never-happened nulls of NEVER as inf, as the other commands print them."""
+    return [{k: (math.inf if v is None and k in NEVER else v) for k, v in r.items()} for r in rows]
 
 
 def best_candidate(rows: list[dict]) -> int:
