@@ -136,6 +136,13 @@ def test_the_kept_iterate_is_never_worse_than_the_warm_start(warm_start_matrix):
     assert r.J <= warm_J + 1e-6  # training and reporting rules differ slightly
 
 
+@pytest.mark.parametrize("steps", [3, 13])
+def test_the_search_runs_the_steps_asked_for(steps):
+    r = optimize_V(get_family("diag"), PROBLEM, SearchOptions(steps=steps, starts=2, patience=10**6), progress=False)
+    assert r.steps_run == steps
+    assert sorted({row["step"] for row in r.history}) == list(range(steps))
+
+
 def test_without_the_constraint_the_quadratic_search_degenerates():
     opts = SearchOptions(kappa_max=None, steps=400, starts=4, learning_rate=0.2, patience=10**6)
     r = optimize_V(get_family("quadratic"), PROBLEM, opts, progress=False)

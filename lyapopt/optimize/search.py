@@ -34,7 +34,7 @@ from .regularity import check_points, condition, constraint_method, normalise
 PENALTY_WEIGHT = 10.0
 PENALTY_MARGIN = 0.97  # the penalty aims at 0.97 kappa_max so that the dense check passes
 ACCEPT_MARGIN = 0.98  # a penalised iterate is kept as "best" only if kappa <= 0.98 kappa_max
-CHUNK = 10  # optimiser steps per compiled call (one progress-bar update)
+CHUNK = 10  # optimiser steps per compiled call (one progress-bar update); the last may be fewer
 
 
 class ConstraintViolation(ValueError):
@@ -210,12 +210,13 @@ def optimize_V(
     )
     try:
         while steps_run < opts.steps:
-            carry, outputs = chunk(carry, checks.draw(CHUNK))
+            n = min(CHUNK, opts.steps - steps_run)  # the last chunk runs what is left (one more compile)
+            carry, outputs = chunk(carry, checks.draw(n))
             values, js, log_kappas = (np.asarray(a) for a in outputs)
             if initial_j is None:
                 initial_j = js[:, 0]
             history += _history_rows(steps_run, values, js, log_kappas)
-            steps_run += CHUNK
+            steps_run += n
             ok = log_kappas[:, -1] <= log_limit + 1e-9
             if not np.isfinite(values).all():
                 raise FloatingPointError(
@@ -224,8 +225,8 @@ def optimize_V(
             current = values.min(axis=1)
             improved = current < best - opts.tol * np.abs(np.where(np.isfinite(best), best, 0.0))
             best = np.minimum(best, current)
-            since_best = 0 if improved.any() else since_best + CHUNK
-            bar.update(CHUNK)
+            since_best = 0 if improved.any() else since_best + n
+            bar.update(n)
             lead = int(np.argmin(np.where(ok, js[:, -1], np.inf))) if ok.any() else 0
             bar.set_postfix(
                 best_J=f"{js[lead, -1]:.5f}",
