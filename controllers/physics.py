@@ -324,19 +324,23 @@ class Burger:
         return wheels
 
     def step(self, count: int = 1) -> None:
-        """``count`` physics steps; FloatingPointError if the state leaves the finite."""
+        """``count`` physics steps (unchecked: ``check`` after a run of them)."""
         mujoco = _mujoco()
         for _ in range(count):
             mujoco.mj_step(self.model, self.data)
             self.heading += wrap(yaw_of(self.data.qpos[3:7]) - self.heading, np)
         self.time += count * self.timestep
+
+    def check(self) -> None:
+        """FloatingPointError if the state has left the finite (or MuJoCo had to reset it)."""
         _check_finite([self.data], self.time)
 
     def advance(self, seconds: float) -> np.ndarray:
-        """Step through ``seconds`` (a whole number of steps, else InputError); the body's
-        (v, omega) over them."""
+        """Step through ``seconds`` (a whole number of steps, else InputError), checked; the
+        body's (v, omega) over them."""
         before = self.pose
         self.step(_steps_per_period(seconds, self.timestep))
+        self.check()
         return _motion(before[:, None], self.pose[:, None], seconds)[:, 0]
 
     @property
@@ -366,6 +370,7 @@ def hold_command(
     for k in range(n):
         robot.step()
         pose[k], wheels[k] = robot.pose, robot.wheel_speeds
+    robot.check()
     return Held(timestep * np.arange(1, n + 1), pose, wheels, commanded)
 
 
@@ -397,6 +402,7 @@ def open_loop_poses(
             j += 1
         robot.step()
         t += timestep
+    robot.check()
     return out
 
 
