@@ -224,7 +224,8 @@ def controller_period(config: dict[str, Any]) -> tuple[float, int]:
 def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) -> tuple[dict[str, float], Run]:
     """``controllers.simulate`` from x0 on ``robot`` with the trial's V, gains, mode, period,
     limits and tolerances; the controller saturates and predicts with the trial's own profile
-    (the node's), whatever the robot is."""
+    (the node's), whatever the robot is. The Run's commands are the published ones, as a trial
+    records them."""
     from lyapopt.candidates import get_family
 
     v = config["V"]
@@ -242,7 +243,7 @@ def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) ->
         v_params={k: np.asarray(a)[None] for k, a in params.items()},
         gains=controller_gains(config),
     )
-    t, x, _, u = (np.asarray(a)[0] for a in traj)
+    t, x, u = (np.asarray(a)[0] for a in (traj.t, traj.x, traj.u_published))
     return {k: float(np.asarray(getattr(metrics, k))[0]) for k in METRICS}, Run(t, x, t, u)
 
 
@@ -257,3 +258,29 @@ def deviation(real: Run, sim: Run) -> dict[str, float]:
     xs = np.stack([np.interp(t, sim.t_x, sim.x[:, i]) for i in range(2)], axis=1)
     d = np.hypot(*(real.x[keep, :2] - xs).T)
     return {"max_m": float(d.max()), "rms_m": float(np.sqrt(np.mean(d**2)))}
+
+
+LAW_CHECK_SECONDS = 1.0  # s, the first part of a trial whose commands must be the law's
+LAW_CHECK_LIMIT = 0.1  # rms of the command difference over the bounds above which they are not
+
+
+def law_check(real: Run, sim: Run, bounds: tuple[float, float], seconds: float = LAW_CHECK_SECONDS) -> dict[str, Any]:
+    """Whether a trial's published commands are the re-simulated law's (docs/deploy.md, "Comparing
+    with the simulator"): over its first ``seconds``, at each simulated update, the recorded command
+    then in force against the simulated one, each input over its bound (``bounds``: max_linear,
+    max_angular); rms over both inputs, and the largest. The two start from the same pose, so in
+    the first second they differ only by the plant's effect on the poses the law reads."""
+    keep = sim.t_u <= min(seconds, real.t_u[-1])
+    t = sim.t_u[keep]
+    if t.size == 0 or real.t_u.size == 0:
+        return {"seconds": seconds, "rms": math.nan, "max": math.nan, "limit": LAW_CHECK_LIMIT, "matches": False}
+    held = np.clip(np.searchsorted(real.t_u, t, side="right") - 1, 0, len(real.t_u) - 1)
+    d = (real.u[held] - sim.u[keep]) / np.asarray(bounds, float)
+    rms = float(np.sqrt(np.mean(d**2)))
+    return {
+        "seconds": seconds,
+        "rms": rms,
+        "max": float(np.max(np.abs(d))),
+        "limit": LAW_CHECK_LIMIT,
+        "matches": bool(rms <= LAW_CHECK_LIMIT),
+    }

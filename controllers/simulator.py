@@ -70,12 +70,14 @@ class Metrics(NamedTuple):
 
 
 class Trajectory(NamedTuple):
-    """One sample per block: time (s), true state x, the raw command and the applied one."""
+    """One sample per block: time (s), true state x, the raw command, the applied one (after the
+    latency, the firmware path and the wheels) and the published one (what the node would send)."""
 
     t: jax.Array
     x: jax.Array
     u_raw: jax.Array
     u: jax.Array
+    u_published: jax.Array
 
 
 class _Metrics(NamedTuple):
@@ -256,7 +258,7 @@ def _step(loop: _Loop, s: _Step, noise):
     )
     phase = rotate(s.phase, loop.step_rotation) if sampling else s.phase
     new = _Step(k=s.k + 1, plant=plant_after, ctrl=c, cs=cs, phase=phase)
-    return new, (u, flags, out.u_raw) if settings.log else (u, flags)
+    return new, (u, flags, out.u_raw, out.u) if settings.log else (u, flags)
 
 
 def _block(loop: _Loop, s: _State):
@@ -284,7 +286,7 @@ def _block(loop: _Loop, s: _State):
     end, out = jax.lax.scan(loop_step, _Step(s.k, s.plant, s.ctrl, cs, phase), noise)
     metrics = _reduce_block(s.metrics, t0, h, out[0], out[1])
     s = s._replace(k=end.k, plant=end.plant, ctrl=end.ctrl, metrics=metrics)
-    return s, Trajectory(t0, x_start, out[2][0], out[0][0]) if settings.log else None
+    return s, Trajectory(t0, x_start, out[2][0], out[0][0], out[3][0]) if settings.log else None
 
 
 def _settled(settings: Settings, s: _State) -> jax.Array:

@@ -123,6 +123,9 @@ def test_compare_a_node_csv_with_the_simulator(recorded, capsys):
         and sim["max_u1"] == pytest.approx(252 / 1263.632956882)
     )
     assert plot.stat().st_size > 20_000
+    # the recorded commands are the law's: the first second of them against the re-simulated ones
+    check = doc["law_check"]
+    assert check["matches"] and check["rms"] < 0.02 and check["seconds"] == 1.0, check
     assert main(["compare", csv]) == 0
     table = capsys.readouterr().out
     assert "real" in table and "simulated" in table and "deviation_max_m" in table and "path_length" in table
@@ -184,6 +187,77 @@ def test_compare_rejects_what_it_cannot_read(tmp_path, recorded, capsys):
     assert "--rate-hz must be in [1, 10000]" in err[2]
 
 
+def test_compare_refuses_commands_that_are_not_the_law(recorded, tmp_path, capsys):
+    """The P3 sampling trial re-simulated as P1, or in continuous mode: the first second of its
+    commands is another law's, and compare says so in one line (exit 2) unless told to go on."""
+    root, csv, mcap, _, _ = recorded
+    assert main(["compare", mcap, "--preset", "P1", "--rate-hz", "100.0", "--robot", "burger-instant"]) == 2
+    assert main(["compare", csv, "--mode", "continuous"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2, err
+    assert "are not preset P1's sampling law" in err[0] and "--any-commands" in err[0]
+    assert "are not preset P3's continuous law" in err[1]
+    doc = _compare([csv, "--mode", "continuous", "--any-commands"], tmp_path / "any.json")
+    assert not doc["law_check"]["matches"] and doc["law_check"]["rms"] > 0.1
+    assert "warning: " in capsys.readouterr().err
+
+
+FITTED_PLANT = {"command_latency": 0.03, "wheel_limit": 0.18, "linear_scale": 0.9, "angular_scale": 0.95}
+
+
+def test_compare_a_trial_on_another_robot_with_that_robot_as_the_plant(tmp_path):
+    """The shipped V file (examples/tuned.json, its controller under the default burger) drives a
+    simulated Burger that is not the one it predicts with (30 ms latency, wheels clamped at 0.18 m/s,
+    scales 0.9 and 0.95); compare with that robot as --robot, or with the one identify fits from the
+    trial, re-simulates the node's own controller on it: simulated and real t_conv agree within 1 %
+    (9.848 and 9.864 s against 9.856 s measured)."""
+    from controllers.profiles import BURGER
+
+    plant = BURGER.replace(name="slow-burger", **FITTED_PLANT)
+    plant_file = tmp_path / "plant.json"
+    plant_file.write_text(json.dumps(plant.to_json()))
+    log_dir = tmp_path / "logs"
+    robot_params = {
+        "clock_factor": 0.5,
+        "rate_hz": 500.0,
+        "x0": [-0.5, 0.3, 0.4],
+        "robot": "burger",
+        **FITTED_PLANT,
+        "odom_topic": "/t10/odom",
+        "pose_topic": "/t10/pose",
+        "cmd_topic": "/t10/cmd_vel",
+    }
+    node_params = {
+        "use_sim_time": True,
+        "spec": "examples/tuned.json",
+        "pose_source": "odom",
+        "pose_topic": "/t10/odom",
+        "cmd_topic": "/t10/cmd_vel",
+        "log_dir": str(log_dir),
+    }
+    with Process(NODE, node_params) as node:
+        with Process(SIM, robot_params) as robot:
+            assert node.wait_for("stopping at t = ", timeout=120), node.output()[-3000:]
+            time.sleep(3.0)  # 1.5 s simulated: the braking ramp ends, the robot rests
+            assert node.stop(signal.SIGINT) == 0
+            assert robot.stop(signal.SIGINT) == 0
+    csv = glob.glob(str(log_dir / "trial-*.csv"))[0]
+    doc = _compare([csv, "--robot", str(plant_file)], tmp_path / "c.json")
+    real, sim = doc["real"]["t_conv"], doc["simulated"]["t_conv"]
+    assert doc["law_check"]["matches"], doc["law_check"]
+    assert real is not None and 5.0 < real < 15.0, doc["real"]
+    assert sim == pytest.approx(real, rel=0.01), (real, sim)
+    assert doc["deviation"]["max_m"] < 0.01, doc["deviation"]
+    # the robot identify fits from the same trial as the plant: within 1 % too (9.864 against 9.856 s)
+    fitted = tmp_path / "fitted.json"
+    assert main(["identify", csv, "--out", str(fitted)]) == 0
+    doc = _compare([csv, "--robot", str(fitted)], tmp_path / "f.json")
+    assert doc["simulated"]["t_conv"] == pytest.approx(real, rel=0.01), (real, doc["simulated"])
+    # the node's own robot as the plant is another robot: the times part by more (7.35 s)
+    own = _compare([csv], tmp_path / "own.json")
+    assert abs(own["simulated"]["t_conv"] - real) > 0.1 * real, (real, own["simulated"]["t_conv"])
+
+
 @pytest.mark.ros
 def test_compare_a_third_party_gazebo_recording_draws_and_measures_the_real_path(tmp_path):
     """Teleop-like Twist commands at 5 Hz of up to 0.6 m/s (recording time only), odometry at
@@ -207,7 +281,10 @@ def test_compare_a_third_party_gazebo_recording_draws_and_measures_the_real_path
     write_bag(tmp_path / "gz", Recording("x", "/odom", tp, pose, "/cmd_vel", tc, u), stamped=False, log_offset=1_700_000_000 * 10**9)
     bare = tmp_path / "gazebo.mcap"
     shutil.copy(next((tmp_path / "gz").glob("*.mcap")), bare)
-    doc = _compare([str(bare), "--plot", str(tmp_path / "gz.png")], tmp_path / "gz.json")
+    # 0.6 m/s teleop is no law's: refused in one line, compared when told to
+    assert main(["compare", str(bare)]) == 2
+    doc = _compare([str(bare), "--any-commands", "--plot", str(tmp_path / "gz.png")], tmp_path / "gz.json")
+    assert not doc["law_check"]["matches"]
     assert doc["real"]["path_length"] == pytest.approx(float(np.sum(np.abs(u[:-1, 0]) * 0.2)), rel=0.02)
     assert doc["real"]["path_length"] > 5.5
     assert doc["deviation"]["max_m"] > 0.5 and doc["deviation"]["rms_m"] > 0.1

@@ -5,11 +5,21 @@ parameters (docs/math.md sections 2 and 5): both metric sets side by side, plots
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
 import numpy as np
 
-from controllers.comparison import METRICS, Run, bag_run, deviation, log_run, recorded_config, resimulate
+from controllers.comparison import (
+    METRICS,
+    Run,
+    bag_run,
+    deviation,
+    law_check,
+    log_run,
+    recorded_config,
+    resimulate,
+)
 
 from ..errors import InputError
 from ..jsonsafe import json_safe
@@ -49,6 +59,12 @@ def add_parser(sub) -> None:
     p.add_argument("--marker-offset", default="0", help="m, pose ahead of the axle centre (rosbag2 input)")
     add_topic_options(p)
     add_robot_options(p, noise=False, default_text="the trial's profile, else burger")  # of the re-simulation
+    p.add_argument(
+        "--any-commands",
+        action="store_true",
+        help="compare even when the recording's first second of commands is not the re-simulated law's "
+        "(refused otherwise: another controller, preset or V file, or not a lyapopt-tb3 trial)",
+    )
     p.add_argument("--plot", help="PNG: real and simulated path, states and inputs")
     p.add_argument("--format", choices=("table", "json"), default="table")
     p.add_argument("--out", help="write the comparison to this file")
@@ -157,6 +173,16 @@ def run(args: argparse.Namespace) -> int:
     horizon = float(max(real.t_x[-1], real.t_u[-1]))
     sim_metrics, sim = resimulate(config, real.x[0], horizon, robot)
     dev = deviation(real, sim)
+    check = law_check(real, sim, (config["max_linear"], config["max_angular"]))
+    if not check["matches"]:
+        message = (
+            f"{args.log}: the first {check['seconds']:g} s of recorded commands are not {config['source']}'s "
+            f"{config['mode']} law (rms difference {check['rms']:.3g} of the bounds, above {check['limit']:g}): "
+            "give the trial's --preset/--V/--mode/--rate-hz, or --any-commands to compare anyway"
+        )
+        if not args.any_commands:
+            raise CLIError(message)
+        print(f"warning: {message}", file=sys.stderr)
     if args.plot:
         plot_compare(args.plot, real, sim, config, f"{config['source']}, {config['mode']}")
     if args.format == "json":
@@ -169,11 +195,13 @@ def run(args: argparse.Namespace) -> int:
             "real": json_safe({k: real_metrics[k] for k in METRICS}),
             "simulated": json_safe({k: sim_metrics[k] for k in METRICS}),
             "deviation": json_safe(dev),
+            "law_check": json_safe(check),
         }
         emit(render(doc, "json"), args.out)  # type: ignore[arg-type]
         return 0
     rows = [{"metric": k, "real": real_metrics[k], "simulated": sim_metrics[k]} for k in METRICS]
     rows += [{"metric": f"deviation_{k}", "real": v, "simulated": ""} for k, v in dev.items()]
+    rows += [{"metric": "law_check_rms", "real": check["rms"], "simulated": ""}]
     head = f"{args.log} ({kind}): {config['source']}, {config['mode']}, {config['rate_hz']:g} Hz, start {np.round(real.x[0], 4).tolist()}\n"
     emit(head + render(rows, "table", ["metric", "real", "simulated"]), args.out)
     return 0

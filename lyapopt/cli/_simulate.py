@@ -230,7 +230,7 @@ def run(args: argparse.Namespace) -> int:
                 seed=args.seed,
             )
             m = {k: float(np.asarray(v)[0]) for k, v in metrics._asdict().items()}
-            traj = tuple(np.asarray(a)[0] for a in traj)
+            traj = tuple(np.asarray(a)[0] for a in traj[:4])
         t_ref = float(reference_times(np.array([x0]), robot)["rotate_drive_rotate"][0])
         m["t_reference"], m["ratio"] = t_ref, float(ratios(m["t_conv"], t_ref))
         name = preset.name if not args.vfile else args.vfile
