@@ -237,3 +237,64 @@ def test_parameterisation_is_a_property_of_the_family_not_of_its_name():
     prm = param.to_params({"u": jnp.array([0.0, -10.0, -1.0])})
     lam = np.array([float(prm[k]) for k in ("c1", "c2", "c3")])
     assert lam.max() == pytest.approx(1.0) and lam.max() / lam.min() == pytest.approx(16.0, rel=1e-8)
+
+
+def _stopped_run(tmp_path, argv: list[str], ready: str, sig: int):
+    """optimize-V in its own process, ``sig`` sent once ``ready`` is on its stderr; its exit
+    status and stderr."""
+    import subprocess
+    import sys
+    import time
+
+    err_path = tmp_path / "stderr.txt"
+    with open(err_path, "w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "lyapopt", "optimize-V", *argv], stdout=subprocess.DEVNULL, stderr=err)
+        try:
+            deadline = time.monotonic() + 180
+            while time.monotonic() < deadline and proc.poll() is None and ready not in err_path.read_text():
+                time.sleep(0.1)
+            assert proc.poll() is None, err_path.read_text()[-2000:]
+            proc.send_signal(sig)
+            proc.wait(timeout=120)
+        finally:
+            proc.kill()
+    return proc.returncode, err_path.read_text()
+
+
+def test_a_stopped_search_writes_its_best_so_far(tmp_path):
+    """SIGTERM once the sos search has run its first steps (its first progress line; the 600 steps
+    take about 25 s): optimize-V writes the best iterate so far as a valid V file with its history
+    and exits 128 + 15; the file's J is the reporting rule's J of that V."""
+    import csv
+    import signal
+
+    sig = "SIGTERM"
+    out = tmp_path / "V.json"
+    argv = ["--family", "sos", "--out", str(out)]
+    code, err = _stopped_run(tmp_path, argv, "optimize-V sos: step", getattr(signal, sig))
+    assert code == 128 + getattr(signal, sig), err[-2000:]
+    name = "Ctrl-C" if sig == "SIGINT" else sig
+    assert f"interrupted ({name}) after " in err and "best so far" in err
+    vf = vfile.load(str(out))
+    search = vf.raw["search"]
+    rows = list(csv.DictReader(open(tmp_path / "V.history.csv")))
+    assert search["interrupted"] is True and 0 < search["steps_run"] < 1_000_000
+    assert len(rows) == search["steps_run"] * search["starts"]
+    problem = Problem(rule=GaussLegendre(64))
+    J = float(problem.score(vf.family, {k: np.asarray(v)[None] for k, v in vf.params.items()}, progress=False).value[0])
+    assert vf.raw["J"] == pytest.approx(J, rel=1e-9) and vf.raw["constraint"]["satisfied"]
+
+
+def test_stopped_before_the_main_search_keeps_the_finished_warm_start(tmp_path):
+    """sos starts from a quadratic search; Ctrl-C while the sos search compiles keeps that warm
+    start (a valid quadratic V file beside OUT) and says so; OUT itself is not written."""
+    import signal
+
+    out = tmp_path / "V.json"
+    argv = ["--family", "sos", "--out", str(out)]
+    code, err = _stopped_run(tmp_path, argv, "warm start: quadratic J =", signal.SIGINT)
+    assert code == 128 + signal.SIGINT, err[-2000:]
+    assert "interrupted (Ctrl-C) before the sos search had a result" in err and "finished" in err
+    warm = vfile.load(str(tmp_path / "V.warm-start.json"))
+    assert warm.family.name == "quadratic" and warm.raw["search"]["interrupted"] is False
+    assert not out.exists()

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 import json
 import math
 import os
 import re
+import signal
 import sys
 from collections.abc import Iterable, Sequence
 from typing import Any
@@ -258,3 +260,23 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
 def add_format_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", choices=("table", "json", "csv"), default="table")
     p.add_argument("--out", help="write the output to this file instead of stdout")
+
+
+class Stopped(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised where a long command is, so that it ends as on Ctrl-C (its work kept)."""
+
+
+@contextlib.contextmanager
+def stopped_by_signals(caught: list[int]):
+    """SIGTERM and SIGHUP end a long command as Ctrl-C does; the signal's number goes to ``caught``."""
+    def handler(signum, frame):
+        caught.append(signum)
+        raise Stopped
+
+    kinds = [getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n)]
+    before = {k: signal.signal(k, handler) for k in kinds}
+    try:
+        yield
+    finally:
+        for k, h in before.items():
+            signal.signal(k, h)

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import argparse
 import inspect
+import math
 import os
+import signal
 import sys
+import time
 
 import numpy as np
 
@@ -20,7 +23,7 @@ from ..optimize.search import PENALTY_MARGIN
 from ..problem import Problem
 from ..quadrature import parse_rule
 from ._args import problem_from_args
-from ._common import CLIError, add_problem_options, check_writable, parse_float, render
+from ._common import CLIError, add_problem_options, check_writable, parse_float, render, stopped_by_signals
 
 PUBLISHED_ALPHAS = (1.0, 4.0, 10.0)
 
@@ -117,6 +120,7 @@ def _document(result: SearchResult, problem: Problem, argv: list[str]) -> dict:
         "train_rule": opts.train_rule.describe(),
         "seconds": round(result.seconds, 3),
         "initial_J_train": result.initial_J,
+        "interrupted": result.interrupted,
     }
     provenance = vfile.provenance(argv, opts.seed)
     return vfile.build_document(
@@ -142,6 +146,40 @@ def comparison_rows(result: SearchResult, problem: Problem) -> list[dict]:
     return rows
 
 
+def _warm_start(family, problem: Problem, opts: SearchOptions):
+    """The quadratic search the richer families start from, and the V of its result embedded in
+    ``family``. Written to OUT's .warm-start.json when the command is stopped before the main
+    search has a result of its own."""
+    print("warm start: searching the full quadratic first", file=sys.stderr)
+    quad = optimize_V(
+        get_family("quadratic"), problem, SearchOptions(kappa_max=PENALTY_MARGIN * opts.kappa_max, seed=opts.seed)
+    )
+    P = np.asarray(get_family("quadratic").matrix(quad.params))
+    print(f"warm start: quadratic J = {quad.J:.6f}", file=sys.stderr)
+    return quad, embed_quadratic(family, P)
+
+
+def _chunk_lines(name: str, steps: int):
+    """Where stderr is no terminal (the progress bar is off: a log, a job), a line after the first
+    chunk of steps and then every 5 s."""
+    if sys.stderr.isatty():
+        return None
+    last = [-math.inf]
+
+    def line(steps_run: int, best: float) -> None:
+        if time.monotonic() - last[0] >= 5.0:
+            last[0] = time.monotonic()
+            print(f"optimize-V {name}: step {steps_run} of {steps}, best loss {best:.6g}", file=sys.stderr, flush=True)
+
+    return line
+
+
+def _stopped(caught: list[int]) -> tuple[str, int]:
+    """The name of what stopped the command and its exit status (128 + the signal)."""
+    sig = caught[0] if caught else signal.SIGINT
+    return ("Ctrl-C" if not caught else signal.Signals(sig).name), 128 + sig
+
+
 def run(args: argparse.Namespace) -> int:
     history_path = args.history or f"{os.path.splitext(args.out)[0]}.history.csv"
     for path, what in ((args.out, "--out"), (history_path, "--history"), (args.plot, "--plot")):
@@ -150,26 +188,39 @@ def run(args: argparse.Namespace) -> int:
     problem = problem_from_args(args, "gauss:64")
     opts = _options(args, family)
     argv = args.argv
-    init = None
-    if family.from_quadratic is not None:
-        print("warm start: searching the full quadratic first", file=sys.stderr)
-        quad = optimize_V(
-            get_family("quadratic"),
-            problem,
-            SearchOptions(kappa_max=PENALTY_MARGIN * opts.kappa_max, seed=opts.seed),
-        )
-        P = np.asarray(get_family("quadratic").matrix(quad.params))
-        init = embed_quadratic(family, P)
-        print(f"warm start: quadratic J = {quad.J:.6f}", file=sys.stderr)
+    init, quad, caught = None, None, []
     try:
-        result = optimize_V(family, problem, opts, init=init)
+        with stopped_by_signals(caught):
+            if family.from_quadratic is not None:
+                quad, init = _warm_start(family, problem, opts)
+                if quad.interrupted:
+                    raise KeyboardInterrupt
+            result = optimize_V(family, problem, opts, init=init, on_chunk=_chunk_lines(family.name, opts.steps))
     except ConstraintViolation as exc:
         rejected = f"{os.path.splitext(args.out)[0]}.violating.json"
         vfile.write(rejected, _document(exc.result, problem, argv))
         write_history_csv(history_path, exc.result.history)
         raise CLIError(f"{exc}; the rejected result is in {rejected}") from None
+    except KeyboardInterrupt:
+        name, status = _stopped(caught)
+        kept = "nothing to keep: no chunk of steps had finished"
+        if quad is not None:
+            warm = f"{os.path.splitext(args.out)[0]}.warm-start.json"
+            vfile.write(warm, _document(quad, problem, argv))
+            done = "its best so far" if quad.interrupted else "finished"
+            kept = f"wrote the quadratic warm start ({done}, J = {quad.J:.6f}) to {warm}"
+        print(f"lyapopt optimize-V: interrupted ({name}) before the {family.name} search had a result; {kept}", file=sys.stderr)
+        return status
     vfile.write(args.out, _document(result, problem, argv))
     write_history_csv(history_path, result.history)
+    if result.interrupted:
+        name, status = _stopped(caught)
+        print(
+            f"lyapopt optimize-V: interrupted ({name}) after {result.steps_run} of {opts.steps} steps: wrote the "
+            f"best so far (J = {result.J:.6f}, kappa = {result.kappa:.3f}) to {args.out} and {history_path}",
+            file=sys.stderr,
+        )
+        return status
     if args.plot:
         plot_history(
             args.plot, result.history, opts.kappa_max, f"optimize-V {family.name}", result.best_start

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import math
 import os
@@ -25,6 +24,7 @@ from ._common import (
     parse_heading_margin,
     render,
     robot_from_args,
+    stopped_by_signals,
 )
 
 HELP = """\
@@ -359,26 +359,6 @@ def _shared_clock():
     return lambda: float(multihost_utils.broadcast_one_to_all(np.float64(time.perf_counter())))
 
 
-class _Stopped(KeyboardInterrupt):
-    """SIGTERM or SIGHUP, raised where the search is, so that it ends as on Ctrl-C (its best kept)."""
-
-
-@contextlib.contextmanager
-def _stopped_by_signals(caught: list[int]):
-    """SIGTERM and SIGHUP end the search as Ctrl-C does; the signal's number goes to ``caught``."""
-    def handler(signum, frame):
-        caught.append(signum)
-        raise _Stopped
-
-    kinds = [getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n)]
-    before = {k: signal.signal(k, handler) for k in kinds}
-    try:
-        yield
-    finally:
-        for k, h in before.items():
-            signal.signal(k, h)
-
-
 def _search(space, objective, opts, paths, writer: bool, clock, caught: list[int]):
     """The search with its progress bar and the history CSV written as generations finish."""
     from controllers.tune import report, tune
@@ -394,7 +374,7 @@ def _search(space, objective, opts, paths, writer: bool, clock, caught: list[int
         modes = " and ".join(m.value for m in opts.modes)
         print(f"lyapopt tune: compiling the first generation of {modes} (each plant its own compile) ...", file=sys.stderr)
     try:
-        with _stopped_by_signals(caught):
+        with stopped_by_signals(caught):
             return tune(space, objective, opts, progress=progress if writer else None, **({"clock": clock} if clock else {}))
     finally:
         if bar is not None:
@@ -442,7 +422,7 @@ def run(args: argparse.Namespace) -> int:
     )
     t1 = time.perf_counter()
     try:
-        with _stopped_by_signals(caught):
+        with stopped_by_signals(caught):
             rows = report.report_rows(full, result.configs, result.mode, horizon=horizon)
     except KeyboardInterrupt:
         name = signal.Signals(caught[0]).name if caught else "Ctrl-C"

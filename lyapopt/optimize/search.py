@@ -93,6 +93,7 @@ class SearchResult:
     history: list[dict[str, Any]] = field(default_factory=list)
     options: SearchOptions = field(default_factory=SearchOptions)
     constraint_method: str = ""
+    interrupted: bool = False  # stopped by Ctrl-C (or SIGTERM / SIGHUP in the CLI) before its steps ran
 
 
 def _optimizer(opts: SearchOptions) -> optax.GradientTransformation:
@@ -179,7 +180,9 @@ def optimize_V(
 
     The result's J and J_err come from ``problem.rule`` (the reporting rule), its constraint
     values from the exact eigenvalues (quadratics) or a dense check set. Raises
-    :class:`ConstraintViolation` (carrying the result) when the constraint does not hold.
+    :class:`ConstraintViolation` (carrying the result) when the constraint does not hold. A
+    KeyboardInterrupt after the first chunk of steps ends the search there: the result is the best
+    so far, with ``interrupted`` set; before it, the interrupt propagates (nothing to keep).
     """
     require_x64("optimize_V")
     # reverse mode keeps every point of the training rule for every start alive
@@ -201,6 +204,7 @@ def optimize_V(
     best = np.full(opts.starts, np.inf)  # per start: a plateau means no start improves any more
     since_best, steps_run = 0, 0
     initial_j = None
+    interrupted = False
     bar = tqdm(
         total=opts.steps,
         desc=f"optimize-V {family.name}",
@@ -237,9 +241,13 @@ def optimize_V(
                 on_chunk(steps_run, float(best.min()))
             if since_best >= opts.patience:
                 break
+    except KeyboardInterrupt:
+        if initial_j is None:
+            raise
+        interrupted = True  # the carry is the last finished chunk's
     finally:
         bar.close()
-    return _finish(param, problem, opts, carry, history, steps_run, initial_j, t0)
+    return _finish(param, problem, opts, carry, history, steps_run, initial_j, t0, interrupted)
 
 
 def _history_rows(first_step: int, values, js, log_kappas) -> list[dict[str, Any]]:
@@ -274,7 +282,7 @@ class _CheckSets:
         return jnp.asarray(np.concatenate([grid, fresh], axis=1))
 
 
-def _finish(param, problem, opts, carry: _Carry, history, steps_run, initial_j, t0) -> SearchResult:
+def _finish(param, problem, opts, carry: _Carry, history, steps_run, initial_j, t0, interrupted=False) -> SearchResult:
     """Keep the best feasible iterate of all starts (the last iterate where none was feasible),
     normalise it, check it on the dense set and score it with the reporting rule."""
     family = param.family
@@ -319,6 +327,7 @@ def _finish(param, problem, opts, carry: _Carry, history, steps_run, initial_j, 
         history=history,
         options=opts,
         constraint_method=method,
+        interrupted=interrupted,
     )
     if not result.satisfied:
         raise ConstraintViolation(
