@@ -15,6 +15,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from lyapopt.defaults import START_SET_HELP
 from lyapopt.errors import InputError
 
 RING_RADIUS = 0.707  # m
@@ -48,7 +49,7 @@ def ring_starts(n: int, radius: float = RING_RADIUS) -> np.ndarray:
     """The start set of ``score --closed-loop``: the published start plus n - 1 positions equally
     spaced on the ring (bearings 0, 360/(n-1), ... degrees), heading 0; shape (n, 3)."""
     if n < 1:
-        raise InputError(f"--starts must be >= 1, got {n}")
+        raise InputError(f"ring:N needs N >= 1, got {n}")
     angles = tuple(360.0 * i / max(n - 1, 1) for i in range(n - 1))
     return np.concatenate([published(), ring(radius, angles, headings=(0,)).reshape(-1, 3)])
 
@@ -85,11 +86,16 @@ def load_csv(path: str) -> np.ndarray:
 
 
 def get_starts(spec: str) -> np.ndarray:
-    """A start set by name (START_SETS) or from a CSV file; shape (S, 3)."""
+    """A start set (the one meaning of ``--starts`` in every command): by name (START_SETS),
+    ``ring:N`` (:func:`ring_starts`) or from a CSV file; shape (S, 3)."""
     if spec in START_SETS:
         return START_SETS[spec]()
+    if spec.startswith("ring:"):
+        try:
+            n = int(spec[5:])
+        except ValueError:
+            raise InputError(f"start set {spec!r}: ring:N needs a whole number N >= 1") from None
+        return ring_starts(n)
     if os.path.exists(spec):
         return load_csv(spec)
-    raise InputError(
-        f"unknown start set {spec!r}: use one of {', '.join(START_SETS)} or a CSV file x,y,theta"
-    )
+    raise InputError(f"unknown start set {spec!r}: use {START_SET_HELP}")

@@ -133,7 +133,7 @@ def test_score_bounded_input_set_and_other_rules(capsys):
         (["score", "--U", "sphere"], "--U: expected unbounded"),
         (["score", "--out", "/nonexistent/dir/x.json"], "does not exist"),
         (["score", "--export-best", "b.json"], "--export-best needs --closed-loop"),
-        (["score", "--closed-loop", "--starts", "0"], "--starts must be >= 1"),
+        (["score", "--closed-loop", "--starts", "ring:0"], "--starts: ring:N needs N >= 1"),
         (["table", "--format", "xml"], "invalid choice: 'xml'"),
         (["frobnicate"], "invalid choice"),
     ],
@@ -203,7 +203,46 @@ def test_the_v_file_records_the_command_line_that_was_parsed(tmp_path, capsys, m
     """main(argv) writes argv into the provenance, not the argv of the calling process."""
     monkeypatch.setattr(sys, "argv", ["pytest", "-q", "unrelated"])
     out = tmp_path / "V.json"
-    argv = ["optimize-V", "--family", "valpha", "--steps", "10", "--starts", "2", "--out", str(out)]
+    argv = ["optimize-V", "--family", "valpha", "--steps", "10", "--restarts", "2", "--out", str(out)]
     code, _, _ = run(capsys, *argv)
     assert code == 0
     assert json.loads(out.read_text())["provenance"]["command"] == "lyapopt " + " ".join(argv)
+
+
+def test_an_existing_out_is_kept_unless_forced(tmp_path, capsys):
+    """A second run to the same --out is refused before any work, in one line, and the file is
+    untouched; --force overwrites it."""
+    out = tmp_path / "V.json"
+    argv = ["optimize-V", "--family", "valpha", "--steps", "10", "--restarts", "2", "--out", str(out)]
+    assert run(capsys, *argv)[0] == 0
+    before = out.read_text()
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and out.read_text() == before
+    assert err == f"lyapopt: error: --out: {str(out)!r} exists: give --force to overwrite it, or another --out\n"
+    table = tmp_path / "table.txt"
+    table.write_text("mine")
+    assert run(capsys, "table", "--out", str(table))[0] == 2 and table.read_text() == "mine"
+    assert run(capsys, *argv, "--force")[0] == 0
+    assert json.loads(out.read_text())["provenance"]["command"].endswith("--force")
+
+
+def test_every_option_with_a_default_shows_it_in_help():
+    """--help of every command gives each option's default (or says what it defaults to)."""
+    import argparse
+
+    from lyapopt.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    missing = []
+    for name, command in sub.choices.items():
+        formatter = command._get_formatter()
+        for action in command._actions:
+            unset = action.default is None or action.default is False or action.default == []
+            if not action.option_strings or action.nargs == 0 or unset:
+                continue
+            text = formatter._get_help_string(action) if action.help else ""
+            if "default" not in text:
+                missing.append(f"{name} {action.option_strings[-1]}")
+    assert not missing, missing
+    assert "(default adam)" in sub.choices["optimize-V"].format_help()

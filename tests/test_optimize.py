@@ -171,7 +171,7 @@ def test_check_points_cover_faces_and_corners_but_not_the_origin():
 def test_cli_optimize_writes_a_valid_file_and_compares_with_published(tmp_path, capsys):
     out = tmp_path / "V.json"
     plot = tmp_path / "h.png"
-    code = main(["optimize-V", "--steps", "200", "--starts", "4", "--out", str(out), "--plot", str(plot)])
+    code = main(["optimize-V", "--steps", "200", "--restarts", "4", "--out", str(out), "--plot", str(plot)])
     text = capsys.readouterr().out
     assert code == 0
     assert "V_4 (published)" in text and "quadratic (this search)" in text

@@ -274,7 +274,7 @@ def test_score_closed_loop_matches_simulate_and_marks_the_front(capsys):
             "alpha=1,2",
             "--closed-loop",
             "--starts",
-            "1",
+            "ring:1",
             "--rule",
             "gauss:16",
             "--format",
@@ -292,7 +292,7 @@ def test_score_closed_loop_matches_simulate_and_marks_the_front(capsys):
 
 
 def test_score_prints_inf_for_a_time_that_never_came_and_null_in_json(capsys):
-    argv = ["score", "--family", "diag", "--closed-loop", "--starts", "2", "--T", "2", "--rule", "gauss:16"]
+    argv = ["score", "--family", "diag", "--closed-loop", "--starts", "ring:2", "--T", "2", "--rule", "gauss:16"]
     assert main(argv) == 0
     table = capsys.readouterr().out.splitlines()
     header, row = table[0].split(), table[2].split()
@@ -309,7 +309,7 @@ def test_export_best_writes_the_rule_winner_and_simulate_reproduces_it(capsys, t
 
     out = tmp_path / "best.json"
     code = main(
-        ["score", "--family", "valpha", "--param", "alpha=1,2", "--closed-loop", "--starts", "3"]
+        ["score", "--family", "valpha", "--param", "alpha=1,2", "--closed-loop", "--starts", "ring:3"]
         + ["--rule", "gauss:16", "--format", "json", "--export-best", str(out), "--robot", "ideal"]
     )
     rows = json.loads(capsys.readouterr().out)

@@ -31,6 +31,11 @@ def build_parser() -> Parser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     for module in COMMANDS.values():
         module.add_parser(sub)
+    for command in sub.choices.values():
+        if any("--out" in a.option_strings for a in command._actions):
+            command.add_argument(
+                "--force", action="store_true", help="overwrite an existing --out (and --export-best) file"
+            )
     return parser
 
 

@@ -25,13 +25,27 @@ class CLIError(InputError):
     """A bad input: reported as one line, exit status 2."""
 
 
+class DefaultsFormatter(argparse.RawDescriptionHelpFormatter):
+    """--help with every option's default: where an option's help does not say it, "(default X)"
+    is added from its value (descriptions keep their line breaks)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        unset = default is None or default is False or default == [] or default is argparse.SUPPRESS
+        if "default" in text or unset or not action.option_strings:
+            return text
+        return f"{text} (default {default})".lstrip()
+
+
 class Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (no usage dump) and exit status 2.
+    """argparse with one-line errors (no usage dump), exit status 2, and every default in --help.
 
     Values such as ``-1,1`` (a domain interval) count as values, not as options.
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", DefaultsFormatter)
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = re.compile(r"^-\.?\d")
 
@@ -66,7 +80,7 @@ def add_robot_options(p: argparse.ArgumentParser, noise: bool = True, default_te
     for flag, (_, text, _) in OVERRIDES.items():
         if noise or "noise" not in flag:
             kwargs = {"nargs": "?", "const": "0.01"} if flag == "truncate" else {}
-            p.add_argument(f"--{flag}", help=f"override: {text}", **kwargs)
+            p.add_argument(f"--{flag}", help=f"override: {text} (default: the profile's)", **kwargs)
 
 
 def add_topic_options(p: argparse.ArgumentParser) -> None:
@@ -186,10 +200,13 @@ def parse_q(text: str) -> float:
     return number_in(parse_float(text, "--q"), "--q:", 0.0, open_lo=True, error=CLIError)
 
 
-def check_writable(path: str | None, what: str) -> None:
-    """Fail before any work if the output file cannot be written."""
+def check_writable(path: str | None, what: str, force: bool | None = None) -> None:
+    """Fail before any work if the output file cannot be written, or (``force`` False: a result
+    file, ``--out``) if it exists and the command was not given ``--force``."""
     if not path:
         return
+    if force is False and os.path.exists(path):
+        raise CLIError(f"{what}: {path!r} exists: give --force to overwrite it, or another {what}")
     parent = os.path.dirname(os.path.abspath(path)) or "."
     if not os.path.isdir(parent):
         raise CLIError(f"{what}: directory {parent!r} does not exist")
@@ -243,22 +260,24 @@ def emit(text: str, out: str | None) -> None:
         sys.stdout.write(text)
 
 
-def add_problem_options(p: argparse.ArgumentParser) -> None:
-    """--domain, --q, --U, --rule, --seed, --dtype: the problem J_X is computed for."""
+def add_problem_options(p: argparse.ArgumentParser, rule: str) -> None:
+    """--domain, --q, --U, --rule (default ``rule``, the command's), --seed, --dtype: the problem
+    J_X is computed for."""
     p.add_argument(
         "--domain", nargs="+", metavar="LO,HI", help="state box, one LO,HI per axis (default [-1,1]^3)"
     )
     p.add_argument("--q", default="2", help="exponent q > 0 (default 2)")
     p.add_argument("--U", dest="inputs", default="unbounded", help="unbounded | box:B1,B2 | diffdrive:V,D")
     p.add_argument(
-        "--rule", help="gauss:N | grid:N | mc:N | sobol:N (N per axis for gauss/grid, points for mc/sobol)"
+        "--rule",
+        help=f"gauss:N | grid:N | mc:N | sobol:N (N per axis for gauss/grid, points for mc/sobol; default {rule})",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the random rules (default 0)")
-    p.add_argument("--dtype", choices=("float64", "float32"), default="float64")
+    p.add_argument("--dtype", choices=("float64", "float32"), default="float64", help="floating-point precision of J_X")
 
 
 def add_format_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--format", choices=("table", "json", "csv"), default="table")
+    p.add_argument("--format", choices=("table", "json", "csv"), default="table", help="output format")
     p.add_argument("--out", help="write the output to this file instead of stdout")
 
 

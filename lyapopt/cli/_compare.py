@@ -53,7 +53,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--preset", help="P1..P4 (rosbag2 input; default P1)")
     p.add_argument("--V", dest="vfile", help="V file (rosbag2 input): its controller section sets the gains")
-    p.add_argument("--mode", choices=("sampling", "continuous"), help="override the trial's mode")
+    p.add_argument("--mode", choices=("sampling", "continuous"), help="override the trial's mode (default: the trial's)")
     p.add_argument("--rate-hz", help="controller rate of the trial, Hz (rosbag2 input; default 500)")
     p.add_argument("--goal", help="goal X,Y,YAW in the pose frame (rosbag2 input; default 0,0,0)")
     p.add_argument("--marker-offset", default="0", help="m, pose ahead of the axle centre (rosbag2 input)")
@@ -66,7 +66,7 @@ def add_parser(sub) -> None:
         "(refused otherwise: another controller, preset or V file, or not a lyapopt-tb3 trial)",
     )
     p.add_argument("--plot", help="PNG: real and simulated path, states and inputs")
-    p.add_argument("--format", choices=("table", "json"), default="table")
+    p.add_argument("--format", choices=("table", "json"), default="table", help="output format")
     p.add_argument("--out", help="write the comparison to this file")
 
 
@@ -152,8 +152,8 @@ def plot_compare(path: str, real: Run, sim: Run, config: dict[str, Any], title: 
 
 def run(args: argparse.Namespace) -> int:
 
-    for path, what in ((args.plot, "--plot"), (args.out, "--out")):
-        check_writable(path, what)
+    check_writable(args.plot, "--plot")
+    check_writable(args.out, "--out", args.force)
     from controllers.recordings import is_bag
 
     kind = "rosbag2" if is_bag(args.log) else "csv"

@@ -39,7 +39,7 @@ def add_parser(sub) -> None:
     p.add_argument("--step", default="0.004", help="s, replay step (default 0.004)")
     p.add_argument("--heading-weight", default="0.1", help="m/rad, weight of the heading residual (default 0.1)")
     add_robot_options(p, noise=False, default_text="burger")
-    p.add_argument("--format", choices=("table", "json"), default="table")
+    p.add_argument("--format", choices=("table", "json"), default="table", help="output format")
     p.add_argument("--out", help="write the fitted profile (JSON, schema lyapopt.robot/1) to this file")
     p.add_argument("--plot", help="PNG: recorded and replayed paths, position error over time")
 
@@ -87,8 +87,8 @@ def run(args: argparse.Namespace) -> int:
     from controllers.identify import identify, parse_fields
     from controllers.recordings import read_recording
 
-    for path, what in ((args.plot, "--plot"), (args.out, "--out")):
-        check_writable(path, what)
+    check_writable(args.plot, "--plot")
+    check_writable(args.out, "--out", args.force)
     fields = parse_fields(args.fit)
     window = _positive(args.window, "--window", 600.0)
     step = _positive(args.step, "--step", 0.1)

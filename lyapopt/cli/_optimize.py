@@ -45,9 +45,8 @@ def add_parser(sub) -> None:
         "optimize-V",
         help="search for a V of low J_X under a regularity constraint",
         description=HELP,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--family", choices=sorted(FAMILIES), default="quadratic")
+    p.add_argument("--family", choices=sorted(FAMILIES), default="quadratic", help="candidate family")
     p.add_argument(
         "--degree", type=int, default=2, help="sos: monomial degree d (V has degree 2d; default 2)"
     )
@@ -56,15 +55,17 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--kappa-max", default=f"{defaults.KAPPA_MAX:g}", help=f"bound on kappa(V), > 1 (default {defaults.KAPPA_MAX:g})"
     )
-    p.add_argument("--optimizer", choices=("adam", "lbfgs"), default="adam")
+    p.add_argument("--optimizer", choices=("adam", "lbfgs"), default="adam", help="optax optimiser")
     p.add_argument("--steps", type=int, default=None, help="optimiser steps (default 600)")
-    p.add_argument("--starts", type=int, default=None, help="starts run as one batch (default 16; sosnet 8)")
+    p.add_argument(
+        "--restarts", type=int, default=None, help="optimiser starts, run as one batch (default 16; sosnet 8)"
+    )
     p.add_argument("--lr", default=None, help="Adam learning rate (default 0.5 quadratics, 0.01 sos/sosnet)")
     p.add_argument("--train-rule", default="gauss:16", help="rule J is trained on (default gauss:16)")
     p.add_argument("--out", default="V.json", help="V file to write (default V.json)")
     p.add_argument("--history", default=None, help="history CSV (default: OUT with .history.csv)")
     p.add_argument("--plot", default=None, help="convergence plot PNG")
-    add_problem_options(p)
+    add_problem_options(p, "gauss:64")
     p.set_defaults(rule=None)
 
 
@@ -91,7 +92,7 @@ def _options(args, family) -> SearchOptions:
         kappa_max=kappa_max,
         optimizer=args.optimizer,
         steps=args.steps if args.steps is not None else 600,
-        starts=args.starts if args.starts is not None else family.search_starts,
+        starts=args.restarts if args.restarts is not None else family.search_starts,
         seed=args.seed,
         learning_rate=lr,
         spread=0.1 if rich else 0.5,
@@ -182,7 +183,8 @@ def _stopped(caught: list[int]) -> tuple[str, int]:
 
 def run(args: argparse.Namespace) -> int:
     history_path = args.history or f"{os.path.splitext(args.out)[0]}.history.csv"
-    for path, what in ((args.out, "--out"), (history_path, "--history"), (args.plot, "--plot")):
+    check_writable(args.out, "--out", args.force)
+    for path, what in ((history_path, "--history"), (args.plot, "--plot")):
         check_writable(path, what)
     family = _family(args)
     problem = problem_from_args(args, "gauss:64")

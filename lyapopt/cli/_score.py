@@ -12,6 +12,7 @@ import numpy as np
 
 from .. import vfile
 from ..candidates import FAMILIES, Family, get_family
+from ..defaults import START_SET_HELP
 from ..errors import ResourceError
 from ..jsonsafe import json_safe
 from ..oscillation import SATURATIONS
@@ -58,9 +59,8 @@ def add_parser(sub) -> None:
     p.add_argument("--closed-loop", action="store_true", help="also simulate each candidate in closed loop")
     p.add_argument(
         "--starts",
-        type=int,
-        default=9,
-        help="closed loop: the published start plus N-1 on a ring (default 9)",
+        default="ring:9",
+        help=f"closed loop: the start set, {START_SET_HELP} (default ring:9)",
     )
     p.add_argument(
         "--preset", default="P1", help="closed loop: gains, tolerance and start of this preset (default P1)"
@@ -83,7 +83,7 @@ def add_parser(sub) -> None:
         help="closed loop: write the best candidate (the rule in docs/commands.md) as a V file with a "
         "controller section",
     )
-    add_problem_options(p)
+    add_problem_options(p, DEFAULT_RULE)
     add_format_options(p)
     p.set_defaults(rule=None)
 
@@ -146,8 +146,8 @@ def score_files(args: argparse.Namespace) -> list[dict]:
 
 
 def run(args: argparse.Namespace) -> int:
-    check_writable(args.out, "--out")
-    check_writable(args.export_best, "--export-best")
+    check_writable(args.out, "--out", args.force)
+    check_writable(args.export_best, "--export-best", args.force)
     if args.export_best and not args.closed_loop:
         raise CLIError("--export-best needs --closed-loop (the choice is made on closed-loop metrics)")
     if args.vfiles:
@@ -262,7 +262,8 @@ def export_document(family, params, best: int, row: dict, problem, settings, pre
 def add_closed_loop(args: argparse.Namespace, family: Family, params: dict, rows: list[dict]) -> None:
     """Closed-loop metrics next to J, and the Pareto set of (J, median t_conv, chattering)."""
     from controllers import Settings, get_preset
-    from controllers.scoring import closed_loop_scores, pareto_mask, ring_starts
+    from controllers.scoring import closed_loop_scores, pareto_mask
+    from controllers.starts import get_starts
 
     try:
         preset = get_preset(args.preset)
@@ -277,9 +278,12 @@ def add_closed_loop(args: argparse.Namespace, family: Family, params: dict, rows
             heading_margin=parse_heading_margin(args.heading_margin),
             estimator_gain=parse_estimator_gain(args.estimator_gain),
         )
-        starts = ring_starts(args.starts)
     except ValueError as exc:  # controllers' validators (InputError is a ValueError)
         raise CLIError(str(exc)) from None
+    try:
+        starts = get_starts(args.starts)
+    except (ValueError, OSError) as exc:
+        raise CLIError(f"--starts: {exc}") from None
     scores = closed_loop_scores(family.V, params, preset, settings, starts)
     objectives = np.array([[r["J"], s["median_t_conv"], s["chattering"]] for r, s in zip(rows, scores)])
     objectives[~np.isfinite(objectives)] = np.finfo(float).max

@@ -36,11 +36,11 @@ def add_parser(sub) -> None:
         "at the controller period. Defaults: the published experiment (docs/math.md section 5).",
     )
     p.add_argument("--preset", default="P1", help="P1..P4 (default P1)")
-    p.add_argument("--mode", choices=("sampling", "continuous", "both"), default="both")
+    p.add_argument("--mode", choices=("sampling", "continuous", "both"), default="both", help="controller mode")
     p.add_argument("--V", dest="vfile", help="V file; its 'controller' section, when present, sets the gains")
     from controllers.controller import LAWS
 
-    p.add_argument("--controller", choices=tuple(LAWS), default="gradient")
+    p.add_argument("--controller", choices=tuple(LAWS), default="gradient", help="control law")
     p.add_argument("--x0", help="initial state X,Y,TH (m, m, rad; default the published -0.5,-0.5,0)")
     p.add_argument("--T", default="60", help="horizon, s (default 60)")
     p.add_argument("--dt-ctrl", default="0.0005", help="controller period, s (default 0.0005)")
@@ -61,10 +61,10 @@ def add_parser(sub) -> None:
         "MuJoCo physics model of the Burger behind the profile's firmware path (docs/physics-plant.md; "
         "the gradient law only)",
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the pose noise")
     p.add_argument("--plot", help="PNG with path, states and inputs per mode")
     p.add_argument("--csv", help="CSV with one row per logged time step (every 10 ms)")
-    p.add_argument("--format", choices=("table", "json"), default="table")
+    p.add_argument("--format", choices=("table", "json"), default="table", help="output format")
     p.add_argument("--out", help="write the metrics to this file")
 
 
@@ -191,8 +191,9 @@ def run(args: argparse.Namespace) -> int:
     from controllers.simulator import Metrics, block_for
     from controllers.stopping import controller_stop
 
-    for path, what in ((args.plot, "--plot"), (args.csv, "--csv"), (args.out, "--out")):
+    for path, what in ((args.plot, "--plot"), (args.csv, "--csv")):
         check_writable(path, what)
+    check_writable(args.out, "--out", args.force)
     family, params, gains, modes, dt, (tol_p, tol_h), ctrl, x0, preset = _law_of(args)
     robot = robot_from_args(args, controller_profile(ctrl))
     saturation, margin, estimator_gain = _checked_options(args, ctrl, modes)

@@ -49,7 +49,7 @@ def table_rows(problem: Problem) -> list[dict]:
 
 
 def run(args: argparse.Namespace) -> int:
-    check_writable(args.out, "--out")
+    check_writable(args.out, "--out", args.force)
     try:
         rule = parse_rule(args.rule)
     except InputError as exc:

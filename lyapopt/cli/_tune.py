@@ -97,15 +97,16 @@ def add_parser(sub) -> None:
         "tune",
         help="CMA-ES search over V and the controller gains for robust closed-loop convergence",
         description=HELP,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
-        "--starts", default="ring32", help="ring32 (default), ring8, published, or a CSV x,y,theta"
+        "--starts", default="ring32", help=f"the start set: {defaults.START_SET_HELP} (default ring32)"
     )
     p.add_argument("--budget-s", default="600", help="wall-clock seconds of search, > 0 (default 600)")
     p.add_argument("--seed", type=int, default=0, help="seed of CMA-ES and of the realism samples")
     p.add_argument("--mode", choices=("both", "sampling", "continuous"), default="both", help="modes to race")
-    p.add_argument("--statistic", choices=("cvar", "worst", "p90", "median"), default="cvar")
+    p.add_argument(
+        "--statistic", choices=("cvar", "worst", "p90", "median"), default="cvar", help="statistic of t_conv over the starts"
+    )
     p.add_argument("--chattering-weight", default="0", help="s per m/s^2 of median chattering, >= 0")
     p.add_argument("--objective-T", default="25", help="objective horizon, s, in [1, T] (default 25)")
     p.add_argument("--T", default="60", help="report horizon, s, in [1, 600] (default 60)")
@@ -390,7 +391,7 @@ def run(args: argparse.Namespace) -> int:
 
     space, objective, opts, paths, horizon = _options(args)
     for key, flag in (("out", "--out"), ("report", "--report"), ("history", "--history"), ("plot", "--plot")):
-        check_writable(paths[key], flag)
+        check_writable(paths[key], flag, args.force if key == "out" else None)
     writer, clock = True, None
     if args.distributed:
         writer = _initialize_distributed()
