@@ -327,7 +327,14 @@ def test_the_node_drives_the_mujoco_burger_over_ros_to_the_goal(tmp_path):
     "module, params, expected",
     [
         (NODE, {"rate_hz": 0.0}, "parameter 'rate_hz' must be in [1, 10000], got 0.0"),
-        (NODE, {"rate_hz": 500}, "parameter 'rate_hz' must be a double, e.g. 500.0"),
+        (NODE, {"gamm": 1.0}, "unknown parameter 'gamm' (did you mean 'gamma'?)"),
+        (NODE, {"rate_hz": "fast"}, "parameter 'rate_hz' must be a number, e.g. 500.0 ([1, 10000]), got 'fast'"),
+        (NODE, {"goal": "[1.0, 2.0]"}, "parameter 'goal' must be 3 finite numbers [x, y, yaw], got [1.0, 2.0]"),
+        (NODE, {"goal": "[1, x, 0]"}, "parameter 'goal' must be a list of 3 finite numbers, e.g. [0.0, 0.0, 0.0], got [1, x, 0]"),
+        (NODE, {"goal": 1.0}, "parameter 'goal' must be a list of 3 finite numbers, e.g. [0.0, 0.0, 0.0], got 1.0"),
+        (NODE, {"use_sim_time": 1}, "parameter 'use_sim_time' must be true or false, got 1 (integer)"),
+        (SIM, {"clock_factr": 1.0}, "unknown parameter 'clock_factr' (did you mean 'clock_factor'?)"),
+        (SIM, {"x0": "[0, 0]"}, "parameter 'x0' must be 3 finite numbers [x, y, yaw], got [0.0, 0.0]"),
         (NODE, {"spec": "/nonexistent/V.json"}, "parameter 'spec': /nonexistent/V.json: cannot read"),
         (SIM, {"clock_factor": -1.0}, "parameter 'clock_factor' must be in [0, 1000], got -1.0"),
         (SIM, {"plant": "gazebo"}, "parameter 'plant' must be one of kinematic, mujoco, got 'gazebo'"),
@@ -336,11 +343,53 @@ def test_the_node_drives_the_mujoco_burger_over_ros_to_the_goal(tmp_path):
     ],
 )
 def test_bad_parameters_stop_the_node_with_one_line(tmp_path, module, params, expected):
+    """A misspelt parameter (with the closest declared name), a value of the wrong type, a list of
+    the wrong length or not all numbers: one line naming the parameter and what it takes, exit 2."""
     with Process(module, {"log_dir": str(tmp_path), **params} if module == NODE else params) as p:
         code = p.wait(60)
-        lines = [line for line in p.output().splitlines() if "error" in line]
-    assert code == 2
+        out = p.output()
+        lines = [line for line in out.splitlines() if "error" in line.lower() and "[rcl]" not in line]
+    assert code == 2, out
     assert len(lines) == 1 and expected in lines[0], lines
+    assert "Traceback" not in out
+
+
+def test_arguments_are_read_before_rcl_reads_them():
+    """``-p`` lists of a double_array parameter are written as doubles (rcl refuses [1, 0.5, 0]),
+    also with the node's name before the parameter's; nothing else changes; a list that is not
+    all numbers, or ``-p name:=`` without a value, is one line naming the parameter."""
+    from lyapopt_tb3 import _ros, params
+
+    args = ["prog", "--ros-args", "-p", "goal:=[1, 0.5, -2]", "-p", "lyapopt_tb3:goal:=[1,2e3,.5]", "-p", "rate_hz:=500"]
+    assert _ros.normalise_arrays(args + ["--", "-p", "goal:=[1, 2]"], params.PARAMETERS) == [
+        "prog", "--ros-args", "-p", "goal:=[1.0, 0.5, -2.0]", "-p", "lyapopt_tb3:goal:=[1.0, 2e3, .5]",
+        "-p", "rate_hz:=500", "--", "-p", "goal:=[1, 2]",
+    ]  # fmt: skip
+    with pytest.raises(params.ParameterError, match=r"parameter 'goal' must be a list of 3 finite numbers, e.g. \[0.0, 0.0, 0.0\], got \[1, x\]"):
+        _ros.normalise_arrays(["p", "--ros-args", "-p", "goal:=[1, x]"], params.PARAMETERS)
+    with pytest.raises(params.ParameterError, match="parameter 'spec' has no value"):
+        _ros.normalise_arrays(["p", "--ros-args", "--param", "spec:="], params.PARAMETERS)
+    with pytest.raises(params.ParameterError, match=r"unknown parameters 'gamm' \(did you mean 'gamma'\?\), 'zzz':"):
+        params.resolve({"gamm": 1.0, "zzz": 1.0}, environ={})
+
+
+def test_integers_are_accepted_for_doubles(tmp_path):
+    """``-p gamma:=1`` and, in a params file, ``rate_hz: 500`` and ``goal: [1, 2, 0]`` (integers,
+    as YAML reads them) are the doubles 1.0, 500.0 and [1.0, 2.0, 0.0]; ``-p goal:=[1, 0.5, 0]``,
+    integers and doubles mixed, which rcl itself refuses, is [1.0, 0.5, 0.0]."""
+    params_file = tmp_path / "params.yaml"
+    params_file.write_text("lyapopt_tb3:\n  ros__parameters:\n    rate_hz: 500\n    goal: [1, 2, 0]\n")
+    with Process(NODE, {"log_dir": str(tmp_path), "gamma": 1}, params_file=str(params_file)) as p:
+        started = p.wait_for("logs in", 120)
+        out = p.output()
+        code = p.stop(signal.SIGINT)
+    assert started and code == 0, out
+    assert "gamma=1 " in out and ", 500 Hz;" in out, out
+    with Process(NODE, {"log_dir": str(tmp_path), "goal": "[1, 0.5, 0]"}) as p:
+        started = p.wait_for("logs in", 120)
+        out = p.output()
+        code = p.stop(signal.SIGINT)
+    assert started and code == 0, out
 
 
 def test_console_scripts_start_from_anywhere(tmp_path):

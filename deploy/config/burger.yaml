@@ -1,5 +1,5 @@
 # lyapopt-tb3 on a TurtleBot3 Burger with motion capture (docs/robot.md, docs/math.md section 5).
-# Every number is a double. Parameters left out here (gains, mode, tolerances, rate) come from
+# Write numbers as doubles (integers are taken too; a list must not mix them). Parameters left out here (gains, mode, tolerances, rate) come from
 # the V file's controller section, or from the preset when spec is empty.
 lyapopt_tb3:
   ros__parameters:

@@ -5,6 +5,7 @@ spin loop checks, and the caller publishes zero before the node is destroyed."""
 
 from __future__ import annotations
 
+import re
 import signal
 from collections.abc import Iterable
 from typing import Any
@@ -13,14 +14,14 @@ import rclpy
 from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.context import Context
-from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from .params import Param, ParameterError
+from .params import Param, ParameterError, unknown_parameters
 
 KINDS = {
     "string": Parameter.Type.STRING,
@@ -30,10 +31,21 @@ KINDS = {
 }
 EXAMPLES = {
     "string": "a string",
-    "double": "a double, e.g. 500.0",
+    "double": "a number, e.g. 500.0",
     "bool": "true or false",
-    "double_array": "a double array, e.g. [0.0, 0.0, 0.0]",
+    "double_array": "a list of numbers, e.g. [0.0, 0.0, 0.0]",
 }
+
+
+def must_be(p: Param) -> str:
+    """What a parameter takes, for the one-line refusals."""
+    if p.kind == "double_array":
+        return f"a list of {p.allowed}, e.g. {ros_list(p.default or [0.0, 0.0, 0.0])}"
+    return f"{EXAMPLES[p.kind]} ({p.allowed})"
+
+
+def ros_list(values) -> str:
+    return "[" + ", ".join(repr(float(v)) for v in values) + "]"
 # reliable, depth 10: the robot's cmd_vel subscriber (docs/robot.md), odometry and /clock
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 CMD_QOS = RELIABLE
@@ -59,30 +71,121 @@ def console_main(name: str, table: Iterable[Param], run, argv: list[str] | None)
     return run(argv)
 
 
+ROS_OWN = ("use_sim_time", "start_type_description_service")  # what rclpy declares itself (bools)
+
+
+def make_node(node: Node, name: str, context: Context) -> None:
+    """``Node.__init__(node, name)``; rclpy's own parameters (ROS_OWN) given with the wrong type
+    raise there (``-p use_sim_time:=1``): a ParameterError naming the parameter instead."""
+    try:
+        Node.__init__(node, name, context=context)
+    except InvalidParameterTypeException as exc:
+        m = re.match(r"Trying to set parameter '([^']*)' to '(.*)' of type '(\w+)', expecting type '(?:Type\.)?(\w+)'", str(exc))
+        if m is None:
+            raise
+        wanted = "true or false" if m[4] == "BOOL" else f"of type {m[4].lower()}"
+        raise ParameterError(f"parameter '{m[1]}' must be {wanted}, got {m[2]} ({m[3].lower()})") from None
+
+
+def given_parameters(node: Node) -> dict[str, Parameter]:
+    """The parameters the node was given (``-p``, ``--params-file``, for this node's name or all
+    nodes): rclpy's own record of them, the dict its ``declare_parameter`` reads (rclpy has no public
+    accessor; rclcpp's is ``get_parameter_overrides``)."""
+    overrides = getattr(node, "_parameter_overrides", None)
+    if not isinstance(overrides, dict):
+        raise RuntimeError("this rclpy keeps no _parameter_overrides: cannot check the given parameters")
+    return dict(overrides)
+
+
+def coerce(p: Param, value: Any) -> Any:
+    """A given value as the parameter's kind: integers for doubles (``-p rate_hz:=500``) and in
+    double arrays (``[1, 0.5, 0]`` from a params file); anything else of another type is refused in
+    one line naming the parameter, what it takes and what it got."""
+
+    def number(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    ok = {
+        "string": lambda v: isinstance(v, str),
+        "bool": lambda v: isinstance(v, bool),
+        "double": number,
+        "double_array": lambda v: isinstance(v, (list, tuple)) and len(v) > 0 and all(number(x) for x in v),
+    }[p.kind]
+    if value is None or not ok(value):
+        got = "nothing" if value is None else f"{list(value) if isinstance(value, (list, tuple)) else value!r}"
+        raise ParameterError(f"parameter '{p.name}' must be {must_be(p)}, got {got}")
+    if p.kind == "double":
+        return float(value)
+    if p.kind == "double_array":
+        return [float(x) for x in value]
+    return value
+
+
 def declare(node: Node, table: Iterable[Param]) -> dict[str, Any]:
     """Declare every parameter up front (read-only, with its description and range) and return
-    the given values, None for those declared without a value and not set."""
-    given: dict[str, Any] = {}
+    the given values, None for those declared without a value and not set. A given parameter that
+    the table does not declare is refused (``params.unknown_parameters``: it names it and the
+    closest declared one), as is one of the wrong type (:func:`coerce`)."""
+    table = tuple(table)
+    given = given_parameters(node)
+    unknown = [name for name in given if name not in {p.name for p in table} and name not in ROS_OWN]
+    if unknown:
+        raise ParameterError(unknown_parameters(unknown, [p.name for p in table]))
+    values: dict[str, Any] = {}
     for p in table:
         descriptor = ParameterDescriptor(
             name=p.name, description=p.description, additional_constraints=p.allowed, read_only=True
         )
-        try:
-            if p.default is None:
-                node.declare_parameter(p.name, KINDS[p.kind], descriptor)
-            else:
-                node.declare_parameter(p.name, p.default, descriptor)
-        except InvalidParameterTypeException as exc:
-            got = str(exc).split(f"'{p.name}' to ", 1)[-1].split(", expecting")[0]
-            raise ParameterError(
-                f"parameter '{p.name}' must be {EXAMPLES[p.kind]} ({p.allowed}), got {got}"
-            ) from None
-        try:
-            value = node.get_parameter(p.name).value
-        except ParameterUninitializedException:
-            value = None
-        given[p.name] = list(value) if p.kind == "double_array" and value is not None else value
-    return given
+        value = coerce(p, given[p.name].value) if p.name in given else p.default
+        if value is None:
+            node.declare_parameter(p.name, KINDS[p.kind], descriptor)
+        else:
+            node.declare_parameter(p.name, value, descriptor, ignore_override=True)
+        values[p.name] = list(value) if p.kind == "double_array" and value is not None else value
+    return values
+
+
+_NUMBER = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?|[-+]?\.(inf|Inf|INF)|\.(nan|NaN|NAN)")
+_INTEGER = re.compile(r"[-+]?[0-9]+")
+
+
+def normalise_arrays(args: list[str] | None, table: Iterable[Param]) -> list[str] | None:
+    """``-p name:=[1, 0.5, 0]`` for a double_array parameter with the integers written as doubles
+    (``[1.0, 0.5, 0.0]``): rcl refuses a list of mixed integers and doubles before the node exists,
+    with a traceback. A list that is not all numbers is refused here, in one line naming the
+    parameter, as is ``-p name:=`` (rcl's "error not set"). Other arguments pass as they are."""
+    if args is None:
+        return None
+    arrays = {p.name: p for p in table if p.kind == "double_array"}
+    out, in_ros, expect_rule = [], False, False
+    for arg in args:
+        if expect_rule:
+            expect_rule = False
+            name, sep, value = arg.partition(":=")
+            if sep and not value:
+                short = name.rpartition(":")[2]
+                raise ParameterError(f"parameter '{short}' has no value (-p {arg}); an empty string is -p {arg}''")
+            p = arrays.get(name.rpartition(":")[2]) if sep else None
+            if p is not None and value.strip().startswith("["):
+                arg = f"{name}:={_doubles(p, value)}"
+        elif arg == "--ros-args":
+            in_ros = True
+        elif arg == "--":
+            in_ros = False
+        elif in_ros and arg in ("-p", "--param"):
+            expect_rule = True
+        out.append(arg)
+    return out
+
+
+def _doubles(p: Param, value: str) -> str:
+    text = value.strip()
+    items = [item.strip() for item in text[1:-1].split(",")] if text.endswith("]") else None
+    if items == [""]:
+        items = []
+    if not items or not all(_NUMBER.fullmatch(item) for item in items):
+        raise ParameterError(f"parameter '{p.name}' must be {must_be(p)}, got {text}")
+    return "[" + ", ".join(item + ".0" if _INTEGER.fullmatch(item) else item for item in items) + "]"
 
 
 class VelocityMessage:
@@ -128,10 +231,21 @@ class StopFlag:
         return signal.Signals(self.signal).name if self.signal else "none"
 
 
-def init(args: list[str] | None) -> tuple[Context, StopFlag]:
-    """rclpy.init without rclpy's signal handlers (docs/robot.md), then ours."""
+def init(args: list[str] | None, table: Iterable[Param] = ()) -> tuple[Context, StopFlag]:
+    """rclpy.init without rclpy's signal handlers (docs/robot.md), then ours. The double arrays of
+    ``table`` given with ``-p`` are read as doubles (:func:`normalise_arrays`); arguments that rcl
+    cannot parse raise ParameterError, one line with rcl's reason."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    args = normalise_arrays(args, table)
     context = Context()
-    rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    except _rclpy.UnknownROSArgsError as exc:
+        raise ParameterError(f"cannot read the ROS arguments: unknown ROS arguments {exc}") from None
+    except _rclpy.RCLError as exc:
+        reason = re.sub(r",? at \S+:\d+", "", str(exc)).removeprefix("failed to initialize rcl: ")
+        raise ParameterError(f"cannot read the ROS arguments: {' '.join(reason.split())}") from None
     return context, StopFlag()
 
 

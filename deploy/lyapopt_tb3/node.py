@@ -35,7 +35,7 @@ NAME = "lyapopt-tb3"
 
 class ControllerNode(Node):
     def __init__(self, context) -> None:
-        super().__init__("lyapopt_tb3", context=context)
+        _ros.make_node(self, "lyapopt_tb3", context)
         self.config: Config = resolve(_ros.declare(self, PARAMETERS))
         c = self.config
         ctrl, gains = c.law.controller, c.law.params.gains
@@ -230,7 +230,11 @@ def run(args: list[str]) -> int:
     """The node's life: 0 after SIGINT or SIGTERM, 1 after an exception, 2 for a bad parameter."""
     import rclpy
 
-    context, stop = _ros.init(args)
+    try:
+        context, stop = _ros.init(args, PARAMETERS)
+    except ParameterError as exc:
+        print(f"{NAME}: error: {exc}", file=sys.stderr)
+        return 2
     node, code, ended = None, 0, "SIGINT"
     try:
         node = ControllerNode(context)

@@ -241,6 +241,19 @@ class ParameterError(ValueError):
     """A bad node parameter; the message names it, its value and the allowed range."""
 
 
+def unknown_parameters(names, declared) -> str:
+    """One line naming parameters that are not declared, each with the closest declared name when
+    there is one (a misspelling: ``gamm`` -> ``gamma``)."""
+    import difflib
+
+    parts = []
+    for name in names:
+        close = difflib.get_close_matches(name, list(declared), n=1, cutoff=0.6)
+        parts.append(f"'{name}'" + (f" (did you mean '{close[0]}'?)" if close else ""))
+    noun = "parameter" if len(parts) == 1 else "parameters"
+    return f"unknown {noun} {', '.join(parts)}: --help lists the parameters"
+
+
 def default_stamped(distro: str | None) -> bool:
     """TwistStamped unless ROS_DISTRO names Humble or older (docs/robot.md). The pip wheels are Jazzy,
     so an unset ROS_DISTRO means stamped."""
@@ -365,7 +378,7 @@ def _filled(given: dict[str, Any], environ) -> tuple[dict[str, Any], Any, Any, d
     environ = os.environ if environ is None else environ
     unknown = sorted(set(given) - {p.name for p in PARAMETERS})
     if unknown:
-        raise ParameterError(f"unknown parameter '{unknown[0]}'")
+        raise ParameterError(unknown_parameters(unknown, [p.name for p in PARAMETERS]))
     values = {p.name: p.default if given.get(p.name) is None else given[p.name] for p in PARAMETERS}
     # the file's V; its controller section over the preset's gains
     c, defaults = _defaults(values["preset"], values["spec"])

@@ -234,7 +234,7 @@ def make_physics_advance(robot, x0, h: float):
 
 class SimRobot(Node):
     def __init__(self, context) -> None:
-        super().__init__("lyapopt_tb3_sim", context=context)
+        _ros.make_node(self, "lyapopt_tb3_sim", context)
         p = _check(_ros.declare(self, PARAMETERS))
         self.p = p
         import numpy as np
@@ -330,7 +330,11 @@ class SimRobot(Node):
 def run(args: list[str]) -> int:
     import rclpy
 
-    context, stop = _ros.init(args)
+    try:
+        context, stop = _ros.init(args, PARAMETERS)
+    except ParameterError as exc:
+        print(f"{NAME}: error: {exc}", file=sys.stderr)
+        return 2
     node, code = None, 0
     try:
         node = SimRobot(context)
