@@ -1,6 +1,7 @@
 """Running the nodes for tests and benchmarks, as launch_testing would (it has no wheels, docs/robot.md):
-node processes with an isolated ROS environment, and ``Driver``, an in-process rclpy node that
-plays the robot (publishes /clock and poses, records the commands).
+node processes with an isolated ROS environment, ``Driver``, an in-process rclpy node that
+plays the robot (publishes /clock and poses, records the commands), and ``Operator``, one that
+plays the person at RViz (sends goals, records the node's state topic).
 
 Isolation (docs/robot.md): ROS_DOMAIN_ID derived from the process id, discovery on localhost only.
 """
@@ -281,6 +282,100 @@ class Driver:
         self.node.destroy_node()
 
     def __enter__(self) -> Driver:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+class Operator:
+    """An in-process rclpy node playing the operator: publishes goals (geometry_msgs/PoseStamped,
+    reliable, as RViz's "2D Goal Pose") and records the node's state (std_msgs/String, reliable,
+    transient local: the state at subscription arrives too)."""
+
+    def __init__(self, *, goal_topic: str = "/goal_pose", state_topic: str = "/lyapopt_tb3/state") -> None:
+        isolate()
+        import rclpy
+        from geometry_msgs.msg import PoseStamped
+        from lyapopt_tb3._ros import RELIABLE
+        from lyapopt_tb3.node import STATE_QOS
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        from std_msgs.msg import String
+
+        self.context = Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("lyapopt_test_operator", context=self.context)
+        self._PoseStamped = PoseStamped
+        self._goal_pub = self.node.create_publisher(PoseStamped, goal_topic, RELIABLE)
+        self.states: list[tuple[float, str]] = []  # (time.monotonic() at arrival, state)
+        self._lock = threading.Lock()
+        self._state_sub = self.node.create_subscription(String, state_topic, self._on_state, STATE_QOS)
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+
+        try:
+            while self.context.ok():
+                self._executor.spin_once(timeout_sec=0.02)
+        except ExternalShutdownException:
+            pass
+        except Exception:  # context invalidated during shutdown
+            if self.context.ok():
+                raise
+
+    def _on_state(self, msg) -> None:
+        with self._lock:
+            self.states.append((time.monotonic(), msg.data))
+
+    def goal(self, x: float, y: float, yaw: float, frame_id: str) -> None:
+        msg = self._PoseStamped()
+        msg.header.frame_id = frame_id
+        msg.pose.position.x, msg.pose.position.y = float(x), float(y)
+        msg.pose.orientation.z, msg.pose.orientation.w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+        self._goal_pub.publish(msg)
+
+    def wait_matched(self, timeout: float = 60.0) -> bool:
+        """Until the node subscribes to our goals and publishes its state to us."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self._goal_pub.get_subscription_count() > 0 and self._state_sub.get_publisher_count() > 0:
+                return True
+            time.sleep(0.05)
+        return False
+
+    def history(self) -> list[str]:
+        """The states received, in order."""
+        with self._lock:
+            return [s for _, s in self.states]
+
+    def state(self) -> str | None:
+        with self._lock:
+            return self.states[-1][1] if self.states else None
+
+    def wait_state(self, state: str, timeout: float, after: int = 0) -> bool:
+        """Until ``state`` is received as the ``after``-th state or later (0: any)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if state in self.history()[after:]:
+                return True
+            time.sleep(0.02)
+        return False
+
+    def close(self) -> None:
+        import rclpy
+
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=5)
+        self._executor.shutdown(timeout_sec=0)
+        self.node.destroy_node()
+
+    def __enter__(self) -> Operator:
         return self
 
     def __exit__(self, *exc: Any) -> None:

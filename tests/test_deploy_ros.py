@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_harness import NODE, SIM, Driver, Process, domain_id, isolate
+from ros_harness import NODE, SIM, Driver, Operator, Process, domain_id, isolate
 
 from controllers import trial
 
@@ -222,11 +222,16 @@ def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mod
 
 def test_stale_pose_stops_the_robot_and_poses_bring_it_back(tmp_path):
     """Poses stop for 0.6 s while the clock runs: every command after pose_timeout (0.2 s) is zero,
-    with a warning, and control resumes when poses return. A NaN pose is rejected, never used."""
-    params = _node_params("t3", tmp_path, preset="P1", rate_hz=100.0, pose_timeout=0.2)
+    with a warning, and control resumes when poses return. A NaN pose is rejected, never used.
+    The state topic says so: idle (no pose yet), driving, stale, driving."""
+    params = _node_params("t3", tmp_path, preset="P1", rate_hz=100.0, pose_timeout=0.2, state_topic="/t3/state")
     x0 = get_preset("P1").x0
     t0, step = 20 * SECOND, SECOND // 100
-    with Driver(pose_topic="/t3/pose", cmd_topic="/t3/cmd_vel") as d, Process(NODE, params) as node:
+    with (
+        Driver(pose_topic="/t3/pose", cmd_topic="/t3/cmd_vel") as d,
+        Operator(state_topic="/t3/state") as op,
+        Process(NODE, params) as node,
+    ):
         assert d.wait_matched(), node.output()
         d.clock(t0)
         time.sleep(0.3)
@@ -242,8 +247,10 @@ def test_stale_pose_stops_the_robot_and_poses_bring_it_back(tmp_path):
             assert d.wait_commands(before + 1, timeout=5.0), node.output()
             time.sleep(0.004)
         time.sleep(0.2)
+        op.wait_state("stale", 5.0)
         node.stop(signal.SIGINT)
         out = node.output()
+        states = op.history()
     cmds = np.array([c for c in d.received() if c[3] > t0])
     stamp, u = cmds[:, 3], cmds[:, 1:3]
     last_pose, resume = t0 + 99 * step, t0 + 160 * step
@@ -258,6 +265,8 @@ def test_stale_pose_stops_the_robot_and_poses_bring_it_back(tmp_path):
     summary = _summary(tmp_path)
     assert summary["updates"]["rejected_poses"] == 1 and summary["updates"]["stale_events"] == 1
     assert summary["updates"]["stale"] >= 30
+    changes = [s for k, s in enumerate(states) if k == 0 or s != states[k - 1]]
+    assert changes == ["idle", "driving", "stale", "driving"], states
 
 
 def test_an_exception_in_the_loop_publishes_zero(tmp_path):
@@ -333,6 +342,8 @@ def test_the_node_drives_the_mujoco_burger_over_ros_to_the_goal(tmp_path):
         (NODE, {"goal": "[1, x, 0]"}, "parameter 'goal' must be a list of 3 finite numbers, e.g. [0.0, 0.0, 0.0], got [1, x, 0]"),
         (NODE, {"goal": 1.0}, "parameter 'goal' must be a list of 3 finite numbers, e.g. [0.0, 0.0, 0.0], got 1.0"),
         (NODE, {"use_sim_time": 1}, "parameter 'use_sim_time' must be true or false, got 1 (integer)"),
+        (NODE, {"goal_topic": "a goal"}, "parameter 'goal_topic' must be a valid topic name, got 'a goal'"),
+        (NODE, {"drive_at_start": False, "goal_topic": "''"}, "parameter 'drive_at_start' false waits for a goal on goal_topic"),
         (SIM, {"clock_factr": 1.0}, "unknown parameter 'clock_factr' (did you mean 'clock_factor'?)"),
         (SIM, {"x0": "[0, 0]"}, "parameter 'x0' must be 3 finite numbers [x, y, yaw], got [0.0, 0.0]"),
         (NODE, {"spec": "/nonexistent/V.json"}, "parameter 'spec': /nonexistent/V.json: cannot read"),
@@ -380,16 +391,98 @@ def test_integers_are_accepted_for_doubles(tmp_path):
     params_file = tmp_path / "params.yaml"
     params_file.write_text("lyapopt_tb3:\n  ros__parameters:\n    rate_hz: 500\n    goal: [1, 2, 0]\n")
     with Process(NODE, {"log_dir": str(tmp_path), "gamma": 1}, params_file=str(params_file)) as p:
-        started = p.wait_for("logs in", 120)
+        started = p.wait_for("state on", 120)
         out = p.output()
         code = p.stop(signal.SIGINT)
     assert started and code == 0, out
-    assert "gamma=1 " in out and ", 500 Hz;" in out, out
+    assert "gamma=1 " in out and ", 500 Hz;" in out and "goal [1.0, 2.0, 0.0]" in out, out
     with Process(NODE, {"log_dir": str(tmp_path), "goal": "[1, 0.5, 0]"}) as p:
-        started = p.wait_for("logs in", 120)
+        started = p.wait_for("state on", 120)
         out = p.output()
         code = p.stop(signal.SIGINT)
     assert started and code == 0, out
+    assert "goal [1.0, 0.5, 0.0]" in out, out
+
+
+def test_the_node_drives_to_each_goal_sent_on_goal_pose(tmp_path):
+    """RViz's way: the node starts idle (drive_at_start false) and takes PoseStamped goals on
+    goal_topic while the simulated Burger (burger profile, /clock at 2 x real time) runs. A goal in
+    another frame than the poses' is refused in one line and not driven to; goals A and B are each
+    reached in turn; C is preempted by D while driving; D is reached. The state topic goes idle,
+    driving, reached, driving, reached, driving, reached; the trial log has one run per goal, each
+    with its goal, how it ended, its t_conv and how far from its goal it stopped."""
+    spec = str(Path(__file__).resolve().parents[1] / "examples" / "tuned.json")
+    robot_params = {
+        "robot": "burger", "clock_factor": 2.0, "rate_hz": 500.0, "x0": "[-0.5, -0.5, 0]",
+        "odom_topic": "/t13/odom", "pose_topic": "/t13/pose", "cmd_topic": "/t13/cmd_vel",
+    }  # fmt: skip
+    params = _node_params(
+        "t13", tmp_path, spec=spec, pose_source="odom", pose_topic="/t13/odom", rate_hz=250.0,
+        drive_at_start=False, goal_topic="/t13/goal_pose", state_topic="/t13/state",
+    )  # fmt: skip
+    goals = {"A": (0.0, 0.0, 0.0), "B": (0.5, -0.5, 0.0), "C": (0.0, -1.2, math.pi / 2), "D": (0.0, 0.0, 0.0)}
+    with (
+        Operator(goal_topic="/t13/goal_pose", state_topic="/t13/state") as op,
+        Process(SIM, robot_params) as robot,
+        Process(NODE, params) as node,
+    ):
+        assert op.wait_matched(120), node.output()[-3000:]
+        assert op.wait_state("idle", 30), op.history()
+        # a goal in the map frame (the poses are in odom): refused; sent until the node has poses
+        end = time.monotonic() + 60
+        while "the poses are in frame 'odom'" not in node.output() and time.monotonic() < end:
+            op.goal(0.3, 0.3, 0.0, "map")
+            time.sleep(0.5)
+        time.sleep(1.0)
+        assert op.history() == ["idle"] and not glob.glob(str(tmp_path / "trial-*")), op.history()
+        for name in ("A", "B"):
+            n = len(op.history())
+            op.goal(*goals[name], "odom")
+            assert op.wait_state("reached", 90, after=n), (name, op.history(), node.output()[-3000:])
+        n = len(op.history())
+        op.goal(*goals["C"], "odom")
+        assert op.wait_state("driving", 30, after=n), op.history()
+        time.sleep(1.0)
+        n = len(op.history())
+        op.goal(*goals["D"], "odom")
+        assert op.wait_state("reached", 90, after=n), (op.history(), node.output()[-3000:])
+        time.sleep(0.5)
+        assert node.stop(signal.SIGINT) == 0, node.output()
+        assert robot.stop(signal.SIGINT) == 0, robot.output()
+        states, node_out, robot_out = op.history(), node.output(), robot.output()
+    refusals = [line for line in node_out.splitlines() if "refused the goal" in line]
+    assert refusals and all("in frame 'map'" in line for line in refusals), refusals
+    assert any("the poses are in frame 'odom'; a goal must be in their frame" in line for line in refusals)
+    changes = [s for k, s in enumerate(states) if k == 0 or s != states[k - 1]]
+    assert changes == ["idle", "driving", "reached", "driving", "reached", "driving", "reached"], states
+    runs = []
+    for path in glob.glob(str(tmp_path / "trial-*.json")):
+        with open(path) as fh:
+            runs.append(json.load(fh))
+    runs.sort(key=lambda r: r["run"])
+    assert [r["run"] for r in runs] == [1, 2, 3, 4], [r["csv"] for r in runs]
+    assert [r["ended"] for r in runs] == ["next goal", "next goal", "preempted", "SIGINT"]
+    assert [r["reached"] for r in runs] == [True, True, False, True]
+    tol_position, tol_heading = runs[0]["config"]["tol_position"], runs[0]["config"]["tol_heading"]
+    for r, name in zip(runs, "ABCD"):
+        assert np.allclose(r["goal"], goals[name], atol=1e-12) and r["config"]["goal"] == r["goal"], (name, r["goal"])
+        assert r["start"]["frame"] == "odom"
+        m = r["metrics"]
+        log = trial.read_trial(str(tmp_path / r["csv"]))
+        assert log.config["goal"] == r["goal"] and len(log.columns["t"]) > 10
+        if r["reached"]:
+            # reached in about the simulator's time from a ring start (6.3 s): well within 15 s
+            assert 1.0 < m["t_conv"] < 15.0, (name, m)
+            assert m["final_error"] <= tol_position and m["final_heading"] <= tol_heading, (name, m)
+        else:
+            assert m["t_conv"] is None and m["final_error"] > 0.1, (name, m)  # stopped short of C
+        print(f"run {r['run']} goal {name} {r['goal']}: ended {r['ended']}, t_conv {m['t_conv']}, "
+              f"{m['final_error'] * 1e3:.2f} mm, {m['final_heading']:.4f} rad from its goal")  # fmt: skip
+    # each run starts where the one before left the robot (B's start: A's goal, seen from B)
+    start_b = np.array(runs[1]["start"]["pose"])
+    assert np.hypot(*(start_b[:2] - np.array(goals["A"][:2]))) <= tol_position + 0.005
+    final = [float(v) for v in robot_out.rsplit("final pose [", 1)[1].split("]", 1)[0].split(",")]
+    assert math.hypot(final[0] - goals["D"][0], final[1] - goals["D"][1]) <= tol_position + 1e-3, final
 
 
 def test_console_scripts_start_from_anywhere(tmp_path):

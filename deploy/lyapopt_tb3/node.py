@@ -2,15 +2,22 @@
 shared control law (``law.make_update``, docs/math.md section 2) and publishes saturated velocity
 commands; logs every update (``trial``).
 
+Goals: ``goal`` at start (unless ``drive_at_start`` is false), then each PoseStamped on
+``goal_topic`` (RViz's "2D Goal Pose" publishes on /goal_pose) in the frame of the poses; a goal in
+another frame, or before any pose, is refused in one log line. Each goal is a run: its own trial
+CSV and JSON summary; a new goal ends the run before it (``preempted`` if that had not reached its
+goal). The node's state (``STATES``) goes to ``state_topic`` on change, transient local.
+
 Safety (docs/robot.md: the TurtleBot3 has no cmd_vel timeout, so the controller must stop it):
-zero while no pose has arrived, when the last valid pose is older than ``pose_timeout`` (resumes
-when poses return), once the goal tolerance is reached (for good), on SIGINT and SIGTERM, and on
-any exception in the loop. Poses with NaN or inf are rejected. Time is the node's clock only, so
-``use_sim_time`` works.
+zero while no pose has arrived or there is no goal, when the last valid pose is older than
+``pose_timeout`` (resumes when poses return), once the goal tolerance is reached (until the next
+goal), on SIGINT and SIGTERM, and on any exception in the loop. Poses with NaN or inf are
+rejected. Time is the node's clock only, so ``use_sim_time`` works.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import sys
@@ -20,8 +27,10 @@ import traceback
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
+from rclpy.exceptions import InvalidTopicNameException
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from std_msgs.msg import String
 
 from controllers import trial
 from lyapopt.jsonsafe import json_safe
@@ -31,6 +40,11 @@ from .convert import goal_state, valid_pose, yaw_from_quaternion
 from .params import PARAMETERS, Config, ParameterError, resolve
 
 NAME = "lyapopt-tb3"
+# idle: no goal, or no pose yet; driving: a run towards its goal; reached: the goal reached, zero
+# held (after the stop rule's braking) until the next goal; stale: the pose is older than pose_timeout
+STATES = ("idle", "driving", "reached", "stale")
+# the state to late subscribers too (the last one, once)
+STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class ControllerNode(Node):
@@ -44,16 +58,27 @@ class ControllerNode(Node):
 
         self._update = make_update(c.law)
         self._resumed = lambda state, x: resumed(c.law, state, x, self._update)
-        self._state = LawState()
+        self._initial = LawState()
+        self._state = self._initial
         self._cmd = _ros.VelocityMessage(c.stamped)
-        self.publisher = self.create_publisher(self._cmd.type, c.cmd_topic, _ros.CMD_QOS)
+        self.publisher = _topic("cmd_topic", self.create_publisher, self._cmd.type, c.cmd_topic, _ros.CMD_QOS)
+        self._state_pub = _topic("state_topic", self.create_publisher, String, c.state_topic, STATE_QOS)
+        self.state_name = ""
+        self._set_state("idle")
         kind = Odometry if c.pose_source == "odom" else PoseStamped
         # the EventsExecutor (Jazzy) cannot pass message info: then the arrival time is the callback's
         callback = self._on_pose if c.executor == "single" else (lambda msg: self._on_pose(msg, {}))
-        self.create_subscription(kind, c.pose_topic, callback, qos_profile_sensor_data)
+        _topic("pose_topic", self.create_subscription, kind, c.pose_topic, callback, qos_profile_sensor_data)
+        if c.goal_topic:
+            _topic("goal_topic", self.create_subscription, PoseStamped, c.goal_topic, self._on_goal, _ros.RELIABLE)
         self.create_timer(1.0 / c.rate_hz, self._on_timer)
         self._timeout_ns = int(c.pose_timeout * 1e9)
-        self.pose: tuple[float, float, float] | None = None
+        self.goal: tuple[float, float, float] | None = c.goal if c.drive_at_start else None
+        self.runs = 0  # runs begun (one per goal driven to)
+        self.refused_goals = 0
+        self._raw: tuple[float, float, float] | None = None  # the last valid pose (x, y, yaw), its frame
+        self._frame = ""
+        self.pose: tuple[float, float, float] | None = None  # it in goal coordinates (None: no goal)
         self._pose_ns = 0  # node clock at the pose's arrival
         self._poses, self._poses_used = 0, 0  # poses received, and received by the last update
         self._pose_rx_ns = 0  # wall clock (rmw) at the pose's arrival, for latency only
@@ -64,12 +89,15 @@ class ControllerNode(Node):
         self._log: trial.TrialLog | None = None
         self._summary_path = ""
         self._start: dict | None = None
-        self.counts = {"timer": 0, "pose": 0, "stale": 0, "stale_events": 0, "rejected_poses": 0}
+        self.counts = _counts()
+        goals = f"goals on {self.resolve_topic_name(c.goal_topic)}" if c.goal_topic else "no goal topic"
+        first = f"goal {list(c.goal)}" if c.drive_at_start else "waiting for a goal"
         self.get_logger().info(
             f"{c.source}: {ctrl.mode.value}, gamma={gains.gamma:g} k1={gains.k1:g} "
             f"k2={gains.k2:g} omega={gains.omega:g}, limits {ctrl.profile.name} robot, box {ctrl.profile.max_linear:g} m/s "
             f"{ctrl.profile.max_angular:g} rad/s, {c.rate_hz:g} Hz; pose from {c.pose_topic} ({c.pose_source}); "
-            f"{self._cmd.type.__name__} on {c.cmd_topic}; logs in {c.log_dir}"
+            f"{self._cmd.type.__name__} on {c.cmd_topic}; {first}, {goals}, state on "
+            f"{self.resolve_topic_name(c.state_topic)}; logs in {c.log_dir}"
         )
 
     # --- messages -------------------------------------------------------------------------
@@ -83,13 +111,53 @@ class ControllerNode(Node):
                     f"rejected a pose with NaN, inf or a zero quaternion ({self.counts['rejected_poses']} so far)"
                 )
             return
-        yaw = yaw_from_quaternion(q.x, q.y, q.z, q.w)
-        self.pose = goal_state(p.x, p.y, yaw, self.config.goal, self.config.marker_offset)
+        self._raw = (p.x, p.y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
+        self._frame = msg.header.frame_id
+        if self.goal is not None:
+            self.pose = goal_state(*self._raw, self.goal, self.config.marker_offset)
         self._pose_ns = self.get_clock().now().nanoseconds
         self._poses += 1
         self._pose_rx_ns = info.get("received_timestamp") or time.time_ns()
         if self.config.update_on_pose:
             self.step("pose")
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        """A goal at run time: refused (one log line) unless finite and in the poses' frame."""
+        p, q, frame = msg.pose.position, msg.pose.orientation, msg.header.frame_id
+        where = f"the goal ({p.x:.4g}, {p.y:.4g}) in frame {frame!r}"
+        if not valid_pose(p.x, p.y, q.x, q.y, q.z, q.w):
+            return self._refuse(f"{where}: NaN, inf or a zero quaternion")
+        if self._raw is None:
+            return self._refuse(f"{where}: no pose has arrived yet, so the frame of the poses is not known")
+        if frame != self._frame:
+            return self._refuse(f"{where}: the poses are in frame {self._frame!r}; a goal must be in their frame")
+        self.new_goal((p.x, p.y, yaw_from_quaternion(q.x, q.y, q.z, q.w)))
+
+    def _refuse(self, why: str) -> None:
+        self.refused_goals += 1
+        self.get_logger().warning(f"refused {why}")
+
+    def new_goal(self, goal: tuple[float, float, float]) -> None:
+        """Drive to ``goal`` (x, y, yaw in the pose frame): the run before it ends (``preempted``
+        if it had not reached its goal, else ``next goal``), a new one begins at the next update
+        with a fresh pose, from the law's initial state, as a start-up run does."""
+        ended = None
+        if self._log is not None:
+            ended = "next goal" if self._state.done else "preempted"
+            self._end_run(ended)
+        self.goal = tuple(float(v) for v in goal)
+        self._state, self._t0_ns, self._stale = self._initial, None, False
+        self._acc, self._log, self._start = trial.Accumulator(), None, None
+        self.counts = _counts()
+        self.pose = None if self._raw is None else goal_state(*self._raw, self.goal, self.config.marker_offset)
+        before = f"; run {self.runs} {ended}" if ended else ""
+        self.get_logger().info(f"new goal {[round(v, 4) for v in self.goal]}{before}")
+
+    def _set_state(self, name: str) -> None:
+        """Publish the node's state when it changes."""
+        if name != self.state_name:
+            self.state_name = name
+            self._state_pub.publish(String(data=name))
 
     def _on_timer(self) -> None:
         self.step("timer")
@@ -109,8 +177,11 @@ class ControllerNode(Node):
 
     def _step(self, source: str) -> None:
         now = self.get_clock().now().nanoseconds
-        if self.pose is None or now < self._last_ns:
+        if self.pose is None or now < self._last_ns:  # no pose or no goal yet, or the clock went back
             self.publish(0.0, 0.0, now)
+            if self.pose is None:
+                stale = self._raw is not None and now - self._pose_ns > self._timeout_ns
+                self._set_state("stale" if stale else "idle")
             return
         if now == self._last_ns and self.config.law.controller.estimator_gain is not None:
             return  # no time has passed (simulated time): the estimator moves one period per update
@@ -119,11 +190,13 @@ class ControllerNode(Node):
         if self._t0_ns is None:
             if stale:
                 self.publish(0.0, 0.0, now)
+                self._set_state("stale")
                 return
             self._begin(now)
         t = (now - self._t0_ns) * 1e-9
         if stale:
             self._on_stale(now, t, source)
+            self._set_state("stale")
             return
         if self._stale:
             self._stale = False
@@ -137,6 +210,7 @@ class ControllerNode(Node):
         status = "reached" if self._state.done else "run"
         self.counts[source] += 1
         self._log.row(t, now * 1e-9, source, status, self.pose, up.a, up.u_raw, up.u, up.V, age_ms)
+        self._set_state("reached" if self._state.done else "driving")
         law = self.config.law.controller
         inside = trial.within(self.pose, law.tol_position, law.tol_heading)
         self._acc = trial.accumulate(self._acc, t, up.u_raw, up.u, status, up.u_applied, inside)
@@ -155,11 +229,14 @@ class ControllerNode(Node):
 
     def _begin(self, now: int) -> None:
         self._t0_ns = now
+        self.runs += 1
         csv_path, self._summary_path = trial.new_paths(self.config.log_dir)
-        self._log = trial.TrialLog(csv_path, self.config.to_json())
-        self._start = {"stamp": now * 1e-9, "x": list(self.pose)}
+        self._run_config = dataclasses.replace(self.config, goal=self.goal).to_json()
+        self._log = trial.TrialLog(csv_path, self._run_config)
+        self._start = {"stamp": now * 1e-9, "x": list(self.pose), "pose": list(self._raw), "frame": self._frame}
         self.get_logger().info(
-            f"trial started at x = {[round(v, 4) for v in self.pose]}; logging to {csv_path}"
+            f"trial started (run {self.runs}, goal {[round(v, 4) for v in self.goal]}) at "
+            f"x = {[round(v, 4) for v in self.pose]}; logging to {csv_path}"
         )
 
     def _on_stale(self, now: int, t: float, source: str) -> None:
@@ -190,11 +267,14 @@ class ControllerNode(Node):
             "schema": trial.SCHEMA,
             "csv": os.path.basename(self._log.path),
             "ended": ended,
+            "run": self.runs,
+            "goal": list(self.goal),
+            "reached": bool(self._state.done),
             "start": self._start,
             "duration": t_end,
             "updates": dict(self.counts),
             "metrics": json_safe(metrics),
-            "config": self.config.to_json(),
+            "config": self._run_config,
         }
         trial.write_summary(self._summary_path, doc)
         return self._summary_path
@@ -204,17 +284,38 @@ class ControllerNode(Node):
         self.publish(0.0, 0.0)
         self.publisher.wait_for_all_acked(Duration(seconds=0.5))
         if self._log is None:
-            self.get_logger().info(f"stopped ({ended}) before a trial started")
+            runs = f"after {self.runs} runs, none in progress" if self.runs else "before a trial started"
+            self.get_logger().info(f"stopped ({ended}) {runs}")
             return
+        path = self._end_run(ended)
+        if path:
+            self.get_logger().info(f"stopped ({ended}); wrote {path}")
+
+    def _end_run(self, ended: str) -> str | None:
+        """Close the run's CSV and write its summary; the path, None where it could not be written."""
         try:
             self._log.close()
         except OSError as exc:  # a full disk must not stop the shutdown: the summary may still fit
             self.get_logger().error(f"could not finish {self._log.path}: {exc}")
         try:
-            path = self.write_summary(ended)
-            self.get_logger().info(f"stopped ({ended}); wrote {path}")
+            return self.write_summary(ended)
         except OSError as exc:
             self.get_logger().error(f"could not write the trial summary: {exc}")
+            return None
+
+
+def _counts() -> dict[str, int]:
+    """Updates of a run by kind, and the poses rejected since the run before it."""
+    return {"timer": 0, "pose": 0, "stale": 0, "stale_events": 0, "rejected_poses": 0}
+
+
+def _topic(param: str, create, kind, topic: str, *args):
+    """``create(kind, topic, ...)``; a topic name that ROS refuses is a ParameterError naming it."""
+    try:
+        return create(kind, topic, *args)
+    except InvalidTopicNameException as exc:
+        reason = str(exc).splitlines()[0].removeprefix("Invalid topic name: ").rstrip(":")
+        raise ParameterError(f"parameter '{param}' must be a valid topic name, got {topic!r}: {reason}") from None
 
 
 def _check_log_dir(path: str) -> None:

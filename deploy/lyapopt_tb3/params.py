@@ -72,8 +72,31 @@ PARAMETERS: tuple[Param, ...] = (
         "goal",
         "double_array",
         [0.0, 0.0, 0.0],
-        "goal pose [x (m), y (m), yaw (rad)] in the pose frame",
+        "goal pose [x (m), y (m), yaw (rad)] in the pose frame, driven to at start (drive_at_start)",
         "3 finite numbers",
+    ),
+    Param(
+        "drive_at_start",
+        "bool",
+        True,
+        "drive to goal as soon as poses arrive; false: stay idle until a goal arrives on goal_topic",
+        "true or false (false needs a goal_topic)",
+    ),
+    Param(
+        "goal_topic",
+        "string",
+        "/goal_pose",
+        "geometry_msgs/PoseStamped goals at run time (RViz's 2D Goal Pose), in the frame of the poses: "
+        "each new goal ends the run before it and starts one to it; empty: none, only goal",
+        "a topic name, or empty",
+    ),
+    Param(
+        "state_topic",
+        "string",
+        "~/state",
+        "std_msgs/String with the node's state, published on change (reliable, transient local): "
+        "idle, driving, reached or stale",
+        "a topic name",
     ),
     Param(
         "pose_source",
@@ -276,6 +299,9 @@ class Config:
     marker_offset: float
     log_dir: str
     executor: str = "events"
+    drive_at_start: bool = True
+    goal_topic: str = "/goal_pose"
+    state_topic: str = "~/state"
 
     def to_json(self) -> dict[str, Any]:
         """The resolved parameters, as written at the top of every trial log."""
@@ -308,6 +334,9 @@ class Config:
             "pose_timeout": self.pose_timeout,
             "marker_offset": self.marker_offset,
             "executor": self.executor,
+            "drive_at_start": self.drive_at_start,
+            "goal_topic": self.goal_topic,
+            "state_topic": self.state_topic,
         }
 
 
@@ -461,14 +490,20 @@ def _checked_io(values: dict[str, Any]) -> tuple[tuple[float, float, float], str
     ):
         raise ParameterError(f"parameter 'goal' must be 3 finite numbers [x, y, yaw], got {goal!r}")
     pose_source = _choice(values, "pose_source", ("odom", "pose"))
-    for name in ("stamped", "update_on_pose"):
+    for name in ("stamped", "update_on_pose", "drive_at_start"):
         if not isinstance(values[name], bool):
             raise ParameterError(f"parameter '{name}' must be true or false, got {values[name]!r}")
-    for name in ("pose_topic", "cmd_topic", "log_dir"):
+    for name in ("pose_topic", "cmd_topic", "log_dir", "goal_topic", "state_topic"):
         if not isinstance(values[name], str):
             raise ParameterError(f"parameter '{name}' must be a string, got {values[name]!r}")
-    if not values["cmd_topic"]:
-        raise ParameterError("parameter 'cmd_topic' must be a topic name, got ''")
+    for name in ("cmd_topic", "state_topic"):
+        if not values[name]:
+            raise ParameterError(f"parameter '{name}' must be a topic name, got ''")
+    if not values["drive_at_start"] and not values["goal_topic"]:
+        raise ParameterError(
+            "parameter 'drive_at_start' false waits for a goal on goal_topic, which is empty: "
+            "set goal_topic (default /goal_pose) or drive_at_start true"
+        )
     if not values["log_dir"]:
         raise ParameterError("parameter 'log_dir' must be a writable folder, got ''")
     return tuple(float(g) for g in goal), pose_source
@@ -495,4 +530,7 @@ def resolve(given: dict[str, Any], environ: dict[str, str] | None = None) -> Con
         marker_offset=_number(values, "marker_offset", *MARKER_OFFSET_RANGE, open_lo=False),
         log_dir=values["log_dir"],
         executor=_choice(values, "executor", ("single", "events")),
+        drive_at_start=values["drive_at_start"],
+        goal_topic=values["goal_topic"],
+        state_topic=values["state_topic"],
     )
