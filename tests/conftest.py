@@ -13,7 +13,7 @@ lyapopt.configure()  # float64 and one CPU device per core, as the command line 
 hypothesis.settings.register_profile("ci", max_examples=60, deadline=None, derandomize=True)
 hypothesis.settings.load_profile("ci")
 
-ROS_MODULES = ("rclpy", "geometry_msgs", "nav_msgs", "rosgraph_msgs", "rosbags")
+ROS_MODULES = ("rclpy", "geometry_msgs", "nav_msgs", "rosgraph_msgs")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -87,7 +87,7 @@ def test_the_node_and_the_simulator_run_the_same_update(name):
     and published commands to 1e-12, and stops at the same update; every published command is
     inside the box and the wheel diamond of the controller's profile."""
     settings, m, tr = _run(name, BURGER, 4.0)
-    t, x, u_raw, _ = (np.asarray(a)[0] for a in tr)
+    t, x, u_raw, _ = (np.asarray(a)[0] for a in tr[:4])
     gains = CASES[name][0]
     v_params = {"alpha": np.asarray(P1.alpha)} if name == "gradient" else jnp.zeros(())
     out = _node_commands(settings, LawParams(v_params, gains), t, x)
@@ -111,7 +111,7 @@ def test_the_node_and_the_simulator_agree_through_the_wheel_dynamics():
         saturation="time_scale", heading_margin=0.5, tol_position=P1.tol_position, tol_heading=P1.tol_heading,
     )  # fmt: skip
     _, tr = simulate(settings, np.array([PUBLISHED_START]), V=VALPHA.V, v_params={"alpha": np.array([P1.alpha])}, gains=P1.gains())
-    t, x, u_raw, _ = (np.asarray(a)[0] for a in tr)
+    t, x, u_raw, _ = (np.asarray(a)[0] for a in tr[:4])
     out = _node_commands(settings, LawParams({"alpha": np.asarray(P1.alpha)}, P1.gains()), t, x)
     np.testing.assert_allclose(out[:, 0:2], u_raw, rtol=0, atol=1e-12)
     assert np.ptp(u_raw[:, 0]) > 0.1  # the law moved (the estimate through the dynamics fed it)

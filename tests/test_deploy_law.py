@@ -48,7 +48,7 @@ def _simulated(preset: str, mode: str, dt: float, horizon: float, robot=IDEAL, s
     m, tr = simulate_preset(
         preset, mode=mode, dt_ctrl=dt, horizon=horizon, block=1, log=True, robot=robot, saturation=saturation
     )
-    t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
+    t, x, u_raw, u = (np.asarray(a)[0] for a in tr[:4])
     x_end = np.asarray(unicycle_step(x[-1], u[-1], dt))
     return m, t, x, u_raw, u, x_end
 
@@ -156,7 +156,7 @@ def test_the_node_sees_the_simulator_heading_through_pi(margin):
         v_params={k: np.asarray(v)[None] for k, v in params.items()},
         gains=gains,
     )
-    t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
+    t, x, u_raw, u = (np.asarray(a)[0] for a in tr[:4])
     assert np.max(np.abs(x[:, 2])) > math.pi + 0.3, "the heading must pass pi"
     law = node_law(family.V, params, gains, "continuous", BURGER_INSTANT, 0.005, 0.05, "time_scale", margin, period=0.002)
     pose = x.copy()
@@ -200,7 +200,7 @@ def test_the_node_runs_the_lateral_law_update_for_update(margin):
         settings, np.array([[0.5, 0.5, 3.0]]), V=vf.family.V,
         v_params={k: np.asarray(v)[None] for k, v in vf.params.items()}, gains=gains,
     )  # fmt: skip
-    t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
+    t, x, u_raw, u = (np.asarray(a)[0] for a in tr[:4])
     assert np.max(np.abs(x[:, 2])) > math.pi + 0.3, "the heading must pass pi"
     assert math.isfinite(float(m.t_conv[0]))
     # the law's s: its command over the limits, or the stop rule's approach near the goal if slower
@@ -266,7 +266,7 @@ def test_the_node_estimator_runs_the_simulator_estimator(gain, latency, saturati
         settings, np.array([[-0.5, 0.5, -math.pi / 2]]), V=family.V,
         v_params={k: np.asarray(v)[None] for k, v in params.items()}, gains=gains,
     )  # fmt: skip
-    t, x, u_raw, u = (np.asarray(a)[0] for a in tr)
+    t, x, u_raw, u = (np.asarray(a)[0] for a in tr[:4])
     converged = math.isfinite(float(m.t_conv[0]))
     assert converged or saturation == "clip", "the run must converge"  # the tuned law clipped: slower
     law = node_law(family.V, params, gains, "continuous", robot, 0.005, 0.05, saturation, 0.5, gain, 0.002)

@@ -153,7 +153,7 @@ def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mod
     Twist, both executors). Then SIGINT or
     SIGTERM: the last command is zero and the node exits 0 (docs/robot.md, "Shutdown")."""
     dt = 0.02
-    _, (t, x, u_raw, u) = _simulated("P1", mode, dt, 0.9, BURGER_INSTANT)
+    _, (t, x, u_raw, u, _) = _simulated("P1", mode, dt, 0.9, BURGER_INSTANT)
     params = _node_params(
         "t2",
         tmp_path,

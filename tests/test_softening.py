@@ -78,7 +78,7 @@ def test_the_node_runs_the_softened_law():
         s, np.array([[0.5, 0.5, math.pi / 2]]), V=family.V,
         v_params={k: np.asarray(v)[None] for k, v in params.items()}, gains=gains,
     )  # fmt: skip
-    t, x, u_raw, _ = (np.asarray(a)[0] for a in tr)
+    t, x, u_raw, _ = (np.asarray(a)[0] for a in tr[:4])
     update, state, out = (
         make_update(node_law(family.V, params, gains, "continuous", BURGER, 0.005, 0.05, "time_scale", 0.5)),
         LawState(),
