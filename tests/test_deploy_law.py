@@ -657,3 +657,23 @@ def test_trial_log_round_trip(tmp_path):
     with pytest.raises(ValueError, match="not a lyapopt-tb3 trial log"):
         (tmp_path / "other.csv").write_text("t,x\n0,1\n")
         trial.read_trial(str(tmp_path / "other.csv"))
+
+
+def test_the_launch_file_passes_only_parameters_the_node_declares():
+    """Every launch argument is a declared parameter of lyapopt-tb3 (or ROS's use_sim_time), with a
+    default of the parameter's own default: a misspelt argument would be refused at start-up."""
+    import ast
+    import pathlib
+
+    from lyapopt_tb3.params import PARAMETERS
+
+    path = pathlib.Path(__file__).parent.parent / "deploy" / "launch" / "lyapopt_tb3.launch.py"
+    tree = ast.parse(path.read_text())
+    table = next(n.value for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == "ARGUMENTS")
+    arguments = {k.value: v.elts[0].value for k, v in zip(table.keys, table.values)}
+    declared = {p.name: p for p in PARAMETERS}
+    assert set(arguments) - set(declared) == {"use_sim_time"}
+    for name in ("drive_at_start", "goal_topic", "state_topic", "spec", "preset"):
+        default = declared[name].default
+        text = ("true" if default else "false") if isinstance(default, bool) else str(default)
+        assert arguments[name] == text, (name, arguments[name], default)

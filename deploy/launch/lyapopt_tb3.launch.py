@@ -18,6 +18,9 @@ ARGUMENTS = {
     "pose_source": ("pose", str, "pose (motion capture) or odom"),
     "pose_topic": ("/vrpn_mocap/burger/pose", str, "pose topic"),
     "goal": ("[0.0, 0.0, 0.0]", None, "goal [x, y, yaw] in the pose frame"),
+    "drive_at_start": ("true", bool, "drive to goal at start-up (false: wait for one on goal_topic)"),
+    "goal_topic": ("/goal_pose", str, "PoseStamped goals at run time (RViz's 2D Goal Pose); empty: none"),
+    "state_topic": ("~/state", str, "std_msgs/String: idle, driving, reached, stale"),
     "log_dir": ("lyapopt_trials", str, "folder of the trial logs"),
     "use_sim_time": ("false", bool, "follow /clock"),
 }
