@@ -68,3 +68,57 @@ def plot_runs(path: str, runs: list[dict], robot) -> None:
             ax.set_xlabel("t (s)")
             ax.set_ylabel(name)
     save_figure(fig, axes, path)
+
+
+def plot_experiment(path: str, title: str, columns: list[dict], flow: dict, robot, dpi: int = 60) -> None:
+    """One figure of a published experiment (docs/paper.md): a column per run (plant and mode),
+    rows: the x1-x2 path with the gradient-flow path overlaid, the states, V(t) (log scale, with
+    V along the gradient flow), u_1 and u_2 with the bounds of ``robot``'s box.
+
+    Each column is {"label", "t" (T,), "x" (T, 3), "u" (T, 2) applied, "V" (T,), "t_conv"};
+    ``flow`` is {"t" (S,), "x" (S, 3), "V" (S,), "label"}. A column's time axis ends a tenth
+    after its t_conv, or at its last sample."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cols = len(columns)
+    fig, axes = plt.subplots(5, cols, figsize=(4.2 * cols, 14), squeeze=False)
+    fig.suptitle(title, fontsize=11)
+    for c, run in enumerate(columns):
+        t, x, u, v = (np.asarray(run[k]) for k in ("t", "x", "u", "V"))
+        converged = np.isfinite(run["t_conv"])
+        t_end = min(t[-1], 1.1 * run["t_conv"]) if converged else t[-1]
+        shown = t <= t_end
+        head = f"{run['label']}\n" + (f"t_conv = {run['t_conv']:.2f} s" if converged else "no convergence")
+        ax = axes[0, c]
+        ax.plot(flow["x"][:, 0], flow["x"][:, 1], "k--", lw=1.2, label=flow["label"])
+        ax.plot(x[shown, 0], x[shown, 1], lw=0.5, label="closed loop")
+        finish_path_axes(ax, x[0], head)
+        ax = axes[1, c]
+        for i, name in enumerate(("x1 (m)", "x2 (m)", "x3 (rad)")):
+            ax.plot(t[shown], x[shown, i], lw=0.6, label=name)
+        ax.set_ylabel("state")
+        ax.legend(loc="best", fontsize=7)
+        ax = axes[2, c]
+        ax.semilogy(t[shown], np.maximum(v[shown], 1e-12), lw=0.8, label="V(x(t))")
+        flow_shown = flow["t"] <= t_end
+        ax.semilogy(flow["t"][flow_shown], flow["V"][flow_shown], "k--", lw=1, label=flow["label"])
+        ax.set_ylabel("V")
+        ax.legend(loc="best", fontsize=7)
+        for r, (i, bound, name) in enumerate(
+            ((0, robot.max_linear, "u1 (m/s)"), (1, robot.max_angular, "u2 (rad/s)"))
+        ):
+            ax = axes[3 + r, c]
+            ax.plot(t[shown], u[shown, i], lw=0.3)
+            for sgn in (1, -1):
+                ax.axhline(sgn * bound, color="r", ls="--", lw=1)
+            ax.set_ylim(-1.15 * bound, 1.15 * bound)
+            ax.set_ylabel(name)
+        for r in range(1, 5):
+            axes[r, c].set_xlabel("t (s)")
+            axes[r, c].set_xlim(0, t_end)
+            if converged:
+                axes[r, c].axvline(run["t_conv"], color="k", ls=":", lw=1)
+    save_figure(fig, axes, path, dpi=dpi)

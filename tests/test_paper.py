@@ -1,0 +1,257 @@
+"""The measures and judgement rules of the published experiments (controllers/paper.py,
+controllers/observations.py, docs/paper.md): closed forms, and each rule shown to fail."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from controllers import observations as obs
+from controllers import paper
+
+
+def quadratic(params, x):
+    return x @ params["P"] @ x
+
+
+P = np.array([[2.0, 0.3, -0.2], [0.3, 0.5, 0.1], [-0.2, 0.1, 1.2]])
+X0 = np.array([-0.5, -0.5, 0.3])
+
+
+def test_gradient_flow_of_a_quadratic_is_the_matrix_exponential():
+    gamma, t_end = 0.05, 40.0
+    t, x = paper.gradient_flow(quadratic, {"P": P}, X0, t_end, 400, gamma=gamma)
+    assert t.shape == (401,) and x.shape == (401, 3) and np.all(x[0] == X0)
+    for i in (1, 100, 400):
+        exact = scipy.linalg.expm(-2 * gamma * P * t[i]) @ X0
+        np.testing.assert_allclose(x[i], exact, atol=1e-11)
+
+
+def test_gradient_flow_converges_at_fourth_order():
+    exact = scipy.linalg.expm(-2 * P * 2.0) @ X0
+    errors = [np.abs(paper.gradient_flow(quadratic, {"P": P}, X0, 2.0, n)[1][-1] - exact).max() for n in (40, 80)]
+    assert 3.8 < math.log2(errors[0] / errors[1]) < 4.4, errors
+
+
+def test_gradient_flow_rejects_bad_steps():
+    with pytest.raises(Exception, match="steps"):
+        paper.gradient_flow(quadratic, {"P": P}, X0, 1.0, 0)
+
+
+T = np.arange(0, 20.0 + 1e-9, 0.01)  # 100 samples per period of 1 s
+
+
+def test_period_mean_removes_an_oscillation_of_the_period_and_keeps_a_linear_trend():
+    y = 0.3 + 0.2 * T + 0.7 * np.sin(2 * np.pi * T) + 0.1 * np.cos(4 * np.pi * T)
+    tm, mean = paper.period_mean(T, y, 1.0)
+    assert len(tm) == len(T) - 100
+    np.testing.assert_allclose(mean, 0.3 + 0.2 * tm, atol=1e-12)
+
+
+def test_period_mean_needs_an_even_whole_number_of_samples():
+    with pytest.raises(Exception, match="even"):
+        paper.period_mean(T, T, 0.995)
+    with pytest.raises(Exception, match="uniform"):
+        paper.period_mean(T**2, T, 1.0)
+
+
+def test_a_sideways_zigzag_of_amplitude_a_measures_a():
+    xy = np.stack([0.02 * T, 0.013 * np.sin(2 * np.pi * T)], axis=1)
+    assert paper.lateral_excursion(T, xy, 1.0) == pytest.approx(0.013, rel=1e-9)
+    # only the initial stage counts: the amplitude grows after t = 5 s
+    grow = np.stack([0.02 * T, np.where(T > 5.5, 0.05, 0.013) * np.sin(2 * np.pi * T)], axis=1)
+    assert paper.lateral_excursion(T, grow, 1.0, t_end=5.0) == pytest.approx(0.013, rel=1e-9)
+    assert paper.lateral_excursion(T, grow, 1.0) > 0.04
+
+
+def test_a_back_and_forth_along_the_path_is_no_zigzag():
+    xy = np.stack([0.02 * T + 0.03 * np.sin(2 * np.pi * T), np.zeros_like(T)], axis=1)
+    assert paper.lateral_excursion(T, xy, 1.0) < 1e-12
+    assert paper.excursion(T, xy, 1.0) == pytest.approx(0.03, rel=1e-9)
+
+
+def test_length_over_chord():
+    s = np.linspace(0, 1, 1001)
+    assert paper.length_over_chord(np.stack([s, s], axis=1)) == pytest.approx(1.0)
+    assert paper.length_over_chord(np.array([[0, 0], [0, 0.3], [0.4, 0.3]])) == pytest.approx(0.7 / 0.5)
+    a = np.linspace(0, np.pi, 20001)
+    assert paper.length_over_chord(np.stack([np.cos(a), np.sin(a)], axis=1)) == pytest.approx(np.pi / 2, rel=1e-6)
+
+
+R0 = math.hypot(0.5, 0.5)
+
+
+def test_a_straight_path_along_pi_over_4_is_on_the_line():
+    s = np.linspace(1, 0, 500)[:, None]
+    assert paper.off_line(s * np.array([[-0.5, -0.5]]), R0) < 1e-15
+
+
+def test_off_line_counts_only_the_last_two_thirds_of_the_distance():
+    s = np.linspace(1, 0, 500)[:, None]
+    parallel = s * np.array([[-0.5, -0.5]]) + np.array([[-0.03, 0.03]])  # 0.03 * sqrt(2) off
+    assert paper.off_line(parallel, R0) == pytest.approx(0.03 * math.sqrt(2))
+    # off the line early (a bulge of 0.2 m in the first third), on it from there on
+    bulge = s * np.array([[-0.5, -0.5]]) + np.where(s > 0.7, 0.2 * np.sin(np.pi * (1 - s) / 0.3), 0.0) * np.array(
+        [[-1, 1]]
+    ) / math.sqrt(2)
+    assert paper.off_line(bulge, R0) < 1e-12
+    assert paper.off_line(bulge, R0, fraction=1.0) == pytest.approx(0.2, rel=1e-3)
+    assert paper.off_line(np.array([[-0.5, -0.5], [-0.45, -0.45]]), R0) == math.inf
+
+
+def test_settle_time():
+    y = np.exp(-T)
+    assert paper.settle_time(T, y, 0.1) == pytest.approx(math.log(10), abs=0.01)
+    assert paper.settle_time(T, np.full_like(T, 0.05), 0.1) == 0.0
+    assert paper.settle_time(T, np.where(T > 19.995, 1.0, 0.0), 0.1) == math.inf
+    # leaving the band again resets the settling
+    assert paper.settle_time(T, np.where((T > 3) & (T < 4), 1.0, y), 0.1) == pytest.approx(4.0, abs=0.011)
+
+
+# -- the judgement rules -------------------------------------------------------------------
+
+
+def _run(**kw):
+    base = {
+        "t_conv": 50.0, "chattering": 0.2, "max_u1": 0.22, "max_u2": 2.84, "raw_max_u1": 0.5,
+        "raw_max_u2": 5.0, "curvature": 1.05, "off_line": 0.3, "off_line_raw": 0.3, "t_x1": 5.0,
+        "t_x2": 40.0, "zigzag": 0.01,
+    }  # fmt: skip
+    return base | kw
+
+
+def all_hold():
+    """Runs on which every published observation holds."""
+    return {
+        "P1/sampling": _run(t_conv=50.0, curvature=1.3, chattering=0.2, zigzag=0.03),
+        "P1/continuous": _run(t_conv=100.0, curvature=1.05, off_line=0.01, chattering=0.1, zigzag=0.03),
+        "P2/sampling": _run(t_conv=60.0, chattering=0.3),
+        "P2/continuous": _run(t_conv=150.0, chattering=0.2),
+        "P3/sampling": _run(t_conv=60.0, t_x1=5.0, t_x2=40.0),
+        "P3/continuous": _run(t_conv=40.0, t_x1=5.0, t_x2=30.0),
+        "P4/sampling": _run(t_conv=150.0, t_x1=3.0, t_x2=100.0),
+        "P4/continuous": _run(t_conv=120.0, t_x1=6.0, t_x2=90.0),
+    }
+
+
+BOUNDS = (0.22, 2.84)
+
+
+def holds(runs):
+    return {obs.observation_id(r): r["holds"] for r in obs.judge(runs, BOUNDS, "test")}
+
+
+def test_every_observation_holds_on_runs_made_for_it():
+    assert set(holds(all_hold()).values()) == {True}
+    assert [r["id"] for r in obs.judge(all_hold(), BOUNDS, "ideal")][0] == "P1.sampling_faster@ideal"
+
+
+# one change per observation that makes it, and only it, fail
+BREAKS = {
+    "P1.sampling_faster": ("P1/continuous", "t_conv", 52.0),
+    "P1.sampling_more_curved": ("P1/continuous", "curvature", 1.29),
+    "P1.continuous_along_diagonal": ("P1/continuous", "off_line", 0.06),
+    "P2.more_chattering": ("P2/continuous", "chattering", 0.104),
+    "P2.slower": ("P2/continuous", "t_conv", 115.0),  # +15 % against +20 % in sampling mode
+    "P3.x1_then_x2": ("P3/continuous", "t_x2", 9.0),
+    "P4.x1_then_x2": ("P4/sampling", "t_x1", 60.0),
+    "P3.sampling_slower": ("P3/continuous", "t_conv", 58.0),
+    "P4.sampling_slower": ("P4/continuous", "t_conv", math.inf),
+    "inputs_within_bounds": ("P4/continuous", "max_u2", 2.8401),
+    "less_zigzag_with_valpha": ("P4/sampling", "zigzag", 0.029),
+}
+
+
+def test_every_observation_has_a_break():
+    assert set(BREAKS) == {oid for oid, _, _ in obs.OBSERVATIONS}
+
+
+@pytest.mark.parametrize("oid", sorted(BREAKS))
+def test_each_rule_can_fail(oid):
+    runs = copy.deepcopy(all_hold())
+    key, field, value = BREAKS[oid]
+    runs[key][field] = value
+    result = holds(runs)
+    assert result[oid] is False
+    assert {k for k, v in result.items() if v is not True} == {oid}
+
+
+def test_neither_run_converging_decides_nothing():
+    runs = copy.deepcopy(all_hold())
+    runs["P1/continuous"]["t_conv"] = runs["P2/continuous"]["t_conv"] = math.inf
+    result = holds(runs)
+    assert result["P2.slower"] is None
+    assert result["P1.sampling_faster"] is True  # sampling converges, continuous does not
+    runs["P3/sampling"]["t_conv"] = runs["P3/continuous"]["t_conv"] = math.inf
+    assert holds(runs)["P3.sampling_slower"] is None
+
+
+def test_p2_not_converging_where_p1_does_is_a_lengthening():
+    runs = copy.deepcopy(all_hold())
+    runs["P2/continuous"]["t_conv"] = math.inf
+    assert holds(runs)["P2.slower"] is True
+    runs["P1/continuous"]["t_conv"], runs["P2/continuous"]["t_conv"] = math.inf, 200.0
+    assert holds(runs)["P2.slower"] is False
+
+
+def test_judge_needs_all_eight_runs():
+    runs = all_hold()
+    del runs["P4/continuous"]
+    with pytest.raises(KeyError, match="P4/continuous"):
+        obs.judge(runs, BOUNDS, "x")
+
+
+def test_clearly_more_and_all_of():
+    assert obs.clearly_more(1.06, 1.0) and not obs.clearly_more(1.04, 1.0)
+    assert obs.clearly_more(math.inf, 1e6) and obs.clearly_more(math.inf, math.inf) is None
+    assert obs.all_of([True, None]) is None and obs.all_of([None, False]) is False and obs.all_of([True]) is True
+
+
+def test_over_seeds_and_restorers():
+    base = obs.judge(all_hold(), BOUNDS, "burger")
+    broken = copy.deepcopy(all_hold())
+    broken["P1/continuous"]["off_line"] = 0.2
+    bad = obs.judge(broken, BOUNDS, "burger")
+    seeds = obs.over_seeds([base, bad])
+    i = [obs.observation_id(r) for r in seeds].index("P1.continuous_along_diagonal")
+    assert seeds[i]["holds"] is False and seeds[i]["measured"]["holds"] == [True, False]
+    assert all(r["holds"] for j, r in enumerate(seeds) if j != i)
+    assert obs.restorers(bad, {"a": bad, "b": base, "c": base}) == {"P1.continuous_along_diagonal": ["b", "c"]}
+    assert obs.restorers(base, {"a": bad}) == {}
+    with pytest.raises(ValueError, match="not of the same"):
+        obs.over_seeds([base, base[::-1]])
+
+
+# -- the pieces that run the simulator -----------------------------------------------------
+
+
+def test_simulate_experiments_runs_each_preset_from_the_published_start():
+    from controllers.profiles import IDEAL
+
+    runs = paper.simulate_experiments(IDEAL, dt_ctrl=0.002, horizon=3.0)
+    assert sorted(runs) == sorted(f"{p}/{m}" for p in ("P1", "P2", "P3", "P4") for m in obs.MODES)
+    for run in runs.values():
+        x = run["trajectory"]["x"]
+        assert x.shape == (300, 3) and np.all(x[0] == (-0.5, -0.5, 0.0))
+        assert np.all(np.abs(run["trajectory"]["u"]).max(axis=0) <= np.array(BOUNDS) * (1 + 1e-12))
+    # P1 and P2 differ only by their gains: the same start, different oscillations
+    assert not np.allclose(runs["P1/sampling"]["trajectory"]["x"], runs["P2/sampling"]["trajectory"]["x"])
+    m = paper.measures_of(runs, horizon=3.0)["P3/continuous"]
+    assert m["t_conv"] == math.inf and m["raw_max_u1"] > BOUNDS[0]
+    assert 1.0 <= m["curvature"] < 10 and m["zigzag"] > 0
+
+
+def test_plot_experiment_writes_a_small_png(tmp_path):
+    from controllers.plots import plot_experiment
+    from controllers.profiles import IDEAL
+
+    x = np.stack([-0.5 * np.exp(-T / 5), -0.5 * np.exp(-T / 10), 0.2 * np.sin(2 * np.pi * T)], axis=1)
+    column = {"label": "a", "t": T, "x": x, "u": np.stack([np.sin(T), np.cos(T)], 1), "V": (x**2).sum(1), "t_conv": 15.0}
+    flow = {"t": T, "x": x, "V": (x**2).sum(1), "label": "flow"}
+    path = tmp_path / "f.png"
+    plot_experiment(str(path), "title", [column, column | {"t_conv": math.inf}], flow, IDEAL)
+    assert 1000 < path.stat().st_size < 300_000
