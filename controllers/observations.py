@@ -44,6 +44,11 @@ def _run(runs: Runs, preset: str, mode: str) -> dict[str, Any]:
     return runs[f"{preset}/{mode}"]
 
 
+def _all_converge(runs: Runs, _) -> tuple[bool | None, dict]:
+    out = {"not_converged": [k for k, r in runs.items() if not math.isfinite(r["t_conv"])]}
+    return not out["not_converged"], out
+
+
 def _p1_sampling_faster(runs: Runs, _) -> tuple[bool | None, dict]:
     s, c = _run(runs, "P1", "sampling")["t_conv"], _run(runs, "P1", "continuous")["t_conv"]
     return clearly_more(c, s), {"t_conv_sampling": s, "t_conv_continuous": c}
@@ -130,6 +135,11 @@ def _less_zigzag(runs: Runs, _) -> tuple[bool | None, dict]:
 
 # (id, claim, rule); the rule gets the runs and the input bounds (max_linear, max_angular)
 OBSERVATIONS: tuple[tuple[str, str, Callable], ...] = (
+    (
+        "all_converge",
+        "every experiment reaches its tolerance in both modes (the published comparisons of convergence times presuppose it)",
+        _all_converge,
+    ),
     ("P1.sampling_faster", "P1: the sampling loop converges faster than the continuous one", _p1_sampling_faster),
     ("P1.sampling_more_curved", "P1: the sampling path is more curved than the continuous one", _p1_more_curved),
     (

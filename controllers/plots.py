@@ -70,7 +70,7 @@ def plot_runs(path: str, runs: list[dict], robot) -> None:
     save_figure(fig, axes, path)
 
 
-def plot_experiment(path: str, title: str, columns: list[dict], flow: dict, robot, dpi: int = 60) -> None:
+def plot_experiment(path: str, title: str, columns: list[dict], flow: dict, robot, dpi: int = 55) -> None:
     """One figure of a published experiment (docs/paper.md): a column per run (plant and mode),
     rows: the x1-x2 path with the gradient-flow path overlaid, the states, V(t) (log scale, with
     V along the gradient flow), u_1 and u_2 with the bounds of ``robot``'s box.
@@ -96,6 +96,7 @@ def plot_experiment(path: str, title: str, columns: list[dict], flow: dict, robo
         ax.plot(flow["x"][:, 0], flow["x"][:, 1], "k--", lw=1.2, label=flow["label"])
         ax.plot(x[shown, 0], x[shown, 1], lw=0.5, label="closed loop")
         finish_path_axes(ax, x[0], head)
+        ax.legend(loc="lower right", fontsize=6)
         ax = axes[1, c]
         for i, name in enumerate(("x1 (m)", "x2 (m)", "x3 (rad)")):
             ax.plot(t[shown], x[shown, i], lw=0.6, label=name)
@@ -105,6 +106,7 @@ def plot_experiment(path: str, title: str, columns: list[dict], flow: dict, robo
         ax.semilogy(t[shown], np.maximum(v[shown], 1e-12), lw=0.8, label="V(x(t))")
         flow_shown = flow["t"] <= t_end
         ax.semilogy(flow["t"][flow_shown], flow["V"][flow_shown], "k--", lw=1, label=flow["label"])
+        ax.set_ylim(max(1e-12, 0.1 * v[shown].min()), 3 * v[shown].max())  # the flow's tail would dwarf the run
         ax.set_ylabel("V")
         ax.legend(loc="best", fontsize=7)
         for r, (i, bound, name) in enumerate(

@@ -147,11 +147,12 @@ def holds(runs):
 
 def test_every_observation_holds_on_runs_made_for_it():
     assert set(holds(all_hold()).values()) == {True}
-    assert [r["id"] for r in obs.judge(all_hold(), BOUNDS, "ideal")][0] == "P1.sampling_faster@ideal"
+    assert [r["id"] for r in obs.judge(all_hold(), BOUNDS, "ideal")][1] == "P1.sampling_faster@ideal"
 
 
 # one change per observation that makes it, and only it, fail
 BREAKS = {
+    "all_converge": ("P3/sampling", "t_conv", math.inf),
     "P1.sampling_faster": ("P1/continuous", "t_conv", 52.0),
     "P1.sampling_more_curved": ("P1/continuous", "curvature", 1.29),
     "P1.continuous_along_diagonal": ("P1/continuous", "off_line", 0.06),
@@ -160,7 +161,7 @@ BREAKS = {
     "P3.x1_then_x2": ("P3/continuous", "t_x2", 9.0),
     "P4.x1_then_x2": ("P4/sampling", "t_x1", 60.0),
     "P3.sampling_slower": ("P3/continuous", "t_conv", 58.0),
-    "P4.sampling_slower": ("P4/continuous", "t_conv", math.inf),
+    "P4.sampling_slower": ("P4/continuous", "t_conv", 143.0),
     "inputs_within_bounds": ("P4/continuous", "max_u2", 2.8401),
     "less_zigzag_with_valpha": ("P4/sampling", "zigzag", 0.029),
 }
@@ -184,6 +185,7 @@ def test_neither_run_converging_decides_nothing():
     runs = copy.deepcopy(all_hold())
     runs["P1/continuous"]["t_conv"] = runs["P2/continuous"]["t_conv"] = math.inf
     result = holds(runs)
+    assert result["all_converge"] is False
     assert result["P2.slower"] is None
     assert result["P1.sampling_faster"] is True  # sampling converges, continuous does not
     runs["P3/sampling"]["t_conv"] = runs["P3/continuous"]["t_conv"] = math.inf

@@ -1,0 +1,203 @@
+"""The tables of docs/paper.md and docs/results.md that come from benchmarks/reproduce_paper.py's
+record (benchmarks/records/reproduce_paper.json), generated so that every number they quote is
+one the script produced. ``python -m controllers.paperdoc --write`` rewrites them from the record;
+tests/test_paper.py checks that they are current."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+from typing import Any, Callable
+
+from .observations import verdict
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RECORD = os.path.join("benchmarks", "records", "reproduce_paper.json")
+PRESETS = ("P1", "P2", "P3", "P4")
+MODES = ("sampling", "continuous")
+
+
+def marker(name: str, end: bool = False) -> str:
+    return f"<!-- reproduce_paper:{name}:{'end' if end else 'begin'} -->"
+
+
+def _num(v: Any) -> float:
+    return math.inf if v is None else float(v)
+
+
+def seconds(v: Any) -> str:
+    v = _num(v)
+    return f"{v:.2f} s" if math.isfinite(v) else "none"
+
+
+def _pct(v: Any) -> str:
+    v = _num(v)
+    if math.isnan(v):
+        return "n/a"
+    return f"{100 * v:+.1f} %" if math.isfinite(v) else "P2 never"
+
+
+def _mm(v: Any) -> str:
+    v = _num(v)
+    return f"{1e3 * v:.1f} mm" if math.isfinite(v) else "never within 2/3"
+
+
+def _pair(m: dict, key: str, fmt: Callable) -> str:
+    return " / ".join(fmt(m[key.format(mode=mode)]) for mode in MODES)
+
+
+FORMATS: dict[str, Callable[[dict], str]] = {
+    "all_converge": lambda m: "not converged: " + (", ".join(m["not_converged"]) or "none"),
+    "P1.sampling_faster": lambda m: f"{seconds(m['t_conv_sampling'])} / {seconds(m['t_conv_continuous'])}",
+    "P1.sampling_more_curved": lambda m: (
+        f"length / chord {m['length_over_chord_sampling']:.3f} / {m['length_over_chord_continuous']:.3f}"
+    ),
+    "P1.continuous_along_diagonal": lambda m: f"{_mm(m['off_line_m'])} off the line",
+    "P2.more_chattering": lambda m: (
+        f"P1 {_pair(m, 'chattering_P1_{mode}', '{:.3f}'.format)}, P2 {_pair(m, 'chattering_P2_{mode}', '{:.3f}'.format)} m/s^2"
+    ),
+    "P2.slower": lambda m: (
+        f"P1 {_pair(m, 't_conv_P1_{mode}', seconds)}, P2 {_pair(m, 't_conv_P2_{mode}', seconds)} "
+        f"({_pair(m, 'lengthening_{mode}', _pct)})"
+    ),
+    "P3.x1_then_x2": lambda m: f"x1 {_pair(m, 't_x1_{mode}', seconds)}, x2 {_pair(m, 't_x2_{mode}', seconds)}",
+    "P3.sampling_slower": lambda m: f"{seconds(m['t_conv_sampling'])} / {seconds(m['t_conv_continuous'])}",
+    "inputs_within_bounds": lambda m: (
+        f"applied {m['max_u1']:.3f} m/s, {m['max_u2']:.3f} rad/s; the law asked {m['raw_max_u1']:.3f}, {m['raw_max_u2']:.3f}"
+    ),
+    "less_zigzag_with_valpha": lambda m: " and ".join(
+        " / ".join(f"{1e3 * m[f'zigzag_{p}_{mode}']:.1f}" for p in ("P1", "P3", "P4")) + " mm" for mode in MODES
+    ),
+}
+FORMATS["P4.x1_then_x2"] = FORMATS["P3.x1_then_x2"]
+FORMATS["P4.sampling_slower"] = FORMATS["P3.sampling_slower"]
+# what each cell of the observation table shows (sampling / continuous where there are two)
+READS = {
+    "all_converge": "within the horizon",
+    "P1.sampling_faster": "t_conv sampling / continuous",
+    "P1.sampling_more_curved": "of the period-mean path, sampling / continuous",
+    "P1.continuous_along_diagonal": "the period-mean path, from a third of the distance on",
+    "P2.more_chattering": "sampling / continuous",
+    "P2.slower": "t_conv sampling / continuous (P2 against P1)",
+    "P3.x1_then_x2": "settled within 10 % of the start, sampling / continuous",
+    "P4.x1_then_x2": "settled within 10 % of the start, sampling / continuous",
+    "P3.sampling_slower": "t_conv sampling / continuous",
+    "P4.sampling_slower": "t_conv sampling / continuous",
+    "inputs_within_bounds": "largest over the eight runs",
+    "less_zigzag_with_valpha": "P1 / P3 / P4 in the first 10 s, sampling and continuous",
+}
+
+
+def observation_table(record: dict) -> str:
+    ideal = record["plants"]["ideal"]["observations"]
+    burger = record["plants"]["burger"]["observations"]
+    lines = [
+        "| observation | claim | measured as | ideal | burger |",
+        "|---|---|---|---|---|",
+    ]
+    for a, b in zip(ideal, burger):
+        oid = a["id"].split("@")[0]
+        fmt = FORMATS[oid]
+        lines.append(
+            f"| `{oid}` | {a['claim']} | {READS[oid]} | **{verdict(a['holds'])}**: {fmt(a['measured'])} "
+            f"| **{verdict(b['holds'])}**: {fmt(b['measured'])} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _t_conv(plant: dict, key: str) -> str:
+    if "measures" in plant:
+        return seconds(plant["measures"][key]["t_conv"])
+    values = [_num(s[key]["t_conv"]) for s in plant["per_seed"]]
+    finite = [v for v in values if math.isfinite(v)]
+    return f"{len(finite)}/{len(values)} seeds" + (f", mean {sum(finite) / len(finite):.2f} s" if finite else "")
+
+
+def plants_table(record: dict) -> str:
+    """t_conv of every run on every plant, and which observations hold there."""
+    plants = record["plants"]
+    ids = [r["id"].split("@")[0] for r in plants["ideal"]["observations"]]
+    head = "| plant | " + " | ".join(f"{p} {m[0]}" for p in PRESETS for m in MODES) + " | holds |"
+    lines = [head, "|---" * (2 + 2 * len(PRESETS)) + "|"]
+    for name, plant in plants.items():
+        cells = [_t_conv(plant, f"{p}/{m}") for p in PRESETS for m in MODES]
+        held = [i + 1 for i, r in enumerate(plant["observations"]) if r["holds"] is True]
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {', '.join(map(str, held)) or '-'} |")
+    legend = ", ".join(f"{i + 1} `{oid}`" for i, oid in enumerate(ids))
+    return "\n".join(lines) + f"\n\nObservations by number: {legend}.\n"
+
+
+def restored_table(record: dict) -> str:
+    lines = ["| base | observation that does not hold there | plants on which it holds |", "|---|---|---|"]
+    for base, restored in record["restored_by"].items():
+        for oid, names in restored.items():
+            lines.append(f"| {base} | `{oid}` | {', '.join(names) or 'none'} |")
+    return "\n".join(lines) + "\n"
+
+
+def presets_table(record: dict) -> str:
+    """The long-horizon t_conv of the presets for docs/results.md."""
+    plants = record["plants"]
+    cols = [(n, f"{n}") for n in ("ideal", "ideal, 0.1 ms", "burger", "burger, instant wheels") if n in plants]
+    head = "| preset | " + " | ".join(f"{label} {m}" for _, label in cols for m in MODES) + " |"
+    lines = [head, "|---" * (1 + 2 * len(cols)) + "|"]
+    for p in PRESETS:
+        cells = [_t_conv(plants[n], f"{p}/{m}") for n, _ in cols for m in MODES]
+        lines.append(f"| {p} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+BLOCKS: dict[str, tuple[str, Callable[[dict], str]]] = {
+    "observations": ("docs/paper.md", observation_table),
+    "plants": ("docs/paper.md", plants_table),
+    "restored": ("docs/paper.md", restored_table),
+    "presets": ("docs/results.md", presets_table),
+}
+
+
+def load_record(path: str | None = None) -> dict:
+    with open(os.path.join(ROOT, path or RECORD), encoding="utf-8") as fh:
+        return json.load(fh)
+
+
+def current(text: str, name: str) -> str:
+    """The generated block ``name`` of a page (between its markers)."""
+    m = re.search(re.escape(marker(name)) + r"\n(.*?)" + re.escape(marker(name, True)), text, flags=re.S)
+    if not m:
+        raise ValueError(f"no {marker(name)} ... {marker(name, True)} block")
+    return m.group(1)
+
+
+def replace(text: str, name: str, block: str) -> str:
+    current(text, name)  # the markers must be there
+    pattern = re.escape(marker(name)) + r"\n.*?" + re.escape(marker(name, True))
+    return re.sub(pattern, lambda _: f"{marker(name)}\n{block}{marker(name, True)}", text, flags=re.S)
+
+
+def write(record: dict) -> None:
+    for name, (page, render) in BLOCKS.items():
+        path = os.path.join(ROOT, page)
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read()
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write(replace(text, name, render(record)))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--write", action="store_true", help="rewrite the blocks from the record")
+    ap.add_argument("--record", default=RECORD)
+    args = ap.parse_args()
+    record = load_record(args.record)
+    if args.write:
+        write(record)
+    else:
+        for name, (page, render) in BLOCKS.items():
+            print(f"{page} {name}:\n{render(record)}")
+
+
+if __name__ == "__main__":
+    main()
