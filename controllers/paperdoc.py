@@ -134,14 +134,15 @@ def restored_table(record: dict) -> str:
     lines = ["| base | observation that does not hold there | plants on which it holds |", "|---|---|---|"]
     for base, restored in record["restored_by"].items():
         for oid, names in restored.items():
-            lines.append(f"| {base} | `{oid}` | {', '.join(names) or 'none'} |")
+            lines.append(f"| {base} | `{oid}` | {'; '.join(names) or 'none'} |")
     return "\n".join(lines) + "\n"
 
 
 def presets_table(record: dict) -> str:
     """The long-horizon t_conv of the presets for docs/results.md."""
     plants = record["plants"]
-    cols = [(n, f"{n}") for n in ("ideal", "ideal, 0.1 ms", "burger", "burger, instant wheels") if n in plants]
+    labels = {"ideal": "ideal 0.5 ms", "ideal, 0.1 ms": "ideal 0.1 ms", "burger": "burger", "burger, instant wheels": "burger-instant"}
+    cols = [(n, label) for n, label in labels.items() if n in plants]
     head = "| preset | " + " | ".join(f"{label} {m}" for _, label in cols for m in MODES) + " |"
     lines = [head, "|---" * (1 + 2 * len(cols)) + "|"]
     for p in PRESETS:
