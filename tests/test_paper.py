@@ -322,8 +322,17 @@ def test_paperdoc_replace_round_trips():
 
 
 def test_the_figures_are_committed_and_small():
+    import subprocess
+
     record = paperdoc.load_record()
     assert record["figures"] == [f"docs/figures/experiment{i}.png" for i in (1, 2, 3, 4)]
+    try:
+        tracked = subprocess.run(
+            ["git", "ls-files", "docs/figures"], cwd=paperdoc.ROOT, capture_output=True, check=True, text=True
+        ).stdout.split()
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("not a git checkout")
+    assert sorted(tracked) == record["figures"], "the figures must be committed (.gitignore ignores *.png elsewhere)"
     for path in record["figures"]:
         size = os.path.getsize(os.path.join(paperdoc.ROOT, path))
         assert 10_000 < size < 300_000, (path, size)
