@@ -382,6 +382,14 @@ def main() -> None:
             for key, fams in cells.items()
         },
         "converged": {k: int(pc["converged"].sum()) for k, pc in results.items() if "converged" in pc},
+        # added after the first run (not pre-registered): how J_X goes with the own gamma, a confounder
+        # of every own-gains cell (a larger gamma is a faster flow and a faster closed loop)
+        "post_hoc": {
+            "J_vs_own_gamma": {
+                f: correlate(J[sel], gam["own"][sel], args.resamples, args.seed)
+                for f, sel in [("all", np.ones(C, bool))] + [(f, fam == f) for f in FAMILIES]
+            }
+        },
         "J_range": [rnd(J.min()), rnd(J.max())],
         "J_error_max": float(f"{est.error.max():.2g}"),
         "own_gamma_range": [rnd(gam["own"].min(), 5), rnd(gam["own"].max(), 5)],

@@ -1,6 +1,7 @@
 """benchmarks/j_vs_closed_loop.py: the rank-correlation helpers and the modified functionals."""
 
 import importlib.util
+import json
 import math
 import os
 
@@ -70,3 +71,79 @@ def test_candidates_normalised():
     np.testing.assert_allclose(np.trace(P, axis1=1, axis2=2), 3.0)
     assert np.all(np.linalg.eigvalsh(P) > 0)
     np.testing.assert_allclose(P[3], np.eye(3))  # V_1 is the first quadratic
+
+
+# ---------------------------------------------------------------- benchmarks/j_study.py (docs/j-study.md)
+
+_PATH2 = os.path.join(os.path.dirname(__file__), os.pardir, "benchmarks", "j_study.py")
+_spec2 = importlib.util.spec_from_file_location("j_study", _PATH2)
+tracking_study = importlib.util.module_from_spec(_spec2)
+_spec2.loader.exec_module(tracking_study)
+ROOT = os.path.join(os.path.dirname(__file__), os.pardir)
+RECORD = os.path.join(ROOT, "benchmarks", "records", "j_study_quick.json")
+DOC = os.path.join(ROOT, "docs", "j-study.md")
+
+
+def test_study_candidates_and_published_j():
+    params, fam, names = tracking_study.candidates(1, seed=0)
+    counts = {f: fam.count(f) for f in tracking_study.FAMILIES}
+    assert counts == {"published": 10, "diag": 25, "quadratic": 25, "valpha": 15, "lateral": 20, "sos": 20}
+    assert names[7:10] == ["V_2", "V_4", "V_10"]
+    assert np.all(np.linalg.eigvalsh(params["Q"][fam.index("sos")]) > 0)
+    # the one V of the study reproduces the published table (docs/math.md section 3)
+    first = {k: v[:7] for k, v in params.items()}
+    np.testing.assert_allclose(
+        tracking_study.j_x(first).value,
+        [1 / 3, 0.3056330046, 0.3658334380, 0.4716108270, 0.2122939593, 0.2227561685, 0.4218726027],
+        atol=1e-6,
+    )
+
+
+def test_own_gamma_fits_the_box():
+    """V_1 from the ring at heading 0: |a_12| is largest at bearing 90 deg (|b_12| = 2 r), where
+    u_2 = k2 sqrt(omega gamma 2 r) binds: gamma = (2.84 / k2)^2 / (omega 2 r)."""
+    params, _, _ = tracking_study.candidates(1, seed=0)
+    first = {k: v[:1] for k, v in params.items()}
+    g = tracking_study.own_gamma(first, tracking_study.starts(False))
+    np.testing.assert_allclose(g, (2.84 / 8.0) ** 2 / (2 * math.pi * 2 * 0.707), rtol=1e-9)
+
+
+def _record():
+    with open(RECORD) as fh:
+        return json.loads(fh.read().strip().splitlines()[-1])
+
+
+def test_record_has_the_headline():
+    doc = _record()
+    assert doc["candidates"] >= 110
+    for key in ("tracking_sampling", "tracking_continuous", "median_t_conv"):
+        r, (lo, hi) = doc["spearman"]["J"][key], doc["ci95"]["J"][key]
+        assert -1 <= lo <= r <= hi <= 1
+
+
+def test_doc_numbers_come_from_the_record():
+    """docs/j-study.md carries the tables the script renders from the committed record, and every
+    correlation-like number (signed, three decimals) in its results is one of the record's."""
+    import re
+
+    doc, text = _record(), open(DOC).read()
+    assert tracking_study.render(doc) in text
+    results = text[text.index("## Results") :]
+    known = set()
+
+    def walk(o):
+        if isinstance(o, dict):
+            for v in o.values():
+                walk(v)
+        elif isinstance(o, list):
+            for v in o:
+                walk(v)
+        elif isinstance(o, float):
+            known.add(f"{o:+.3f}")
+
+    walk(doc)
+    quoted = set(re.findall(r"[+-]\d\.\d{3}\b", results))
+    assert quoted, "no numbers quoted"
+    assert quoted <= known, sorted(quoted - known)
+    assert f"{doc['seconds']:.1f} s" in results
+    assert f"{doc['candidates']} candidates" in results
