@@ -35,7 +35,10 @@ MODES = ("sampling", "continuous")
 PROFILES = ("ideal", "burger")
 GAINS = ("own", "fixed")
 TRACK_METRICS = ("tracking", "d50", "d90", "path_ratio", "excursion", "reversals")
-METRICS = TRACK_METRICS + ("median_t_conv",)
+# added after the first run (not pre-registered): the rms distance of the position alone, since the
+# heading's share dominates the state distance of `tracking`
+POST_HOC_METRICS = ("tracking_xy",)
+METRICS = TRACK_METRICS + POST_HOC_METRICS + ("median_t_conv",)
 K1, K2, OMEGA = 0.5, 8.0, 2 * math.pi  # P1's, k1 k2 = 4
 FIXED_GAMMA = 0.05
 BOX = (0.22, 2.84)  # the ideal box, m/s and rad/s
@@ -183,6 +186,7 @@ def run_setting(params_r, x0_r, gamma_r, mode, profile, window, horizon, flow, v
     init = int(round(T_INIT / SAMPLE))
     out = {
         "tracking": tracking.rms_distance(x, flow),
+        "tracking_xy": tracking.rms_distance(x[..., :2], flow[..., :2]),
         "d50": tracking.progress_distance(x, flow, v_x, v_flow, v0, 0.5),
         "d90": tracking.progress_distance(x, flow, v_x, v_flow, v0, 0.9),
         "path_ratio": tracking.path_ratio(x),
@@ -199,7 +203,7 @@ def run_setting(params_r, x0_r, gamma_r, mode, profile, window, horizon, flow, v
 def per_candidate(runs: dict, C: int, S: int, horizon: float) -> dict[str, np.ndarray]:
     from controllers import tracking
 
-    out = {k: np.median(runs[k].reshape(C, S), axis=1) for k in TRACK_METRICS}
+    out = {k: np.median(runs[k].reshape(C, S), axis=1) for k in TRACK_METRICS + POST_HOC_METRICS}
     score = tracking.censored_score(runs["t_conv"], runs["final_distance"], horizon).reshape(C, S)
     out["median_t_conv"] = tracking.lower_median(score, axis=1)
     out["_score"] = score
