@@ -147,3 +147,14 @@ def test_doc_numbers_come_from_the_record():
     assert quoted <= known, sorted(quoted - known)
     assert f"{doc['seconds']:.1f} s" in results
     assert f"{doc['candidates']} candidates" in results
+    # the unsigned numbers of the prose: J's range, the own gamma's, the converged counts
+    assert "J_X ranges\nover {} to {}".format(*doc["J_range"]) in results
+    assert "own gamma over {} to {}".format(*doc["own_gamma_range"]) in results
+    c = doc["converged"]
+    assert (
+        f"own gains {c['own/ideal/sampling']} (ideal, sampling), {c['own/ideal/continuous']} (ideal, continuous), "
+        f"{c['own/burger/sampling']} and {c['own/burger/continuous']}\n(burger); fixed gains {c['fixed/ideal/sampling']}, "
+        f"{c['fixed/ideal/continuous']}, {c['fixed/burger/sampling']}, {c['fixed/burger/continuous']}"
+    ) in results
+    h7 = doc["verdicts"]["H7"]["tracking"]
+    assert f"tracking {h7['holds']} hold, {h7['inconclusive']} inconclusive, {h7['contradicted']} contradicted" in results
