@@ -8,7 +8,6 @@ block), time first: t (T,), y (T,) or (T, k).
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import Any, Callable
 
@@ -18,24 +17,8 @@ import numpy as np
 
 from lyapopt.errors import InputError
 
-
-@functools.partial(jax.jit, static_argnums=(0, 4))
-def _rk4_flow(V: Callable, params: Any, x0: jax.Array, h: jax.Array, steps: int, gamma: jax.Array) -> jax.Array:
-    grad = jax.grad(V, argnums=1)
-
-    def f(x):
-        return -gamma * grad(params, x)
-
-    def step(x, _):
-        k1 = f(x)
-        k2 = f(x + 0.5 * h * k1)
-        k3 = f(x + 0.5 * h * k2)
-        k4 = f(x + h * k3)
-        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        return x, x
-
-    _, xs = jax.lax.scan(step, x0, None, length=steps)
-    return jnp.concatenate([x0[None], xs])
+from . import tracking
+from .tracking import gradient_flow_path
 
 
 def gradient_flow(
@@ -44,21 +27,23 @@ def gradient_flow(
     """The gradient-flow path of V from x0: the solution of x' = -gamma grad V(x), x(0) = x0
     (the reference dynamics the controller approximates: a(x) = -gamma F^-1(x) grad V(x)^T,
     docs/math.md section 2, so that F(x) a(x) = -gamma grad V(x)), by classical fourth-order
-    Runge-Kutta with the fixed step t_end / steps (``lax.scan``). V(params, x) for one x of shape
-    (n,). Returns t (steps + 1,) and x (steps + 1, n), x[0] = x0."""
+    Runge-Kutta with the fixed step t_end / steps (``controllers.tracking.gradient_flow_path`` for
+    one run). V(params, x) for one x of shape (n,). Returns t (steps + 1,) and x (steps + 1, n),
+    x[0] = x0."""
     if not (isinstance(steps, int) and steps >= 1):
         raise InputError(f"gradient_flow: steps must be an integer >= 1, got {steps!r}")
     if not (math.isfinite(t_end) and t_end > 0):
         raise InputError(f"gradient_flow: t_end must be a positive number of seconds, got {t_end!r}")
-    x0 = jnp.asarray(x0, dtype=jnp.float64)
     h = t_end / steps
-    xs = _rk4_flow(V, params, x0, jnp.asarray(h, x0.dtype), steps, jnp.asarray(gamma, x0.dtype))
-    return np.arange(steps + 1) * h, np.asarray(xs)
+    one = jax.tree_util.tree_map(lambda a: jnp.asarray(a)[None], params)
+    xs = gradient_flow_path(V, one, jnp.asarray(x0, jnp.float64)[None], gamma, h, steps + 1, substeps=1)[0]
+    return np.arange(steps + 1) * h, xs
 
 
 def values_along(V: Callable, params: Any, x) -> np.ndarray:
-    """V(params, x_i) for each row of x (T, n)."""
-    return np.asarray(jax.vmap(lambda xi: V(params, xi))(jnp.asarray(x, dtype=jnp.float64)))
+    """V(params, x_i) for each row of x (T, n) (``controllers.tracking.values_along`` for one run)."""
+    one = jax.tree_util.tree_map(lambda a: jnp.asarray(a)[None], params)
+    return tracking.values_along(V, one, np.asarray(x, dtype=float)[None])[0]
 
 
 def _samples_per(t: np.ndarray, period: float) -> int:
@@ -127,11 +112,8 @@ def lateral_excursion(t, xy, period: float, t_end: float = math.inf) -> float:
 
 def length_over_chord(xy) -> float:
     """Path length over the distance from its first to its last point: 1 for a straight path,
-    more the more it bends (inf for a closed path)."""
-    xy = np.asarray(xy, dtype=float)
-    length = float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
-    chord = float(np.linalg.norm(xy[-1] - xy[0]))
-    return length / chord if chord > 0 else (math.inf if length > 0 else 1.0)
+    more the more it bends (``controllers.tracking.path_ratio`` for one path (T, 2))."""
+    return float(tracking.path_ratio(np.asarray(xy, dtype=float)[None])[0])
 
 
 def off_line(xy, r0: float, fraction: float = 2 / 3, angle: float = math.pi / 4) -> float:
