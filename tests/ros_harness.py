@@ -128,7 +128,46 @@ class Process:
         self._out.close()
 
 
-class Driver:
+class _InProcess:
+    """An in-process rclpy node (``self.node`` in ``self.context``) spun by a thread of its own;
+    closed with its context."""
+
+    def _start_spinning(self) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+
+        try:
+            while self.context.ok():
+                self._executor.spin_once(timeout_sec=0.02)
+        except ExternalShutdownException:
+            pass
+        except Exception:  # context invalidated during shutdown
+            if self.context.ok():
+                raise
+
+    def close(self) -> None:
+        import rclpy
+
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=5)
+        self._executor.shutdown(timeout_sec=0)
+        self.node.destroy_node()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+class Driver(_InProcess):
     """An in-process rclpy node playing the robot: publishes /clock (simulated time), poses
     (PoseStamped, best effort as motion capture) and records every velocity command with the
     time it arrived (simulated, ns) and its content."""
@@ -152,7 +191,6 @@ class Driver:
         from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
         from lyapopt_tb3._ros import RELIABLE
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import qos_profile_sensor_data
         from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
@@ -188,22 +226,7 @@ class Driver:
             self._raw_subs[topic] = self.node.create_subscription(
                 msg_type, topic, self._raw_callback(topic), qos, raw=True
             )
-        self._executor = SingleThreadedExecutor(context=self.context)
-        self._executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        from rclpy.executors import ExternalShutdownException
-
-        try:
-            while self.context.ok():
-                self._executor.spin_once(timeout_sec=0.02)
-        except ExternalShutdownException:
-            pass
-        except Exception:  # context invalidated during shutdown
-            if self.context.ok():
-                raise
+        self._start_spinning()
 
     def _on_cmd(self, msg) -> None:
         twist = getattr(msg, "twist", msg)
@@ -273,22 +296,9 @@ class Driver:
             time.sleep(0.002)
         return False
 
-    def close(self) -> None:
-        import rclpy
-
-        rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=5)
-        self._executor.shutdown(timeout_sec=0)
-        self.node.destroy_node()
-
-    def __enter__(self) -> Driver:
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
 
 
-class Operator:
+class Operator(_InProcess):
     """An in-process rclpy node playing the operator: publishes goals (geometry_msgs/PoseStamped,
     reliable, as RViz's "2D Goal Pose") and records the node's state (std_msgs/String, reliable,
     transient local: the state at subscription arrives too)."""
@@ -300,7 +310,6 @@ class Operator:
         from lyapopt_tb3._ros import RELIABLE
         from lyapopt_tb3.node import STATE_QOS
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
         from std_msgs.msg import String
 
@@ -312,22 +321,7 @@ class Operator:
         self.states: list[tuple[float, str]] = []  # (time.monotonic() at arrival, state)
         self._lock = threading.Lock()
         self._state_sub = self.node.create_subscription(String, state_topic, self._on_state, STATE_QOS)
-        self._executor = SingleThreadedExecutor(context=self.context)
-        self._executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        from rclpy.executors import ExternalShutdownException
-
-        try:
-            while self.context.ok():
-                self._executor.spin_once(timeout_sec=0.02)
-        except ExternalShutdownException:
-            pass
-        except Exception:  # context invalidated during shutdown
-            if self.context.ok():
-                raise
+        self._start_spinning()
 
     def _on_state(self, msg) -> None:
         with self._lock:
@@ -367,16 +361,3 @@ class Operator:
             time.sleep(0.02)
         return False
 
-    def close(self) -> None:
-        import rclpy
-
-        rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=5)
-        self._executor.shutdown(timeout_sec=0)
-        self.node.destroy_node()
-
-    def __enter__(self) -> Operator:
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
