@@ -1,17 +1,20 @@
 """Fitting a robot profile to a recorded run (docs/identify.md): the recorded command stream is
-replayed open loop through a profile (``controllers.robot.drive``, exact ``unicycle_step``) and
-the predicted poses are compared with the recorded ones, over the whole recording from its
-first pose and over re-anchored windows (each restarted from the recorded pose at its start).
-The chosen fields are fitted to the window residuals by ``scipy.optimize.least_squares``
-(trust-region reflective, bounds from the profile's ranges, Jacobian by ``jax.jacfwd``).
+replayed open loop through a profile (``controllers.robot``, exact ``unicycle_step``) and the
+predicted poses are compared with the recorded ones, over the whole recording from its first
+pose and over re-anchored windows (each restarted from the recorded pose at its start). The
+chosen fields are fitted to the window residuals by ``scipy.optimize.least_squares``
+(trust-region reflective, bounds from the profile's ranges, Jacobian by ``jax.jacfwd``), and
+each is judged determined or not by the recording (docs/identify.md, "Determined or not").
 
 Replay model: each command holds from its stamp to the next one (zero-order hold); the command
-latency shifts the whole stream later. The replay advances in steps of ``step`` s; a step's
-command is the mean of the shifted hold over the step (the hold's running integral, linearly
-interpolated in time), so that the residuals are continuous in the latency. The driver's
-truncation is applied to each recorded command before the shift (it acts on each command as
-received, so this is exact); the rest of the profile (wheel clamp, quantum, dead zone,
-acceleration, scales) is ``drive`` itself, carrying the wheel speeds from step to step.
+latency shifts the whole stream later. The replay advances in steps of ``step`` s, each cut at
+the shifted command edges inside it; over each piece the wheels follow their held target
+(``robot.follow_integral``: exact in continuous time for instant wheels and for the per-wheel
+acceleration) and the step moves the robot by the mean of its pieces, so that the residuals are
+continuous in the latency even where the wheels ramp. The driver's truncation is applied to
+each recorded command before the shift (it acts on each command as received, so this is
+exact); the rest of the profile (wheel clamp, quantum, dead zone, acceleration, scales) is
+``robot.wheel_commands``, ``follow_integral`` and ``motion``, carrying the wheel speeds.
 """
 
 from __future__ import annotations
@@ -42,6 +45,19 @@ ACCELERATION_LOG10 = (-2.0, 4.0)  # the fit works on log10 of the acceleration, 
 STILL_SPEED = 0.005  # m/s: a recorded robot slower than this (and STILL_TURN) does not move
 STILL_TURN = 0.02  # rad/s
 ZERO_COMMAND = 1e-3  # |u1| m/s or |u2| rad/s at or above this is a non-zero command
+# determined or not (docs/identify.md, "Determined or not")
+MOTION_DISTANCE = 0.01  # m: poses all this close to the first (and MOTION_TURN) show no motion
+MOTION_TURN = 0.05  # rad
+EXCITED_S = 0.5  # s of linear (angular) commands the linear (angular) fields need
+LINEAR_FIELDS = ("linear_scale", "linear_acceleration", "linear_deceleration")
+ANGULAR_FIELDS = ("angular_scale", "angular_acceleration")
+LIMIT_S = 0.3  # s of commands asking a wheel for more than LIMIT_MARGIN times the fitted limit
+LIMIT_MARGIN = 1.02
+RAMP_S = 0.2  # s the wheels must spend ramping at the fitted acceleration
+RELATIVE_ERROR = 0.1  # a field whose stated error exceeds this share of its value is not determined
+LATENCY_ERROR = 0.01  # s, the same for the latency
+DEGENERATE = 1e-9  # the normalised curvature's eigenvalue ratio below which a direction is flat
+BOOTSTRAP = 16  # default block-bootstrap replicates
 
 
 class Problem(NamedTuple):
@@ -60,11 +76,15 @@ class Problem(NamedTuple):
 
 
 class Fit(NamedTuple):
+    """``values`` and ``stderr``: the determined fields; ``unobservable``: the others, with the
+    reason, at ``profile``'s (the start's) value."""
+
     profile: RobotProfile
     values: dict[str, float]
     stderr: dict[str, float]
     report: dict[str, Any]
     plot: dict[str, np.ndarray]
+    unobservable: dict[str, str] = {}
 
 
 def _bounds(field: str, profile: RobotProfile) -> tuple[float, float]:
@@ -157,6 +177,12 @@ def _anchor_arrays(prob: Problem, anchors: np.ndarray) -> dict[str, np.ndarray]:
     }
 
 
+def max_edges(t_cmd: np.ndarray, h: float) -> int:
+    """The most command stamps within any interval of length h (at least 1)."""
+    t = np.asarray(t_cmd, float)
+    return max(1, int(np.max(np.searchsorted(t, t + h, side="left") - np.arange(len(t)))))
+
+
 def make_replay(prob: Problem, base: RobotProfile, fields: tuple[str, ...]):
     """A jitted function theta -> (predicted poses at the pose times over windows (N, 3), over the
     whole recording (N, 3), true (v, omega) per step (n, 2)); theta holds the fitted fields
@@ -164,44 +190,50 @@ def make_replay(prob: Problem, base: RobotProfile, fields: tuple[str, ...]):
     import jax
     import jax.numpy as jnp
 
-    from .robot import drive, unicycle_step
+    from .robot import applied, follow_integral, motion, unicycle_step, wheel_commands, works_per_wheel
 
-    h, n = prob.h, prob.n
-    # first and second running integrals of the zero-order hold: zero before the first command,
-    # the last one held on; held[i] on [knots[i], knots[i + 1])
-    t_far = max(prob.tau[-1], prob.t_cmd[-1]) + 2.0 + 1.0  # beyond any shifted query (latency <= 1 s)
-    knots = np.concatenate([[min(prob.t_cmd[0], 0.0) - 2.0], prob.t_cmd, [t_far]])
-    held = np.concatenate([np.zeros((1, 2)), prob.u, np.zeros((1, 2))])
-    gaps = np.diff(knots)[:, None]
-    cum = np.concatenate([np.zeros((1, 2)), np.cumsum(held[:-1] * gaps, axis=0)])
-    cum2 = np.concatenate([np.zeros((1, 2)), np.cumsum(cum[:-1] * gaps + 0.5 * held[:-1] * gaps**2, axis=0)])
-    centres = prob.t0 + h * (np.arange(n) + 0.5)
-    knots, held, cum, cum2 = (jnp.asarray(a) for a in (knots, held, cum, cum2))
-
-    def second_integral(t):
-        i = jnp.clip(jnp.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)
-        d = (t - knots[i])[:, None]
-        return cum2[i] + cum[i] * d + 0.5 * held[i] * d * d
-
+    h, n, m = prob.h, prob.n, len(prob.t_cmd)
+    # held[i]: the command after i edges (zero before the first, the last one held on); a step
+    # holds at most `edges` shifted edges (the latency shifts them all alike)
+    held = jnp.asarray(np.concatenate([np.zeros((1, 2)), prob.u]))
+    edges = max_edges(prob.t_cmd, h)
+    starts = jnp.asarray(prob.t0 + h * np.arange(n))
+    t_cmd = jnp.asarray(prob.t_cmd)
     windows = _anchor_arrays(prob, window_anchors(prob))
     whole = _anchor_arrays(prob, np.array([0]))
     plain = {f.name: getattr(base, f.name) for f in dataclasses.fields(base)}
     plain["truncate"] = 0.0  # applied to the recorded commands in prepare()
 
+    def pieces(latency):
+        """Each step cut at the shifted command edges inside it: (n, edges + 1) durations and
+        (n, edges + 1, 2) commands."""
+        e = t_cmd + latency
+        i0 = jnp.searchsorted(e, starts, side="right")  # edges at or before the step's start
+        j = i0[:, None] + jnp.arange(edges)[None, :]
+        inside = jnp.clip(e[jnp.minimum(j, m - 1)], starts[:, None], starts[:, None] + h)
+        cuts = jnp.where(j < m, inside, starts[:, None] + h)
+        bounds = jnp.concatenate([starts[:, None], cuts, starts[:, None] + h], axis=1)
+        which = jnp.minimum(i0[:, None] + jnp.arange(edges + 1)[None, :], m)
+        return jnp.diff(bounds, axis=1), held[which]
+
     def velocities(theta):
         values = {f: _value(f, theta[i]) for i, f in enumerate(fields)}
         robot = types.SimpleNamespace(**{**plain, **values})
-        latency = values.get("command_latency", base.command_latency)
-        # the hold averaged over the step and smoothed by a box of one step (a triangle of half
-        # width h about the step's centre): C^1 in the latency, so its gradient is exact
-        m = centres - latency
-        ubar = (second_integral(m + h) - 2.0 * second_integral(m) + second_integral(m - h)) / (h * h)
+        durations, commands = pieces(values.get("command_latency", base.command_latency))
+        per_wheel = works_per_wheel(robot)
 
-        def one(wheels, u):
-            v, wheels = drive(u, wheels, robot, h)
-            return wheels, v
+        def one(wheels, inp):
+            d, c = inp
+            total = jnp.zeros(2)
+            for k in range(edges + 1):  # the pieces in order: the mean motion over the step
+                if per_wheel:
+                    wheels, integral = follow_integral(wheels, wheel_commands(c[k], robot), robot, d[k])
+                    total = total + integral
+                else:
+                    total = total + applied(c[k], robot) * d[k]
+            return wheels, (motion(total / h, robot) if per_wheel else total / h)
 
-        _, v = jax.lax.scan(one, jnp.zeros(2), ubar)
+        _, v = jax.lax.scan(one, jnp.zeros(2), (durations, commands))
         return v
 
     def poses(v, arr):
@@ -345,16 +377,317 @@ def _least_squares(res, jac, theta0, lo, hi, fields, max_nfev: int):
     return sol, nfev
 
 
-def _standard_errors(J: np.ndarray, r: np.ndarray, fields, values) -> dict[str, float]:
-    """From the Gauss-Newton covariance s^2 (J^T J)^-1, in each field's own unit."""
-    dof = max(r.size - len(fields), 1)
-    cov = np.linalg.pinv(J.T @ J) * float(r @ r) / dof
-    se = np.sqrt(np.maximum(np.diag(cov), 0))
-    return {f: float(se[i] * (math.log(10) * values[f] if f in LOG_FIELDS else 1.0)) for i, f in enumerate(fields)}
+class Model(NamedTuple):
+    """The replay of a recording with ``fields`` free, compiled once: residuals(theta, row
+    weights) and their Jacobian over all of ``fields`` (theta: the accelerations as log10), the
+    window of each residual row, the replay itself and each field's bounds."""
+
+    fields: tuple[str, ...]
+    res: Any
+    jac: Any
+    groups: np.ndarray
+    replay: Any
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+def model(prob: Problem, base: RobotProfile, fields: tuple[str, ...], heading_weight: float) -> Model:
+    import jax
+    import jax.numpy as jnp
+
+    replay, warr, _ = make_replay(prob, base, fields)
+    counted = warr["counted"]
+    if not counted.any():
+        raise InputError("the recording has no pose after the first one: nothing to compare")
+    pose = jnp.asarray(prob.pose[counted])
+    anchors = window_anchors(prob)
+    window = np.searchsorted(prob.tau[anchors], prob.tau[counted], side="right") - 1
+    groups = np.concatenate([window, window, window])
+
+    def residuals(theta, weights):
+        d = replay(theta)[0][counted] - pose
+        return weights * jnp.concatenate([d[:, 0], d[:, 1], heading_weight * wrap(d[:, 2])])
+
+    lo, hi = (np.array(b, float) for b in zip(*(_bounds(f, base) for f in fields))) if fields else (np.zeros(0), np.zeros(0))
+    return Model(tuple(fields), jax.jit(residuals), jax.jit(jax.jacfwd(residuals)), groups, replay, lo, hi)
+
+
+class Solved(NamedTuple):
+    """One fit of the ``fields`` of a model (the model's other fields held at ``theta_all``):
+    theta, the residuals r and Jacobian J (those fields' columns) at it, and the window of each
+    residual row (``groups``); ``res``/``jac`` (theta, row weights) on these fields alone."""
+
+    fields: tuple[str, ...]
+    theta: np.ndarray
+    theta_all: np.ndarray
+    values: dict[str, float]
+    r: np.ndarray
+    J: np.ndarray
+    groups: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    nfev: int
+    status: int
+    message: str
+    res: Any
+    jac: Any
+
+
+def theta_of(profile: RobotProfile, fields: tuple[str, ...]) -> np.ndarray | None:
+    """The model's theta that replays ``profile`` exactly, None where a field cannot be one
+    (an unlimited acceleration, no wheel limit, a lag below its fitted range)."""
+    theta = []
+    for f in fields:
+        v = getattr(profile, f)
+        if v is None or (f == "wheel_time_constant" and not v >= _bounds(f, profile)[0]):
+            return None
+        theta.append(math.log10(v) if f in LOG_FIELDS else float(v))
+    return np.array(theta, float)
+
+
+def solve(
+    prob: Problem, m: Model, base: RobotProfile, free: tuple[str, ...], held: np.ndarray, max_nfev: int
+) -> Solved:
+    """Fit the ``free`` fields of the model, the others at ``held`` (theta of all the model's
+    fields): a coarse scan for the start, then trust-region least squares (:func:`_least_squares`)."""
+    idx = np.array([m.fields.index(f) for f in free], int)
+    ones = np.ones(m.groups.size)
+
+    def full(t):
+        th = np.array(held, float)
+        th[idx] = t
+        return th
+
+    def res_w(t, w):
+        return m.res(full(t), w)
+
+    def jac_w(t, w):
+        return np.asarray(m.jac(full(t), w))[:, idx]
+
+    def res(t):
+        return res_w(t, ones)
+
+    def jac(t):
+        return jac_w(t, ones)
+
+    lo, hi = m.lo[idx], m.hi[idx]
+    theta0 = _scanned_start(prob, base, free, lambda th: float(np.sum(np.asarray(res(th)) ** 2)), lo, hi)
+    sol, nfev = _least_squares(res, jac, theta0, lo, hi, free, max_nfev)
+    theta = sol.x
+    values = {f: float(_value(f, theta[i])) for i, f in enumerate(free)}
+    return Solved(
+        tuple(free), theta, full(theta), values, np.asarray(res(theta)), np.asarray(jac(theta)), m.groups, lo, hi,
+        int(nfev), int(sol.status), str(sol.message), res_w, jac_w,
+    )  # fmt: skip
+
+
+def _unit(field: str, value: float) -> float:
+    """d value / d theta: the accelerations are fitted as log10."""
+    return math.log(10) * value if field in LOG_FIELDS else 1.0
+
+
+def _inverse_curvature(J: np.ndarray) -> np.ndarray | None:
+    """(J^T J)^-1; None when it is singular (see :func:`_inverse_curvature_of`)."""
+    return _inverse_curvature_of(J.T @ J)
+
+
+def _inverse_curvature_of(C: np.ndarray) -> np.ndarray | None:
+    """C^-1 through C normalised to a unit diagonal; None when C is singular: a zero diagonal (the
+    residuals do not depend on a field) or a direction along which they do not change."""
+    norms = np.sqrt(np.clip(np.diag(C), 0.0, None))
+    if not np.all(norms > 0):
+        return None
+    lam, V = np.linalg.eigh(C / np.outer(norms, norms))
+    if lam[0] <= DEGENERATE * lam[-1]:
+        return None
+    return (V / lam) @ V.T / np.outer(norms, norms)
+
+
+def standard_errors(s: Solved) -> dict[str, dict[str, float]]:
+    """Per field, in its own unit: ``gauss_newton`` s^2 (J^T J)^-1 (independent residuals) and
+    ``windows``, the cluster-robust (sandwich) covariance over the re-anchored windows
+    (J^T J)^-1 (sum_w J_w^T r_w r_w^T J_w) (J^T J)^-1 G / (G - 1): the residuals of one window
+    share its start pose and are far from independent. inf where the curvature is singular."""
+    inv = _inverse_curvature(s.J)
+    if inv is None:
+        return {f: {"gauss_newton": math.inf, "windows": math.inf} for f in s.fields}
+    dof = max(s.r.size - len(s.fields), 1)
+    gn = inv * float(s.r @ s.r) / dof
+    g = np.zeros((int(s.groups.max()) + 1, len(s.fields)))
+    np.add.at(g, s.groups, s.J * s.r[:, None])
+    used = int(np.count_nonzero(np.any(g != 0, axis=1)))
+    meat = g.T @ g * (used / max(used - 1, 1))
+    cl = inv @ meat @ inv
+    jk = _jackknife(s)
+    out = {}
+    for i, f in enumerate(s.fields):
+        u = abs(_unit(f, s.values[f]))
+        out[f] = {
+            "gauss_newton": float(np.sqrt(max(gn[i, i], 0.0)) * u),
+            "windows": float(np.sqrt(max(cl[i, i], 0.0)) * u),
+            "jackknife": float(np.sqrt(max(jk[i, i], 0.0)) * u) if np.isfinite(jk[i, i]) else math.inf,
+        }
+    return out
+
+
+def _jackknife(s: Solved) -> np.ndarray:
+    """The leave-one-window-out jackknife covariance, each refit by one Gauss-Newton step from
+    the fit: without window w the fit moves by (C - C_w)^-1 J_w^T r_w (C = J^T J, C_w its part
+    from window w). A field that only one window determines gets inf (C - C_w singular there)."""
+    p = len(s.fields)
+    C = s.J.T @ s.J
+    moves = []
+    for w in np.unique(s.groups):
+        rows = s.groups == w
+        Jw, rw = s.J[rows], s.r[rows]
+        inv = _inverse_curvature_of(C - Jw.T @ Jw)
+        if inv is None:
+            return np.full((p, p), math.inf)
+        moves.append(inv @ (Jw.T @ rw))
+    d = np.asarray(moves)
+    g = len(d)
+    d = d - d.mean(axis=0)
+    return d.T @ d * (g - 1) / g
+
+
+def bootstrap(s: Solved, replicates: int, seed: int = 0, max_nfev: int = 20) -> tuple[dict[str, float], np.ndarray]:
+    """The spread (standard deviation, each field in its own unit) of refits from the fit on
+    ``replicates`` resamplings of the windows with replacement (a block bootstrap: a window's
+    residuals are drawn together), and the refitted values (replicates, fields)."""
+    from scipy.optimize import least_squares
+
+    rng = np.random.default_rng(seed)
+    n_win = int(s.groups.max()) + 1
+    fits = []
+    for _ in range(replicates):
+        counts = np.bincount(rng.integers(0, n_win, n_win), minlength=n_win).astype(float)
+        w = np.sqrt(counts[s.groups])
+        sol = least_squares(
+            lambda t, w=w: np.asarray(s.res(t, w)), s.theta, jac=lambda t, w=w: np.asarray(s.jac(t, w)),
+            bounds=(s.lo, s.hi), x_scale="jac", method="trf", xtol=1e-10, ftol=1e-10, max_nfev=max_nfev,
+        )  # fmt: skip
+        fits.append([_value(f, sol.x[i]) for i, f in enumerate(s.fields)])
+    fits = np.asarray(fits, float)
+    spread = fits.std(axis=0, ddof=1) if replicates > 1 else np.full(len(s.fields), math.inf)
+    return {f: float(spread[i]) for i, f in enumerate(s.fields)}, fits
 
 
 def _rms(e: np.ndarray) -> float:
     return float(np.sqrt(np.mean(e**2))) if e.size else math.nan
+
+
+def refuse_still(prob: Problem) -> None:
+    """InputError when the recorded robot never moves (every pose within MOTION_DISTANCE and
+    MOTION_TURN of the first): nothing in such a recording depends on any field."""
+    far = float(np.max(np.hypot(*(prob.pose[:, :2] - prob.pose[0, :2]).T)))
+    turn = float(np.max(np.abs(prob.pose[:, 2] - prob.pose[0, 2])))
+    if far < MOTION_DISTANCE and turn < MOTION_TURN:
+        nonzero = int(np.count_nonzero(np.any(np.abs(prob.u_raw) >= ZERO_COMMAND, axis=1)))
+        raise InputError(
+            f"the recording shows no motion: its {len(prob.tau)} poses stay within {far * 1000:.1f} mm and "
+            f"{turn:.3f} rad of the first over {prob.tau[-1] - prob.tau[0]:.2f} s ({nonzero} of "
+            f"{len(prob.t_cmd)} commands non-zero; motion needs {MOTION_DISTANCE * 1000:g} mm or "
+            f"{MOTION_TURN:g} rad): nothing to identify"
+        )
+
+
+def _held(prob: Problem) -> np.ndarray:
+    """s each command holds: to the next one, the last to the end of the recording."""
+    end = max(float(prob.tau[-1]), float(prob.t_cmd[-1]))
+    return np.clip(np.diff(np.append(prob.t_cmd, end)), 0.0, None)
+
+
+def excitation(prob: Problem, fields) -> dict[str, str]:
+    """The fields the recording's commands do not excite at all, with the reason: the scales and
+    body accelerations need EXCITED_S s of linear or angular commands, the latency commands that
+    change (before any fit)."""
+    held = _held(prob)
+    linear = float(held[np.abs(prob.u[:, 0]) >= ZERO_COMMAND].sum())
+    angular = float(held[np.abs(prob.u[:, 1]) >= ZERO_COMMAND].sum())
+    changes = int(np.count_nonzero(np.any(np.abs(np.diff(prob.u, axis=0)) >= 0.01, axis=1)))
+    out = {}
+    for f in fields:
+        if f in LINEAR_FIELDS and linear < EXCITED_S:
+            out[f] = f"no linear motion: the commands ask for it during {linear:.2f} s (needs {EXCITED_S:g} s)"
+        elif f in ANGULAR_FIELDS and angular < EXCITED_S:
+            out[f] = f"no turning: the commands ask for it during {angular:.2f} s (needs {EXCITED_S:g} s)"
+        elif f == "command_latency" and changes < 2:
+            out[f] = f"the commands change {changes} times (needs 2)"
+    return out
+
+
+def _binding(prob: Problem, base: RobotProfile, s: Solved) -> dict[str, str]:
+    """Fields of a fit that the recording does not determine by their structure: a wheel limit
+    that no command reaches (LIMIT_S s above it), an acceleration the wheels ramp at for less than
+    RAMP_S s in all, a field run to the end of its range, a field the poses do not depend on or
+    that trades exactly against others (a singular curvature)."""
+    import jax.numpy as jnp
+
+    from .robot import wheel_commands
+
+    out: dict[str, str] = {}
+    v, held = s.values, _held(prob)
+    wheel = np.asarray(wheel_speed(prob.u.T, base.separation))
+    if "wheel_limit" in v:
+        above = float(held[wheel > v["wheel_limit"] * LIMIT_MARGIN].sum())
+        if above < LIMIT_S:
+            out["wheel_limit"] = (
+                f"no command asks a wheel for more than the fitted {v['wheel_limit']:.4g} m/s long enough "
+                f"({above:.2f} s, needs {LIMIT_S:g} s; the largest commanded wheel speed is {wheel.max():.4g} m/s)"
+            )
+    if "wheel_acceleration" in v:
+        a = v["wheel_acceleration"]
+        fitted = base.replace(**{f: x for f, x in v.items()})
+        targets = np.asarray(wheel_commands(jnp.asarray(prob.u.T), fitted.replace(truncate=0.0)))
+        jumps = np.abs(np.diff(targets, axis=1, prepend=0.0)).max(axis=0)
+        ramp = float(np.minimum(jumps / a, held).sum())
+        if ramp < RAMP_S:
+            out["wheel_acceleration"] = (
+                f"at the fitted {a:.4g} m/s^2 the wheels ramp for {ramp:.2f} s in all (needs {RAMP_S:g} s): "
+                "they follow every command at once"
+            )
+    for i, f in enumerate(s.fields):
+        if f in ("command_latency", "linear_scale", "angular_scale") or f in out:
+            continue
+        span = s.hi[i] - s.lo[i]
+        for end, name in ((s.lo[i], "bottom"), (s.hi[i], "top")):
+            if abs(s.theta[i] - end) <= 1e-6 * span:
+                out[f] = f"the fit runs to the {name} of its range ({_value(f, end):.4g})"
+    norms = np.linalg.norm(s.J, axis=0)
+    for i, f in enumerate(s.fields):
+        if not norms[i] > 0 and f not in out:
+            out[f] = "the recorded poses do not depend on it"
+    live = [i for i in range(len(s.fields)) if norms[i] > 0]
+    if len(live) > 1:
+        Jn = s.J[:, live] / norms[live]
+        lam, V = np.linalg.eigh(Jn.T @ Jn)
+        for k in np.flatnonzero(lam <= DEGENERATE * lam[-1]):
+            tied = [s.fields[live[j]] for j in np.flatnonzero(np.abs(V[:, k]) > 0.3)]
+            for f in tied:
+                if f not in out:
+                    others = ", ".join(g for g in tied if g != f) or "the others"
+                    out[f] = f"it trades exactly against {others}: the recording cannot tell them apart"
+    return out
+
+
+def _too_loose(s: Solved, stderr: dict[str, float]) -> dict[str, str]:
+    """Fields whose stated error exceeds RELATIVE_ERROR of their value (LATENCY_ERROR s for the latency)."""
+    out = {}
+    for f, e in stderr.items():
+        limit = LATENCY_ERROR if f == "command_latency" else RELATIVE_ERROR * abs(s.values[f])
+        if not e <= limit:
+            what = f"{LATENCY_ERROR * 1000:g} ms" if f == "command_latency" else f"{RELATIVE_ERROR:.0%} of its value"
+            out[f] = f"its error +-{e:.3g} is more than {what} (fitted {s.values[f]:.4g})"
+    return out
+
+
+def _quantum_cell(base: RobotProfile, values: dict[str, float]) -> dict[str, float]:
+    """A wheel limit fitted on a profile with a wheel quantum is known to one quantum only (every
+    limit in [N q, (N + 1) q) clamps the same): the centre of its cell."""
+    q = base.wheel_quantum
+    if "wheel_limit" not in values or q <= 0:
+        return values
+    return {**values, "wheel_limit": (math.floor(values["wheel_limit"] / q) + 0.5) * q}
 
 
 def identify(
@@ -365,39 +698,83 @@ def identify(
     window: float = 1.5,
     heading_weight: float = 0.1,
     max_nfev: int = 100,
+    replicates: int = BOOTSTRAP,
+    seed: int = 0,
 ) -> Fit:
-    """Fit ``fields`` of ``base`` to ``rec`` (docs/identify.md)."""
-    import jax
-    import jax.numpy as jnp
+    """Fit ``fields`` of ``base`` to ``rec`` (docs/identify.md): those the recording determines;
+    the others keep ``base``'s values and are listed in ``Fit.unobservable`` with the reason.
+    InputError for a recording with no motion.
 
+    Rounds: fit the fields the commands excite (:func:`excitation`); drop those the fit does not
+    determine by structure (:func:`_binding`), else by their stated error (:func:`_too_loose`);
+    refit the rest with the dropped ones held where the fit put them (a value the recording is
+    consistent with: a limit above every command, say, where the start's may not be)."""
+    if not (isinstance(replicates, int) and not isinstance(replicates, bool) and replicates in range(1001) and replicates != 1):
+        raise InputError(f"--bootstrap must be 0 or a whole number in [2, 1000], got {replicates!r}")
     prob = prepare(rec, base, step, window)
-    replay, warr, _ = make_replay(prob, base, fields)
-    counted = warr["counted"]
-    pose = jnp.asarray(prob.pose[counted])
-    if not counted.any():
-        raise InputError("the recording has no pose after the first one: nothing to compare")
-
-    def residuals(theta):
-        d = replay(theta)[0][counted] - pose
-        return jnp.concatenate([d[:, 0], d[:, 1], heading_weight * wrap(d[:, 2])])
-
-    res = jax.jit(residuals)
-    jac = jax.jit(jax.jacfwd(residuals))
-    lo, hi = (np.array(b) for b in zip(*(_bounds(f, base) for f in fields)))
-    theta0 = _scanned_start(prob, base, fields, lambda th: float(np.sum(np.asarray(res(th)) ** 2)), lo, hi)
-    sol, nfev = _least_squares(res, jac, theta0, lo, hi, fields, max_nfev)
-    theta = sol.x
-    values = {f: _value(f, theta[i]) for i, f in enumerate(fields)}
-    stderr = _standard_errors(np.asarray(jac(theta)), np.asarray(res(theta)), fields, values)
+    refuse_still(prob)
+    unobservable = excitation(prob, fields)
+    m = model(prob, base, tuple(fields), heading_weight)
+    start = np.clip(np.array([_start(f, base) for f in fields], float), m.lo, m.hi)
+    held = start.copy()
+    free = tuple(f for f in fields if f not in unobservable)
+    s, errors, spread = None, {}, {}
+    for _ in range(len(fields) + 1):
+        if not free:
+            s = None
+            break
+        current = base.replace(**{f: _value(f, held[i]) for i, f in enumerate(fields) if f not in free and f not in unobservable})
+        s = solve(prob, m, current, free, held, max_nfev)
+        new = _binding(prob, current, s)
+        if not new:
+            errors = standard_errors(s)
+            spread = bootstrap(s, replicates, seed)[0] if replicates else {}
+            new = _too_loose(s, _stated(s, base, errors, spread))
+        if not new:
+            break
+        unobservable.update(new)
+        held = s.theta_all.copy()
+        free = tuple(f for f in free if f not in new)
+    values = _quantum_cell(base, s.values) if s is not None else {}
+    stderr = _stated(s, base, errors, spread) if s is not None else {}
     fitted = base.replace(name=f"{base.name}+fitted", **values)
+    kept = {f: getattr(base, f) for f in fields if f in unobservable}
+    return _finish(prob, base, m, fitted, s, values, stderr, errors, spread, unobservable, kept, step, window)
 
-    pw, pa, v = (np.asarray(a) for a in replay(theta))
-    base_replay = make_replay(prob, base, ())[0]  # the base profile as it is (None fields included)
-    bw, ba, _ = (np.asarray(a) for a in base_replay(np.zeros(0)))
+
+def _stated(s: Solved, base: RobotProfile, errors, spread) -> dict[str, float]:
+    """The stated standard error of each field: the largest of the windows' sandwich, the
+    windows' jackknife and the bootstrap's spread, and for a wheel limit on a profile with a
+    wheel quantum at least quantum / sqrt(12) (it is known to its cell)."""
+    out = {}
+    for f in s.fields:
+        e = max(errors[f]["windows"], errors[f]["jackknife"], spread.get(f, 0.0))
+        if f == "wheel_limit" and base.wheel_quantum > 0:
+            e = math.hypot(e, base.wheel_quantum / math.sqrt(12))
+        out[f] = float(e)
+    return out
+
+
+def _replayed(prob: Problem, m: Model, profile: RobotProfile):
+    """The replay (windows, whole, v) of ``profile``: through the model where its fields can be
+    theta (no recompilation), else through a replay of its own."""
+    theta = theta_of(profile, m.fields)
+    if theta is not None:
+        return (np.asarray(a) for a in m.replay(theta))
+    return (np.asarray(a) for a in make_replay(prob, profile, ())[0](np.zeros(0)))
+
+
+def _finish(prob, base, m, fitted, s, values, stderr, errors, spread, unobservable, kept, step, window) -> Fit:
+    """The report and the plot data of a fit: the errors of the fitted profile (the start's
+    values for the unobservable fields) and of the start."""
+    pw, pa, v = _replayed(prob, m, fitted)
+    bw, ba, _ = _replayed(prob, m, base)
+    counted = _anchor_arrays(prob, window_anchors(prob))["counted"]
     ew, hw = _errors(pw, prob.pose)
     ea, _ = _errors(pa, prob.pose)
     bew, _ = _errors(bw, prob.pose)
     bea, _ = _errors(ba, prob.pose)
+    free = s.fields if s is not None else ()
     report = {
         "rms_error_m": _rms(ew[counted]),
         "max_error_m": float(ew[counted].max()),
@@ -407,26 +784,31 @@ def identify(
         "whole_rms_error_m": _rms(ea[1:]),
         "whole_max_error_m": float(ea[1:].max()),
         "baseline_whole_rms_error_m": _rms(bea[1:]),
+        # the window error of the last fit, the unobservable fields where it held them
+        "fit_rms_error_m": _rms(np.hypot(*s.r[: 2 * (s.r.size // 3)].reshape(2, -1))) if s is not None else None,
         "duration_s": float(prob.tau[-1] - prob.tau[0]),
         "commands": int(len(prob.t_cmd)),
         "poses": int(len(prob.tau)),
         "windows": int(len(window_anchors(prob))),
         "window_s": window,
         "step_s": step,
-        "fitted": values,
-        "stderr": stderr,
-        "fit": list(fields),
+        "fitted": dict(values),
+        "stderr": dict(stderr),
+        "unobservable": dict(unobservable),
+        "kept": dict(kept),
+        "errors": {f: {**errors.get(f, {}), **({"bootstrap": spread[f]} if f in spread else {})} for f in free},
+        "fit": list(m.fields),
         "optimiser": {
             "method": "scipy.optimize.least_squares (trf)",
-            "nfev": int(nfev),
-            "status": int(sol.status),
-            "message": str(sol.message),
+            "nfev": s.nfev if s is not None else 0,
+            "status": s.status if s is not None else 0,
+            "message": s.message if s is not None else "nothing to fit",
         },
-        **unmoved(prob, v, values.get("command_latency", base.command_latency)),
+        **unmoved(prob, v, fitted.command_latency),
     }
     plot = {"tau": prob.tau - prob.tau[0], "pose": prob.pose, "whole": pa, "baseline_whole": ba,
             "window_error": ew, "baseline_window_error": bew, "counted": counted}  # fmt: skip
-    return Fit(fitted, values, stderr, report, plot)
+    return Fit(fitted, dict(values), dict(stderr), report, plot, dict(unobservable))
 
 
 def replay_recording(

@@ -193,6 +193,33 @@ def follow(wheels: jax.Array, target: jax.Array, profile: RobotProfile, h: float
     return target + (wheels - target) * jnp.exp(-h / profile.wheel_time_constant)
 
 
+def follow_integral(
+    wheels: jax.Array, target: jax.Array, profile: RobotProfile, h: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """:func:`follow` over h with a held target, and the integral of the wheel speeds over h (m):
+    exact in continuous time for instant wheels and for the per-wheel acceleration (a wheel ramps
+    at wheel_acceleration until it reaches its target, then rests there); with the body's speed
+    limiter or the wheel lag, the speeds at the end times h (:func:`follow`'s convention). h may be
+    0 (nothing changes but instant wheels, which are at their target). ``identify``'s replay
+    integrates the recorded commands piece by piece with it, so that its poses are continuous in
+    the command latency although the ramps are not smooth."""
+    body = (profile.linear_acceleration, profile.linear_deceleration, profile.angular_acceleration)
+    if any(a is not None for a in body) or not _is_zero(profile.wheel_time_constant):
+        end = follow(wheels, target, profile, h)
+        return end, end * h
+    a = profile.wheel_acceleration
+    if a is None:
+        return target, target * h
+    gap = target - wheels
+    reach = a * h
+    end = wheels + jnp.clip(gap, -reach, reach)
+    # reached after |gap| / a: the ramp's mean (wheels + target) / 2 until then, the target after
+    integral = jnp.where(
+        jnp.abs(gap) <= reach, target * h - gap * jnp.abs(gap) / (2.0 * a), wheels * h + jnp.sign(gap) * (0.5 * a * h * h)
+    )
+    return end, integral
+
+
 def motion(wheels: jax.Array, profile: RobotProfile) -> jax.Array:
     """The robot's true (v, omega) from its wheel speeds (right, left), with the profile's scales."""
     return scaled(from_wheels(wheels[0], wheels[1], profile.separation), profile)

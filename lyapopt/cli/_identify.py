@@ -6,8 +6,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import warnings
 
 import numpy as np
+
+from lyapopt.jsonsafe import json_safe
 
 from ._common import (
     CLIError,
@@ -38,6 +41,12 @@ def add_parser(sub) -> None:
     p.add_argument("--window", default="1.5", help="s, length of the re-anchored windows (default 1.5)")
     p.add_argument("--step", default="0.004", help="s, replay step (default 0.004)")
     p.add_argument("--heading-weight", default="0.1", help="m/rad, weight of the heading residual (default 0.1)")
+    p.add_argument(
+        "--bootstrap",
+        default="0",
+        help="refits on this many resamplings of the windows (a block bootstrap), whose spread the "
+        "stated errors also cover; 0 = none, the jackknife over windows only (default 0)",
+    )
     add_robot_options(p, noise=False, default_text="burger")
     p.add_argument("--format", choices=("table", "json"), default="table")
     p.add_argument("--out", help="write the fitted profile (JSON, schema lyapopt.robot/1) to this file")
@@ -95,9 +104,14 @@ def run(args: argparse.Namespace) -> int:
     weight = parse_float(args.heading_weight, "--heading-weight")
     if weight < 0:
         raise CLIError(f"--heading-weight must be >= 0, got {weight:g}")
+    replicates = parse_float(args.bootstrap, "--bootstrap")
+    if not (replicates == int(replicates) and (replicates == 0 or 2 <= replicates <= 1000)):
+        raise CLIError(f"--bootstrap must be 0 or a whole number in [2, 1000], got {args.bootstrap}")
     base = robot_from_args(args)
     rec = read_recording(args.recording, args.pose_topic, args.cmd_topic)
-    fit = identify(rec, base, fields, step=step, window=window, heading_weight=weight)
+    fit = identify(rec, base, fields, step=step, window=window, heading_weight=weight, replicates=int(replicates))
+    for f, why in fit.unobservable.items():
+        warnings.warn(f"identify: {f} is not determined ({why}): kept at {_start_text(base, f)} of {base.name}", stacklevel=1)
     if args.out:
         profiles.save(fit.profile, args.out)
     if args.plot:
@@ -107,12 +121,14 @@ def run(args: argparse.Namespace) -> int:
         doc = {"profile": fit.profile.to_json(), **{k: r[k] for k in KEYS}}
         doc.update({k: v for k, v in r.items() if k not in doc})
         doc["recording"] = {"path": args.recording, "kind": rec.kind, "pose_topic": rec.pose_topic, "cmd_topic": rec.cmd_topic, "clock": rec.clock, "skipped": [list(s) for s in rec.skipped]}
-        print(json.dumps(doc, indent=2, default=float))
+        print(json.dumps(json_safe(doc), indent=2, default=float, allow_nan=False))
         return 0
     rows = []
     for f in fields:
-        start = getattr(base, f)
-        rows.append({"field": f, "start": "none" if start is None else start, "fitted": fit.values[f], "stderr": fit.stderr[f]})
+        if f in fit.values:
+            rows.append({"field": f, "start": _start_text(base, f), "fitted": fit.values[f], "stderr": fit.stderr[f], "determined": "yes"})
+        else:
+            rows.append({"field": f, "start": _start_text(base, f), "fitted": "kept", "stderr": "-", "determined": "no"})
     head = (
         f"{args.recording} ({rec.kind}, {rec.clock} clock): {r['poses']} poses on {rec.pose_topic}, "
         f"{r['commands']} commands on {rec.cmd_topic}, {r['duration_s']:.2f} s, {r['windows']} windows of {window:g} s\n"
@@ -125,7 +141,14 @@ def run(args: argparse.Namespace) -> int:
         f"commands while the robot did not move: {r['unmoved_commands']} ({r['unmoved_s']:.2f} s), "
         f"{r['unmoved_explained']} of them still in the fitted replay\n"
     )
+    if fit.unobservable:
+        tail += "unobservable (kept at the start's value):\n" + "".join(f"  {f}: {why}\n" for f, why in fit.unobservable.items())
     if rec.skipped:
         tail += f"topics not read: {', '.join(f'{t} ({m})' for t, m in rec.skipped)}\n"
-    print(head + render(rows, "table", ["field", "start", "fitted", "stderr"]) + tail, end="")
+    print(head + render(rows, "table", ["field", "start", "fitted", "stderr", "determined"]) + tail, end="")
     return 0
+
+
+def _start_text(base, field: str) -> str:
+    value = getattr(base, field)
+    return "none" if value is None else f"{value:.6g}"
