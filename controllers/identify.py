@@ -57,7 +57,8 @@ RAMP_S = 0.2  # s the wheels must spend ramping at the fitted acceleration
 RELATIVE_ERROR = 0.1  # a field whose stated error exceeds this share of its value is not determined
 LATENCY_ERROR = 0.01  # s, the same for the latency
 DEGENERATE = 1e-9  # the normalised curvature's eigenvalue ratio below which a direction is flat
-BOOTSTRAP = 16  # default block-bootstrap replicates
+RESTART_GAIN = 1e-3  # the latency scan restarts the solver where it is this much (relatively) lower
+BOOTSTRAP = 0  # default block-bootstrap replicates (0: the jackknife alone)
 
 
 class Problem(NamedTuple):
@@ -67,12 +68,13 @@ class Problem(NamedTuple):
     h: float
     t0: float  # grid start
     n: int  # grid steps
-    t_cmd: np.ndarray  # (M,)
+    t_cmd: np.ndarray  # (M,) the stamps at which the command changes (a repeat holds on)
     u: np.ndarray  # (M, 2) published commands, truncated by the profile's driver
     tau: np.ndarray  # (N,) pose times
     pose: np.ndarray  # (N, 3), yaw unwrapped
     window: float
-    u_raw: np.ndarray  # (M, 2) as recorded
+    u_raw: np.ndarray  # (K, 2) every command as recorded
+    t_raw: np.ndarray  # (K,) their stamps
 
 
 class Fit(NamedTuple):
@@ -129,8 +131,12 @@ def prepare(rec: Recording, profile: RobotProfile, step: float = 0.004, window: 
         raise InputError(f"window must be > 0 s, got {window!r}")
     ref = int(min(rec.t_pose[0], rec.t_cmd[0]))
     tau = (rec.t_pose - ref) * 1e-9
-    t_cmd = (rec.t_cmd - ref) * 1e-9
-    u = np.asarray(rec.u, float)
+    t_raw = (rec.t_cmd - ref) * 1e-9
+    u_raw = np.asarray(rec.u, float)
+    # a command repeated holds on: only the changes are edges of the hold (a trial log repeats the
+    # held command at every pose it receives)
+    change = np.concatenate([[True], np.any(u_raw[1:] != u_raw[:-1], axis=1)])
+    t_cmd, u = t_raw[change], u_raw[change]
     if profile.truncate > 0:
         u = np.trunc(u * (1.0 / profile.truncate)) * profile.truncate
     pose = np.array(rec.pose, float)
@@ -139,7 +145,7 @@ def prepare(rec: Recording, profile: RobotProfile, step: float = 0.004, window: 
     n = int(math.ceil((tau[-1] - t0) / step)) + 1
     if n > 2_000_000:
         raise InputError(f"the recording is {tau[-1]:.0f} s long: {n} replay steps of {step:g} s are too many")
-    return Problem(ref, step, t0, n, t_cmd, u, tau, pose, window, np.asarray(rec.u, float))
+    return Problem(ref, step, t0, n, t_cmd, u, tau, pose, window, u_raw, t_raw)
 
 
 def window_anchors(prob: Problem) -> np.ndarray:
@@ -270,8 +276,8 @@ def unmoved(prob: Problem, v_fit: np.ndarray, latency: float) -> dict[str, float
     speed = np.where(ok, np.hypot(*np.diff(pose[:, :2], axis=0).T) / np.where(ok, dt, 1), 0)
     turn = np.where(ok, np.abs(np.diff(pose[:, 2])) / np.where(ok, dt, 1), 0)
     moving = (speed >= STILL_SPEED) | (turn >= STILL_TURN)
-    start = prob.t_cmd + latency
-    stop = np.append(prob.t_cmd[1:], tau[-1]) + latency
+    start = prob.t_raw + latency
+    stop = np.append(prob.t_raw[1:], tau[-1]) + latency
     nonzero = (np.abs(prob.u_raw[:, 0]) >= ZERO_COMMAND) | (np.abs(prob.u_raw[:, 1]) >= ZERO_COMMAND)
     count, time, explained = 0, 0.0, 0
     for i in np.flatnonzero(nonzero & (start >= tau[0]) & (stop <= tau[-1]) & (stop > start)):
@@ -333,9 +339,9 @@ def _scanned_start(prob: Problem, base: RobotProfile, fields, cost, lo, hi) -> n
 
 def _least_squares(res, jac, theta0, lo, hi, fields, max_nfev: int):
     """scipy's trust-region least squares from theta0; (solution, evaluations). The replay is
-    piecewise smooth in the latency (the acceleration clamp switches as commands move across
-    steps), so the trust region can stall at a kink: restart from the best of a fine latency scan
-    around the solution until the cost stops falling."""
+    continuous in the latency but only piecewise smooth (the clamps switch as commands move), so
+    the trust region can stall at a kink: restart from the best of a fine latency scan around the
+    solution while that is markedly (RESTART_GAIN) lower."""
     from scipy.optimize import least_squares
 
     def finite_jac(t):
@@ -368,7 +374,9 @@ def _least_squares(res, jac, theta0, lo, hi, fields, max_nfev: int):
         for d in np.arange(-0.02, 0.0201, 0.002):
             th = sol.x.copy()
             th[i] = np.clip(th[i] + d, lo[i], hi[i])
-            best = min(best, (float(np.sum(np.asarray(res(th)) ** 2)), th), key=lambda b: b[0])
+            best = min(best, (0.5 * float(np.sum(np.asarray(res(th)) ** 2)), th), key=lambda b: b[0])
+        if best[0] >= sol.cost * (1 - RESTART_GAIN):
+            break  # no latency nearby does markedly better with the rest held: a minimum
         again = solve(best[1])
         nfev += again.nfev
         if again.cost >= sol.cost * (1 - 1e-6):
@@ -586,7 +594,7 @@ def refuse_still(prob: Problem) -> None:
         raise InputError(
             f"the recording shows no motion: its {len(prob.tau)} poses stay within {far * 1000:.1f} mm and "
             f"{turn:.3f} rad of the first over {prob.tau[-1] - prob.tau[0]:.2f} s ({nonzero} of "
-            f"{len(prob.t_cmd)} commands non-zero; motion needs {MOTION_DISTANCE * 1000:g} mm or "
+            f"{len(prob.t_raw)} commands non-zero; motion needs {MOTION_DISTANCE * 1000:g} mm or "
             f"{MOTION_TURN:g} rad): nothing to identify"
         )
 
@@ -643,8 +651,8 @@ def _binding(prob: Problem, base: RobotProfile, s: Solved) -> dict[str, str]:
         ramp = float(np.minimum(jumps / a, held).sum())
         if ramp < RAMP_S:
             out["wheel_acceleration"] = (
-                f"at the fitted {a:.4g} m/s^2 the wheels ramp for {ramp:.2f} s in all (needs {RAMP_S:g} s): "
-                "they follow every command at once"
+                f"at the fitted {a:.4g} m/s^2 the wheels would ramp for {ramp:.2f} s in all (needs {RAMP_S:g} s): "
+                "no command change is large enough for the limit to show"
             )
     for i, f in enumerate(s.fields):
         if f in ("command_latency", "linear_scale", "angular_scale") or f in out:
@@ -787,7 +795,7 @@ def _finish(prob, base, m, fitted, s, values, stderr, errors, spread, unobservab
         # the window error of the last fit, the unobservable fields where it held them
         "fit_rms_error_m": _rms(np.hypot(*s.r[: 2 * (s.r.size // 3)].reshape(2, -1))) if s is not None else None,
         "duration_s": float(prob.tau[-1] - prob.tau[0]),
-        "commands": int(len(prob.t_cmd)),
+        "commands": int(len(prob.t_raw)),
         "poses": int(len(prob.tau)),
         "windows": int(len(window_anchors(prob))),
         "window_s": window,
