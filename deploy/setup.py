@@ -25,6 +25,7 @@ setup(
         "console_scripts": [
             "lyapopt-tb3 = lyapopt_tb3.node:main",
             "lyapopt-tb3-sim = lyapopt_tb3.sim:main",
+            "lyapopt-tb3-excite = lyapopt_tb3.excite:main",
         ],
     },
 )
