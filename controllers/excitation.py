@@ -46,6 +46,7 @@ ENVELOPE = tuple(
     for a in (None, 0.3)
 )
 MIN_TIME_SCALE = 0.5  # the holds run at least half their nominal length
+MIN_RUN = 0.3  # s: the straight runs are shortened to fit the radius, down to this
 SETTLE = 1.0  # s after a segment's last hold in the distance computation (the wheels coming to rest)
 RETURN_TIMEOUT = 30.0  # s: a return to the centre that takes longer ends the drive
 
@@ -170,22 +171,22 @@ def plan(
     excursion: list[float] = []
     for c in range(cycles):
         run = {name: t * k for name, t in NOMINAL_RUNS.items()}
-        for _ in range(60):
+        while True:
             cycle = _segments(k, bool(c % 2), v, w, run)
             far = excursions(cycle, separation)
-            if all(e <= budget for e in far):
+            over = {seg.name for seg, e in zip(cycle, far) if e > budget}
+            if not over:
                 break
-            for name, seg in (("straight", 1), ("straight_fast", 1), ("fast", 2)):
-                if far[seg] > budget:
+            if over - {"straight", "fast"} or min(run.values()) < MIN_RUN:
+                shortest = excursions(_segments(k, bool(c % 2), v, w, dict.fromkeys(run, MIN_RUN)), separation)
+                raise InputError(
+                    f"radius must be at least {tolerance + max(shortest):.3f} m for this drive (runs of "
+                    f"{MIN_RUN:g} s at up to {v:g} m/s, its arcs and turns, and the tolerance {tolerance:g} m), "
+                    f"got {radius:g} m"
+                )
+            for name, seg in (("straight", "straight"), ("straight_fast", "straight"), ("fast", "fast")):
+                if seg in over:
                     run[name] *= 0.85
-        else:
-            raise InputError(f"radius must be larger for this robot's box: {radius:g} m leaves no room for the runs")
-        if min(run.values()) < 0.3:
-            need = tolerance + max(far) * 0.3 / min(run.values())
-            raise InputError(
-                f"radius must be at least about {need:.2f} m for runs of 0.3 s at the box's speed "
-                f"({v:g} m/s), got {radius:g} m"
-            )
         segments += cycle
         excursion += far
     return Plan(tuple(segments), radius, tolerance, tuple(excursion), v, w)

@@ -590,12 +590,13 @@ def refuse_still(prob: Problem) -> None:
     far = float(np.max(np.hypot(*(prob.pose[:, :2] - prob.pose[0, :2]).T)))
     turn = float(np.max(np.abs(prob.pose[:, 2] - prob.pose[0, 2])))
     if far < MOTION_DISTANCE and turn < MOTION_TURN:
-        nonzero = int(np.count_nonzero(np.any(np.abs(prob.u_raw) >= ZERO_COMMAND, axis=1)))
+        held = _held(prob)
+        asked = float(held[np.any(np.abs(prob.u) >= ZERO_COMMAND, axis=1)].sum())
         raise InputError(
             f"the recording shows no motion: its {len(prob.tau)} poses stay within {far * 1000:.1f} mm and "
-            f"{turn:.3f} rad of the first over {prob.tau[-1] - prob.tau[0]:.2f} s ({nonzero} of "
-            f"{len(prob.t_raw)} commands non-zero; motion needs {MOTION_DISTANCE * 1000:g} mm or "
-            f"{MOTION_TURN:g} rad): nothing to identify"
+            f"{turn:.3f} rad of the first over {prob.tau[-1] - prob.tau[0]:.2f} s, while the commands ask for "
+            f"motion during {asked:.2f} s (motion needs {MOTION_DISTANCE * 1000:g} mm or {MOTION_TURN:g} rad): "
+            "nothing to identify"
         )
 
 

@@ -71,7 +71,7 @@ def read_trial_csv(path: str) -> Recording:
     """A node trial CSV as a recording: the published u at the node's stamp of each update, and
     the states x (goal frame) once per pose the node received (the first update that used it;
     the node runs faster than its poses arrive, and repeating a held pose would look like a
-    robot that stops and jumps)."""
+    robot that stops and jumps; a pose that never changes is kept at the first and the last)."""
     from .trial import read_trial
 
     try:
@@ -85,6 +85,8 @@ def read_trial_csv(path: str) -> Recording:
     pose = np.stack([c["x1"], c["x2"], c["x3"]], axis=1)
     u = np.stack([c["u1"], c["u2"]], axis=1)
     fresh = np.concatenate([[True], np.any(pose[1:] != pose[:-1], axis=1)])
+    if fresh.sum() == 1:  # the pose never changed: it was there at the last update as well
+        fresh[-1] = True
     topic = str(log.config.get("pose_topic", "x")), str(log.config.get("cmd_topic", "u"))
     return Recording("csv", topic[0], t[fresh], pose[fresh], topic[1], t.copy(), u, "node", log.config)
 

@@ -181,8 +181,9 @@ class TrialLog:
     def row(
         self, t: float, stamp: float, source: str, status: str, x, a, u_raw, u, V: float, age_ms: float
     ) -> None:
-        numbers = (*x, *a, *u_raw, *u, V, age_ms)
-        self._fh.write(f"{t!r},{stamp!r},{source},{status}," + ",".join(map(repr, numbers)) + "\n")
+        numbers = (t, stamp, *x, *a, *u_raw, *u, V, age_ms)
+        t, stamp, *rest = (repr(float(v)) for v in numbers)  # float(): numpy's repr is np.float64(...)
+        self._fh.write(f"{t},{stamp},{source},{status}," + ",".join(rest) + "\n")
 
     def close(self) -> None:
         if not self._fh.closed:

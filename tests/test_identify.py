@@ -269,3 +269,178 @@ def test_a_recording_with_nan_is_refused_with_one_line():
     pose[5, 0] = np.nan
     with pytest.raises(InputError, match="the recording has 1 poses with NaN or inf"):
         identify(rec._replace(pose=pose), BURGER)
+
+
+# --- what a recording determines (docs/identify.md, "Determined or not") --------------------
+
+# the robot of the identification drive's tests: its fields hidden from identify, which starts
+# from burger (latency 0, wheel limit 0.2097, acceleration 1, scales 1)
+HIDDEN = BURGER.replace(
+    command_latency=0.03, wheel_limit=0.2, wheel_acceleration=0.8, linear_scale=0.95, angular_scale=1.04
+)
+
+
+def write_trial(path, rec: Recording) -> str:
+    """``rec`` as a lyapopt-tb3 trial log (controllers.trial.TrialLog): a row per command and per
+    pose, in time order, each with the pose and the command held then."""
+    from controllers.trial import TrialLog
+
+    log = TrialLog(str(path), {"pose_topic": rec.pose_topic, "cmd_topic": rec.cmd_topic})
+    events = sorted([(int(t), 1, i) for i, t in enumerate(rec.t_pose)] + [(int(t), 0, i) for i, t in enumerate(rec.t_cmd)])
+    x, u = rec.pose[0], (0.0, 0.0)
+    nan3 = (math.nan,) * 3
+    for t, kind, i in events:
+        if kind:
+            x = rec.pose[i]
+        else:
+            u = tuple(rec.u[i])
+        log.row(t * 1e-9, t * 1e-9, "pose" if kind else "timer", "run", x, nan3, u, u, math.nan, 0.0)
+    log.close()
+    return str(path)
+
+
+def drive_recording(segments, truth=HIDDEN, seed=0, noise=0.0, pose_hz=50.0):
+    """The open-loop commands of drive segments (controllers.excitation) back to back at 50 Hz,
+    replayed through ``truth``; poses with Gaussian noise (m; a fifth of it in rad on the heading)."""
+    from controllers import excitation
+
+    plan = excitation.Plan(tuple(segments), 1.0, 0.05, (0.0,) * len(segments), 0.22, 2.84)
+    t, u = excitation.commands(plan, 0.02)
+    tp = np.arange(0.01, t[-1] + 1.0, 1.0 / pose_hz)
+    tc, tpn = (t * 1e9).astype(np.int64), (tp * 1e9).astype(np.int64)
+    pose = np.array(replay_recording(truth, tc, u, tpn, (0.2, -0.1, 0.3)))
+    rng = np.random.default_rng(seed)
+    pose[:, :2] += rng.normal(0.0, noise, pose[:, :2].shape)
+    pose[:, 2] += rng.normal(0.0, noise / 5, len(pose))
+    return Recording("synthetic", "/odom", tpn, pose, "/cmd_vel", tc, u)
+
+
+def _strict_json(text: str) -> dict:
+    def refuse(name):
+        raise AssertionError(f"{name} in identify's JSON")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_a_recording_where_the_robot_never_moves_is_refused_in_one_line(tmp_path, capsys):
+    """Twist (0, 0.3) sent 101 times, the pose constant: exit 2, one line that says why."""
+    t = (np.arange(101) * 0.05 * 1e9).astype(np.int64)
+    tp = (np.arange(0.01, 5.0, 1 / 30) * 1e9).astype(np.int64)
+    rec = Recording("synthetic", "/odom", tp, np.tile([0.4, -1.0, 1.0], (len(tp), 1)), "/cmd_vel", t, np.tile([0.0, 0.3], (101, 1)))
+    path = write_trial(tmp_path / "still.csv", rec)
+    capsys.readouterr()
+    assert main(["identify", path]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    err = captured.err.splitlines()
+    assert len(err) == 1 and "shows no motion" in err[0] and "the commands ask for motion during 5.00 s" in err[0], err
+    assert "nothing to identify" in err[0]
+
+
+def test_a_recording_that_only_turns_keeps_the_linear_fields_at_the_start(tmp_path, capsys):
+    """In-place turns only (the drive's turn segment, three times, 1 mm of noise): the linear
+    scale is unobservable and keeps burger's 1.0 (JSON, table and one warning line); the other
+    fields are recovered and their stated errors cover the truth."""
+    from controllers import excitation
+
+    turns = [s for s in excitation.plan(0.5, 40.0).segments if s.name == "turns"]
+    rec = drive_recording(turns * 3, seed=3, noise=0.001)
+    path = write_trial(tmp_path / "turns.csv", rec)
+    capsys.readouterr()
+    assert main(["identify", path, "--format", "json"]) == 0
+    captured = capsys.readouterr()
+    doc = _strict_json(captured.out)
+    assert list(doc["unobservable"]) == ["linear_scale"] and "no linear motion" in doc["unobservable"]["linear_scale"]
+    assert doc["kept"] == {"linear_scale": 1.0} and doc["profile"]["linear_scale"] == 1.0
+    assert "linear_scale" not in doc["fitted"] and "linear_scale" not in doc["stderr"]
+    warnings = captured.err.splitlines()
+    assert warnings == [
+        "lyapopt: warning: identify: linear_scale is not determined (no linear motion: the commands ask for it "
+        "during 0.00 s (needs 0.5 s)): kept at 1 of burger"
+    ]
+    for f in ("command_latency", "wheel_limit", "wheel_acceleration", "angular_scale"):
+        truth, got, err = getattr(HIDDEN, f), doc["fitted"][f], doc["stderr"][f]
+        assert 0 < err and abs(got - truth) <= 3 * err, (f, got, err)
+        assert abs(got - truth) <= (0.005 if f == "command_latency" else 0.1 * truth), f
+    assert main(["identify", path, "--fit", "linear_scale,angular_scale"]) == 0
+    table = capsys.readouterr().out
+    assert "linear_scale" in table and "kept" in table and "unobservable (kept at the start's value):" in table
+
+
+def test_a_wheel_limit_no_command_reaches_is_not_determined():
+    """A dry run: the simulated robot's box (no wheel limit, no acceleration limit) driven by
+    commands inside burger's wheel diamond: the limit and the acceleration are unobservable and
+    keep burger's values (their standard error was 0 once); latency and scales are recovered."""
+    rng = np.random.default_rng(4)
+    t_cmd = np.arange(0.0, 16.0, 0.05)
+    k = (t_cmd / 0.5).astype(int)
+    u = np.stack([rng.uniform(-0.1, 0.2, k.max() + 1)[k], rng.uniform(-2.6, 2.6, k.max() + 1)[k]], axis=1)
+    u = u * np.minimum(1.0, BURGER.wheel_limit / (np.abs(u[:, 0]) + 0.08 * np.abs(u[:, 1])))[:, None]
+    box = BURGER.replace(wheel_limit=None, wheel_quantum=0.0, wheel_acceleration=None, command_latency=0.02)
+    tp = (np.arange(0.02, 16.0, 1 / 30) * 1e9).astype(np.int64)
+    tc = (t_cmd * 1e9).astype(np.int64)
+    rec = Recording("synthetic", "/odom", tp, replay_recording(box, tc, u, tp, (0.3, -0.2, 0.5)), "/cmd_vel", tc, u)
+    start = BURGER.replace(wheel_quantum=0.0)  # the box has none (a quantum it lacks biases the scales 0.2 %)
+    fit = identify(rec, start)
+    assert set(fit.unobservable) == {"wheel_limit", "wheel_acceleration"}, fit.unobservable
+    assert "no command asks a wheel for more than the fitted" in fit.unobservable["wheel_limit"]
+    assert fit.profile.wheel_limit == BURGER.wheel_limit and fit.profile.wheel_acceleration == 1.0
+    for f, truth in (("command_latency", 0.02), ("linear_scale", 1.0), ("angular_scale", 1.0)):
+        assert fit.values[f] == pytest.approx(truth, abs=1e-3), f
+        assert 0 < fit.stderr[f] < 1e-3, f  # noise-free: tiny, never 0
+
+
+def test_stated_errors_cover_fits_over_re_noised_copies():
+    """The drive at half length, three copies with 1 mm (and 0.2 mrad... 0.2 x) of fresh noise:
+    every field determined, within 10 % (the latency 5 ms) of the truth, and within three stated
+    errors of it in every copy (docs/identify.md has the spread over more copies)."""
+    from controllers import excitation
+
+    segments = excitation.plan(0.5, 18.0).segments
+    for seed in range(3):
+        fit = identify(drive_recording(segments, seed=seed, noise=0.001), BURGER)
+        assert not fit.unobservable, fit.unobservable
+        for f, got in fit.values.items():
+            truth, err = getattr(HIDDEN, f), fit.stderr[f]
+            assert abs(got - truth) <= 3 * err, (seed, f, got, err)
+            assert abs(got - truth) <= (0.005 if f == "command_latency" else 0.1 * truth), (seed, f, got)
+
+
+@pytest.mark.ros
+def test_identify_recovers_every_field_from_the_identification_drive_on_the_simulated_robot(tmp_path, capsys):
+    """lyapopt-tb3-excite drives lyapopt-tb3-sim (burger with the HIDDEN fields: latency 0.03 s,
+    wheel limit 0.2 m/s, acceleration 0.8 m/s^2, scales 0.95 and 1.04; 500 steps/s in real time)
+    through the drive at its shortest (18 s of segments); identify, started from burger, reads
+    the node's trial log: every field determined, within 10 % of the truth (the latency 5 ms),
+    and its stated error covers the truth (3 errors); the drive kept within its radius."""
+    pytest.importorskip("rclpy")
+    import os
+    import signal
+
+    from ros_harness import SIM, Process, domain_id, isolate
+
+    os.environ["ROS_DOMAIN_ID"] = str(domain_id())
+    isolate()
+    topics = {"odom_topic": "/t19/odom", "pose_topic": "/t19/pose", "cmd_topic": "/t19/cmd_vel"}
+    hidden = {f: getattr(HIDDEN, f) for f in ("command_latency", "wheel_limit", "wheel_acceleration", "linear_scale", "angular_scale")}
+    sim = {"clock_factor": 1.0, "rate_hz": 500.0, "x0": [0.4, -1.0, 1.0], "robot": "burger", "stamped": True, **topics, **hidden}
+    drive = {
+        "use_sim_time": True, "duration": 18.0, "radius": 0.5, "pose_source": "odom", "pose_topic": "/t19/odom",
+        "cmd_topic": "/t19/cmd_vel", "stamped": True, "log_dir": str(tmp_path),
+    }  # fmt: skip
+    with Process(SIM, sim) as robot, Process("lyapopt_tb3.excite", drive) as node:
+        assert node.wait(timeout=150) == 0, node.output()
+        assert robot.stop(signal.SIGINT) == 0, robot.output()
+    (csv,) = tmp_path.glob("trial-*.csv")
+    summary = json.loads(csv.with_suffix(".json").read_text())
+    assert summary["ended"] == "the drive is done" and not summary["safety_stop"]
+    assert summary["max_distance_m"] <= 0.5 and summary["plan"]["duration_s"] == pytest.approx(18.0)
+    doc = _identify_json([str(csv)], capsys)
+    print("drive:", summary["duration"], "s, max distance", summary["max_distance_m"], "m")
+    assert doc["unobservable"] == {}
+    for f, truth in hidden.items():
+        got, err = doc["fitted"][f], doc["stderr"][f]
+        print(f"{f}: truth {truth:g}, fitted {got:.5g} +- {err:.2g} ({(got - truth) / err:+.2f} errors)")
+        assert abs(got - truth) <= (0.005 if f == "command_latency" else 0.1 * truth), f
+        assert abs(got - truth) <= 3 * err, f
+    assert doc["profile"]["name"] == "burger+fitted" and doc["rms_error_m"] < 0.1 * doc["baseline_rms_error_m"]

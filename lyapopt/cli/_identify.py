@@ -143,6 +143,10 @@ def run(args: argparse.Namespace) -> int:
     )
     if fit.unobservable:
         tail += "unobservable (kept at the start's value):\n" + "".join(f"  {f}: {why}\n" for f, why in fit.unobservable.items())
+        if r["fit_rms_error_m"] is not None:
+            tail += (
+                f"window position error with them where the fit held them instead: rms {r['fit_rms_error_m'] * 1000:.2f} mm\n"
+            )
     if rec.skipped:
         tail += f"topics not read: {', '.join(f'{t} ({m})' for t, m in rec.skipped)}\n"
     print(head + render(rows, "table", ["field", "start", "fitted", "stderr", "determined"]) + tail, end="")
