@@ -136,7 +136,8 @@ def identification(quick: bool) -> dict:
             row[s_name] = {
                 "whole_rms_error_m": fit.report["whole_rms_error_m"],
                 "window_rms_error_m": fit.report["rms_error_m"],
-                "fitted": {k: fit.values[k] for k in fields},
+                "fitted": {k: fit.values.get(k) for k in fields},  # None: not determined
+                "unobservable": fit.unobservable,
                 "seconds": round(time.perf_counter() - t0, 1),
             }
         best = min(row, key=lambda k: row[k]["window_rms_error_m"])

@@ -397,6 +397,7 @@ class Model(NamedTuple):
     replay: Any
     lo: np.ndarray
     hi: np.ndarray
+    counted: int  # residual rows 0..counted-1 and counted..2 counted-1: x and y of the poses
 
 
 def model(prob: Problem, base: RobotProfile, fields: tuple[str, ...], heading_weight: float) -> Model:
@@ -409,15 +410,23 @@ def model(prob: Problem, base: RobotProfile, fields: tuple[str, ...], heading_we
         raise InputError("the recording has no pose after the first one: nothing to compare")
     pose = jnp.asarray(prob.pose[counted])
     anchors = window_anchors(prob)
+    g = len(anchors)
     window = np.searchsorted(prob.tau[anchors], prob.tau[counted], side="right") - 1
-    groups = np.concatenate([window, window, window])
+    groups = np.concatenate([window, window, window, np.arange(g), np.arange(g)])
+    # each window's start is a recorded pose, as noisy as any other: the window's predictions are
+    # shifted by the offset that fits its poses and its start best (variable projection), and the
+    # offset at the start is a residual too
+    shrink = jnp.asarray(1.0 / (np.bincount(window, minlength=g) + 1.0))
+    window_j = jnp.asarray(window)
 
     def residuals(theta, weights):
         d = replay(theta)[0][counted] - pose
-        return weights * jnp.concatenate([d[:, 0], d[:, 1], heading_weight * wrap(d[:, 2])])
+        off = -jnp.zeros((g, 2)).at[window_j].add(d[:, :2]) * shrink[:, None]
+        dp = d[:, :2] + off[window_j]
+        return weights * jnp.concatenate([dp[:, 0], dp[:, 1], heading_weight * wrap(d[:, 2]), off[:, 0], off[:, 1]])
 
     lo, hi = (np.array(b, float) for b in zip(*(_bounds(f, base) for f in fields))) if fields else (np.zeros(0), np.zeros(0))
-    return Model(tuple(fields), jax.jit(residuals), jax.jit(jax.jacfwd(residuals)), groups, replay, lo, hi)
+    return Model(tuple(fields), jax.jit(residuals), jax.jit(jax.jacfwd(residuals)), groups, replay, lo, hi, int(counted.sum()))
 
 
 class Solved(NamedTuple):
@@ -752,12 +761,13 @@ def identify(
 
 
 def _stated(s: Solved, base: RobotProfile, errors, spread) -> dict[str, float]:
-    """The stated standard error of each field: the largest of the windows' sandwich, the
-    windows' jackknife and the bootstrap's spread, and for a wheel limit on a profile with a
-    wheel quantum at least quantum / sqrt(12) (it is known to its cell)."""
+    """The stated standard error of each field: the largest of the Gauss-Newton error (right for
+    independent noise), the windows' sandwich and jackknife (residuals that move together within a
+    window: a model that differs from the robot) and the bootstrap's spread, and for a wheel limit
+    on a profile with a wheel quantum at least quantum / sqrt(12) (it is known to its cell)."""
     out = {}
     for f in s.fields:
-        e = max(errors[f]["windows"], errors[f]["jackknife"], spread.get(f, 0.0))
+        e = max(errors[f]["gauss_newton"], errors[f]["windows"], errors[f]["jackknife"], spread.get(f, 0.0))
         if f == "wheel_limit" and base.wheel_quantum > 0:
             e = math.hypot(e, base.wheel_quantum / math.sqrt(12))
         out[f] = float(e)
@@ -794,7 +804,7 @@ def _finish(prob, base, m, fitted, s, values, stderr, errors, spread, unobservab
         "whole_max_error_m": float(ea[1:].max()),
         "baseline_whole_rms_error_m": _rms(bea[1:]),
         # the window error of the last fit, the unobservable fields where it held them
-        "fit_rms_error_m": _rms(np.hypot(*s.r[: 2 * (s.r.size // 3)].reshape(2, -1))) if s is not None else None,
+        "fit_rms_error_m": _rms(np.hypot(*s.r[: 2 * m.counted].reshape(2, -1))) if s is not None else None,
         "duration_s": float(prob.tau[-1] - prob.tau[0]),
         "commands": int(len(prob.t_raw)),
         "poses": int(len(prob.tau)),
