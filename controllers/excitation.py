@@ -159,6 +159,8 @@ def plan(
     where it starts, for every robot of ENVELOPE. InputError names a bad argument and its range."""
     radius = number_in(radius, "radius", 0.0, 100.0, open_lo=True, unit="m")
     tolerance = number_in(tolerance, "tolerance", 0.0, radius, open_lo=True, unit="m (below the radius)")
+    if not tolerance < radius:
+        raise InputError(f"tolerance must be in (0, {radius:g}) m (below the radius), got {tolerance!r}")
     v = number_in(max_linear, "max_linear", 0.0, 10.0, open_lo=True, unit="m/s")
     w = number_in(max_angular, "max_angular", 0.0, 100.0, open_lo=True, unit="rad/s")
     nominal = nominal_duration()

@@ -89,6 +89,7 @@ def test_homing_turns_toward_the_centre_then_drives():
         ({"radius": math.nan}, "radius must be in (0, 100] m, got nan"),
         ({"duration": 5.0}, "duration must be in [17.9"),
         ({"tolerance": 0.6}, "tolerance must be in (0, 0.5] m (below the radius), got 0.6"),
+        ({"tolerance": 0.5}, "tolerance must be in (0, 0.5) m (below the radius), got 0.5"),
         ({"max_linear": -1.0}, "max_linear must be in (0, 10] m/s, got -1.0"),
         ({"radius": 0.08}, "radius must be at least 0.218 m for this drive (runs of 0.3 s at up to 0.22 m/s"),
     ],
@@ -153,3 +154,17 @@ def test_the_node_publishes_zero_and_stops_when_the_robot_leaves_the_radius_or_t
     # a bad parameter: one line, exit 2
     code, out, cmds = _run_node(tmp_path / "bad", lambda t: None, {"radius": -1.0})
     assert code == 2 and "lyapopt-tb3-excite: error: parameter 'radius' must be in (0, 100], got -1.0" in out, out
+
+
+def test_the_parameter_table_in_docs_identify_is_generated_from_the_declarations():
+    pytest.importorskip("rclpy")
+    import os
+
+    from lyapopt_tb3 import excite, paramdoc
+
+    doc = os.path.join(os.path.dirname(__file__), "..", "docs", "identify.md")
+    with open(doc) as fh:
+        assert paramdoc.current_table(fh.read()) == paramdoc.parameter_table(excite.PARAMETERS), (
+            "docs/identify.md's lyapopt-tb3-excite table is stale: regenerate it with "
+            "paramdoc.replace_table(text, paramdoc.parameter_table(excite.PARAMETERS))"
+        )

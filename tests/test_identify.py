@@ -411,16 +411,23 @@ def test_identify_recovers_every_field_from_the_identification_drive_on_the_simu
     """lyapopt-tb3-excite drives lyapopt-tb3-sim (burger with the HIDDEN fields: latency 0.03 s,
     wheel limit 0.2 m/s, acceleration 0.8 m/s^2, scales 0.95 and 1.04; 500 steps/s in real time)
     through the drive at its shortest (18 s of segments); identify, started from burger, reads
-    the node's trial log: every field determined, within 10 % of the truth (the latency 5 ms),
-    and its stated error covers the truth (3 errors); the drive kept within its radius."""
+    the node's trial log: every field determined, within 10 % of the truth (the latency within
+    5 ms of 0.03 s), the drive within its radius. The stated errors cover the truth (3 errors),
+    where the latency's truth is the loop's: the simulated 0.03 s after a command arrives plus the
+    delays of the loop itself (a command reaches the simulated robot a step or so after its
+    stamp, a pose the node after its stamp), measured by a third node on both topics."""
     pytest.importorskip("rclpy")
     import os
     import signal
 
-    from ros_harness import SIM, Process, domain_id, isolate
+    from ros_harness import SIM, Driver, Process, domain_id, isolate
 
     os.environ["ROS_DOMAIN_ID"] = str(domain_id())
     isolate()
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import deserialize_message
+
     topics = {"odom_topic": "/t19/odom", "pose_topic": "/t19/pose", "cmd_topic": "/t19/cmd_vel"}
     hidden = {f: getattr(HIDDEN, f) for f in ("command_latency", "wheel_limit", "wheel_acceleration", "linear_scale", "angular_scale")}
     sim = {"clock_factor": 1.0, "rate_hz": 500.0, "x0": [0.4, -1.0, 1.0], "robot": "burger", "stamped": True, **topics, **hidden}
@@ -428,19 +435,28 @@ def test_identify_recovers_every_field_from_the_identification_drive_on_the_simu
         "use_sim_time": True, "duration": 18.0, "radius": 0.5, "pose_source": "odom", "pose_topic": "/t19/odom",
         "cmd_topic": "/t19/cmd_vel", "stamped": True, "log_dir": str(tmp_path),
     }  # fmt: skip
-    with Process(SIM, sim) as robot, Process("lyapopt_tb3.excite", drive) as node:
-        assert node.wait(timeout=150) == 0, node.output()
-        assert robot.stop(signal.SIGINT) == 0, robot.output()
+    reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+    with Driver(pose_topic="/t19/unused", cmd_topic="/t19/cmd_vel", clock=False, sim_time=True,
+                raw_topics={"/t19/odom": (Odometry, reliable)}) as watch:  # fmt: skip
+        with Process(SIM, sim) as robot, Process("lyapopt_tb3.excite", drive) as node:
+            assert node.wait(timeout=150) == 0, node.output()
+            assert robot.stop(signal.SIGINT) == 0, robot.output()
+        cmd_delay = np.mean([arrival - stamp for arrival, _, _, stamp in watch.received()]) * 1e-9
+        odom = [(arrival, deserialize_message(data, Odometry).header.stamp) for arrival, data in watch.raw["/t19/odom"]]
+        pose_delay = np.mean([a - (s.sec * 10**9 + s.nanosec) for a, s in odom]) * 1e-9
     (csv,) = tmp_path.glob("trial-*.csv")
     summary = json.loads(csv.with_suffix(".json").read_text())
     assert summary["ended"] == "the drive is done" and not summary["safety_stop"]
     assert summary["max_distance_m"] <= 0.5 and summary["plan"]["duration_s"] == pytest.approx(18.0)
     doc = _identify_json([str(csv)], capsys)
-    print("drive:", summary["duration"], "s, max distance", summary["max_distance_m"], "m")
+    print(f"drive: {summary['duration']:.2f} s, max distance {summary['max_distance_m']:.3f} m; "
+          f"loop delays: command {cmd_delay * 1e3:.2f} ms, pose {pose_delay * 1e3:.2f} ms")  # fmt: skip
     assert doc["unobservable"] == {}
+    loop = {**hidden, "command_latency": hidden["command_latency"] + cmd_delay + pose_delay}
     for f, truth in hidden.items():
         got, err = doc["fitted"][f], doc["stderr"][f]
-        print(f"{f}: truth {truth:g}, fitted {got:.5g} +- {err:.2g} ({(got - truth) / err:+.2f} errors)")
+        z = (got - loop[f]) / err
+        print(f"{f}: truth {truth:g} (loop {loop[f]:.5g}), fitted {got:.5g} +- {err:.2g} ({z:+.2f} errors)")
         assert abs(got - truth) <= (0.005 if f == "command_latency" else 0.1 * truth), f
-        assert abs(got - truth) <= 3 * err, f
+        assert abs(got - loop[f]) <= 3 * err, f
     assert doc["profile"]["name"] == "burger+fitted" and doc["rms_error_m"] < 0.1 * doc["baseline_rms_error_m"]

@@ -97,9 +97,6 @@ def resolve(values: dict) -> tuple[dict, excitation.Plan]:
     ):
         v[name] = number_in(v[name], f"parameter '{name}'", lo, hi, open_lo=True, error=ParameterError)
     v["rate_hz"] = number_in(v["rate_hz"], "parameter 'rate_hz'", 1.0, 1000.0, unit="Hz", error=ParameterError)
-    v["tolerance"] = number_in(
-        v["tolerance"], "parameter 'tolerance'", 0.0, v["radius"], open_lo=True, unit="m (below radius)", error=ParameterError
-    )
     if v["pose_source"] not in ("odom", "pose"):
         raise ParameterError(f"parameter 'pose_source' must be odom or pose, got {v['pose_source']!r}")
     if not v["pose_topic"]:
@@ -112,9 +109,9 @@ def resolve(values: dict) -> tuple[dict, excitation.Plan]:
         plan = excitation.plan(
             v["radius"], v["duration"], v["max_linear"], v["max_angular"], v["tolerance"], BURGER_SEPARATION
         )
-    except InputError as exc:
-        name = "duration" if str(exc).startswith("duration") else "radius"
-        raise ParameterError(f"parameter '{name}': {exc}") from None
+    except InputError as exc:  # "<name> must be ...": the parameter of that name
+        name, rest = str(exc).split(" ", 1)
+        raise ParameterError(f"parameter '{name}' {rest}") from None
     return v, plan
 
 
