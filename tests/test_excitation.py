@@ -168,3 +168,19 @@ def test_the_parameter_table_in_docs_identify_is_generated_from_the_declarations
             "docs/identify.md's lyapopt-tb3-excite table is stale: regenerate it with "
             "paramdoc.replace_table(text, paramdoc.parameter_table(excite.PARAMETERS))"
         )
+
+
+def test_compare_refuses_a_log_of_the_drive_in_one_line(tmp_path, capsys):
+    from controllers.trial import TrialLog
+    from lyapopt.cli import main
+
+    path = str(tmp_path / "drive.csv")
+    log = TrialLog(path, {"kind": "excitation", "pose_topic": "/odom", "cmd_topic": "/cmd_vel"})
+    for k in range(5):
+        log.row(0.02 * k, 0.02 * k, "timer", "run", (0.001 * k, 0.0, 0.0), (math.nan,) * 3, (0.1, 0.0), (0.1, 0.0), math.nan, 0.0)
+    log.close()
+    capsys.readouterr()
+    assert main(["compare", path]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"lyapopt: error: {path}: a log of the identification drive (lyapopt-tb3-excite), not of the "
+                   "controller: nothing to re-simulate; lyapopt identify reads it"]  # fmt: skip

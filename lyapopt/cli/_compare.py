@@ -61,6 +61,11 @@ def _csv_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
         log = trial.read_trial(args.log)
     except OSError as exc:
         raise CLIError(f"{args.log}: cannot read: {exc.strerror}") from None
+    if log.config.get("kind") == "excitation":
+        raise CLIError(
+            f"{args.log}: a log of the identification drive (lyapopt-tb3-excite), not of the controller: "
+            "nothing to re-simulate; lyapopt identify reads it"
+        )
     run, metrics = log_run(log)
     return {**log.config, "start_stamp": float(log.columns["stamp"][0])}, run, metrics
 
