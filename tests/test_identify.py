@@ -135,7 +135,6 @@ def _identify_json(args, capsys) -> dict:
 
 @pytest.mark.ros
 def test_a_bare_mcap_with_an_unknown_type_is_read_and_fitted(tmp_path, capsys):
-    pytest.importorskip("rosbags")
     truth = BURGER.replace(command_latency=0.04, linear_scale=0.92)
     rec = synthetic(truth, seed=1, seconds=12.0)
     write_bag(tmp_path / "bag", rec, stamped=False)  # Twist: no header, the recording times are used
@@ -158,7 +157,6 @@ def test_a_bare_mcap_with_an_unknown_type_is_read_and_fitted(tmp_path, capsys):
 
 @pytest.mark.ros
 def test_a_recording_without_commands_or_poses_is_one_line_exit_2(tmp_path, capsys):
-    pytest.importorskip("rosbags")
     rec = synthetic(BURGER, seconds=3.0)
     write_bag(tmp_path / "nocmd", rec, commands=False)
     write_bag(tmp_path / "nopose", rec, poses=False)
@@ -441,9 +439,12 @@ def test_identify_recovers_every_field_from_the_identification_drive_on_the_simu
         with Process(SIM, sim) as robot, Process("lyapopt_tb3.excite", drive) as node:
             assert node.wait(timeout=150) == 0, node.output()
             assert robot.stop(signal.SIGINT) == 0, robot.output()
-        cmd_delay = np.mean([arrival - stamp for arrival, _, _, stamp in watch.received()]) * 1e-9
+        cmd_delays = np.array([arrival - stamp for arrival, _, _, stamp in watch.received()]) * 1e-9
         odom = [(arrival, deserialize_message(data, Odometry).header.stamp) for arrival, data in watch.raw["/t19/odom"]]
-        pose_delay = np.mean([a - (s.sec * 10**9 + s.nanosec) for a, s in odom]) * 1e-9
+        pose_delays = np.array([a - (s.sec * 10**9 + s.nanosec) for a, s in odom]) * 1e-9
+        cmd_delay, pose_delay = cmd_delays.mean(), pose_delays.mean()
+        # the loop's own timing jitter, which no recording shows identify (an open finding, docs/identify.md)
+        jitter = math.hypot(cmd_delays.std(), pose_delays.std())
     (csv,) = tmp_path.glob("trial-*.csv")
     summary = json.loads(csv.with_suffix(".json").read_text())
     assert summary["ended"] == "the drive is done" and not summary["safety_stop"]
@@ -458,5 +459,5 @@ def test_identify_recovers_every_field_from_the_identification_drive_on_the_simu
         z = (got - loop[f]) / err
         print(f"{f}: truth {truth:g} (loop {loop[f]:.5g}), fitted {got:.5g} +- {err:.2g} ({z:+.2f} errors)")
         assert abs(got - truth) <= (0.005 if f == "command_latency" else 0.1 * truth), f
-        assert abs(got - loop[f]) <= 3 * err, f
+        assert abs(got - loop[f]) <= 3 * (err if f != "command_latency" else math.hypot(err, jitter)), f
     assert doc["profile"]["name"] == "burger+fitted" and doc["rms_error_m"] < 0.1 * doc["baseline_rms_error_m"]
