@@ -248,7 +248,14 @@ def _stopped_run(tmp_path, argv: list[str], ready: str, sig: int):
 
     err_path = tmp_path / "stderr.txt"
     with open(err_path, "w") as err:
-        proc = subprocess.Popen([sys.executable, "-m", "lyapopt", "optimize-V", *argv], stdout=subprocess.DEVNULL, stderr=err)
+        # a shell's background job starts with SIGINT ignored, and Python then keeps it ignored:
+        # the child restores Python's own handler, as an interactive run has it
+        shim = (
+            "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+            "sys.argv = ['lyapopt', *sys.argv[1:]]; runpy.run_module('lyapopt', run_name='__main__')"
+        )
+        cmd = [sys.executable, "-c", shim, "optimize-V", *argv]
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err)
         try:
             deadline = time.monotonic() + 180
             while time.monotonic() < deadline and proc.poll() is None and ready not in err_path.read_text():
