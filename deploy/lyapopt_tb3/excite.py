@@ -33,10 +33,12 @@ from lyapopt.validate import number_in
 
 from . import _ros
 from .convert import goal_state, valid_pose, yaw_from_quaternion
+from .params import PARAMETERS as NODE_PARAMETERS
 from .params import Param, ParameterError, default_stamped
 
 NAME = "lyapopt-tb3-excite"
 _NAN3 = (math.nan, math.nan, math.nan)
+_NODE = {p.name: p for p in NODE_PARAMETERS}  # lyapopt-tb3's parameters, for those the drive shares
 
 PARAMETERS: tuple[Param, ...] = (
     Param(
@@ -72,15 +74,7 @@ PARAMETERS: tuple[Param, ...] = (
         "odom: nav_msgs/Odometry; pose: geometry_msgs/PoseStamped (motion capture)",
         "odom or pose",
     ),
-    Param("pose_topic", "string", "", "pose topic; empty: /odom for odom, /pose for pose", "a topic name, or empty"),
-    Param("cmd_topic", "string", "/cmd_vel", "velocity command topic", "a topic name"),
-    Param(
-        "stamped",
-        "bool",
-        None,
-        "publish TwistStamped (Jazzy and later) instead of Twist (Humble); default from ROS_DISTRO",
-        "true or false",
-    ),
+    *(_NODE[name] for name in ("pose_topic", "cmd_topic", "stamped")),  # as lyapopt-tb3 declares them
     Param("pose_timeout", "double", 0.2, "a pose older than this stops the robot and ends the drive, s", "(0, 10]"),
     Param("log_dir", "string", "lyapopt_trials", "folder for the trial CSV and JSON summary", "a writable folder"),
 )
