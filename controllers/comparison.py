@@ -270,9 +270,9 @@ def law_check(real: Run, sim: Run, bounds: tuple[float, float], seconds: float =
     then in force against the simulated one, each input over its bound (``bounds``: max_linear,
     max_angular); rms over both inputs, and the largest. The two start from the same pose, so in
     the first second they differ only by the plant's effect on the poses the law reads."""
-    keep = sim.t_u <= min(seconds, real.t_u[-1])
+    keep = sim.t_u <= min(seconds, real.t_u[-1]) if real.t_u.size else np.zeros(sim.t_u.shape, bool)
     t = sim.t_u[keep]
-    if t.size == 0 or real.t_u.size == 0:
+    if t.size == 0:
         return {"seconds": seconds, "rms": math.nan, "max": math.nan, "limit": LAW_CHECK_LIMIT, "matches": False}
     held = np.clip(np.searchsorted(real.t_u, t, side="right") - 1, 0, len(real.t_u) - 1)
     d = (real.u[held] - sim.u[keep]) / np.asarray(bounds, float)
