@@ -10,21 +10,12 @@ import jax
 import jax.numpy as jnp
 
 from lyapopt.errors import InputError
+from lyapopt.oscillation import GradientGains as GradientGains
+from lyapopt.oscillation import bracket_coefficients as bracket_coefficients
 from lyapopt.oscillation import check_k1_k2, check_softening
-from lyapopt.systems import Unicycle
+from lyapopt.oscillation import oscillation_amplitudes as oscillation_amplitudes
 
 GradV = Callable[[jax.Array], jax.Array]  # x (3,) -> grad V(x) (3,)
-
-
-class GradientGains(NamedTuple):
-    """gamma > 0, k1 k2 = 4, omega = 2 pi / eps (rad/s), softening >= 0 (of the oscillation
-    amplitude, in the units of a_12; 0: the published law)."""
-
-    gamma: jax.Array
-    k1: jax.Array
-    k2: jax.Array
-    omega: jax.Array
-    softening: jax.Array = 0.0
 
 
 class AstolfiGains(NamedTuple):
@@ -47,27 +38,6 @@ def controller_gains(controller: dict) -> GradientGains:
     """The gains of a V file's ``controller`` section (docs/vfile.md); softening absent: 0."""
     c = controller
     return GradientGains(c["gamma"], c["k1"], c["k2"], c["omega"], c.get("softening", 0.0))
-
-
-def bracket_coefficients(grad_v: jax.Array, x: jax.Array, gamma: jax.Array) -> jax.Array:
-    """a(x) = (a_1, a_2, a_12) = -gamma F^-1(x) grad V(x)^T (docs/math.md section 2)."""
-    return -gamma * (Unicycle.extended_matrix_inverse(x) @ grad_v)
-
-
-def oscillation_amplitudes(a: jax.Array, gains: GradientGains) -> jax.Array:
-    """(k1 A sign(a_12), k2 A) with A = sqrt(omega) (sqrt(|a_12| + delta) - sqrt(delta)), delta the
-    softening (0: A = sqrt(omega |a_12|), the published law): the factors of cos(omega t) and
-    sin(omega t) in u (docs/math.md section 2, "Softened amplitude"). a of shape (3,) or (3, B)."""
-    # sqrt has an infinite slope at 0: where a_12 = 0 exactly (a start on the goal's axis) the
-    # value is 0 and the gradient (controllers.tune.gradient) is taken as 0, not NaN
-    zero = a[2] == 0
-    delta = gains.softening
-    size = jnp.where(zero, 1.0, jnp.abs(a[2]))
-    # sqrt(|a_12| + delta) - sqrt(delta) without the cancellation of the difference for
-    # |a_12| << delta (relative error 1e-7 at |a_12| = 1e-9 delta before): |a_12| / (sum of roots)
-    root = size / (jnp.sqrt(size + delta) + jnp.sqrt(delta))
-    amp = jnp.where(zero, 0.0, jnp.sqrt(gains.omega) * root)
-    return jnp.stack([gains.k1 * amp * jnp.sign(a[2]), gains.k2 * amp])
 
 
 def combine(a: jax.Array, amplitudes: jax.Array, cos_sin: jax.Array) -> jax.Array:

@@ -8,6 +8,9 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from lyapopt.oscillation import limit_excess
+from lyapopt.oscillation import wheel_speed as wheel_speed
+
 from .profiles import RobotProfile
 
 
@@ -79,12 +82,6 @@ def from_wheels(right: jax.Array, left: jax.Array, separation: float) -> jax.Arr
     return jnp.stack([0.5 * (right + left), (right - left) / separation])
 
 
-def wheel_speed(u: jax.Array, separation: float) -> jax.Array:
-    """The faster wheel's |speed| |v| + (d/2) |omega| of u = (v, omega), m/s; u (2,) or (2, B):
-    the wheel diamond |u_1| + (d/2) |u_2| <= limit is wheel_speed(u, d) <= limit."""
-    return jnp.abs(u[0]) + 0.5 * separation * jnp.abs(u[1])
-
-
 def published(u: jax.Array, profile: RobotProfile) -> jax.Array:
     """The command the controller publishes: u clipped to the box |u_1| <= max_linear,
     |u_2| <= max_angular, then each wheel clipped to wheel_limit exactly as the firmware clips it
@@ -107,15 +104,9 @@ def published(u: jax.Array, profile: RobotProfile) -> jax.Array:
 
 
 def time_scale(u: jax.Array, profile: RobotProfile) -> jax.Array:
-    """s >= 1, the factor by which u exceeds the profile's limits: the box |u_1| <= max_linear,
-    |u_2| <= max_angular and, with a wheel limit, the diamond |u_1| + (d/2)|u_2| <= wheel_limit.
-    u / s is the largest command along u that the wheels execute unclipped (docs/math.md
-    section 2, "Saturation"). u of shape (2,) or (2, B)."""
-    s = jnp.maximum(jnp.abs(u[0]) / profile.max_linear, jnp.abs(u[1]) / profile.max_angular)
-    if profile.wheel_limit is not None:
-        wheel = wheel_speed(u, profile.separation) / profile.wheel_limit
-        s = jnp.maximum(s, wheel)
-    return jnp.maximum(s, 1.0)
+    """s >= 1, the factor by which u exceeds the profile's limits (:func:`lyapopt.oscillation.limit_excess`
+    with the profile's box, wheel limit and separation; docs/math.md section 2, "Saturation")."""
+    return limit_excess(u, profile.max_linear, profile.max_angular, profile.wheel_limit, profile.separation)
 
 
 def truncate_command(u: jax.Array, step: float = 0.01) -> jax.Array:

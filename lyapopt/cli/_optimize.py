@@ -65,6 +65,23 @@ def add_parser(sub) -> None:
     p.add_argument("--out", default="V.json", help="V file to write (default V.json)")
     p.add_argument("--history", default=None, help="history CSV (default: OUT with .history.csv)")
     p.add_argument("--plot", default=None, help="convergence plot PNG")
+    p.add_argument(
+        "--objective",
+        choices=("J", "flow-time"),
+        default="J",
+        help="what to minimise: J_X, or the mean flow time T over --starts under the gains of --gains "
+        "(the speed the controller can reach along the flow; docs/flow-time.md)",
+    )
+    p.add_argument(
+        "--gains",
+        default=None,
+        metavar="VFILE",
+        help="flow-time: the V file whose controller section (gains, limits, tolerances) the flow time is "
+        "measured under and the result is written with (e.g. tune's examples/tuned.json)",
+    )
+    p.add_argument(
+        "--starts", default="ring32", help=f"flow-time: the start set the flow time is averaged over: {defaults.START_SET_HELP}"
+    )
     add_problem_options(p, "gauss:64")
     p.set_defaults(rule=None)
 
@@ -76,7 +93,34 @@ def _family(args):
     return get_family(args.family, **{k: getattr(args, k) for k in names if hasattr(args, k)})
 
 
-def _options(args, family) -> SearchOptions:
+def _flow(args):
+    """The FlowSetting of --gains and --starts (flow-time objective), with the gains file's
+    controller section; (None, None) for the J objective."""
+    if args.objective != "flow-time":
+        if args.gains is not None:
+            raise CLIError("--gains: only with --objective flow-time")
+        return None, None
+    if args.gains is None:
+        raise CLIError("--objective flow-time needs --gains VFILE, a V file with a controller section (e.g. examples/tuned.json)")
+    from controllers.starts import get_starts
+
+    from ..flowtime import flow_setting
+
+    gains = vfile.load(args.gains)
+    if gains.controller is None:
+        raise CLIError(f"--gains {args.gains}: the V file has no controller section")
+    try:
+        starts = get_starts(args.starts)
+    except InputError as exc:
+        raise CLIError(f"--starts: {exc}") from None
+    try:
+        setting = flow_setting(gains.controller, starts)
+    except InputError as exc:
+        raise CLIError(f"--gains {args.gains}: {exc}") from None
+    return setting, gains.raw["controller"]
+
+
+def _options(args, family, flow=None) -> SearchOptions:
     kappa_max = parse_float(args.kappa_max, "--kappa-max")
     if kappa_max <= 1:
         raise CLIError(f"--kappa-max: must be > 1, got {args.kappa_max}")
@@ -98,10 +142,11 @@ def _options(args, family) -> SearchOptions:
         spread=0.1 if rich else 0.5,
         patience=300 if rich else 60,  # rich families first leave the warm start, then improve on it
         train_rule=train_rule,
+        flow=flow,
     )
 
 
-def _document(result: SearchResult, problem: Problem, argv: list[str]) -> dict:
+def _document(result: SearchResult, problem: Problem, argv: list[str], controller: dict | None = None) -> dict:
     opts = result.options
     constraint = {
         "kappa_max": opts.kappa_max,
@@ -120,13 +165,19 @@ def _document(result: SearchResult, problem: Problem, argv: list[str]) -> dict:
         "best_start": result.best_start,
         "train_rule": opts.train_rule.describe(),
         "seconds": round(result.seconds, 3),
-        "initial_J_train": result.initial_J,
+        "objective": opts.objective,
+        f"initial_{opts.objective}": result.initial_J,
         "interrupted": result.interrupted,
     }
+    if result.flow_time is not None:
+        search["flow_time"] = result.flow_time
     provenance = vfile.provenance(argv, opts.seed)
-    return vfile.build_document(
+    doc = vfile.build_document(
         result.family, result.params, problem, result.J, result.J_err, constraint, provenance, search
     )
+    if controller is not None:
+        doc["controller"] = controller
+    return doc
 
 
 def comparison_rows(result: SearchResult, problem: Problem) -> list[dict]:
@@ -153,10 +204,13 @@ def _warm_start(family, problem: Problem, opts: SearchOptions):
     search has a result of its own."""
     print("warm start: searching the full quadratic first", file=sys.stderr)
     quad = optimize_V(
-        get_family("quadratic"), problem, SearchOptions(kappa_max=PENALTY_MARGIN * opts.kappa_max, seed=opts.seed)
+        get_family("quadratic"),
+        problem,
+        SearchOptions(kappa_max=PENALTY_MARGIN * opts.kappa_max, seed=opts.seed, flow=opts.flow),
     )
     P = np.asarray(get_family("quadratic").matrix(quad.params))
-    print(f"warm start: quadratic J = {quad.J:.6f}", file=sys.stderr)
+    what = "" if quad.flow_time is None else f", mean flow time {quad.flow_time['mean']:.3f} s"
+    print(f"warm start: quadratic J = {quad.J:.6f}{what}", file=sys.stderr)
     return quad, embed_quadratic(family, P)
 
 
@@ -188,7 +242,8 @@ def run(args: argparse.Namespace) -> int:
         check_writable(path, what)
     family = _family(args)
     problem = problem_from_args(args, "gauss:64")
-    opts = _options(args, family)
+    flow, controller = _flow(args)
+    opts = _options(args, family, flow)
     argv = args.argv
     init, quad, caught = None, None, []
     try:
@@ -200,7 +255,7 @@ def run(args: argparse.Namespace) -> int:
             result = optimize_V(family, problem, opts, init=init, on_chunk=_chunk_lines(family.name, opts.steps))
     except ConstraintViolation as exc:
         rejected = f"{os.path.splitext(args.out)[0]}.violating.json"
-        vfile.write(rejected, _document(exc.result, problem, argv))
+        vfile.write(rejected, _document(exc.result, problem, argv, controller))
         write_history_csv(history_path, exc.result.history)
         raise CLIError(f"{exc}; the rejected result is in {rejected}") from None
     except KeyboardInterrupt:
@@ -208,12 +263,12 @@ def run(args: argparse.Namespace) -> int:
         kept = "nothing to keep: no chunk of steps had finished"
         if quad is not None:
             warm = f"{os.path.splitext(args.out)[0]}.warm-start.json"
-            vfile.write(warm, _document(quad, problem, argv))
+            vfile.write(warm, _document(quad, problem, argv, controller))
             done = "its best so far" if quad.interrupted else "finished"
             kept = f"wrote the quadratic warm start ({done}, J = {quad.J:.6f}) to {warm}"
         print(f"lyapopt optimize-V: interrupted ({name}) before the {family.name} search had a result; {kept}", file=sys.stderr)
         return status
-    vfile.write(args.out, _document(result, problem, argv))
+    vfile.write(args.out, _document(result, problem, argv, controller))
     write_history_csv(history_path, result.history)
     if result.interrupted:
         name, status = _stopped(caught)
@@ -233,6 +288,12 @@ def run(args: argparse.Namespace) -> int:
         f"kappa = {result.kappa:.3f} <= {opts.kappa_max:g}, {result.steps_run} steps x {opts.starts} starts "
         f"in {result.seconds:.1f} s"
     )
+    if result.flow_time is not None:
+        ft = result.flow_time
+        print(
+            f"flow time under {args.gains}'s gains over {args.starts} ({ft['starts']} starts): mean {ft['mean']:.3f} s, "
+            f"median {ft['median']:.3f} s, worst {ft['worst']:.3f} s; heading swing {ft['swing_median']:.2f} rad"
+        )
     written = [args.out, history_path] + ([args.plot] if args.plot else [])
     print("wrote " + ", ".join(written))
     return 0

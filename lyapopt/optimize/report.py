@@ -8,10 +8,15 @@ from typing import Any
 import numpy as np
 
 
+def _objective(history: list[dict[str, Any]]) -> str:
+    """The history's objective column: J_train, or T_flow for a flow-time search."""
+    return "T_flow" if history and "T_flow" in history[0] else "J_train"
+
+
 def write_history_csv(path: str, history: list[dict[str, Any]]) -> None:
-    """One row per (step, start): step, start, loss, J_train, kappa."""
+    """One row per (step, start): step, start, loss, the objective (J_train or T_flow), kappa."""
     with open(path, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=["step", "start", "loss", "J_train", "kappa"])
+        writer = csv.DictWriter(fh, fieldnames=["step", "start", "loss", _objective(history), "kappa"])
         writer.writeheader()
         writer.writerows(history)
 
@@ -19,7 +24,8 @@ def write_history_csv(path: str, history: list[dict[str, Any]]) -> None:
 def plot_history(
     path: str, history: list[dict[str, Any]], kappa_max: float | None, title: str, best: int
 ) -> None:
-    """J_train and kappa per start against the step; the kept start drawn bold."""
+    """The objective (J_train or T_flow) and kappa per start against the step; the kept start
+    drawn bold."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -27,7 +33,8 @@ def plot_history(
 
     steps = np.array([r["step"] for r in history])
     starts = np.array([r["start"] for r in history])
-    j = np.array([r["J_train"] for r in history])
+    objective = _objective(history)
+    j = np.array([r[objective] for r in history])
     kappa = np.array([r["kappa"] for r in history])
     fig, (ax_j, ax_k) = plt.subplots(1, 2, figsize=(11, 4.2))
     for s in np.unique(starts):
@@ -41,7 +48,7 @@ def plot_history(
         ax_k.plot(steps[m], kappa[m], **style)
     ax_j.set_yscale("log")
     ax_j.set_xlabel("step")
-    ax_j.set_ylabel("J_X on the training rule")
+    ax_j.set_ylabel("J_X on the training rule" if objective == "J_train" else "mean flow time T (s)")
     ax_j.set_title(title)
     ax_j.legend(loc="upper right")
     ax_j.grid(True, which="both", alpha=0.3)

@@ -2,6 +2,9 @@
 
     minimise  J_train(V_theta) + w * max(0, log kappa(V_theta) - log(margin * kappa_max))^2
 
+or, with ``SearchOptions.flow``, the mean flow time over a start set of the normalised V (the
+one the V file will hold) instead of J_train (lyapopt.flowtime, docs/flow-time.md)
+
 over the unconstrained coordinates theta of :mod:`lyapopt.optimize.parameterisation`; the penalty
 term is absent for families that satisfy the constraint by construction. Several starts run as
 one vmapped batch; the best start that satisfies the constraint is kept, normalised, checked on a
@@ -25,6 +28,7 @@ from .._config import require_x64
 from ..candidates import Family, Params
 from ..defaults import KAPPA_MAX
 from ..errors import InputError
+from ..flowtime import TRAIN_PHASES, TRAIN_STEPS, FlowSetting
 from ..functional import tensor_mean
 from ..problem import Problem
 from ..quadrature import GaussLegendre, TensorRule, check_memory
@@ -62,6 +66,12 @@ class SearchOptions:
     check_per_axis: int = 9  # training check grid (penalised families) ...
     check_random: int = 1024  # ... plus this many random points drawn at every step
     dense_per_axis: int = 41  # final check set
+    flow: FlowSetting | None = None  # minimise the mean flow time under these gains instead of J
+
+    @property
+    def objective(self) -> str:
+        """The name of what the search minimises: its history's column."""
+        return "J_train" if self.flow is None else "T_flow"
 
     def __post_init__(self) -> None:
         if self.kappa_max is not None and not (math.isfinite(self.kappa_max) and self.kappa_max > 1):
@@ -89,11 +99,12 @@ class SearchResult:
     best_start: int
     steps_run: int
     seconds: float
-    initial_J: float  # J_train of the best start's initial point
+    initial_J: float  # the objective (J_train or T_flow) at the best start's initial point
     history: list[dict[str, Any]] = field(default_factory=list)
     options: SearchOptions = field(default_factory=SearchOptions)
     constraint_method: str = ""
     interrupted: bool = False  # stopped by Ctrl-C (or SIGTERM / SIGHUP in the CLI) before its steps ran
+    flow_time: dict[str, float] | None = None  # FlowSetting.summary of the result, with opts.flow
 
 
 def _optimizer(opts: SearchOptions) -> optax.GradientTransformation:
@@ -112,17 +123,23 @@ def _optimizer(opts: SearchOptions) -> optax.GradientTransformation:
 
 
 def _objective(param: Parameterisation, problem: Problem, opts: SearchOptions):
-    """theta -> (loss, (J_train, log kappa)) for one start."""
+    """theta -> (loss, (objective, log kappa)) for one start; the objective is J_train, or with
+    ``opts.flow`` the mean flow time of the normalised V (cheaper pass, TRAIN_STEPS)."""
     family = param.family
     nodes = opts.train_rule.primary(problem.domain)
     penalised = opts.kappa_max is not None and not param.by_construction
     log_target = math.log(PENALTY_MARGIN * opts.kappa_max) if penalised else 0.0
+    flow = opts.flow
 
     def loss(theta, points):
         params = param.to_params(theta)
-        j = tensor_mean(family.V, params, problem.system, problem.inputs, problem.q, nodes)
         cond = condition(family, params, points)
         log_kappa = jnp.log(cond.upper) - jnp.log(cond.lower)
+        if flow is None:
+            j = tensor_mean(family.V, params, problem.system, problem.inputs, problem.q, nodes)
+        else:
+            scaled = normalise(family, params, cond)
+            j = jnp.mean(flow.times(family.V, scaled, TRAIN_STEPS, TRAIN_PHASES).time)
         total = j
         if penalised:
             total = total + PENALTY_WEIGHT * jnp.maximum(log_kappa - log_target, 0.0) ** 2
@@ -219,7 +236,7 @@ def optimize_V(
             values, js, log_kappas = (np.asarray(a) for a in outputs)
             if initial_j is None:
                 initial_j = js[:, 0]
-            history += _history_rows(steps_run, values, js, log_kappas)
+            history += _history_rows(steps_run, values, js, log_kappas, opts.objective)
             steps_run += n
             ok = log_kappas[:, -1] <= log_limit + 1e-9
             if not np.isfinite(values).all():
@@ -233,7 +250,7 @@ def optimize_V(
             bar.update(n)
             lead = int(np.argmin(np.where(ok, js[:, -1], np.inf))) if ok.any() else 0
             bar.set_postfix(
-                best_J=f"{js[lead, -1]:.5f}",
+                **{"best_J" if opts.flow is None else "best_T": f"{js[lead, -1]:.5f}"},
                 kappa=f"{np.exp(log_kappas[lead, -1]):.2f}",
                 violation=f"{max(0.0, log_kappas[lead, -1] - log_limit):.2g}",
             )
@@ -250,15 +267,16 @@ def optimize_V(
     return _finish(param, problem, opts, carry, history, steps_run, initial_j, t0, interrupted)
 
 
-def _history_rows(first_step: int, values, js, log_kappas) -> list[dict[str, Any]]:
-    """One row per step of a chunk and start: loss, J on the training rule, kappa."""
+def _history_rows(first_step: int, values, js, log_kappas, objective: str = "J_train") -> list[dict[str, Any]]:
+    """One row per step of a chunk and start: loss, the objective (J on the training rule, or
+    the flow time), kappa."""
     starts, steps = values.shape
     return [
         {
             "step": first_step + k,
             "start": s,
             "loss": float(values[s, k]),
-            "J_train": float(js[s, k]),
+            objective: float(js[s, k]),
             "kappa": float(np.exp(log_kappas[s, k])),
         }
         for k in range(steps)
@@ -295,7 +313,7 @@ def _finish(param, problem, opts, carry: _Carry, history, steps_run, initial_j, 
         thetas = carry.best_theta
     else:
         last = {row["start"]: row for row in history[-opts.starts :]}
-        order = sorted(last, key=lambda s: last[s]["J_train"])
+        order = sorted(last, key=lambda s: last[s][opts.objective])
         thetas = carry.theta
     for best in order:
         params = param.to_params(jax.tree_util.tree_map(lambda a, b=best: a[b], thetas))
@@ -328,6 +346,7 @@ def _finish(param, problem, opts, carry: _Carry, history, steps_run, initial_j, 
         options=opts,
         constraint_method=method,
         interrupted=interrupted,
+        flow_time=None if opts.flow is None else opts.flow.summary(family.V, params_np),
     )
     if not result.satisfied:
         raise ConstraintViolation(

@@ -1,0 +1,212 @@
+"""What should optimize-V minimise? J_X against the flow time T[V] (lyapopt.flowtime) as predictors
+of closed-loop tracking and speed, on the J study's candidates (docs/flow-time.md).
+
+For every candidate of ``benchmarks/j_study.py --quick`` (115, seed 0): J_X, and the flow time
+T[V] at each setting's gains and limits (median over the setting's starts). Settings:
+
+- ``tuned``: the controller of examples/tuned.json (tune's gains, continuous mode, time scaling,
+  2 ms, its own burger profile to saturate and predict with) on the default ``burger`` plant, from
+  the 32 ring starts (``ring32``), horizon 60 s;
+- ``own/ideal`` and ``fixed/ideal``, both modes: the J study's own and fixed gains on the ideal box
+  from its 8 starts (``j_study.run_setting``), horizon 60 s.
+
+Closed-loop metrics per candidate (median over starts): ``median_t_conv`` (censored runs ranked
+by the distance left), ``d50`` and ``d90`` (distance from the flow at matched progress),
+``path_ratio``, and ``excursion`` (the largest distance of the position from the flow's path over
+the first 5 s). Spearman's rho of each predictor with each metric over the candidates, with a 95 %
+percentile bootstrap interval (2000 resamples, seed 0). The deterministic profiles (no pose noise)
+make one run per start exact.
+
+Progress on stderr; the last stdout line is one JSON object (also written to --out).
+
+    python benchmarks/flow_time_study.py [--out benchmarks/records/flow_time_study.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+import lyapopt
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import j_study  # noqa: E402  (the candidates, the J study's settings and runner)
+
+WINDOW = 20.0  # s, logged for the tracking metrics
+HORIZON = 60.0  # s, t_conv
+T_INIT = 5.0  # s, the excursion's initial stage
+METRICS = ("median_t_conv", "d50", "d90", "path_ratio", "excursion")
+PREDICTORS = ("J", "T_flow", "swing")
+TUNED = os.path.join(os.path.dirname(HERE), "examples", "tuned.json")
+
+
+def flow_times(params, x0, gamma, k1, k2, omega, limits, tol) -> tuple[np.ndarray, np.ndarray]:
+    """Per candidate the medians over the starts of T[V] (s) and of the heading swing along the
+    flow (rad) (lyapopt.flowtime)."""
+    import jax
+    import jax.numpy as jnp
+
+    from lyapopt.flowtime import flow_time
+    from lyapopt.oscillation import GradientGains
+
+    @jax.jit
+    def one(prm, g):
+        return flow_time(j_study.universal_V, prm, jnp.asarray(x0), GradientGains(g, k1, k2, omega), limits, tol)
+
+    C = len(params["c"])
+    args = ({k: jnp.asarray(v) for k, v in params.items()}, jnp.asarray(gamma, float) * jnp.ones(C))
+    time_, swing = (np.asarray(a) for a in jax.lax.map(lambda a: one(a[0], a[1]), args))
+    if not (np.isfinite(time_).all() and np.isfinite(swing).all()):
+        raise FloatingPointError("flow time not finite for some candidate")
+    return np.median(time_, axis=1), np.median(swing, axis=1)
+
+
+def tuned_runs(params, x0, controller, chunk: int, t0: float) -> dict[str, np.ndarray]:
+    """The tuned controller on the burger plant for every candidate and start: per candidate the
+    metrics of the module docstring."""
+    from controllers import tracking
+    from controllers.laws import controller_gains
+    from controllers.profiles import BURGER
+    from controllers.settings import controller_settings
+    from controllers.simulator import simulate
+
+    C, S = len(params["c"]), len(x0)
+    g = controller_gains(controller)
+    sample = 0.01
+    window_k = int(round(WINDOW / sample))
+    init = int(round(T_INIT / sample))
+    log_settings = controller_settings(controller, BURGER, WINDOW, log=True)
+    conv_settings = controller_settings(controller, BURGER, HORIZON)
+    out = {m: np.empty(C) for m in METRICS}
+    out["converged"] = np.empty(C, int)
+    for lo in range(0, C, chunk):
+        hi = min(C, lo + chunk)
+        n = hi - lo
+        prm = {k: np.repeat(v[lo:hi], S, axis=0) for k, v in params.items()}
+        xr = np.tile(x0, (n, 1))
+        gains = type(g)(*(np.full(n * S, float(v)) for v in g))
+        _, traj = simulate(log_settings, xr, V=j_study.universal_V, v_params=prm, gains=gains)
+        x = np.asarray(traj.x)
+        assert x.shape[1] == window_k, x.shape
+        flow = tracking.gradient_flow_path(j_study.universal_V, prm, xr, gains.gamma, sample, window_k)
+        v_x, v_flow = tracking.values_along(j_study.universal_V, prm, x), tracking.values_along(j_study.universal_V, prm, flow)
+        runs = {
+            "d50": tracking.progress_distance(x, flow, v_x, v_flow, v_x[:, 0], 0.5),
+            "d90": tracking.progress_distance(x, flow, v_x, v_flow, v_x[:, 0], 0.9),
+            "path_ratio": tracking.path_ratio(x),
+            "excursion": tracking.excursion(x[:, :init], flow),
+        }
+        m, _ = simulate(conv_settings, xr, V=j_study.universal_V, v_params=prm, gains=gains)
+        score = tracking.censored_score(
+            np.asarray(m.t_conv), np.hypot(np.asarray(m.final_error), np.asarray(m.final_heading)), HORIZON
+        ).reshape(n, S)
+        out["median_t_conv"][lo:hi] = tracking.lower_median(score, axis=1)
+        out["converged"][lo:hi] = np.isfinite(np.asarray(m.t_conv)).reshape(n, S).sum(axis=1)
+        for k, v in runs.items():
+            out[k][lo:hi] = np.median(v.reshape(n, S), axis=1)
+        j_study.log(f"tuned: candidates {hi}/{C}", t0)
+    return out
+
+
+def study_runs(params, x0, gamma, mode, t0) -> dict[str, np.ndarray]:
+    """The J study's setting (gains gamma per candidate, ideal box, ``mode``): per candidate."""
+    from controllers import tracking
+
+    C, S = len(params["c"]), len(x0)
+    sample = j_study.SAMPLE
+    window_k = int(round(WINDOW / sample))
+    params_r = {k: np.repeat(v, S, axis=0) for k, v in params.items()}
+    x0_r = np.tile(x0, (C, 1))
+    gamma_r = np.repeat(gamma, S)
+    flow = tracking.gradient_flow_path(j_study.universal_V, params_r, x0_r, gamma_r, sample, j_study.FLOW_SPAN * window_k)
+    v_flow = tracking.values_along(j_study.universal_V, params_r, flow)
+    runs = j_study.run_setting(params_r, x0_r, gamma_r, mode, "ideal", WINDOW, HORIZON, flow, v_flow)
+    pc = j_study.per_candidate(runs, C, S, HORIZON)
+    return {m: pc[m] for m in METRICS} | {"converged": pc["converged"]}
+
+
+def correlations(predictors: dict[str, np.ndarray], metrics: dict[str, np.ndarray], resamples: int, seed: int) -> dict:
+    return {
+        p: {m: j_study.correlate(predictors[p], metrics[m], resamples, seed) for m in METRICS} for p in predictors
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples")
+    ap.add_argument("--chunk", type=int, default=23, help="candidates per simulated batch (tuned setting)")
+    ap.add_argument("--out", default="", help="also write the JSON object to this file")
+    args = ap.parse_args()
+    lyapopt.configure()
+    from controllers.starts import ring32
+    from lyapopt.flowtime import Limits, Tolerance
+
+    t0 = time.perf_counter()
+    params, fam, names = j_study.candidates(1, 0)
+    C = len(fam)
+    J = j_study.j_x(params).value
+    j_study.log(f"{C} candidates, J_X {J.min():.4f} .. {J.max():.4f}", t0)
+
+    with open(TUNED) as fh:
+        controller = json.load(fh)["controller"]
+    cp = controller["robot"]
+    tuned_limits = Limits(cp["max_linear"], cp["max_angular"], cp["wheel_limit"], cp["separation"])
+    tol = Tolerance(controller["tol_position"], controller["tol_heading"])
+    ring = ring32()
+    cells, converged, predictors_out, medians = {}, {}, {}, {}
+
+    T, sw = flow_times(params, ring, controller["gamma"], controller["k1"], controller["k2"], controller["omega"], tuned_limits, tol)
+    j_study.log(f"tuned: T_flow {T.min():.3f} .. {T.max():.3f} s, swing {sw.min():.2f} .. {sw.max():.2f} rad", t0)
+    metrics = tuned_runs(params, ring, controller, args.chunk, t0)
+    key = "tuned/burger/continuous"
+    cells[key] = correlations({"J": J, "T_flow": T, "swing": sw}, metrics, args.resamples, 0)
+    converged[key] = int(metrics["converged"].sum())
+    predictors_out["tuned"] = (T, sw)
+    medians[key] = metrics
+
+    x0 = j_study.starts(False)
+    ideal = Limits(j_study.BOX[0], j_study.BOX[1], None, 0.16)
+    study_tol = Tolerance(*j_study.TOL)
+    gam = {"own": j_study.own_gamma(params, x0), "fixed": np.full(C, j_study.FIXED_GAMMA)}
+    for g in ("own", "fixed"):
+        T, sw = flow_times(params, x0, gam[g], j_study.K1, j_study.K2, j_study.OMEGA, ideal, study_tol)
+        predictors_out[g] = (T, sw)
+        for mode in j_study.MODES:
+            key = f"{g}/ideal/{mode}"
+            metrics = study_runs(params, x0, gam[g], mode, t0)
+            cells[key] = correlations({"J": J, "T_flow": T, "swing": sw}, metrics, args.resamples, 0)
+            converged[key] = int(metrics["converged"].sum())
+            medians[key] = metrics
+            j_study.log(f"{key}: rho(T_flow, t_conv) {cells[key]['T_flow']['median_t_conv']['r']:+.3f}", t0)
+
+    doc = {
+        "candidates": C,
+        "starts": {"tuned": len(ring), "own": len(x0), "fixed": len(x0)},
+        "resamples": args.resamples,
+        "cells": cells,
+        "converged": converged,
+        "per_candidate": {
+            "name": list(names),
+            "family": list(fam),
+            "J": [round(float(v), 5) for v in J],
+            **{f"T_flow_{k}": [round(float(v), 4) for v in t[0]] for k, t in predictors_out.items()},
+            **{f"swing_{k}": [round(float(v), 4) for v in t[1]] for k, t in predictors_out.items()},
+            **{f"{m}/{key}": [round(float(v), 4) for v in ms[m]] for key, ms in medians.items() for m in METRICS},
+        },
+        "seconds": round(time.perf_counter() - t0, 1),
+    }
+    line = json.dumps(doc)
+    if args.out:
+        with open(args.out, "w") as fh:
+            fh.write(line + "\n")
+    print(line)
+
+
+if __name__ == "__main__":
+    main()
