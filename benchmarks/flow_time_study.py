@@ -42,7 +42,8 @@ WINDOW = 20.0  # s, logged for the tracking metrics
 HORIZON = 60.0  # s, t_conv
 T_INIT = 5.0  # s, the excursion's initial stage
 METRICS = ("median_t_conv", "d50", "d90", "path_ratio", "excursion")
-PREDICTORS = ("J", "T_flow", "swing")
+PREDICTORS = ("J", "T_flow", "swing", "K")  # K = T_flow (1 + J_WEIGHT J_X)
+J_WEIGHT = 4.0  # chosen on seed 0 (docs/flow-time.md, "The combined functional"), confirmed on seed 1
 TUNED = os.path.join(os.path.dirname(HERE), "examples", "tuned.json")
 
 
@@ -132,6 +133,7 @@ def study_runs(params, x0, gamma, mode, t0) -> dict[str, np.ndarray]:
 
 
 def correlations(predictors: dict[str, np.ndarray], metrics: dict[str, np.ndarray], resamples: int, seed: int) -> dict:
+    predictors = predictors | {"K": predictors["T_flow"] * (1.0 + J_WEIGHT * predictors["J"])}
     return {
         p: {m: j_study.correlate(predictors[p], metrics[m], resamples, seed) for m in METRICS} for p in predictors
     }
@@ -140,6 +142,7 @@ def correlations(predictors: dict[str, np.ndarray], metrics: dict[str, np.ndarra
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples")
+    ap.add_argument("--seed", type=int, default=0, help="of the random candidates (0: the J study's; 1: the confirmation set)")
     ap.add_argument("--chunk", type=int, default=23, help="candidates per simulated batch (tuned setting)")
     ap.add_argument("--out", default="", help="also write the JSON object to this file")
     args = ap.parse_args()
@@ -148,7 +151,7 @@ def main() -> None:
     from lyapopt.flowtime import Limits, Tolerance
 
     t0 = time.perf_counter()
-    params, fam, names = j_study.candidates(1, 0)
+    params, fam, names = j_study.candidates(1, args.seed)
     C = len(fam)
     J = j_study.j_x(params).value
     j_study.log(f"{C} candidates, J_X {J.min():.4f} .. {J.max():.4f}", t0)
@@ -187,6 +190,8 @@ def main() -> None:
 
     doc = {
         "candidates": C,
+        "seed": args.seed,
+        "j_weight": J_WEIGHT,
         "starts": {"tuned": len(ring), "own": len(x0), "fixed": len(x0)},
         "resamples": args.resamples,
         "cells": cells,

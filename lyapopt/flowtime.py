@@ -16,9 +16,10 @@ m = log V (which falls at the rate gamma ||grad V||^2 / V),
     dx/dm = V grad V / ||grad V||^2,     dt/dm = -s_bar(x) V / (gamma ||grad V||^2),
 
 and T(x0) is the clock time from m = log V(x0) down to log c_tol, c_tol the largest level of V
-whose sublevel set lies inside the tolerance set {x1^2 + x2^2 <= tol_p^2, |x3| <= tol_h}. Where
-the limits bind everywhere s_bar grows as gamma and T does not depend on gamma or on the scale of
-V; where they never bind T is the plain flow's time, proportional to 1 / gamma.
+whose sublevel set lies inside the tolerance set {x1^2 + x2^2 <= tol_p^2, |x3| <= tol_h}. gamma
+and the scale of V enter only as gamma V. Where the limits never bind T is the plain flow's time,
+proportional to 1 / gamma; once they bind, the drive part of the command (proportional to gamma)
+is scaled back to them, the oscillation (proportional to sqrt(gamma)) only partly.
 
 Beside T, the same pass measures how far the law is from the regime the averaging assumes: the
 heading swing 2 A_2 / omega (A_2 the u_2 amplitude, docs/math.md section 2), the peak-to-peak

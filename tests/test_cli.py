@@ -134,6 +134,13 @@ def test_score_bounded_input_set_and_other_rules(capsys):
         (["score", "--out", "/nonexistent/dir/x.json"], "does not exist"),
         (["score", "--export-best", "b.json"], "--export-best needs --closed-loop"),
         (["score", "--closed-loop", "--starts", "ring:0"], "--starts: ring:N needs N >= 1"),
+        (["optimize-V", "--objective", "flow-time", "--force"], "--objective flow-time needs --gains VFILE"),
+        (["optimize-V", "--gains", "examples/tuned.json", "--force"], "--gains: only with --objective flow-time"),
+        (["optimize-V", "--objective", "flow-time", "--gains", "nope.json", "--force"], "nope.json"),
+        (
+            ["optimize-V", "--objective", "flow-time", "--gains", "examples/tuned.json", "--starts", "ring:0", "--force"],
+            "--starts: ring:N needs N >= 1",
+        ),
         (["table", "--format", "xml"], "invalid choice: 'xml'"),
         (["frobnicate"], "invalid choice"),
     ],

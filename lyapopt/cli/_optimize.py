@@ -23,7 +23,15 @@ from ..optimize.search import PENALTY_MARGIN
 from ..problem import Problem
 from ..quadrature import parse_rule
 from ._args import problem_from_args
-from ._common import CLIError, add_problem_options, check_writable, parse_float, render, stopped_by_signals
+from ._common import (
+    CLIError,
+    add_problem_options,
+    check_writable,
+    parse_float,
+    parse_nonnegative,
+    render,
+    stopped_by_signals,
+)
 
 PUBLISHED_ALPHAS = (1.0, 4.0, 10.0)
 
@@ -80,6 +88,11 @@ def add_parser(sub) -> None:
         "measured under and the result is written with (e.g. tune's examples/tuned.json)",
     )
     p.add_argument(
+        "--j-weight",
+        default="0",
+        help="flow-time: minimise T (1 + W J_X) instead of T alone (docs/flow-time.md, \"The combined functional\")",
+    )
+    p.add_argument(
         "--starts", default="ring32", help=f"flow-time: the start set the flow time is averaged over: {defaults.START_SET_HELP}"
     )
     add_problem_options(p, "gauss:64")
@@ -97,8 +110,9 @@ def _flow(args):
     """The FlowSetting of --gains and --starts (flow-time objective), with the gains file's
     controller section; (None, None) for the J objective."""
     if args.objective != "flow-time":
-        if args.gains is not None:
-            raise CLIError("--gains: only with --objective flow-time")
+        for flag, value, default in (("--gains", args.gains, None), ("--j-weight", args.j_weight, "0")):
+            if value != default:
+                raise CLIError(f"{flag}: only with --objective flow-time")
         return None, None
     if args.gains is None:
         raise CLIError("--objective flow-time needs --gains VFILE, a V file with a controller section (e.g. examples/tuned.json)")
@@ -143,6 +157,7 @@ def _options(args, family, flow=None) -> SearchOptions:
         patience=300 if rich else 60,  # rich families first leave the warm start, then improve on it
         train_rule=train_rule,
         flow=flow,
+        j_weight=parse_nonnegative(args.j_weight, "--j-weight") if flow is not None else 0.0,
     )
 
 
@@ -206,7 +221,7 @@ def _warm_start(family, problem: Problem, opts: SearchOptions):
     quad = optimize_V(
         get_family("quadratic"),
         problem,
-        SearchOptions(kappa_max=PENALTY_MARGIN * opts.kappa_max, seed=opts.seed, flow=opts.flow),
+        SearchOptions(kappa_max=PENALTY_MARGIN * opts.kappa_max, seed=opts.seed, flow=opts.flow, j_weight=opts.j_weight),
     )
     P = np.asarray(get_family("quadratic").matrix(quad.params))
     what = "" if quad.flow_time is None else f", mean flow time {quad.flow_time['mean']:.3f} s"

@@ -10,7 +10,8 @@ import numpy as np
 
 def _objective(history: list[dict[str, Any]]) -> str:
     """The history's objective column: J_train, or T_flow for a flow-time search."""
-    return "T_flow" if history and "T_flow" in history[0] else "J_train"
+    fixed = ("step", "start", "loss", "kappa")
+    return next((k for k in history[0] if k not in fixed), "J_train") if history else "J_train"
 
 
 def write_history_csv(path: str, history: list[dict[str, Any]]) -> None:
@@ -48,7 +49,7 @@ def plot_history(
         ax_k.plot(steps[m], kappa[m], **style)
     ax_j.set_yscale("log")
     ax_j.set_xlabel("step")
-    ax_j.set_ylabel("J_X on the training rule" if objective == "J_train" else "mean flow time T (s)")
+    ax_j.set_ylabel("J_X on the training rule" if objective == "J_train" else f"{objective} (mean flow time T, s)")
     ax_j.set_title(title)
     ax_j.legend(loc="upper right")
     ax_j.grid(True, which="both", alpha=0.3)

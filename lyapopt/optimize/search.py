@@ -66,12 +66,15 @@ class SearchOptions:
     check_per_axis: int = 9  # training check grid (penalised families) ...
     check_random: int = 1024  # ... plus this many random points drawn at every step
     dense_per_axis: int = 41  # final check set
-    flow: FlowSetting | None = None  # minimise the mean flow time under these gains instead of J
+    flow: FlowSetting | None = None  # minimise the mean flow time under these gains instead of J ...
+    j_weight: float = 0.0  # ... times (1 + j_weight J_train) (docs/flow-time.md, "The combined functional")
 
     @property
     def objective(self) -> str:
         """The name of what the search minimises: its history's column."""
-        return "J_train" if self.flow is None else "T_flow"
+        if self.flow is None:
+            return "J_train"
+        return f"T_flow*(1+{self.j_weight:g}J)" if self.j_weight else "T_flow"
 
     def __post_init__(self) -> None:
         if self.kappa_max is not None and not (math.isfinite(self.kappa_max) and self.kappa_max > 1):
@@ -84,6 +87,10 @@ class SearchOptions:
                 raise InputError(f"--{name} must be an integer >= 1, got {value}")
         if not (self.learning_rate > 0 and math.isfinite(self.learning_rate)):
             raise InputError(f"learning rate must be > 0, got {self.learning_rate}")
+        if not (math.isfinite(self.j_weight) and self.j_weight >= 0):
+            raise InputError(f"--j-weight must be a finite number >= 0, got {self.j_weight}")
+        if self.j_weight and self.flow is None:
+            raise InputError("--j-weight: only with --objective flow-time")
 
 
 @dataclass
@@ -124,7 +131,8 @@ def _optimizer(opts: SearchOptions) -> optax.GradientTransformation:
 
 def _objective(param: Parameterisation, problem: Problem, opts: SearchOptions):
     """theta -> (loss, (objective, log kappa)) for one start; the objective is J_train, or with
-    ``opts.flow`` the mean flow time of the normalised V (cheaper pass, TRAIN_STEPS)."""
+    ``opts.flow`` the mean flow time of the normalised V (cheaper pass, TRAIN_STEPS), times
+    (1 + j_weight J_train) where ``opts.j_weight`` is set."""
     family = param.family
     nodes = opts.train_rule.primary(problem.domain)
     penalised = opts.kappa_max is not None and not param.by_construction
@@ -135,11 +143,12 @@ def _objective(param: Parameterisation, problem: Problem, opts: SearchOptions):
         params = param.to_params(theta)
         cond = condition(family, params, points)
         log_kappa = jnp.log(cond.upper) - jnp.log(cond.lower)
-        if flow is None:
+        if flow is None or opts.j_weight:
             j = tensor_mean(family.V, params, problem.system, problem.inputs, problem.q, nodes)
-        else:
+        if flow is not None:
             scaled = normalise(family, params, cond)
-            j = jnp.mean(flow.times(family.V, scaled, TRAIN_STEPS, TRAIN_PHASES).time)
+            t = jnp.mean(flow.times(family.V, scaled, TRAIN_STEPS, TRAIN_PHASES).time)
+            j = t * (1.0 + opts.j_weight * j) if opts.j_weight else t
         total = j
         if penalised:
             total = total + PENALTY_WEIGHT * jnp.maximum(log_kappa - log_target, 0.0) ** 2
