@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from lyapopt import (
@@ -111,9 +111,17 @@ def test_J_is_in_unit_interval_and_scale_invariant(c1, c2, c3, scale):
     np.testing.assert_allclose(est.value[0], est.value[1], rtol=1e-12, atol=1e-14)
 
 
-@given(positive, positive, st.floats(0.1, 2.0), st.floats(0.1, 3.0))
-def test_bounded_U_never_gives_less_than_unbounded(c1, c2, b1, b2):
-    params = {"c1": np.array([c1]), "c2": np.array([c2]), "c3": np.array([1.0])}
+@settings(max_examples=12, deadline=None)
+@given(
+    st.lists(st.tuples(positive, positive), min_size=8, max_size=8),
+    st.floats(0.1, 2.0),
+    st.floats(0.1, 3.0),
+)
+def test_bounded_U_never_gives_less_than_unbounded(cs, b1, b2):
+    """Eight candidates per pair of input sets (each input set is a compile of its own: 12 pairs,
+    96 candidates, in a fifth of the time 100 single candidates took)."""
+    c1, c2 = (np.array(c) for c in zip(*cs))
+    params = {"c1": c1, "c2": c2, "c3": np.ones(8)}
     free = admissibility_batch(DIAG.V, params, UNICYCLE, CUBE, rule=GaussLegendre(8)).value
     for U in (BoxInputs((b1, b2)), DiffDrive(b1, 0.16)):
         bounded = admissibility_batch(DIAG.V, params, UNICYCLE, CUBE, rule=GaussLegendre(8), inputs=U).value

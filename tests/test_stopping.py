@@ -7,6 +7,7 @@ import math
 import re
 from pathlib import Path
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -168,10 +169,15 @@ def test_wheels_that_lag_the_ramp_rest_tau_v_further_as_predicted(v, w, tau):
     u = jnp.array([v, w])
     predicted = np.asarray(resting_pose(jnp.zeros(3), u, rule, D, lag=tau))
     wheels, x, cmd = jnp.stack([v + 0.5 * D * w, v - 0.5 * D * w]), jnp.zeros(3), u
-    for _ in range(int(math.ceil(float(wheel_speed(u, D)) / (rule.deceleration * h))) + int(20 * tau / h)):
+
+    @jax.jit  # one dispatch per step instead of one per operation (the loop runs up to 2150 steps)
+    def step(cmd, wheels, x):
         cmd = braking_command(cmd, rule, D, h)
         motion, wheels = drive(cmd, wheels, robot, h)
-        x = unicycle_step(x, motion, h)
+        return cmd, wheels, unicycle_step(x, motion, h)
+
+    for _ in range(int(math.ceil(float(wheel_speed(u, D)) / (rule.deceleration * h))) + int(20 * tau / h)):
+        cmd, wheels, x = step(cmd, wheels, x)
     travel = float(wheel_speed(u, D)) * (h + tau * math.exp(-20)) + 1e-12
     np.testing.assert_allclose(np.asarray(x)[:2], predicted[:2], rtol=0, atol=2 * travel)
     assert abs(float(x[2]) - predicted[2]) <= 4 * travel / D

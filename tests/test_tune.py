@@ -362,7 +362,8 @@ def test_cli_ctrl_c_writes_the_best_so_far(tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(cli_tune, "_progress_bar", bar)
     out = tmp_path / "t.json"
-    code = main(["tune", "--starts", "ring8", "--objective-T", "2", "--population", "4", "--out", str(out)])
+    argv = ["tune", "--starts", "ring8", "--objective-T", "2", "--T", "2", "--plants", "1", "--population", "4"]
+    code = main(argv + ["--out", str(out)])
     assert code == 130 and "best so far" in capsys.readouterr().err
     assert vfile.load(str(out)).raw["search"]["interrupted"] is True
 
