@@ -139,13 +139,37 @@ def correlations(predictors: dict[str, np.ndarray], metrics: dict[str, np.ndarra
     }
 
 
+def render(doc: dict) -> str:
+    """The tables of docs/flow-time.md from the JSON object (``--render``): per setting, rho of each
+    predictor with each metric and its 95 % interval."""
+    lines = []
+    for key, cell in doc["cells"].items():
+        starts = doc["starts"][key.split("/")[0]]
+        lines += [
+            f"**{key}** (seed {doc['seed']}; converged runs within the horizon: {doc['converged'][key]} of "
+            f"{doc['candidates'] * starts})",
+            "",
+            "| predictor | " + " | ".join(METRICS) + " |",
+            "|---" * (len(METRICS) + 1) + "|",
+        ]
+        for p, ms in cell.items():
+            lines.append(f"| {p} | " + " | ".join(j_study._fmt(ms[m]) for m in METRICS) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples")
     ap.add_argument("--seed", type=int, default=0, help="of the random candidates (0: the J study's; 1: the confirmation set)")
     ap.add_argument("--chunk", type=int, default=23, help="candidates per simulated batch (tuned setting)")
     ap.add_argument("--out", default="", help="also write the JSON object to this file")
+    ap.add_argument("--render", default="", help="print the markdown tables of an earlier run's JSON file and exit")
     args = ap.parse_args()
+    if args.render:
+        with open(args.render) as fh:
+            print(render(json.loads(fh.read().strip().splitlines()[-1])), end="")
+        return
     lyapopt.configure()
     from controllers.starts import ring32
     from lyapopt.flowtime import Limits, Tolerance

@@ -2,14 +2,16 @@
 "Closed loop at tune's gains").
 
 Searches, each with the defaults of ``lyapopt optimize-V`` (seed 0):
-- ``--objective flow-time --gains examples/tuned.json`` for the quadratic and the lateral family
-  (the tuned V's family), over ring32;
+- ``--objective flow-time --gains examples/tuned.json --j-weight 4`` (the combined functional K)
+  for the quadratic and the lateral family (the tuned V's family), over ring32;
+- the same without ``--j-weight`` (T alone), quadratic;
 - ``--objective J`` (the default) for the quadratic, for contrast.
 Each V, and the tuned V of examples/tuned.json, runs under that file's controller section (tune's
 gains, continuous mode, time scaling, 2 ms, the controller's own burger profile) from ring32 on
 two plants: ``burger`` (the default profile; no pose noise, so one run per start is exact) and
 ``burger+field`` (tune's first plant: 20 Hz motion capture, 1 mm noise, 10 ms latency; 4 seeds,
-mean and standard deviation over seeds of each statistic). Horizon 60 s.
+mean and standard deviation over seeds of each statistic), and the ideal box (``ideal``: no
+firmware path, instant wheels) to tell the robot's share from the law's. Horizon 60 s.
 
 Per V: J_X, the mean flow time over ring32, and per plant the starts converged, median and worst
 t_conv, and the median and largest final distance from the goal (where the robot stops).
@@ -35,6 +37,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 TUNED = os.path.join(os.path.dirname(HERE), "examples", "tuned.json")
 HORIZON = 60.0
 SEEDS = 4
+J_WEIGHT = 4.0  # K = T_flow (1 + 4 J_X), docs/flow-time.md
 
 
 def log(msg: str, t0: float) -> None:
@@ -83,7 +86,7 @@ def main() -> None:
     lyapopt.configure()
     import jax.numpy as jnp
 
-    from controllers.profiles import BURGER, from_json
+    from controllers.profiles import BURGER, IDEAL, from_json
     from controllers.starts import ring32
     from lyapopt.candidates import get_family
     from lyapopt.flowtime import flow_setting
@@ -99,13 +102,14 @@ def main() -> None:
     flow = flow_setting(controller, ring32())
     problem = Problem()
     candidates = {"tuned (examples/tuned.json)": (tuned.family, tuned.params, tuned.J, None)}
-    for name, fam, objective in (
-        ("optimize-V quadratic, flow-time", "quadratic", flow),
-        ("optimize-V lateral, flow-time", "lateral", flow),
-        ("optimize-V quadratic, J", "quadratic", None),
+    for name, fam, objective, weight in (
+        ("optimize-V quadratic, K", "quadratic", flow, J_WEIGHT),
+        ("optimize-V lateral, K", "lateral", flow, J_WEIGHT),
+        ("optimize-V quadratic, T_flow", "quadratic", flow, 0.0),
+        ("optimize-V quadratic, J", "quadratic", None, 0.0),
     ):
         t = time.perf_counter()
-        r = optimize_V(get_family(fam), problem, SearchOptions(flow=objective), progress=False)
+        r = optimize_V(get_family(fam), problem, SearchOptions(flow=objective, j_weight=weight), progress=False)
         candidates[name] = (r.family, r.params, r.J, time.perf_counter() - t)
         log(f"{name}: J {r.J:.4f}, {r.steps_run} steps in {time.perf_counter() - t:.1f} s", t0)
     rows = []
@@ -117,10 +121,12 @@ def main() -> None:
             "params": {k: np.asarray(v).tolist() for k, v in params.items()},
             "J": round(float(J), 5),
             "T_flow_mean": round(ft["mean"], 4),
+            "K": round(ft["mean"] * (1.0 + J_WEIGHT * float(J)), 4),
             "swing_median": round(ft["swing_median"], 3),
             "search_s": None if seconds is None else round(seconds, 1),
             "burger": closed_loop(family, params, controller, BURGER, [0]),
             "burger+field": closed_loop(family, params, controller, field, range(SEEDS)),
+            "ideal": closed_loop(family, params, controller, IDEAL, [0]),
         }
         rows.append(row)
         log(f"{name}: T_flow {ft['mean']:.3f} s, burger {row['burger']}, field {row['burger+field']}", t0)

@@ -203,3 +203,67 @@ def test_optimize_V_minimises_the_flow_time_and_writes_the_gains_it_was_measured
     assert again["mean"] == pytest.approx(search["flow_time"]["mean"], rel=1e-12)
     assert max(vf.params[k] for k in ("c1", "c2", "c3")) == pytest.approx(1.0)  # normalised: max V / |x|^2 = 1
     assert (tmp_path / "V.history.csv").read_text().startswith("step,start,loss,T_flow,kappa")
+
+
+# ---------------------------------------------------------------- the records behind docs/flow-time.md
+
+def _load_study():
+    import importlib.util
+    import os
+    import sys
+
+    here = os.path.join(os.path.dirname(__file__), os.pardir, "benchmarks")
+    sys.path.insert(0, here)
+    try:
+        spec = importlib.util.spec_from_file_location("flow_time_study", os.path.join(here, "flow_time_study.py"))
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(here)
+    return module
+
+
+RECORDS = ("flow_time_study.json", "flow_time_study_seed1.json", "flow_time_vs_tuned.json")
+
+
+def _record(name):
+    with open(f"benchmarks/records/{name}") as fh:
+        return json.loads(fh.read().strip().splitlines()[-1])
+
+
+def test_doc_numbers_come_from_the_records():
+    """docs/flow-time.md carries the tables the script renders from both committed records, and
+    every correlation-like number (signed, three decimals) in its results is one of theirs."""
+    import re
+
+    study = _load_study()
+    text = open("docs/flow-time.md").read()
+    results = text[text.index("## Results") :]
+    known = set()
+
+    def walk(o):
+        if isinstance(o, dict):
+            for v in o.values():
+                walk(v)
+        elif isinstance(o, list):
+            for v in o:
+                walk(v)
+        elif isinstance(o, float):
+            known.add(f"{o:+.3f}")
+
+    for name in RECORDS[:2]:
+        doc = _record(name)
+        assert study.render(doc) in text, name
+        assert f"{doc['seconds']:.1f} s" in results
+        assert doc["j_weight"] == study.J_WEIGHT == 4.0
+    for name in RECORDS:
+        walk(_record(name))
+    quoted = set(re.findall(r"[+-]\d\.\d{3}\b", results))
+    assert quoted and quoted <= known, sorted(quoted - known)
+
+
+def test_the_confirmation_set_is_new_candidates():
+    a, b = _record(RECORDS[0]), _record(RECORDS[1])
+    assert (a["seed"], b["seed"]) == (0, 1) and a["candidates"] == b["candidates"] == 115
+    same = [x == y for x, y in zip(a["per_candidate"]["J"], b["per_candidate"]["J"])]
+    assert all(same[:10]) and not any(same[10:])  # the published ten, then new draws
