@@ -166,9 +166,9 @@ def main() -> None:
     ap.add_argument("--out", default="", help="also write the JSON object to this file")
     ap.add_argument("--render", default="", help="print the markdown tables of an earlier run's JSON file and exit")
     args = ap.parse_args()
+    from _output import emit, read  # noqa: F401  (benchmarks/, the script's folder, is on sys.path)
     if args.render:
-        with open(args.render) as fh:
-            print(render(json.loads(fh.read().strip().splitlines()[-1])), end="")
+        print(render(read(args.render)), end="")
         return
     lyapopt.configure()
     from controllers.starts import ring32
@@ -230,11 +230,7 @@ def main() -> None:
         },
         "seconds": round(time.perf_counter() - t0, 1),
     }
-    line = json.dumps(doc)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(line + "\n")
-    print(line)
+    emit(doc, args.out)
 
 
 if __name__ == "__main__":

@@ -83,12 +83,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="", help="also write the JSON object to this file")
     args = ap.parse_args()
+    from _output import emit, read  # noqa: F401  (benchmarks/, the script's folder, is on sys.path)
     lyapopt.configure()
     import jax.numpy as jnp
 
     from controllers.profiles import BURGER, IDEAL, from_json
     from controllers.starts import ring32
     from lyapopt.candidates import get_family
+    from lyapopt.cli._optimize import FLOW_RESTARTS
     from lyapopt.flowtime import flow_setting
     from lyapopt.optimize import SearchOptions, optimize_V
     from lyapopt.problem import Problem
@@ -109,7 +111,9 @@ def main() -> None:
         ("optimize-V quadratic, J", "quadratic", None, 0.0),
     ):
         t = time.perf_counter()
-        r = optimize_V(get_family(fam), problem, SearchOptions(flow=objective, j_weight=weight), progress=False)
+        starts = FLOW_RESTARTS if objective is not None else get_family(fam).search_starts  # the command's defaults
+        opts = SearchOptions(flow=objective, j_weight=weight, starts=starts)
+        r = optimize_V(get_family(fam), problem, opts, progress=False)
         candidates[name] = (r.family, r.params, r.J, time.perf_counter() - t)
         log(f"{name}: J {r.J:.4f}, {r.steps_run} steps in {time.perf_counter() - t:.1f} s", t0)
     rows = []
@@ -131,11 +135,7 @@ def main() -> None:
         rows.append(row)
         log(f"{name}: T_flow {ft['mean']:.3f} s, burger {row['burger']}, field {row['burger+field']}", t0)
     doc = {"rows": rows, "horizon_s": HORIZON, "seconds": round(time.perf_counter() - t0, 1)}
-    line = json.dumps(doc)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(line + "\n")
-    print(line)
+    emit(doc, args.out)
 
 
 if __name__ == "__main__":

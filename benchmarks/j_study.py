@@ -18,7 +18,6 @@ Progress on stderr; the last stdout line is one JSON object (also written to --o
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -289,9 +288,9 @@ def main() -> None:
     ap.add_argument("--out", default="", help="also write the JSON object to this file")
     ap.add_argument("--render", default="", help="print the markdown tables of an earlier run's JSON file and exit")
     args = ap.parse_args()
+    from _output import emit, read  # noqa: F401  (benchmarks/, the script's folder, is on sys.path)
     if args.render:
-        with open(args.render) as fh:
-            print(render(json.loads(fh.read().strip().splitlines()[-1])), end="")
+        print(render(read(args.render)), end="")
         return
     lyapopt.configure()
     from controllers import tracking
@@ -405,11 +404,7 @@ def main() -> None:
         },
         "seconds": seconds,
     }
-    line = json.dumps(doc)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(line + "\n")
-    print(line)
+    emit(doc, args.out)
 
 
 if __name__ == "__main__":

@@ -227,39 +227,25 @@ RECORDS = ("flow_time_study.json", "flow_time_study_seed1.json", "flow_time_vs_t
 
 
 def _record(name):
-    with open(f"benchmarks/records/{name}") as fh:
-        return json.loads(fh.read().strip().splitlines()[-1])
+    from records import read_record
+
+    return read_record(f"benchmarks/records/{name}")
 
 
 def test_doc_numbers_come_from_the_records():
     """docs/flow-time.md carries the tables the script renders from both committed records, and
     every correlation-like number (signed, three decimals) in its results is one of theirs."""
-    import re
+    from records import assert_quotes_only
 
     study = _load_study()
     text = open("docs/flow-time.md").read()
     results = text[text.index("## Results") :]
-    known = set()
-
-    def walk(o):
-        if isinstance(o, dict):
-            for v in o.values():
-                walk(v)
-        elif isinstance(o, list):
-            for v in o:
-                walk(v)
-        elif isinstance(o, float):
-            known.add(f"{o:+.3f}")
-
     for name in RECORDS[:2]:
         doc = _record(name)
         assert study.render(doc) in text, name
         assert f"{doc['seconds']:.1f} s" in results
         assert doc["j_weight"] == study.J_WEIGHT == 4.0
-    for name in RECORDS:
-        walk(_record(name))
-    quoted = set(re.findall(r"[+-]\d\.\d{3}\b", results))
-    assert quoted and quoted <= known, sorted(quoted - known)
+    assert_quotes_only(results, *(_record(name) for name in RECORDS))
 
 
 def test_the_confirmation_set_is_new_candidates():

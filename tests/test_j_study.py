@@ -124,27 +124,12 @@ def test_record_has_the_headline():
 def test_doc_numbers_come_from_the_record():
     """docs/j-study.md carries the tables the script renders from the committed record, and every
     correlation-like number (signed, three decimals) in its results is one of the record's."""
-    import re
+    from records import assert_quotes_only
 
     doc, text = _record(), open(DOC).read()
     assert tracking_study.render(doc) in text
     results = text[text.index("## Results") :]
-    known = set()
-
-    def walk(o):
-        if isinstance(o, dict):
-            for v in o.values():
-                walk(v)
-        elif isinstance(o, list):
-            for v in o:
-                walk(v)
-        elif isinstance(o, float):
-            known.add(f"{o:+.3f}")
-
-    walk(doc)
-    quoted = set(re.findall(r"[+-]\d\.\d{3}\b", results))
-    assert quoted, "no numbers quoted"
-    assert quoted <= known, sorted(quoted - known)
+    assert_quotes_only(results, doc)
     assert f"{doc['seconds']:.1f} s" in results
     assert f"{doc['candidates']} candidates" in results
     # the unsigned numbers of the prose: J's range, the own gamma's, the converged counts

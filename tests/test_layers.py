@@ -41,6 +41,7 @@ CORE = (
     "lyapopt.inputs",
     "lyapopt.quadrature",
     "lyapopt.functional",
+    "lyapopt.flowtime",
     "lyapopt.candidates",
     "lyapopt.candidates._family",
     "lyapopt.candidates.polynomial",

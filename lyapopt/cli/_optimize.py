@@ -34,6 +34,7 @@ from ._common import (
 )
 
 PUBLISHED_ALPHAS = (1.0, 4.0, 10.0)
+FLOW_RESTARTS = 4  # --restarts default of --objective flow-time
 
 HELP = """\
 Search a positive-definite family for the V of lowest J_X under the regularity constraint
@@ -66,7 +67,7 @@ def add_parser(sub) -> None:
     p.add_argument("--optimizer", choices=("adam", "lbfgs"), default="adam", help="optax optimiser")
     p.add_argument("--steps", type=int, default=None, help="optimiser steps (default 600)")
     p.add_argument(
-        "--restarts", type=int, default=None, help="optimiser starts, run as one batch (default 16; sosnet 8)"
+        "--restarts", type=int, default=None, help="optimiser starts, run as one batch (default 16; sosnet 8; flow-time 4)"
     )
     p.add_argument("--lr", default=None, help="Adam learning rate (default 0.5 quadratics, 0.01 sos/sosnet)")
     p.add_argument("--train-rule", default="gauss:16", help="rule J is trained on (default gauss:16)")
@@ -150,7 +151,8 @@ def _options(args, family, flow=None) -> SearchOptions:
         kappa_max=kappa_max,
         optimizer=args.optimizer,
         steps=args.steps if args.steps is not None else 600,
-        starts=args.restarts if args.restarts is not None else family.search_starts,
+        # the flow time's search costs 32 starts' flows per step: 4 restarts reach the 16's result (docs/flow-time.md)
+        starts=args.restarts if args.restarts is not None else (FLOW_RESTARTS if flow is not None else family.search_starts),
         seed=args.seed,
         learning_rate=lr,
         spread=0.1 if rich else 0.5,

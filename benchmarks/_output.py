@@ -1,0 +1,20 @@
+"""What every benchmark script ends with: its JSON object as the last stdout line, and in a file."""
+
+from __future__ import annotations
+
+import json
+
+
+def emit(doc: dict, out: str = "") -> None:
+    """Print ``doc`` as one JSON line (the script's last) and, with ``out``, write it there too."""
+    line = json.dumps(doc)
+    if out:
+        with open(out, "w") as fh:
+            fh.write(line + "\n")
+    print(line)
+
+
+def read(path: str) -> dict:
+    """An earlier run's object: the last line of its file."""
+    with open(path) as fh:
+        return json.loads(fh.read().strip().splitlines()[-1])

@@ -1,0 +1,39 @@
+"""Helpers for the tests that hold a page of docs/ to a benchmark's committed record."""
+
+from __future__ import annotations
+
+import json
+import re
+
+
+def read_record(path: str) -> dict:
+    """A record: the JSON object on the last line of the file (a benchmark's last stdout line)."""
+    with open(path) as fh:
+        return json.loads(fh.read().strip().splitlines()[-1])
+
+
+def signed_numbers(*records) -> set[str]:
+    """Every float of the records as a page quotes a correlation: signed, three decimals."""
+    known: set[str] = set()
+
+    def walk(o):
+        if isinstance(o, dict):
+            for v in o.values():
+                walk(v)
+        elif isinstance(o, list):
+            for v in o:
+                walk(v)
+        elif isinstance(o, float):
+            known.add(f"{o:+.3f}")
+
+    for r in records:
+        walk(r)
+    return known
+
+
+def assert_quotes_only(text: str, *records) -> None:
+    """Every signed three-decimal number of ``text`` is one of the records' (and there is one)."""
+    quoted = set(re.findall(r"[+-]\d\.\d{3}\b", text))
+    assert quoted, "no numbers quoted"
+    missing = quoted - signed_numbers(*records)
+    assert not missing, sorted(missing)
