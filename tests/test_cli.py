@@ -136,6 +136,8 @@ def test_score_bounded_input_set_and_other_rules(capsys):
         (["score", "--closed-loop", "--starts", "ring:0"], "--starts: ring:N needs N >= 1"),
         (["optimize-V", "--objective", "flow-time", "--force"], "--objective flow-time needs --gains VFILE"),
         (["optimize-V", "--gains", "examples/tuned.json", "--force"], "--gains: only with --objective flow-time"),
+        (["optimize-V", "--j-weight", "4", "--force"], "--j-weight: only with --objective flow-time"),
+        (["optimize-V", "--objective", "flow-time", "--gains", "examples/tuned.json", "--j-weight", "-1", "--force"], "--j-weight"),
         (["optimize-V", "--objective", "flow-time", "--gains", "nope.json", "--force"], "nope.json"),
         (
             ["optimize-V", "--objective", "flow-time", "--gains", "examples/tuned.json", "--starts", "ring:0", "--force"],

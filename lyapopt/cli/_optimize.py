@@ -111,9 +111,10 @@ def _flow(args):
     """The FlowSetting of --gains and --starts (flow-time objective), with the gains file's
     controller section; (None, None) for the J objective."""
     if args.objective != "flow-time":
-        for flag, value, default in (("--gains", args.gains, None), ("--j-weight", args.j_weight, "0")):
-            if value != default:
-                raise CLIError(f"{flag}: only with --objective flow-time")
+        if args.gains is not None:
+            raise CLIError("--gains: only with --objective flow-time")
+        if parse_nonnegative(args.j_weight, "--j-weight") != 0:
+            raise CLIError("--j-weight: only with --objective flow-time")
         return None, None
     if args.gains is None:
         raise CLIError("--objective flow-time needs --gains VFILE, a V file with a controller section (e.g. examples/tuned.json)")
