@@ -20,6 +20,7 @@ from collections.abc import Callable
 from typing import Any
 
 NODE = "lyapopt_tb3.node"
+EXCITE = "lyapopt_tb3.excite"
 SIM = "lyapopt_tb3.sim"
 _LIMIT_SHIM = (
     "import os, resource, sys; n = int(sys.argv[1]); resource.setrlimit(resource.RLIMIT_FSIZE, (n, n)); "

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_harness import NODE, SIM, Driver, Operator, Process, domain_id, isolate
+from ros_harness import EXCITE, NODE, SIM, Driver, Operator, Process, domain_id, isolate
 
 from controllers import trial
 
@@ -345,6 +345,8 @@ def test_the_node_drives_the_mujoco_burger_over_ros_to_the_goal(tmp_path):
         (NODE, {"goal_topic": "a goal"}, "parameter 'goal_topic' must be a valid topic name, got 'a goal'"),
         (NODE, {"drive_at_start": False, "goal_topic": "''"}, "parameter 'drive_at_start' false waits for a goal on goal_topic"),
         (SIM, {"clock_factr": 1.0}, "unknown parameter 'clock_factr' (did you mean 'clock_factor'?)"),
+        (EXCITE, {"radus": 0.5}, "unknown parameter 'radus' (did you mean 'radius'?)"),
+        (EXCITE, {"rate_hz": "fast"}, "parameter 'rate_hz' must be a number"),
         (SIM, {"x0": "[0, 0]"}, "parameter 'x0' must be 3 finite numbers [x, y, yaw], got [0.0, 0.0]"),
         (NODE, {"spec": "/nonexistent/V.json"}, "parameter 'spec': /nonexistent/V.json: cannot read"),
         (SIM, {"clock_factor": -1.0}, "parameter 'clock_factor' must be in [0, 1000], got -1.0"),
@@ -356,7 +358,7 @@ def test_the_node_drives_the_mujoco_burger_over_ros_to_the_goal(tmp_path):
 def test_bad_parameters_stop_the_node_with_one_line(tmp_path, module, params, expected):
     """A misspelt parameter (with the closest declared name), a value of the wrong type, a list of
     the wrong length or not all numbers: one line naming the parameter and what it takes, exit 2."""
-    with Process(module, {"log_dir": str(tmp_path), **params} if module == NODE else params) as p:
+    with Process(module, {"log_dir": str(tmp_path), **params} if module in (NODE, EXCITE) else params) as p:
         code = p.wait(60)
         out = p.output()
         lines = [line for line in out.splitlines() if "error" in line.lower() and "[rcl]" not in line]

@@ -106,14 +106,14 @@ def _run_node(tmp_path, poses, extra=None, topic="/t19e"):
     exit status, the node's output and the commands it published."""
     import time
 
-    from ros_harness import Driver, Process
+    from ros_harness import EXCITE, Driver, Process
 
     params = {
         "pose_source": "pose", "pose_topic": f"{topic}/pose", "cmd_topic": f"{topic}/cmd_vel", "stamped": True,
         "log_dir": str(tmp_path), "duration": 20.0, "radius": 0.5, **(extra or {}),
     }  # fmt: skip
     with Driver(pose_topic=f"{topic}/pose", cmd_topic=f"{topic}/cmd_vel", clock=False, sim_time=False) as d:
-        with Process("lyapopt_tb3.excite", params) as node:
+        with Process(EXCITE, params) as node:
             end = time.monotonic() + 60.0
             while node.proc.poll() is None and not d.wait_matched(0.1):
                 assert time.monotonic() < end, node.output()

@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import re
 import signal
-from collections.abc import Iterable
+import sys
+import traceback
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import rclpy
@@ -262,14 +264,64 @@ def make_executor(kind: str, context: Context):
     return SingleThreadedExecutor(context=context)
 
 
-def spin(node: Node, stop: StopFlag, kind: str = "single") -> None:
-    """Spin until a signal arrives or the context shuts down; exceptions from callbacks propagate
-    to the caller."""
+def spin(node: Node, stop: StopFlag, kind: str = "single", until: Callable[[], bool] = lambda: False) -> None:
+    """Spin until a signal arrives, the context shuts down or ``until()`` holds; exceptions from
+    callbacks propagate to the caller."""
     executor = make_executor(kind, node.context)
     executor.add_node(node)
     try:
-        while not stop and node.context.ok():
+        while not stop and node.context.ok() and not until():
             executor.spin_once(timeout_sec=0.05)
     finally:
         executor.remove_node(node)
         executor.shutdown(timeout_sec=0)
+
+
+def run_node(
+    name: str,
+    table: Iterable[Param],
+    args: list[str] | None,
+    make: Callable[[Context], Node],
+    end: Callable[[Node, str], None],
+    *,
+    doing: str,
+    executor: Callable[[Node], str] = lambda node: "single",
+    until: Callable[[Node], bool] = lambda node: False,
+    outcome: Callable[[Node], int] = lambda node: 0,
+) -> int:
+    """The life of one of the package's nodes, the same for all: init with our signal handlers
+    (:func:`init`), ``make`` the node, spin it (:func:`spin`) until SIGINT or SIGTERM, the
+    context's shutdown or ``until(node)``; then, whatever happened, ``end(node, ended)`` (the
+    node's last words: publish zero, write its logs) and destroy it, and shut the context down.
+
+    Returns ``outcome(node)`` after a normal end (0 unless the node says otherwise), 2 for a bad
+    parameter (one line), 1 after an exception in ``doing`` (one line and the traceback; ``ended``
+    then names it)."""
+    try:
+        context, stop = init(args, table)
+    except ParameterError as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        return 2
+    node, code, ended = None, 0, "SIGINT"
+    try:
+        node = make(context)
+        spin(node, stop, executor(node), until=lambda: until(node))
+        ended = stop.name() if stop else "context shut down"
+        code = outcome(node)
+    except ParameterError as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        code = 2
+    except KeyboardInterrupt:
+        pass  # only before our handlers are installed
+    except Exception as exc:
+        ended, code = f"error: {type(exc).__name__}: {exc}", 1
+        print(f"{name}: error in {doing}, stopping the robot: {exc}", file=sys.stderr)
+        traceback.print_exc()
+    finally:
+        if node is not None:
+            try:
+                end(node, ended)
+            finally:
+                node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return code

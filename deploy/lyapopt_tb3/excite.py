@@ -18,7 +18,6 @@ import math
 import os
 import sys
 import time
-import traceback
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
@@ -281,41 +280,27 @@ def _check_log_dir(path: str) -> None:
         raise ParameterError(f"parameter 'log_dir': {path!r} is not writable")
 
 
-def run(args: list[str]) -> int:
-    import rclpy
+def _outcome(node: ExciteNode) -> int:
+    """1 where the drive ended on a safety stop (a stale pose, the radius left), after saying so."""
+    if node.safety:
+        print(f"{NAME}: stopped: {node.finished}", file=sys.stderr)
+        return 1
+    return 0
 
-    context, stop = _ros.init(args)
-    node, code, ended = None, 0, "SIGINT"
-    executor = None
-    try:
-        node = ExciteNode(context)
-        executor = _ros.make_executor("single", context)
-        executor.add_node(node)
-        while not stop and context.ok() and not node.finished:
-            executor.spin_once(timeout_sec=0.05)
-        ended = stop.name() if stop else "context shut down"
-        if node.safety:
-            print(f"{NAME}: stopped: {node.finished}", file=sys.stderr)
-            code = 1
-    except ParameterError as exc:
-        print(f"{NAME}: error: {exc}", file=sys.stderr)
-        code = 2
-    except KeyboardInterrupt:
-        pass
-    except Exception as exc:
-        ended, code = f"error: {type(exc).__name__}: {exc}", 1
-        print(f"{NAME}: error in the drive, stopping the robot: {exc}", file=sys.stderr)
-        traceback.print_exc()
-    finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=0)
-        if node is not None:
-            try:
-                node.stop(ended)
-            finally:
-                node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    return code
+
+def run(args: list[str]) -> int:
+    """The drive's life: 0 when done or after SIGINT or SIGTERM, 1 after a safety stop or an
+    exception, 2 for a bad parameter."""
+    return _ros.run_node(
+        NAME,
+        PARAMETERS,
+        args,
+        ExciteNode,
+        lambda node, ended: node.stop(ended),
+        doing="the drive",
+        until=lambda node: bool(node.finished),
+        outcome=_outcome,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,7 +22,6 @@ import math
 import os
 import sys
 import time
-import traceback
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
@@ -329,35 +328,15 @@ def _check_log_dir(path: str) -> None:
 
 def run(args: list[str]) -> int:
     """The node's life: 0 after SIGINT or SIGTERM, 1 after an exception, 2 for a bad parameter."""
-    import rclpy
-
-    try:
-        context, stop = _ros.init(args, PARAMETERS)
-    except ParameterError as exc:
-        print(f"{NAME}: error: {exc}", file=sys.stderr)
-        return 2
-    node, code, ended = None, 0, "SIGINT"
-    try:
-        node = ControllerNode(context)
-        _ros.spin(node, stop, node.config.executor)
-        ended = stop.name() if stop else "context shut down"
-    except ParameterError as exc:
-        print(f"{NAME}: error: {exc}", file=sys.stderr)
-        code = 2
-    except KeyboardInterrupt:
-        pass  # only before our handlers are installed
-    except Exception as exc:
-        ended, code = f"error: {type(exc).__name__}: {exc}", 1
-        print(f"{NAME}: error in the control loop, stopping the robot: {exc}", file=sys.stderr)
-        traceback.print_exc()
-    finally:
-        if node is not None:
-            try:
-                node.stop(ended)
-            finally:
-                node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    return code
+    return _ros.run_node(
+        NAME,
+        PARAMETERS,
+        args,
+        ControllerNode,
+        lambda node, ended: node.stop(ended),
+        doing="the control loop",
+        executor=lambda node: node.config.executor,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

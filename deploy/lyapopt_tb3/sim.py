@@ -328,28 +328,16 @@ class SimRobot(Node):
 
 
 def run(args: list[str]) -> int:
-    import rclpy
-
-    try:
-        context, stop = _ros.init(args, PARAMETERS)
-    except ParameterError as exc:
-        print(f"{NAME}: error: {exc}", file=sys.stderr)
-        return 2
-    node, code = None, 0
-    try:
-        node = SimRobot(context)
-        _ros.spin(node, stop)
-    except ParameterError as exc:
-        print(f"{NAME}: error: {exc}", file=sys.stderr)
-        code = 2
-    except KeyboardInterrupt:
-        pass
-    finally:
-        if node is not None:
-            node.get_logger().info(node.report())
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    return code
+    """The simulated robot's life: 0 after SIGINT or SIGTERM, 1 after an exception, 2 for a bad
+    parameter; it logs its report at the end."""
+    return _ros.run_node(
+        NAME,
+        PARAMETERS,
+        args,
+        SimRobot,
+        lambda node, ended: node.get_logger().info(node.report()),
+        doing="the simulation",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
