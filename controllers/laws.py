@@ -13,6 +13,7 @@ from lyapopt.errors import InputError
 from lyapopt.oscillation import GradientGains as GradientGains
 from lyapopt.oscillation import bracket_coefficients as bracket_coefficients
 from lyapopt.oscillation import check_k1_k2, check_softening
+from lyapopt.oscillation import controller_gains as controller_gains
 from lyapopt.oscillation import oscillation_amplitudes as oscillation_amplitudes
 
 GradV = Callable[[jax.Array], jax.Array]  # x (3,) -> grad V(x) (3,)
@@ -32,12 +33,6 @@ class AicardiGains(NamedTuple):
     g: jax.Array
     k: jax.Array
     h: jax.Array
-
-
-def controller_gains(controller: dict) -> GradientGains:
-    """The gains of a V file's ``controller`` section (docs/vfile.md); softening absent: 0."""
-    c = controller
-    return GradientGains(c["gamma"], c["k1"], c["k2"], c["omega"], c.get("softening", 0.0))
 
 
 def combine(a: jax.Array, amplitudes: jax.Array, cos_sin: jax.Array) -> jax.Array:

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from lyapopt.errors import InputError
+from lyapopt.flowtime import Limits
 from lyapopt.jsonsafe import read_json
 from lyapopt.validate import number_in
 from lyapopt.vfile import ROBOT_SCHEMA
@@ -251,6 +252,17 @@ def controller_profile(controller: dict[str, Any] | None, default: RobotProfile 
     if "robot" in controller:
         return from_json(controller["robot"], "field 'controller.robot'")
     return default.replace(max_linear=controller["max_linear"], max_angular=controller["max_angular"])
+
+
+def profile_limits(profile: RobotProfile) -> Limits:
+    """A profile's limits as the flow time (lyapopt.flowtime) takes them: box, wheel limit, separation."""
+    return Limits(profile.max_linear, profile.max_angular, profile.wheel_limit, profile.separation)
+
+
+def flow_limits(controller: dict[str, Any] | None) -> Limits:
+    """The limits the flow time saturates with: those of the profile the controller section
+    saturates with (:func:`controller_profile`), as the simulated controller and the node do."""
+    return profile_limits(controller_profile(controller))
 
 
 # the fields a command-line override may set: flag -> (field for RobotProfile.replace, unit, optional)

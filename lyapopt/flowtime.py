@@ -43,7 +43,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import InputError
-from .oscillation import GradientGains, bracket_coefficients, limit_excess, oscillation_amplitudes
+from .oscillation import (
+    GradientGains,
+    bracket_coefficients,
+    controller_gains,
+    limit_excess,
+    oscillation_amplitudes,
+)
+from .validate import number_in
 
 ParamV = Callable[[Any, jax.Array], jax.Array]
 
@@ -69,20 +76,22 @@ class Tolerance(NamedTuple):
 
 
 def check_limits(limits: Limits) -> None:
-    for name in ("max_linear", "max_angular", "separation"):
+    """Each limit a finite number > 0 (the wheel limit may be absent), named in the error."""
+    for name in ("max_linear", "max_angular", "wheel_limit", "separation"):
         value = getattr(limits, name)
-        if not (math.isfinite(value) and value > 0):
-            raise InputError(f"flow time: {name} must be a finite number > 0, got {value}")
-    if limits.wheel_limit is not None and not (math.isfinite(limits.wheel_limit) and limits.wheel_limit > 0):
-        raise InputError(f"flow time: wheel_limit must be a finite number > 0 or absent, got {limits.wheel_limit}")
+        if value is not None or name != "wheel_limit":
+            number_in(value, f"flow time: {name}", 0.0, open_lo=True)
 
 
 def period_time_scale(a: jax.Array, gains: GradientGains, limits: Limits, phases: int = PHASES) -> jax.Array:
     """s_bar at one state: the mean over one oscillation period of the limit excess of the law's
     command (module docstring); a = (a_1, a_2, a_12)."""
+    return _period_mean_excess(a, oscillation_amplitudes(a, gains), limits, phases)
+
+
+def _period_mean_excess(a: jax.Array, amplitudes: jax.Array, limits: Limits, phases: int) -> jax.Array:
     th = (jnp.arange(phases) + 0.5) * (2.0 * jnp.pi / phases)
-    amp = oscillation_amplitudes(a, gains)
-    u = a[:2, None] + amp[:, None] * jnp.stack([jnp.cos(th), jnp.sin(th)])
+    u = a[:2, None] + amplitudes[:, None] * jnp.stack([jnp.cos(th), jnp.sin(th)])
     return jnp.mean(limit_excess(u, limits.max_linear, limits.max_angular, limits.wheel_limit, limits.separation))
 
 
@@ -110,27 +119,18 @@ def heading_swing(a: jax.Array, gains: GradientGains) -> jax.Array:
     return 2.0 * oscillation_amplitudes(a, gains)[1] / gains.omega
 
 
-def flow_time_one(
-    V: ParamV,
-    params: Any,
-    x0: jax.Array,
-    gains: GradientGains,
-    limits: Limits,
-    tol: Tolerance,
-    steps: int = STEPS,
-    phases: int = PHASES,
-) -> FlowTime:
-    """T(x0) and the mean heading swing along the flow from one start x0 (3,) (module docstring)."""
+def _flow_time_from(V: ParamV, params, x0, log_tol, gains, limits, steps: int, phases: int) -> FlowTime:
+    """T(x0) and the mean heading swing along the flow from one start x0 (3,) down to the level
+    log_tol of log V (module docstring)."""
     grad_v = jax.grad(V, argnums=1)
-    edge = jnp.asarray(tolerance_points(tol), x0.dtype)
-    log_tol = jnp.log(jnp.min(jax.vmap(lambda x: V(params, x))(edge)))
 
     def rates(x):
         v, p = V(params, x), grad_v(params, x)
         pn2 = jnp.maximum(p @ p, jnp.finfo(x.dtype).tiny)
         a = bracket_coefficients(p, x, gains.gamma)
-        s = period_time_scale(a, gains, limits, phases)
-        rate = jnp.stack([s * v / (gains.gamma * pn2), heading_swing(a, gains)])  # -dt/dm, swing
+        amp = oscillation_amplitudes(a, gains)
+        s = _period_mean_excess(a, amp, limits, phases)
+        rate = jnp.stack([s * v / (gains.gamma * pn2), 2.0 * amp[1] / gains.omega])  # -dt/dm, heading swing
         return v * p / pn2, rate  # dx/dm
 
     log_v0 = jnp.log(V(params, x0))
@@ -161,10 +161,13 @@ def flow_time(
 ) -> FlowTime:
     """:class:`FlowTime` for every start, each of shape (S,) for starts (S, 3) (module docstring);
     differentiable in params, jit and vmap apply."""
-    return jax.vmap(lambda x0: flow_time_one(V, params, x0, gains, limits, tol, steps, phases))(starts)
+    starts = jnp.asarray(starts)
+    edge = jnp.asarray(tolerance_points(tol), starts.dtype)
+    log_tol = jnp.log(jnp.min(jax.vmap(lambda x: V(params, x))(edge)))  # c_tol, the same for every start
+    return jax.vmap(lambda x0: _flow_time_from(V, params, x0, log_tol, gains, limits, steps, phases))(starts)
 
 
-TRAIN_STEPS, TRAIN_PHASES = 32, 16  # the search's cheaper pass: T within 0.02 % of the full one (tested)
+TRAIN_STEPS, TRAIN_PHASES = 32, 16  # the search's cheaper pass: T within 0.3 % of the full one (tested)
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,23 +199,16 @@ class FlowSetting:
         }
 
 
-def flow_setting(controller: dict, starts: np.ndarray) -> FlowSetting:
-    """The FlowSetting of a V file's ``controller`` section (docs/vfile.md; gradient law): its gains,
-    tolerances, and the limits it saturates with (its ``robot`` profile's box, wheel limit and
-    separation; without a profile, the section's box with no wheel limit)."""
+def flow_setting(controller: dict, starts: np.ndarray, limits: Limits) -> FlowSetting:
+    """The FlowSetting of a V file's ``controller`` section (docs/vfile.md; gradient law): its gains
+    and tolerances, with ``limits`` those of the profile the controller saturates with
+    (``controllers.profiles.flow_limits`` gives them for a section)."""
     if controller.get("law", "gradient") != "gradient":
         raise InputError(f"flow time: needs the gradient law's gains, the controller section has law {controller['law']!r}")
-    robot = controller.get("robot") or {}
-    limits = Limits(
-        float(robot.get("max_linear", controller["max_linear"])),
-        float(robot.get("max_angular", controller["max_angular"])),
-        None if robot.get("wheel_limit") is None else float(robot["wheel_limit"]),
-        float(robot.get("separation", 0.16)),
-    )
     check_limits(limits)
     starts = np.asarray(starts, dtype=float)
     if starts.ndim != 2 or starts.shape[1] != 3 or len(starts) == 0:
         raise InputError(f"flow time: the start set must have shape (S, 3) with S >= 1, got {starts.shape}")
-    c = controller
-    gains = GradientGains(float(c["gamma"]), float(c["k1"]), float(c["k2"]), float(c["omega"]), float(c.get("softening", 0.0)))
-    return FlowSetting(gains, limits, Tolerance(float(c["tol_position"]), float(c["tol_heading"])), starts)
+    gains = GradientGains(*(float(g) for g in controller_gains(controller)))
+    tol = Tolerance(float(controller["tol_position"]), float(controller["tol_heading"]))
+    return FlowSetting(gains, limits, tol, starts)

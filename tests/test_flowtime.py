@@ -12,6 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from controllers.profiles import flow_limits
 from lyapopt.errors import InputError
 from lyapopt.flowtime import (
     TRAIN_PHASES,
@@ -157,25 +158,32 @@ def test_the_gradient_is_finite_and_matches_a_difference():
 def test_flow_setting_from_the_tuned_file():
     with open("examples/tuned.json") as fh:
         controller = json.load(fh)["controller"]
-    s = flow_setting(controller, np.zeros((2, 3)) + 0.5)
+    s = flow_setting(controller, np.zeros((2, 3)) + 0.5, flow_limits(controller))
     assert s.gains.gamma == controller["gamma"] and s.gains.k2 == controller["k2"]
     assert s.limits == Limits(0.22, 2.84, controller["robot"]["wheel_limit"], 0.16)
     assert s.tol == Tolerance(controller["tol_position"], controller["tol_heading"])
+    assert s.gains.softening == controller["softening"]
+    # a section without a profile saturates with burger's wheels and the section's box, as the controller does
+    from controllers.profiles import BURGER as BURGER_PROFILE
+
+    bare = {k: v for k, v in controller.items() if k != "robot"} | {"max_linear": 0.2, "max_angular": 2.0}
+    assert flow_limits(bare) == Limits(0.2, 2.0, BURGER_PROFILE.wheel_limit, BURGER_PROFILE.separation)
 
 
 @pytest.mark.parametrize(
-    "change, starts, field",
+    "change, starts, limits, field",
     [
-        ({"law": "astolfi"}, np.ones((2, 3)), "law"),
-        ({}, np.ones((2, 2)), "start set"),
-        ({"robot": {"max_linear": -1.0, "max_angular": 2.84, "separation": 0.16}}, np.ones((2, 3)), "max_linear"),
+        ({"law": "astolfi"}, np.ones((2, 3)), BURGER, "law"),
+        ({}, np.ones((2, 2)), BURGER, "start set"),
+        ({}, np.ones((2, 3)), Limits(-1.0, 2.84, None, 0.16), "max_linear"),
+        ({}, np.ones((2, 3)), Limits(0.22, 2.84, 0.0, 0.16), "wheel_limit"),
     ],
 )
-def test_flow_setting_refuses_bad_input_by_name(change, starts, field):
+def test_flow_setting_refuses_bad_input_by_name(change, starts, limits, field):
     with open("examples/tuned.json") as fh:
         controller = json.load(fh)["controller"] | change
     with pytest.raises(InputError, match=field):
-        flow_setting(controller, starts)
+        flow_setting(controller, starts, limits)
 
 
 def test_optimize_V_minimises_the_flow_time_and_writes_the_gains_it_was_measured_under(tmp_path, capsys):
@@ -199,7 +207,7 @@ def test_optimize_V_minimises_the_flow_time_and_writes_the_gains_it_was_measured
     vf = load(str(out))
     from controllers.starts import get_starts
 
-    again = flow_setting(vf.controller, get_starts("ring:4")).summary(vf.family.V, {k: jnp.asarray(v) for k, v in vf.params.items()})
+    again = flow_setting(vf.controller, get_starts("ring:4"), flow_limits(vf.controller)).summary(vf.family.V, {k: jnp.asarray(v) for k, v in vf.params.items()})
     assert again["mean"] == pytest.approx(search["flow_time"]["mean"], rel=1e-12)
     assert max(vf.params[k] for k in ("c1", "c2", "c3")) == pytest.approx(1.0)  # normalised: max V / |x|^2 = 1
     assert (tmp_path / "V.history.csv").read_text().startswith("step,start,loss,T_flow,kappa")

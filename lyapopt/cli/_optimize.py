@@ -118,6 +118,7 @@ def _flow(args):
         return None, None
     if args.gains is None:
         raise CLIError("--objective flow-time needs --gains VFILE, a V file with a controller section (e.g. examples/tuned.json)")
+    from controllers.profiles import flow_limits
     from controllers.starts import get_starts
 
     from ..flowtime import flow_setting
@@ -130,7 +131,7 @@ def _flow(args):
     except InputError as exc:
         raise CLIError(f"--starts: {exc}") from None
     try:
-        setting = flow_setting(gains.controller, starts)
+        setting = flow_setting(gains.controller, starts, flow_limits(gains.controller))
     except InputError as exc:
         raise CLIError(f"--gains {args.gains}: {exc}") from None
     return setting, gains.raw["controller"]
