@@ -25,6 +25,7 @@ Progress on stderr; the last stdout line is one JSON object (also written to --o
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -47,18 +48,15 @@ J_WEIGHT = 4.0  # chosen on seed 0 (docs/flow-time.md, "The combined functional"
 TUNED = os.path.join(os.path.dirname(HERE), "examples", "tuned.json")
 
 
-def flow_times(params, x0, gamma, k1, k2, omega, limits, tol) -> tuple[np.ndarray, np.ndarray]:
+def flow_times(params, setting, gamma) -> tuple[np.ndarray, np.ndarray]:
     """Per candidate the medians over the starts of T[V] (s) and of the heading swing along the
-    flow (rad) (lyapopt.flowtime)."""
+    flow (rad) (lyapopt.flowtime) under ``setting`` (a FlowSetting), with gamma per candidate."""
     import jax
     import jax.numpy as jnp
 
-    from lyapopt.flowtime import flow_time
-    from lyapopt.oscillation import GradientGains
-
     @jax.jit
     def one(prm, g):
-        return flow_time(j_study.universal_V, prm, jnp.asarray(x0), GradientGains(g, k1, k2, omega), limits, tol)
+        return dataclasses.replace(setting, gains=setting.gains._replace(gamma=g)).times(j_study.universal_V, prm)
 
     C = len(params["c"])
     args = ({k: jnp.asarray(v) for k, v in params.items()}, jnp.asarray(gamma, float) * jnp.ones(C))
@@ -171,8 +169,9 @@ def main() -> None:
         print(render(read(args.render)), end="")
         return
     lyapopt.configure()
+    from controllers.profiles import IDEAL, flow_limits, profile_limits
     from controllers.starts import ring32
-    from lyapopt.flowtime import Limits, Tolerance
+    from lyapopt.flowtime import flow_setting
 
     t0 = time.perf_counter()
     params, fam, names = j_study.candidates(1, args.seed)
@@ -182,13 +181,11 @@ def main() -> None:
 
     with open(TUNED) as fh:
         controller = json.load(fh)["controller"]
-    cp = controller["robot"]
-    tuned_limits = Limits(cp["max_linear"], cp["max_angular"], cp["wheel_limit"], cp["separation"])
-    tol = Tolerance(controller["tol_position"], controller["tol_heading"])
     ring = ring32()
     cells, converged, predictors_out, medians = {}, {}, {}, {}
 
-    T, sw = flow_times(params, ring, controller["gamma"], controller["k1"], controller["k2"], controller["omega"], tuned_limits, tol)
+    tuned = flow_setting(controller, ring, flow_limits(controller))  # its gains, softening included
+    T, sw = flow_times(params, tuned, tuned.gains.gamma)
     j_study.log(f"tuned: T_flow {T.min():.3f} .. {T.max():.3f} s, swing {sw.min():.2f} .. {sw.max():.2f} rad", t0)
     metrics = tuned_runs(params, ring, controller, args.chunk, t0)
     key = "tuned/burger/continuous"
@@ -198,11 +195,13 @@ def main() -> None:
     medians[key] = metrics
 
     x0 = j_study.starts(False)
-    ideal = Limits(j_study.BOX[0], j_study.BOX[1], None, 0.16)
-    study_tol = Tolerance(*j_study.TOL)
+    # the J study's gains (gamma per candidate, no softening) on the ideal box, its tolerances
+    gains = {"gamma": 1.0, "k1": j_study.K1, "k2": j_study.K2, "omega": j_study.OMEGA}
+    tols = dict(zip(("tol_position", "tol_heading"), j_study.TOL))
+    study = flow_setting(gains | tols, x0, profile_limits(IDEAL))
     gam = {"own": j_study.own_gamma(params, x0), "fixed": np.full(C, j_study.FIXED_GAMMA)}
     for g in ("own", "fixed"):
-        T, sw = flow_times(params, x0, gam[g], j_study.K1, j_study.K2, j_study.OMEGA, ideal, study_tol)
+        T, sw = flow_times(params, study, gam[g])
         predictors_out[g] = (T, sw)
         for mode in j_study.MODES:
             key = f"{g}/ideal/{mode}"

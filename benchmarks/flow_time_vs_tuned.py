@@ -87,7 +87,7 @@ def main() -> None:
     lyapopt.configure()
     import jax.numpy as jnp
 
-    from controllers.profiles import BURGER, IDEAL, from_json
+    from controllers.profiles import BURGER, IDEAL, flow_limits, from_json
     from controllers.starts import ring32
     from lyapopt.candidates import get_family
     from lyapopt.cli._optimize import FLOW_RESTARTS
@@ -101,7 +101,7 @@ def main() -> None:
     controller = tuned.controller
     with open(TUNED) as fh:
         field = from_json(json.load(fh)["search"]["robots"][0], "burger+field")
-    flow = flow_setting(controller, ring32())
+    flow = flow_setting(controller, ring32(), flow_limits(controller))
     problem = Problem()
     candidates = {"tuned (examples/tuned.json)": (tuned.family, tuned.params, tuned.J, None)}
     for name, fam, objective, weight in (
