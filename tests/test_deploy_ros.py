@@ -154,8 +154,9 @@ def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mod
     SIGTERM: the last command is zero and the node exits 0 (docs/robot.md, "Shutdown")."""
     dt = 0.02
     _, (t, x, u_raw, u, _) = _simulated("P1", mode, dt, 0.9, BURGER_INSTANT)
+    name = f"t2{mode}"  # a topic per case: the last case's node may linger in discovery
     params = _node_params(
-        "t2",
+        name,
         tmp_path,
         preset="P1",
         mode=mode,
@@ -167,7 +168,7 @@ def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mod
     )
     t0 = 10 * SECOND
     with (
-        Driver(pose_topic="/t2/pose", cmd_topic="/t2/cmd_vel", stamped=stamped) as d,
+        Driver(pose_topic=f"/{name}/pose", cmd_topic=f"/{name}/cmd_vel", stamped=stamped) as d,
         Process(NODE, params) as node,
     ):
         assert d.wait_matched(), node.output()

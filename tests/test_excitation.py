@@ -115,7 +115,9 @@ def _run_node(tmp_path, poses, extra=None, topic="/t19e"):
     with Driver(pose_topic=f"{topic}/pose", cmd_topic=f"{topic}/cmd_vel", clock=False, sim_time=False) as d:
         with Process(EXCITE, params) as node:
             end = time.monotonic() + 60.0
-            while node.proc.poll() is None and not d.wait_matched(0.1):
+            # matched, and a command (the node sends zero until a pose comes) has arrived: the
+            # command path is live before the clock starts
+            while node.proc.poll() is None and not (d.wait_matched(0.1) and d.wait_commands(1, 0.1)):
                 assert time.monotonic() < end, node.output()
             t0 = time.monotonic()
             while node.proc.poll() is None and time.monotonic() - t0 < 30.0:
@@ -139,7 +141,9 @@ def test_the_node_publishes_zero_and_stops_when_the_robot_leaves_the_radius_or_t
     os.environ["ROS_DOMAIN_ID"] = str(domain_id())
     isolate()
     # the robot found 0.8 m away after 1 s
-    code, out, cmds = _run_node(tmp_path / "far", lambda t: (0.8, 0.0, 0.0) if t > 1.0 else (0.0, 0.0, 0.0))
+    # each run on its own topics: a node that has just exited can linger in discovery and
+    # look matched on a shared topic
+    code, out, cmds = _run_node(tmp_path / "far", lambda t: (0.8, 0.0, 0.0) if t > 1.0 else (0.0, 0.0, 0.0), topic="/t19far")
     assert code == 1, out
     assert "lyapopt-tb3-excite: stopped: the robot is 0.800 m from the centre (radius 0.5 m)" in out
     assert any(abs(c[2]) > 0.1 for c in cmds) and cmds[-1][1:3] == (0.0, 0.0)
@@ -147,12 +151,12 @@ def test_the_node_publishes_zero_and_stops_when_the_robot_leaves_the_radius_or_t
     doc = json.loads(summary.read_text())
     assert doc["safety_stop"] and doc["ended"].startswith("the robot is 0.800 m")
     # the poses stop after 1 s
-    code, out, cmds = _run_node(tmp_path / "stale", lambda t: (0.0, 0.0, 0.0) if t < 1.0 else None)
+    code, out, cmds = _run_node(tmp_path / "stale", lambda t: (0.0, 0.0, 0.0) if t < 1.0 else None, topic="/t19stale")
     assert code == 1, out
     assert "lyapopt-tb3-excite: stopped: the pose is" in out and "(pose_timeout 0.2 s)" in out
     assert cmds[-1][1:3] == (0.0, 0.0)
     # a bad parameter: one line, exit 2
-    code, out, cmds = _run_node(tmp_path / "bad", lambda t: None, {"radius": -1.0})
+    code, out, cmds = _run_node(tmp_path / "bad", lambda t: None, {"radius": -1.0}, topic="/t19bad")
     assert code == 2 and "lyapopt-tb3-excite: error: parameter 'radius' must be in (0, 100], got -1.0" in out, out
 
 
