@@ -6,15 +6,15 @@ the largest and 99th-percentile true stop distance, the mean over seeds of the m
 t_conv (true pose inside for good) with their spread, and the median stop decision time. Not a
 timing benchmark: closed-loop results (docs/math.md section 2, "Stopping").
 
-    python benchmarks/stops.py [--V examples/tuned.json] [--seeds 8] [--T 60]
+    python benchmarks/stops.py [--V examples/tuned.json] [--seeds 8] [--T 60] [--out FILE]
 
-Prints a table and, as the last line, one JSON object.
+Prints a table and, as the last line, one JSON object (also written to --out; the record
+benchmarks/records/stops.json is the table of docs/results.md, "Where the tuned controller stops").
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 
 import numpy as np
 
@@ -42,7 +42,9 @@ def main() -> None:
     ap.add_argument("--V", default="examples/tuned.json")
     ap.add_argument("--seeds", type=int, default=8, help="noise seeds, >= 1 (default 8)")
     ap.add_argument("--T", type=float, default=60.0, help="horizon, s (default 60)")
+    ap.add_argument("--out", default="", help="also write the JSON object to this file")
     args = ap.parse_args()
+    from _output import emit  # benchmarks/, the script's folder, is on sys.path
     if args.seeds < 1:
         ap.error(f"--seeds must be >= 1, got {args.seeds}")
     vf = vfile.load(args.V)
@@ -90,7 +92,7 @@ def main() -> None:
                 f"+- {row['worst_t_conv_sd']:.3f} s  t_stop median {row['median_t_stop']:.3f} s",
                 flush=True,
             )
-    print(json.dumps(json_safe({"V": args.V, "rows": rows})))
+    emit(json_safe({"V": args.V, "T": args.T, "tol_position": tol_p, "tol_heading": tol_h, "starts": n, "rows": rows}), args.out)
 
 
 if __name__ == "__main__":

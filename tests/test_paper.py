@@ -6,14 +6,14 @@ from __future__ import annotations
 import copy
 import math
 import os
-import re
 
 import numpy as np
 import pytest
 import scipy.linalg
+from records import NUMBER, quotes_missing, record_numbers
 
+from controllers import docblocks, paper
 from controllers import observations as obs
-from controllers import paper, paperdoc
 
 
 def quadratic(params, x):
@@ -263,77 +263,43 @@ def test_plot_experiment_writes_a_small_png(tmp_path):
 
 # -- the documentation quotes the record -------------------------------------------------
 
-NUMBER = re.compile(r"(?<![\w.^/])-?(\d+\.\d+)(?![\w.])")  # the digits; a sign is compared away
-
-
-def _record_numbers(node, out: set) -> set:
-    if isinstance(node, dict):
-        for v in node.values():
-            _record_numbers(v, out)
-    elif isinstance(node, list):
-        for v in node:
-            _record_numbers(v, out)
-    elif isinstance(node, (int, float)) and not isinstance(node, bool):
-        out.add(abs(float(node)))
-    return out
-
-
 def _read(page: str) -> str:
-    with open(os.path.join(paperdoc.ROOT, page), encoding="utf-8") as fh:
+    with open(os.path.join(docblocks.ROOT, page), encoding="utf-8") as fh:
         return fh.read()
 
 
-def test_the_generated_tables_are_the_records():
-    record = paperdoc.load_record()
-    for name, (page, render) in paperdoc.BLOCKS.items():
-        assert paperdoc.current(_read(page), name) == render(record), (
-            f"{page}'s {name} table is stale: run python -m controllers.paperdoc --write"
-        )
-
-
-def _quotes(text: str, numbers: set) -> list[str]:
-    """The decimal numbers of ``text`` that no number of the record gives at the printed
-    precision, as it is or in milli-units or per cent."""
-    missing = []
-    for literal in NUMBER.findall(text):
-        digits = len(literal.split(".")[1])
-        if not any(f"{scale * v:.{digits}f}" == literal for v in numbers for scale in (1, 1e3, 1e2)):
-            missing.append(literal)
-    return missing
-
-
 def test_every_number_docs_paper_quotes_is_the_records():
-    numbers = _record_numbers(paperdoc.load_record(), set())
+    numbers = record_numbers(docblocks.load_record(), set())
     text = _read("docs/paper.md")
-    for name in paperdoc.BLOCKS:
-        if paperdoc.BLOCKS[name][0] == "docs/paper.md":
-            text = text.replace(paperdoc.current(text, name), "")
+    for name in docblocks.BLOCKS:
+        if docblocks.BLOCKS[name][0] == "docs/paper.md":
+            text = text.replace(docblocks.current(text, name), "")
     assert NUMBER.findall(text), "the page quotes no number: the check would be empty"
-    assert not _quotes(text, numbers), f"docs/paper.md quotes numbers the record does not have: {_quotes(text, numbers)}"
-    assert _quotes("t_conv 12345.678 s", numbers) == ["12345.678"]
+    assert not quotes_missing(text, numbers), f"docs/paper.md quotes numbers the record does not have: {quotes_missing(text, numbers)}"
+    assert quotes_missing("t_conv 12345.678 s", numbers) == ["12345.678"]
 
 
-def test_paperdoc_replace_round_trips():
-    doc = f"a\n{paperdoc.marker('x')}\nold\n{paperdoc.marker('x', True)}\nb\n"
-    new = paperdoc.replace(doc, "x", "| 1 |\n")
-    assert paperdoc.current(new, "x") == "| 1 |\n" and new.startswith("a\n") and new.endswith("b\n")
-    with pytest.raises(ValueError, match="reproduce_paper:y:begin"):
-        paperdoc.current(doc, "y")
+def test_docblocks_replace_round_trips():
+    doc = f"a\n{docblocks.marker('x')}\nold\n{docblocks.marker('x', True)}\nb\n"
+    new = docblocks.replace(doc, "x", "| 1 |\n")
+    assert docblocks.current(new, "x") == "| 1 |\n" and new.startswith("a\n") and new.endswith("b\n")
+    with pytest.raises(ValueError, match="<!-- y:begin -->"):
+        docblocks.current(doc, "y")
 
 
 def test_the_figures_are_committed_and_small():
     import subprocess
 
-    record = paperdoc.load_record()
+    record = docblocks.load_record()
     assert record["figures"] == [f"docs/figures/experiment{i}.png" for i in (1, 2, 3, 4)]
     try:
         tracked = subprocess.run(
-            ["git", "ls-files", "docs/figures"], cwd=paperdoc.ROOT, capture_output=True, check=True, text=True
+            ["git", "ls-files", "docs/figures"], cwd=docblocks.ROOT, capture_output=True, check=True, text=True
         ).stdout.split()
     except (OSError, subprocess.CalledProcessError):
         pytest.skip("not a git checkout")
     assert sorted(tracked) == record["figures"], "the figures must be committed (.gitignore ignores *.png elsewhere)"
     for path in record["figures"]:
-        size = os.path.getsize(os.path.join(paperdoc.ROOT, path))
+        size = os.path.getsize(os.path.join(docblocks.ROOT, path))
         assert 10_000 < size < 300_000, (path, size)
         assert path in _read("docs/paper.md")

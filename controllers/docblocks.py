@@ -1,7 +1,10 @@
-"""The tables of docs/paper.md and docs/results.md that come from benchmarks/reproduce_paper.py's
-record (benchmarks/records/reproduce_paper.json), generated so that every number they quote is
-one the script produced. ``python -m controllers.paperdoc --write`` rewrites them from the record;
-tests/test_paper.py checks that they are current."""
+"""The tables of docs/paper.md and docs/results.md that come from the benchmarks' committed
+records (benchmarks/records/), generated so that every number they quote is one a script
+produced: reproduce_paper.py (reproduce_paper.json), realism_table.py (realism_table.json),
+stops.py (stops.json) and flow_time_vs_tuned.py (flow_time_vs_tuned.json). Each block sits between
+the markers ``<!-- record:name:begin -->`` and ``<!-- record:name:end -->`` of its page.
+``python -m controllers.docblocks --write`` rewrites them from the records; tests/test_paper.py
+and tests/test_results_doc.py check that they are current."""
 
 from __future__ import annotations
 
@@ -15,13 +18,17 @@ from typing import Any, Callable
 from .observations import verdict
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-RECORD = os.path.join("benchmarks", "records", "reproduce_paper.json")
+RECORDS = {
+    name: os.path.join("benchmarks", "records", f"{name}.json")
+    for name in ("reproduce_paper", "realism_table", "stops", "flow_time_vs_tuned")
+}
 PRESETS = ("P1", "P2", "P3", "P4")
 MODES = ("sampling", "continuous")
 
 
 def marker(name: str, end: bool = False) -> str:
-    return f"<!-- reproduce_paper:{name}:{'end' if end else 'begin'} -->"
+    """``name`` is ``record:block``, e.g. ``reproduce_paper:presets``."""
+    return f"<!-- {name}:{'end' if end else 'begin'} -->"
 
 
 def _num(v: Any) -> float:
@@ -151,16 +158,107 @@ def presets_table(record: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _seconds3(v: Any) -> str:
+    v = _num(v)
+    return f"{v:.3f} s" if math.isfinite(v) else "none"
+
+
+def realism_table(record: dict) -> str:
+    """realism_table.py's rows: each imperfection on each base profile, both modes; the noisy
+    rows as mean +- sd over their seeds."""
+    lines = [
+        "| imperfection | plant | mode | t_conv | final error, mm | path, m | chattering, m/s^2 | saturated |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+
+    def cell(r: dict, key: str, fmt: str, scale: float = 1.0) -> str:
+        v = fmt.format(scale * r[key])
+        if r["seeds"] > 1:
+            sd = _num(r[f"{key}_sd"])
+            v += " +- " + (fmt.format(scale * sd) if math.isfinite(sd) else "inf")
+        return v
+
+    for r in record["rows"]:
+        if r["seeds"] > 1 and r["converged"] < r["seeds"]:
+            t = f"{r['converged']}/{r['seeds']} seeds"
+        elif r["seeds"] > 1:
+            t = cell(r, "t_conv", "{:.3f}") + " s"
+        else:
+            t = _seconds3(r["t_conv"])
+        lines.append(
+            f"| {r['imperfection']} | {r['profile']} | {r['mode']} | {t} | {cell(r, 'final_error', '{:.1f}', 1e3)} | "
+            f"{cell(r, 'path_length', '{:.3f}')} | {cell(r, 'chattering', '{:.3f}')} | {cell(r, 'saturated_fraction', '{:.3f}')} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _pm(mean: Any, sd: Any) -> str:
+    mean, sd = _num(mean), _num(sd)
+    return f"{mean:.3f} +- {sd:.3f} s" if math.isfinite(mean) and math.isfinite(sd) else "none"
+
+
+def stops_table(record: dict) -> str:
+    """stops.py's rows: where the file's controller rests, under its stop rule and stopping at once."""
+    lines = [
+        "| stop rule | plant wheels | stops resting inside | farthest / 99th percentile stop | median t_conv | worst t_conv | median stop decision |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in record["rows"]:
+        lines.append(
+            f"| {r['rule']} | {r['wheels']} | {100 * r['stops_inside']:.1f} % of {r['runs']} | "
+            f"{r['worst_stop_error_mm']:.2f} / {r['p99_stop_error_mm']:.2f} mm | "
+            f"{_pm(r['median_t_conv'], r['median_t_conv_sd'])} | {_pm(r['worst_t_conv'], r['worst_t_conv_sd'])} | "
+            f"{r['median_t_stop']:.3f} s |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def tuned_table(record: dict) -> str:
+    """flow_time_vs_tuned.py's first row, the tuned V at its own gains, on each plant."""
+    row = record["rows"][0]
+    lines = [
+        "| plant | seeds | converged | median t_conv | worst t_conv | final distance, median / largest |",
+        "|---|---|---|---|---|---|",
+    ]
+    for plant in ("ideal", "burger", "burger+field"):
+        m = row[plant]
+        if m["seeds"] > 1:
+            cells = [
+                f"{m['converged']:.2f} +- {m['converged_sd']:.2f} / {m['starts']}",
+                _pm(m["median_t_conv"], m["median_t_conv_sd"]),
+                _pm(m["worst_t_conv"], m["worst_t_conv_sd"]),
+                f"{m['median_final_mm']:.2f} +- {m['median_final_mm_sd']:.2f} / {m['max_final_mm']:.2f} +- {m['max_final_mm_sd']:.2f} mm",
+            ]
+        else:
+            cells = [
+                f"{m['converged']:.0f} / {m['starts']}",
+                _seconds3(m["median_t_conv"]),
+                _seconds3(m["worst_t_conv"]),
+                f"{m['median_final_mm']:.2f} / {m['max_final_mm']:.2f} mm",
+            ]
+        lines.append(f"| {plant} | {m['seeds']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+# block name (record:block) -> (page, render); the record is the name's first part
 BLOCKS: dict[str, tuple[str, Callable[[dict], str]]] = {
-    "observations": ("docs/paper.md", observation_table),
-    "plants": ("docs/paper.md", plants_table),
-    "restored": ("docs/paper.md", restored_table),
-    "presets": ("docs/results.md", presets_table),
+    "reproduce_paper:observations": ("docs/paper.md", observation_table),
+    "reproduce_paper:plants": ("docs/paper.md", plants_table),
+    "reproduce_paper:restored": ("docs/paper.md", restored_table),
+    "reproduce_paper:presets": ("docs/results.md", presets_table),
+    "realism_table:realism": ("docs/results.md", realism_table),
+    "stops:tuned": ("docs/results.md", stops_table),
+    "flow_time_vs_tuned:tuned": ("docs/results.md", tuned_table),
 }
 
 
-def load_record(path: str | None = None) -> dict:
-    with open(os.path.join(ROOT, path or RECORD), encoding="utf-8") as fh:
+def record_of(block: str) -> str:
+    return block.split(":")[0]
+
+
+def load_record(name: str = "reproduce_paper") -> dict:
+    """A committed record by name (RECORDS): the file's JSON object."""
+    with open(os.path.join(ROOT, RECORDS[name]), encoding="utf-8") as fh:
         return json.load(fh)
 
 
@@ -178,26 +276,31 @@ def replace(text: str, name: str, block: str) -> str:
     return re.sub(pattern, lambda _: f"{marker(name)}\n{block}{marker(name, True)}", text, flags=re.S)
 
 
-def write(record: dict) -> None:
-    for name, (page, render) in BLOCKS.items():
-        path = os.path.join(ROOT, page)
+def render(block: str) -> str:
+    page, fn = BLOCKS[block]
+    return fn(load_record(record_of(block)))
+
+
+def write(blocks: list[str] | None = None) -> None:
+    """Rewrite ``blocks`` (default all) on their pages from the committed records."""
+    for name in blocks or list(BLOCKS):
+        path = os.path.join(ROOT, BLOCKS[name][0])
         with open(path, encoding="utf-8") as fh:
-            text = fh.read()
+            text = replace(fh.read(), name, render(name))  # before the page is opened to be written
         with open(path, "w", encoding="utf-8") as fh:
-            fh.write(replace(text, name, render(record)))
+            fh.write(text)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--write", action="store_true", help="rewrite the blocks from the record")
-    ap.add_argument("--record", default=RECORD)
+    ap.add_argument("--write", action="store_true", help="rewrite the blocks on their pages from the records")
+    ap.add_argument("blocks", nargs="*", choices=[[], *BLOCKS], help="the blocks (default all)")
     args = ap.parse_args()
-    record = load_record(args.record)
     if args.write:
-        write(record)
+        write(args.blocks)
     else:
-        for name, (page, render) in BLOCKS.items():
-            print(f"{page} {name}:\n{render(record)}")
+        for name in args.blocks or BLOCKS:
+            print(f"{BLOCKS[name][0]} {name}:\n{render(name)}")
 
 
 if __name__ == "__main__":

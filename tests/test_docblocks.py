@@ -1,0 +1,94 @@
+"""The tables of docs/ generated from the benchmarks' committed records (controllers.docblocks):
+each block on its page is its record's rendering, and docs/results.md quotes no number outside
+a block that its records do not hold."""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+
+import pytest
+from records import NUMBER, quotes_missing, record_numbers
+
+from controllers import docblocks
+
+
+def _read(page: str) -> str:
+    with open(os.path.join(docblocks.ROOT, page), encoding="utf-8") as fh:
+        return fh.read()
+
+
+@pytest.mark.parametrize("name", list(docblocks.BLOCKS))
+def test_each_generated_table_is_its_record(name):
+    page = docblocks.BLOCKS[name][0]
+    assert docblocks.current(_read(page), name) == docblocks.render(name), (
+        f"{page}'s {name} table is stale: run python -m controllers.docblocks --write"
+    )
+
+
+def _prose(page: str) -> str:
+    """The page without its generated blocks and without its console blocks (a command's output
+    as printed, dated beside it)."""
+    text = _read(page)
+    for name, (p, _) in docblocks.BLOCKS.items():
+        if p == page:
+            text = text.replace(docblocks.current(text, name), "")
+    return re.sub(r"```console\n.*?```", "", text, flags=re.S)
+
+
+def test_every_number_docs_results_quotes_is_a_records():
+    records = {docblocks.record_of(n) for n, (p, _) in docblocks.BLOCKS.items() if p == "docs/results.md"}
+    assert records == {"reproduce_paper", "realism_table", "stops", "flow_time_vs_tuned"}
+    numbers: set = set()
+    for r in records:
+        record_numbers(docblocks.load_record(r), numbers)
+    text = _prose("docs/results.md")
+    assert len(NUMBER.findall(text)) > 10, "the page quotes hardly a number: the check would be empty"
+    missing = quotes_missing(text, numbers)
+    assert not missing, f"docs/results.md quotes numbers its records do not have: {missing}"
+
+
+def test_the_realism_record_runs_each_noisy_row_over_four_seeds_and_the_others_once():
+    rec = docblocks.load_record("realism_table")
+    assert rec["preset"] == "P3" and rec["T"] >= 200 and rec["seeds"] >= 4
+    profiles = {r["profile"] for r in rec["rows"]}
+    assert profiles == {"ideal", "burger", "burger-instant"}
+    for r in rec["rows"]:
+        noisy = "noise" in r["imperfection"] or r["imperfection"] == "all of the above"
+        assert r["seeds"] == (rec["seeds"] if noisy else 1), r
+        if r["converged"] == r["seeds"]:
+            assert math.isfinite(docblocks._num(r["t_conv"])), r
+
+
+def test_a_noisy_row_renders_as_mean_and_spread_and_a_partly_converged_one_says_how_many():
+    row = {
+        "imperfection": "pose noise", "profile": "ideal", "mode": "sampling", "seeds": 4, "converged": 4,
+        "t_conv": 45.5, "t_conv_sd": 0.25, "final_error": 0.0291, "final_error_sd": 0.0004,
+        "path_length": 2.1, "path_length_sd": 0.01, "chattering": 0.27, "chattering_sd": 0.002,
+        "saturated_fraction": 0.017, "saturated_fraction_sd": 0.001,
+    }  # fmt: skip
+    table = docblocks.realism_table({"rows": [row, {**row, "converged": 3, "t_conv": None, "t_conv_sd": None}]})
+    lines = table.splitlines()
+    assert "| 45.500 +- 0.250 s | 29.1 +- 0.4 | 2.100 +- 0.010 |" in lines[2]
+    assert "| 3/4 seeds |" in lines[3]
+
+
+def test_a_failing_render_leaves_the_page_as_it_was(tmp_path, monkeypatch):
+    page = tmp_path / "page.md"
+    page.write_text(f"a\n{docblocks.marker('r:t')}\nold\n{docblocks.marker('r:t', True)}\nb\n")
+    (tmp_path / "r.json").write_text('{"rows": []}')
+
+    def broken(record):
+        raise KeyError("rows")
+
+    monkeypatch.setattr(docblocks, "ROOT", str(tmp_path))
+    monkeypatch.setattr(docblocks, "RECORDS", {"r": "r.json"})
+    monkeypatch.setattr(docblocks, "BLOCKS", {"r:t": ("page.md", broken)})
+    before = page.read_text()
+    with pytest.raises(KeyError):
+        docblocks.write()
+    assert page.read_text() == before
+    monkeypatch.setattr(docblocks, "BLOCKS", {"r:t": ("page.md", lambda rec: f"| {len(rec['rows'])} |\n")})
+    docblocks.write()
+    assert docblocks.current(page.read_text(), "r:t") == "| 0 |\n"
