@@ -1,7 +1,8 @@
 """The tables of docs/paper.md and docs/results.md that come from the benchmarks' committed
 records (benchmarks/records/), generated so that every number they quote is one a script
 produced: reproduce_paper.py (reproduce_paper.json), realism_table.py (realism_table.json),
-stops.py (stops.json) and flow_time_vs_tuned.py (flow_time_vs_tuned.json). Each block sits between
+stops.py (stops.json), flow_time_vs_tuned.py (flow_time_vs_tuned.json) and wheel_dynamics.py
+(wheel_dynamics.json, the tables of docs/robot-profile.md). Each block sits between
 the markers ``<!-- record:name:begin -->`` and ``<!-- record:name:end -->`` of its page.
 ``python -m controllers.docblocks --write`` rewrites them from the records; tests/test_paper.py
 and tests/test_results_doc.py check that they are current."""
@@ -20,7 +21,7 @@ from .observations import verdict
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RECORDS = {
     name: os.path.join("benchmarks", "records", f"{name}.json")
-    for name in ("reproduce_paper", "realism_table", "stops", "flow_time_vs_tuned")
+    for name in ("reproduce_paper", "realism_table", "stops", "flow_time_vs_tuned", "wheel_dynamics")
 }
 PRESETS = ("P1", "P2", "P3", "P4")
 MODES = ("sampling", "continuous")
@@ -240,6 +241,69 @@ def tuned_table(record: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _tconv_pair(m: dict, sd: bool) -> str:
+    """median / worst t_conv of a wheel_dynamics summary; with ``sd`` each +- its spread."""
+    if sd:
+        return f"{_pm(m['median_t_conv'], m['median_t_conv_sd'])} / {_pm(m['worst_t_conv'], m['worst_t_conv_sd'])}"
+    return f"{_seconds3(m['median_t_conv'])} / {_seconds3(m['worst_t_conv'])}"
+
+
+def wheel_closed_loop_table(record: dict) -> str:
+    """wheel_dynamics.py's closed loop: the tuned file on each wheel structure, told or not."""
+    lines = [
+        "| plant | the controller's profile | no noise: converged, median / worst t_conv | field (seeds 0..3): converged, median / worst t_conv | field: median ratio |",
+        "|---|---|---|---|---|",
+    ]
+    for r in record["closed_loop"]:
+        q, f = r["no noise"], r["field"]
+        lines.append(
+            f"| {r['plant']} | {r['controller']} | {q['converged']:.0f}, {_tconv_pair(q, False)} | "
+            f"{f['converged']:.2f} +- {f['converged_sd']:.2f}, {_tconv_pair(f, True)} | {_num(f['median_ratio']):.2f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def wheel_experiment1_table(record: dict) -> str:
+    """wheel_dynamics.py's experiment 1: P1 on each structure, t_conv and the distance off the line."""
+    lines = [
+        "| plant | sampling t_conv | sampling: off the line | continuous t_conv | continuous: off the line |",
+        "|---|---|---|---|---|",
+    ]
+    for r in record["experiment1"]:
+        s_, c = r["sampling"], r["continuous"]
+        lines.append(
+            f"| {r['plant']} | {seconds(s_['t_conv'])} | {_mm(s_['off_line'])} | {seconds(c['t_conv'])} | {_mm(c['off_line'])} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _fitted(v: Any) -> str:
+    return "none" if v is None else f"{v:.3g}"
+
+
+def wheel_identification_table(record: dict) -> str:
+    """wheel_dynamics.py's identification: window rms error (mm) of each structure's fit to each
+    recording, the best in bold, the fitted fields in brackets."""
+    ident = record["identification"]
+    structures = list(next(iter(ident.values()))["fits"])
+    lines = ["| recording \\ fitted | " + " | ".join(structures) + " |", "|---" * (1 + len(structures)) + "|"]
+    for truth, row in ident.items():
+        cells = []
+        for name in structures:
+            fit = row["fits"][name]
+            if "failed" in fit:
+                cells.append("failed")
+                continue
+            cell = f"{1e3 * fit['window_rms_error_m']:.2f}"
+            if name == row["best"]:
+                cell = f"**{cell}**"
+            if fit["fitted"]:
+                cell += " (" + ", ".join(_fitted(v) for v in fit["fitted"].values()) + ")"
+            cells.append(cell)
+        lines.append(f"| {truth} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 # block name (record:block) -> (page, render); the record is the name's first part
 BLOCKS: dict[str, tuple[str, Callable[[dict], str]]] = {
     "reproduce_paper:observations": ("docs/paper.md", observation_table),
@@ -249,6 +313,9 @@ BLOCKS: dict[str, tuple[str, Callable[[dict], str]]] = {
     "realism_table:realism": ("docs/results.md", realism_table),
     "stops:tuned": ("docs/results.md", stops_table),
     "flow_time_vs_tuned:tuned": ("docs/results.md", tuned_table),
+    "wheel_dynamics:closed_loop": ("docs/robot-profile.md", wheel_closed_loop_table),
+    "wheel_dynamics:experiment1": ("docs/robot-profile.md", wheel_experiment1_table),
+    "wheel_dynamics:identification": ("docs/robot-profile.md", wheel_identification_table),
 }
 
 

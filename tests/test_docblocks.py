@@ -92,3 +92,23 @@ def test_a_failing_render_leaves_the_page_as_it_was(tmp_path, monkeypatch):
     monkeypatch.setattr(docblocks, "BLOCKS", {"r:t": ("page.md", lambda rec: f"| {len(rec['rows'])} |\n")})
     docblocks.write()
     assert docblocks.current(page.read_text(), "r:t") == "| 0 |\n"
+
+
+def test_the_identification_table_bolds_the_best_fit_and_says_failed_and_none():
+    fits = {
+        "instant": {"window_rms_error_m": 0.02, "fitted": {}},
+        "wheel_acceleration": {"window_rms_error_m": 0.0019, "fitted": {"wheel_acceleration": 1.0026}},
+        "wheel_time_constant": {"failed": "identify: the fit's Jacobian is not finite", "window_rms_error_m": None},
+        "linear_acceleration": {"window_rms_error_m": 0.02, "fitted": {"linear_acceleration": None}},
+    }
+    table = docblocks.wheel_identification_table({"identification": {"per-wheel": {"fits": fits, "best": "wheel_acceleration"}}})
+    head, _, row = table.splitlines()
+    assert head == "| recording \\ fitted | instant | wheel_acceleration | wheel_time_constant | linear_acceleration |"
+    assert row == "| per-wheel | 20.00 | **1.90** (1) | failed | 20.00 (none) |"
+
+
+def test_the_experiment1_table_says_none_and_never_within_two_thirds():
+    row = {"plant": "lag", "sampling": {"t_conv": 65.99, "off_line": 0.1869}, "continuous": {"t_conv": None, "off_line": None}}
+    assert docblocks.wheel_experiment1_table({"experiment1": [row]}).splitlines()[2] == (
+        "| lag | 65.99 s | 186.9 mm | none | never within 2/3 |"
+    )
