@@ -233,7 +233,11 @@ def make_replay(prob: Problem, base: RobotProfile, fields: tuple[str, ...]):
             total = jnp.zeros(2)
             for k in range(edges + 1):  # the pieces in order: the mean motion over the step
                 if per_wheel:
-                    wheels, integral = follow_integral(wheels, wheel_commands(c[k], robot), robot, d[k])
+                    moved, integral = follow_integral(wheels, wheel_commands(c[k], robot), robot, d[k])
+                    # a piece of no length (the step holds fewer edges than ``edges``) carries a
+                    # later command: it must not move the wheels, which an unlimited side of the
+                    # body's limiter (v's fall, in Gazebo's) would do at once
+                    wheels = jnp.where(d[k] > 0, moved, wheels)
                     total = total + integral
                 else:
                     total = total + applied(c[k], robot) * d[k]

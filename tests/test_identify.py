@@ -62,6 +62,32 @@ def test_an_acceleration_limit_is_recovered_with_the_latency_it_trades_against()
     assert fit.report["rms_error_m"] < 0.1 * fit.report["baseline_rms_error_m"]
 
 
+def test_the_replay_of_a_rise_only_limiter_is_the_ramp_in_closed_form():
+    """Gazebo's speed limiter (v rises at most 1 m/s^2, falls at once): commands at 20 Hz of
+    0.1, then 0.22, then -0.15, then 0 m/s, straight. v(t) ramps up at 1 m/s^2 where the command
+    rises (0.1 -> 0.22, and -0.15 -> 0) and jumps where it falls; x is its integral, computed here
+    on a 10 us grid. The replay once dropped v to a later command at every step boundary that
+    held fewer command edges than another step (1.45 m off on the identification drive)."""
+    from controllers.profiles import IDEAL
+
+    robot = IDEAL.replace(linear_acceleration=1.0)
+    seg = [(0.1, 1.0), (0.22, 1.0), (-0.15, 1.0), (0.0, 1.0)]
+    t_cmd = np.arange(0.0, 4.0, 0.05)
+    u = np.array([[next(v for (v, _), k in zip(seg, range(4)) if tc < k + 1.0), 0.0] for tc in t_cmd])
+    t_pose = np.arange(0.0, 4.0 + 1e-9, 1.0 / 30)
+    x = replay_recording(robot, (t_cmd * 1e9).astype(np.int64), u, (t_pose * 1e9).astype(np.int64), (0.0, 0.0, 0.0))
+    fine = np.arange(0.0, 4.0, 1e-5)
+    target = np.array([0.1, 0.22, -0.15, 0.0])[np.minimum(fine.astype(int), 3)]
+    v = np.empty_like(fine)
+    now = 0.0
+    for i, g in enumerate(target):
+        now = min(g, now + 1e-5) if g > now else g
+        v[i] = now
+    x_ref = np.interp(t_pose, fine, np.cumsum(v) * 1e-5)
+    assert np.max(np.abs(x[:, 0] - x_ref)) < 1e-3 and np.all(np.abs(x[:, 1:]) < 1e-12)
+    assert x[-1, 0] == pytest.approx(x_ref[-1], abs=1e-3)
+
+
 def test_commands_the_robot_does_not_answer_are_counted():
     """Commands below the driver's 0.01 truncation do not move the robot."""
     t = np.arange(0.0, 6.0, 0.05)
