@@ -159,6 +159,12 @@ def presets_table(record: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _markdown(head: list[str], rows: list[list[str]]) -> str:
+    """A markdown table: the header, its rule, one line per row."""
+    lines = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
+
+
 def _seconds3(v: Any) -> str:
     v = _num(v)
     return f"{v:.3f} s" if math.isfinite(v) else "none"
@@ -250,31 +256,25 @@ def _tconv_pair(m: dict, sd: bool) -> str:
 
 def wheel_closed_loop_table(record: dict) -> str:
     """wheel_dynamics.py's closed loop: the tuned file on each wheel structure, told or not."""
-    lines = [
-        "| plant | the controller's profile | no noise: converged, median / worst t_conv | field (seeds 0..3): converged, median / worst t_conv | field: median ratio |",
-        "|---|---|---|---|---|",
+    head = ["plant", "the controller's profile", "no noise: converged, median / worst t_conv",
+            "field (seeds 0..3): converged, median / worst t_conv", "field: median ratio"]  # fmt: skip
+    rows = [
+        [r["plant"], r["controller"], f"{r['no noise']['converged']:.0f}, {_tconv_pair(r['no noise'], False)}",
+         f"{r['field']['converged']:.2f} +- {r['field']['converged_sd']:.2f}, {_tconv_pair(r['field'], True)}",
+         f"{_num(r['field']['median_ratio']):.2f}"]  # fmt: skip
+        for r in record["closed_loop"]
     ]
-    for r in record["closed_loop"]:
-        q, f = r["no noise"], r["field"]
-        lines.append(
-            f"| {r['plant']} | {r['controller']} | {q['converged']:.0f}, {_tconv_pair(q, False)} | "
-            f"{f['converged']:.2f} +- {f['converged_sd']:.2f}, {_tconv_pair(f, True)} | {_num(f['median_ratio']):.2f} |"
-        )
-    return "\n".join(lines) + "\n"
+    return _markdown(head, rows)
 
 
 def wheel_experiment1_table(record: dict) -> str:
     """wheel_dynamics.py's experiment 1: P1 on each structure, t_conv and the distance off the line."""
-    lines = [
-        "| plant | sampling t_conv | sampling: off the line | continuous t_conv | continuous: off the line |",
-        "|---|---|---|---|---|",
+    head = ["plant", "sampling t_conv", "sampling: off the line", "continuous t_conv", "continuous: off the line"]
+    rows = [
+        [r["plant"], *(f(r[mode][k]) for mode in MODES for k, f in (("t_conv", seconds), ("off_line", _mm)))]
+        for r in record["experiment1"]
     ]
-    for r in record["experiment1"]:
-        s_, c = r["sampling"], r["continuous"]
-        lines.append(
-            f"| {r['plant']} | {seconds(s_['t_conv'])} | {_mm(s_['off_line'])} | {seconds(c['t_conv'])} | {_mm(c['off_line'])} |"
-        )
-    return "\n".join(lines) + "\n"
+    return _markdown(head, rows)
 
 
 def _fitted(v: Any) -> str:
