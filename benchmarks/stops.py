@@ -9,7 +9,7 @@ timing benchmark: closed-loop results (docs/math.md section 2, "Stopping").
     python benchmarks/stops.py [--V examples/tuned.json] [--seeds 8] [--T 60] [--out FILE]
 
 Prints a table and, as the last line, one JSON object (also written to --out; the record
-benchmarks/records/stops.json is the table of docs/results.md, "Where the tuned controller stops").
+benchmarks/records/stops.json is the second table of docs/results.md, "The tuned controller").
 """
 
 from __future__ import annotations
