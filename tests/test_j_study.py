@@ -81,6 +81,8 @@ tracking_study = importlib.util.module_from_spec(_spec2)
 _spec2.loader.exec_module(tracking_study)
 ROOT = os.path.join(os.path.dirname(__file__), os.pardir)
 RECORD = os.path.join(ROOT, "benchmarks", "records", "j_study_quick.json")
+FULL_RECORD = os.path.join(ROOT, "benchmarks", "records", "j_study_full.json")
+FULL_HEADER = "## Results of the full run"
 DOC = os.path.join(ROOT, "docs", "j-study.md")
 
 
@@ -108,8 +110,8 @@ def test_own_gamma_fits_the_box():
     np.testing.assert_allclose(g, (2.84 / 8.0) ** 2 / (2 * math.pi * 2 * 0.707), rtol=1e-9)
 
 
-def _record():
-    with open(RECORD) as fh:
+def _record(path=RECORD):
+    with open(path) as fh:
         return json.loads(fh.read().strip().splitlines()[-1])
 
 
@@ -128,7 +130,7 @@ def test_doc_numbers_come_from_the_record():
 
     doc, text = _record(), open(DOC).read()
     assert tracking_study.render(doc) in text
-    results = text[text.index("## Results") :]
+    results = text[text.index("## Results") : text.index(FULL_HEADER)]
     assert_quotes_only(results, doc)
     assert f"{doc['seconds']:.1f} s" in results
     assert f"{doc['candidates']} candidates" in results
@@ -143,3 +145,27 @@ def test_doc_numbers_come_from_the_record():
     ) in results
     h7 = doc["verdicts"]["H7"]["tracking"]
     assert f"tracking {h7['holds']} hold, {h7['inconclusive']} inconclusive, {h7['contradicted']} contradicted" in results
+
+
+def test_the_full_run_section_comes_from_the_full_record():
+    """The full run (220 candidates, 24 starts, 120 s) has its own section, its tables rendered
+    from its record and its correlations, counts and ranges the record's (or the quick run's,
+    which it compares with)."""
+    from records import assert_quotes_only
+
+    doc, text = _record(FULL_RECORD), open(DOC).read()
+    assert doc["candidates"] == 220 and doc["starts"] == 24 and doc["horizon_s"] == 120.0
+    section = text[text.index(FULL_HEADER) :]
+    assert tracking_study.render(doc) in section
+    assert_quotes_only(section, doc, _record())  # it compares with the quick run's
+    assert f"{doc['seconds']:.1f} s" in section and f"{doc['candidates']} candidates" in section
+    assert "J_X ranges over {} to {}".format(*doc["J_range"]) in section
+    assert "own gamma\nover {} to {}".format(*doc["own_gamma_range"]) in section
+    c = doc["converged"]
+    assert f"own\ngains {c['own/ideal/sampling']}, {c['own/ideal/continuous']}, {c['own/burger/sampling']}, {c['own/burger/continuous']}; fixed gains" in section
+    h7 = doc["verdicts"]["H7"]
+    assert f"tracking {h7['tracking']['holds']} hold, {h7['tracking']['inconclusive']} inconclusive" in section
+    v = doc["verdicts"]
+    assert v["H1"]["tracking_sampling"] == v["H2"]["tracking_continuous"] == "holds"
+    assert v["H4"]["path_ratio_continuous"] == "contradicted"
+
