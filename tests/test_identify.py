@@ -486,7 +486,7 @@ def test_identify_recovers_every_field_from_the_identification_drive_on_the_simu
         print(f"{f}: truth {truth:g} (loop {loop[f]:.5g}), fitted {got:.5g} +- {err:.2g} ({z:+.2f} errors)")
         assert abs(got - truth) <= (0.005 if f == "command_latency" else 0.1 * truth), f
         if f == "wheel_limit":
-            # known to its wheel-unit cell: the truth's, or (the loop's jitter, 1 run in about 6
+            # known to its wheel-unit cell: the truth's, or (the loop's jitter, 2 runs of 18
             # here) its neighbour, one unit (0.79 mm/s) off, when the stated error can be a third of that
             cells = abs(got - truth) / BURGER.wheel_quantum
             assert cells <= 1.5 or abs(got - loop[f]) <= 3 * err, (f, cells)
