@@ -156,7 +156,7 @@ def bag_run(rec, config: dict[str, Any], robot, what: str) -> tuple[float, Run, 
     t = 0 at :func:`trial_start`; the metrics). ``robot``: the profile that moves the recorded
     commands for the motion metrics (None: as they are; a recording does not say which robot)."""
     from .frames import goal_state
-    from .robot import applied
+    from .robot import held_motion
     from .trial import metrics_of
 
     t0 = trial_start(rec.t_cmd, rec.u, rec.t_pose[0], config, what)
@@ -176,7 +176,7 @@ def bag_run(rec, config: dict[str, Any], robot, what: str) -> tuple[float, Run, 
     # a recording does not say when the node decided to stop: the first pose within the tolerance
     t_goal = t_x[np.argmax(inside)] if inside.any() else math.inf
     status = np.where(t_u >= t_goal, "reached", "run")
-    u_applied = u if robot is None else np.asarray(applied(np.asarray(u.T), robot)).T
+    u_applied = u if robot is None else held_motion(t_u, u, robot)
     metrics = metrics_of(t_u, u, u, status, max(t_u[-1], t_x[-1]), x[-1], u_applied)
     # t_conv: since when the poses are within the tolerance for good (the last pose inside)
     outside = np.flatnonzero(~inside)
@@ -190,7 +190,7 @@ def log_run(log) -> tuple[Run, dict[str, float]]:
     """A trial log of the node (``controllers.trial.read_trial``) as a path and its metrics: the
     motion metrics of the published commands as the trial's profile moves them (the simulator's
     definition: the node logs what it published, the robot drove what arrived)."""
-    from .robot import applied
+    from .robot import held_motion
     from .trial import metrics_of, within
 
     c, cfg = log.columns, log.config
@@ -200,7 +200,7 @@ def log_run(log) -> tuple[Run, dict[str, float]]:
     u_applied = None
     if "robot" in cfg:
         robot = from_json(cfg["robot"], "the trial's robot profile")
-        u_applied = np.asarray(applied(np.asarray(u.T), robot)).T
+        u_applied = held_motion(c["t"], u, robot)
     inside = None
     if "tol_position" in cfg and "tol_heading" in cfg:
         inside = np.array([within(tuple(xi), cfg["tol_position"], cfg["tol_heading"]) for xi in x])

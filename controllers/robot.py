@@ -250,6 +250,29 @@ def drive(u: jax.Array, wheels: jax.Array, profile: RobotProfile, h: float) -> t
     return motion(wheels, profile), wheels
 
 
+def held_motion(t, u_published, profile: RobotProfile):
+    """The true (v, omega) (N, 2) of commands u_published (N, 2) published at times t (N,) s, each
+    held until the next (the last for the median interval), through :func:`drive` from wheels at
+    rest, no latency: the motion a logged trial's metrics integrate, as the simulator's do (its
+    metrics use drive's motion over each period; :func:`applied` alone would have the wheels at
+    every command at once)."""
+    import numpy as np
+
+    t, u = np.asarray(t, float), np.asarray(u_published, float)
+    if not works_per_wheel(profile) or len(t) == 0:
+        return np.asarray(applied(jnp.asarray(u.T), profile)).T
+    gaps = np.diff(t)
+    h = np.append(gaps, np.median(gaps) if len(gaps) else 0.0)
+
+    def one(wheels, inp):
+        uk, hk = inp
+        v, wheels = drive(uk, wheels, profile, hk)
+        return wheels, v
+
+    _, v = jax.lax.scan(one, jnp.zeros(2), (jnp.asarray(u), jnp.asarray(h)))
+    return np.asarray(v)
+
+
 def applied(u_published: jax.Array, profile: RobotProfile) -> jax.Array:
     """The true (v, omega) of a published command held long enough for the wheels to follow it
     (no latency, no acceleration limit); without per-wheel effects, the truncated command scaled."""

@@ -29,7 +29,7 @@ SIM_SECONDS = 10.0
 def recorded(tmp_path_factory):
     """P3 for 10 simulated seconds, the node and the simulated robot both under burger-instant (the
     firmware path with instant wheels: this is a test of compare; with the default burger's wheel
-    dynamics on both the paths part by 6 cm in 10 s, an open finding of docs/robot-profile.md), simulated time at half real time (at 2 x, the two cores here let 1.5 % of the node's
+    dynamics on both the paths agreed to 5.25 and 2.57 mm in two runs of 10 s, docs/robot-profile.md), simulated time at half real time (at 2 x, the two cores here let 1.5 % of the node's
     10 ms updates slip to 15-20 ms and the paths part by up to 3 cm; at 0.5 x none slipped in 8 runs
     beside a busy loop, and the paths agreed to 1.2 mm) (the node publishes the box-and-wheel-clipped command, the robot applies the firmware
     path to it); the driver records /t9/odom and /t9/cmd_vel as serialized CDR, in simulated

@@ -22,7 +22,7 @@ from controllers.profiles import (
     load,
     save,
 )
-from controllers.robot import applied, follow, motion, published, wheel_commands
+from controllers.robot import applied, follow, held_motion, motion, published, wheel_commands
 from lyapopt.errors import InputError
 from lyapopt.stoprule import IMMEDIATE
 
@@ -295,3 +295,26 @@ def test_the_gazebo_profile_is_the_turtlebot3_gz_model():
     gz = get_profile("gazebo")
     assert (gz.truncate, gz.wheel_limit, gz.linear_acceleration, gz.linear_deceleration) == (0.0, None, 1.0, None)
     assert gz.pose.rate_hz == 30.0 and (gz.max_linear, gz.max_angular) == (0.22, 2.84)
+
+
+def test_held_motion_ramps_through_the_wheels_as_the_simulator_moves_them():
+    """Commands of a logged trial, each held to the next: on instant wheels the motion is each
+    command's applied motion; with wheels at 1 m/s^2 (burger) a step from rest to 0.15 m/s ramps,
+    the motion over each 10 ms update being the wheel speed at its end (controllers.robot.drive,
+    the simulator's convention): k * 0.01 m/s after k updates until 0.15 (truncated, in wheel
+    units); the integral is the ramp's, 11.25 mm short of the instant wheels' over 0.15 s."""
+    from controllers.profiles import BURGER, BURGER_INSTANT
+
+    t = np.arange(0.0, 1.0, 0.01)
+    u = np.tile([0.15, 0.0], (len(t), 1))
+    inst = held_motion(t, u, BURGER_INSTANT)
+    np.testing.assert_allclose(inst, np.tile(np.asarray(applied(jnp.asarray([0.15, 0.0]), BURGER_INSTANT)), (len(t), 1)))
+    v = held_motion(t, u, BURGER)[:, 0]
+    target = float(applied(jnp.asarray([0.15, 0.0]), BURGER)[0])
+    np.testing.assert_allclose(v[:14], 0.01 * np.arange(1, 15), atol=1e-12)
+    np.testing.assert_allclose(v[16:], target, atol=1e-12)
+    assert abs(np.sum(inst[:, 0] - v) * 0.01 - 0.5 * target**2 / 1.0) < 1.5e-3
+    # uneven intervals: each update's motion is the wheel speed after its own interval
+    t2 = np.array([0.0, 0.05, 0.06, 0.16])
+    np.testing.assert_allclose(held_motion(t2, u[:4], BURGER)[:, 0], [0.05, 0.06, target, target], atol=1e-12)
+
