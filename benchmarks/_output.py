@@ -15,6 +15,7 @@ def emit(doc: dict, out: str = "") -> None:
 
 
 def read(path: str) -> dict:
-    """An earlier run's object: the last line of its file."""
-    with open(path) as fh:
-        return json.loads(fh.read().strip().splitlines()[-1])
+    """An earlier run's object: its file's, or its last line's (``controllers.docblocks.read_record``)."""
+    from controllers.docblocks import read_record
+
+    return read_record(path)

@@ -83,7 +83,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="", help="also write the JSON object to this file")
     args = ap.parse_args()
-    from _output import emit, read  # noqa: F401  (benchmarks/, the script's folder, is on sys.path)
+    from _output import emit  # benchmarks/, the script's folder, is on sys.path
     lyapopt.configure()
     import jax.numpy as jnp
 

@@ -288,7 +288,7 @@ def main() -> None:
     ap.add_argument("--out", default="", help="also write the JSON object to this file")
     ap.add_argument("--render", default="", help="print the markdown tables of an earlier run's JSON file and exit")
     args = ap.parse_args()
-    from _output import emit, read  # noqa: F401  (benchmarks/, the script's folder, is on sys.path)
+    from _output import emit, read  # benchmarks/, the script's folder, is on sys.path
     if args.render:
         print(render(read(args.render)), end="")
         return

@@ -173,10 +173,7 @@ def _seconds3(v: Any) -> str:
 def realism_table(record: dict) -> str:
     """realism_table.py's rows: each imperfection on each base profile, both modes; the noisy
     rows as mean +- sd over their seeds."""
-    lines = [
-        "| imperfection | plant | mode | t_conv | final error, mm | path, m | chattering, m/s^2 | saturated |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
+    head = ["imperfection", "plant", "mode", "t_conv", "final error, mm", "path, m", "chattering, m/s^2", "saturated"]
 
     def cell(r: dict, key: str, fmt: str, scale: float = 1.0) -> str:
         v = fmt.format(scale * r[key])
@@ -185,18 +182,17 @@ def realism_table(record: dict) -> str:
             v += " +- " + (fmt.format(scale * sd) if math.isfinite(sd) else "inf")
         return v
 
-    for r in record["rows"]:
+    def t_conv(r: dict) -> str:
         if r["seeds"] > 1 and r["converged"] < r["seeds"]:
-            t = f"{r['converged']}/{r['seeds']} seeds"
-        elif r["seeds"] > 1:
-            t = cell(r, "t_conv", "{:.3f}") + " s"
-        else:
-            t = _seconds3(r["t_conv"])
-        lines.append(
-            f"| {r['imperfection']} | {r['profile']} | {r['mode']} | {t} | {cell(r, 'final_error', '{:.1f}', 1e3)} | "
-            f"{cell(r, 'path_length', '{:.3f}')} | {cell(r, 'chattering', '{:.3f}')} | {cell(r, 'saturated_fraction', '{:.3f}')} |"
-        )
-    return "\n".join(lines) + "\n"
+            return f"{r['converged']}/{r['seeds']} seeds"
+        return cell(r, "t_conv", "{:.3f}") + " s" if r["seeds"] > 1 else _seconds3(r["t_conv"])
+
+    rows = [
+        [r["imperfection"], r["profile"], r["mode"], t_conv(r), cell(r, "final_error", "{:.1f}", 1e3),
+         cell(r, "path_length", "{:.3f}"), cell(r, "chattering", "{:.3f}"), cell(r, "saturated_fraction", "{:.3f}")]  # fmt: skip
+        for r in record["rows"]
+    ]
+    return _markdown(head, rows)
 
 
 def _pm(mean: Any, sd: Any) -> str:
@@ -206,27 +202,22 @@ def _pm(mean: Any, sd: Any) -> str:
 
 def stops_table(record: dict) -> str:
     """stops.py's rows: where the file's controller rests, under its stop rule and stopping at once."""
-    lines = [
-        "| stop rule | plant wheels | stops resting inside | farthest / 99th percentile stop | median t_conv | worst t_conv | median stop decision |",
-        "|---|---|---|---|---|---|---|",
+    head = ["stop rule", "plant wheels", "stops resting inside", "farthest / 99th percentile stop", "median t_conv",
+            "worst t_conv", "median stop decision"]  # fmt: skip
+    rows = [
+        [r["rule"], r["wheels"], f"{100 * r['stops_inside']:.1f} % of {r['runs']}",
+         f"{r['worst_stop_error_mm']:.2f} / {r['p99_stop_error_mm']:.2f} mm", _pm(r["median_t_conv"], r["median_t_conv_sd"]),
+         _pm(r["worst_t_conv"], r["worst_t_conv_sd"]), f"{r['median_t_stop']:.3f} s"]  # fmt: skip
+        for r in record["rows"]
     ]
-    for r in record["rows"]:
-        lines.append(
-            f"| {r['rule']} | {r['wheels']} | {100 * r['stops_inside']:.1f} % of {r['runs']} | "
-            f"{r['worst_stop_error_mm']:.2f} / {r['p99_stop_error_mm']:.2f} mm | "
-            f"{_pm(r['median_t_conv'], r['median_t_conv_sd'])} | {_pm(r['worst_t_conv'], r['worst_t_conv_sd'])} | "
-            f"{r['median_t_stop']:.3f} s |"
-        )
-    return "\n".join(lines) + "\n"
+    return _markdown(head, rows)
 
 
 def tuned_table(record: dict) -> str:
     """flow_time_vs_tuned.py's first row, the tuned V at its own gains, on each plant."""
     row = record["rows"][0]
-    lines = [
-        "| plant | seeds | converged | median t_conv | worst t_conv | final distance, median / largest |",
-        "|---|---|---|---|---|---|",
-    ]
+    head = ["plant", "seeds", "converged", "median t_conv", "worst t_conv", "final distance, median / largest"]
+    rows = []
     for plant in ("ideal", "burger", "burger+field"):
         m = row[plant]
         if m["seeds"] > 1:
@@ -243,8 +234,8 @@ def tuned_table(record: dict) -> str:
                 _seconds3(m["worst_t_conv"]),
                 f"{m['median_final_mm']:.2f} / {m['max_final_mm']:.2f} mm",
             ]
-        lines.append(f"| {plant} | {m['seeds']} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+        rows.append([plant, str(m["seeds"]), *cells])
+    return _markdown(head, rows)
 
 
 def _tconv_pair(m: dict, sd: bool) -> str:
@@ -286,7 +277,7 @@ def wheel_identification_table(record: dict) -> str:
     recording, the best in bold, the fitted fields in brackets."""
     ident = record["identification"]
     structures = list(next(iter(ident.values()))["fits"])
-    lines = ["| recording \\ fitted | " + " | ".join(structures) + " |", "|---" * (1 + len(structures)) + "|"]
+    rows = []
     for truth, row in ident.items():
         cells = []
         for name in structures:
@@ -300,8 +291,8 @@ def wheel_identification_table(record: dict) -> str:
             if fit["fitted"]:
                 cell += " (" + ", ".join(_fitted(v) for v in fit["fitted"].values()) + ")"
             cells.append(cell)
-        lines.append(f"| {truth} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+        rows.append([truth, *cells])
+    return _markdown(["recording \\ fitted", *structures], rows)
 
 
 # block name (record:block) -> (page, render); the record is the name's first part
@@ -323,10 +314,20 @@ def record_of(block: str) -> str:
     return block.split(":")[0]
 
 
+def read_record(path: str) -> dict:
+    """A benchmark's JSON object from a file: the whole file (a record written by --out), or its
+    last line (a script's stdout kept whole, the object being its last line)."""
+    with open(path, encoding="utf-8") as fh:
+        text = fh.read()
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return json.loads(text.strip().splitlines()[-1])
+
+
 def load_record(name: str = "reproduce_paper") -> dict:
-    """A committed record by name (RECORDS): the file's JSON object."""
-    with open(os.path.join(ROOT, RECORDS[name]), encoding="utf-8") as fh:
-        return json.load(fh)
+    """A committed record by name (RECORDS)."""
+    return read_record(os.path.join(ROOT, RECORDS[name]))
 
 
 def current(text: str, name: str) -> str:

@@ -2,14 +2,9 @@
 
 from __future__ import annotations
 
-import json
 import re
 
-
-def read_record(path: str) -> dict:
-    """A record: the JSON object on the last line of the file (a benchmark's last stdout line)."""
-    with open(path) as fh:
-        return json.loads(fh.read().strip().splitlines()[-1])
+from controllers.docblocks import read_record as read_record
 
 
 def signed_numbers(*records) -> set[str]:

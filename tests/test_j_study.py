@@ -1,7 +1,6 @@
 """benchmarks/j_vs_closed_loop.py: the rank-correlation helpers and the modified functionals."""
 
 import importlib.util
-import json
 import math
 import os
 
@@ -111,8 +110,9 @@ def test_own_gamma_fits_the_box():
 
 
 def _record(path=RECORD):
-    with open(path) as fh:
-        return json.loads(fh.read().strip().splitlines()[-1])
+    from records import read_record
+
+    return read_record(path)
 
 
 def test_record_has_the_headline():
