@@ -116,7 +116,11 @@ class FlowTime(NamedTuple):
 
 def heading_swing(a: jax.Array, gains: GradientGains) -> jax.Array:
     """2 A_2 / omega: the peak-to-peak turn of the heading over one period of the law's time (rad)."""
-    return 2.0 * oscillation_amplitudes(a, gains)[1] / gains.omega
+    return _swing(oscillation_amplitudes(a, gains), gains)
+
+
+def _swing(amplitudes: jax.Array, gains: GradientGains) -> jax.Array:
+    return 2.0 * amplitudes[1] / gains.omega
 
 
 def _flow_time_from(V: ParamV, params, x0, log_tol, gains, limits, steps: int, phases: int) -> FlowTime:
@@ -130,7 +134,7 @@ def _flow_time_from(V: ParamV, params, x0, log_tol, gains, limits, steps: int, p
         a = bracket_coefficients(p, x, gains.gamma)
         amp = oscillation_amplitudes(a, gains)
         s = _period_mean_excess(a, amp, limits, phases)
-        rate = jnp.stack([s * v / (gains.gamma * pn2), 2.0 * amp[1] / gains.omega])  # -dt/dm, heading swing
+        rate = jnp.stack([s * v / (gains.gamma * pn2), _swing(amp, gains)])  # -dt/dm, heading swing
         return v * p / pn2, rate  # dx/dm
 
     log_v0 = jnp.log(V(params, x0))
