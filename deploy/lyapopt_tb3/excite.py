@@ -33,7 +33,7 @@ from lyapopt.validate import number_in
 from . import _ros
 from .convert import goal_state, valid_pose, yaw_from_quaternion
 from .params import PARAMETERS as NODE_PARAMETERS
-from .params import Param, ParameterError, default_stamped
+from .params import Param, ParameterError, check_log_dir, default_stamped
 
 NAME = "lyapopt-tb3-excite"
 _NAN3 = (math.nan, math.nan, math.nan)
@@ -113,7 +113,7 @@ class ExciteNode(Node):
         super().__init__("lyapopt_tb3_excite", context=context)
         self.p, self.plan = resolve(_ros.declare(self, PARAMETERS))
         p = self.p
-        _check_log_dir(p["log_dir"])
+        check_log_dir(p["log_dir"])
         self._cmd = _ros.VelocityMessage(p["stamped"])
         self.publisher = self.create_publisher(self._cmd.type, p["cmd_topic"], _ros.CMD_QOS)
         kind = Odometry if p["pose_source"] == "odom" else PoseStamped
@@ -269,15 +269,6 @@ class ExciteNode(Node):
             self.get_logger().info(f"wrote {self._csv} and {self._summary}")
         except OSError as exc:
             self.get_logger().error(f"could not write the summary: {exc}")
-
-
-def _check_log_dir(path: str) -> None:
-    try:
-        os.makedirs(path, exist_ok=True)
-    except OSError as exc:
-        raise ParameterError(f"parameter 'log_dir': cannot create {path!r}: {exc.strerror}") from None
-    if not os.access(path, os.W_OK):
-        raise ParameterError(f"parameter 'log_dir': {path!r} is not writable")
 
 
 def _outcome(node: ExciteNode) -> int:

@@ -36,7 +36,7 @@ from lyapopt.jsonsafe import json_safe
 
 from . import _ros
 from .convert import goal_state, valid_pose, yaw_from_quaternion
-from .params import PARAMETERS, Config, ParameterError, resolve
+from .params import PARAMETERS, Config, ParameterError, check_log_dir, resolve
 
 NAME = "lyapopt-tb3"
 # idle: no goal, or no pose yet; driving: a run towards its goal; reached: the goal reached, zero
@@ -52,7 +52,7 @@ class ControllerNode(Node):
         self.config: Config = resolve(_ros.declare(self, PARAMETERS))
         c = self.config
         ctrl, gains = c.law.controller, c.law.params.gains
-        _check_log_dir(c.log_dir)
+        check_log_dir(c.log_dir)
         from .law import LawState, make_update, resumed
 
         self._update = make_update(c.law)
@@ -315,15 +315,6 @@ def _topic(param: str, create, kind, topic: str, *args):
     except InvalidTopicNameException as exc:
         reason = str(exc).splitlines()[0].removeprefix("Invalid topic name: ").rstrip(":")
         raise ParameterError(f"parameter '{param}' must be a valid topic name, got {topic!r}: {reason}") from None
-
-
-def _check_log_dir(path: str) -> None:
-    try:
-        os.makedirs(path, exist_ok=True)
-    except OSError as exc:
-        raise ParameterError(f"parameter 'log_dir': cannot create {path!r}: {exc.strerror}") from None
-    if not os.access(path, os.W_OK):
-        raise ParameterError(f"parameter 'log_dir': {path!r} is not writable")
 
 
 def run(args: list[str]) -> int:

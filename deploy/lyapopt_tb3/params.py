@@ -264,6 +264,17 @@ class ParameterError(ValueError):
     """A bad node parameter; the message names it, its value and the allowed range."""
 
 
+def check_log_dir(path: str) -> None:
+    """The trial log folder, made if need be; ParameterError naming ``log_dir`` if it cannot be
+    made or written (the controller node and the excitation node)."""
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"parameter 'log_dir': cannot create {path!r}: {exc.strerror}") from None
+    if not os.access(path, os.W_OK):
+        raise ParameterError(f"parameter 'log_dir': {path!r} is not writable")
+
+
 def unknown_parameters(names, declared) -> str:
     """One line naming parameters that are not declared, each with the closest declared name when
     there is one (a misspelling: ``gamm`` -> ``gamma``)."""
