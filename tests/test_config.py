@@ -156,3 +156,15 @@ def test_a_bad_device_count_is_an_input_error():
         "LYAPOPT_CPU_DEVICES must be an integer >= 1, got 'many'",
         "configure(cpu_devices=...) must be an integer >= 1, got 0",
     ]
+
+
+def test_a_log_dir_that_cannot_be_made_is_one_parameter_error_naming_it(tmp_path):
+    from lyapopt_tb3.params import ParameterError, check_log_dir
+
+    check_log_dir(str(tmp_path / "made" / "here"))
+    assert (tmp_path / "made" / "here").is_dir()
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    with pytest.raises(ParameterError) as exc:
+        check_log_dir(str(blocker / "logs"))
+    assert str(exc.value).startswith(f"parameter 'log_dir': cannot create {str(blocker / 'logs')!r}: ")
