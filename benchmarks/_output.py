@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # studies/ sits beside benchmarks/
 
 
 def emit(doc: dict, out: str = "") -> None:
@@ -15,7 +19,7 @@ def emit(doc: dict, out: str = "") -> None:
 
 
 def read(path: str) -> dict:
-    """An earlier run's object: its file's, or its last line's (``controllers.docblocks.read_record``)."""
-    from controllers.docblocks import read_record
+    """An earlier run's object: its file's, or its last line's (``studies.docblocks.read_record``)."""
+    from studies.docblocks import read_record
 
     return read_record(path)

@@ -39,6 +39,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import j_study  # noqa: E402  (the candidates, the J study's settings and runner)
 
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # studies/ sits beside benchmarks/
+
 WINDOW = 20.0  # s, logged for the tracking metrics
 HORIZON = 60.0  # s, t_conv
 T_INIT = 5.0  # s, the excursion's initial stage
@@ -69,11 +71,11 @@ def flow_times(params, setting, gamma) -> tuple[np.ndarray, np.ndarray]:
 def tuned_runs(params, x0, controller, chunk: int, t0: float) -> dict[str, np.ndarray]:
     """The tuned controller on the burger plant for every candidate and start: per candidate the
     metrics of the module docstring."""
-    from controllers import tracking
     from controllers.laws import controller_gains
     from controllers.profiles import BURGER
     from controllers.settings import controller_settings
     from controllers.simulator import simulate
+    from studies import tracking
 
     C, S = len(params["c"]), len(x0)
     g = controller_gains(controller)
@@ -115,7 +117,7 @@ def tuned_runs(params, x0, controller, chunk: int, t0: float) -> dict[str, np.nd
 
 def study_runs(params, x0, gamma, mode, t0) -> dict[str, np.ndarray]:
     """The J study's setting (gains gamma per candidate, ideal box, ``mode``): per candidate."""
-    from controllers import tracking
+    from studies import tracking
 
     C, S = len(params["c"]), len(x0)
     sample = j_study.SAMPLE

@@ -90,11 +90,11 @@ def main() -> None:
     from controllers.profiles import BURGER, IDEAL, flow_limits, from_json
     from controllers.starts import ring32
     from lyapopt.candidates import get_family
-    from lyapopt.cli._optimize import FLOW_RESTARTS
     from lyapopt.flowtime import flow_setting
     from lyapopt.optimize import SearchOptions, optimize_V
     from lyapopt.problem import Problem
     from lyapopt.vfile import load
+    from lyapopt_cli._optimize import FLOW_RESTARTS
 
     t0 = time.perf_counter()
     tuned = load(TUNED)

@@ -26,7 +26,7 @@ def main() -> None:
     lyapopt.configure()
     from controllers.tune import tune
     from controllers.tune.gradient import GradientOptions, gradient_tune
-    from lyapopt.cli import default_search
+    from lyapopt_cli import default_search
 
     budget = 20.0 if args.quick else args.budget_s
     # the default tune's space and objective, continuous mode only

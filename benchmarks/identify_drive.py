@@ -1,6 +1,6 @@
 """How honest identify's stated errors are on the identification drive (docs/identify.md,
 "Determined or not" and "The identification drive"): the drive's open-loop commands
-(``controllers.excitation``, segments back to back at 50 Hz) replayed through a robot whose fields
+(``controllers.field.excitation``, segments back to back at 50 Hz) replayed through a robot whose fields
 identify is not told (burger with latency 0.03 s, wheel limit 0.2 m/s, acceleration 0.8 m/s^2,
 scales 0.95 / 1.04), poses at 50 Hz with fresh Gaussian noise per copy; identify from burger
 on each copy. Per field: the truth, the mean fit, the spread of the fits over the copies (their
@@ -31,10 +31,10 @@ def main() -> None:
     import lyapopt
 
     lyapopt.configure()
-    from controllers import excitation
-    from controllers.identify import identify, replay_recording
+    from controllers.field import excitation
+    from controllers.field.identify import identify, replay_recording
+    from controllers.field.recordings import Recording
     from controllers.profiles import BURGER
-    from controllers.recordings import Recording
 
     truth = BURGER.replace(
         command_latency=0.03, wheel_limit=0.2, wheel_acceleration=0.8, linear_scale=0.95, angular_scale=1.04

@@ -6,7 +6,7 @@ For every candidate V (published, diag, quadratic, valpha, lateral, sos; not nor
 loop at two gain sets (``own``: gamma the largest whose raw inputs at every start fit the ideal box,
 k1 0.5, k2 8, omega 2 pi; ``fixed``: P1's) x two modes x two profiles (ideal, burger), from starts
 inside X. Tracking metrics compare the closed-loop path with the gradient-flow path of the same V
-from the same start (``controllers.tracking``); t_conv runs are censored at the horizon and ranked
+from the same start (``studies.tracking``); t_conv runs are censored at the horizon and ranked
 by the distance left. Spearman's rho of J_X with each metric over candidates, per family, with a
 95 % percentile bootstrap interval (2000 resamples, seed 0).
 
@@ -27,6 +27,8 @@ import numpy as np
 
 import lyapopt
 from lyapopt.candidates import ParamSpec, callable_family
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # studies/ sits beside benchmarks/
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 FAMILIES = ("published", "diag", "quadratic", "valpha", "lateral", "sos")
@@ -169,10 +171,10 @@ def own_gamma(params, x0: np.ndarray) -> np.ndarray:
 
 def run_setting(params_r, x0_r, gamma_r, mode, profile, window, horizon, flow, v_flow):
     """Per run: the tracking metrics over the window and the censored convergence inputs."""
-    from controllers import tracking
     from controllers.laws import GradientGains
     from controllers.profiles import BURGER, IDEAL
     from controllers.simulator import Settings, simulate
+    from studies import tracking
 
     robot = {"ideal": IDEAL, "burger": BURGER}[profile]
     gains = GradientGains(gamma_r, np.full_like(gamma_r, K1), np.full_like(gamma_r, K2), np.full_like(gamma_r, OMEGA))
@@ -200,7 +202,7 @@ def run_setting(params_r, x0_r, gamma_r, mode, profile, window, horizon, flow, v
 
 
 def per_candidate(runs: dict, C: int, S: int, horizon: float) -> dict[str, np.ndarray]:
-    from controllers import tracking
+    from studies import tracking
 
     out = {k: np.median(runs[k].reshape(C, S), axis=1) for k in TRACK_METRICS + POST_HOC_METRICS}
     score = tracking.censored_score(runs["t_conv"], runs["final_distance"], horizon).reshape(C, S)
@@ -211,7 +213,7 @@ def per_candidate(runs: dict, C: int, S: int, horizon: float) -> dict[str, np.nd
 
 
 def correlate(J, values: np.ndarray, resamples: int, seed: int):
-    from controllers import tracking
+    from studies import tracking
 
     r = tracking.spearman(J, values)
     ci = tracking.bootstrap_ci(J, values, resamples=resamples, seed=seed)
@@ -293,7 +295,7 @@ def main() -> None:
         print(render(read(args.render)), end="")
         return
     lyapopt.configure()
-    from controllers import tracking
+    from studies import tracking
 
     t0 = time.perf_counter()
     full = not args.quick

@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from controllers import trial
+from controllers.field import trial
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "tests"))
 from ros_harness import NODE, Driver, Process, isolate  # noqa: E402  (tests/ros_harness.py)

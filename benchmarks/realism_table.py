@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 
@@ -24,6 +25,8 @@ import numpy as np
 from controllers.presets import simulate_preset
 from controllers.profiles import BURGER, BURGER_INSTANT, IDEAL
 from controllers.simulator import block_for
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # studies/ sits beside benchmarks/
 
 PROFILES = {"ideal": IDEAL, "burger": BURGER, "burger-instant": BURGER_INSTANT}
 
@@ -85,7 +88,7 @@ def main() -> None:
         ap.error(f"--seeds must be >= 1, got {args.seeds}")
     from _output import emit  # benchmarks/, the script's folder, is on sys.path
 
-    from controllers.docblocks import realism_table
+    from studies.docblocks import realism_table
 
     t0 = time.perf_counter()
     rows = []

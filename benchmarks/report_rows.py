@@ -1,7 +1,7 @@
 """Re-simulate the report of a tuned V file with the simulator as it is now: the rows ``lyapopt
 tune`` wrote beside the file (the tuned law, P1..P4 and the polar baselines under the ideal box,
 the tuning profile and the field), from the file's own V and gains, under tune's default objective
-(``lyapopt.cli.default_search``). The search's own record in the report (generations,
+(``lyapopt_cli.default_search``). The search's own record in the report (generations,
 budget, best objective) is kept; the rows and the targets are replaced, and the changed median
 and worst times are printed.
 
@@ -29,7 +29,7 @@ def main() -> None:
     from controllers.tune import report
     from controllers.tune.space import Configs
     from lyapopt import vfile
-    from lyapopt.cli import default_search
+    from lyapopt_cli import default_search
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--V", default="examples/tuned.json")

@@ -2,12 +2,12 @@
 
 P1..P4 in both modes from the published start, with the published gains, tolerances and stop
 rule (stop at once), at the published controller period (0.5 ms), 400 s, each published
-observation judged (``controllers.observations``) on three plants:
+observation judged (``studies.observations``) on three plants:
 
 * ``ideal``, the box;
 * the former model ``burger-clamp`` (truncation, the per-wheel clamp at 265 units, no motor loop),
   the controller saturating with it; kept in the record under its former name ``burger``, which
-  ``controllers.docblocks`` and docs/results.md read;
+  ``studies.docblocks`` and docs/results.md read;
 * the Burger as ROS 2 drives it (``burger``: the OpenCR ROS 2 firmware's body constraint, 50 Hz
   motor loop and the servo's refusal) as the published node ran it: the controller saturating
   only to the box (``BOX``), stopping at once, the motor loop at the phases ``PHASES``.
@@ -29,7 +29,7 @@ variants at phase 0 only; the runs it keeps are the same as in full mode.
 Progress goes to stderr; stdout has a table and, as its last line, one JSON object
 {"observations": [{"id", "claim", "holds", "measured"}], "figures": [paths in the repository]}.
 ``--out`` writes every number (benchmarks/records/reproduce_paper.json is the full run's);
-``python -m controllers.paper --write`` renders its ROS 2 tables into docs/paper.md.
+``python -m studies.paper --write`` renders its ROS 2 tables into docs/paper.md.
 """
 
 from __future__ import annotations
@@ -41,6 +41,8 @@ import sys
 import time
 
 import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # studies/ sits beside benchmarks/
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DT = 5e-4  # s, the published controller period ("about 0.5 ms")
@@ -164,9 +166,9 @@ def ros2_variants(quick: bool) -> dict[str, dict]:
 def flow_of(preset: str) -> dict:
     """The gradient-flow path of the preset's V from its start, x' = -gamma grad V, and its
     error against the closed form exp(-2 gamma P t) x0 (P diagonal for V_alpha)."""
-    from controllers.paper import gradient_flow, values_along
     from controllers.presets import get_preset
     from lyapopt.candidates import VALPHA
+    from studies.paper import gradient_flow, values_along
 
     p = get_preset(preset)
     params = p.valpha_params()
@@ -181,8 +183,8 @@ def flow_of(preset: str) -> dict:
 
 def judged_plant(spec: dict) -> dict:
     """Every run on one plant of the former model, measured and judged (noisy plants: once per seed)."""
-    from controllers.observations import judge, over_seeds
-    from controllers.paper import measures_of, simulate_experiments
+    from studies.observations import judge, over_seeds
+    from studies.paper import measures_of, simulate_experiments
 
     robot = spec["robot"]
     per_seed, keep = [], None
@@ -208,8 +210,8 @@ def judged_variant(name: str, spec: dict) -> tuple[dict, dict]:
     """A ROS 2 plant at each of its phases, measured and judged; over the phases an observation
     holds where it holds at every one (``over_seeds``), and ``held`` counts the phases at which
     each holds. Returns (the record's entry, the runs at the first phase)."""
-    from controllers.observations import judge, over_seeds
-    from controllers.paper import measures_of, simulate_experiments
+    from studies.observations import judge, over_seeds
+    from studies.paper import measures_of, simulate_experiments
 
     per_phase, keep = [], None
     for phase in spec["phases"]:
@@ -293,11 +295,11 @@ def changes(record: dict) -> dict:
 
 
 def figure(preset: str, number: int, runs_by_plant: dict, flow: dict, directory: str) -> str:
-    from controllers.paper import values_along
     from controllers.plots import plot_experiment
     from controllers.presets import get_preset
     from controllers.profiles import IDEAL
     from lyapopt.candidates import VALPHA
+    from studies.paper import values_along
 
     p = get_preset(preset)
     columns = []
@@ -320,7 +322,7 @@ def figure(preset: str, number: int, runs_by_plant: dict, flow: dict, directory:
 
 
 def table(record: dict) -> str:
-    from controllers.observations import verdict
+    from studies.observations import verdict
 
     ideal, former = record["plants"]["ideal"]["observations"], record["plants"]["burger"]["observations"]
     ros2 = record["ros2"]["variants"][ROS2]
@@ -340,10 +342,10 @@ def main() -> None:
     import lyapopt
 
     lyapopt.configure()
-    from controllers import observations as obs
-    from controllers.observations import restorers
     from controllers.presets import PRESETS
     from lyapopt.jsonsafe import json_safe
+    from studies import observations as obs
+    from studies.observations import restorers
 
     t0 = time.perf_counter()
     doc: dict = {

@@ -90,7 +90,7 @@ def default_objective_rates(repeats: int, *argv: str) -> dict:
     from controllers.tune import TuneOptions, evaluate
     from controllers.tune.space import lateral_fraction
     from lyapopt import vfile
-    from lyapopt.cli import default_search
+    from lyapopt_cli import default_search
 
     space, objective, _ = default_search(*argv)
     start = TuneOptions()

@@ -13,13 +13,13 @@ structure identify picks from a recording of each.
    latency, 1 mm noise, 20 Hz poses; mean and sd over seeds 0..3). Ratio: median of t_conv / the
    rotate-drive-rotate time under the plant's limits and accelerations, per start.
 2. The published experiment 1 (P1 from its start, both modes, 0.5 ms, 400 s, the published stop
-   rule; ``controllers.paper``, the measures of docs/paper.md) on the ideal box and on the Burger
+   rule; ``studies.paper``, the measures of docs/paper.md) on the ideal box and on the Burger
    with each structure: t_conv, and the period-mean path's distance from the pi/4 line after a
    third of the distance.
 3. Identification: an open-loop drive of 30 s (straight runs at and beyond the wheel limit,
    reversals, turns in place, arcs; commands at 20 Hz), replayed through each structure as the
    truth and driven on the MuJoCo Burger (controllers.physics; poses at 30 Hz, 1 mm noise),
-   fitted by ``controllers.identify`` with the latency, the scales and each structure's own
+   fitted by ``controllers.field.identify`` with the latency, the scales and each structure's own
    fields in turn; the rms error of each fit.
 
     python benchmarks/wheel_dynamics.py [--quick] [--out FILE]
@@ -33,9 +33,13 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import sys
 import time
 
 import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # studies/ sits beside benchmarks/
 
 SEEDS = (0, 1, 2, 3)
 
@@ -108,8 +112,8 @@ def closed_loop(quick: bool) -> list[dict]:
 
 
 def experiment1() -> list[dict]:
-    from controllers.paper import measures_of, simulate_experiments
     from controllers.profiles import IDEAL
+    from studies.paper import measures_of, simulate_experiments
 
     horizon = 400.0
     rows = []
@@ -140,9 +144,9 @@ def identification_drive(seconds: float = 30.0, rate: float = 20.0) -> tuple[np.
 
 
 def identification(quick: bool) -> dict:
-    from controllers.identify import identify, replay_recording
+    from controllers.field.identify import identify, replay_recording
+    from controllers.field.recordings import Recording
     from controllers.profiles import BURGER_INSTANT
-    from controllers.recordings import Recording
 
     t_cmd, u = identification_drive(20.0 if quick else 30.0)
     t_pose = np.arange(5 * 10**8, int(t_cmd[-1]) + 10**9, int(1e9 / 30)).astype(np.int64)

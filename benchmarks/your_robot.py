@@ -95,7 +95,7 @@ def write_page(record: dict) -> None:
 def _env() -> dict[str, str]:
     """The children's environment: a free ROS domain on this machine only, as ``lyapopt dry-run``
     isolates its nodes, with this checkout and its robot package on the path."""
-    from lyapopt.cli._dryrun import free_domain, isolated_env
+    from lyapopt_cli._dryrun import free_domain, isolated_env
 
     env = isolated_env(os.environ, free_domain(), str(ROOT / "deploy"))
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env["PYTHONPATH"]])
@@ -104,8 +104,8 @@ def _env() -> dict[str, str]:
 
 def drive(out: Path, duration: float) -> Path:
     """The identification drive over ROS 2; the trial CSV."""
-    from controllers.trial import trials_in
-    from lyapopt.cli._dryrun import ros_args
+    from controllers.field.trial import trials_in
+    from lyapopt_cli._dryrun import ros_args
 
     folder = out / "drive"
     done = trials_in(str(folder))
@@ -139,7 +139,7 @@ def _lyapopt(*argv: str, log: Path) -> None:
     t0 = time.perf_counter()
     err = log.with_suffix(".log")
     with open(log, "w") as fh, open(err, "w") as eh:
-        code = subprocess.run([sys.executable, "-m", "lyapopt", *argv], env=_env(), stdout=fh, stderr=eh).returncode
+        code = subprocess.run([sys.executable, "-m", "lyapopt_cli", *argv], env=_env(), stdout=fh, stderr=eh).returncode
     if code != 0:
         raise SystemExit(f"lyapopt {argv[0]} ended with {code}; see {err}")
     print(f"lyapopt {argv[0]}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)

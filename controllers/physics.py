@@ -366,7 +366,7 @@ def open_loop_poses(
     t_cmd_ns[i], through the firmware's ``wheel_commands`` to the servos at the motor loop's ticks
     (:class:`Burger`, phase the profile's or 0), at rest at the origin before the first; its poses
     (px, py, yaw unwrapped) at t_pose_ns (N, 3), the times in ns from the same origin (0: the
-    start of the physics). What ``controllers.identify`` fits a profile to."""
+    start of the physics). What ``controllers.field.identify`` fits a profile to."""
     require_x64("controllers.physics.open_loop_poses")
     t_cmd, t_pose = np.asarray(t_cmd_ns, np.int64), np.asarray(t_pose_ns, np.int64)
     if len(t_cmd) != len(u) or len(t_cmd) == 0 or np.any(np.diff(t_cmd) < 0) or np.any(np.diff(t_pose) < 0):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 
-from controllers.docblocks import read_record as read_record
+from studies.docblocks import read_record as read_record
 
 
 def signed_numbers(*records) -> set[str]:

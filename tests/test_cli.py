@@ -9,10 +9,10 @@ import sys
 
 import pytest
 
-import lyapopt.cli
-from lyapopt.cli import main
+import lyapopt_cli
 from lyapopt.errors import InputError
 from lyapopt.reference import PUBLISHED_TABLE
+from lyapopt_cli import main
 
 
 def run(capsys, *argv):
@@ -193,7 +193,7 @@ def test_a_bug_is_not_reported_as_bad_input(monkeypatch, bug):
     def fail(args):
         raise bug
 
-    monkeypatch.setattr(lyapopt.cli._table, "run", fail)
+    monkeypatch.setattr(lyapopt_cli._table, "run", fail)
     with pytest.raises(type(bug)):
         main(["table"])
 
@@ -202,7 +202,7 @@ def test_an_input_error_from_the_core_is_one_line_and_exit_2(monkeypatch, capsys
     def fail(args):
         raise InputError("family diag: parameter c1 = 0 is not allowed")
 
-    monkeypatch.setattr(lyapopt.cli._table, "run", fail)
+    monkeypatch.setattr(lyapopt_cli._table, "run", fail)
     code, out, err = run(capsys, "table")
     assert code == 2 and out == ""
     assert err == "lyapopt: error: family diag: parameter c1 = 0 is not allowed\n"
@@ -239,7 +239,7 @@ def test_every_option_with_a_default_shows_it_in_help():
     """--help of every command gives each option's default (or says what it defaults to)."""
     import argparse
 
-    from lyapopt.cli import build_parser
+    from lyapopt_cli import build_parser
 
     parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))

@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 from ros_harness import NODE, SIM, Driver, Process, domain_id, isolate
 
-from controllers import trial
+from controllers.field import trial
 
 pytestmark = pytest.mark.ros  # every test runs nodes over rclpy (and test_compare reads rosbags)
 
 os.environ["ROS_DOMAIN_ID"] = str(domain_id())
 isolate()
 
-from lyapopt.cli import main  # noqa: E402
+from lyapopt_cli import main  # noqa: E402
 
 SIM_SECONDS = 10.0
 
@@ -300,9 +300,9 @@ def test_compare_a_third_party_gazebo_recording_draws_and_measures_the_real_path
 
     from test_identify import write_bag
 
-    from controllers.identify import replay_recording
+    from controllers.field.identify import replay_recording
+    from controllers.field.recordings import Recording
     from controllers.profiles import IDEAL
-    from controllers.recordings import Recording
 
     rng = np.random.default_rng(3)
     t_cmd = np.arange(0.0, 14.0, 0.2)

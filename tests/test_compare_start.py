@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.comparison import trial_start
+from controllers.field.comparison import trial_start
 from lyapopt.errors import InputError
 
 SAMPLING = {"mode": "sampling", "omega": 2 * math.pi, "rate_hz": 100.0}
@@ -64,7 +64,7 @@ def test_a_recording_is_read_with_the_parameters_the_node_resolves(preset, spec)
 
     from lyapopt_tb3.params import resolve
 
-    from controllers.comparison import recorded_config
+    from controllers.field.comparison import recorded_config
 
     spec = str(Path(__file__).parents[1] / spec) if spec else ""
     ours = recorded_config(preset, spec, rate_hz=250.0, goal=(1.0, -0.5, 0.3), marker_offset=0.02)
@@ -78,7 +78,7 @@ def test_a_recording_is_read_with_the_parameters_the_node_resolves(preset, spec)
 
 
 def test_bad_recording_parameters_are_refused_by_name():
-    from controllers.comparison import recorded_config
+    from controllers.field.comparison import recorded_config
 
     for kwargs, message in (
         ({"rate_hz": 0.0}, r"rate_hz must be in \[1, 10000\] Hz"),

@@ -34,7 +34,7 @@ def test_importing_lyapopt_controllers_and_the_law_changes_no_global_setting():
         import json, os
         import jax
         before = (os.environ.get("XLA_FLAGS"), jax.config.jax_enable_x64, jax.config.jax_num_cpu_devices)
-        import lyapopt, lyapopt.cli, controllers, lyapopt_tb3.law, lyapopt_tb3.params
+        import lyapopt, lyapopt_cli, controllers, lyapopt_tb3.law, lyapopt_tb3.params
         after = (os.environ.get("XLA_FLAGS"), jax.config.jax_enable_x64, jax.config.jax_num_cpu_devices)
         print(json.dumps({"before": before, "after": after}))
         """,

@@ -19,7 +19,8 @@ from lyapopt_tb3 import convert
 from lyapopt_tb3.law import Law, LawState, make_update
 from lyapopt_tb3.params import PARAMETERS, ParameterError, default_stamped, resolve
 
-from controllers import IDEAL, GradientGains, get_preset, trial
+from controllers import IDEAL, GradientGains, get_preset
+from controllers.field import trial
 from controllers.laws import controller_gains
 from controllers.presets import simulate_preset
 from controllers.profiles import BURGER as DEFAULT_ROBOT
@@ -635,7 +636,7 @@ def test_a_v_file_without_a_stop_rule_runs_the_rule_it_was_written_under():
     """examples/tuned_quadratic.json was tuned before the stop rule existed: the node, the
     simulator's settings and compare's configuration all run it with the published immediate rule
     (the V file loader fills it in); the files that have a rule keep theirs."""
-    from controllers.comparison import configured
+    from controllers.field.comparison import configured
     from controllers.settings import controller_settings
     from controllers.stopping import controller_stop
     from lyapopt.stoprule import IMMEDIATE, stop_rule_from_json

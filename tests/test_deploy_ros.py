@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from ros_harness import EXCITE, NODE, SIM, Driver, Operator, Process, domain_id, isolate
 
-from controllers import trial
+from controllers.field import trial
 
 pytestmark = pytest.mark.ros  # every test runs nodes over rclpy (and test_compare reads rosbags)
 
@@ -132,7 +132,7 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
     braking = log.columns["status"] == "reached"
     wheel = np.abs(log.columns["u1"][braking]) + 0.08 * np.abs(log.columns["u2"][braking])
     assert np.all(np.diff(wheel) <= 1e-12) and wheel[-1] == 0.0  # (how many zero rows follow depends on the load)
-    from controllers.comparison import deviation, resimulate
+    from controllers.field.comparison import deviation, resimulate
 
     _, path = resimulate(log.config, np.array(ros["start"]["x"]), 90.0, BURGER)
     c = log.columns

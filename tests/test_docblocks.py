@@ -1,4 +1,4 @@
-"""The tables of docs/ generated from the benchmarks' committed records (controllers.docblocks):
+"""The tables of docs/ generated from the benchmarks' committed records (studies.docblocks):
 each block on its page is its record's rendering, and docs/results.md quotes no number outside
 a block that its records do not hold."""
 
@@ -11,7 +11,7 @@ import re
 import pytest
 from records import NUMBER, quotes_missing, record_numbers
 
-from controllers import docblocks
+from studies import docblocks
 
 
 def _read(page: str) -> str:
@@ -23,7 +23,7 @@ def _read(page: str) -> str:
 def test_each_generated_table_is_its_record(name):
     page = docblocks.BLOCKS[name][0]
     assert docblocks.current(_read(page), name) == docblocks.render(name), (
-        f"{page}'s {name} table is stale: run python -m controllers.docblocks --write"
+        f"{page}'s {name} table is stale: run python -m studies.docblocks --write"
     )
 
 

@@ -109,7 +109,7 @@ def test_readme_quick_start_is_the_first_section_with_exactly_two_bash_blocks():
     assert blocks[0].strip() == "pip install -e . && lyapopt tune --init examples/tuned.json --budget-s 60"
     assert blocks[1].strip() == "pip install -e '.[test]' && python -m pytest -q"
     # the main job's command line is one lyapopt parses, and it starts from a file that is there
-    from lyapopt.cli import build_parser
+    from lyapopt_cli import build_parser
 
     args = build_parser().parse_args(blocks[0].split("lyapopt ", 1)[1].split())
     assert args.command == "tune" and os.path.exists(os.path.join(ROOT, args.init))

@@ -52,11 +52,11 @@ def _alive(pid: int) -> bool:
 
 
 def _dry_run(args: list[str], cwd: Path, until=None, sig: int = signal.SIGTERM, timeout: float = 120.0):
-    """``python -m lyapopt dry-run ARGS``; the pids of its children, seen while it ran. ``until``:
+    """``python -m lyapopt_cli dry-run ARGS``; the pids of its children, seen while it ran. ``until``:
     a callable () -> bool, after which it gets ``sig``."""
     started = time.monotonic()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "lyapopt", "dry-run", *args],
+        [sys.executable, "-m", "lyapopt_cli", "dry-run", *args],
         cwd=cwd,
         env=_env(),
         stdout=subprocess.PIPE,
@@ -140,7 +140,7 @@ def test_without_the_ros_wheels_it_says_how_to_install_them(monkeypatch, capsys)
     """No rclpy: one line naming what is missing and the pip command (pyproject.toml's deploy extra)."""
     import importlib.util
 
-    from lyapopt.cli import _dryrun, main
+    from lyapopt_cli import _dryrun, main
 
     real = importlib.util.find_spec
     monkeypatch.setattr(
@@ -152,7 +152,7 @@ def test_without_the_ros_wheels_it_says_how_to_install_them(monkeypatch, capsys)
 
 
 def test_bad_flags_are_refused_by_name(tmp_path, capsys):
-    from lyapopt.cli import main
+    from lyapopt_cli import main
 
     for args, text in (
         (["--goal", "1,2"], "--goal: must be 3 numbers"),
@@ -171,7 +171,7 @@ def test_the_domain_is_one_no_participant_here_uses():
     """free_domain skips the shell's own domain and one whose first participant's port is bound."""
     import socket
 
-    from lyapopt.cli._dryrun import DOMAINS, free_domain
+    from lyapopt_cli._dryrun import DOMAINS, free_domain
 
     first = free_domain(pid=0, taken="")
     assert first in DOMAINS

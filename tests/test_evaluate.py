@@ -11,7 +11,7 @@ import os
 import numpy as np
 import pytest
 
-from lyapopt.cli import main
+from lyapopt_cli import main
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TUNED = os.path.join(ROOT, "examples", "tuned.json")
@@ -144,8 +144,8 @@ def test_mujoco_plant_equals_simulate(capsys):
 
 
 def test_parse_seeds():
-    from lyapopt.cli._common import CLIError
-    from lyapopt.cli._evaluate import parse_seeds
+    from lyapopt_cli._common import CLIError
+    from lyapopt_cli._evaluate import parse_seeds
 
     assert parse_seeds("4") == (0, 1, 2, 3)
     assert parse_seeds("0,2,5") == (0, 2, 5)

@@ -1,4 +1,4 @@
-"""The identification drive (controllers.excitation, docs/identify.md): the plan keeps within its
+"""The identification drive (controllers.field.excitation, docs/identify.md): the plan keeps within its
 radius by construction, run closed loop it returns to the centre between segments, bad
 arguments are one clear error; the node lyapopt-tb3-excite stops for safety."""
 
@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from controllers import excitation as ex
-from controllers.identify import replay_recording
+from controllers.field import excitation as ex
+from controllers.field.identify import replay_recording
 from controllers.profiles import BURGER, IDEAL
 from lyapopt.errors import InputError
 
@@ -18,7 +18,7 @@ from lyapopt.errors import InputError
 @pytest.mark.parametrize("radius,duration", [(0.3, 18.0), (0.5, 40.0), (1.0, 80.0)])
 def test_each_segment_stays_within_the_radius_for_robots_of_the_envelope(radius, duration):
     """Checked apart from the plan's own computation: the segments replayed open loop back to
-    back, 1.5 s of rest after each, through identify's replay (controllers.identify.
+    back, 1.5 s of rest after each, through identify's replay (controllers.field.identify.
     replay_recording) on robots 25 % fast and 20 % slow to turn, with wheels instant or following
     at 0.3 m/s^2 and 0.2 s of latency; each segment's distance from where it starts."""
     p = ex.plan(radius, duration)
@@ -175,8 +175,8 @@ def test_the_parameter_table_in_docs_identify_is_generated_from_the_declarations
 
 
 def test_compare_refuses_a_log_of_the_drive_in_one_line(tmp_path, capsys):
-    from controllers.trial import TrialLog
-    from lyapopt.cli import main
+    from controllers.field.trial import TrialLog
+    from lyapopt_cli import main
 
     path = str(tmp_path / "drive.csv")
     log = TrialLog(path, {"kind": "excitation", "pose_topic": "/odom", "cmd_topic": "/cmd_vel"})

@@ -176,10 +176,10 @@ def test_no_command_of_the_shipped_file_over_ring32_is_refused():
 
 
 def test_identifys_replay_keeps_a_refused_goal_as_the_simulator_does():
-    """identify's replay (controllers.identify.replay_recording) of commands the servo partly
+    """identify's replay (controllers.field.identify.replay_recording) of commands the servo partly
     refuses equals the simulator's drive held command by command (no motor loop: identify fits its
     mean delay as latency)."""
-    from controllers.identify import replay_recording
+    from controllers.field.identify import replay_recording
     from controllers.robot import unicycle_step
 
     robot = BURGER.replace(motor_period=0.0, wheel_acceleration=2.0)

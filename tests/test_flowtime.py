@@ -189,8 +189,8 @@ def test_flow_setting_refuses_bad_input_by_name(change, starts, limits, field):
 def test_optimize_V_minimises_the_flow_time_and_writes_the_gains_it_was_measured_under(tmp_path, capsys):
     """optimize-V --objective flow-time: the V file holds the gains file's controller section, the
     flow time of its (normalised) V as recomputed here, and a history of T_flow."""
-    from lyapopt.cli import main
     from lyapopt.vfile import load
+    from lyapopt_cli import main
 
     out = tmp_path / "V.json"
     argv = ["optimize-V", "--family", "diag", "--objective", "flow-time", "--gains", "examples/tuned.json"]

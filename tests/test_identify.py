@@ -10,14 +10,14 @@ import shutil
 import numpy as np
 import pytest
 
-from controllers.identify import identify, replay_recording
+from controllers.field.identify import identify, replay_recording
+from controllers.field.recordings import Recording
 from controllers.profiles import (
     BURGER_CLAMP as BURGER,  # identify fits the clamp; the servo's refusal is not fitted yet
 )
 from controllers.profiles import get_profile
-from controllers.recordings import Recording
-from lyapopt.cli import main
 from lyapopt.errors import InputError
+from lyapopt_cli import main
 
 BURGER_INSTANT = BURGER.replace(name="burger-instant", wheel_acceleration=None)
 
@@ -312,9 +312,9 @@ HIDDEN = BURGER.replace(
 
 
 def write_trial(path, rec: Recording) -> str:
-    """``rec`` as a lyapopt-tb3 trial log (controllers.trial.TrialLog): a row per command and per
+    """``rec`` as a lyapopt-tb3 trial log (controllers.field.trial.TrialLog): a row per command and per
     pose, in time order, each with the pose and the command held then."""
-    from controllers.trial import TrialLog
+    from controllers.field.trial import TrialLog
 
     log = TrialLog(str(path), {"pose_topic": rec.pose_topic, "cmd_topic": rec.cmd_topic})
     events = sorted([(int(t), 1, i) for i, t in enumerate(rec.t_pose)] + [(int(t), 0, i) for i, t in enumerate(rec.t_cmd)])
@@ -331,9 +331,9 @@ def write_trial(path, rec: Recording) -> str:
 
 
 def drive_recording(segments, truth=HIDDEN, seed=0, noise=0.0, pose_hz=50.0):
-    """The open-loop commands of drive segments (controllers.excitation) back to back at 50 Hz,
+    """The open-loop commands of drive segments (controllers.field.excitation) back to back at 50 Hz,
     replayed through ``truth``; poses with Gaussian noise (m; a fifth of it in rad on the heading)."""
-    from controllers import excitation
+    from controllers.field import excitation
 
     plan = excitation.Plan(tuple(segments), 1.0, 0.05, (0.0,) * len(segments), 0.22, 2.84)
     t, u = excitation.commands(plan, 0.02)
@@ -372,7 +372,7 @@ def test_a_recording_that_only_turns_keeps_the_linear_fields_at_the_start(tmp_pa
     """In-place turns only (the drive's turn segment, three times, 1 mm of noise): the linear
     scale is unobservable and keeps burger's 1.0 (JSON, table and one warning line); the other
     fields are recovered and their stated errors cover the truth."""
-    from controllers import excitation
+    from controllers.field import excitation
 
     turns = [s for s in excitation.plan(0.5, 40.0).segments if s.name == "turns"]
     rec = drive_recording(turns * 3, seed=3, noise=0.001)
@@ -434,7 +434,7 @@ def test_stated_errors_cover_fits_over_re_noised_copies():
     """The drive at half length, three copies with 1 mm (and 0.2 mrad... 0.2 x) of fresh noise:
     every field determined, within 10 % (the latency 5 ms) of the truth, and within three stated
     errors of it in every copy (docs/identify.md has the spread over more copies)."""
-    from controllers import excitation
+    from controllers.field import excitation
 
     segments = excitation.plan(0.5, 18.0).segments
     for seed in range(3):

@@ -10,11 +10,11 @@ import os
 import numpy as np
 import pytest
 
-import controllers.identify as identify_module
-from controllers.identify import identify, replay_recording
+import controllers.field.identify as identify_module
+from controllers.field.identify import identify, replay_recording
+from controllers.field.recordings import Recording
 from controllers.profiles import BURGER, BURGER_CLAMP, IDEAL
-from controllers.recordings import Recording
-from lyapopt.cli import main
+from lyapopt_cli import main
 
 
 def _held(levels, hold: float, period: float = 0.05):

@@ -1,10 +1,16 @@
-"""The layers and their one-way dependencies: core (lyapopt without its command line) <
-controllers < lyapopt_tb3 (the robot package) < lyapopt.cli (the top).
+"""The layers are the packages, and their dependencies run one way (docs/architecture.md):
+
+    lyapopt (the core) < controllers (the closed loop) < controllers.field (the field tools)
+        < lyapopt_tb3 (the robot package) < lyapopt_cli (the command line, the top)
+
+and studies/ (code only benchmarks and tests use, not installed) may import any installed layer
+but the command line, while no installed module imports it.
 
 A lower layer never imports a higher one: checked at run time (each layer imported in a fresh
 interpreter, then sys.modules inspected) and statically (every ``import`` in a lower layer's
-source, inside functions too, since a lazy import is still a dependency). ROS (rclpy and its
-message packages, rosbags) is used only by the robot package's node modules and the tests.
+source, inside functions too, since a lazy import is still a dependency). A module's layer is its
+package: there is no list of modules to keep. ROS (rclpy and its message packages, rosbags) is
+used only by the robot package's node modules, the field tools' recording readers and the tests.
 """
 
 from __future__ import annotations
@@ -22,59 +28,44 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# the core, listed explicitly: a new module must be placed in a layer on purpose
-CORE = (
-    "lyapopt",
-    "lyapopt._config",
-    "lyapopt.errors",
-    "lyapopt.defaults",
-    "lyapopt.jsonsafe",
-    "lyapopt.oscillation",
-    "lyapopt.stoprule",
-    "lyapopt.resources",
-    "lyapopt.validate",
-    "lyapopt.domain",
-    "lyapopt.systems",
-    "lyapopt.systems._base",
-    "lyapopt.systems.others",
-    "lyapopt.systems.unicycle",
-    "lyapopt.inputs",
-    "lyapopt.quadrature",
-    "lyapopt.functional",
-    "lyapopt.flowtime",
-    "lyapopt.candidates",
-    "lyapopt.candidates._family",
-    "lyapopt.candidates.polynomial",
-    "lyapopt.candidates.quadratic",
-    "lyapopt.optimize",
-    "lyapopt.optimize.parameterisation",
-    "lyapopt.optimize.regularity",
-    "lyapopt.optimize.report",
-    "lyapopt.optimize.search",
-    "lyapopt.problem",
-    "lyapopt.reference",
-    "lyapopt.vfile",
+# (layer, package), lowest first; a module's layer is the last whose package holds it
+LAYERS = (
+    ("core", "lyapopt"),
+    ("controllers", "controllers"),
+    ("field", "controllers.field"),
+    ("lyapopt_tb3", "lyapopt_tb3"),
+    ("top", "lyapopt_cli"),
+    ("studies", "studies"),
 )
-TOP = ("lyapopt.cli", "lyapopt.__main__")  # the command line may import every layer
+PACKAGES = {layer: package for layer, package in LAYERS}
 RCLPY = ("rclpy", "rcl_interfaces", "geometry_msgs", "nav_msgs", "rosgraph_msgs")
 ROS = (*RCLPY, "rosbags")
 
+
+def _above(layer: str) -> tuple[str, ...]:
+    names = [name for name, _ in LAYERS]
+    return tuple(PACKAGES[n] for n in names[names.index(layer) + 1 :] if n != "studies") + ("studies",)
+
+
 FORBIDDEN = {  # layer -> the packages it must not import
-    "core": ("controllers", "lyapopt_tb3", "lyapopt.cli", *ROS),
-    # the recording readers (controllers.recordings) use the pure-Python rosbags inside functions;
-    # importing controllers still loads none of ROS (checked at run time below)
-    "controllers": ("lyapopt_tb3", "lyapopt.cli", *RCLPY),
-    "lyapopt_tb3": ("lyapopt.cli",),
+    "core": (*_above("core"), *ROS),
+    "controllers": (*_above("controllers"), *ROS),
+    # the recording readers (controllers.field.recordings) use the pure-Python rosbags inside functions;
+    # importing the field tools still loads none of ROS (checked at run time below)
+    "field": (*_above("field"), *RCLPY),
+    "lyapopt_tb3": _above("lyapopt_tb3"),
     # the command line runs the robot package's node only as its own console script: compare reads
-    # recordings with controllers.comparison, which the node fills its parameters from too
-    "top": ("lyapopt_tb3",),
+    # recordings with controllers.field.comparison, which the node fills its parameters from too
+    "top": ("lyapopt_tb3", "studies"),
+    "studies": ("lyapopt_cli", *RCLPY),
 }
 
 
 def _module_files() -> dict[str, Path]:
     """Every module of the three packages, by dotted name."""
     out = {}
-    for base, package in ((ROOT, "lyapopt"), (ROOT, "controllers"), (ROOT / "deploy", "lyapopt_tb3")):
+    for base, package in ((ROOT, "lyapopt"), (ROOT, "controllers"), (ROOT / "deploy", "lyapopt_tb3"),
+                          (ROOT, "lyapopt_cli"), (ROOT, "studies")):
         for path in sorted((base / package).rglob("*.py")):
             parts = path.relative_to(base).with_suffix("").parts
             name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
@@ -91,13 +82,9 @@ def _under(name: str, package: str) -> bool:
 
 
 def layer_of(name: str) -> str:
-    if any(_under(name, t) for t in TOP):
-        return "top"
-    if _under(name, "controllers"):
-        return "controllers"
-    if _under(name, "lyapopt_tb3"):
-        return "lyapopt_tb3"
-    return "core" if name in CORE else "unplaced"
+    """The layer of the package that holds the module (the innermost)."""
+    held = [layer for layer, package in LAYERS if _under(name, package)]
+    return held[-1] if held else "unplaced"
 
 
 def imports_of(name: str, path: Path, top_level_only: bool = False) -> set[str]:
@@ -136,11 +123,21 @@ def _hits(names: set[str], forbidden: tuple[str, ...]) -> list[str]:
     return sorted(n for n in names if any(_under(n, f) for f in forbidden))
 
 
-def test_every_module_is_in_a_layer_and_lyapopt_tune_is_gone():
-    """lyapopt.tune imports the simulator, so it is not core: it belongs in controllers.tune."""
+def test_every_module_is_in_a_layer_and_the_core_holds_no_command_line():
+    """The command line is a package of its own (it imports every layer), not a part of the core."""
     unplaced = [n for n in MODULES if layer_of(n) == "unplaced"]
-    assert unplaced == [], f"modules in no layer (lyapopt.tune belongs in controllers.tune): {unplaced}"
-    assert importlib.util.find_spec("lyapopt.tune") is None
+    assert unplaced == [], f"modules in no layer: {unplaced}"
+    for gone in ("lyapopt.tune", "lyapopt.cli", "lyapopt.__main__", "controllers.paper", "controllers.identify"):
+        assert importlib.util.find_spec(gone) is None, gone
+
+
+def test_studies_are_not_installed():
+    import fnmatch
+    import tomllib
+
+    include = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]["find"]["include"]
+    assert [p for p in include if fnmatch.fnmatch("studies", p)] == [], include
+    assert [p for p in include if fnmatch.fnmatch("lyapopt_cli", p)] != [], include
 
 
 @pytest.mark.parametrize("layer", sorted(FORBIDDEN))
@@ -148,7 +145,7 @@ def test_no_module_imports_a_higher_layer_anywhere_in_its_source(layer):
     bad = {
         name: _hits(imports_of(name, path), FORBIDDEN[layer])
         for name, path in MODULES.items()
-        if layer_of(name) == layer or (layer == "core" and layer_of(name) == "unplaced")
+        if layer_of(name) == layer
     }
     bad = {k: v for k, v in bad.items() if v}
     assert bad == {}, f"{layer} modules importing a higher layer: {json.dumps(bad, indent=1)}"
@@ -195,14 +192,16 @@ def _fresh_import(modules: list[str], forbidden: tuple[str, ...]) -> dict[str, s
 
 
 def test_importing_the_core_loads_no_higher_layer():
-    blame = _fresh_import(list(CORE), FORBIDDEN["core"])
+    modules = [n for n in MODULES if layer_of(n) == "core"]
+    assert {"lyapopt.functional", "lyapopt.vfile"} <= set(modules)
+    blame = _fresh_import(modules, FORBIDDEN["core"])
     assert blame == {}, f"forbidden package: the core module whose import loaded it: {blame}"
 
 
 def test_importing_controllers_loads_neither_the_robot_package_nor_the_cli_nor_ros():
-    modules = [n for n in MODULES if layer_of(n) == "controllers"]
-    assert "controllers.simulator" in modules
-    blame = _fresh_import(modules, (*FORBIDDEN["controllers"], "rosbags"))
+    modules = [n for n in MODULES if layer_of(n) in ("controllers", "field")]
+    assert {"controllers.simulator", "controllers.field.identify"} <= set(modules)
+    blame = _fresh_import(modules, (*FORBIDDEN["field"], "rosbags"))
     assert blame == {}, f"forbidden package: the controllers module whose import loaded it: {blame}"
 
 
@@ -224,12 +223,12 @@ def test_importing_the_ros_nodes_loads_no_cli():
 def test_the_scanner_sees_lazy_and_relative_imports():
     """The static check is only as good as its scanner: it must find imports inside functions
     and resolve relative ones (the command line, the top layer, has both)."""
-    assert "controllers.profiles" in imports_of("lyapopt.cli._common", MODULES["lyapopt.cli._common"])  # in a function
-    assert "lyapopt.cli._compare" in imports_of(
-        "lyapopt.cli", MODULES["lyapopt.cli"]
+    assert "controllers.profiles" in imports_of("lyapopt_cli._common", MODULES["lyapopt_cli._common"])  # in a function
+    assert "lyapopt_cli._compare" in imports_of(
+        "lyapopt_cli", MODULES["lyapopt_cli"]
     )  # from . import _compare
     assert "lyapopt.domain" in imports_of(
-        "lyapopt.cli._common", MODULES["lyapopt.cli._common"]
+        "lyapopt_cli._common", MODULES["lyapopt_cli._common"]
     )  # from ..domain
-    assert "controllers.trial" in imports_of("lyapopt.cli._compare", MODULES["lyapopt.cli._compare"])
+    assert "controllers.field.trial" in imports_of("lyapopt_cli._compare", MODULES["lyapopt_cli._compare"])
     assert _needs_ros("lyapopt_tb3.node") and not _needs_ros("lyapopt_tb3.law")

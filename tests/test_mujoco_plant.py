@@ -128,7 +128,7 @@ def test_a_non_finite_command_raises():
     ],
 )
 def test_the_command_line_refuses_what_the_physics_plant_does_not_model(capsys, flags, message):
-    from lyapopt.cli import main
+    from lyapopt_cli import main
 
     assert main(["simulate", "--plant", "mujoco", "--mode", "sampling", *flags]) == 2
     err = capsys.readouterr().err

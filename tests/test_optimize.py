@@ -10,7 +10,6 @@ import pytest
 
 from lyapopt import vfile
 from lyapopt.candidates import get_family
-from lyapopt.cli import main
 from lyapopt.domain import Box
 from lyapopt.optimize import SearchOptions, optimize_V
 from lyapopt.optimize.parameterisation import embed_quadratic
@@ -18,6 +17,7 @@ from lyapopt.optimize.regularity import check_points
 from lyapopt.optimize.search import PENALTY_MARGIN
 from lyapopt.problem import Problem
 from lyapopt.quadrature import GaussLegendre
+from lyapopt_cli import main
 
 PROBLEM = Problem(rule=GaussLegendre(32))
 KAPPA = 16.0
@@ -252,7 +252,7 @@ def _stopped_run(tmp_path, argv: list[str], ready: str, sig: int):
         # the child restores Python's own handler, as an interactive run has it
         shim = (
             "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
-            "sys.argv = ['lyapopt', *sys.argv[1:]]; runpy.run_module('lyapopt', run_name='__main__')"
+            "sys.argv = ['lyapopt', *sys.argv[1:]]; runpy.run_module('lyapopt_cli', run_name='__main__')"
         )
         cmd = [sys.executable, "-c", shim, "optimize-V", *argv]
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err)

@@ -1,5 +1,5 @@
-"""The measures and judgement rules of the published experiments (controllers/paper.py,
-controllers/observations.py, docs/paper.md): closed forms, and each rule shown to fail."""
+"""The measures and judgement rules of the published experiments (studies/paper.py,
+studies/observations.py, docs/paper.md): closed forms, and each rule shown to fail."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ import pytest
 import scipy.linalg
 from records import NUMBER, quotes_missing, record_numbers
 
-from controllers import docblocks, paper
-from controllers import observations as obs
+from studies import docblocks, paper
+from studies import observations as obs
 
 
 def quadratic(params, x):
@@ -425,7 +425,7 @@ def test_the_former_model_keeps_its_name_in_the_record_and_the_ros2_burger_runs_
     from controllers.profiles import BURGER, BURGER_CLAMP, IDEAL
 
     record = docblocks.load_record()
-    # the record's burger is the former model (controllers.docblocks and docs/results.md read that name)
+    # the record's burger is the former model (studies.docblocks and docs/results.md read that name)
     assert record["plants"]["burger"]["profile"] | {"name": "burger-clamp"} == BURGER_CLAMP.to_json()
     ros2 = record["ros2"]
     assert ros2["phases"] == [0.0, 0.005, 0.01, 0.015]
@@ -454,7 +454,7 @@ def _rows(block: str) -> dict[str, list[str]]:
 
 
 def test_the_ros2_column_of_docs_paper_is_the_records_by_observation():
-    from controllers.observations import verdict
+    from studies.observations import verdict
 
     record = docblocks.load_record()
     base = record["ros2"]["variants"][paper.ROS2]
@@ -475,7 +475,7 @@ def test_the_ros2_column_of_docs_paper_is_the_records_by_observation():
 @pytest.mark.parametrize("name", list(paper.BLOCKS))
 def test_each_ros2_table_of_docs_paper_is_the_records(name):
     assert docblocks.current(_read("docs/paper.md"), name) == paper.BLOCKS[name](docblocks.load_record()), (
-        f"docs/paper.md's {name} table is stale: run python -m controllers.paper --write"
+        f"docs/paper.md's {name} table is stale: run python -m studies.paper --write"
     )
 
 

@@ -8,13 +8,13 @@ import pytest
 
 from lyapopt import Box, GaussLegendre, MidpointGrid, MonteCarlo, Sobol, admissibility
 from lyapopt.candidates import get_family
-from lyapopt.cli import main
 from lyapopt.errors import InputError, ResourceError
 from lyapopt.optimize import SearchOptions, optimize_V
 from lyapopt.problem import Problem
 from lyapopt.quadrature import check_memory, memory_estimate, parse_rule
 from lyapopt.resources import memory_limit
 from lyapopt.systems import UNICYCLE
+from lyapopt_cli import main
 
 
 @pytest.mark.parametrize(

@@ -26,8 +26,8 @@ from controllers.profiles import BURGER, BURGER_CLAMP, BURGER_INSTANT
 from controllers.robot import published, truncate_command, unicycle_step
 from controllers.simulator import Metrics
 from lyapopt.candidates import VALPHA
-from lyapopt.cli import main
 from lyapopt.stoprule import IMMEDIATE, StopRule
+from lyapopt_cli import main
 
 P1 = get_preset("P1")
 
@@ -330,7 +330,7 @@ def test_export_best_writes_the_rule_winner_and_simulate_reproduces_it(capsys, t
 
 
 def test_best_candidate_rule():
-    from lyapopt.cli._score import best_candidate
+    from lyapopt_cli._score import best_candidate
 
     rows = [
         {"converged": 3, "starts": 3, "median_t_conv": 9.0, "worst_t_conv": 9.5, "chattering": 1.0},

@@ -1,11 +1,11 @@
-"""controllers/tracking.py: the tracking metrics of the J_X study against closed forms."""
+"""studies/tracking.py: the tracking metrics of the J_X study against closed forms."""
 
 import numpy as np
 import pytest
 from scipy.linalg import expm
 from scipy.stats import spearmanr
 
-from controllers import tracking
+from studies import tracking
 
 
 def quad_V(params, x):

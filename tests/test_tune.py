@@ -30,8 +30,8 @@ from controllers.tune.report import BASELINES, best_at, targets_met
 from controllers.tune.space import quantise_eps
 from lyapopt import vfile
 from lyapopt.candidates import QUADRATIC
-from lyapopt.cli import main
 from lyapopt.errors import InputError
+from lyapopt_cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 FOUR = np.array([[0.3, 0.0, 0.0], [0.0, 0.3, np.pi / 2], [-0.3, 0.0, np.pi], [0.0, -0.3, -np.pi / 2]])
@@ -376,7 +376,7 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(family, tmp_path, ca
 
 
 def test_cli_ctrl_c_writes_the_best_so_far(tmp_path, capsys, monkeypatch):
-    import lyapopt.cli._tune as cli_tune
+    import lyapopt_cli._tune as cli_tune
 
     def bar(budget):
         class Bar:
@@ -407,7 +407,7 @@ def test_a_terminated_tune_leaves_a_valid_v_file_and_its_history(tmp_path, sig):
     import time
 
     out, history = tmp_path / "t.json", tmp_path / "t.history.csv"
-    cmd = [sys.executable, "-m", "lyapopt", "tune", "--starts", "ring8", "--objective-T", "2", "--T", "2"]
+    cmd = [sys.executable, "-m", "lyapopt_cli", "tune", "--starts", "ring8", "--objective-T", "2", "--T", "2"]
     cmd += ["--population", "4", "--plants", "1", "--budget-s", "300", "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -545,8 +545,8 @@ def test_init_reads_a_v_file_into_the_point_that_decodes_back_to_it(tmp_path):
     """--init: examples/tuned.json's V and gains encode to a point of the default (lateral) space
     whose decoding is the file again; a file of another family is refused in one line."""
     from controllers.stopping import controller_stop
-    from lyapopt.cli._common import CLIError
-    from lyapopt.cli._tune import _start_point, default_search
+    from lyapopt_cli._common import CLIError
+    from lyapopt_cli._tune import _start_point, default_search
 
     space = default_search()[0]
     path = str(ROOT / "examples" / "tuned.json")
@@ -565,7 +565,7 @@ def test_init_reads_a_v_file_into_the_point_that_decodes_back_to_it(tmp_path):
 def test_the_command_line_and_objective_share_one_set_of_defaults():
     """``lyapopt tune``'s defaults are Objective's and Space's (lyapopt.defaults), not argparse's."""
     from lyapopt import defaults
-    from lyapopt.cli import default_search
+    from lyapopt_cli import default_search
 
     space, objective, _ = default_search()
     bare = Objective(starts=objective.starts)

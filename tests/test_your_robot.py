@@ -73,7 +73,7 @@ def test_every_plant_of_the_search_is_centred_on_the_fitted_values():
 
 
 def test_identify_of_the_kept_recording_gives_the_kept_profile(capsys):
-    from lyapopt.cli import main
+    from lyapopt_cli import main
 
     csv = FOLDER / "drive" / RECORD["drive"]["csv"]
     assert main(["identify", str(csv), "--robot", "burger", "--format", "json"]) == 0

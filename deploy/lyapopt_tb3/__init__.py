@@ -1,6 +1,6 @@
 """lyapopt on a TurtleBot3 (docs/robot.md): the rclpy controller node ``lyapopt-tb3`` (``node``) and the
 simulated Burger ``lyapopt-tb3-sim`` (``sim``). The trial logs and the recordings readers are
-``controllers.trial`` and ``controllers.recordings`` (no ROS).
+``controllers.field.trial`` and ``controllers.field.recordings`` (no ROS).
 
 Only ``node``, ``sim`` and ``_ros`` import rclpy; ``law``, ``params`` and ``convert`` are plain
 Python/JAX, so ``lyapopt compare`` reads logs without ROS.

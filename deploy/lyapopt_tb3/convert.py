@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import math
 
+from controllers.field.recordings import yaw_from_quaternion as yaw_from_quaternion
 from controllers.frames import goal_state as goal_state
-from controllers.recordings import yaw_from_quaternion as yaw_from_quaternion
 
 
 def quaternion_from_yaw(yaw: float) -> tuple[float, float, float, float]:

@@ -1,5 +1,5 @@
 """``lyapopt-tb3-excite``: the identification drive on the robot (docs/identify.md, "The
-identification drive"). Publishes the command sequence of ``controllers.excitation`` (in-place
+identification drive"). Publishes the command sequence of ``controllers.field.excitation`` (in-place
 turns and straight runs below and beyond the wheel limit, reversals, steps, small commands,
 with a closed-loop return to the centre between segments) and logs a trial CSV that
 ``lyapopt identify`` reads: a row per published command (source timer) and per pose received
@@ -25,7 +25,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
-from controllers import excitation, trial
+from controllers.field import excitation, trial
 from controllers.profiles import BURGER_MAX_ANGULAR, BURGER_MAX_LINEAR, BURGER_SEPARATION
 from lyapopt.errors import InputError
 from lyapopt.validate import number_in

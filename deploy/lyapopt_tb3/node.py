@@ -34,7 +34,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import String
 
-from controllers import trial
+from controllers.field import trial
 from lyapopt.jsonsafe import json_safe
 
 from . import _ros

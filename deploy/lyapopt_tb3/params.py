@@ -13,8 +13,8 @@ import os
 from dataclasses import dataclass
 from typing import Any
 
-from controllers.comparison import MARKER_OFFSET_RANGE, RATE_HZ_RANGE, Configured, configured
 from controllers.controller import Controller, GradientLaw, LawParams
+from controllers.field.comparison import MARKER_OFFSET_RANGE, RATE_HZ_RANGE, Configured, configured
 from controllers.laws import GradientGains
 from controllers.profiles import get_profile
 from controllers.stopping import controller_stop
@@ -367,7 +367,7 @@ DEFAULT_PRESET = "P1"  # the preset of an empty 'preset' when spec is empty
 
 
 def _defaults(preset: str, spec: str, preset_named: bool = True) -> tuple[Configured, dict[str, Any]]:
-    """What the preset and the V file say (``controllers.comparison.configured``, which compare
+    """What the preset and the V file say (``controllers.field.comparison.configured``, which compare
     reads recordings with too), and it as the defaults of the parameters they set. A V file without
     gains is refused unless the preset was named (:func:`check_gains`)."""
     from lyapopt.vfile import VFileError

@@ -10,13 +10,14 @@ import sys
 
 import numpy as np
 
-from .. import vfile
-from ..candidates import FAMILIES, Family, get_family
-from ..defaults import START_SET_HELP
-from ..errors import ResourceError
-from ..jsonsafe import json_safe
-from ..oscillation import SATURATIONS
-from ..resources import memory_limit
+from lyapopt import vfile
+from lyapopt.candidates import FAMILIES, Family, get_family
+from lyapopt.defaults import START_SET_HELP
+from lyapopt.errors import ResourceError
+from lyapopt.jsonsafe import json_safe
+from lyapopt.oscillation import SATURATIONS
+from lyapopt.resources import memory_limit
+
 from ._args import problem_from_args
 from ._common import (
     CLIError,
@@ -234,7 +235,7 @@ def best_candidate(rows: list[dict]) -> int:
 def export_document(family, params, best: int, row: dict, problem, settings, preset, args) -> dict:
     """The V file of candidate ``best`` with its J, its measured constraint (not normalised: the
     closed loop depends on the scale of V) and the controller section it was simulated with."""
-    from ..optimize import measured_constraint
+    from lyapopt.optimize import measured_constraint
 
     chosen = {k: np.asarray(v[best], dtype=float) for k, v in params.items()}
     from controllers.scoring import controller_section

@@ -3,7 +3,7 @@ V, the period mean of a logged path and the measures of one closed-loop run that
 observations need. Pure functions; NumPy arrays in, floats out, except the gradient flow (JAX).
 Also the runs they are judged on (``simulate_experiments``; ``simulate_observed``, the simulator's
 loop with a marker ahead of the axle or a jittered command link) and the ROS 2 Burger's tables of
-docs/paper.md (``BLOCKS``, ``python -m controllers.paper --write``).
+docs/paper.md (``BLOCKS``, ``python -m studies.paper --write``).
 
 Every logged series here is sampled uniformly (the simulator's ``Trajectory``: one sample per
 block), time first: t (T,), y (T,) or (T, k).
@@ -30,7 +30,7 @@ def gradient_flow(
     """The gradient-flow path of V from x0: the solution of x' = -gamma grad V(x), x(0) = x0
     (the reference dynamics the controller approximates: a(x) = -gamma F^-1(x) grad V(x)^T,
     docs/math.md section 2, so that F(x) a(x) = -gamma grad V(x)), by classical fourth-order
-    Runge-Kutta with the fixed step t_end / steps (``controllers.tracking.gradient_flow_path`` for
+    Runge-Kutta with the fixed step t_end / steps (``studies.tracking.gradient_flow_path`` for
     one run). V(params, x) for one x of shape (n,). Returns t (steps + 1,) and x (steps + 1, n),
     x[0] = x0."""
     if not (isinstance(steps, int) and steps >= 1):
@@ -44,7 +44,7 @@ def gradient_flow(
 
 
 def values_along(V: Callable, params: Any, x) -> np.ndarray:
-    """V(params, x_i) for each row of x (T, n) (``controllers.tracking.values_along`` for one run)."""
+    """V(params, x_i) for each row of x (T, n) (``studies.tracking.values_along`` for one run)."""
     one = jax.tree_util.tree_map(lambda a: jnp.asarray(a)[None], params)
     return tracking.values_along(V, one, np.asarray(x, dtype=float)[None])[0]
 
@@ -115,7 +115,7 @@ def lateral_excursion(t, xy, period: float, t_end: float = math.inf) -> float:
 
 def length_over_chord(xy) -> float:
     """Path length over the distance from its first to its last point: 1 for a straight path,
-    more the more it bends (``controllers.tracking.path_ratio`` for one path (T, 2))."""
+    more the more it bends (``studies.tracking.path_ratio`` for one path (T, 2))."""
     return float(tracking.path_ratio(np.asarray(xy, dtype=float)[None])[0])
 
 
@@ -217,14 +217,14 @@ def simulate_observed(
     batch first, one sample per block)."""
     import dataclasses
 
-    from .controller import LawParams
-    from .controller import init as controller_init
-    from .controller import update as controller_update
-    from .laws import reached
-    from .plant import observe, plant_init, plant_step
-    from .robot import max_turn_rate
-    from .settings import controller_of
-    from .simulator import rotate
+    from controllers.controller import LawParams
+    from controllers.controller import init as controller_init
+    from controllers.controller import update as controller_update
+    from controllers.laws import reached
+    from controllers.plant import observe, plant_init, plant_step
+    from controllers.robot import max_turn_rate
+    from controllers.settings import controller_of
+    from controllers.simulator import rotate
 
     robot, h, block = settings.robot, settings.dt_ctrl, settings.block
     if robot.pose.noise > 0 or robot.pose.heading_noise > 0:
@@ -374,12 +374,11 @@ def simulate_experiments(
     per mode and tolerance.
     Returns "P1/sampling", ... -> {"metrics": the simulator's Metrics as floats,
     "trajectory": {t, x, u_raw, u, u_published} as arrays}."""
+    from controllers.presets import get_preset
+    from controllers.settings import Settings, block_for
+    from controllers.simulator import simulate
     from lyapopt.candidates import VALPHA
     from lyapopt.stoprule import IMMEDIATE
-
-    from .presets import get_preset
-    from .settings import Settings, block_for
-    from .simulator import simulate
 
     stop = IMMEDIATE if stop is None else stop
     block = block_for(dt_ctrl) if block is None else block
@@ -414,12 +413,13 @@ def simulate_experiments(
 def measures_of(
     runs: dict[str, dict[str, Any]], *, horizon: float, period: float | None = None
 ) -> dict[str, dict[str, float]]:
-    """``simulate_experiments``'s runs -> the measures ``controllers.observations.judge`` takes
+    """``simulate_experiments``'s runs -> the measures ``studies.observations.judge`` takes
     (``period``: the oscillation's, default the published 2 pi / omega = 1 s):
     the simulator's t_conv, chattering, max_u1, max_u2, final_error, saturated_fraction and
     ``run_measures`` of the logged run (up to t_conv, or the horizon)."""
+    from controllers.presets import PUBLISHED_OMEGA
+
     from .observations import INITIAL_STAGE, SETTLE_FRACTION
-    from .presets import PUBLISHED_OMEGA
 
     period = 2 * math.pi / PUBLISHED_OMEGA if period is None else period
     out = {}
@@ -439,7 +439,7 @@ def measures_of(
 # -- the ROS 2 Burger's tables of docs/paper.md ------------------------------------------------
 # Rendered from benchmarks/records/reproduce_paper.json's "ros2" section (benchmarks/
 # reproduce_paper.py) between the markers <!-- reproduce_paper:ros2_...:begin/end --> of
-# docs/paper.md by ``python -m controllers.paper --write``; tests/test_paper.py holds them current.
+# docs/paper.md by ``python -m studies.paper --write``; tests/test_paper.py holds them current.
 
 ROS2 = "ROS 2 burger"  # the ROS 2 Burger's plant in the record (benchmarks/reproduce_paper.py)
 PAGE = "docs/paper.md"

@@ -17,12 +17,12 @@ from lyapopt.errors import InputError
 from lyapopt.stoprule import StopRule, stop_rule_json
 from lyapopt.validate import number_in
 
-from .controller import Mode, Saturation, named
-from .laws import controller_gains, reached
-from .profiles import controller_profile, from_json
-from .settings import block_for, controller_settings
-from .simulator import Metrics, simulate
-from .stopping import controller_stop
+from ..controller import Mode, Saturation, named
+from ..laws import controller_gains, reached
+from ..profiles import controller_profile, from_json
+from ..settings import block_for, controller_settings
+from ..simulator import Metrics, simulate
+from ..stopping import controller_stop
 
 DEFAULT_RATE_HZ = 500.0  # Hz, the node's controller rate unless the V file or a parameter sets one
 RATE_HZ_RANGE = (1.0, 10000.0)  # Hz, the rates the node runs at (its rate_hz parameter's range)
@@ -60,7 +60,7 @@ def configured(preset: str = "P1", spec: str = "") -> Configured:
     from lyapopt import vfile
     from lyapopt.candidates import VALPHA
 
-    from .presets import get_preset
+    from ..presets import get_preset
 
     p = get_preset(preset)
     family, params, source = VALPHA, p.valpha_params(), f"preset {p.name}"
@@ -151,12 +151,12 @@ def trial_start(t_cmd: np.ndarray, u: np.ndarray, first_pose: int, config: dict[
 
 
 def bag_run(rec, config: dict[str, Any], robot, what: str) -> tuple[float, Run, dict[str, float]]:
-    """A recording (``controllers.recordings.Recording``) as the trial of ``config``: (its start,
+    """A recording (``controllers.field.recordings.Recording``) as the trial of ``config``: (its start,
     s of the recording's clock; the states from the poses in goal coordinates and the commands,
     t = 0 at :func:`trial_start`; the metrics). ``robot``: the profile that moves the recorded
     commands for the motion metrics (None: as they are; a recording does not say which robot)."""
-    from .frames import goal_state
-    from .robot import held_motion
+    from ..frames import goal_state
+    from ..robot import held_motion
     from .trial import metrics_of
 
     t0 = trial_start(rec.t_cmd, rec.u, rec.t_pose[0], config, what)
@@ -187,10 +187,10 @@ def bag_run(rec, config: dict[str, Any], robot, what: str) -> tuple[float, Run, 
 
 
 def log_run(log) -> tuple[Run, dict[str, float]]:
-    """A trial log of the node (``controllers.trial.read_trial``) as a path and its metrics: the
+    """A trial log of the node (``controllers.field.trial.read_trial``) as a path and its metrics: the
     motion metrics of the published commands as the trial's profile moves them (the simulator's
     definition: the node logs what it published, the robot drove what arrived)."""
-    from .robot import held_motion
+    from ..robot import held_motion
     from .trial import metrics_of, within
 
     c, cfg = log.columns, log.config

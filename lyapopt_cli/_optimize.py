@@ -12,16 +12,17 @@ import time
 
 import numpy as np
 
-from .. import defaults, vfile
-from ..candidates import FAMILIES, VALPHA, get_family
-from ..candidates._family import FACTORIES
-from ..errors import InputError
-from ..optimize import ConstraintViolation, SearchOptions, SearchResult, optimize_V
-from ..optimize.parameterisation import embed_quadratic
-from ..optimize.report import plot_history, write_history_csv
-from ..optimize.search import PENALTY_MARGIN
-from ..problem import Problem
-from ..quadrature import parse_rule
+from lyapopt import defaults, vfile
+from lyapopt.candidates import FAMILIES, VALPHA, get_family
+from lyapopt.candidates._family import FACTORIES
+from lyapopt.errors import InputError
+from lyapopt.optimize import ConstraintViolation, SearchOptions, SearchResult, optimize_V
+from lyapopt.optimize.parameterisation import embed_quadratic
+from lyapopt.optimize.report import plot_history, write_history_csv
+from lyapopt.optimize.search import PENALTY_MARGIN
+from lyapopt.problem import Problem
+from lyapopt.quadrature import parse_rule
+
 from ._args import problem_from_args
 from ._common import (
     CLIError,
@@ -120,8 +121,7 @@ def _flow(args):
         raise CLIError("--objective flow-time needs --gains VFILE, a V file with a controller section (e.g. examples/tuned.json)")
     from controllers.profiles import flow_limits
     from controllers.starts import get_starts
-
-    from ..flowtime import flow_setting
+    from lyapopt.flowtime import flow_setting
 
     gains = vfile.load(args.gains)
     if gains.controller is None:

@@ -8,11 +8,12 @@ import json
 import math
 import sys
 
-from .. import vfile
-from ..defaults import START_SET_HELP
-from ..errors import InputError
-from ..jsonsafe import json_safe
-from ..validate import number_in
+from lyapopt import vfile
+from lyapopt.defaults import START_SET_HELP
+from lyapopt.errors import InputError
+from lyapopt.jsonsafe import json_safe
+from lyapopt.validate import number_in
+
 from ._common import CLIError, add_robot_options, check_writable, emit, parse_float, render, robot_from_args
 
 MAX_SEEDS = 1000

@@ -6,11 +6,12 @@ import argparse
 
 import numpy as np
 
-from ..candidates import DIAG
-from ..errors import InputError
-from ..problem import Problem
-from ..quadrature import parse_rule
-from ..reference import PUBLISHED_TABLE
+from lyapopt.candidates import DIAG
+from lyapopt.errors import InputError
+from lyapopt.problem import Problem
+from lyapopt.quadrature import parse_rule
+from lyapopt.reference import PUBLISHED_TABLE
+
 from ._common import CLIError, add_format_options, check_writable, emit, render
 
 DEFAULT_RULE = "gauss:128"

@@ -5,8 +5,9 @@ from __future__ import annotations
 import sys
 import warnings
 
-from .._config import configure
-from ..errors import InputError
+from lyapopt._config import configure
+from lyapopt.errors import InputError
+
 from . import _compare, _dryrun, _evaluate, _identify, _optimize, _score, _simulate, _table, _tune
 from ._common import CLIError as CLIError
 from ._common import Parser
@@ -26,7 +27,7 @@ COMMANDS = {
 
 
 def build_parser() -> Parser:
-    from .. import __version__
+    from lyapopt import __version__
 
     parser = Parser(prog="lyapopt", description="Lyapunov function candidates for nonholonomic robots.")
     parser.add_argument("--version", action="version", version=f"lyapopt {__version__}")

@@ -15,10 +15,10 @@ import sys
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-from ..domain import Box
-from ..errors import InputError
-from ..inputs import BoxInputs, DiffDrive, InputSet, Unbounded
-from ..validate import number_in
+from lyapopt.domain import Box
+from lyapopt.errors import InputError
+from lyapopt.inputs import BoxInputs, DiffDrive, InputSet, Unbounded
+from lyapopt.validate import number_in
 
 
 class CLIError(InputError):
@@ -84,7 +84,7 @@ def add_robot_options(p: argparse.ArgumentParser, noise: bool = True, default_te
 
 
 def add_topic_options(p: argparse.ArgumentParser) -> None:
-    """--pose-topic and --cmd-topic: which topics of a recording to read (controllers.recordings)."""
+    """--pose-topic and --cmd-topic: which topics of a recording to read (controllers.field.recordings)."""
     p.add_argument(
         "--pose-topic", help="recording: the Odometry or PoseStamped topic (default: the only one)"
     )
@@ -308,10 +308,10 @@ def stopped_by_signals(caught: list[int]):
 
 
 def newest_trial(folder: str, command: str) -> str:
-    """The newest trial CSV of a folder of trials (``controllers.trial.trials_in``: by the start in
+    """The newest trial CSV of a folder of trials (``controllers.field.trial.trials_in``: by the start in
     its name), said in one line on stderr; CLIError naming the folder when it holds none (compare
     and identify given a folder: docs/deploy.md, "Comparing with the simulator")."""
-    from controllers import trial
+    from controllers.field import trial
 
     found = trial.trials_in(folder)
     if not found:

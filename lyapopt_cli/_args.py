@@ -6,9 +6,10 @@ import argparse
 
 import jax.numpy as jnp
 
-from ..errors import InputError
-from ..problem import Problem
-from ..quadrature import parse_rule
+from lyapopt.errors import InputError
+from lyapopt.problem import Problem
+from lyapopt.quadrature import parse_rule
+
 from ._common import CLIError, parse_domain, parse_inputs, parse_q
 
 

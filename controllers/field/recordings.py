@@ -1,5 +1,5 @@
 """Recorded robot runs without ROS (docs/identify.md, "Recordings"): the poses and the velocity
-commands of a node trial CSV (``controllers.trial``), a rosbag2 folder (SQLite or MCAP storage)
+commands of a node trial CSV (``controllers.field.trial``), a rosbag2 folder (SQLite or MCAP storage)
 or a bare ``.mcap`` file with no metadata.yaml beside it.
 
 Bags are read with the pure-Python ``rosbags`` package, imported only when a bag is read (never

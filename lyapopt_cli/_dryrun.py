@@ -114,7 +114,7 @@ def check_wheels() -> str | None:
 
 def _options(args: argparse.Namespace) -> dict[str, Any]:
     """The numbers of the command line, each checked (CLIError names the flag), and the V file."""
-    from ..vfile import load
+    from lyapopt.vfile import load
 
     load(args.spec)  # a bad file: one line naming it and the field (the node would say the same, later)
     opts: dict[str, Any] = {}

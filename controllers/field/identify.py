@@ -29,10 +29,10 @@ import numpy as np
 
 from lyapopt.errors import InputError
 
-from .laws import wrap
-from .profiles import _RANGES, RobotProfile
+from ..laws import wrap
+from ..profiles import _RANGES, RobotProfile
+from ..robot import wheel_speed
 from .recordings import Recording
-from .robot import wheel_speed
 
 FIELDS = ("command_latency", "wheel_limit", "wheel_acceleration", "linear_scale", "angular_scale")
 # the other wheel dynamics (docs/robot-profile.md, "Wheel dynamics"), fitted when named by --fit
@@ -206,7 +206,7 @@ def make_replay(prob: Problem, base: RobotProfile, fields: tuple[str, ...]):
     import jax
     import jax.numpy as jnp
 
-    from .robot import (
+    from ..robot import (
         applied,
         follow_integral,
         motion,
@@ -774,7 +774,7 @@ def _binding(prob: Problem, base: RobotProfile, s: Solved) -> dict[str, str]:
     that trades exactly against others (a singular curvature)."""
     import jax.numpy as jnp
 
-    from .robot import wheel_commands
+    from ..robot import wheel_commands
 
     out: dict[str, str] = {}
     v, held = s.values, _held(prob)

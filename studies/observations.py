@@ -1,6 +1,6 @@
 """The published observations of experiments 1 to 4 (docs/paper.md) and the rules that judge
 them against simulated runs. Pure functions of numbers: ``judge`` takes, for one plant, the
-measures of the eight runs (P1..P4, both modes: ``controllers.paper.run_measures`` with the
+measures of the eight runs (P1..P4, both modes: ``studies.paper.run_measures`` with the
 simulator's t_conv, chattering and largest applied inputs) and returns one record per
 observation, {"id", "claim", "holds", "measured"}.
 
@@ -170,7 +170,7 @@ def judge(runs: Runs, bounds: tuple[float, float], plant: str) -> list[dict[str,
     """One record per published observation on one plant: {"id": "<observation>@<plant>",
     "claim", "holds" (True / False / None), "measured" (the numbers the rule compared)}.
     ``runs`` maps "P1/sampling", ..., "P4/continuous" to a run's measures (t_conv,
-    chattering, max_u1, max_u2 and those of ``controllers.paper.run_measures``)."""
+    chattering, max_u1, max_u2 and those of ``studies.paper.run_measures``)."""
     missing = [f"{p}/{m}" for p in ("P1", "P2", "P3", "P4") for m in MODES if f"{p}/{m}" not in runs]
     if missing:
         raise KeyError(f"judge needs every preset in both modes; missing {missing}")

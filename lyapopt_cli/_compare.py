@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers.comparison import (
+from controllers.field.comparison import (
     METRICS,
     Run,
     bag_run,
@@ -20,9 +20,9 @@ from controllers.comparison import (
     recorded_config,
     resimulate,
 )
+from lyapopt.errors import InputError
+from lyapopt.jsonsafe import json_safe
 
-from ..errors import InputError
-from ..jsonsafe import json_safe
 from ._common import (
     CLIError,
     add_robot_options,
@@ -73,7 +73,7 @@ def add_parser(sub) -> None:
 
 
 def _csv_trial(args) -> tuple[dict[str, Any], Run, dict[str, float]]:
-    from controllers import trial
+    from controllers.field import trial
 
     try:
         log = trial.read_trial(args.log)
@@ -114,7 +114,7 @@ def _bag_config(args) -> dict[str, Any]:
 
 def _bag_trial(args, robot) -> tuple[dict[str, Any], Run, dict[str, float]]:
     """States from the poses, in goal coordinates; t = 0 at the first non-zero command."""
-    from controllers.recordings import read_bag
+    from controllers.field.recordings import read_bag
 
     config = _bag_config(args)
     rec = read_bag(args.log, args.pose_topic, args.cmd_topic)
@@ -162,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
 
     check_writable(args.plot, "--plot")
     check_writable(args.out, "--out", args.force)
-    from controllers.recordings import is_bag
+    from controllers.field.recordings import is_bag
 
     if os.path.isdir(args.log) and not is_bag(args.log):
         args.log = newest_trial(args.log, "compare")

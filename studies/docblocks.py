@@ -4,7 +4,7 @@ produced: reproduce_paper.py (reproduce_paper.json), realism_table.py (realism_t
 stops.py (stops.json), flow_time_vs_tuned.py (flow_time_vs_tuned.json) and wheel_dynamics.py
 (wheel_dynamics.json, the tables of docs/robot-profile.md). Each block sits between
 the markers ``<!-- record:name:begin -->`` and ``<!-- record:name:end -->`` of its page.
-``python -m controllers.docblocks --write`` rewrites them from the records; tests/test_paper.py
+``python -m studies.docblocks --write`` rewrites them from the records; tests/test_paper.py
 and tests/test_results_doc.py check that they are current."""
 
 from __future__ import annotations

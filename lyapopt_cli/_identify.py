@@ -1,6 +1,6 @@
 """``lyapopt identify``: fit a robot profile to a recorded run (docs/identify.md). The recorded
 command stream is replayed open loop through the profile and the chosen fields are fitted to the
-recorded poses over re-anchored windows (``controllers.identify``)."""
+recorded poses over re-anchored windows (``controllers.field.identify``)."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ KEYS = ("rms_error_m", "max_error_m", "baseline_rms_error_m", "duration_s", "com
 
 
 def add_parser(sub) -> None:
-    from controllers.identify import DYNAMICS, FIELDS
+    from controllers.field.identify import DYNAMICS, FIELDS
 
     p = sub.add_parser(
         "identify",
@@ -68,7 +68,7 @@ def _positive(text: str, what: str, hi: float) -> float:
 def recording_path(path: str) -> str:
     """``path``, or for a folder that is not a rosbag2 recording its newest trial (one line on
     stderr naming it)."""
-    from controllers.recordings import is_bag
+    from controllers.field.recordings import is_bag
 
     if not os.path.isdir(path) or is_bag(path):
         return path
@@ -108,8 +108,8 @@ def plot_identify(path: str, fit, title: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from controllers import profiles
-    from controllers.identify import identify, parse_fields
-    from controllers.recordings import read_recording
+    from controllers.field.identify import identify, parse_fields
+    from controllers.field.recordings import read_recording
 
     check_writable(args.plot, "--plot")
     check_writable(args.out, "--out", args.force)

@@ -9,10 +9,11 @@ import os
 import signal
 import sys
 
-from .. import defaults
-from ..errors import InputError
-from ..oscillation import SATURATIONS
-from ..validate import number_in
+from lyapopt import defaults
+from lyapopt.errors import InputError
+from lyapopt.oscillation import SATURATIONS
+from lyapopt.validate import number_in
+
 from ._common import (
     CLIError,
     add_estimator_option,
@@ -277,8 +278,7 @@ def _start_point(path: str, space):
 
     from controllers.laws import controller_gains
     from controllers.tune.space import lateral_fraction
-
-    from .. import vfile
+    from lyapopt import vfile
 
     try:
         vf = vfile.load(path)
@@ -433,7 +433,7 @@ def run(args: argparse.Namespace) -> int:
     command = args.argv
     search = _search_section(result, objective, opts, args, horizon)
     vfile_doc = report.document(result, objective, space.kappa_max, command, search)
-    from .. import vfile
+    from lyapopt import vfile
 
     vfile.write(paths["out"], vfile_doc)
     report.plot_history(paths["plot"], result.history, f"lyapopt tune ({objective.statistic})")

@@ -8,10 +8,11 @@ import math
 
 import numpy as np
 
-from .. import vfile
-from ..candidates import VALPHA
-from ..jsonsafe import json_safe
-from ..oscillation import SATURATIONS
+from lyapopt import vfile
+from lyapopt.candidates import VALPHA
+from lyapopt.jsonsafe import json_safe
+from lyapopt.oscillation import SATURATIONS
+
 from ._common import (
     CLIError,
     add_estimator_option,

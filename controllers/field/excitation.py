@@ -208,8 +208,8 @@ def excursions(segments, separation: float = 0.16, h: float = 0.01) -> list[floa
 
     import lyapopt
 
-    from .profiles import IDEAL
-    from .robot import drive, unicycle_step
+    from ..profiles import IDEAL
+    from ..robot import drive, unicycle_step
 
     lyapopt.configure()
     n = max(int(math.ceil((seg.duration + SETTLE) / h)) for seg in segments)
