@@ -1,0 +1,246 @@
+"""The controller as one value: :class:`ControllerSpec`, read from and written to a V file's
+``controller`` section (docs/vfile.md, "The controller section") by one function each,
+:meth:`ControllerSpec.from_json` and :meth:`ControllerSpec.to_json`.
+
+A spec is what a V file, a preset or the node's parameters say the controller is: the law and its
+gains, the mode, the period, the tolerances, how it saturates, the heading rule, the pose
+estimate, the stop rule and the robot profile it saturates and predicts with. Every rule about
+those fields (the ranges, k1 k2 = 4, "time scaling or an estimator needs continuous mode") is
+checked here, once, when a spec is made; :meth:`ControllerSpec.controller` gives the static
+:class:`controllers.controller.Controller` the simulator and the node run, :meth:`law_params`
+its traced gains.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from lyapopt.oscillation import check_estimator_gain, check_k1_k2, check_softening
+from lyapopt.stoprule import IMMEDIATE, StopRule, stop_rule_from_json, stop_rule_json
+from lyapopt.validate import number_in
+from lyapopt.vfile import VFileError
+
+from .controller import Controller, GradientLaw, LawParams, Mode, Saturation, named
+from .laws import GradientGains
+from .profiles import BURGER, RobotProfile, from_json
+
+ROBOT_SCHEMA = "lyapopt.robot/1"
+REQUIRED = (
+    "law", "gamma", "k1", "k2", "omega", "mode", "period", "max_linear", "max_angular", "tol_position", "tol_heading",
+)  # fmt: skip
+OPTIONAL = ("robot", "saturation", "heading_margin", "estimator_gain", "softening", "stop")
+LAW_NAMES = ("gradient",)  # the laws a V file's section can hold (its V drives them)
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A V file's ``controller`` section as a value (docs/vfile.md): the gradient law's gains, the
+    mode, the period (s), the box (max_linear, max_angular), the tolerances, the robot profile it
+    saturates and predicts with (``robot``; None: a section without one, whose profile is
+    :data:`BURGER` with the section's box), the saturation, the heading margin (inf: the heading
+    unwound), the estimator gain (None: none), the softening and the stop rule. Made by
+    :meth:`from_json` (or :meth:`of`), which checks every field once."""
+
+    gains: GradientGains
+    mode: Mode
+    period: float
+    max_linear: float
+    max_angular: float
+    tol_position: float
+    tol_heading: float
+    robot: RobotProfile | None = None
+    saturation: Saturation = Saturation.CLIP
+    heading_margin: float = math.inf
+    estimator_gain: float | None = None
+    stop: StopRule = field(default_factory=StopRule)
+    law: str = "gradient"
+
+    @classmethod
+    def from_json(cls, d: Any, where: str = "controller") -> ControllerSpec:
+        """The spec of a ``controller`` object; every error names the field (``where.key``) and
+        its allowed range (VFileError). A section without ``stop`` runs the published immediate
+        rule it was written under (docs/vfile.md)."""
+        if not isinstance(d, dict):
+            raise VFileError(f"field {where!r} must be an object")
+        unknown = sorted(set(d) - set(REQUIRED) - set(OPTIONAL))
+        if unknown:
+            raise VFileError(f"field {where!r} has unknown keys {unknown}; allowed: {', '.join(REQUIRED + OPTIONAL)}")
+        law = _field(d, "law", str, where)
+        if law not in LAW_NAMES:
+            raise VFileError(f"field '{where}.law' must be 'gradient', got {law!r}")
+        mode = _field(d, "mode", str, where)
+        if mode not in ("sampling", "continuous"):
+            raise VFileError(f"field '{where}.mode' must be 'sampling' or 'continuous', got {mode!r}")
+        numbers = {key: _positive(d, key, where) for key in REQUIRED if key not in ("law", "mode")}
+        if numbers["period"] > 1.0:
+            raise VFileError(f"field '{where}.period' must be in (0, 1] s, got {numbers['period']!r}")
+        check_k1_k2(numbers["k1"], numbers["k2"], (f"fields '{where}.k1'", f"'{where}.k2'"), VFileError)
+        softening = check_softening(d["softening"], f"field '{where}.softening'", VFileError) if "softening" in d else 0.0
+        gains = GradientGains(*(numbers[k] for k in ("gamma", "k1", "k2", "omega")), softening)
+        return cls(
+            gains=gains,
+            mode=Mode(mode),
+            period=numbers["period"],
+            max_linear=numbers["max_linear"],
+            max_angular=numbers["max_angular"],
+            tol_position=numbers["tol_position"],
+            tol_heading=numbers["tol_heading"],
+            robot=_robot(d, numbers, where),
+            saturation=_saturation(d, mode, where),
+            heading_margin=_margin(d, where),
+            estimator_gain=_estimator(d, mode, where),
+            stop=_stop(d, numbers, where),
+            law=law,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``controller`` object (docs/vfile.md): the required keys, then the optional ones
+        where they differ from their absence (the profile by value, the stop rule always)."""
+        g = self.gains
+        doc: dict[str, Any] = {
+            "law": self.law,
+            "gamma": float(g.gamma),
+            "k1": float(g.k1),
+            "k2": float(g.k2),
+            "omega": float(g.omega),
+            "mode": self.mode.value,
+            "period": float(self.period),
+            "max_linear": float(self.max_linear),
+            "max_angular": float(self.max_angular),
+            "tol_position": float(self.tol_position),
+            "tol_heading": float(self.tol_heading),
+        }
+        if self.robot is not None:
+            doc["robot"] = self.robot.to_json()
+        if self.saturation is not Saturation.CLIP:
+            doc["saturation"] = self.saturation.value
+        if math.isfinite(self.heading_margin):
+            doc["heading_margin"] = float(self.heading_margin)
+        if self.estimator_gain is not None:
+            doc["estimator_gain"] = float(self.estimator_gain)
+        if float(g.softening):
+            doc["softening"] = float(g.softening)
+        doc["stop"] = stop_rule_json(self.stop)
+        return doc
+
+    @classmethod
+    def of(
+        cls, gains: GradientGains, *, mode: Mode | str, period: float, robot: RobotProfile, tol_position: float,
+        tol_heading: float, saturation: Saturation | str = Saturation.CLIP, heading_margin: float = math.inf,
+        estimator_gain: float | None = None, stop: StopRule | None = None,
+    ) -> ControllerSpec:  # fmt: skip
+        """The spec of the gradient law with ``gains`` on ``robot`` (its box), checked as a
+        section read from a file is: what tune, score and optimize-V write."""
+        made = cls(
+            _plain(gains), named(Mode, mode, "mode"), float(period), robot.max_linear, robot.max_angular,
+            float(tol_position), float(tol_heading), robot, named(Saturation, saturation, "saturation"),
+            float(heading_margin), estimator_gain, StopRule() if stop is None else stop,
+        )  # fmt: skip
+        doc = made.to_json()
+        return cls.from_json(doc)
+
+    @property
+    def profile(self) -> RobotProfile:
+        """The profile the controller saturates and predicts with: ``robot``, else the Burger with
+        the section's box (docs/vfile.md)."""
+        if self.robot is not None:
+            return self.robot
+        return BURGER.replace(max_linear=self.max_linear, max_angular=self.max_angular)
+
+    def controller(self, V: Callable | None, sampling_restart: float | None = None) -> Controller:
+        """The static controller the simulator and the node run, with V's law."""
+        return Controller(
+            law=GradientLaw.of(V),
+            mode=self.mode,
+            saturation=self.saturation,
+            profile=self.profile,
+            period=self.period,
+            tol_position=self.tol_position,
+            tol_heading=self.tol_heading,
+            heading_margin=self.heading_margin,
+            estimator_gain=self.estimator_gain,
+            stop=self.stop,
+            sampling_restart=sampling_restart,
+        )
+
+    def law_params(self, v_params: dict[str, Any], batch: int | None = None) -> LawParams:
+        """V's parameters and the gains as the law takes them; with ``batch``, each repeated over
+        that many runs (a leading axis, as ``simulate`` wants them)."""
+        if batch is None:
+            return LawParams({k: np.asarray(v) for k, v in v_params.items()}, self.gains)
+        return LawParams({k: np.repeat(np.asarray(v)[None], batch, axis=0) for k, v in v_params.items()}, self.gains)
+
+
+def _plain(gains: Any) -> GradientGains:
+    """Gains as Python floats (a written file holds numbers, not arrays)."""
+    return GradientGains(*(float(np.asarray(g)) for g in gains))
+
+
+def _field(d: dict, key: str, kind: type | tuple, where: str) -> Any:
+    name = f"{where}.{key}"
+    if key not in d:
+        raise VFileError(f"field {name!r} is missing")
+    value = d[key]
+    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
+        raise VFileError(f"field {name!r} has the wrong type: {type(value).__name__}")
+    return value
+
+
+def _positive(d: dict, key: str, where: str) -> float:
+    value = _field(d, key, (int, float), where)
+    return number_in(value, f"field '{where}.{key}'", 0.0, open_lo=True, error=VFileError)
+
+
+def _robot(d: dict, numbers: dict[str, float], where: str) -> RobotProfile | None:
+    """The section's profile, whose box must be the section's (max_linear, max_angular)."""
+    if "robot" not in d:
+        return None
+    robot = d["robot"]
+    if not isinstance(robot, dict) or robot.get("schema") != ROBOT_SCHEMA:
+        raise VFileError(f"field '{where}.robot' must be a robot profile object (schema {ROBOT_SCHEMA!r})")
+    for key in ("max_linear", "max_angular"):
+        if robot.get(key) != numbers[key]:
+            raise VFileError(
+                f"field '{where}.{key}' ({numbers[key]!r}) must equal '{where}.robot.{key}' ({robot.get(key)!r})"
+            )
+    return from_json(robot, f"field '{where}.robot'")
+
+
+def _saturation(d: dict, mode: str, where: str) -> Saturation:
+    sat = d.get("saturation", "clip")
+    if sat not in ("clip", "time_scale") or (sat == "time_scale" and mode != "continuous"):
+        raise VFileError(
+            f"field '{where}.saturation' must be 'clip', or 'time_scale' with mode 'continuous', got {sat!r}"
+        )
+    return Saturation(sat)
+
+
+def _margin(d: dict, where: str) -> float:
+    if "heading_margin" not in d:
+        return math.inf
+    margin = d["heading_margin"]
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (0 <= margin < math.inf):
+        raise VFileError(
+            f"field '{where}.heading_margin' must be a number in [0, inf) rad (absent: the heading "
+            f"unwound), got {margin!r}"
+        )
+    return float(margin)
+
+
+def _estimator(d: dict, mode: str, where: str) -> float | None:
+    if "estimator_gain" not in d:
+        return None
+    gain = check_estimator_gain(d["estimator_gain"], f"field '{where}.estimator_gain'", VFileError, off="; absent: no estimator")
+    if mode != "continuous":
+        raise VFileError(f"field '{where}.estimator_gain' needs mode 'continuous', got mode {mode!r}")
+    return gain
+
+
+def _stop(d: dict, numbers: dict[str, float], where: str) -> StopRule:
+    if "stop" not in d:
+        return IMMEDIATE
+    return stop_rule_from_json(d["stop"], numbers["tol_position"], numbers["tol_heading"], f"field '{where}.stop'", VFileError)
