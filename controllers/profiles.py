@@ -15,7 +15,6 @@ applies a profile is :mod:`controllers.robot`; this module only describes and va
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -23,7 +22,7 @@ from typing import Any
 
 from lyapopt.errors import InputError
 from lyapopt.flowtime import Limits
-from lyapopt.jsonsafe import read_json
+from lyapopt.jsonsafe import read_json, write_json
 from lyapopt.validate import number_in
 from lyapopt.vfile import ROBOT_SCHEMA
 
@@ -314,11 +313,7 @@ def save(profile: RobotProfile, path: str, stderr: dict[str, float] | None = Non
     doc = profile.to_json()
     if stderr:
         doc["stderr"] = {k: float(v) for k, v in stderr.items()}
-    tmp = path + ".tmp"
-    with open(tmp, "w") as fh:
-        json.dump(doc, fh, indent=2)
-        fh.write("\n")
-    os.replace(tmp, path)
+    write_json(path, doc)
 
 
 def get_profile(spec: str) -> RobotProfile:

@@ -1,10 +1,12 @@
 """JSON for results: a time that never happened (inf) or a value that does not exist (NaN) is
-written as null, since JSON has neither; and reading a user's JSON file with one-line errors."""
+written as null, since JSON has neither; reading a user's JSON file with one-line errors; and the
+one atomic write of a JSON document (V files, profiles, trial summaries)."""
 
 from __future__ import annotations
 
 import json
 import math
+import os
 from typing import Any
 
 from .errors import InputError
@@ -20,6 +22,16 @@ def read_json(path: str, where: str | None = None, error: type[Exception] = Inpu
         raise error(f"{where}: cannot read: {exc.strerror}") from None
     except json.JSONDecodeError as exc:
         raise error(f"{where}: not valid JSON: {exc}") from None
+
+
+def write_json(path: str, doc: Any) -> None:
+    """Write ``doc`` to ``path`` as indented JSON, atomically: into ``path.tmp``, then renamed over
+    ``path``, so that a crash never leaves half a file."""
+    tmp = f"{path}.tmp"
+    with open(tmp, "w") as fh:
+        json.dump(doc, fh, indent=2)
+        fh.write("\n")
+    os.replace(tmp, path)
 
 
 def json_safe(value: Any) -> Any:

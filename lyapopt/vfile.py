@@ -12,9 +12,7 @@ Loading validates every field and names the offending one.
 
 from __future__ import annotations
 
-import json
 import math
-import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,7 +22,7 @@ from .candidates import Family, get_family
 from .domain import Box
 from .errors import InputError
 from .inputs import BoxInputs, DiffDrive, InputSet, Unbounded
-from .jsonsafe import read_json
+from .jsonsafe import read_json, write_json
 from .oscillation import SATURATIONS, check_estimator_gain, check_k1_k2, check_softening
 from .problem import Problem
 from .quadrature import parse_rule
@@ -273,12 +271,8 @@ def build_document(
 
 
 def write(path: str, doc: dict[str, Any]) -> None:
-    """Write atomically (a crash never leaves half a file)."""
-    tmp = f"{path}.tmp"
-    with open(tmp, "w") as fh:
-        json.dump(doc, fh, indent=2)
-        fh.write("\n")
-    os.replace(tmp, path)
+    """Write atomically (``lyapopt.jsonsafe.write_json``)."""
+    write_json(path, doc)
 
 
 def _field(d: dict, key: str, kind: type | tuple, where: str = "") -> Any:

@@ -24,6 +24,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from lyapopt.errors import InputError
+from lyapopt.jsonsafe import write_json
 
 HEADER_PREFIX = "# lyapopt-tb3 trial "
 SCHEMA = "lyapopt.trial/1"
@@ -212,12 +213,8 @@ class TrialLog:
 
 
 def write_summary(path: str, doc: dict[str, Any]) -> None:
-    """Atomically (a crash never leaves half a file)."""
-    tmp = path + ".tmp"
-    with open(tmp, "w") as fh:
-        json.dump(doc, fh, indent=2)
-        fh.write("\n")
-    os.replace(tmp, path)
+    """Write atomically (``lyapopt.jsonsafe.write_json``)."""
+    write_json(path, doc)
 
 
 class Trial(NamedTuple):
