@@ -1,4 +1,4 @@
-"""The shipped V file on the MuJoCo Burger (controllers/physics.py, docs/physics-plant.md) against
+"""The shipped V file on the MuJoCo Burger (controllers/physics/, docs/physics-plant.md) against
 the kinematic model: ``examples/tuned.json`` from the 32 ring starts on the physics plant (the
 XL430 at 12 V, and at the battery's nominal 11.1 V unless --quick) and on the default kinematic
 profile (``controllers.simulate`` under ``controller_settings(c, BURGER, horizon)``), with the

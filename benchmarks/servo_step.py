@@ -1,4 +1,4 @@
-"""The MuJoCo Burger's wheel step response behind the 50 Hz goals (controllers/physics.py,
+"""The MuJoCo Burger's wheel step response behind the 50 Hz goals (controllers/physics/,
 controllers/servo.py, docs/physics-plant.md, "Which acceleration"): from rest, a command of 0.2 m/s
 straight (both wheels) and a wheel-speed step of 0.2 m/s turning in place ((0, 2.5): +-0.2 m/s),
 received at a motor-loop tick on the ROS 2 firmware's path (burger: goals of 252 units,

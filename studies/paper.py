@@ -2,8 +2,8 @@
 V, the period mean of a logged path and the measures of one closed-loop run that the published
 observations need. Pure functions; NumPy arrays in, floats out, except the gradient flow (JAX).
 Also the runs they are judged on (``simulate_experiments``; ``simulate_observed``, the simulator's
-loop with a marker ahead of the axle or a jittered command link) and the ROS 2 Burger's tables of
-docs/paper.md (``BLOCKS``, ``python -m studies.paper --write``).
+loop with a marker ahead of the axle or a jittered command link, from ``studies.observed``) and the
+ROS 2 Burger's tables of docs/paper.md (``BLOCKS``, ``python -m studies.paper --write``).
 
 Every logged series here is sampled uniformly (the simulator's ``Trajectory``: one sample per
 block), time first: t (T,), y (T,) or (T, k).
@@ -21,6 +21,8 @@ import numpy as np
 from lyapopt.errors import InputError
 
 from . import tracking
+from .observed import jitter_slots as jitter_slots
+from .observed import simulate_observed
 from .tracking import gradient_flow_path
 
 
@@ -172,181 +174,6 @@ def run_measures(
         "raw_max_u1": float(np.abs(u_raw[:, 0]).max()),
         "raw_max_u2": float(np.abs(u_raw[:, 1]).max()),
     }
-
-
-def _marked(x: jax.Array, marker: float) -> jax.Array:
-    """The pose (3, B) of a marker ``marker`` m ahead of the axle on the robot's axis."""
-    if marker == 0:
-        return x
-    return jnp.stack([x[0] + marker * jnp.cos(x[2]), x[1] + marker * jnp.sin(x[2]), x[2]])
-
-
-def jitter_slots(latency: float, jitter: float, h: float) -> int:
-    """Commands the jittered link keeps (:func:`simulate_observed`): enough that the one which
-    arrived last is among them. A command published at t - (L + J) has arrived by t, at
-    t - 2 J or later; one published N h ago arrives by t - N h + L + J, earlier than that when
-    N h > L + 3 J."""
-    return int(math.ceil((latency + 3.0 * jitter) / h)) + 2
-
-
-def simulate_observed(
-    settings,
-    x0,
-    *,
-    V: Callable,
-    v_params: Any,
-    gains: Any,
-    marker: float = 0.0,
-    jitter: float = 0.0,
-    seed: int = 0,
-) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """A batch of closed loops as ``controllers.simulator.simulate`` runs them (the same plant
-    and controller functions, the same carried trigonometric pairs, noise-free), with two effects
-    of the published setup that the simulator has no option for:
-
-    * ``marker`` (m): the pose is measured at a marker that far ahead of the axle on the robot's
-      axis (a motion-capture marker): the controller sees, stops on and is judged at that point
-      (t_conv, final_error and the logged x are the marker's);
-    * ``jitter`` (s): each command reaches the robot after its own delay, drawn uniformly from
-      [L - jitter, L + jitter] (L the plant's command_latency, >= jitter; seeded), and the robot
-      acts on the command that arrived last, as a subscriber applies each message on arrival.
-
-    With neither it is the simulator's loop (tests/test_paper.py holds them equal). x0 (B, 3);
-    the gains as ``simulate`` takes them. Returns (metrics: t_conv, t_stop, chattering, max_u1,
-    max_u2, final_error, saturated_fraction, each (B,); trajectory: t, x, u_raw, u, u_published,
-    batch first, one sample per block)."""
-    import dataclasses
-
-    from controllers.controller import LawParams
-    from controllers.controller import init as controller_init
-    from controllers.controller import update as controller_update
-    from controllers.laws import reached
-    from controllers.plant import observe, plant_init, plant_step
-    from controllers.robot import max_turn_rate
-    from controllers.settings import controller_of
-    from controllers.simulator import rotate
-
-    robot, h, block = settings.robot, settings.dt_ctrl, settings.block
-    if robot.pose.noise > 0 or robot.pose.heading_noise > 0:
-        raise InputError("simulate_observed runs noise-free plants only")
-    latency = robot.command_latency
-    if not (0 <= jitter <= latency):
-        raise InputError(f"jitter must be in [0, command_latency = {latency:g} s], got {jitter!r}")
-    plant_settings = (
-        dataclasses.replace(settings, robot=robot.replace(command_latency=0.0)) if jitter else settings
-    )
-    ctrl = controller_of(settings, V)
-    dtype = jnp.dtype(settings.precision)
-    x0 = jnp.asarray(x0, jnp.float64).T
-    batch = x0.shape[1]
-    gains = type(gains)(*(jnp.broadcast_to(jnp.asarray(g, jnp.float64), (batch,)) for g in gains))
-    params = LawParams(
-        jax.tree.map(lambda a: jnp.asarray(a, dtype), v_params),
-        type(gains)(*(g.astype(dtype) for g in gains)),
-    )
-    sampling = ctrl.sampling
-    rotation = (
-        jnp.stack([jnp.cos(gains.omega * h), jnp.sin(gains.omega * h)]).astype(dtype) if sampling else None
-    )
-    series = 0.5 * max_turn_rate(robot) * h <= 0.01
-    slots = jitter_slots(latency, jitter, h) if jitter else 1
-    tol = (settings.tol_position, settings.tol_heading)
-
-    def one_update(carry, draw):
-        k, plant, c, cs, phase, buf_u, buf_a, met = carry
-        t = k * h
-        plant, pose, fresh = observe(settings, plant, k, None, None)
-        c, out = controller_update(
-            ctrl,
-            params,
-            c,
-            _marked(pose, marker).astype(dtype),
-            t,
-            fresh,
-            phase if sampling else None,
-            unwrapped=True,
-        )
-        u_in = out.u
-        if jitter:  # the command published now, and the one that arrived last
-            slot = k % slots
-            buf_u = buf_u.at[slot].set(out.u)
-            buf_a = buf_a.at[slot].set(t + latency - jitter + 2.0 * jitter * draw)
-            arrived = jnp.isfinite(buf_a) & (buf_a <= t + 1e-12)  # -inf: a slot not written yet
-            last = jnp.argmax(jnp.where(arrived, buf_a, -jnp.inf), axis=0)
-            u_in = jnp.where(
-                jnp.any(arrived, axis=0), jnp.take_along_axis(buf_u, last[None, None], axis=0)[0], 0.0
-            )
-        plant_after, u, cs = plant_step(plant_settings, series, plant, k, u_in, cs)
-        inside = reached(_marked(plant.x, marker), *tol)
-        running = ~c.done
-        clipped = (out.u[0] != out.u_raw[0]) | (out.u[1] != out.u_raw[1])
-        t_in, t_stop, tv, u_prev, max_u, saturated, active = met
-        met = (
-            jnp.where(inside, jnp.minimum(t_in, t), jnp.inf),
-            jnp.where(out.stopped, t, t_stop),
-            tv + jnp.abs(u[0] - u_prev[0]),
-            u,
-            jnp.maximum(max_u, jnp.abs(u)),
-            saturated + (clipped & running),
-            active + running,
-        )
-        phase = rotate(phase, rotation) if sampling else phase
-        return (k + 1, plant_after, c, cs, phase, buf_u, buf_a, met), (out.u_raw, u, out.u)
-
-    def one_block(carry, key):
-        k, plant = carry[0], carry[1]
-        t0, x_start = k * h, plant.x
-        cs = jnp.stack([jnp.cos(x_start[2]), jnp.sin(x_start[2])]).astype(dtype)
-        phase = (
-            jnp.stack([jnp.cos(gains.omega * t0), jnp.sin(gains.omega * t0)]).astype(dtype)
-            if sampling
-            else carry[4]
-        )
-        draws = jax.random.uniform(key, (block, batch), jnp.float64)
-        carry, (u_raw, u, u_pub) = jax.lax.scan(one_update, carry[:3] + (cs, phase) + carry[5:], draws)
-        return carry, (t0, _marked(x_start, marker), u_raw[0], u[0], u_pub[0])
-
-    def run(x0, key):
-        zeros = jnp.zeros((batch,), jnp.float64)
-        inf = jnp.full((batch,), jnp.inf)
-        met = (
-            inf,
-            inf,
-            zeros,
-            jnp.zeros((2, batch), dtype),
-            jnp.zeros((2, batch)),
-            zeros.astype(jnp.int32),
-            zeros.astype(jnp.int32),
-        )
-        carry = (
-            jnp.zeros((), jnp.int32), plant_init(settings, x0, dtype, jax.random.split(key, batch)),
-            controller_init(ctrl, _marked(x0, marker).astype(dtype), dtype), jnp.zeros((2, batch), dtype),
-            jnp.zeros((2, batch), dtype), jnp.zeros((slots, 2, batch), dtype), jnp.full((slots, batch), -jnp.inf), met,
-        )  # fmt: skip
-        carry, log = jax.lax.scan(
-            one_block, carry, jax.random.split(jax.random.fold_in(key, 0x4A), settings.blocks)
-        )
-        return carry[1].x, carry[2].done, carry[7], log
-
-    x_end, done, met, log = jax.jit(run)(x0, jax.random.PRNGKey(seed))
-    t_in, t_stop, tv, _, max_u, saturated, active = met
-    end = _marked(x_end, marker)
-    at_rest = done & reached(end, *tol)
-    metrics = {
-        "t_conv": jnp.where(at_rest, t_in, jnp.inf), "t_stop": t_stop,
-        "chattering": tv / jnp.maximum(active * h, h), "max_u1": max_u[0], "max_u2": max_u[1],
-        "final_error": jnp.hypot(end[0], end[1]),
-        "saturated_fraction": saturated.astype(jnp.float64) / jnp.maximum(active, 1).astype(jnp.float64),
-    }  # fmt: skip
-    t, x, u_raw, u, u_pub = log
-    trajectory = {
-        "t": np.broadcast_to(np.asarray(t), (batch, len(t))),
-        **{
-            name: np.moveaxis(np.asarray(a), -1, 0)
-            for name, a in (("x", x), ("u_raw", u_raw), ("u", u), ("u_published", u_pub))
-        },
-    }
-    return {k: np.asarray(v) for k, v in metrics.items()}, trajectory
 
 
 PRESET_GROUPS = (("P1", "P2"), ("P3", "P4"))  # presets that share a tolerance: one batch each

@@ -1,4 +1,4 @@
-"""The MuJoCo Burger (controllers/physics.py, docs/physics-plant.md): the servo follows the
+"""The MuJoCo Burger (controllers/physics/, docs/physics-plant.md): the servo follows the
 firmware's wheel commands, the base moves as they imply, the published start converges, bad inputs
 are refused."""
 
@@ -135,7 +135,7 @@ def test_the_command_line_refuses_what_the_physics_plant_does_not_model(capsys, 
     assert message in err and err.count("\n") == 1, err
 
 
-# --- the ROS 2 firmware's path in front of the servos (controllers/physics.py, controllers/servo.py) ---
+# --- the ROS 2 firmware's path in front of the servos (controllers/physics/, controllers/servo.py) ---
 
 
 @pytest.mark.parametrize("u", [(0.0, 2.84), (0.3, 0.0)])

@@ -164,6 +164,22 @@ def _stamp(msg) -> int:
     return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
 
+def _times(rows: dict[str, list]) -> tuple[np.ndarray, np.ndarray, str]:
+    """The poses' and the commands' times (ns) and their clock: the header stamps where both
+    topics have stamps whose spans overlap or lie within 1 s of each other (a message without a
+    stamp takes its recording time), else the recording times."""
+    tp, tc = np.asarray(rows["tp"], np.int64), np.asarray(rows["tc"], np.int64)
+    sp, sc = tp[tp > 0], tc[tc > 0]
+    one_clock = sp.size > 0 and sc.size > 0 and max(sp.min(), sc.min()) <= min(sp.max(), sc.max()) + 10**9
+    clock = "header" if one_clock else "recorded"
+    lp, lc = np.asarray(rows["lp"], np.int64), np.asarray(rows["lc"], np.int64)
+    if one_clock:  # a message without a stamp takes its recording time
+        tp, tc = np.where(tp > 0, tp, lp), np.where(tc > 0, tc, lc)
+    else:
+        tp, tc = lp, lc
+    return tp, tc, clock
+
+
 def read_bag(path: str, pose_topic: str | None = None, cmd_topic: str | None = None) -> Recording:
     """Poses and commands of a rosbag2 recording (folder or bare file)."""
     try:
@@ -208,15 +224,7 @@ def read_bag(path: str, pose_topic: str | None = None, cmd_topic: str | None = N
             f"{path}: the recording has no {missing}: {len(rows['p'])} messages on {poses[0].topic}, "
             f"{len(rows['u'])} on {cmds[0].topic}"
         )
-    tp, tc = np.asarray(rows["tp"], np.int64), np.asarray(rows["tc"], np.int64)
-    sp, sc = tp[tp > 0], tc[tc > 0]
-    one_clock = sp.size > 0 and sc.size > 0 and max(sp.min(), sc.min()) <= min(sp.max(), sc.max()) + 10**9
-    clock = "header" if one_clock else "recorded"
-    lp, lc = np.asarray(rows["lp"], np.int64), np.asarray(rows["lc"], np.int64)
-    if one_clock:  # a message without a stamp takes its recording time
-        tp, tc = np.where(tp > 0, tp, lp), np.where(tc > 0, tc, lc)
-    else:
-        tp, tc = lp, lc
+    tp, tc, clock = _times(rows)
     op, oc = np.argsort(tp, kind="stable"), np.argsort(tc, kind="stable")
     return Recording(
         kind,
