@@ -1,7 +1,7 @@
 """The simulator's options (docs/math.md section 2, docs/robot-profile.md): the plant it runs
 (``robot``), the controller it runs on it (named here, made a ``controllers.controller.Controller``
 by :func:`controller_of`: the node's own), the numerics and the logging. One compile per distinct
-Settings; :func:`controller_settings` gives those of a V file's ``controller`` section."""
+Settings; :func:`controller_settings` gives those of a controller (``controllers.spec``)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,6 @@ from lyapopt.validate import number_in
 from .controller import Controller, GradientLaw, Law, Mode, Saturation, law_type, named
 from .estimator import latency_updates
 from .profiles import BURGER, RobotProfile
-from .stopping import controller_stop
 
 PRECISIONS = ("float64", "float32")
 LOG_INTERVAL = 0.01  # s, the default block: one logged sample and one metrics reduction per 10 ms
@@ -126,29 +125,30 @@ class Settings:
         return 1 if rate is None else max(1, int(math.floor(1.0 / (rate * self.dt_ctrl) + 0.5 + 1e-9)))
 
 
-def controller_settings(controller: dict[str, Any], robot: RobotProfile, horizon: float, **overrides: Any) -> Settings:
-    """The Settings a V file's ``controller`` section (docs/vfile.md) runs under on ``robot``: its
+def controller_settings(controller: Any, robot: RobotProfile, horizon: float, **overrides: Any) -> Settings:
+    """The Settings a controller (a ``controllers.spec.ControllerSpec``, or a V file's
+    ``controller`` section, read by ``ControllerSpec.from_json``) runs under on ``robot``: its
     mode, period, tolerances, saturation, heading rule and pose estimate, the estimate predicting
-    with the section's own profile (as the robot node does, whatever ``robot`` is), the logging
+    with the controller's own profile (as the robot node does, whatever ``robot`` is), the logging
     block of ``block_for``. ``overrides`` replace any field (a shorter period, log=True, ...)."""
-    from .profiles import controller_profile
+    from .spec import ControllerSpec
 
-    c = controller
-    margin = c.get("heading_margin")
+    spec = controller if isinstance(controller, ControllerSpec) else ControllerSpec.from_json(controller)
     fields: dict[str, Any] = dict(
         controller=GradientLaw,
-        dt_ctrl=c["period"],
+        dt_ctrl=spec.period,
         horizon=horizon,
         robot=robot,
-        **of_mode(c["mode"], c.get("saturation", Saturation.CLIP), c.get("estimator_gain")),
-        heading_margin=math.inf if margin is None else margin,
-        tol_position=c["tol_position"],
-        tol_heading=c["tol_heading"],
-        stop=controller_stop(c),
-        block=block_for(c["period"]),
+        mode=spec.mode,
+        saturation=spec.saturation,
+        estimator_gain=spec.estimator_gain,
+        heading_margin=spec.heading_margin,
+        tol_position=spec.tol_position,
+        tol_heading=spec.tol_heading,
+        stop=spec.stop,
+        block=block_for(spec.period),
+        controller_profile=spec.profile,
     )
-    if "controller_profile" not in overrides:
-        fields["controller_profile"] = controller_profile(c)
     unknown = set(overrides) - set(Settings.__dataclass_fields__)
     if unknown:
         raise InputError(f"controller_settings: unknown Settings field(s) {', '.join(sorted(unknown))}")

@@ -522,7 +522,8 @@ def test_controller_settings_reads_a_vfile_section(tmp_path):
     assert (s.saturation, s.heading_margin, s.estimator_gain) == (Saturation.TIME_SCALE, 0.5, 1.0)
     assert s.controller_profile == controller_profile(c) and s.controller_profile.name == "burger"
     assert (s.tol_position, s.tol_heading, s.block, s.log) == (0.005, 0.05, 5, False)
-    sampling = dict(c, mode="sampling", heading_margin=None)
+    sampling = {k: v for k, v in c.items() if k not in ("saturation", "estimator_gain", "heading_margin")}
+    sampling["mode"] = "sampling"
     s = controller_settings(sampling, BURGER, 3.0, log=True)
     assert (s.saturation, s.estimator_gain, s.heading_margin, s.log) == (Saturation.CLIP, None, math.inf, True)
     with pytest.raises(InputError, match="unknown Settings field.*horizn"):
