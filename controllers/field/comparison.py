@@ -18,10 +18,13 @@ from lyapopt.stoprule import StopRule, stop_rule_json
 from lyapopt.validate import number_in
 
 from ..controller import Mode, Saturation, named
-from ..laws import controller_gains, reached
+from ..laws import reached
 from ..profiles import controller_profile, from_json
 from ..settings import block_for, controller_settings
 from ..simulator import Metrics, simulate
+from ..spec import OPTIONAL as OPTIONAL_KEYS
+from ..spec import REQUIRED as SECTION_KEYS
+from ..spec import ControllerSpec
 from ..stopping import controller_stop
 
 DEFAULT_RATE_HZ = 500.0  # Hz, the node's controller rate unless the V file or a parameter sets one
@@ -221,6 +224,15 @@ def controller_period(config: dict[str, Any]) -> tuple[float, int]:
     return 2 * math.pi / config["omega"] / per_period, block
 
 
+def trial_spec(config: dict[str, Any], period: float) -> ControllerSpec:
+    """The controller of a trial's parameters (a trial log's header or ``recorded_config``,
+    docs/deploy.md) at the re-simulation's ``period``: their controller keys, read by
+    ``ControllerSpec.from_json`` (a null heading margin or estimator gain: none)."""
+    section = {k: config[k] for k in (*SECTION_KEYS, *OPTIONAL_KEYS) if config.get(k) is not None}
+    section.update(law="gradient", period=period)
+    return ControllerSpec.from_json(section, "trial")
+
+
 def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) -> tuple[dict[str, float], Run]:
     """``controllers.simulate`` from x0 on ``robot`` with the trial's V, gains, mode, period,
     limits and tolerances; the controller saturates and predicts with the trial's own profile
@@ -232,16 +244,16 @@ def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) ->
     family = get_family(v["family"], **v.get("family_options", {}))
     params = family.validate(v["params"])
     dt, block = controller_period(config)
-    model = from_json(config["robot"], "the trial's robot profile") if "robot" in config else None
-    settings = controller_settings(
-        {**config, "period": dt}, robot, max(horizon, dt * block), block=block, log=True, controller_profile=model
-    )
+    spec = trial_spec(config, dt)
+    # a trial without its profile (an old log): the controller predicted with the plant's
+    model = spec.profile if "robot" in config else None
+    settings = controller_settings(spec, robot, max(horizon, dt * block), block=block, log=True, controller_profile=model)
     metrics, traj = simulate(
         settings,
         np.asarray(x0, float)[None],
         V=family.V,
         v_params={k: np.asarray(a)[None] for k, a in params.items()},
-        gains=controller_gains(config),
+        gains=spec.gains,
     )
     t, x, u = (np.asarray(a)[0] for a in (traj.t, traj.x, traj.u_published))
     return {k: float(np.asarray(getattr(metrics, k))[0]) for k in METRICS}, Run(t, x, t, u)
