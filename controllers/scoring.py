@@ -54,41 +54,11 @@ def summarize_runs(t_conv, chattering, max_u1, max_u2, reference=None, stops: di
 
 def vfile_arguments(vf, batch: int) -> dict:
     """``simulate``'s V, v_params (repeated over ``batch`` runs) and gains of a V file with a
-    ``controller`` section (``lyapopt.vfile.load``): the shipped V file's law over a start set."""
-    from .laws import controller_gains
+    ``controller`` section (``controllers.spec.file_spec``): the shipped V file's law over a start set."""
+    from .spec import file_spec
 
-    return dict(
-        V=vf.family.V,
-        v_params={k: np.repeat(np.asarray(v)[None], batch, axis=0) for k, v in vf.params.items()},
-        gains=controller_gains(vf.controller),
-    )
-
-
-def controller_section(gains: GradientGains, settings: Settings) -> dict:
-    """The V file's ``controller`` section (docs/vfile.md) of the gradient law with ``gains`` run
-    under ``settings``: its mode, period, tolerances, robot profile (by value), saturation,
-    heading margin, estimator gain, the gains' softening and the stop rule."""
-    from lyapopt import vfile
-
-    robot = settings.robot
-    return vfile.controller_section(
-        gamma=float(gains.gamma),
-        k1=float(gains.k1),
-        k2=float(gains.k2),
-        omega=float(gains.omega),
-        mode=settings.mode.value,
-        period=settings.dt_ctrl,
-        max_linear=robot.max_linear,
-        max_angular=robot.max_angular,
-        tol_position=settings.tol_position,
-        tol_heading=settings.tol_heading,
-        robot=robot.to_json(),
-        saturation=settings.saturation.value,
-        heading_margin=settings.heading_margin,
-        estimator_gain=settings.estimator_gain,
-        softening=float(gains.softening),
-        stop=settings.stop,
-    )
+    params = file_spec(vf).law_params(vf.params, batch)
+    return dict(V=vf.family.V, v_params=params.v_params, gains=params.gains)
 
 
 def closed_loop_scores(V, params: dict, preset: Preset, settings: Settings, starts: np.ndarray) -> list[dict]:

@@ -19,6 +19,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from lyapopt.errors import InputError
 from lyapopt.oscillation import check_estimator_gain, check_k1_k2, check_softening
 from lyapopt.stoprule import IMMEDIATE, StopRule, stop_rule_from_json, stop_rule_json
 from lyapopt.validate import number_in
@@ -173,6 +174,35 @@ class ControllerSpec:
         if batch is None:
             return LawParams({k: np.asarray(v) for k, v in v_params.items()}, self.gains)
         return LawParams({k: np.repeat(np.asarray(v)[None], batch, axis=0) for k, v in v_params.items()}, self.gains)
+
+
+def spec_of_settings(gains: GradientGains, settings: Any) -> ControllerSpec:
+    """The spec of the gradient law with ``gains`` as a ``controllers.settings.Settings`` runs it:
+    its mode, period, tolerances, saturation, heading rule, estimator and stop rule, the profile it
+    saturates and predicts with (``controller_profile``, else the plant's), by value."""
+    return ControllerSpec.of(
+        gains,
+        mode=settings.mode,
+        period=settings.dt_ctrl,
+        robot=settings.controller_profile or settings.robot,
+        tol_position=settings.tol_position,
+        tol_heading=settings.tol_heading,
+        saturation=settings.saturation,
+        heading_margin=settings.heading_margin,
+        estimator_gain=settings.estimator_gain,
+        stop=settings.stop,
+    )
+
+
+def file_spec(vf: Any, where: str = "the V file") -> ControllerSpec:
+    """The controller a V file (``lyapopt.vfile.VFile``) records, read from its ``controller``
+    section; InputError naming ``where`` when it has none."""
+    if "controller" not in vf.raw:
+        raise InputError(
+            f"{where} has no 'controller' section: it records no controller to run (tune and "
+            "optimize-V --objective flow-time write one; docs/vfile.md)"
+        )
+    return ControllerSpec.from_json(vf.raw["controller"])
 
 
 def _plain(gains: Any) -> GradientGains:

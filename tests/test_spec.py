@@ -124,3 +124,27 @@ def test_the_controller_and_law_params_of_a_spec_are_those_of_the_section():
     assert isinstance(spec.controller(None).law, GradientLaw)
     params = spec.law_params({"alpha": np.array(2.0)}, batch=3)
     assert params.v_params["alpha"].shape == (3,) and params.gains == spec.gains
+
+
+def test_the_spec_of_settings_is_the_section_the_former_writer_wrote():
+    """tune's and score's V files: the section of a Settings (its controller's profile, else the
+    plant's, by value) equals what vfile.controller_section wrote from the same fields."""
+    from controllers.settings import Settings
+
+    gains = GradientGains(0.2, 2.0, 2.0, 2 * math.pi / 2.1, 0.01)
+    for settings in (
+        Settings(robot=IDEAL, dt_ctrl=0.002, tol_position=0.01),
+        Settings(robot=IDEAL, controller_profile=BURGER, mode="continuous", saturation="time_scale",
+                 estimator_gain=1.0, heading_margin=0.5, dt_ctrl=0.002, stop=StopRule(margin=0.002)),
+    ):  # fmt: skip
+        robot = settings.controller_profile or settings.robot
+        old = vfile.controller_section(
+            gamma=0.2, k1=2.0, k2=2.0, omega=gains.omega, mode=settings.mode.value, period=0.002,
+            max_linear=robot.max_linear, max_angular=robot.max_angular, tol_position=settings.tol_position,
+            tol_heading=settings.tol_heading, robot=robot.to_json(), saturation=settings.saturation.value,
+            heading_margin=settings.heading_margin, estimator_gain=settings.estimator_gain, softening=0.01,
+            stop=settings.stop,
+        )  # fmt: skip
+        from controllers.spec import spec_of_settings
+
+        assert spec_of_settings(gains, settings).to_json() == old

@@ -23,8 +23,9 @@ from ..laws import AicardiGains, AstolfiGains, GradientGains
 from ..presets import PRESETS, Preset
 from ..profiles import IDEAL, RobotProfile
 from ..reference import reference_times
-from ..scoring import controller_section, stop_summary, summarize_runs
+from ..scoring import stop_summary, summarize_runs
 from ..simulator import simulate
+from ..spec import spec_of_settings
 from .objective import Objective, evaluate, field_robot
 from .search import TuneResult
 from .space import Configs, decoded_family
@@ -156,7 +157,7 @@ def document(
     )
     c = result.configs
     gains = GradientGains(*(float(g[0]) for g in (c.gamma, c.k1, c.k2, c.omega)), softening=objective.softening)
-    doc["controller"] = controller_section(gains, objective.settings(result.mode, objective.profile))
+    doc["controller"] = spec_of_settings(gains, objective.settings(result.mode, objective.profile)).to_json()
     return doc
 
 
