@@ -384,18 +384,7 @@ def update(
         x = x.at[2].set(heading)
     scaled = ctrl.saturation is Saturation.TIME_SCALE
     tau = jnp.where(first, t, state.tau + elapsed / state.scale) if scaled else t
-    a, amplitudes, period = state.a, state.amplitudes, state.period
-    if ctrl.sampling:
-        a, amplitudes, period = _coefficients(ctrl, params, state, x, t)
-        if phase is None:
-            omega_t = params.gains.omega * tau
-            phase = jnp.stack([jnp.cos(omega_t), jnp.sin(omega_t)])
-        u_law = combine(a, amplitudes, phase)
-    elif ctrl.law.oscillates:
-        a = ctrl.law.coefficients(params, x)
-        u_law = oscillating_input(a, tau, params.gains)
-    else:
-        u_law = ctrl.law.command(params, x, tau)
+    a, amplitudes, period, u_law = _law_command(ctrl, params, state, x, t, tau, phase)
     lag = prof.wheel_time_constant  # the wheels of the controller's profile run on by lag (v, omega)
     hit, approach = stop_and_approach(x, u_law, believed, fresh, stop, ctrl.tol_position, ctrl.tol_heading, sep, lag)
     done = state.done | hit
@@ -405,20 +394,7 @@ def update(
     scale = jnp.maximum(time_scale(u_raw, prof), approach) if scaled else approach
     u = published(u_raw / scale, prof)
     if not stop.immediate:  # stopped: the braking ramp down from the believed motion
-        ramp = believed
-        if has_dynamics(prof):  # lagging wheels trail the ramp: it runs on from its own last command
-            ramp = jnp.where(state.done, state.u, believed)
-        brake = braking_command(ramp, stop, sep, h)
-        motor = prof.motor_period
-        if motor > h:
-            # the motors take one goal per motor period: the ramp steps once per period of the
-            # controller's clock, by a period's worth, and holds in between, so that each step is a
-            # goal the motors get (their phase unknown, each is seen for one tick)
-            slot = jnp.floor(t / motor + 1e-9) > jnp.floor(state.t_prev / motor + 1e-9)
-            brake = jnp.where(slot | ~state.done, braking_command(ramp, stop, sep, motor), state.u)
-        if prof.servo_limit is not None:  # the ramp too is a command the servo must accept
-            brake = published(brake, prof)
-        u = jnp.where(done, brake, u)
+        u = jnp.where(done, _braking(ctrl, state, believed, t), u)
     new = state._replace(
         a=a,
         amplitudes=amplitudes,
@@ -434,6 +410,45 @@ def update(
     if ctrl.estimator_gain is not None:
         new = _remember(ctrl, new, state, x_now, u, t, first)
     return new, Step(a, u_raw, u, hit & ~state.done, x)
+
+
+def _law_command(ctrl: Controller, params: LawParams, state: ControllerState, x, t, tau, phase):
+    """The law's coefficients a(x) (held over the period in sampling mode, with their amplitudes
+    and the period they belong to) and its command at the law's time tau (docs/math.md section 2):
+    (a, amplitudes, period, u_law)."""
+    a, amplitudes, period = state.a, state.amplitudes, state.period
+    if ctrl.sampling:
+        a, amplitudes, period = _coefficients(ctrl, params, state, x, t)
+        if phase is None:
+            omega_t = params.gains.omega * tau
+            phase = jnp.stack([jnp.cos(omega_t), jnp.sin(omega_t)])
+        u_law = combine(a, amplitudes, phase)
+    elif ctrl.law.oscillates:
+        a = ctrl.law.coefficients(params, x)
+        u_law = oscillating_input(a, tau, params.gains)
+    else:
+        u_law = ctrl.law.command(params, x, tau)
+    return a, amplitudes, period, u_law
+
+
+def _braking(ctrl: Controller, state: ControllerState, believed, t):
+    """The braking ramp's command once stopped, down from the believed motion (docs/math.md
+    section 2, "Stopping")."""
+    prof, stop, sep, h = ctrl.profile, ctrl.stop_rule, ctrl.profile.separation, ctrl.period
+    ramp = believed
+    if has_dynamics(prof):  # lagging wheels trail the ramp: it runs on from its own last command
+        ramp = jnp.where(state.done, state.u, believed)
+    brake = braking_command(ramp, stop, sep, h)
+    motor = prof.motor_period
+    if motor > h:
+        # the motors take one goal per motor period: the ramp steps once per period of the
+        # controller's clock, by a period's worth, and holds in between, so that each step is a
+        # goal the motors get (their phase unknown, each is seen for one tick)
+        slot = jnp.floor(t / motor + 1e-9) > jnp.floor(state.t_prev / motor + 1e-9)
+        brake = jnp.where(slot | ~state.done, braking_command(ramp, stop, sep, motor), state.u)
+    if prof.servo_limit is not None:  # the ramp too is a command the servo must accept
+        brake = published(brake, prof)
+    return brake
 
 
 def _remember(ctrl, new, state, x_now, u, t, first):

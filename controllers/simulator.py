@@ -369,6 +369,52 @@ def _sharded_simulate(settings: Settings, V: Callable | None, devices: Any) -> C
 
 
 
+def _check_sampling_grid(settings: Settings, gains: GradientGains) -> None:
+    """Sampling mode: the period 2 pi / omega must be a whole number of controller periods and of
+    blocks (the held a(x) refreshes on the grid j eps, docs/math.md section 2)."""
+    period = 2 * np.pi / np.asarray(gains.omega)
+    ratio = period / settings.dt_ctrl
+    if np.any(np.abs(ratio - np.round(ratio)) > 1e-6 * ratio):
+        raise InputError(
+            f"sampling mode: the period 2 pi / omega must be a whole number of controller periods "
+            f"(dt_ctrl = {settings.dt_ctrl:g} s), got {ratio.ravel()[0]:g}"
+        )
+    if np.any(np.round(ratio).astype(int) % settings.block):
+        raise InputError(
+            f"sampling mode: the period ({int(round(ratio.ravel()[0]))} updates) must be a multiple "
+            f"of the block ({settings.block} updates)"
+        )
+
+
+def _run_keys(keys: Any, seed: int, batch: int) -> jax.Array:
+    """Each run's PRNG key (B, 2): the given ``keys``, checked, else the split of ``seed``."""
+    if keys is None:
+        return jax.random.split(jax.random.PRNGKey(seed), batch)
+    keys = jnp.asarray(keys, jnp.uint32)
+    if keys.shape != (batch, 2):
+        raise InputError(f"keys must have shape ({batch}, 2), one PRNG key per run, got {keys.shape}")
+    return keys
+
+
+def _run(settings: Settings, V: Callable | None, args: tuple, shard: bool):
+    """The compiled loop over the batch ``args`` = (v_params, gains, x0, keys): sharded over the
+    devices (every process of a multi-host run gets the whole result) or in one jit."""
+    batch = args[2].shape[0]
+    if shard and jax.device_count() > 1:
+        devices = mesh()
+        metrics, traj = _sharded_simulate(settings, V, devices)(*shard_batch(args, batch, devices))
+    else:
+        metrics, traj = _simulate_jit(settings, V, *args)
+    if shard:
+        if jax.process_count() > 1:
+            # multi-host (jax.distributed): every process gets the whole result
+            from jax.experimental import multihost_utils
+
+            metrics, traj = multihost_utils.process_allgather((metrics, traj), tiled=True)
+        metrics, traj = jax.tree.map(lambda a: a[:batch], (metrics, traj))
+    return metrics, traj
+
+
 def simulate(
     settings: Settings,
     x0: np.ndarray,
@@ -414,40 +460,12 @@ def simulate(
         if V is None:
             raise InputError("the gradient controller needs V and v_params")
         if settings.mode is Mode.SAMPLING:
-            period = 2 * np.pi / np.asarray(gains.omega)
-            ratio = period / settings.dt_ctrl
-            if np.any(np.abs(ratio - np.round(ratio)) > 1e-6 * ratio):
-                raise InputError(
-                    f"sampling mode: the period 2 pi / omega must be a whole number of controller periods "
-                    f"(dt_ctrl = {settings.dt_ctrl:g} s), got {ratio.ravel()[0]:g}"
-                )
-            if np.any(np.round(ratio).astype(int) % settings.block):
-                raise InputError(
-                    f"sampling mode: the period ({int(round(ratio.ravel()[0]))} updates) must be a multiple "
-                    f"of the block ({settings.block} updates)"
-                )
+            _check_sampling_grid(settings, gains)
     else:
         V, v_params = None, jnp.zeros((batch,), x0.dtype)
-    if keys is None:
-        keys = jax.random.split(jax.random.PRNGKey(seed), batch)
-    else:
-        keys = jnp.asarray(keys, jnp.uint32)
-        if keys.shape != (batch, 2):
-            raise InputError(f"keys must have shape ({batch}, 2), one PRNG key per run, got {keys.shape}")
+    keys = _run_keys(keys, seed, batch)
     v_params = jax.tree.map(lambda a: jnp.asarray(a, dtype), v_params)
-    args = (v_params, gains, x0, keys)
-    if shard and jax.device_count() > 1:
-        devices = mesh()
-        metrics, traj = _sharded_simulate(settings, V, devices)(*shard_batch(args, batch, devices))
-    else:
-        metrics, traj = _simulate_jit(settings, V, *args)
-    if shard:
-        if jax.process_count() > 1:
-            # multi-host (jax.distributed): every process gets the whole result
-            from jax.experimental import multihost_utils
-
-            metrics, traj = multihost_utils.process_allgather((metrics, traj), tiled=True)
-        metrics, traj = jax.tree.map(lambda a: a[:batch], (metrics, traj))
+    metrics, traj = _run(settings, V, (v_params, gains, x0, keys), shard)
     if not all(np.all(np.isfinite(np.asarray(m)) | np.isinf(np.asarray(m))) for m in metrics):
         raise FloatingPointError("simulation produced NaN: check V, the gains and the initial states")
     return metrics, traj

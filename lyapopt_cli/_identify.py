@@ -107,9 +107,36 @@ def plot_identify(path: str, fit, title: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from controllers import profiles
-    from controllers.field.identify import identify, parse_fields
+    from controllers.field.identify import identify
     from controllers.field.recordings import read_recording
+    from controllers.profiles import BURGER_CLAMP
+
+    fields, window, step, weight, replicates = _options(args)
+    # the fit models a clamp, not the ROS 2 servo's refusal of a goal (docs/identify.md): it
+    # starts from the clamping Burger unless --robot names another
+    base = robot_from_args(args, default=BURGER_CLAMP)
+    path = recording_path(args.recording)
+    rec = read_recording(path, args.pose_topic, args.cmd_topic)
+    fit = identify(rec, base, fields, step=step, window=window, heading_weight=weight, replicates=replicates)
+    _warn(fit, base)
+    _write(args, fit, path)
+    if args.format == "json":
+        print(json.dumps(json_safe(_json_doc(fit, rec, path)), indent=2, default=float, allow_nan=False))
+        return 0
+    r = fit.report
+    head = (
+        f"{path} ({rec.kind}, {rec.clock} clock): {r['poses']} poses on {rec.pose_topic}, "
+        f"{r['commands']} commands on {rec.cmd_topic}, {r['duration_s']:.2f} s, {r['windows']} windows of {window:g} s\n"
+    )
+    rows = _rows(fit, base, fields)
+    print(head + render(rows, "table", ["field", "start", "fitted", "stderr", "determined"]) + _tail(fit, base, rec), end="")
+    return 0
+
+
+def _options(args: argparse.Namespace) -> tuple[tuple[str, ...], float, float, float, int]:
+    """(fields, window, step, heading weight, bootstrap replicates) of the flags, checked; the
+    --plot and --out files checked writable first."""
+    from controllers.field.identify import parse_fields
 
     check_writable(args.plot, "--plot")
     check_writable(args.out, "--out", args.force)
@@ -122,14 +149,11 @@ def run(args: argparse.Namespace) -> int:
     replicates = parse_float(args.bootstrap, "--bootstrap")
     if not (replicates == int(replicates) and (replicates == 0 or 2 <= replicates <= 1000)):
         raise CLIError(f"--bootstrap must be 0 or a whole number in [2, 1000], got {args.bootstrap}")
-    from controllers.profiles import BURGER_CLAMP
+    return fields, window, step, weight, int(replicates)
 
-    # the fit models a clamp, not the ROS 2 servo's refusal of a goal (docs/identify.md): it
-    # starts from the clamping Burger unless --robot names another
-    base = robot_from_args(args, default=BURGER_CLAMP)
-    path = recording_path(args.recording)
-    rec = read_recording(path, args.pose_topic, args.cmd_topic)
-    fit = identify(rec, base, fields, step=step, window=window, heading_weight=weight, replicates=int(replicates))
+
+def _warn(fit, base) -> None:
+    """One warning line for the firmware limits dropped, one per field not determined."""
     r = fit.report
     if r["contradicted"]:
         why = "; ".join(f"{f}: {reason}" for f, reason in r["contradicted"].items())
@@ -140,18 +164,32 @@ def run(args: argparse.Namespace) -> int:
         )
     for f, why in fit.unobservable.items():
         warnings.warn(f"identify: {f} is not determined ({why}): {r['written'][f]['note']}", stacklevel=1)
+
+
+def _write(args: argparse.Namespace, fit, path: str) -> None:
+    """The fitted profile to --out, the figure to --plot."""
+    from controllers import profiles
+
     if args.out:
         # the stated errors (those of values written at the fit's too), which tune draws its plants within
         loose = {f: w["stderr"] for f, w in fit.report["written"].items() if "stderr" in w}
         profiles.save(fit.profile, args.out, {**fit.stderr, **loose})
     if args.plot:
         plot_identify(args.plot, fit, f"{path}: {fit.profile.name}")
-    if args.format == "json":
-        doc = {"profile": fit.profile.to_json(), **{k: r[k] for k in KEYS}}
-        doc.update({k: v for k, v in r.items() if k not in doc})
-        doc["recording"] = {"path": path, "kind": rec.kind, "pose_topic": rec.pose_topic, "cmd_topic": rec.cmd_topic, "clock": rec.clock, "skipped": [list(s) for s in rec.skipped]}
-        print(json.dumps(json_safe(doc), indent=2, default=float, allow_nan=False))
-        return 0
+
+
+def _json_doc(fit, rec, path: str) -> dict:
+    """--format json: the profile, the report's KEYS first, then the rest, and the recording."""
+    r = fit.report
+    doc = {"profile": fit.profile.to_json(), **{k: r[k] for k in KEYS}}
+    doc.update({k: v for k, v in r.items() if k not in doc})
+    doc["recording"] = {"path": path, "kind": rec.kind, "pose_topic": rec.pose_topic, "cmd_topic": rec.cmd_topic, "clock": rec.clock, "skipped": [list(s) for s in rec.skipped]}
+    return doc
+
+
+def _rows(fit, base, fields) -> list[dict]:
+    """The table's row per field: the start's value, the fitted or written one, determined or not."""
+    r = fit.report
     rows = []
     for f in fields:
         if f in fit.values:
@@ -160,10 +198,13 @@ def run(args: argparse.Namespace) -> int:
             w = r["written"][f]
             shown = "kept" if w["from"] == "start" else _start_text(fit.profile, f)
             rows.append({"field": f, "start": _start_text(base, f), "fitted": shown, "stderr": "-", "determined": f"no ({w['from']})"})
-    head = (
-        f"{path} ({rec.kind}, {rec.clock} clock): {r['poses']} poses on {rec.pose_topic}, "
-        f"{r['commands']} commands on {rec.cmd_topic}, {r['duration_s']:.2f} s, {r['windows']} windows of {window:g} s\n"
-    )
+    return rows
+
+
+def _tail(fit, base, rec) -> str:
+    """The lines under the table: the replay errors, the unmoved commands, the limits dropped, the
+    fields not determined and what was written, the topics not read."""
+    r = fit.report
     tail = (
         f"\nwindow position error: rms {r['rms_error_m'] * 1000:.2f} mm, max {r['max_error_m'] * 1000:.2f} mm "
         f"(unfitted {base.name}: rms {r['baseline_rms_error_m'] * 1000:.2f} mm, max {r['baseline_max_error_m'] * 1000:.2f} mm)\n"
@@ -188,8 +229,7 @@ def run(args: argparse.Namespace) -> int:
             )
     if rec.skipped:
         tail += f"topics not read: {', '.join(f'{t} ({m})' for t, m in rec.skipped)}\n"
-    print(head + render(rows, "table", ["field", "start", "fitted", "stderr", "determined"]) + tail, end="")
-    return 0
+    return tail
 
 
 def _start_text(base, field: str) -> str:
