@@ -33,7 +33,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable, NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -155,14 +155,61 @@ class AicardiLaw(_PolarLaw):
     control = staticmethod(aicardi_control)
 
 
-Law = GradientLaw | AstolfiLaw | AicardiLaw
-LAWS: dict[str, type[Law]] = {"gradient": GradientLaw, "astolfi": AstolfiLaw, "aicardi": AicardiLaw}
+class Law(Protocol):
+    """What the controller runs (docs/architecture.md, "Adding a law"): a hashable value (a frozen
+    dataclass) with a ``name``, its ``gains_type`` (a NamedTuple of arrays), whether it
+    ``oscillates`` and, made by ``of(V)``:
+
+    - an oscillating law (the gradient-flow approximation) gives the coefficients a(x) (3, B)
+      through ``coefficients(params, x)``; the controller adds the oscillation and holds a(x)
+      over the period in sampling mode;
+    - any other law gives its command u (2, B) through ``command(params, x, t)``.
+
+    Register a law with :func:`register_law` to name it on the command line and in files."""
+
+    name: str
+    gains_type: type
+    oscillates: bool
+
+    @classmethod
+    def of(cls, V: Callable | None) -> Law: ...
 
 
-def law_type(value: Any, field: str = "controller", error: type[Exception] = InputError) -> type[Law]:
-    """The law type that ``value`` is or names (the edges: CLI, V file, ROS parameters)."""
-    if isinstance(value, type) and value in LAWS.values():
-        return value
+LAWS: dict[str, type] = {}
+
+
+def register_law(law: type) -> type:
+    """Add a law type to LAWS under its ``name`` (usable as a class decorator); refused, naming
+    what is missing, unless it follows the :class:`Law` protocol."""
+    check_law_type(law)
+    LAWS[law.name] = law
+    return law
+
+
+def check_law_type(law: Any, error: type[Exception] = InputError) -> type:
+    """``law`` if it is a type following the :class:`Law` protocol, else ``error`` naming the
+    missing attribute."""
+    if not isinstance(law, type):
+        raise error(f"a law must be a class following controllers.controller.Law, got {law!r}")
+    needs = ("name", "gains_type", "oscillates", "of")
+    missing = [a for a in needs if not hasattr(law, a)]
+    if not missing:
+        missing = ["coefficients" if law.oscillates else "command"]
+        missing = [a for a in missing if not callable(getattr(law, a, None))]
+    if missing:
+        raise error(f"law {law.__name__} lacks {', '.join(missing)} (controllers.controller.Law)")
+    return law
+
+
+for _law in (GradientLaw, AstolfiLaw, AicardiLaw):
+    register_law(_law)
+
+
+def law_type(value: Any, field: str = "controller", error: type[Exception] = InputError) -> type:
+    """The law type that ``value`` is (any type following the Law protocol) or names (LAWS; the
+    edges: CLI, V file, ROS parameters)."""
+    if isinstance(value, type):
+        return check_law_type(value, error)
     if isinstance(value, str) and value in LAWS:
         return LAWS[value]
     raise error(f"{field} must be one of {', '.join(LAWS)}, got {value!r}")
@@ -189,8 +236,9 @@ class Controller:
     sampling_restart: float | None = None
 
     def __post_init__(self) -> None:
-        if not isinstance(self.law, (GradientLaw, AstolfiLaw, AicardiLaw)):
-            raise InputError(f"law must be one of {', '.join(LAWS)}, got {self.law!r}")
+        if isinstance(self.law, type) or not hasattr(self.law, "name"):
+            raise InputError(f"law must be a law value (one of {', '.join(LAWS)}, or a Law), got {self.law!r}")
+        check_law_type(type(self.law))
         object.__setattr__(self, "mode", named(Mode, self.mode, "mode"))
         object.__setattr__(self, "saturation", named(Saturation, self.saturation, "saturation"))
         if not isinstance(self.profile, RobotProfile):

@@ -6,8 +6,11 @@ published start (docs/math.md section 5) on the Burger, and the robot node's upd
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -181,3 +184,58 @@ def test_a_bad_controller_is_refused_when_it_is_made(kwargs, message):
 def test_the_baselines_take_no_time_scaling():
     with pytest.raises(InputError, match="time_scale needs the gradient controller"):
         Controller(LAWS["astolfi"](), Mode.CONTINUOUS, Saturation.TIME_SCALE)
+
+
+class _TurnThenDriveGains(NamedTuple):
+    k_v: jax.Array
+    k_w: jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class _TurnThenDrive:
+    """A user's law (docs/architecture.md, "Adding a law"): u = (-k_v (x1 cos x3 + x2 sin x3), -k_w x3)."""
+
+    name = "turn-then-drive (test)"
+    gains_type = _TurnThenDriveGains
+    oscillates = False
+
+    @classmethod
+    def of(cls, V):
+        return cls()
+
+    def command(self, params, x, t):
+        g = params.gains
+        return jnp.stack([-g.k_v * (x[0] * jnp.cos(x[2]) + x[1] * jnp.sin(x[2])), -g.k_w * x[2]])
+
+
+def test_a_users_law_runs_in_the_simulator_by_type_and_once_registered_by_name():
+    """Any type following the Law protocol runs (no closed list of laws): its first command is its
+    own formula at the start; registered, its name works where names are taken; a type lacking
+    the protocol is refused naming what it lacks."""
+    from controllers.controller import LAWS, law_type, register_law
+    from controllers.profiles import IDEAL
+    from controllers.simulator import Settings, simulate
+    from lyapopt.errors import InputError
+
+    x0 = np.array([[0.3, -0.2, 0.4]])
+    gains = _TurnThenDriveGains(0.5, 1.0)
+    settings = Settings(controller=_TurnThenDrive, robot=IDEAL, horizon=0.02, block=1, log=True, dt_ctrl=0.002)
+    _, traj = simulate(settings, x0, gains=gains)
+    want = [-0.5 * (0.3 * np.cos(0.4) - 0.2 * np.sin(0.4)), -0.4]
+    np.testing.assert_allclose(np.asarray(traj.u_raw)[0, 0], want, rtol=1e-12)
+    assert law_type(_TurnThenDrive) is _TurnThenDrive
+    try:
+        register_law(_TurnThenDrive)
+        assert law_type("turn-then-drive (test)") is _TurnThenDrive
+    finally:
+        LAWS.pop(_TurnThenDrive.name, None)
+
+    class NoCommand:
+        name, gains_type, oscillates = "x", _TurnThenDriveGains, False
+
+        @classmethod
+        def of(cls, V):
+            return cls()
+
+    with pytest.raises(InputError, match="law NoCommand lacks command"):
+        Settings(controller=NoCommand)
