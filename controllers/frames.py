@@ -12,6 +12,14 @@ import numpy as np
 from .laws import wrap
 
 
+def yaw_of_quaternion(qx, qy, qz, qw):
+    """The rotation about z (rad, in (-pi, pi]) of unit quaternions (x, y, z, w), scalars or arrays
+    alike: the Z angle of the ZYX (yaw, pitch, roll) convention, as
+    ``scipy.spatial.transform.Rotation.as_euler("ZYX")[0]`` gives it (tests/test_deploy_law.py
+    checks the two agree), in closed form for the node's per-pose call and the physics loop."""
+    return np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
 def goal_state(
     px: float, py: float, yaw: float, goal: tuple[float, float, float], marker_offset: float = 0.0
 ) -> tuple[float, float, float]:

@@ -392,6 +392,21 @@ def test_yaw_round_trips_through_the_quaternion(yaw):
     assert convert.yaw_from_quaternion(*convert.quaternion_from_yaw(yaw)) == pytest.approx(yaw, abs=1e-12)
 
 
+@given(st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda q: sum(v * v for v in q) > 1e-3))
+def test_the_yaw_of_a_quaternion_is_scipys_z_angle(q):
+    """controllers.frames.yaw_of_quaternion (the node's, the recordings' and the physics plant's
+    one yaw) against the kept library: scipy's Z angle of the ZYX Euler angles, tilted or not."""
+    from scipy.spatial.transform import Rotation
+
+    from controllers.frames import yaw_of_quaternion
+
+    q = np.asarray(q) / np.linalg.norm(q)
+    want = Rotation.from_quat(q).as_euler("ZYX")[0]
+    got = float(yaw_of_quaternion(*q))
+    assert abs(math.remainder(got - want, 2 * math.pi)) < 1e-9
+    assert convert.yaw_from_quaternion(*q) == got
+
+
 def test_goal_frame_known_answers():
     # goal at (1, 2) facing +y: a pose 1 m further along +y, facing +y, is x = (1, 0, 0)
     assert convert.goal_state(1.0, 3.0, math.pi / 2, (1.0, 2.0, math.pi / 2)) == pytest.approx(

@@ -15,7 +15,6 @@ simulated clock).
 
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -48,8 +47,10 @@ class Recording(NamedTuple):
 
 
 def yaw_from_quaternion(qx: float, qy: float, qz: float, qw: float) -> float:
-    """Rotation about z of a unit quaternion (ZYX convention), rad in (-pi, pi]."""
-    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    """Rotation about z of a unit quaternion, rad in (-pi, pi] (``controllers.frames.yaw_of_quaternion``)."""
+    from ..frames import yaw_of_quaternion
+
+    return float(yaw_of_quaternion(qx, qy, qz, qw))
 
 
 def is_bag(path: str) -> bool:

@@ -40,6 +40,7 @@ from lyapopt import require_x64
 from lyapopt.errors import InputError
 from lyapopt.validate import number_in
 
+from ..frames import yaw_of_quaternion
 from ..laws import wrap
 from ..profiles import BURGER, RobotProfile
 from ..robot import wheel_commands
@@ -167,7 +168,7 @@ def _drive(datas, wheels: Wheels, model, timestep: float) -> None:
 def yaw_of(quaternion: np.ndarray) -> np.ndarray:
     """The heading (rad, in (-pi, pi]) of unit quaternions (w, x, y, z), shape (4,) or (4, B)."""
     w, x, y, z = quaternion
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return yaw_of_quaternion(x, y, z, w)
 
 
 def _yaw_quaternion(angle: float) -> np.ndarray:
