@@ -184,55 +184,25 @@ def _write_csv(path: str, logs: list) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from controllers import Settings, simulate
+    """``lyapopt simulate``: one run per mode, its metrics beside the time reference of its start,
+    and the plot, CSV and table (or JSON) of them."""
     from controllers.plots import plot_runs
     from controllers.profiles import controller_profile
     from controllers.reference import ratios, reference_times
-    from controllers.settings import of_mode
-    from controllers.simulator import Metrics, block_for
-    from controllers.stopping import controller_stop
+    from controllers.simulator import Metrics
 
     for path, what in ((args.plot, "--plot"), (args.csv, "--csv")):
         check_writable(path, what)
     check_writable(args.out, "--out", args.force)
-    family, params, gains, modes, dt, (tol_p, tol_h), ctrl, x0, preset = _law_of(args)
+    family, params, gains, modes, dt, tol, ctrl, x0, preset = _law_of(args)
     robot = robot_from_args(args, controller_profile(ctrl))
     saturation, margin, estimator_gain = _checked_options(args, ctrl, modes)
     _check_physics_plant(args, robot)
     horizon = parse_float(args.T, "--T")
     rows, runs, logs = [], [], []
     for mode in modes:
-        try:
-            settings = Settings(
-                controller=args.controller,
-                **of_mode(mode if mode != "-" else "sampling", saturation, estimator_gain),
-                dt_ctrl=dt,
-                horizon=horizon,
-                robot=robot,
-                heading_margin=margin,
-                # the controller saturates and predicts with the V file's profile, whatever the robot does
-                controller_profile=controller_profile(ctrl) if ctrl else None,
-                tol_position=tol_p,
-                tol_heading=tol_h,
-                stop=controller_stop(ctrl or {}),  # absent: the default rule
-                block=block_for(dt),
-                log=True,
-            )
-        except ValueError as exc:
-            raise CLIError(str(exc)) from None
-        if args.plant == "mujoco":
-            m, traj = _physics_run(settings, family, params, gains, x0, robot, args.seed)
-        else:
-            metrics, traj = simulate(
-                settings,
-                np.array([x0]),
-                V=family.V,
-                v_params={k: np.asarray(v)[None] for k, v in params.items()},
-                gains=gains,
-                seed=args.seed,
-            )
-            m = {k: float(np.asarray(v)[0]) for k, v in metrics._asdict().items()}
-            traj = tuple(np.asarray(a)[0] for a in traj[:4])
+        settings = _settings(args, mode, (saturation, margin, estimator_gain), dt, horizon, robot, tol, ctrl)
+        m, traj = _one_run(args, settings, family, params, gains, x0, robot)
         t_ref = float(reference_times(np.array([x0]), robot)["rotate_drive_rotate"][0])
         m["t_reference"], m["ratio"] = t_ref, float(ratios(m["t_conv"], t_ref))
         name = preset.name if not args.vfile else args.vfile
@@ -252,3 +222,53 @@ def run(args: argparse.Namespace) -> int:
     else:
         emit(render([{k: r[k] for k in keys} for r in rows], "table", keys), args.out)
     return 0
+
+
+def _settings(args: argparse.Namespace, mode: str, options, dt: float, horizon: float, robot, tol, ctrl):
+    """The simulator's Settings of one mode ("-": a baseline, which runs as sampling): the law's
+    ``options`` (saturation, heading margin, estimator gain) and the V file's controller section
+    ``ctrl`` (its profile, which the controller saturates and predicts with, and its stop rule)."""
+    from controllers import Settings
+    from controllers.profiles import controller_profile
+    from controllers.settings import of_mode
+    from controllers.simulator import block_for
+    from controllers.stopping import controller_stop
+
+    saturation, margin, estimator_gain = options
+    try:
+        return Settings(
+            controller=args.controller,
+            **of_mode(mode if mode != "-" else "sampling", saturation, estimator_gain),
+            dt_ctrl=dt,
+            horizon=horizon,
+            robot=robot,
+            heading_margin=margin,
+            # the controller saturates and predicts with the V file's profile, whatever the robot does
+            controller_profile=controller_profile(ctrl) if ctrl else None,
+            tol_position=tol[0],
+            tol_heading=tol[1],
+            stop=controller_stop(ctrl or {}),  # absent: the default rule
+            block=block_for(dt),
+            log=True,
+        )
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+
+
+def _one_run(args: argparse.Namespace, settings, family, params, gains, x0, robot):
+    """One run from ``x0`` on the plant of --plant: its metrics (the simulator's names) and its
+    logged (t, x, u_raw, u)."""
+    from controllers import simulate
+
+    if args.plant == "mujoco":
+        return _physics_run(settings, family, params, gains, x0, robot, args.seed)
+    metrics, traj = simulate(
+        settings,
+        np.array([x0]),
+        V=family.V,
+        v_params={k: np.asarray(v)[None] for k, v in params.items()},
+        gains=gains,
+        seed=args.seed,
+    )
+    m = {k: float(np.asarray(v)[0]) for k, v in metrics._asdict().items()}
+    return m, tuple(np.asarray(a)[0] for a in traj[:4])

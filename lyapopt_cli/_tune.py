@@ -1,34 +1,31 @@
-"""``lyapopt tune``: robust closed-loop search over V (lateral by default, or a full quadratic) and the controller gains."""
+"""``lyapopt tune``: robust closed-loop search over V (lateral by default, or a full quadratic) and the controller gains.
+
+Its flags are declared here and checked into the search's objects by ``_tune_options``."""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import os
 import signal
 import sys
 
 from lyapopt import defaults
-from lyapopt.errors import InputError
 from lyapopt.oscillation import SATURATIONS
-from lyapopt.validate import number_in
 
 from ._common import (
-    CLIError,
     add_estimator_option,
     add_heading_margin_option,
     add_robot_options,
     check_writable,
     emit,
-    overrides_given,
-    parse_estimator_gain,
-    parse_float,
-    parse_heading_margin,
     render,
-    robot_from_args,
     stopped_by_signals,
 )
+from ._tune_options import start_point as _start_point  # noqa: F401 (re-exported: --init's point)
+from ._tune_options import tune_options
 
 HELP = """\
 Search V (default the lateral family, x^T P x + c (x2 cos x3 - x1 sin x3)^2; --family quadratic
@@ -101,6 +98,25 @@ def add_parser(sub) -> None:
         help="CMA-ES search over V and the controller gains for robust closed-loop convergence",
         description=HELP,
     )
+    _add_objective_options(p)
+    _add_law_options(p)
+    _add_robust_options(p)
+    p.add_argument("--population", type=int, default=16, help="CMA-ES population, >= 4 (default 16)")
+    p.add_argument(
+        "--init",
+        metavar="FILE",
+        help="start the search from this V file's V and gains (a warm start; its family must be --family's); "
+        "default: V = |x|^2, gamma 1, k1 0.5, eps 1 s",
+    )
+    p.add_argument("--tol-position", default="0.005", help="m (default 0.005, P1)")
+    p.add_argument("--tol-heading", default="0.05", help="rad (default 0.05)")
+    add_robot_options(p)
+    _add_output_options(p)
+
+
+def _add_objective_options(p) -> None:
+    """The start set, the budget, the seed, the modes raced, and the objective's statistic,
+    chattering weight, horizons and controller period (docs/tune.md, Objective)."""
     p.add_argument(
         "--starts", default="ring32", help=f"the start set: {defaults.START_SET_HELP} (default ring32)"
     )
@@ -118,7 +134,11 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--dt-ctrl", default="0.002", help="controller period, s, in [0.0001, 0.01] (default 0.002)"
     )
-    _add_law_options(p)
+
+
+def _add_robust_options(p) -> None:
+    """V's family and the robots the objective scores under: the profile or the field, the plant
+    family around it, the realism samples (docs/tune.md)."""
     p.add_argument(
         "--family",
         choices=("lateral", "quadratic"),
@@ -156,16 +176,11 @@ def add_parser(sub) -> None:
         help="also score on samples around the profile's pose and latency fields (the profile is the first)",
     )
     p.add_argument("--realism-samples", type=int, default=4, help="with --realism: samples, >= 1 (default 4)")
-    p.add_argument("--population", type=int, default=16, help="CMA-ES population, >= 4 (default 16)")
-    p.add_argument(
-        "--init",
-        metavar="FILE",
-        help="start the search from this V file's V and gains (a warm start; its family must be --family's); "
-        "default: V = |x|^2, gamma 1, k1 0.5, eps 1 s",
-    )
-    p.add_argument("--tol-position", default="0.005", help="m (default 0.005, P1)")
-    p.add_argument("--tol-heading", default="0.05", help="rad (default 0.05)")
-    add_robot_options(p)
+
+
+def _add_output_options(p) -> None:
+    """The files tune writes (the V file, report, history and plot), stdout's format, and the
+    multi-host switch."""
     p.add_argument("--out", default="tuned.json", help="V file to write (default tuned.json)")
     p.add_argument("--report", help="report JSON (default: OUT with .report.json)")
     p.add_argument("--history", help="history CSV (default: OUT with .history.csv)")
@@ -179,138 +194,12 @@ def add_parser(sub) -> None:
     )
 
 
-def _ranged(text: str, flag: str, lo: float, hi: float, *, open_lo: bool = False) -> float:
-    return number_in(parse_float(text, flag), f"{flag}:", lo, hi, open_lo=open_lo, error=CLIError)
-
-
-def _options(args: argparse.Namespace):
-    """Validate every flag at the boundary; returns (space, objective, options, paths)."""
-    from controllers.tune import (
-        Objective,
-        Space,
-        TuneOptions,
-        field_robot,
-        get_starts,
-        plant_family,
-        realism_samples,
-    )
-
-    budget = _ranged(args.budget_s, "--budget-s", 0.0, 1e7, open_lo=True)
-    horizon = _ranged(args.T, "--T", 1.0, 600.0)
-    t_obj = _ranged(args.objective_T, "--objective-T", 1.0, horizon)
-    dt = _ranged(args.dt_ctrl, "--dt-ctrl", 1e-4, 0.01)
-    kappa = None if args.kappa_max is None else _ranged(args.kappa_max, "--kappa-max", 1.0, 1e6, open_lo=True)
-    weight = _ranged(args.chattering_weight, "--chattering-weight", 0.0, 1e3)
-    tol_p = _ranged(args.tol_position, "--tol-position", 0.0, 1.0, open_lo=True)
-    tol_h = _ranged(args.tol_heading, "--tol-heading", 0.0, math.pi, open_lo=True)
-    robot = robot_from_args(args)
-    if args.population < 4 or args.population > 1024:
-        raise CLIError(f"--population: must be in [4, 1024], got {args.population}")
-    if args.plants < 1 or args.plants > 64:
-        raise CLIError(f"--plants: must be in [1, 64], got {args.plants}")
-    if args.realism_samples < 1 or args.realism_samples > 64:
-        raise CLIError(f"--realism-samples: must be in [1, 64], got {args.realism_samples}")
-    if abs(round(0.01 / dt) * dt - 0.01) > 1e-9:
-        raise CLIError(f"--dt-ctrl: 0.01 s must be a whole number of controller periods, got {args.dt_ctrl}")
-    try:
-        starts = get_starts(args.starts)
-    except (ValueError, OSError) as exc:
-        raise CLIError(f"--starts: {exc}") from None
-    bases = {"profile": (robot,), "field": (field_robot(robot),), "both": (robot, field_robot(robot))}
-    robots = bases[args.score_under]
-    around = robots[-1]  # the field robot under the default --score-under
-    robots = robots + plant_family(around, args.plants, args.seed, dt, _stated_errors(args))[1:]
-    if args.realism:
-        robots = robots + realism_samples(around, args.realism_samples, args.seed, dt)[1:]
-    objective = Objective(
-        starts=starts,
-        horizon=t_obj,
-        dt_ctrl=dt,
-        tol_position=tol_p,
-        tol_heading=tol_h,
-        robots=robots,
-        split_starts=not args.every_start,
-        saturation=args.saturation,
-        heading_margin=parse_heading_margin(args.heading_margin, defaults.TUNE_HEADING_MARGIN),
-        estimator_gain=parse_estimator_gain(args.estimator_gain, defaults.TUNE_ESTIMATOR_GAIN),
-        controller_profile=robot,  # the node predicts with the V file's profile, not the field's
-        softening=_ranged(args.softening, "--softening", 0.0, 1e6),
-        statistic=args.statistic,
-        chattering_weight=weight,
-        seed=args.seed,
-    )
-    space = Space(kappa_max=kappa, dt_ctrl=dt, block=objective.block, lateral=args.family == "lateral")
-    modes = ("sampling", "continuous") if args.mode == "both" else (args.mode,)
-    if args.mode == "sampling" and args.estimator_gain not in (None, "none"):
-        raise CLIError("--estimator-gain: needs the continuous mode (--mode continuous or both)")
-    init = None
-    if args.init is not None:
-        init, stop = _start_point(args.init, space)
-        objective = dataclasses.replace(objective, stop=stop)  # the file's own rule, which it is written with
-    opts = TuneOptions(budget_s=budget, modes=modes, population=args.population, seed=args.seed, init=init)
-    stem = os.path.splitext(args.out)[0]
-    paths = {
-        "out": args.out,
-        "report": args.report or f"{stem}.report.json",
-        "history": args.history or f"{stem}.history.csv",
-        "plot": args.plot or f"{stem}.history.png",
-    }
-    return space, objective, opts, paths, horizon
-
-
-def _stated_errors(args: argparse.Namespace) -> dict[str, float]:
-    """The stated errors of the --robot file's fields (``lyapopt identify`` writes them), less the
-    fields a flag overrides: the plant family is drawn within them (docs/tune.md)."""
-    from controllers.profiles import stated_errors
-
-    try:
-        errors = stated_errors(getattr(args, "robot", None))
-    except InputError as exc:
-        raise CLIError(f"--robot: {exc}") from None
-    overridden = {field for field, _ in overrides_given(args).values()}
-    return {k: v for k, v in errors.items() if k not in overridden}
-
-
-def _start_point(path: str, space):
-    """The point z of the space that a V file's V and gains decode to, and the file's stop rule
-    (``--init``)."""
-    import numpy as np
-
-    from controllers.laws import controller_gains
-    from controllers.tune.space import lateral_fraction
-    from lyapopt import vfile
-
-    try:
-        vf = vfile.load(path)
-    except vfile.VFileError as exc:
-        raise CLIError(f"--init: {exc}") from None
-    if vf.family.name != space.family.name or vf.controller is None:
-        raise CLIError(
-            f"--init: {path} must hold a {space.family.name} V with a controller section (--family), "
-            f"got family {vf.family.name}{'' if vf.controller else ' without one'}"
-        )
-    p, g = {k: float(np.asarray(v)) for k, v in vf.params.items()}, controller_gains(vf.controller)
-    lam = [p["l1"], p["l2"], p["l3"]]
-    extra = {"lateral_fraction": lateral_fraction(p["c"], lam, space.kappa_max)} if space.lateral else {}
-    z = space.encode(
-        gamma=g.gamma, k1=g.k1, eps=2 * math.pi / g.omega, eigenvalues=lam,
-        rotation=(p["r1"], p["r2"], p["r3"]), **extra,
-    )  # fmt: skip
-    inside = space.from_unit(space.to_unit(z))
-    if not np.allclose(inside, z, rtol=0, atol=1e-9):
-        bad = [n for n, a, b in zip(space.names, z, inside) if abs(a - b) > 1e-9]
-        raise CLIError(f"--init: {path} lies outside the search space in {', '.join(bad)} (--kappa-max, gains)")
-    from controllers.stopping import controller_stop
-
-    return z, controller_stop(vf.controller)
-
-
 def default_search(*argv: str):
     """(space, objective, options) of ``lyapopt tune`` with its default flags (and ``argv`` after
     them): the benchmarks measure the search the command runs, not a copy of it."""
     from . import build_parser
 
-    space, objective, opts, _, _ = _options(build_parser().parse_args(["tune", *argv]))
+    space, objective, opts, _, _ = tune_options(build_parser().parse_args(["tune", *argv]))
     return space, objective, opts
 
 
@@ -410,11 +299,14 @@ def _search(space, objective, opts, paths, writer: bool, clock, caught: list[int
 
 
 def run(args: argparse.Namespace) -> int:
+    """``lyapopt tune`` (docs/tune.md): the search, then its V file, plot and report; process 0
+    writes them, the other processes of --distributed run its simulations alongside."""
     import time
 
     from controllers.tune import report
+    from lyapopt import vfile
 
-    space, objective, opts, paths, horizon = _options(args)
+    space, objective, opts, paths, horizon = tune_options(args)
     for key, flag in (("out", "--out"), ("report", "--report"), ("history", "--history"), ("plot", "--plot")):
         check_writable(paths[key], flag, args.force if key == "out" else None)
     writer, clock = True, None
@@ -430,17 +322,12 @@ def run(args: argparse.Namespace) -> int:
         # the report's simulations are sharded too: run them alongside process 0, write nothing
         report.report_rows(full, result.configs, result.mode, horizon=horizon)
         return 0
-    command = args.argv
     search = _search_section(result, objective, opts, args, horizon)
-    vfile_doc = report.document(result, objective, space.kappa_max, command, search)
-    from lyapopt import vfile
-
+    vfile_doc = report.document(result, objective, space.kappa_max, args.argv, search)
     vfile.write(paths["out"], vfile_doc)
     report.plot_history(paths["plot"], result.history, f"lyapopt tune ({objective.statistic})")
     if result.interrupted:
-        name = signal.Signals(caught[0]).name if caught else "Ctrl-C"
-        print(f"lyapopt: interrupted ({name}): wrote the best so far to {paths['out']} and {paths['history']}", file=sys.stderr)
-        return 128 + (caught[0] if caught else signal.SIGINT)
+        return _interrupted(caught, f": wrote the best so far to {paths['out']} and {paths['history']}")
     print(
         f"lyapopt tune: search done in {search_s:.0f} s; simulating the report ({len(report.models(objective.profile))} "
         f"models x the tuned law, P1..P4 and the baselines over {horizon:g} s) ...",
@@ -451,17 +338,36 @@ def run(args: argparse.Namespace) -> int:
         with stopped_by_signals(caught):
             rows = report.report_rows(full, result.configs, result.mode, horizon=horizon)
     except KeyboardInterrupt:
-        name = signal.Signals(caught[0]).name if caught else "Ctrl-C"
-        print(f"lyapopt: interrupted ({name}) in the report: {paths['out']} and {paths['history']} are written, the report is not", file=sys.stderr)
-        return 128 + (caught[0] if caught else signal.SIGINT)
-    report_s = time.perf_counter() - t1
-    met = report.targets_met(rows, objective.profile)
+        return _interrupted(caught, f" in the report: {paths['out']} and {paths['history']} are written, the report is not")
+    seconds = (search_s, time.perf_counter() - t1)
+    doc = _report_document(rows, result, objective, opts, vfile_doc, search, seconds)
+    _write_json(paths["report"], doc)
+    if args.format == "json":
+        emit(json.dumps(doc, indent=2) + "\n", None)
+        return 0
+    _print_summary(rows, doc, vfile_doc, result, objective, opts, args, paths, seconds)
+    return 0
+
+
+def _interrupted(caught: list[int], what: str) -> int:
+    """Say which signal ended tune (Ctrl-C where none was caught) and ``what`` it had written;
+    the exit status 128 + the signal."""
+    name = signal.Signals(caught[0]).name if caught else "Ctrl-C"
+    print(f"lyapopt: interrupted ({name}){what}", file=sys.stderr)
+    return 128 + (caught[0] if caught else signal.SIGINT)
+
+
+def _report_document(rows, result, objective, opts, vfile_doc: dict, search: dict, seconds) -> dict:
+    """The report JSON (docs/tune.md): the rows, the targets met, the tuned V and gains, the search,
+    the best objective at each checkpoint of the budget, and the (search, report) ``seconds``."""
+    from controllers.tune import report
+
     budget_curve = {
         f"{s}": report.best_at(result.history, s) for s in CHECKPOINTS if s <= opts.budget_s * 1.001
     }
-    doc = {
+    return {
         "rows": report.json_rows(rows),
-        "targets_met": met,
+        "targets_met": report.targets_met(rows, objective.profile),
         "tuned": {k: v for k, v in vfile_doc["controller"].items()},
         "family": vfile_doc["family"],
         "params": vfile_doc["params"],
@@ -469,29 +375,32 @@ def run(args: argparse.Namespace) -> int:
         "J": vfile_doc["J"],
         "search": search,
         "best_objective_at_s": budget_curve,
-        "seconds": {"search": round(search_s, 3), "report": round(report_s, 3)},
+        "seconds": {"search": round(seconds[0], 3), "report": round(seconds[1], 3)},
     }
-    import json
 
-    with open(paths["report"], "w") as fh:
+
+def _write_json(path: str, doc: dict) -> None:
+    with open(path, "w") as fh:
         json.dump(doc, fh, indent=2)
         fh.write("\n")
-    if args.format == "json":
-        emit(json.dumps(doc, indent=2) + "\n", None)
-        return 0
+
+
+def _print_summary(rows, doc: dict, vfile_doc: dict, result, objective, opts, args, paths, seconds) -> None:
+    """The report table and the tuned configuration, the warm start's objective, the best by budget,
+    the targets and the wall time (search, report ``seconds``) on stdout."""
+    search_s, report_s = seconds
     print(render(rows, "table", REPORT_COLUMNS), end="")
     c = vfile_doc["controller"]
     print(
         f"\ntuned ({c['mode']}): gamma = {c['gamma']:.4g}, k1 = {c['k1']:.4g}, k2 = {c['k2']:.4g}, "
         f"eps = {2 * math.pi / c['omega']:.4g} s, J = {vfile_doc['J']:.4f}; objective {result.value:.4f} s "
         f"({objective.statistic}, T = {objective.horizon:g} s) after {result.generations} generations, "
-        f"{search['runs']} runs in {result.seconds:.0f} s"
+        f"{doc['search']['runs']} runs in {result.seconds:.0f} s"
     )
     if result.init_value:
         scored = ", ".join(f"{v:.4f} s ({m.value})" for m, v in result.init_value.items())
         print(f"--init {args.init} on this objective: {scored}; best {result.value:.4f} s")
-    print("best objective by budget: " + ", ".join(f"{k} s: {v:.4f}" for k, v in budget_curve.items()))
-    print("targets: " + ", ".join(f"{m} {'met' if ok else 'NOT met'}" for m, ok in met.items()))
+    print("best objective by budget: " + ", ".join(f"{k} s: {v:.4f}" for k, v in doc["best_objective_at_s"].items()))
+    print("targets: " + ", ".join(f"{m} {'met' if ok else 'NOT met'}" for m, ok in doc["targets_met"].items()))
     print(f"wall time: search {search_s:.0f} s (budget {opts.budget_s:g} s), report {report_s:.0f} s")
     print("wrote " + ", ".join(paths[k] for k in ("out", "report", "history", "plot")))
-    return 0

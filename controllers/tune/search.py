@@ -222,41 +222,24 @@ def tune(
     t0 = clock()
     rng = np.random.default_rng(opts.seed)
     u0, live = _start(space, opts)
-    best = _Best()
-    mode_best = {m: math.inf for m in opts.modes}
-    init_value: dict[Mode, float] = {}
-    raced = dict.fromkeys(opts.modes, 0)  # generations of each mode
-    history: list[dict[str, Any]] = []
-    gen = evaluations = 0
-    last_duration = 0.0
+    race = _Race(live, mode_best={m: math.inf for m in opts.modes}, raced=dict.fromkeys(opts.modes, 0))
     interrupted = False
     try:
-        while True:
-            elapsed = clock() - t0
-            over = elapsed + last_duration > opts.budget_s and min(raced.values()) > 0  # every mode ran once
-            if over or gen >= (opts.max_generations or math.inf):
-                break
-            if len(live) > 1 and min(raced.values()) >= opts.race_generations:
-                winner = min(live, key=lambda m: mode_best[m])
-                live = {winner: live[winner]}
-            inst = min(live.values(), key=lambda i: raced[i.mode])  # in turn, the first mode first
+        while not _over(race, opts, clock() - t0):
+            inst = _next_instance(race, opts)
             start = clock()
             warm = _is_warm_start(opts, inst)
             zs, configs, ev, failed = _generation(space, objective, opts, inst, u0)
-            if warm:
-                init_value[inst.mode] = float(ev.value[0])
-            evaluations += len(zs)
-            mode_best[inst.mode] = min(mode_best[inst.mode], float(np.min(ev.value)))
-            raced[inst.mode] += 1
-            best = _kept(best, inst, zs, configs, ev)
-            last_duration = clock() - start
-            history.append(_row(gen, clock() - t0, inst, ev, best, failed))
+            _record(race, inst, warm, zs, configs, ev)
+            race.last_duration = clock() - start
+            race.history.append(_row(race.gen, clock() - t0, inst, ev, race.best, failed))
             if progress is not None:
-                progress(history[-1])
-            gen += 1
+                progress(race.history[-1])
+            race.gen += 1
             _restart_if_stalled(inst, space, opts, rng)
     except KeyboardInterrupt:
         interrupted = True
+    best = race.best
     if best.z is None:
         raise KeyboardInterrupt if interrupted else RuntimeError("tune: no generation finished")
     return TuneResult(
@@ -265,14 +248,58 @@ def tune(
         mode=best.mode,
         configs=best.configs,
         evaluation=best.evaluation,
-        history=history,
-        generations=gen,
-        evaluations=evaluations,
+        history=race.history,
+        generations=race.gen,
+        evaluations=race.evaluations,
         seconds=clock() - t0,
         interrupted=interrupted,
-        mode_best=mode_best,
-        init_value=init_value,
+        mode_best=race.mode_best,
+        init_value=race.init_value,
     )
+
+
+@dataclass
+class _Race:
+    """The search's state between generations: the instances still live, the best so far, each
+    mode's best value and generations raced, the warm start's value in each mode, the history, the
+    generations and configurations so far, and the last generation's duration (s)."""
+
+    live: dict[Mode, _Instance]
+    mode_best: dict[Mode, float]
+    raced: dict[Mode, int]
+    best: _Best = field(default_factory=_Best)
+    init_value: dict[Mode, float] = field(default_factory=dict)
+    history: list[dict[str, Any]] = field(default_factory=list)
+    gen: int = 0
+    evaluations: int = 0
+    last_duration: float = 0.0
+
+
+def _over(race: _Race, opts: TuneOptions, elapsed: float) -> bool:
+    """True when the search ends: the next generation would overrun the budget once every mode has
+    had one, or ``opts.max_generations`` are done."""
+    over = elapsed + race.last_duration > opts.budget_s and min(race.raced.values()) > 0  # every mode ran once
+    return over or race.gen >= (opts.max_generations or math.inf)
+
+
+def _next_instance(race: _Race, opts: TuneOptions) -> _Instance:
+    """The instance of the next generation: the modes in turn, the first mode first; once each has
+    had ``opts.race_generations``, only the mode with the better best value goes on."""
+    if len(race.live) > 1 and min(race.raced.values()) >= opts.race_generations:
+        winner = min(race.live, key=lambda m: race.mode_best[m])
+        race.live = {winner: race.live[winner]}
+    return min(race.live.values(), key=lambda i: race.raced[i.mode])  # in turn, the first mode first
+
+
+def _record(race: _Race, inst: _Instance, warm: bool, zs, configs: Configs, ev: Evaluation) -> None:
+    """Count the instance's generation: the warm start's value (``warm``: its first candidate), the
+    configurations, the mode's best and generations raced, and the best so far."""
+    if warm:
+        race.init_value[inst.mode] = float(ev.value[0])
+    race.evaluations += len(zs)
+    race.mode_best[inst.mode] = min(race.mode_best[inst.mode], float(np.min(ev.value)))
+    race.raced[inst.mode] += 1
+    race.best = _kept(race.best, inst, zs, configs, ev)
 
 
 def _take(configs: Configs, i: int) -> Configs:

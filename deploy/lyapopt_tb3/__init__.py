@@ -2,6 +2,6 @@
 simulated Burger ``lyapopt-tb3-sim`` (``sim``). The trial logs and the recordings readers are
 ``controllers.field.trial`` and ``controllers.field.recordings`` (no ROS).
 
-Only ``node``, ``sim`` and ``_ros`` import rclpy; ``law``, ``params`` and ``convert`` are plain
+Only ``node``, ``sim``, ``excite`` and ``_ros`` import rclpy; ``law``, ``params``, ``paramtable`` and ``convert`` are plain
 Python/JAX, so ``lyapopt compare`` reads logs without ROS.
 """

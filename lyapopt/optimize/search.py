@@ -215,21 +215,10 @@ def optimize_V(
     check_memory(opts.train_rule, problem.domain.n, opts.starts, differentiated=True)
     t0 = time.perf_counter()
     param = parameterise(family, opts.kappa_max)
-    loss = _objective(param, problem, opts)
-    optimizer = _optimizer(opts)
-    theta = initial_thetas(param, opts.starts, jax.random.PRNGKey(opts.seed), spread=opts.spread, init=init)
     log_limit = math.log(opts.kappa_max) if opts.kappa_max is not None else math.inf
-    # penalised families keep only iterates with some room below the bound on the training
-    # check set, so that the final dense check (more points) still passes
-    log_accept = log_limit + (0.0 if param.by_construction else math.log(ACCEPT_MARGIN))
-    chunk = _make_chunk(loss, optimizer, opts.optimizer == "lbfgs", param.project, log_accept)
-    carry = _Carry(theta, jax.vmap(optimizer.init)(theta), theta, jnp.full(opts.starts, jnp.inf))
-
+    chunk, carry = _compiled(param, problem, opts, init, log_limit)
     checks = _CheckSets(problem.domain, opts.check_per_axis, opts.check_random, opts.seed)
-    history: list[dict[str, Any]] = []
-    best = np.full(opts.starts, np.inf)  # per start: a plateau means no start improves any more
-    since_best, steps_run = 0, 0
-    initial_j = None
+    run = _Run(carry, best=np.full(opts.starts, np.inf))
     interrupted = False
     bar = tqdm(
         total=opts.steps,
@@ -239,41 +228,79 @@ def optimize_V(
         disable=progress is False or None,
     )
     try:
-        while steps_run < opts.steps:
-            n = min(CHUNK, opts.steps - steps_run)  # the last chunk runs what is left (one more compile)
-            carry, outputs = chunk(carry, checks.draw(n))
-            values, js, log_kappas = (np.asarray(a) for a in outputs)
-            if initial_j is None:
-                initial_j = js[:, 0]
-            history += _history_rows(steps_run, values, js, log_kappas, opts.objective)
-            steps_run += n
-            ok = log_kappas[:, -1] <= log_limit + 1e-9
-            if not np.isfinite(values).all():
-                raise FloatingPointError(
-                    f"optimize-V {family.name}: the loss became non-finite at step {steps_run}"
-                )
-            current = values.min(axis=1)
-            improved = current < best - opts.tol * np.abs(np.where(np.isfinite(best), best, 0.0))
-            best = np.minimum(best, current)
-            since_best = 0 if improved.any() else since_best + n
-            bar.update(n)
-            lead = int(np.argmin(np.where(ok, js[:, -1], np.inf))) if ok.any() else 0
-            bar.set_postfix(
-                **{"best_J" if opts.flow is None else "best_T": f"{js[lead, -1]:.5f}"},
-                kappa=f"{np.exp(log_kappas[lead, -1]):.2f}",
-                violation=f"{max(0.0, log_kappas[lead, -1] - log_limit):.2g}",
-            )
-            if on_chunk is not None:
-                on_chunk(steps_run, float(best.min()))
-            if since_best >= opts.patience:
+        while run.steps_run < opts.steps:
+            n = min(CHUNK, opts.steps - run.steps_run)  # the last chunk runs what is left (one more compile)
+            run.carry, outputs = chunk(run.carry, checks.draw(n))
+            if _after_chunk(run, outputs, n, family, opts, log_limit, bar, on_chunk):
                 break
     except KeyboardInterrupt:
-        if initial_j is None:
+        if run.initial_j is None:
             raise
         interrupted = True  # the carry is the last finished chunk's
     finally:
         bar.close()
-    return _finish(param, problem, opts, carry, history, steps_run, initial_j, t0, interrupted)
+    return _finish(param, problem, opts, run.carry, run.history, run.steps_run, run.initial_j, t0, interrupted)
+
+
+def _compiled(param: Parameterisation, problem: Problem, opts: SearchOptions, init: Params | None, log_limit: float):
+    """The compiled chunk of optimiser steps over every start (vmapped) and the first carry: the
+    starts' initial thetas (``init``, default the family's example, then perturbations of it),
+    their optimiser states, and no feasible iterate yet. ``log_limit``: log kappa_max (inf: none)."""
+    loss = _objective(param, problem, opts)
+    optimizer = _optimizer(opts)
+    theta = initial_thetas(param, opts.starts, jax.random.PRNGKey(opts.seed), spread=opts.spread, init=init)
+    # penalised families keep only iterates with some room below the bound on the training
+    # check set, so that the final dense check (more points) still passes
+    log_accept = log_limit + (0.0 if param.by_construction else math.log(ACCEPT_MARGIN))
+    chunk = _make_chunk(loss, optimizer, opts.optimizer == "lbfgs", param.project, log_accept)
+    carry = _Carry(theta, jax.vmap(optimizer.init)(theta), theta, jnp.full(opts.starts, jnp.inf))
+    return chunk, carry
+
+
+@dataclass
+class _Run:
+    """The search so far: the carry of the last finished chunk, the history, each start's best
+    loss, the steps since any start last improved, the steps run, and the objective at each
+    start's initial point (None until the first chunk is done)."""
+
+    carry: _Carry
+    best: np.ndarray  # per start: a plateau means no start improves any more
+    history: list[dict[str, Any]] = field(default_factory=list)
+    since_best: int = 0
+    steps_run: int = 0
+    initial_j: np.ndarray | None = None
+
+
+def _after_chunk(
+    run: _Run, outputs, n: int, family: Family, opts: SearchOptions, log_limit: float, bar, on_chunk
+) -> bool:
+    """Record a chunk of ``n`` steps (history, plateau count, progress bar, ``on_chunk``); True
+    when no start has improved by ``opts.tol`` in ``opts.patience`` steps. FloatingPointError
+    when the loss became non-finite."""
+    values, js, log_kappas = (np.asarray(a) for a in outputs)
+    if run.initial_j is None:
+        run.initial_j = js[:, 0]
+    run.history += _history_rows(run.steps_run, values, js, log_kappas, opts.objective)
+    run.steps_run += n
+    ok = log_kappas[:, -1] <= log_limit + 1e-9
+    if not np.isfinite(values).all():
+        raise FloatingPointError(
+            f"optimize-V {family.name}: the loss became non-finite at step {run.steps_run}"
+        )
+    current = values.min(axis=1)
+    improved = current < run.best - opts.tol * np.abs(np.where(np.isfinite(run.best), run.best, 0.0))
+    run.best = np.minimum(run.best, current)
+    run.since_best = 0 if improved.any() else run.since_best + n
+    bar.update(n)
+    lead = int(np.argmin(np.where(ok, js[:, -1], np.inf))) if ok.any() else 0
+    bar.set_postfix(
+        **{"best_J" if opts.flow is None else "best_T": f"{js[lead, -1]:.5f}"},
+        kappa=f"{np.exp(log_kappas[lead, -1]):.2f}",
+        violation=f"{max(0.0, log_kappas[lead, -1] - log_limit):.2g}",
+    )
+    if on_chunk is not None:
+        on_chunk(run.steps_run, float(run.best.min()))
+    return run.since_best >= opts.patience
 
 
 def _history_rows(first_step: int, values, js, log_kappas, objective: str = "J_train") -> list[dict[str, Any]]:
