@@ -22,8 +22,17 @@ from lyapopt.optimize.report import plot_history, write_history_csv
 from lyapopt.optimize.search import PENALTY_MARGIN
 from lyapopt.problem import Problem
 from lyapopt.quadrature import parse_rule
+from lyapopt.systems import UNICYCLE
 
-from ._args import problem_from_args
+from ._args import (
+    add_system_option,
+    family_for,
+    per_axis,
+    problem_from_args,
+    scaled_rule,
+    system_from_args,
+    unicycle_only,
+)
 from ._common import (
     CLIError,
     add_problem_options,
@@ -71,7 +80,11 @@ def add_parser(sub) -> None:
         "--restarts", type=int, default=None, help="optimiser starts, run as one batch (default 16; sosnet 8; flow-time 4)"
     )
     p.add_argument("--lr", default=None, help="Adam learning rate (default 0.5 quadratics, 0.01 sos/sosnet)")
-    p.add_argument("--train-rule", default="gauss:16", help="rule J is trained on (default gauss:16)")
+    p.add_argument(
+        "--train-rule",
+        default=None,
+        help="rule J is trained on (default gauss:16; on n states about as many points: gauss:4 for n = 6)",
+    )
     p.add_argument("--out", default="V.json", help="V file to write (default V.json)")
     p.add_argument("--history", default=None, help="history CSV (default: OUT with .history.csv)")
     p.add_argument("--plot", default=None, help="convergence plot PNG")
@@ -97,18 +110,33 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--starts", default="ring32", help=f"flow-time: the start set the flow time is averaged over: {defaults.START_SET_HELP}"
     )
+    add_system_option(p)
     add_problem_options(p, "gauss:64")
     p.set_defaults(rule=None)
 
 
-def _family(args):
-    """The registered family, built with the options its factory takes (--degree, --width, ...)."""
+def _family(args, system):
+    """The registered family on the system's n states, built with the options its factory takes
+    (--degree, --width, ...)."""
     factory = FACTORIES.get(args.family)
     names = inspect.signature(factory).parameters if factory else ()
-    return get_family(args.family, **{k: getattr(args, k) for k in names if hasattr(args, k)})
+    return family_for(args.family, system, **{k: getattr(args, k) for k in names if k != "n" and hasattr(args, k)})
 
 
-def _flow(args):
+def _sized(n: int, train_rule: str | None = None) -> dict:
+    """The SearchOptions that follow the number of states n: the training rule (``train_rule``,
+    else gauss:16 sized to n) and the check grids (9 and 41 per axis on 3 states, about as many
+    points on n; the defaults themselves for n = 3)."""
+    try:
+        rule = parse_rule(train_rule or scaled_rule("gauss:16", n))
+    except InputError as exc:
+        raise CLIError(f"--train-rule: {exc}") from None
+    if not rule.differentiable:
+        raise CLIError("--train-rule: must be a tensor rule (gauss:N or grid:N)")
+    return {"train_rule": rule, "check_per_axis": per_axis(9, n, 3), "dense_per_axis": per_axis(41, n, 3)}
+
+
+def _flow(args, system):
     """The FlowSetting of --gains and --starts (flow-time objective), with the gains file's
     controller section; (None, None) for the J objective."""
     if args.objective != "flow-time":
@@ -117,6 +145,7 @@ def _flow(args):
         if parse_nonnegative(args.j_weight, "--j-weight") != 0:
             raise CLIError("--j-weight: only with --objective flow-time")
         return None, None
+    unicycle_only(system, "--objective flow-time", "the flow time (the robot's gains and limits)")
     if args.gains is None:
         raise CLIError("--objective flow-time needs --gains VFILE, a V file with a controller section (e.g. examples/tuned.json)")
     from controllers.profiles import flow_limits
@@ -142,12 +171,7 @@ def _options(args, family, flow=None) -> SearchOptions:
     if kappa_max <= 1:
         raise CLIError(f"--kappa-max: must be > 1, got {args.kappa_max}")
     rich = family.from_quadratic is not None  # warm-started from the quadratic search
-    try:
-        train_rule = parse_rule(args.train_rule)
-    except InputError as exc:
-        raise CLIError(f"--train-rule: {exc}") from None
-    if not train_rule.differentiable:
-        raise CLIError("--train-rule: must be a tensor rule (gauss:N or grid:N)")
+    sized = _sized(family.n, args.train_rule)
     lr = parse_float(args.lr, "--lr") if args.lr is not None else (0.01 if rich else 0.5)
     return SearchOptions(
         kappa_max=kappa_max,
@@ -159,9 +183,9 @@ def _options(args, family, flow=None) -> SearchOptions:
         learning_rate=lr,
         spread=0.1 if rich else 0.5,
         patience=300 if rich else 60,  # rich families first leave the warm start, then improve on it
-        train_rule=train_rule,
         flow=flow,
         j_weight=parse_nonnegative(args.j_weight, "--j-weight") if flow is not None else 0.0,
+        **sized,
     )
 
 
@@ -200,12 +224,17 @@ def _document(result: SearchResult, problem: Problem, argv: list[str], controlle
 
 
 def comparison_rows(result: SearchResult, problem: Problem) -> list[dict]:
-    alphas = np.array(PUBLISHED_ALPHAS)
-    est = problem.score(VALPHA, {"alpha": alphas}, progress=False)
-    rows = [
-        {"V": f"V_{a:g} (published)", "J": float(j), "J_err": float(e), "kappa": a * a}
-        for a, j, e in zip(alphas, est.value, est.error)
-    ]
+    """The result beside the published V_alpha (the unicycle), else beside the family's example
+    (the search's first start), each J on the reporting rule."""
+    if problem.system is UNICYCLE:
+        alphas = np.array(PUBLISHED_ALPHAS)
+        est = problem.score(VALPHA, {"alpha": alphas}, progress=False)
+        rows = [
+            {"V": f"V_{a:g} (published)", "J": float(j), "J_err": float(e), "kappa": a * a}
+            for a, j, e in zip(alphas, est.value, est.error)
+        ]
+    else:
+        rows = [_example_row(result.family, problem)]
     rows.append(
         {
             "V": f"{result.family.name} (this search)",
@@ -217,17 +246,31 @@ def comparison_rows(result: SearchResult, problem: Problem) -> list[dict]:
     return rows
 
 
+def _example_row(family, problem: Problem) -> dict:
+    """The family's example V (the first start of a search without a warm start) on the reporting rule."""
+    example = family.validate(family.example)
+    est = problem.score(family, {k: v[None] for k, v in example.items()}, progress=False)
+    row = {"V": f"{family.name} example", "J": float(est.value[0]), "J_err": float(est.error[0])}
+    if family.matrix is not None:
+        eig = np.linalg.eigvalsh(np.asarray(family.matrix(example)))
+        row["kappa"] = float(eig[-1] / eig[0])
+    return row
+
+
 def _warm_start(family, problem: Problem, opts: SearchOptions):
     """The quadratic search the richer families start from, and the V of its result embedded in
     ``family``. Written to OUT's .warm-start.json when the command is stopped before the main
     search has a result of its own."""
     print("warm start: searching the full quadratic first", file=sys.stderr)
+    quadratic = get_family("quadratic", n=family.n)
     quad = optimize_V(
-        get_family("quadratic"),
+        quadratic,
         problem,
-        SearchOptions(kappa_max=PENALTY_MARGIN * opts.kappa_max, seed=opts.seed, flow=opts.flow, j_weight=opts.j_weight),
+        SearchOptions(
+            kappa_max=PENALTY_MARGIN * opts.kappa_max, seed=opts.seed, flow=opts.flow, j_weight=opts.j_weight, **_sized(family.n)
+        ),
     )
-    P = np.asarray(get_family("quadratic").matrix(quad.params))
+    P = np.asarray(quadratic.matrix(quad.params))
     what = "" if quad.flow_time is None else f", mean flow time {quad.flow_time['mean']:.3f} s"
     print(f"warm start: quadratic J = {quad.J:.6f}{what}", file=sys.stderr)
     return quad, embed_quadratic(family, P)
@@ -259,9 +302,10 @@ def run(args: argparse.Namespace) -> int:
     check_writable(args.out, "--out", args.force)
     for path, what in ((history_path, "--history"), (args.plot, "--plot")):
         check_writable(path, what)
-    family = _family(args)
+    system = system_from_args(args)
+    family = _family(args, system)
     problem = problem_from_args(args, "gauss:64")
-    flow, controller = _flow(args)
+    flow, controller = _flow(args, system)
     opts = _options(args, family, flow)
     argv = args.argv
     init, quad, caught = None, None, []
@@ -278,15 +322,7 @@ def run(args: argparse.Namespace) -> int:
         write_history_csv(history_path, exc.result.history)
         raise CLIError(f"{exc}; the rejected result is in {rejected}") from None
     except KeyboardInterrupt:
-        name, status = _stopped(caught)
-        kept = "nothing to keep: no chunk of steps had finished"
-        if quad is not None:
-            warm = f"{os.path.splitext(args.out)[0]}.warm-start.json"
-            vfile.write(warm, _document(quad, problem, argv, controller))
-            done = "its best so far" if quad.interrupted else "finished"
-            kept = f"wrote the quadratic warm start ({done}, J = {quad.J:.6f}) to {warm}"
-        print(f"lyapopt optimize-V: interrupted ({name}) before the {family.name} search had a result; {kept}", file=sys.stderr)
-        return status
+        return _interrupted_early(args, family, problem, quad, caught, controller)
     vfile.write(args.out, _document(result, problem, argv, controller))
     write_history_csv(history_path, result.history)
     if result.interrupted:
@@ -301,6 +337,27 @@ def run(args: argparse.Namespace) -> int:
         plot_history(
             args.plot, result.history, opts.kappa_max, f"optimize-V {family.name}", result.best_start
         )
+    _print_result(args, result, problem, opts, [args.out, history_path] + ([args.plot] if args.plot else []))
+    return 0
+
+
+def _interrupted_early(args, family, problem: Problem, quad: SearchResult | None, caught: list[int], controller) -> int:
+    """Stopped before the search had a result: the quadratic warm start, when there is one, is kept
+    in OUT's .warm-start.json; the exit status is 128 + the signal."""
+    name, status = _stopped(caught)
+    kept = "nothing to keep: no chunk of steps had finished"
+    if quad is not None:
+        warm = f"{os.path.splitext(args.out)[0]}.warm-start.json"
+        vfile.write(warm, _document(quad, problem, args.argv, controller))
+        done = "its best so far" if quad.interrupted else "finished"
+        kept = f"wrote the quadratic warm start ({done}, J = {quad.J:.6f}) to {warm}"
+    print(f"lyapopt optimize-V: interrupted ({name}) before the {family.name} search had a result; {kept}", file=sys.stderr)
+    return status
+
+
+def _print_result(args, result: SearchResult, problem: Problem, opts: SearchOptions, written: list[str]) -> None:
+    """The comparison table, the result's line (and its flow time) and the files written, on stdout."""
+    family = result.family
     print(render(comparison_rows(result, problem), "table", ["V", "J", "J_err", "kappa"]), end="")
     print(
         f"\n{family.name}: J = {result.J:.6f} +- {result.J_err:.1e} ({problem.rule.describe()}), "
@@ -313,6 +370,4 @@ def run(args: argparse.Namespace) -> int:
             f"flow time under {args.gains}'s gains over {args.starts} ({ft['starts']} starts): mean {ft['mean']:.3f} s, "
             f"median {ft['median']:.3f} s, worst {ft['worst']:.3f} s; heading swing {ft['swing_median']:.2f} rad"
         )
-    written = [args.out, history_path] + ([args.plot] if args.plot else [])
     print("wrote " + ", ".join(written))
-    return 0

@@ -11,14 +11,14 @@ import sys
 import numpy as np
 
 from lyapopt import vfile
-from lyapopt.candidates import FAMILIES, Family, get_family
+from lyapopt.candidates import FAMILIES, Family
 from lyapopt.defaults import START_SET_HELP
 from lyapopt.errors import ResourceError
 from lyapopt.jsonsafe import json_safe
 from lyapopt.oscillation import SATURATIONS
 from lyapopt.resources import memory_limit
 
-from ._args import problem_from_args
+from ._args import add_system_option, family_for, problem_from_args, system_from_args, unicycle_only
 from ._common import (
     CLIError,
     add_estimator_option,
@@ -46,7 +46,12 @@ def add_parser(sub) -> None:
         description="Score the Cartesian product of the given parameter values as one batch. "
         "Parameters not given take the family's example value.",
     )
-    p.add_argument("--family", default="diag", help=f"candidate family ({', '.join(sorted(FAMILIES))})")
+    p.add_argument(
+        "--family",
+        default="diag",
+        help=f"candidate family ({', '.join(sorted(FAMILIES))}); diag, quadratic, sos and sosnet on the "
+        "system's n states",
+    )
     p.add_argument(
         "--V", dest="vfiles", nargs="+", metavar="FILE", help="score V files (each on its own problem)"
     )
@@ -84,6 +89,7 @@ def add_parser(sub) -> None:
         help="closed loop: write the best candidate (the rule in docs/commands.md) as a V file with a "
         "controller section",
     )
+    add_system_option(p)
     add_problem_options(p, DEFAULT_RULE)
     add_format_options(p)
     p.set_defaults(rule=None)
@@ -102,11 +108,24 @@ def parse_params(family: Family, items: list[str]) -> dict[str, list[float]]:
             raise CLIError(f"--param {key}: given twice")
         values[key] = parse_floats(rest, f"--param {key}")
     for name in family.param_names:
-        if name not in values:
+        if name not in values and family.spec(name).shape == ():
             if name not in family.example:
                 raise CLIError(f"family {family.name}: --param {name}=... is required")
             values[name] = [float(family.example[name])]
     return values
+
+
+def candidates(family: Family, items: list[str]) -> dict[str, np.ndarray]:
+    """The validated batch: the Cartesian product of the scalar parameters' values (--param, else
+    the example's), every array parameter (sos's L, sosnet's weights) the family's example."""
+    combos = product(parse_params(family, items))
+    count = len(next(iter(combos.values()))) if combos else 1
+    arrays = {
+        s.name: np.broadcast_to(np.asarray(family.example[s.name], dtype=float), (count, *s.shape))
+        for s in family.specs
+        if s.shape != ()
+    }
+    return family.validate(combos | arrays, batched=True)
 
 
 def product(values: dict[str, list[float]]) -> dict[str, np.ndarray]:
@@ -160,16 +179,21 @@ def run(args: argparse.Namespace) -> int:
     if args.vfiles:
         if args.param:
             raise CLIError("--V: give either V files or --family/--param, not both")
+        if args.system is not None:
+            raise CLIError("--system: a V file states its own system; give either --V or --system, not both")
         emit(render(score_files(args), args.format), args.out)
         return 0
-    family = get_family(args.family)
+    system = system_from_args(args)
+    if args.closed_loop:
+        unicycle_only(system, "--closed-loop", "the closed loop (the robot's controller and plant)")
+    family = family_for(args.family, system)
     problem = problem_from_args(args, DEFAULT_RULE)
-    params = family.validate(product(parse_params(family, args.param)), batched=True)
+    params = candidates(family, args.param)
     est = problem.score(family, params)
     rows = [
         {
             "family": family.name,
-            "params": {k: float(v[i]) for k, v in params.items()},
+            "params": {k: float(v[i]) for k, v in params.items() if v.ndim == 1},
             "J": float(est.value[i]),
             "J_err": float(est.error[i]),
         }
@@ -238,9 +262,9 @@ def export_document(family, params, best: int, row: dict, problem, settings, pre
     from lyapopt.optimize import measured_constraint
 
     chosen = {k: np.asarray(v[best], dtype=float) for k, v in params.items()}
-    from controllers.scoring import controller_section
+    from controllers.spec import spec_of_settings
 
-    controller = controller_section(preset.gains(), settings)
+    controller = spec_of_settings(preset.gains(), settings).to_json()
     search = {
         "selection": EXPORT_RULE,
         "candidates": len(next(iter(params.values()))),

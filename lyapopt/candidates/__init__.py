@@ -14,9 +14,14 @@ from .quadratic import DIAG as DIAG
 from .quadratic import LATERAL as LATERAL
 from .quadratic import QUADRATIC as QUADRATIC
 from .quadratic import VALPHA as VALPHA
+from .quadratic import diag_family as diag_family
+from .quadratic import quadratic_family as quadratic_family
 from .quadratic import rotation as rotation
 
-for _f in (DIAG, VALPHA, QUADRATIC, LATERAL):
-    register_family(_f)
+# diag and quadratic follow the state dimension (option n; n = 3 is DIAG and QUADRATIC themselves)
+register_factory("diag", diag_family)
+register_family(VALPHA)
+register_factory("quadratic", quadratic_family)
+register_family(LATERAL)
 register_factory("sos", sos_family)
 register_factory("sosnet", sosnet_family)

@@ -113,6 +113,13 @@ class Family:
         return out
 
 
+def check_dimension(family: str, n: Any, lo: int = 1) -> int:
+    """The state dimension option n of a family that follows the system's dimension: an integer in lo..16."""
+    if not (isinstance(n, (int, np.integer)) and not isinstance(n, bool) and lo <= n <= 16):
+        raise InputError(f"{family}: the state dimension n must be an integer in {lo}..16, got {n!r}")
+    return int(n)
+
+
 FAMILIES: dict[str, Family] = {}
 FACTORIES: dict[str, Callable[..., Family]] = {}
 

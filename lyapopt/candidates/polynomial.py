@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import InputError
-from ._family import Family, Params, ParamSpec
+from ._family import Family, Params, ParamSpec, check_dimension
 
 SOS_EPS = 1e-2  # example value of eps in Q = L L^T + eps I: V >= eps ||m(x)||^2 > 0 for x != 0
 SOSNET_EPS = 1e-2  # example value of eps in V = ||phi(x) - phi(0)||^2 + eps ||x||^2
@@ -40,6 +40,11 @@ def monomials(x: jax.Array, exponents: np.ndarray) -> jax.Array:
     return jnp.stack(terms)
 
 
+def _dimension(n: int) -> dict[str, int]:
+    """The option n as the V file records it: absent for the published n = 3 (files unchanged)."""
+    return {} if n == 3 else {"n": int(n)}
+
+
 def sos_family(degree: int = 2, n: int = 3) -> Family:
     """V(x) = m(x)^T (L L^T + eps I) m(x) with m(x) the monomials of degree 1..degree.
 
@@ -47,6 +52,7 @@ def sos_family(degree: int = 2, n: int = 3) -> Family:
     """
     if not (isinstance(degree, (int, np.integer)) and 1 <= degree <= 4):
         raise InputError(f"sos: degree must be an integer in 1..4, got {degree}")
+    n = check_dimension("sos", n)
     exps = monomial_exponents(n, int(degree))
     size = len(exps)
 
@@ -76,7 +82,7 @@ def sos_family(degree: int = 2, n: int = 3) -> Family:
         n,
         f"SOS polynomial of degree {2 * degree}: m(x)^T (L L^T + eps I) m(x)",
         example=example,
-        options={"degree": int(degree)},
+        options={"degree": int(degree)} | _dimension(n),
         scale=scale,
         from_quadratic=from_quadratic,
     )
@@ -95,7 +101,7 @@ def sosnet_family(width: int = 16, depth: int = 2, n: int = 3) -> Family:
     for name, value, lo, hi in (("width", width, 1, 256), ("depth", depth, 1, 8)):
         if not (isinstance(value, (int, np.integer)) and lo <= value <= hi):
             raise InputError(f"sosnet: {name} must be an integer in {lo}..{hi}, got {value}")
-    width, depth = int(width), int(depth)
+    width, depth, n = int(width), int(depth), check_dimension("sosnet", n)
     shapes = []
     fan_in = n
     for k in range(depth):
@@ -144,7 +150,7 @@ def sosnet_family(width: int = 16, depth: int = 2, n: int = 3) -> Family:
         n,
         f"sum-of-squares network, tanh MLP width {width}, depth {depth}",
         example=example,
-        options={"width": width, "depth": depth},
+        options={"width": width, "depth": depth} | _dimension(n),
         scale=scale,
         from_quadratic=from_quadratic,
         search_starts=8,

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from ._family import Family, Params, ParamSpec
+from ._family import Family, Params, ParamSpec, check_dimension
 
 
 def _quadratic_form(p: jax.Array, x: jax.Array) -> jax.Array:
@@ -123,3 +126,79 @@ LATERAL = Family(
     example=dict(QUADRATIC.example) | {"c": 1.0},
     scale=_scale_keys("l1", "l2", "l3", "c"),
 )
+
+
+def cayley(a: jax.Array) -> jax.Array:
+    """R = (I - A)^-1 (I + A) for a skew-symmetric A: a rotation (det 1), smooth in A, R(0) = I."""
+    eye = jnp.eye(a.shape[0], dtype=a.dtype)
+    return jnp.linalg.solve(eye - a, eye + a)
+
+
+def _skew(params: Params, n: int) -> jax.Array:
+    """The skew-symmetric A with A_ij = r_k (i < j, k counting the upper triangle row by row)."""
+    rows, cols = np.triu_indices(n, 1)
+    r = jnp.stack([params[f"r{k + 1}"] for k in range(len(rows))])
+    upper = jnp.zeros((n, n), r.dtype).at[rows, cols].set(r)
+    return upper - upper.T
+
+
+@functools.lru_cache(maxsize=None)
+def diag_family(n: int = 3) -> Family:
+    """The diagonal quadratic c1 x1^2 + ... + cn xn^2 on n states; n = 3 is :data:`DIAG` itself."""
+    n = check_dimension("diag", n, 2)
+    if n == 3:
+        return DIAG
+    keys = tuple(f"c{i + 1}" for i in range(n))
+
+    def matrix(params: Params) -> jax.Array:
+        return jnp.diag(jnp.stack([params[k] for k in keys]))
+
+    def V(params: Params, x: jax.Array) -> jax.Array:
+        return sum(params[k] * x[i] ** 2 for i, k in enumerate(keys))
+
+    return Family(
+        "diag",
+        V,
+        tuple(ParamSpec(k, positive=True, description=f"weight of x{i + 1}^2") for i, k in enumerate(keys)),
+        n,
+        f"diagonal quadratic c1 x1^2 + ... + c{n} x{n}^2",
+        matrix=matrix,
+        example={k: 1.0 for k in keys},
+        options={"n": n},
+        scale=_scale_keys(*keys),
+        eigenvalues=keys,
+    )
+
+
+@functools.lru_cache(maxsize=None)
+def quadratic_family(n: int = 3) -> Family:
+    """The full positive-definite quadratic x^T R diag(l) R^T x on n states: l1..ln its eigenvalues,
+    R the Cayley rotation (I - A)^-1 (I + A) of the skew A of r1..r_(n(n-1)/2); n = 3 is
+    :data:`QUADRATIC` itself (R by Rodrigues' formula of the rotation vector)."""
+    n = check_dimension("quadratic", n, 2)
+    if n == 3:
+        return QUADRATIC
+    lams = tuple(f"l{i + 1}" for i in range(n))
+    rots = tuple(f"r{k + 1}" for k in range(n * (n - 1) // 2))
+
+    def matrix(params: Params) -> jax.Array:
+        lam = jnp.stack([params[k] for k in lams])
+        rot = cayley(_skew(params, n))
+        return (rot * lam) @ rot.T
+
+    def V(params: Params, x: jax.Array) -> jax.Array:
+        return _quadratic_form(matrix(params), x)
+
+    return Family(
+        "quadratic",
+        V,
+        tuple(ParamSpec(k, positive=True, description=f"eigenvalue {k[1:]}") for k in lams)
+        + tuple(ParamSpec(k, description=f"Cayley parameter {k[1:]} of the rotation") for k in rots),
+        n,
+        f"full positive-definite quadratic x^T R diag(l) R^T x on {n} states (R a Cayley rotation)",
+        matrix=matrix,
+        example={k: 1.0 for k in lams} | {k: 0.0 for k in rots},
+        options={"n": n},
+        scale=_scale_keys(*lams),
+        eigenvalues=lams,
+    )

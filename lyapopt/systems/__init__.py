@@ -5,11 +5,14 @@ from ._base import ControlAffineSystem as ControlAffineSystem
 from ._base import lie_bracket as lie_bracket
 from ._base import make_system as make_system
 from .others import BROCKETT as BROCKETT
+from .others import BROCKETT3 as BROCKETT3
 from .others import KINEMATIC_CAR as KINEMATIC_CAR
 from .unicycle import UNICYCLE as UNICYCLE
 from .unicycle import Unicycle as Unicycle
 
-SYSTEMS: dict[str, ControlAffineSystem] = {s.name: s for s in (UNICYCLE, BROCKETT, KINEMATIC_CAR)}
+SYSTEMS: dict[str, ControlAffineSystem] = {
+    s.name: s for s in (UNICYCLE, BROCKETT, BROCKETT3, KINEMATIC_CAR)
+}
 
 
 def get_system(name: str) -> ControlAffineSystem:
