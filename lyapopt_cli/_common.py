@@ -270,7 +270,7 @@ def add_problem_options(p: argparse.ArgumentParser, rule: str) -> None:
     """--domain, --q, --U, --rule (default ``rule``, the command's), --seed, --dtype: the problem
     J_X is computed for."""
     p.add_argument(
-        "--domain", nargs="+", metavar="LO,HI", help="state box, one LO,HI per axis (default [-1,1]^3)"
+        "--domain", nargs="+", metavar="LO,HI", help="state box, one LO,HI per axis (default [-1,1]^n, n the system's dimension)"
     )
     p.add_argument("--q", default="2", help="exponent q > 0 (default 2)")
     p.add_argument("--U", dest="inputs", default="unbounded", help="unbounded | box:B1,B2 | diffdrive:V,D")
