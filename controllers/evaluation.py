@@ -13,6 +13,12 @@ plus the farthest rest (the largest final distance to the goal); over two or mor
 and sample standard deviation across seeds of the per-seed converged count, median and worst
 t_conv. A run's rest pose is the true pose at its last logged sample (one per 10 ms block: the
 robot's resting pose once it has stopped and come to rest before the horizon's last block).
+
+Any other driftless system (``lyapopt evaluate --system NAME``) has no robot and no controller
+section: :func:`evaluate_driftless` runs the law of :mod:`controllers.driftless` on the ideal plant
+from a set of starts in R^n, with V from a V file naming the system or a diagonal quadratic
+(:func:`driftless_potential`), and :class:`DriftlessEvaluation` gives its figures
+(:func:`driftless_summary`: converged, median and worst t_conv, median and largest final |x|).
 """
 
 from __future__ import annotations
@@ -273,3 +279,96 @@ def plot_paths(path: str, ev: FileEvaluation, title: str) -> None:
     near.set_ylabel("x2 (m)")
     near.set_title(f"rest positions, tolerance {1e3 * tol:g} mm (dashed)")
     save_figure(fig, axes, path)
+
+
+# -- any other driftless system: the law of controllers.driftless on the ideal plant -------------
+
+
+
+def driftless_summary(t_conv: np.ndarray, final_norm: np.ndarray) -> dict[str, Any]:
+    """Converged count (t_conv finite), median and worst t_conv (inf counted), median and largest
+    final |x| of a set of ideal-plant runs."""
+    t, r = np.asarray(t_conv, dtype=float), np.asarray(final_norm, dtype=float)
+    return {
+        "converged": int(np.isfinite(t).sum()),
+        "starts": int(t.size),
+        "median_t_conv": float(np.median(t)),
+        "worst_t_conv": float(np.max(t)),
+        "median_final_norm": float(np.median(r)),
+        "farthest_rest": float(np.max(r)),
+    }
+
+
+@dataclass(frozen=True)
+class DriftlessEvaluation:
+    """The closed loop of :mod:`controllers.driftless` from a set of starts (:func:`evaluate_driftless`)."""
+
+    loop: Any  # controllers.driftless.Loop
+    starts: np.ndarray  # (S, n)
+    result: Any  # controllers.driftless.LoopResult
+    potential: dict[str, Any]  # how V was given: {"kind": "diagonal", "weights": [...]} or {"kind": "file", ...}
+    wall_s: float
+
+    def summary(self) -> dict[str, Any]:
+        return driftless_summary(self.result.t_conv, self.result.final_norm)
+
+    def run_rows(self) -> list[dict[str, Any]]:
+        """One row per start: its index, x0, t_conv, final |x|, the rest state and the largest |u_i|."""
+        r = self.result
+        return [
+            {
+                "start": i, "x0": [float(v) for v in x0], "t_conv": float(r.t_conv[i]),
+                "final_norm": float(r.final_norm[i]), "rest": [float(v) for v in r.final_state[i]],
+                "max_input": [float(v) for v in r.max_input[i]],
+            }
+            for i, x0 in enumerate(self.starts)
+        ]  # fmt: skip
+
+    def document(self) -> dict[str, Any]:
+        """Everything as one JSON-ready object (non-finite values still to be nulled, ``json_safe``)."""
+        loop, g = self.loop, self.loop.gains
+        return {
+            "system": loop.system.name,
+            "plant": "ideal",
+            "V": self.potential,
+            "gains": {"gamma": g.gamma, "k1": g.k1, "k2": g.k2, "omega": g.omega, "eps": loop.eps},
+            "frequency_multiples": list(_multiples(loop)),
+            "mode": loop.mode,
+            "dt_ctrl": loop.dt_ctrl,
+            "substeps": loop.substeps,
+            "horizon": loop.horizon_run,
+            "tol": loop.tol,
+            "start_count": len(self.starts),
+            "summary": self.summary(),
+            "runs": self.run_rows(),
+        }
+
+
+def _multiples(loop: Any) -> tuple[int, ...]:
+    from .driftless import frequency_multiples
+
+    return frequency_multiples(len(loop.system.brackets))
+
+
+def driftless_potential(vf: Any = None, weights: Sequence[float] | None = None) -> tuple[Any, Any, dict[str, Any]]:
+    """(V, params, description) of a V file (its family's V and parameters) or of the diagonal
+    quadratic sum_i c_i x_i^2 with ``weights``; exactly one of the two."""
+    from .driftless import diagonal_potential
+
+    if (vf is None) == (weights is None):
+        raise InputError("give a V file or the weights of a diagonal quadratic V, not both or neither")
+    if vf is not None:
+        return vf.family.V, {k: np.asarray(v) for k, v in vf.params.items()}, {"kind": "file", "family": vf.family.name}
+    V, params = diagonal_potential(weights)
+    return V, params, {"kind": "diagonal", "weights": [float(c) for c in weights]}
+
+
+def evaluate_driftless(loop: Any, V: Any, params: Any, starts: np.ndarray, potential: dict[str, Any]) -> DriftlessEvaluation:
+    """The closed loop ``loop`` (``controllers.driftless.Loop``) with V(params, x) from every start,
+    one jitted batch (``controllers.driftless.simulate``)."""
+    from .driftless import simulate
+
+    t0 = time.perf_counter()
+    starts = np.asarray(starts, dtype=float)
+    result = simulate(loop, V, params, starts)
+    return DriftlessEvaluation(loop, starts, result, potential, time.perf_counter() - t0)

@@ -1,5 +1,7 @@
 """``lyapopt evaluate FILE``: the closed loop of a V file's controller over a start set and noise
-seeds on a plant (docs/commands.md, "lyapopt evaluate"; the logic is ``controllers.evaluation``)."""
+seeds on a plant (docs/commands.md, "lyapopt evaluate"; the logic is ``controllers.evaluation``);
+``lyapopt evaluate [FILE] --system NAME``: another driftless system under the law of
+``controllers.driftless`` on the ideal plant (docs/math.md section 7)."""
 
 from __future__ import annotations
 
@@ -8,14 +10,27 @@ import json
 import math
 import sys
 
+from controllers.driftless import DEFAULTS as DRIFTLESS_DEFAULTS
 from lyapopt import vfile
 from lyapopt.defaults import START_SET_HELP
 from lyapopt.errors import InputError
 from lyapopt.jsonsafe import json_safe
 from lyapopt.validate import number_in
 
-from ._common import CLIError, add_robot_options, check_writable, emit, parse_float, render, robot_from_args
+from ._common import (
+    CLIError,
+    add_robot_options,
+    check_writable,
+    emit,
+    overrides_given,
+    parse_float,
+    parse_floats,
+    render,
+    robot_from_args,
+)
 
+SPHERE_HELP = "sphere[:COUNT[,RADIUS[,SEED]]] (default sphere: 4n points, radius 1, seed 0; docs/commands.md)"
+DRIFTLESS_ONLY = ("v_diag", "gamma", "eps", "k1", "mode", "dt_ctrl", "substeps", "tol")
 MAX_SEEDS = 1000
 MAX_SEED = 2**31 - 1
 COLUMNS = (
@@ -32,25 +47,34 @@ def add_parser(sub) -> None:
         "tolerances, stop rule and the profile it predicts with) from every start of a start set under each "
         "noise seed on a plant, and print per seed and pooled: converged, median and worst t_conv, stops "
         "inside, farthest rest, median t_stop and the ratio to the rotate-drive-rotate reference "
-        "(docs/commands.md).",
+        "(docs/commands.md). Another system (--system NAME, or the one FILE names) runs the law of "
+        "controllers/driftless.py on the ideal plant from a sphere of starts (docs/math.md section 7).",
     )
     p.add_argument(
-        "file", metavar="FILE", help="V file with a 'controller' section (e.g. examples/tuned.json)"
+        "file", metavar="FILE", nargs="?",
+        help="V file: for the unicycle one with a 'controller' section (e.g. examples/tuned.json), required; "
+        "for another system (--system) optional, its V (the file must name that system)",
+    )  # fmt: skip
+    p.add_argument(
+        "--system",
+        help="the system (lyapopt.systems.SYSTEMS; default the one FILE names, else unicycle): another "
+        "system than the unicycle runs the law of controllers/driftless.py on the ideal plant",
     )
-    p.add_argument("--starts", default="ring32", help=f"the start set: {START_SET_HELP} (default ring32)")
+    p.add_argument(
+        "--starts",
+        help=f"the start set: {START_SET_HELP} (default ring32); another system: {SPHERE_HELP}",
+    )
     p.add_argument(
         "--seeds",
-        default="1",
         help=f"noise seeds: N (1..{MAX_SEEDS}: seeds 0..N-1) or a list S1,S2,... of distinct integers in "
-        f"[0, {MAX_SEED}] ('5,': seed 5 alone) (default 1: seed 0)",
+        f"[0, {MAX_SEED}] ('5,': seed 5 alone) (default 1: seed 0; the unicycle only)",
     )
     add_robot_options(p, default_text="the profile the V file records, the controller's own")
     p.add_argument(
         "--plant",
         choices=("kinematic", "mujoco"),
-        default="kinematic",
         help="the kinematic model of the robot profile (default) or the MuJoCo Burger behind its firmware "
-        "path (docs/physics-plant.md)",
+        "path (docs/physics-plant.md; the unicycle only)",
     )
     p.add_argument(
         "--field",
@@ -63,6 +87,20 @@ def add_parser(sub) -> None:
     p.add_argument("--out", help="also write the JSON document to this file")
     p.add_argument("--plot", metavar="FILE.png", help="PNG with every start's path and the rest positions")
     p.set_defaults(controller="gradient")  # for the MuJoCo plant's checks shared with simulate
+    _add_driftless_options(p)
+
+
+def _add_driftless_options(p) -> None:
+    """The options of another system than the unicycle (docs/commands.md, "lyapopt evaluate")."""
+    d = DRIFTLESS_DEFAULTS
+    p.add_argument("--V-diag", dest="v_diag", metavar="C1,...,CN", help="another system: V = sum_i c_i x_i^2")
+    p.add_argument("--gamma", help=f"another system: the law's gain gamma > 0 (default {d['gamma']:g})")
+    p.add_argument("--eps", help=f"another system: the base oscillation's period eps = 2 pi / omega, s (default {d['eps']:g})")
+    p.add_argument("--k1", help=f"another system: k1 > 0, k2 = 4 / k1 (default {d['k1']:g})")
+    p.add_argument("--mode", choices=("sampling", "continuous"), help=f"another system: the closed loop's mode (default {d['mode']})")
+    p.add_argument("--dt-ctrl", help=f"another system: the controller period, s; sampling: it divides eps (default {d['dt_ctrl']:g})")
+    p.add_argument("--substeps", help=f"another system: RK4 steps per controller period (default {d['substeps']})")
+    p.add_argument("--tol", help=f"another system: the tolerance on the Euclidean |x| (default {d['tol']:g})")
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
@@ -181,6 +219,48 @@ def _checked(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    """The unicycle: the V file's controller on a robot (below); another system: the law of
+    controllers/driftless.py on the ideal plant (:func:`_run_driftless`)."""
+    system = _system_of(args)
+    if system.name != "unicycle":
+        return _run_driftless(args, system)
+    for dest in DRIFTLESS_ONLY:
+        if getattr(args, dest) is not None:
+            raise CLIError(
+                f"{_flag(dest)}: applies to another system than the unicycle (--system); the unicycle runs the "
+                "controller its V file records"
+            )
+    if args.file is None:
+        raise CLIError("FILE: the unicycle runs the controller a V file records: give FILE (e.g. examples/tuned.json)")
+    args.starts = args.starts or "ring32"
+    args.seeds = args.seeds or "1"
+    args.plant = args.plant or "kinematic"
+    return _run_unicycle(args)
+
+
+def _flag(dest: str) -> str:
+    return "--V-diag" if dest == "v_diag" else "--" + dest.replace("_", "-")
+
+
+def _system_of(args: argparse.Namespace):
+    """--system, else the system FILE names, else (no FILE, or one that does not load: the unicycle
+    path names its error) the unicycle."""
+    from lyapopt.systems import UNICYCLE, get_system
+
+    if args.system is not None:
+        try:
+            return get_system(args.system)
+        except InputError as exc:
+            raise CLIError(f"--system: {exc}") from None
+    if args.file is None:
+        return UNICYCLE
+    try:
+        return vfile.load(args.file).problem.system
+    except InputError:
+        return UNICYCLE
+
+
+def _run_unicycle(args: argparse.Namespace) -> int:
     from controllers.evaluation import evaluate_file, plot_paths
 
     vf, starts, seeds, robot, horizon = _checked(args)
@@ -207,3 +287,144 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {args.plot}", file=sys.stderr)
     sys.stdout.write(text if args.format == "json" else table(doc, args.file, args.starts))
     return 0
+
+
+# -- another system than the unicycle: controllers/driftless.py on the ideal plant ----------------
+
+
+def _refuse_robot_flags(args: argparse.Namespace, system) -> None:
+    """The flags of the unicycle's robot, seeds and plot: one line naming the first one given."""
+    why = f"system {system.name} runs on the ideal plant dx/dt = sum_i u_i f_i(x), "
+    given = [("--robot", args.robot is not None, "no robot profile")]
+    given += [(f"--{flag}", True, "no robot profile") for flag in overrides_given(args)]
+    given += [
+        ("--plant", args.plant is not None, "not a robot's plant"),
+        ("--field", args.field, "no field"),
+        ("--seeds", args.seeds is not None, "no noise to seed (the sphere of starts has its own seed: --starts)"),
+        ("--plot", args.plot is not None, "no plot (the paths of R^n)"),
+    ]
+    for flag, bad, what in given:
+        if bad:
+            raise CLIError(f"{flag}: applies to the unicycle's robot; {why}{what}")
+
+
+def parse_sphere(text: str | None, n: int):
+    """--starts for another system: sphere[:COUNT[,RADIUS[,SEED]]] (controllers.driftless.sphere_starts)."""
+    from controllers.driftless import sphere_starts
+
+    text = "sphere" if text is None else text
+    kind, _, rest = text.partition(":")
+    values = parse_floats(rest, "--starts") if rest else []
+    if kind != "sphere" or len(values) > 3 or any(v != int(v) for v in values[::2]):
+        raise CLIError(f"--starts: expected {SPHERE_HELP.split(' (')[0]} for system with n = {n}, got {text!r}")
+    count = int(values[0]) if values else None
+    radius = values[1] if len(values) > 1 else 1.0
+    seed = int(values[2]) if len(values) > 2 else 0
+    try:
+        return sphere_starts(n, count, radius, seed)
+    except (InputError, ValueError) as exc:
+        raise CLIError(f"--starts: {exc}") from None
+
+
+def _potential(args: argparse.Namespace, system):
+    """(V, params, description): FILE's V (it must name the system), or --V-diag's quadratic."""
+    from controllers.evaluation import driftless_potential
+
+    if args.file is not None:
+        if args.v_diag is not None:
+            raise CLIError("--V-diag: FILE gives V already; give one of them")
+        try:
+            vf = vfile.load(args.file)
+        except InputError as exc:
+            raise CLIError(f"FILE: {exc}") from None
+        if vf.problem.system.name != system.name or vf.family.n != system.n:
+            raise CLIError(
+                f"FILE: its V is for system {vf.problem.system.name} (n = {vf.family.n}), not {system.name} (--system)"
+            )
+        return driftless_potential(vf=vf)
+    if args.v_diag is None:
+        raise CLIError(
+            f"--V-diag: system {system.name} needs V: a V file of the system (FILE) or --V-diag c1,...,c{system.n}"
+        )
+    weights = parse_floats(args.v_diag, "--V-diag")
+    if len(weights) != system.n or not all(c > 0 for c in weights):
+        raise CLIError(f"--V-diag: expected {system.n} numbers > 0 (n = {system.n}), got {args.v_diag!r}")
+    return driftless_potential(weights=weights)
+
+
+def _number(args: argparse.Namespace, dest: str, unit: str = "") -> float:
+    """A flag's number > 0, its default where not given."""
+    text = getattr(args, dest)
+    value = DRIFTLESS_DEFAULTS[dest] if text is None else parse_float(text, _flag(dest))
+    return number_in(value, f"{_flag(dest)}:", 0.0, open_lo=True, unit=unit, error=CLIError)
+
+
+def _loop(args: argparse.Namespace, system, horizon: float):
+    """The closed loop of the flags (defaults: controllers.driftless.DEFAULTS)."""
+    from controllers.driftless import Loop
+    from lyapopt.oscillation import GradientGains
+
+    gamma, eps, k1 = _number(args, "gamma"), _number(args, "eps", "s"), _number(args, "k1")
+    dt, tol = _number(args, "dt_ctrl", "s"), _number(args, "tol")
+    substeps = DRIFTLESS_DEFAULTS["substeps"]
+    if args.substeps is not None:
+        try:
+            substeps = int(args.substeps)
+        except ValueError:
+            raise CLIError(f"--substeps: expected an integer in 1..1024, got {args.substeps!r}") from None
+    gains = GradientGains(gamma, k1, 4.0 / k1, 2.0 * math.pi / eps)
+    mode = args.mode or DRIFTLESS_DEFAULTS["mode"]
+    try:
+        return Loop(system, gains, mode, dt, substeps, horizon, tol)
+    except InputError as exc:
+        text = str(exc)
+        flag = "--dt-ctrl" if text.startswith("sampling") else "--substeps" if "substeps" in text else "--system"
+        raise CLIError(f"{flag}: {text}") from None
+
+
+def _run_driftless(args: argparse.Namespace, system) -> int:
+    from controllers.evaluation import evaluate_driftless
+
+    _refuse_robot_flags(args, system)
+    check_writable(args.out, "--out", args.force)
+    horizon = number_in(parse_float(args.T, "--T"), "--T:", 1e-3, 1e5, unit="s", error=CLIError)
+    V, params, potential = _potential(args, system)
+    loop = _loop(args, system, horizon)
+    starts_text = args.starts or "sphere"
+    starts = parse_sphere(args.starts, system.n)
+    ev = evaluate_driftless(loop, V, params, starts, potential)
+    s = ev.summary()
+    print(
+        f"evaluate: {system.name}: {s['converged']}/{s['starts']} converged, median t_conv "
+        f"{_time(s['median_t_conv'])} s, worst {_time(s['worst_t_conv'])} s ({ev.wall_s:.1f} s)",
+        file=sys.stderr,
+    )
+    doc = {"file": args.file, "starts": starts_text, **ev.document()}
+    text = json.dumps(json_safe(doc), indent=2) + "\n"
+    if args.out:
+        emit(text, args.out)
+    sys.stdout.write(text if args.format == "json" else driftless_table(doc))
+    return 0
+
+
+DRIFTLESS_COLUMNS = ("system", "converged", "median t_conv", "worst t_conv", "median final |x|", "largest final |x|")
+
+
+def driftless_table(doc: dict) -> str:
+    """One row (DRIFTLESS_COLUMNS) under a line saying what ran."""
+    g, s = doc["gains"], doc["summary"]
+    v = doc["V"]
+    v_text = f"V {v['family']} from {doc['file']}" if v["kind"] == "file" else f"V diag({','.join(f'{c:g}' for c in v['weights'])})"
+    head = (
+        f"{doc['system']} on the ideal plant; {v_text}; gamma {g['gamma']:g}, k1 {g['k1']:g}, k2 {g['k2']:g}, "
+        f"eps {g['eps']:g} s (frequencies {', '.join(map(str, doc['frequency_multiples']))} x 2 pi / eps); "
+        f"{doc['mode']}, dt_ctrl {doc['dt_ctrl']:g} s, {doc['substeps']} RK4 steps; {doc['starts']} "
+        f"({doc['start_count']} starts); T {doc['horizon']:g} s; tolerance |x| <= {doc['tol']:g}; times in s, "
+        "'never': not reached\n"
+    )
+    cells = (
+        doc["system"], f"{s['converged']}/{s['starts']}", _time(s["median_t_conv"]), _time(s["worst_t_conv"]),
+        f"{s['median_final_norm']:.3g}", f"{s['farthest_rest']:.3g}",
+    )  # fmt: skip
+    rows = [dict(zip(DRIFTLESS_COLUMNS, cells))]
+    return head + "".join(line.rstrip() + "\n" for line in render(rows, "table", DRIFTLESS_COLUMNS).splitlines())

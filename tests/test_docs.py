@@ -122,7 +122,7 @@ def test_readme_is_short():
 
 def test_math_keeps_the_section_numbers_code_cites():
     headings = re.findall(r"^## (\d+)\. ", read("docs/math.md"), flags=re.M)
-    assert headings == ["1", "2", "3", "4", "5", "6"]
+    assert headings == ["1", "2", "3", "4", "5", "6", "7"]
 
 
 @pytest.mark.parametrize(

@@ -202,3 +202,26 @@ def test_score_closed_loop_of_a_vfile_is_refused(capsys, tmp_path):
         "lyapopt: error: --closed-loop: scores candidate families (--family/--param) with a preset's gains; "
         "for a V file's closed loop use lyapopt evaluate FILE\n"
     )
+
+
+@pytest.mark.parametrize(
+    "extra, prefix",
+    [
+        (("--gamma", "2"), "--gamma: applies to another system than the unicycle"),
+        (("--V-diag", "1,1,1"), "--V-diag: applies to another system than the unicycle"),
+        (("--mode", "continuous"), "--mode: applies to another system than the unicycle"),
+        (("--system", "unicycle", "--dt-ctrl", "0.001"), "--dt-ctrl: applies to another system"),
+    ],
+)
+def test_the_unicycle_refuses_the_flags_of_other_systems(capsys, extra, prefix):
+    """The ideal-plant loop's flags (tests/test_driftless.py) do not apply to the unicycle's V file."""
+    code, out, err = run(capsys, "evaluate", TUNED, *extra)
+    assert code == 2 and out == ""
+    assert err.startswith(f"lyapopt: error: {prefix}") and err.count("\n") == 1, err
+
+
+def test_the_unicycle_needs_its_file(capsys):
+    code, out, err = run(capsys, "evaluate")
+    assert code == 2 and out == "" and err.startswith("lyapopt: error: FILE: the unicycle runs the controller")
+    code, _, err = run(capsys, "evaluate", "--system", "unicycle", "--starts", "ring8")
+    assert code == 2 and err.startswith("lyapopt: error: FILE: ")
