@@ -9,6 +9,8 @@ import numpy as np
 
 from lyapopt.errors import InputError
 
+from .controller import Mode
+
 PUBLISHED_START = (-0.5, -0.5, 0.0)  # m, m, rad
 PUBLISHED_OMEGA = 2 * math.pi  # rad/s (eps = 1 s)
 PUBLISHED_GAMMA = 0.05
@@ -32,6 +34,18 @@ class Preset(NamedTuple):
         from .laws import GradientGains
 
         return GradientGains(self.gamma, self.k1, self.k2, self.omega)
+
+    def spec(self, period: float):
+        """The preset as a controller (``controllers.spec.ControllerSpec``): sampling mode, its gains
+        and tolerances at the controller ``period``, the Burger's box and profile, the default stop
+        rule; what the robot node runs for ``preset:=P1`` with no V file."""
+        from .profiles import BURGER
+        from .spec import ControllerSpec
+
+        return ControllerSpec(
+            self.gains(), Mode.SAMPLING, period, BURGER.max_linear, BURGER.max_angular, self.tol_position,
+            self.tol_heading, robot=BURGER,
+        )  # fmt: skip
 
 
 PRESETS: dict[str, Preset] = {

@@ -158,6 +158,15 @@ _RANGES: tuple[tuple[str, float, float, str, bool], ...] = (
     ("linear_scale", 0.0, 10.0, "", True),
     ("angular_scale", 0.0, 10.0, "", True),
 )
+def field_range(name: str) -> tuple[float, float]:
+    """The (lower, upper) bound of a profile field (``_RANGES``): the one range of max_linear and
+    max_angular, which the node's parameters of the same name take too."""
+    for key, lo, hi, _, _ in _RANGES:
+        if key == name:
+            return lo, hi
+    raise KeyError(name)
+
+
 _POSE_RANGES: tuple[tuple[str, float, float, str, bool], ...] = (
     ("rate_hz", 0.0, 1e5, "Hz (null = every controller update)", True),
     ("latency", 0.0, 1.0, "s", False),

@@ -19,6 +19,8 @@ from controllers.field.comparison import (
     log_run,
     recorded_config,
     resimulate,
+    trial_spec,
+    with_mode,
 )
 from lyapopt.errors import InputError
 from lyapopt.jsonsafe import json_safe
@@ -109,7 +111,7 @@ def _bag_config(args) -> dict[str, Any]:
         raise CLIError(message) from None
     except ValueError as exc:  # an unknown preset
         raise CLIError(f"--preset: {exc}") from None
-    return {**config, "mode": args.mode} if args.mode else config
+    return with_mode(config, args.mode) if args.mode else config
 
 
 def _bag_trial(args, robot) -> tuple[dict[str, Any], Run, dict[str, float]]:
@@ -122,8 +124,9 @@ def _bag_trial(args, robot) -> tuple[dict[str, Any], Run, dict[str, float]]:
     return {**config, "pose_topic": rec.pose_topic, "cmd_topic": rec.cmd_topic, "start_stamp": start}, run, metrics
 
 
-def plot_compare(path: str, real: Run, sim: Run, config: dict[str, Any], title: str) -> None:
-    """Path, states and the two inputs with their bounds; real solid, simulated dashed."""
+def plot_compare(path: str, real: Run, sim: Run, spec, title: str) -> None:
+    """Path, states and the two inputs with the bounds of the controller (``spec``, a
+    ``controllers.spec.ControllerSpec``); real solid, simulated dashed."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -144,7 +147,7 @@ def plot_compare(path: str, real: Run, sim: Run, config: dict[str, Any], title: 
     ax.set_ylabel("state")
     ax.legend(loc="best", fontsize=7, ncol=2)
     for c, (i, bound, name) in enumerate(
-        ((0, config["max_linear"], "u1 (m/s)"), (1, config["max_angular"], "u2 (rad/s)"))
+        ((0, spec.max_linear, "u1 (m/s)"), (1, spec.max_angular, "u2 (rad/s)"))
     ):
         ax = axes[1, c]
         ax.plot(real.t_u, real.u[:, i], lw=0.5, label="real")
@@ -176,26 +179,24 @@ def run(args: argparse.Namespace) -> int:
     else:
         config, real, real_metrics = _csv_trial(args)
         if args.mode:  # a recording's config has it already (its start depends on the mode)
-            config = {**config, "mode": args.mode}
-    from controllers.profiles import from_json
-
-    trial_robot = from_json(config["robot"], "the trial's robot profile") if "robot" in config else None
-    robot = robot_from_args(args, trial_robot)
+            config = with_mode(config, args.mode)
+    spec = trial_spec(config)
+    robot = robot_from_args(args, spec.robot)
     horizon = float(max(real.t_x[-1], real.t_u[-1]))
     sim_metrics, sim = resimulate(config, real.x[0], horizon, robot)
     dev = deviation(real, sim)
-    check = law_check(real, sim, (config["max_linear"], config["max_angular"]))
+    check = law_check(real, sim, (spec.max_linear, spec.max_angular))
     if not check["matches"]:
         message = (
             f"{args.log}: the first {check['seconds']:g} s of recorded commands are not {config['source']}'s "
-            f"{config['mode']} law (rms difference {check['rms']:.3g} of the bounds, above {check['limit']:g}): "
+            f"{spec.mode.value} law (rms difference {check['rms']:.3g} of the bounds, above {check['limit']:g}): "
             "give the trial's --preset/--V/--mode/--rate-hz, or --any-commands to compare anyway"
         )
         if not args.any_commands:
             raise CLIError(message)
         print(f"warning: {message}", file=sys.stderr)
     if args.plot:
-        plot_compare(args.plot, real, sim, config, f"{config['source']}, {config['mode']}")
+        plot_compare(args.plot, real, sim, spec, f"{config['source']}, {spec.mode.value}")
     if args.format == "json":
         doc = {
             "log": args.log,
@@ -213,6 +214,6 @@ def run(args: argparse.Namespace) -> int:
     rows = [{"metric": k, "real": real_metrics[k], "simulated": sim_metrics[k]} for k in METRICS]
     rows += [{"metric": f"deviation_{k}", "real": v, "simulated": ""} for k, v in dev.items()]
     rows += [{"metric": "law_check_rms", "real": check["rms"], "simulated": ""}]
-    head = f"{args.log} ({kind}): {config['source']}, {config['mode']}, {config['rate_hz']:g} Hz, start {np.round(real.x[0], 4).tolist()}\n"
+    head = f"{args.log} ({kind}): {config['source']}, {spec.mode.value}, {config['rate_hz']:g} Hz, start {np.round(real.x[0], 4).tolist()}\n"
     emit(head + render(rows, "table", ["metric", "real", "simulated"]), args.out)
     return 0

@@ -11,7 +11,17 @@ import pytest
 from controllers.field.comparison import trial_start
 from lyapopt.errors import InputError
 
-SAMPLING = {"mode": "sampling", "omega": 2 * math.pi, "rate_hz": 100.0}
+
+def _config(**controller):
+    """A trial's parameters (controllers.field.comparison.trial_spec reads them) at 100 Hz: P1's
+    controller, eps = 1 s, with ``controller``'s fields over it."""
+    from controllers.presets import get_preset
+
+    section = get_preset("P1").spec(0.01).to_json()
+    return {"controller": {**section, "omega": 2 * math.pi, **controller}, "rate_hz": 100.0}
+
+
+SAMPLING = _config()
 MS = 1_000_000
 
 
@@ -41,7 +51,7 @@ def test_poses_that_begin_late_move_the_start_by_whole_periods(late_ms, periods)
 
 def test_under_time_scaling_late_poses_are_refused_by_name():
     t, u = _commands()
-    config = {**SAMPLING, "mode": "continuous", "saturation": "time_scale"}
+    config = _config(mode="continuous", saturation="time_scale")
     assert trial_start(t, u, 0, config, "bag") == t[3]  # poses from the start: no phase to find
     with pytest.raises(InputError, match=r"bag: the poses begin 0\.500 s after the first command.*time scaling"):
         trial_start(t, u, int(t[3] + 500 * MS), config, "bag")

@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 from lyapopt_tb3 import convert
 from lyapopt_tb3.law import Law, LawState, make_update
@@ -393,14 +393,19 @@ def test_yaw_round_trips_through_the_quaternion(yaw):
 
 
 @given(st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda q: sum(v * v for v in q) > 1e-3))
+@example(q=[0.0, 0.75, 0.0, 0.75])  # a pitch of 90 degrees: skipped
+@example(q=[0.1, -0.2, 0.6, 0.7])
 def test_the_yaw_of_a_quaternion_is_scipys_z_angle(q):
     """controllers.frames.yaw_of_quaternion (the node's, the recordings' and the physics plant's
-    one yaw) against the kept library: scipy's Z angle of the ZYX Euler angles, tilted or not."""
+    one yaw) against the kept library: scipy's Z angle of the ZYX Euler angles, tilted or not
+    (away from the gimbal lock at a pitch of +-90 degrees)."""
     from scipy.spatial.transform import Rotation
 
     from controllers.frames import yaw_of_quaternion
 
     q = np.asarray(q) / np.linalg.norm(q)
+    x, y, z, w = q
+    assume(abs(2 * (w * y - z * x)) < 0.999)  # the pitch off +-90 degrees, where yaw and roll are one angle
     want = Rotation.from_quat(q).as_euler("ZYX")[0]
     got = float(yaw_of_quaternion(*q))
     assert abs(math.remainder(got - want, 2 * math.pi)) < 1e-9
@@ -489,10 +494,10 @@ def test_the_heading_margin_travels_from_the_v_file_to_the_node(tmp_path):
     (tmp_path / "w").mkdir()
     wrapped = _v_file(tmp_path / "w", **section, heading_margin=0.25)
     c = resolve({"spec": wrapped}, environ={})
-    assert c.law.controller.heading_margin == 0.25 and c.to_json()["heading_margin"] == 0.25
+    assert c.law.controller.heading_margin == 0.25 and c.to_json()["controller"]["heading_margin"] == 0.25
     assert resolve({"spec": wrapped, "heading_margin": -1.0}, environ={}).law.controller.heading_margin == math.inf
     assert resolve({"heading_margin": 0.0}, environ={}).law.controller.heading_margin == 0.0
-    assert resolve({}, environ={}).to_json()["heading_margin"] is None
+    assert "heading_margin" not in resolve({}, environ={}).to_json()["controller"]  # the heading unwound
     with pytest.raises(ParameterError, match="parameter 'heading_margin' must be a number"):
         resolve({"heading_margin": math.nan}, environ={})
     for bad in (-0.1, "0.3", math.inf):
@@ -508,11 +513,11 @@ def test_the_estimator_gain_travels_from_the_v_file_to_the_node(tmp_path):
     plain = _v_file(tmp_path, **section)
     assert "estimator_gain" not in vfile.load(plain).controller
     c = resolve({"spec": plain}, environ={})
-    assert c.law.controller.estimator_gain is None and c.law.controller.in_flight == 0 and c.to_json()["estimator_gain"] is None
+    assert c.law.controller.estimator_gain is None and c.law.controller.in_flight == 0 and "estimator_gain" not in c.to_json()["controller"]
     (tmp_path / "e").mkdir()
     estimating = _v_file(tmp_path / "e", **section, estimator_gain=0.5)
     c = resolve({"spec": estimating, "robot": "burger"}, environ={})
-    assert c.law.controller.estimator_gain == 0.5 and c.law.controller.period == 0.004 and c.to_json()["estimator_gain"] == 0.5
+    assert c.law.controller.estimator_gain == 0.5 and c.law.controller.period == 0.004 and c.to_json()["controller"]["estimator_gain"] == 0.5
     assert resolve({"spec": estimating, "estimator_gain": 0.0}, environ={}).law.controller.estimator_gain is None
     # 10 ms of command latency at 500 Hz: five commands on their way
     latent = dataclasses.replace(
@@ -626,7 +631,7 @@ def test_the_stop_rule_travels_from_the_v_file_and_the_parameters_to_the_node(tm
     assert over == StopRule(margin=0.001, latency=0.02, heading_margin=0.02)
     assert resolve({"stop_deceleration": 0.0}, environ={}).law.controller.stop == IMMEDIATE
     assert resolve({}, environ={}).law.controller.stop == StopRule()  # the preset: the default rule
-    assert resolve({"spec": str(path)}, environ={}).to_json()["stop"] == resolve(
+    assert resolve({"spec": str(path)}, environ={}).to_json()["controller"]["stop"] == resolve(
         {"spec": str(path)}, environ={}
     ).law.controller.stop._asdict()
 
@@ -665,7 +670,7 @@ def test_a_v_file_without_a_stop_rule_runs_the_rule_it_was_written_under():
         assert resolve({"spec": path}, environ={}).law.controller.stop == want, name
         assert controller_stop(c) == want and controller_settings(c, IDEAL, 10.0).stop == want, name
         written = "immediate" if want == IMMEDIATE else want._asdict()
-        assert configured("P1", path).section["stop"] == written, name
+        assert configured("P1", path).spec.to_json()["stop"] == written, name
 
 
 def test_every_parameter_is_documented():

@@ -114,7 +114,7 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
     assert (
         ros["ended"] == "SIGINT"
         and ros["config"]["pose_source"] == "odom"
-        and ros["config"]["max_linear"] == 0.22
+        and ros["config"]["controller"]["max_linear"] == 0.22
     )
     m = ros["metrics"]
     sim, _ = _simulated("P3", "sampling", 0.01, 90.0, BURGER)
@@ -531,7 +531,7 @@ def test_the_node_drives_to_each_goal_sent_on_goal_pose(tmp_path):
     assert [r["run"] for r in runs] == [1, 2, 3, 4], [r["csv"] for r in runs]
     assert [r["ended"] for r in runs] == ["next goal", "next goal", "preempted", "SIGINT"]
     assert [r["reached"] for r in runs] == [True, True, False, True]
-    tol_position, tol_heading = runs[0]["config"]["tol_position"], runs[0]["config"]["tol_heading"]
+    tol_position, tol_heading = runs[0]["config"]["controller"]["tol_position"], runs[0]["config"]["controller"]["tol_heading"]
     for r, name in zip(runs, "ABCD"):
         assert np.allclose(r["goal"], goals[name], atol=1e-12) and r["config"]["goal"] == r["goal"], (name, r["goal"])
         assert r["start"]["frame"] == "odom"

@@ -91,7 +91,7 @@ def test_a_dry_run_of_the_shipped_file_ends_with_compares_table(tmp_path):
     assert len(children) == 2 and not any(_alive(pid) for pid in children), children
     summary = json.loads(next(out.glob("trial-*.json")).read_text())
     assert summary["reached"] and summary["ended"] == "SIGINT", summary
-    assert summary["metrics"]["final_error"] <= summary["config"]["tol_position"]
+    assert summary["metrics"]["final_error"] <= summary["config"]["controller"]["tol_position"]
     assert (out / "node.log").exists() and (out / "sim.log").exists()
     print(f"dry run of examples/tuned.json: {wall:.1f} s wall\n{stdout}")
     assert wall < 90.0

@@ -8,24 +8,20 @@ controller re-simulated from the same start, and the distance between the two pa
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from lyapopt.errors import InputError
-from lyapopt.stoprule import StopRule, stop_rule_json
 from lyapopt.validate import number_in
 
 from ..controller import Mode, Saturation, named
 from ..laws import reached
-from ..profiles import controller_profile, from_json
 from ..settings import block_for, controller_settings
 from ..simulator import Metrics, simulate
-from ..spec import OPTIONAL as OPTIONAL_KEYS
-from ..spec import REQUIRED as SECTION_KEYS
 from ..spec import ControllerSpec
-from ..stopping import controller_stop
 
 DEFAULT_RATE_HZ = 500.0  # Hz, the node's controller rate unless the V file or a parameter sets one
 RATE_HZ_RANGE = (1.0, 10000.0)  # Hz, the rates the node runs at (its rate_hz parameter's range)
@@ -47,55 +43,43 @@ class Configured(NamedTuple):
 
     family: Any  # V's family (lyapopt.candidates)
     params: dict[str, np.ndarray]  # V's parameters
-    section: dict[str, Any]  # a complete V file ``controller`` section (docs/vfile.md), no period
+    spec: ControllerSpec  # the controller (its period: 1 / rate_hz)
     v_doc: dict[str, Any]  # family, family_options, params: what rebuilds V
     source: str  # "preset P3" or the V file's path
-    robot: Any  # the profile the controller saturates and predicts with
     rate_hz: float
+
+    @property
+    def robot(self):
+        """The profile the controller saturates and predicts with."""
+        return self.spec.profile
 
 
 def configured(preset: str = "P1", spec: str = "") -> Configured:
-    """The V, gains, mode, tolerances, saturation, heading margin, estimator gain, softening, stop
-    rule, profile and rate of the preset (docs/math.md section 5) and, over them, of the V file
-    ``spec``'s V and ``controller`` section where it has one; what neither says, the defaults
-    (clip, the heading unwound, no estimator, no softening, DEFAULT_RATE_HZ). Raises ValueError
-    for an unknown preset and lyapopt.vfile.VFileError for a bad file."""
+    """The V and controller of the V file ``spec`` where it has a ``controller`` section
+    (``controllers.spec.file_spec``), else the preset's (docs/math.md section 5, ``Preset.spec``)
+    with the file's V; the rate the file's period, else DEFAULT_RATE_HZ. Raises ValueError for an
+    unknown preset and lyapopt.vfile.VFileError for a bad file."""
     from lyapopt import vfile
     from lyapopt.candidates import VALPHA
 
     from ..presets import get_preset
+    from ..spec import file_spec
 
     p = get_preset(preset)
     family, params, source = VALPHA, p.valpha_params(), f"preset {p.name}"
     v_doc = {"family": VALPHA.name, "family_options": {}, "params": {"alpha": p.alpha}}
-    section: dict[str, Any] = dict(
-        mode=Mode.SAMPLING.value, gamma=p.gamma, k1=p.k1, k2=p.k2, omega=p.omega,
-        tol_position=p.tol_position, tol_heading=p.tol_heading,
-    )  # fmt: skip
-    ctrl: dict[str, Any] = {}
+    controller = p.spec(1.0 / DEFAULT_RATE_HZ)
     if spec:
         vf = vfile.load(spec)
-        family, params, source, ctrl = vf.family, vf.params, spec, vf.controller or {}
+        family, params, source = vf.family, vf.params, spec
         v_doc = {
             "family": vf.family.name,
             "family_options": dict(vf.family.options),
             "params": {k: np.asarray(v).tolist() for k, v in vf.params.items()},
         }
-    robot = controller_profile(ctrl or None)
-    given = ("mode", "gamma", "k1", "k2", "omega", "tol_position", "tol_heading", "heading_margin", "estimator_gain")
-    section.update({k: ctrl[k] for k in given if k in ctrl})
-    section.update(
-        saturation=ctrl.get("saturation", Saturation.CLIP.value),
-        heading_margin=section.get("heading_margin"),
-        estimator_gain=section.get("estimator_gain"),
-        softening=ctrl.get("softening", 0.0),
-        stop=stop_rule_json(controller_stop(ctrl) if ctrl else StopRule()),
-        robot=robot.to_json(),
-        max_linear=robot.max_linear,
-        max_angular=robot.max_angular,
-    )
-    rate_hz = 1.0 / ctrl["period"] if "period" in ctrl else DEFAULT_RATE_HZ
-    return Configured(family, params, section, v_doc, source, robot, rate_hz)
+        if "controller" in vf.raw:
+            controller = file_spec(vf)
+    return Configured(family, params, controller, v_doc, source, 1.0 / controller.period)
 
 
 def recorded_config(
@@ -106,7 +90,8 @@ def recorded_config(
     marker_offset: float = 0.0,
 ) -> dict[str, Any]:
     """The parameters of a recording made by a node given only these (a rosbag2 recording does not
-    carry them): the keys of a trial log's parameters that compare reads."""
+    carry them): the keys of a trial log's parameters that compare reads, the controller as
+    ``ControllerSpec.to_json`` writes it."""
     c = configured(preset, spec)
     rate = number_in(c.rate_hz if rate_hz is None else rate_hz, "rate_hz", *RATE_HZ_RANGE, unit="Hz")
     if len(goal) != 3 or not all(math.isfinite(g) for g in goal):
@@ -115,11 +100,29 @@ def recorded_config(
     return {
         "source": c.source,
         "V": c.v_doc,
-        **c.section,
+        "controller": dataclasses.replace(c.spec, period=1.0 / rate).to_json(),
         "goal": [float(g) for g in goal],
         "rate_hz": rate,
         "marker_offset": marker_offset,
     }
+
+
+def trial_spec(config: dict[str, Any]) -> ControllerSpec:
+    """The controller of a trial's parameters (a trial log's header or :func:`recorded_config`,
+    docs/deploy.md): their ``controller`` object, read by ``ControllerSpec.from_json``."""
+    if "controller" not in config:
+        raise InputError("the trial's parameters have no 'controller' object: not a trial of the controller node")
+    return ControllerSpec.from_json(config["controller"], "trial.controller")
+
+
+def with_mode(config: dict[str, Any], mode: str) -> dict[str, Any]:
+    """A trial's parameters with its controller's mode replaced (``lyapopt compare --mode``): in
+    sampling mode the controller clips and has no estimator (``controllers.settings.of_mode``)."""
+    section = dict(config["controller"], mode=named(Mode, mode, "--mode").value)
+    if section["mode"] == Mode.SAMPLING.value:
+        section.pop("saturation", None)
+        section.pop("estimator_gain", None)
+    return {**config, "controller": section}
 
 
 def trial_start(t_cmd: np.ndarray, u: np.ndarray, first_pose: int, config: dict[str, Any], what: str) -> int:
@@ -134,13 +137,13 @@ def trial_start(t_cmd: np.ndarray, u: np.ndarray, first_pose: int, config: dict[
     first = int(t_cmd[moving[0]])
     if first >= first_pose:
         return first
-    continuous = named(Mode, config["mode"], "mode") is Mode.CONTINUOUS
-    if continuous and named(Saturation, config.get("saturation", "clip"), "saturation") is Saturation.TIME_SCALE:
+    spec = trial_spec(config)
+    if spec.mode is Mode.CONTINUOUS and spec.saturation is Saturation.TIME_SCALE:
         raise InputError(
             f"{what}: the poses begin {(first_pose - first) * 1e-9:.3f} s after the first command, and "
             "under time scaling the law's phase there is unknown: record the poses from before the node starts"
         )
-    period = 2 * math.pi / config["omega"] * 1e9
+    period = 2 * math.pi / spec.gains.omega * 1e9
     half_tick = 0.5e9 / config["rate_hz"]
     later = t_cmd[moving[0] :]
     for n in range(1, int((int(later[-1]) - first) // period) + 1):
@@ -175,7 +178,8 @@ def bag_run(rec, config: dict[str, Any], robot, what: str) -> tuple[float, Run, 
     t_x[0] = 0.0  # the last pose before the first command is the start
     keep = rec.t_cmd >= t0
     t_u, u = (rec.t_cmd[keep] - t0) * 1e-9, rec.u[keep]
-    inside = np.asarray(reached(x.T, config["tol_position"], config["tol_heading"]))
+    spec = trial_spec(config)
+    inside = np.asarray(reached(x.T, spec.tol_position, spec.tol_heading))
     # a recording does not say when the node decided to stop: the first pose within the tolerance
     t_goal = t_x[np.argmax(inside)] if inside.any() else math.inf
     status = np.where(t_u >= t_goal, "reached", "run")
@@ -200,13 +204,12 @@ def log_run(log) -> tuple[Run, dict[str, float]]:
     x = np.stack([c["x1"], c["x2"], c["x3"]], axis=1)
     u = np.stack([c["u1"], c["u2"]], axis=1)
     u_raw = np.stack([c["u1_raw"], c["u2_raw"]], axis=1)
-    u_applied = None
-    if "robot" in cfg:
-        robot = from_json(cfg["robot"], "the trial's robot profile")
-        u_applied = held_motion(c["t"], u, robot)
-    inside = None
-    if "tol_position" in cfg and "tol_heading" in cfg:
-        inside = np.array([within(tuple(xi), cfg["tol_position"], cfg["tol_heading"]) for xi in x])
+    u_applied = inside = None
+    if "controller" in cfg:  # a trial log of the controller node (not of the excitation drive)
+        spec = trial_spec(cfg)
+        if spec.robot is not None:
+            u_applied = held_motion(c["t"], u, spec.robot)
+        inside = np.array([within(tuple(xi), spec.tol_position, spec.tol_heading) for xi in x])
     metrics = metrics_of(c["t"], u_raw, u, c["status"], c["t"][-1], x[-1], u_applied, inside)
     return Run(c["t"], x, c["t"], u), metrics
 
@@ -217,20 +220,12 @@ def controller_period(config: dict[str, Any]) -> tuple[float, int]:
     rounded to the nearest such."""
     dt = 1.0 / config["rate_hz"]
     target_block = block_for(dt)
-    if named(Mode, config["mode"], "mode") is not Mode.SAMPLING:
+    spec = trial_spec(config)
+    if spec.mode is not Mode.SAMPLING:
         return dt, target_block
-    per_period = max(1, round(2 * math.pi / config["omega"] / dt))
+    per_period = max(1, round(2 * math.pi / spec.gains.omega / dt))
     block = max(b for b in range(1, target_block + 1) if per_period % b == 0)
-    return 2 * math.pi / config["omega"] / per_period, block
-
-
-def trial_spec(config: dict[str, Any], period: float) -> ControllerSpec:
-    """The controller of a trial's parameters (a trial log's header or ``recorded_config``,
-    docs/deploy.md) at the re-simulation's ``period``: their controller keys, read by
-    ``ControllerSpec.from_json`` (a null heading margin or estimator gain: none)."""
-    section = {k: config[k] for k in (*SECTION_KEYS, *OPTIONAL_KEYS) if config.get(k) is not None}
-    section.update(law="gradient", period=period)
-    return ControllerSpec.from_json(section, "trial")
+    return 2 * math.pi / spec.gains.omega / per_period, block
 
 
 def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) -> tuple[dict[str, float], Run]:
@@ -244,9 +239,9 @@ def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) ->
     family = get_family(v["family"], **v.get("family_options", {}))
     params = family.validate(v["params"])
     dt, block = controller_period(config)
-    spec = trial_spec(config, dt)
+    spec = dataclasses.replace(trial_spec(config), period=dt)
     # a trial without its profile (an old log): the controller predicted with the plant's
-    model = spec.profile if "robot" in config else None
+    model = spec.robot
     settings = controller_settings(spec, robot, max(horizon, dt * block), block=block, log=True, controller_profile=model)
     metrics, traj = simulate(
         settings,

@@ -15,14 +15,14 @@ import os
 from dataclasses import dataclass
 from typing import Any
 
-from controllers.controller import Controller, GradientLaw, LawParams
+from controllers.controller import Mode, Saturation
 from controllers.field.comparison import MARKER_OFFSET_RANGE, RATE_HZ_RANGE, Configured, configured
 from controllers.laws import GradientGains
-from controllers.profiles import get_profile
-from controllers.stopping import controller_stop
+from controllers.profiles import field_range, get_profile
+from controllers.spec import ControllerSpec
 from lyapopt.errors import InputError
 from lyapopt.oscillation import SATURATIONS, check_k1_k2, check_softening
-from lyapopt.stoprule import IMMEDIATE, StopRule, check_stop_rule, stop_rule_json
+from lyapopt.stoprule import IMMEDIATE, StopRule, check_stop_rule
 from lyapopt.validate import number_in
 
 from .law import Law
@@ -69,6 +69,7 @@ def default_stamped(distro: str | None) -> bool:
 @dataclass(frozen=True)
 class Config:
     law: Law
+    spec: ControllerSpec  # the controller the node runs, as a V file's section holds it (period 1 / rate_hz)
     v_doc: dict[str, Any]  # family, family_options, params: what rebuilds V (lyapopt compare)
     source: str  # "preset P3" or the V file path
     goal: tuple[float, float, float]
@@ -87,26 +88,13 @@ class Config:
     state_topic: str = "~/state"
 
     def to_json(self) -> dict[str, Any]:
-        """The resolved parameters, as written at the top of every trial log."""
-        c, g, lim = self.law.controller, self.law.params.gains, self.law.controller.profile
+        """The resolved parameters, as written at the top of every trial log: the controller as
+        ``ControllerSpec.to_json`` writes it (compare reads it back with ``trial_spec``), the V
+        and the node's own parameters."""
         return {
             "source": self.source,
             "V": self.v_doc,
-            "mode": c.mode.value,
-            "gamma": float(g.gamma),
-            "k1": float(g.k1),
-            "k2": float(g.k2),
-            "omega": float(g.omega),
-            "tol_position": c.tol_position,
-            "tol_heading": c.tol_heading,
-            "max_linear": lim.max_linear,
-            "max_angular": lim.max_angular,
-            "robot": lim.to_json(),
-            "saturation": c.saturation.value,
-            "heading_margin": c.heading_margin if math.isfinite(c.heading_margin) else None,
-            "estimator_gain": c.estimator_gain,
-            "softening": float(g.softening),
-            "stop": stop_rule_json(c.stop),
+            "controller": self.spec.to_json(),
             "goal": list(self.goal),
             "pose_source": self.pose_source,
             "pose_topic": self.pose_topic,
@@ -151,13 +139,14 @@ def _defaults(preset: str, spec: str, preset_named: bool = True) -> tuple[Config
         raise ParameterError(f"parameter 'spec': {exc}") from None
     except ValueError:
         raise ParameterError(f"parameter 'preset' must be one of P1, P2, P3, P4, got {preset!r}") from None
-    s = c.section
-    keys = ("mode", "gamma", "k1", "k2", "omega", "tol_position", "tol_heading", "saturation", "softening")
-    defaults = {k: s[k] for k in keys}
-    defaults["rate_hz"] = c.rate_hz
-    defaults["heading_margin"] = -1.0 if s["heading_margin"] is None else s["heading_margin"]
-    defaults["estimator_gain"] = s["estimator_gain"] or 0.0
-    defaults.update(_stop_defaults(controller_stop(s)))
+    spec, g = c.spec, c.spec.gains
+    defaults = dict(
+        mode=spec.mode.value, gamma=g.gamma, k1=g.k1, k2=g.k2, omega=g.omega, softening=g.softening,
+        tol_position=spec.tol_position, tol_heading=spec.tol_heading, saturation=spec.saturation.value,
+        rate_hz=c.rate_hz, heading_margin=spec.heading_margin if math.isfinite(spec.heading_margin) else -1.0,
+        estimator_gain=spec.estimator_gain or 0.0,
+    )  # fmt: skip
+    defaults.update(_stop_defaults(spec.stop))
     return c, defaults
 
 
@@ -242,8 +231,9 @@ def _filled(
     return values, family, v_params, v_doc, source, robot
 
 
-def _controller(values: dict[str, Any], family, v_params, robot) -> tuple[Law, float]:
-    """The node's Law (the Controller, checked, and its parameters) and its rate, Hz."""
+def _controller(values: dict[str, Any], family, v_params, robot) -> tuple[ControllerSpec, Law, float]:
+    """The node's controller (its ControllerSpec: the V file's or the preset's, with the parameters
+    given over it), its Law (the Controller, checked, and its parameters) and its rate, Hz."""
     mode = _choice(values, "mode", ("sampling", "continuous"))
     saturation = _choice(values, "saturation", SATURATIONS)
     if saturation == "time_scale" and mode != "continuous":
@@ -266,30 +256,22 @@ def _controller(values: dict[str, Any], family, v_params, robot) -> tuple[Law, f
             "parameter 'estimator_gain' > 0 predicts over the timer's period: it needs update_on_pose false"
         )
     rate_hz = _number(values, "rate_hz", *RATE_HZ_RANGE, open_lo=False)
-    box = {
-        "max_linear": _number(values, "max_linear", 0.0, 10.0),
-        "max_angular": _number(values, "max_angular", 0.0, 50.0),
-    }
+    box = {name: _number(values, name, *field_range(name)) for name in ("max_linear", "max_angular")}
     if (box["max_linear"], box["max_angular"]) != (robot.max_linear, robot.max_angular):
         robot = robot.replace(name=f"{robot.name}+max_linear+max_angular", **box)
     tol_position = _number(values, "tol_position", 0.0, 1.0)
     tol_heading = _number(values, "tol_heading", 0.0, math.pi)
+    spec = ControllerSpec(
+        gains=GradientGains(**gains), mode=Mode(mode), period=1.0 / rate_hz, tol_position=tol_position,
+        tol_heading=tol_heading, robot=robot, saturation=Saturation(saturation), estimator_gain=estimator_gain,
+        heading_margin=float(margin) if margin >= 0 else math.inf, stop=_stop_rule(values, tol_position, tol_heading),
+        **box,
+    )  # fmt: skip
     try:
-        controller = Controller(
-            law=GradientLaw(family.V),
-            mode=mode,
-            saturation=saturation,
-            profile=robot,
-            period=1.0 / rate_hz,
-            tol_position=tol_position,
-            tol_heading=tol_heading,
-            heading_margin=float(margin) if margin >= 0 else math.inf,
-            estimator_gain=estimator_gain,
-            stop=_stop_rule(values, tol_position, tol_heading),
-        )
+        controller = spec.controller(family.V)
     except InputError as exc:
         raise ParameterError(f"parameters: {exc}") from None
-    return Law(controller, LawParams(v_params, GradientGains(**gains))), rate_hz
+    return spec, Law(controller, spec.law_params(v_params)), rate_hz
 
 
 def _checked_io(values: dict[str, Any]) -> tuple[tuple[float, float, float], str]:
@@ -330,10 +312,11 @@ def resolve(
     whether ``given`` has one; the node passes whether -p or a params file gave it)."""
     environ = os.environ if environ is None else environ
     values, family, v_params, v_doc, source, robot = _filled(given, environ, preset_named)
-    law, rate_hz = _controller(values, family, v_params, robot)
+    spec, law, rate_hz = _controller(values, family, v_params, robot)
     goal, pose_source = _checked_io(values)
     return Config(
         law=law,
+        spec=spec,
         v_doc=v_doc,
         source=source,
         goal=goal,

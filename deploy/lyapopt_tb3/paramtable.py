@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from controllers.profiles import field_range
 from lyapopt.stoprule import StopRule
 
 
@@ -212,14 +213,14 @@ PARAMETERS: tuple[Param, ...] = (
         "double",
         None,
         "saturation of u_1, m/s (default: the robot profile's, Burger 0.22)",
-        "(0, 10]",
+        "(0, {:g}]".format(field_range("max_linear")[1]),
     ),
     Param(
         "max_angular",
         "double",
         None,
         "saturation of u_2, rad/s (default: the robot profile's, Burger 2.84)",
-        "(0, 50]",
+        "(0, {:g}]".format(field_range("max_angular")[1]),
     ),
     Param("pose_timeout", "double", 0.2, "a pose older than this stops the robot, s", "(0, 10]"),
     Param(
