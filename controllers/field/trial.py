@@ -5,7 +5,8 @@ No rclpy here (``controllers`` never imports it): ``lyapopt compare`` and ``iden
 files without ROS.
 
 CSV layout: a first line ``# lyapopt-tb3 trial {json}`` with the resolved parameters
-(``params.Config.to_json``), then a header row and the rows of ``COLUMNS``: t (s since the
+(``params.Config.to_json``: the controller under ``controller`` as ``ControllerSpec.to_json``
+writes it, ``comparison.trial_spec`` reads it back), then a header row and the rows of ``COLUMNS``: t (s since the
 trial's first update), stamp (node clock, s), source (timer | pose), status (run | stale |
 reached), the state x in goal coordinates, a(x), u before and after saturation, V(x), and
 pose_age_ms: wall time from the used pose's arrival at the middleware to the publish (for
