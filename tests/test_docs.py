@@ -139,3 +139,18 @@ def test_math_keeps_the_section_numbers_code_cites():
 )
 def test_robot_keeps_the_headings_code_cites(heading):
     assert re.search(rf"^## {re.escape(heading)}$", read("docs/robot.md"), flags=re.M), heading
+
+
+def test_the_library_example_of_docs_commands_runs_as_it_stands_and_prints_its_number():
+    """docs/commands.md's python block, run in a fresh interpreter as a reader would paste it,
+    prints the J_X its comment quotes (the published table's value for V = 2 x1^2 + x2^2 + x3^2)."""
+    import sys
+
+    blocks = re.findall(r"```python\n(.*?)```", read("docs/commands.md"), flags=re.S)
+    assert len(blocks) == 1
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    proc = subprocess.run([sys.executable, "-c", blocks[0]], capture_output=True, text=True, timeout=300, env=env, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    value, error = (float(v) for v in proc.stdout.split())
+    quoted = re.search(r"# (\d\.\d+) ", blocks[0]).group(1)
+    assert round(value, 10) == float(quoted) and error < 1e-8
