@@ -305,3 +305,26 @@ def test_stopped_before_the_main_search_keeps_the_finished_warm_start(tmp_path):
     warm = vfile.load(str(tmp_path / "V.warm-start.json"))
     assert warm.family.name == "quadratic" and warm.raw["search"]["interrupted"] is False
     assert not out.exists()
+
+
+def test_a_users_callable_family_without_an_example_is_searched_from_ones():
+    """optimize_V on a callable_family that has no example (a user's own V): scalar parameters
+    start at 1 (start 0 is then |x|^2, whose J_X on the unit cube is 1/3 with U = R^2), the search
+    lowers J; an array parameter without an example is refused by name."""
+    import jax.numpy as jnp
+
+    from lyapopt.candidates import ParamSpec, callable_family
+    from lyapopt.errors import InputError
+    from lyapopt.optimize import SearchOptions, optimize_V
+    from lyapopt.problem import Problem
+
+    fam = callable_family(
+        "mine (test)", lambda p, x: p["a"] * x[0] ** 2 + x[1] ** 2 + p["b"] * x[2] ** 2,
+        (ParamSpec("a", positive=True), ParamSpec("b", positive=True)),
+    )  # fmt: skip
+    r = optimize_V(fam, Problem(), SearchOptions(steps=5, starts=2))
+    first = [h for h in r.history if h["step"] == 0 and h["start"] == 0][0]
+    assert first["J_train"] == pytest.approx(1 / 3, rel=1e-9) and r.J < first["J_train"]
+    arrays = callable_family("arr (test)", lambda p, x: jnp.sum(p["w"] * x**2), (ParamSpec("w", shape=(3,)),))
+    with pytest.raises(InputError, match="no example value of parameter 'w'.*init="):
+        optimize_V(arrays, Problem(), SearchOptions(steps=5, starts=1))

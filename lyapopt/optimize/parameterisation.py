@@ -95,9 +95,10 @@ def parameterise(family: Family, kappa_max: float | None) -> Parameterisation:
 def initial_thetas(
     param: Parameterisation, starts: int, key: jax.Array, spread: float = 0.5, init: Params | None = None
 ) -> Theta:
-    """``starts`` starting points (leading axis): ``init`` (default: the family's example), then
+    """``starts`` starting points (leading axis): ``init`` (default: the family's example, a scalar
+    it lacks at 1), then
     random perturbations of it, of relative size ``spread`` (absolute where a leaf is zero)."""
-    init = param.family.example if init is None else init
+    init = _start_of(param.family) if init is None else init
     base = param.from_params({k: np.asarray(v, dtype=float) for k, v in init.items()})
     leaves, tree = jax.tree_util.tree_flatten(base)
     keys = jax.random.split(key, len(leaves))
@@ -109,6 +110,23 @@ def initial_thetas(
         noise = noise.at[0].set(0.0)  # start 0 is the example itself
         out.append(jnp.asarray(leaf)[None] + noise)
     return jax.tree_util.tree_unflatten(tree, out)
+
+
+def _start_of(family: Family) -> Params:
+    """The search's first start without ``init``: the family's example, a scalar parameter it
+    lacks at 1 (a user's ``callable_family`` has no example); an array parameter it lacks is an
+    error naming it."""
+    start = dict(family.example)
+    for spec in family.specs:
+        if spec.name in start:
+            continue
+        if spec.shape:
+            raise InputError(
+                f"family {family.name}: no example value of parameter {spec.name!r} (shape {spec.shape}): "
+                "give optimize_V init={name: value, ...} for each parameter"
+            )
+        start[spec.name] = 1.0
+    return start
 
 
 def embed_quadratic(family: Family, P: np.ndarray) -> Params:
