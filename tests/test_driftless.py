@@ -246,3 +246,41 @@ def test_cli_needs_a_v_and_a_matching_file(capsys, tmp_path):
     assert code == 2 and err.startswith("lyapopt: error: FILE: its V is for system brockett (n = 3), not brockett3")
     code, _, err = _cli(capsys, "evaluate", "--system", "nosuch", "--V-diag", "1")
     assert code == 2 and err.startswith("lyapopt: error: --system: unknown system 'nosuch'")
+
+
+def test_a_users_own_system_registered_runs_j_optimize_v_and_the_closed_loop():
+    """A system a user writes (the chained form f_1 = (1, 0, x2), f_2 = (0, 1, 0), whose bracket
+    [f_1, f_2] = (0, 0, -1) with F invertible everywhere), registered by name: J_X from the Python
+    API equals a brute-force NumPy mean over the same midpoint grid, optimize_V lowers it, and the
+    closed loop of docs/math.md section 7 converges from every start of the unit sphere."""
+    from lyapopt import Box, admissibility
+    from lyapopt.candidates import get_family
+    from lyapopt.optimize import SearchOptions, optimize_V
+    from lyapopt.problem import Problem
+    from lyapopt.quadrature import MidpointGrid
+    from lyapopt.systems import get_system, register_system
+
+    chained = make_system(
+        "chained (test)",
+        (lambda x: jnp.stack([jnp.ones_like(x[0]), jnp.zeros_like(x[0]), x[1]]),
+         lambda x: jnp.stack([jnp.zeros_like(x[0]), jnp.ones_like(x[0]), jnp.zeros_like(x[0])])),
+        3,
+    )  # fmt: skip
+    try:
+        assert register_system(chained) is get_system("chained (test)")
+        est = admissibility(lambda x: jnp.sum(x**2), chained, Box.cube(), rule=MidpointGrid(24))
+        g = (np.arange(24) + 0.5) / 24 * 2 - 1
+        x1, x2, x3 = np.meshgrid(g, g, g, indexing="ij")
+        # J_X's integrand for U = R^2, q = 2 (docs/math.md section 3): (rho / |grad V|)^2, rho the
+        # distance of grad V = 2x from the plane of f_1 = (1, 0, x2) and f_2 = (0, 1, 0), whose
+        # unit normal is (-x2, 0, 1) / sqrt(1 + x2^2)
+        rho = np.abs(-x2 * 2 * x1 + 2 * x3) / np.sqrt(1 + x2**2)
+        rho2 = rho**2 / (4 * (x1**2 + x2**2 + x3**2))
+        assert float(est.value) == pytest.approx(float(np.mean(rho2)), rel=1e-9)
+        result = optimize_V(get_family("diag"), Problem(system=chained), SearchOptions(steps=20, starts=2))
+        assert result.J < result.initial_J
+        V, params = d.diagonal_potential(np.ones(3))
+        r = d.simulate(d.Loop(chained, GAINS, "sampling", 1e-3, 4, 5.0, 0.05), V, params, d.sphere_starts(3))
+        assert np.all(np.isfinite(r.t_conv)) and float(np.max(r.final_norm)) < 0.05
+    finally:
+        SYSTEMS.pop("chained (test)", None)

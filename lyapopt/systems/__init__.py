@@ -21,3 +21,14 @@ def get_system(name: str) -> ControlAffineSystem:
         return SYSTEMS[name]
     except KeyError:
         raise InputError(f"unknown system {name!r}; known: {', '.join(sorted(SYSTEMS))}") from None
+
+
+def register_system(system: ControlAffineSystem) -> ControlAffineSystem:
+    """Add a user's system (``make_system``) to SYSTEMS under its name, for ``get_system``, the V
+    file and ``--system``; refused when the name is taken by another system."""
+    if not isinstance(system, ControlAffineSystem):
+        raise InputError(f"register_system: a ControlAffineSystem (make_system) is needed, got {type(system).__name__}")
+    if SYSTEMS.get(system.name, system) is not system:
+        raise InputError(f"register_system: the name {system.name!r} is taken; known: {', '.join(sorted(SYSTEMS))}")
+    SYSTEMS[system.name] = system
+    return system
