@@ -31,17 +31,20 @@ FORMER = os.path.join(ROOT, "examples", "tuned_clamp.json")
 MARGINS = (0.0025, 0.002, 0.0015, 0.001)  # m; 0.0025 is the former file's
 
 
-def field_runs(vf, controller: dict, plant, seeds: int, horizon: float) -> dict:
-    """ring32 of ``controller`` (with V and gains of ``vf``) on ``plant`` over the seeds."""
+def field_runs(vf, controller, plant, seeds: int, horizon: float) -> dict:
+    """ring32 of ``controller`` (a ControllerSpec or a controller section; with V and gains of
+    ``vf``) on ``plant`` over the seeds."""
     from controllers import simulate
     from controllers.scoring import vfile_arguments
     from controllers.simulator import controller_settings
+    from controllers.spec import ControllerSpec
     from controllers.starts import ring32
 
     starts = ring32()
     kw = vfile_arguments(vf, len(starts))
-    settings = controller_settings(controller, plant, horizon)
-    tol_p, tol_h = controller["tol_position"], controller["tol_heading"]
+    spec = controller if isinstance(controller, ControllerSpec) else ControllerSpec.from_json(controller)
+    settings = controller_settings(spec, plant, horizon)
+    tol_p, tol_h = spec.tol_position, spec.tol_heading
     per_seed = []
     for seed in range(seeds):
         m, _ = simulate(settings, starts, seed=seed, **kw)
@@ -102,6 +105,7 @@ def main() -> None:
 
     lyapopt.configure()
     from controllers.profiles import BURGER, BURGER_CLAMP, BURGER_INSTANT, BURGER_ROS1
+    from controllers.spec import file_spec
     from controllers.tune.objective import field_robot
     from lyapopt import vfile
 
@@ -117,9 +121,10 @@ def main() -> None:
     if args.seeds < 4:
         ap.error(f"--seeds must be >= 4 (a closed-loop figure with noise is a mean over 4 seeds), got {args.seeds}")
     vf = vfile.load(FORMER)
+    former = file_spec(vf).to_json()  # the former section, its stop rule written out
     sweep = []
     for margin in MARGINS:
-        row = {"margin": margin, **field_runs(vf, carried(vf.controller, margin), field_robot(BURGER), args.seeds, args.T)}
+        row = {"margin": margin, **field_runs(vf, carried(former, margin), field_robot(BURGER), args.seeds, args.T)}
         sweep.append(row)
         print(f"margin {margin:.4f}: converged {[s['converged'] for s in row['seeds']]}, "
               f"median {row['median_mean']:.3f} +- {row['median_sd']:.3f} s, worst {row['worst']:.3f} s", file=sys.stderr)  # fmt: skip
@@ -127,10 +132,10 @@ def main() -> None:
     if not ok:
         raise SystemExit("no margin converges from every start on every seed: nothing kept")
     kept = min(ok, key=lambda r: (round(r["median_mean"], 3), -r["margin"]))
-    controller = carried(vf.controller, kept["margin"])
+    controller = carried(former, kept["margin"])
     plants = {"burger": BURGER, "burger-instant": BURGER_INSTANT, "burger-ros1": BURGER_ROS1, "burger-clamp": BURGER_CLAMP}
     table = []
-    for file_name, section in (("kept", controller), ("former", vf.controller)):
+    for file_name, section in (("kept", controller), ("former", former)):
         for name, plant in plants.items():
             row = field_runs(vf, section, field_robot(plant), args.seeds, args.T)
             table.append({"file": file_name, "robot": name, **row})

@@ -78,13 +78,13 @@ def main() -> None:
     import jax
     import jax.numpy as jnp
 
-    from controllers.profiles import flow_limits
+    from controllers.spec import ControllerSpec
     from controllers.starts import ring32
-    from lyapopt.flowtime import PHASES, STEPS, TRAIN_PHASES, TRAIN_STEPS, flow_setting, tolerance_points
+    from lyapopt.flowtime import PHASES, STEPS, TRAIN_PHASES, TRAIN_STEPS, tolerance_points
 
     with open(os.path.join(ROOT, "examples", "tuned.json")) as fh:
-        controller = json.load(fh)["controller"]
-    setting = flow_setting(controller, ring32(), flow_limits(controller))
+        controller = ControllerSpec.from_json(json.load(fh)["controller"])
+    setting = controller.flow_setting(ring32())
     rng = np.random.default_rng(0)
     g = rng.normal(size=(args.candidates, 3, 3))
     P = np.eye(3) + 0.3 * np.einsum("cij,ckj->cik", g, g)

@@ -70,15 +70,14 @@ def flow_times(params, setting, gamma) -> tuple[np.ndarray, np.ndarray]:
 
 def tuned_runs(params, x0, controller, chunk: int, t0: float) -> dict[str, np.ndarray]:
     """The tuned controller on the burger plant for every candidate and start: per candidate the
-    metrics of the module docstring."""
-    from controllers.laws import controller_gains
+    metrics of the module docstring (``controller``: a ControllerSpec)."""
     from controllers.profiles import BURGER
     from controllers.settings import controller_settings
     from controllers.simulator import simulate
     from studies import tracking
 
     C, S = len(params["c"]), len(x0)
-    g = controller_gains(controller)
+    g = controller.gains
     sample = 0.01
     window_k = int(round(WINDOW / sample))
     init = int(round(T_INIT / sample))
@@ -171,9 +170,11 @@ def main() -> None:
         print(render(read(args.render)), end="")
         return
     lyapopt.configure()
-    from controllers.profiles import IDEAL, flow_limits, profile_limits
+    from controllers.profiles import IDEAL, profile_limits
+    from controllers.spec import ControllerSpec
     from controllers.starts import ring32
     from lyapopt.flowtime import flow_setting
+    from lyapopt.oscillation import GradientGains
 
     t0 = time.perf_counter()
     params, fam, names = j_study.candidates(1, args.seed)
@@ -182,11 +183,11 @@ def main() -> None:
     j_study.log(f"{C} candidates, J_X {J.min():.4f} .. {J.max():.4f}", t0)
 
     with open(TUNED) as fh:
-        controller = json.load(fh)["controller"]
+        controller = ControllerSpec.from_json(json.load(fh)["controller"])
     ring = ring32()
     cells, converged, predictors_out, medians = {}, {}, {}, {}
 
-    tuned = flow_setting(controller, ring, flow_limits(controller))  # its gains, softening included
+    tuned = controller.flow_setting(ring)  # its gains, softening included
     T, sw = flow_times(params, tuned, tuned.gains.gamma)
     j_study.log(f"tuned: T_flow {T.min():.3f} .. {T.max():.3f} s, swing {sw.min():.2f} .. {sw.max():.2f} rad", t0)
     metrics = tuned_runs(params, ring, controller, args.chunk, t0)
@@ -198,9 +199,8 @@ def main() -> None:
 
     x0 = j_study.starts(False)
     # the J study's gains (gamma per candidate, no softening) on the ideal box, its tolerances
-    gains = {"gamma": 1.0, "k1": j_study.K1, "k2": j_study.K2, "omega": j_study.OMEGA}
-    tols = dict(zip(("tol_position", "tol_heading"), j_study.TOL))
-    study = flow_setting(gains | tols, x0, profile_limits(IDEAL))
+    gains = GradientGains(1.0, j_study.K1, j_study.K2, j_study.OMEGA)
+    study = flow_setting(gains, j_study.TOL, x0, profile_limits(IDEAL))
     gam = {"own": j_study.own_gamma(params, x0), "fixed": np.full(C, j_study.FIXED_GAMMA)}
     for g in ("own", "fixed"):
         T, sw = flow_times(params, study, gam[g])

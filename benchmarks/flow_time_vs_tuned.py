@@ -45,7 +45,7 @@ def log(msg: str, t0: float) -> None:
 
 
 def closed_loop(family, params, controller, plant, seeds) -> dict:
-    from controllers.laws import controller_gains
+    """ring32 of V under ``controller`` (a ControllerSpec) on ``plant`` over the seeds."""
     from controllers.settings import controller_settings
     from controllers.simulator import simulate
     from controllers.starts import ring32
@@ -53,7 +53,7 @@ def closed_loop(family, params, controller, plant, seeds) -> dict:
     x0 = ring32()
     S = len(x0)
     prm = {k: np.repeat(np.asarray(v, float)[None], S, axis=0) for k, v in params.items()}
-    g = controller_gains(controller)
+    g = controller.gains
     gains = type(g)(*(np.full(S, float(v)) for v in g))
     settings = controller_settings(controller, plant, HORIZON)
     per_seed = []
@@ -87,10 +87,10 @@ def main() -> None:
     lyapopt.configure()
     import jax.numpy as jnp
 
-    from controllers.profiles import BURGER, IDEAL, flow_limits, from_json
+    from controllers.profiles import BURGER, IDEAL, from_json
+    from controllers.spec import file_spec
     from controllers.starts import ring32
     from lyapopt.candidates import get_family
-    from lyapopt.flowtime import flow_setting
     from lyapopt.optimize import SearchOptions, optimize_V
     from lyapopt.problem import Problem
     from lyapopt.vfile import load
@@ -98,10 +98,10 @@ def main() -> None:
 
     t0 = time.perf_counter()
     tuned = load(TUNED)
-    controller = tuned.controller
+    controller = file_spec(tuned)
     with open(TUNED) as fh:
         field = from_json(json.load(fh)["search"]["robots"][0], "burger+field")
-    flow = flow_setting(controller, ring32(), flow_limits(controller))
+    flow = controller.flow_setting(ring32())
     problem = Problem()
     candidates = {"tuned (examples/tuned.json)": (tuned.family, tuned.params, tuned.J, None)}
     for name, fam, objective, weight in (

@@ -87,10 +87,13 @@ def _normalise(p: np.ndarray, trace: float = 3.0) -> np.ndarray:
     return p * (trace / np.trace(p))
 
 
-def tuned_controller() -> tuple[dict, np.ndarray]:
+def tuned_controller():
+    """The tuned file's controller (a ControllerSpec) and its matrix P."""
+    from controllers.spec import ControllerSpec
+
     with open(TUNED) as fh:
         doc = json.load(fh)
-    return doc["controller"], np.array(doc["matrix"], dtype=float)
+    return ControllerSpec.from_json(doc["controller"]), np.array(doc["matrix"], dtype=float)
 
 
 def sample_candidates(n_diag: int, n_quad: int, n_valpha: int, seed: int = 0) -> tuple[np.ndarray, list[str]]:
@@ -200,11 +203,12 @@ def starts_for(radii: tuple[float, ...]) -> np.ndarray:
 def settings_for(quick: bool) -> list[dict[str, Any]]:
     from controllers.laws import GradientGains
     from controllers.presets import get_preset
-    from controllers.profiles import BURGER, IDEAL, controller_profile
+    from controllers.profiles import BURGER, IDEAL
 
     p1 = get_preset("P1")
     ctrl, p_tuned = tuned_controller()
-    gamma_tuned = ctrl["gamma"] * np.trace(p_tuned) / 3.0
+    g = ctrl.gains
+    gamma_tuned = g.gamma * np.trace(p_tuned) / 3.0
     out = []
     for profile in (IDEAL, BURGER):
         out.append(
@@ -215,16 +219,14 @@ def settings_for(quick: bool) -> list[dict[str, Any]]:
         )
         out.append(
             dict(
-                name=f"tuned/{profile.name}", profile=profile, mode=ctrl["mode"], dt_ctrl=ctrl["period"],
+                name=f"tuned/{profile.name}", profile=profile, mode=ctrl.mode.value, dt_ctrl=ctrl.period,
                 block=5, horizon=30.0,
-                gains=GradientGains(
-                    gamma_tuned, ctrl["k1"], ctrl["k2"], ctrl["omega"], softening=ctrl.get("softening", 0.0)
-                ),
+                gains=GradientGains(gamma_tuned, g.k1, g.k2, g.omega, softening=g.softening),
                 # the tuned law as it runs: its saturation and its heading rule
-                saturation=ctrl.get("saturation", "clip"), heading_margin=ctrl.get("heading_margin", math.inf),
-                estimator_gain=ctrl.get("estimator_gain"),
+                saturation=ctrl.saturation.value, heading_margin=ctrl.heading_margin,
+                estimator_gain=ctrl.estimator_gain,
                 # the estimate predicts with the V file's profile, as the node does, on either plant
-                controller_profile=controller_profile(ctrl),
+                controller_profile=ctrl.profile,
             )
         )
     return out

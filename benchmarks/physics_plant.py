@@ -43,20 +43,21 @@ def main() -> None:
 
     lyapopt.configure()
     from controllers import physics, simulate
-    from controllers.laws import controller_gains
     from controllers.profiles import BURGER
     from controllers.settings import controller_settings
+    from controllers.spec import file_spec
     from controllers.starts import ring32
     from lyapopt import vfile
 
     vf = vfile.load(args.V)
     starts = ring32()
     n = len(starts)
-    settings = controller_settings(vf.controller, BURGER, args.T)
+    spec = file_spec(vf)
+    settings = controller_settings(spec, BURGER, args.T)
     kw = dict(
         V=vf.family.V,
         v_params={k: np.repeat(np.asarray(v)[None], n, axis=0) for k, v in vf.params.items()},
-        gains=controller_gains(vf.controller),
+        gains=spec.gains,
     )
     simulate(settings, starts, **kw)  # compile
     t0 = time.perf_counter()

@@ -26,6 +26,7 @@ def main() -> None:
     import lyapopt
 
     lyapopt.configure()
+    from controllers.spec import file_spec
     from controllers.tune import report
     from controllers.tune.space import Configs
     from lyapopt import vfile
@@ -38,16 +39,17 @@ def main() -> None:
     args = ap.parse_args()
     path = args.report or args.V.removesuffix(".json") + ".report.json"
     vf = vfile.load(args.V)
-    c = vf.controller
+    c = file_spec(vf)
+    g = c.gains
     with open(path) as f:
         doc = json.load(f)
     _, objective, _ = default_search(*args.tune_flag)
     objective = dataclasses.replace(objective, horizon=doc["search"]["report_horizon"])
     configs = Configs(
         {k: np.asarray(v)[None] for k, v in vf.params.items()},
-        *(np.array([v]) for v in (c["gamma"], c["k1"], c["k2"], c["omega"], 2 * math.pi / c["omega"])),
+        *(np.array([v]) for v in (g.gamma, g.k1, g.k2, g.omega, 2 * math.pi / g.omega)),
     )
-    rows = report.report_rows(objective, configs, c["mode"], horizon=objective.horizon)
+    rows = report.report_rows(objective, configs, c.mode.value, horizon=objective.horizon)
     old = {(r["config"], r["model"]): r for r in doc["rows"]}
     changed = []
     for r in report.json_rows(rows):

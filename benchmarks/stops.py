@@ -29,9 +29,9 @@ def main() -> None:
 
     lyapopt.configure()
     from controllers import simulate
-    from controllers.profiles import controller_profile
     from controllers.scoring import stop_summary, vfile_arguments
     from controllers.simulator import controller_settings
+    from controllers.spec import file_spec
     from controllers.starts import ring32
     from controllers.tune.objective import field_robot
     from lyapopt import vfile
@@ -48,15 +48,15 @@ def main() -> None:
     if args.seeds < 1:
         ap.error(f"--seeds must be >= 1, got {args.seeds}")
     vf = vfile.load(args.V)
-    c = vf.controller
+    c = file_spec(vf)
     starts = ring32()
     n = len(starts)
     kw = vfile_arguments(vf, n)
-    tol_p, tol_h = c["tol_position"], c["tol_heading"]
+    tol_p, tol_h = c.tol_position, c.tol_heading
     rows = []
     for rule_name, over in (("file's rule", {}), ("immediate", {"stop": IMMEDIATE})):
         for wheels, accel in (("instant", None), ("1 m/s^2", 1.0)):
-            robot = field_robot(controller_profile(c)).replace(wheel_acceleration=accel)
+            robot = field_robot(c.profile).replace(wheel_acceleration=accel)
             settings = controller_settings(c, robot, args.T, **over)
             per = {k: [] for k in ("t_conv", "t_stop", "final_error", "final_heading")}
             for seed in range(args.seeds):

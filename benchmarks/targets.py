@@ -58,9 +58,10 @@ def kinematic(vf, starts, plant, seeds) -> dict:
     from controllers.reference import reference_times
     from controllers.scoring import vfile_arguments
     from controllers.simulator import controller_settings
+    from controllers.spec import file_spec
 
     kw = vfile_arguments(vf, len(starts))
-    settings = controller_settings(vf.controller, plant, 60.0)
+    settings = controller_settings(file_spec(vf), plant, 60.0)
     reference = reference_times(starts, plant)["rotate_drive_rotate"]
     return _over_seeds(lambda s: simulate(settings, starts, seed=s, **kw)[0].t_conv, seeds, reference)
 
@@ -127,13 +128,14 @@ def main() -> None:
     from unseen_starts import unseen_starts
 
     from controllers.profiles import BURGER, BURGER_INSTANT
+    from controllers.spec import file_spec
     from controllers.starts import ring32
     from lyapopt import vfile
     from lyapopt.jsonsafe import json_safe
 
     vf = vfile.load(args.V)
     seeds = SEEDS[:2] if args.quick else SEEDS
-    doc: dict = {"V": args.V, "controller_profile": vf.controller["robot"]["name"]}
+    doc: dict = {"V": args.V, "controller_profile": file_spec(vf).profile.name}
     t0 = time.perf_counter()
     doc["target"] = kinematic(vf, ring32(), _field(BURGER), seeds)
     doc["unseen"] = kinematic(vf, unseen_starts(32, 1), _field(BURGER), seeds)

@@ -33,6 +33,7 @@ def record() -> dict:
     from controllers.profiles import BURGER, IDEAL
     from controllers.scoring import vfile_arguments
     from controllers.simulator import controller_settings
+    from controllers.spec import file_spec
     from controllers.starts import ring32
     from controllers.tune.objective import field_robot
     from lyapopt import vfile
@@ -44,7 +45,7 @@ def record() -> dict:
         if path.endswith(".report.json"):
             continue
         vf = vfile.load(path)
-        c = vf.controller
+        c = file_spec(vf, path)
         kw = vfile_arguments(vf, n)
         for robot, seeds in ((IDEAL, (0,)), (BURGER, (0,)), (field_robot(BURGER), SEEDS)):
             settings = controller_settings(c, robot, 60.0)

@@ -87,6 +87,7 @@ def default_objective_rates(repeats: int, *argv: str) -> dict:
     lyapopt.configure()
     import numpy as np
 
+    from controllers.spec import file_spec
     from controllers.tune import TuneOptions, evaluate
     from controllers.tune.space import lateral_fraction
     from lyapopt import vfile
@@ -95,13 +96,13 @@ def default_objective_rates(repeats: int, *argv: str) -> dict:
     space, objective, _ = default_search(*argv)
     start = TuneOptions()
     vf = vfile.load(str(pathlib.Path(__file__).parents[1] / "examples" / "tuned.json"))
-    c, p = vf.controller, vf.params
+    g, p = file_spec(vf).gains, vf.params
     centres = {
         "start": space.encode(gamma=start.gamma0, k1=start.k10, eps=start.eps0),
         "tuned": space.encode(
-            gamma=c["gamma"],
-            k1=c["k1"],
-            eps=2 * np.pi / c["omega"],
+            gamma=g.gamma,
+            k1=g.k1,
+            eps=2 * np.pi / g.omega,
             eigenvalues=(p["l1"], p["l2"], p["l3"]),
             rotation=(p["r1"], p["r2"], p["r3"]),
             **(

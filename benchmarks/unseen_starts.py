@@ -30,11 +30,10 @@ def main() -> None:
 
     lyapopt.configure()
     from controllers import simulate
-    from controllers.laws import controller_gains
-    from controllers.profiles import controller_profile
     from controllers.reference import reference_times
     from controllers.scoring import stop_summary, summarize_runs
     from controllers.simulator import controller_settings
+    from controllers.spec import file_spec
     from controllers.tune.report import models
     from lyapopt import vfile
     from lyapopt.jsonsafe import json_safe
@@ -46,22 +45,22 @@ def main() -> None:
     ap.add_argument("--T", type=float, default=60.0)
     args = ap.parse_args()
     vf = vfile.load(args.V)
-    c = vf.controller
+    c = file_spec(vf)
     starts = unseen_starts(args.starts, args.seed)
     n = len(starts)
     rows = []
-    for model, robot in models(controller_profile(c)).items():
+    for model, robot in models(c.profile).items():
         settings = controller_settings(c, robot, args.T)
         m, _ = simulate(
             settings,
             starts,
             V=vf.family.V,
             v_params={k: np.repeat(np.asarray(v)[None], n, axis=0) for k, v in vf.params.items()},
-            gains=controller_gains(c),
+            gains=c.gains,
         )
         ref = reference_times(starts, robot)["rotate_drive_rotate"]
         row = {"model": model, "robot": robot.name}
-        stops = stop_summary(m.t_stop, m.final_error, m.final_heading, c["tol_position"], c["tol_heading"])
+        stops = stop_summary(m.t_stop, m.final_error, m.final_heading, c.tol_position, c.tol_heading)
         row.update(summarize_runs(m.t_conv, m.chattering, m.max_u1, m.max_u2, reference=ref, stops=stops))
         rows.append(row)
         print(

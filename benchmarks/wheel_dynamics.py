@@ -77,17 +77,17 @@ def _summary(per_seed: list[tuple[int, float, float, float]]) -> dict:
 
 def closed_loop(quick: bool) -> list[dict]:
     from controllers import simulate
-    from controllers.profiles import controller_profile
     from controllers.reference import reference_times
     from controllers.scoring import vfile_arguments
     from controllers.simulator import controller_settings
+    from controllers.spec import file_spec
     from controllers.starts import ring32
     from controllers.tune.objective import field_robot
     from lyapopt import vfile
 
     vf = vfile.load("examples/tuned.json")
-    c = vf.controller
-    own = controller_profile(c)
+    c = file_spec(vf)
+    own = c.profile
     starts = ring32()
     kw = vfile_arguments(vf, len(starts))
     rows = []

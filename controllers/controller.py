@@ -33,7 +33,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, NamedTuple, Protocol
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -44,17 +44,20 @@ from lyapopt.validate import number_in
 
 from .estimator import ahead, check_gain, corrected, latency_updates, predicted_pose
 from .laws import (
-    AicardiGains,
-    AstolfiGains,
-    GradientGains,
-    aicardi_control,
-    astolfi_control,
-    bracket_coefficients,
+    LAWS,
+    Law,
+    LawParams,
+    check_law_type,
     combine,
     law_heading,
     oscillating_input,
     oscillation_amplitudes,
 )
+from .laws import AicardiLaw as AicardiLaw  # the law types, re-exported where the Controller is
+from .laws import AstolfiLaw as AstolfiLaw
+from .laws import GradientLaw as GradientLaw
+from .laws import law_type as law_type
+from .laws import register_law as register_law
 from .profiles import BURGER, RobotProfile
 from .robot import has_dynamics, published, time_scale
 from .stopping import believed_motion, believed_wheels, braking_command, stop_and_approach
@@ -85,134 +88,6 @@ def named(kind: type[enum.Enum], value: Any, field: str, error: type[Exception] 
     except ValueError:
         allowed = " or ".join(m.value for m in kind)
         raise error(f"{field} must be {allowed}, got {value!r}") from None
-
-
-def _batched(f: Callable, in_axes: tuple) -> Callable:
-    """vmap a law written for one state over the batch: parameters lead, states trail."""
-    return jax.vmap(f, in_axes=in_axes, out_axes=-1)
-
-
-class LawParams(NamedTuple):
-    """The traced part of a controller: V's parameters and the gains, each leaf (B, ...)."""
-
-    v_params: Any
-    gains: Any
-
-
-@dataclass(frozen=True)
-class GradientLaw:
-    """The gradient-flow-approximation law of V(params, x) (docs/math.md section 2)."""
-
-    V: Callable[[Any, jax.Array], jax.Array]
-    name = "gradient"
-    gains_type = GradientGains
-    oscillates = True
-
-    @classmethod
-    def of(cls, V: Callable | None) -> GradientLaw:
-        """The law of V (a law type and a V make the law: ``settings.law_of``)."""
-        return cls(V)
-
-    def coefficients(self, params: LawParams, x: jax.Array) -> jax.Array:
-        """a(x) (3, B) = -gamma F^-1(x) grad V(x)."""
-
-        def one(prm, xx, gamma):
-            return bracket_coefficients(jax.grad(self.V, argnums=1)(prm, xx), xx, gamma)
-
-        return _batched(one, (0, 1, 0))(params.v_params, x, params.gains.gamma)
-
-
-@dataclass(frozen=True)
-class _PolarLaw:
-    """A polar baseline: u = control(x, gains) at every update, no oscillation."""
-
-    oscillates = False
-
-    @classmethod
-    def of(cls, V: Callable | None) -> _PolarLaw:
-        """The law (it has no V)."""
-        return cls()
-
-    def command(self, params: LawParams, x: jax.Array, t: jax.Array) -> jax.Array:
-        return _batched(self.control, (1, 0))(x, params.gains)
-
-
-@dataclass(frozen=True)
-class AstolfiLaw(_PolarLaw):
-    """The polar baseline of Astolfi (docs/math.md section 6)."""
-
-    name = "astolfi"
-    gains_type = AstolfiGains
-    control = staticmethod(astolfi_control)
-
-
-@dataclass(frozen=True)
-class AicardiLaw(_PolarLaw):
-    """The polar baseline of Aicardi et al. (docs/math.md section 6)."""
-
-    name = "aicardi"
-    gains_type = AicardiGains
-    control = staticmethod(aicardi_control)
-
-
-class Law(Protocol):
-    """What the controller runs (docs/architecture.md, "Adding a law"): a hashable value (a frozen
-    dataclass) with a ``name``, its ``gains_type`` (a NamedTuple of arrays), whether it
-    ``oscillates`` and, made by ``of(V)``:
-
-    - an oscillating law (the gradient-flow approximation) gives the coefficients a(x) (3, B)
-      through ``coefficients(params, x)``; the controller adds the oscillation and holds a(x)
-      over the period in sampling mode;
-    - any other law gives its command u (2, B) through ``command(params, x, t)``.
-
-    Register a law with :func:`register_law` to name it on the command line and in files."""
-
-    name: str
-    gains_type: type
-    oscillates: bool
-
-    @classmethod
-    def of(cls, V: Callable | None) -> Law: ...
-
-
-LAWS: dict[str, type] = {}
-
-
-def register_law(law: type) -> type:
-    """Add a law type to LAWS under its ``name`` (usable as a class decorator); refused, naming
-    what is missing, unless it follows the :class:`Law` protocol."""
-    check_law_type(law)
-    LAWS[law.name] = law
-    return law
-
-
-def check_law_type(law: Any, error: type[Exception] = InputError) -> type:
-    """``law`` if it is a type following the :class:`Law` protocol, else ``error`` naming the
-    missing attribute."""
-    if not isinstance(law, type):
-        raise error(f"a law must be a class following controllers.controller.Law, got {law!r}")
-    needs = ("name", "gains_type", "oscillates", "of")
-    missing = [a for a in needs if not hasattr(law, a)]
-    if not missing:
-        missing = ["coefficients" if law.oscillates else "command"]
-        missing = [a for a in missing if not callable(getattr(law, a, None))]
-    if missing:
-        raise error(f"law {law.__name__} lacks {', '.join(missing)} (controllers.controller.Law)")
-    return law
-
-
-for _law in (GradientLaw, AstolfiLaw, AicardiLaw):
-    register_law(_law)
-
-
-def law_type(value: Any, field: str = "controller", error: type[Exception] = InputError) -> type:
-    """The law type that ``value`` is (any type following the Law protocol) or names (LAWS; the
-    edges: CLI, V file, ROS parameters)."""
-    if isinstance(value, type):
-        return check_law_type(value, error)
-    if isinstance(value, str) and value in LAWS:
-        return LAWS[value]
-    raise error(f"{field} must be one of {', '.join(LAWS)}, got {value!r}")
 
 
 @dataclass(frozen=True)

@@ -33,25 +33,21 @@ import numpy as np
 
 from lyapopt.errors import InputError
 
-from .profiles import RobotProfile, controller_profile
+from .profiles import RobotProfile
 from .reference import ratios, reference_times
 from .scoring import stop_summary, summarize_runs, vfile_arguments
 from .settings import controller_settings
+from .spec import ControllerSpec, file_spec
 
 PLANTS = ("kinematic", "mujoco")
 SPREAD_KEYS = ("converged", "median_t_conv", "worst_t_conv")  # the per-seed figures given as mean +- std
 RUN_KEYS = ("t_conv", "t_stop", "final_error", "final_heading", "chattering", "max_u1", "max_u2")
 
 
-def controller_of_file(vf: Any, where: str = "the V file") -> dict[str, Any]:
-    """The V file's validated ``controller`` section (docs/vfile.md); InputError naming ``where``
-    when it has none."""
-    if not vf.controller:
-        raise InputError(
-            f"{where} has no 'controller' section: evaluate runs the controller a V file records "
-            "(tune and optimize-V --objective flow-time write one; docs/vfile.md)"
-        )
-    return vf.controller
+def controller_of_file(vf: Any, where: str = "the V file") -> ControllerSpec:
+    """The controller the V file records (``controllers.spec.file_spec``); InputError naming
+    ``where`` when it has none."""
+    return file_spec(vf, where)
 
 
 def plant_profile(vf: Any, robot: RobotProfile | None = None, field: bool = False) -> RobotProfile:
@@ -60,7 +56,7 @@ def plant_profile(vf: Any, robot: RobotProfile | None = None, field: bool = Fals
     noise, 20 Hz poses, the motor phase drawn) when ``field``."""
     from .tune.objective import field_robot
 
-    base = robot or controller_profile(controller_of_file(vf))
+    base = robot or controller_of_file(vf).profile
     return field_robot(base) if field else base
 
 
@@ -230,7 +226,7 @@ def evaluate_file(
     c = controller_of_file(vf)
     robot = robot or plant_profile(vf)
     starts = np.asarray(starts, dtype=float)
-    tol = (float(c["tol_position"]), float(c["tol_heading"]))
+    tol = (float(c.tol_position), float(c.tol_heading))
     reference = reference_times(starts, robot)["rotate_drive_rotate"]
     done = []
     for i, seed in enumerate(seeds):
@@ -238,7 +234,7 @@ def evaluate_file(
         done.append(runs)
         if progress is not None:
             progress(runs, summary(runs.metrics, reference, tol), i)
-    return FileEvaluation(starts, tuple(done), robot, controller_profile(c), plant, float(horizon), tol)
+    return FileEvaluation(starts, tuple(done), robot, c.profile, plant, float(horizon), tol)
 
 
 def plot_paths(path: str, ev: FileEvaluation, title: str) -> None:

@@ -334,25 +334,9 @@ def get_profile(spec: str) -> RobotProfile:
     raise InputError(f"--robot: unknown profile {spec!r}; use one of {', '.join(PROFILES)} or a profile JSON file")
 
 
-def controller_profile(controller: dict[str, Any] | None, default: RobotProfile = BURGER) -> RobotProfile:
-    """The robot profile a V file's ``controller`` section records (docs/vfile.md), validated;
-    without one, ``default`` with the section's box (max_linear, max_angular)."""
-    if not controller:
-        return default
-    if "robot" in controller:
-        return from_json(controller["robot"], "field 'controller.robot'")
-    return default.replace(max_linear=controller["max_linear"], max_angular=controller["max_angular"])
-
-
 def profile_limits(profile: RobotProfile) -> Limits:
     """A profile's limits as the flow time (lyapopt.flowtime) takes them: box, wheel speed limit, separation."""
     return Limits(profile.max_linear, profile.max_angular, profile.wheel_speed_limit, profile.separation)
-
-
-def flow_limits(controller: dict[str, Any] | None) -> Limits:
-    """The limits the flow time saturates with: those of the profile the controller section
-    saturates with (:func:`controller_profile`), as the simulated controller and the node do."""
-    return profile_limits(controller_profile(controller))
 
 
 # the fields a command-line override may set: flag -> (field for RobotProfile.replace, unit, optional)

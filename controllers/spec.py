@@ -168,6 +168,15 @@ class ControllerSpec:
             sampling_restart=sampling_restart,
         )
 
+    def flow_setting(self, starts: Any):
+        """The flow time's setting (docs/flow-time.md) of this controller from ``starts`` (S, 3):
+        its gains and tolerances, the limits of the profile it saturates with."""
+        from lyapopt.flowtime import flow_setting
+
+        from .profiles import profile_limits
+
+        return flow_setting(self.gains, (self.tol_position, self.tol_heading), starts, profile_limits(self.profile))
+
     def law_params(self, v_params: dict[str, Any], batch: int | None = None) -> LawParams:
         """V's parameters and the gains as the law takes them; with ``batch``, each repeated over
         that many runs (a leading axis, as ``simulate`` wants them)."""
@@ -202,7 +211,10 @@ def file_spec(vf: Any, where: str = "the V file") -> ControllerSpec:
             f"{where} has no 'controller' section: it records no controller to run (tune and "
             "optimize-V --objective flow-time write one; docs/vfile.md)"
         )
-    return ControllerSpec.from_json(vf.raw["controller"])
+    try:
+        return ControllerSpec.from_json(vf.raw["controller"])
+    except VFileError as exc:
+        raise VFileError(f"{vf.path}: {exc}" if vf.path else str(exc)) from None
 
 
 def _plain(gains: Any) -> GradientGains:

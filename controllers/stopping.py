@@ -32,7 +32,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from lyapopt.stoprule import StopRule, stop_rule_from_json
+from lyapopt.stoprule import StopRule
 
 from .laws import nearest_turn, reached
 from .profiles import RobotProfile
@@ -155,11 +155,3 @@ def braking_command(u: jax.Array, rule: StopRule, separation: float, h: float) -
     w = wheel_speed(u, separation)
     step = rule.deceleration * h
     return u * jnp.where(w > step, 1.0 - step / jnp.where(w > 0, w, 1.0), 0.0)
-
-
-def controller_stop(controller: dict) -> StopRule:
-    """The stop rule of a V file's ``controller`` section (docs/vfile.md; absent: the default)."""
-    c = controller
-    if "stop" not in c:
-        return StopRule()
-    return stop_rule_from_json(c["stop"], c["tol_position"], c["tol_heading"], "field 'controller.stop'")

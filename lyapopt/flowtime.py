@@ -46,7 +46,6 @@ from .errors import InputError
 from .oscillation import (
     GradientGains,
     bracket_coefficients,
-    controller_gains,
     limit_excess,
     oscillation_amplitudes,
 )
@@ -177,7 +176,7 @@ TRAIN_STEPS, TRAIN_PHASES = 32, 16  # the search's cheaper pass: T within 0.3 % 
 @dataclass(frozen=True, eq=False)
 class FlowSetting:
     """What the flow time of a V depends on besides V: the law's gains, the controller's limits and
-    tolerances (a V file's ``controller`` section: :func:`flow_setting`) and the start set."""
+    tolerances (:func:`flow_setting`) and the start set."""
 
     gains: GradientGains
     limits: Limits
@@ -203,16 +202,13 @@ class FlowSetting:
         }
 
 
-def flow_setting(controller: dict, starts: np.ndarray, limits: Limits) -> FlowSetting:
-    """The FlowSetting of a V file's ``controller`` section (docs/vfile.md; gradient law): its gains
-    and tolerances, with ``limits`` those of the profile the controller saturates with
-    (``controllers.profiles.flow_limits`` gives them for a section)."""
-    if controller.get("law", "gradient") != "gradient":
-        raise InputError(f"flow time: needs the gradient law's gains, the controller section has law {controller['law']!r}")
+def flow_setting(gains: GradientGains, tol: Tolerance, starts: np.ndarray, limits: Limits) -> FlowSetting:
+    """The FlowSetting of the gradient law's ``gains`` and tolerances ``tol`` under ``limits``
+    (those of the profile the controller saturates with) from ``starts`` (S, 3), checked;
+    ``controllers.spec.ControllerSpec.flow_setting`` gives it for a V file's controller."""
     check_limits(limits)
     starts = np.asarray(starts, dtype=float)
     if starts.ndim != 2 or starts.shape[1] != 3 or len(starts) == 0:
         raise InputError(f"flow time: the start set must have shape (S, 3) with S >= 1, got {starts.shape}")
-    gains = GradientGains(*(float(g) for g in controller_gains(controller)))
-    tol = Tolerance(float(controller["tol_position"]), float(controller["tol_heading"]))
-    return FlowSetting(gains, limits, tol, starts)
+    gains = GradientGains(*(float(g) for g in gains))
+    return FlowSetting(gains, limits, Tolerance(float(tol[0]), float(tol[1])), starts)

@@ -55,12 +55,6 @@ class GradientGains(NamedTuple):
     softening: jax.Array = 0.0
 
 
-def controller_gains(controller: dict) -> GradientGains:
-    """The gains of a V file's ``controller`` section (docs/vfile.md); softening absent: 0."""
-    c = controller
-    return GradientGains(c["gamma"], c["k1"], c["k2"], c["omega"], c.get("softening", 0.0))
-
-
 def bracket_coefficients(grad_v: jax.Array, x: jax.Array, gamma: jax.Array) -> jax.Array:
     """a(x) = (a_1, a_2, a_12) = -gamma F^-1(x) grad V(x)^T (docs/math.md section 2)."""
     return -gamma * (Unicycle.extended_matrix_inverse(x) @ grad_v)

@@ -5,7 +5,7 @@ Schema ``lyapopt.V/1`` (docs/vfile.md):
     schema, family, family_options, params, matrix (quadratic families), system, domain, U, q,
     rule, J, J_err, constraint {kappa_max, mu, kappa, lower, upper, method, satisfied},
     search {...} (optional), provenance {lyapopt_version, command, seed, date},
-    controller {...} (optional, written by the closed-loop tools)
+    controller {...} (optional, written and read by the closed-loop tools: controllers.spec)
 
 Loading validates every field and names the offending one.
 """
@@ -13,7 +13,7 @@ Loading validates every field and names the offending one.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -23,10 +23,8 @@ from .domain import Box
 from .errors import InputError
 from .inputs import BoxInputs, DiffDrive, InputSet, Unbounded
 from .jsonsafe import read_json, write_json
-from .oscillation import SATURATIONS, check_estimator_gain, check_k1_k2, check_softening
 from .problem import Problem
 from .quadrature import parse_rule
-from .stoprule import IMMEDIATE, StopRule, stop_rule_from_json, stop_rule_json
 from .systems import get_system
 from .validate import number_in
 
@@ -47,163 +45,11 @@ class VFile:
     constraint: dict[str, Any]
     raw: dict[str, Any]
 
-    @property
-    def controller(self) -> dict[str, Any] | None:
-        """The validated ``controller`` section (CONTROLLER_KEYS), or None when absent."""
-        return parse_controller(self.raw["controller"]) if "controller" in self.raw else None
+    path: str = ""  # the file it was loaded from ("": parsed from a document)
 
 
-CONTROLLER_KEYS = (
-    "law",
-    "gamma",
-    "k1",
-    "k2",
-    "omega",
-    "mode",
-    "period",
-    "max_linear",
-    "max_angular",
-    "tol_position",
-    "tol_heading",
-)
-# the robot profile it was tuned or scored under (docs/robot-profile.md), and how the law saturates
-OPTIONAL_CONTROLLER_KEYS = ("robot", "saturation", "heading_margin", "estimator_gain", "softening", "stop")
+# the robot profile's schema (controllers.profiles), which a controller section nests
 ROBOT_SCHEMA = "lyapopt.robot/1"
-
-
-def controller_section(
-    *,
-    gamma: float,
-    k1: float,
-    k2: float,
-    omega: float,
-    mode: str,
-    period: float,
-    max_linear: float,
-    max_angular: float,
-    tol_position: float,
-    tol_heading: float,
-    robot: dict[str, Any] | None = None,
-    saturation: str = "clip",
-    heading_margin: float = math.inf,
-    estimator_gain: float | None = None,
-    softening: float = 0.0,
-    stop: StopRule | None = None,
-) -> dict[str, Any]:
-    """The ``controller`` object of a V file: the gradient-flow law (docs/math.md section 2) with its
-    gains, closed-loop mode, controller period (s), input bounds and stopping tolerances, and the
-    robot profile (its JSON object) it was tuned or scored under, and the heading margin of the law
-    (docs/math.md section 2; written only when finite: absent means the heading unwound), and the
-    pose estimator's gain (docs/math.md section 2, "The pose estimate"; absent: no estimator), and
-    the stop rule (docs/math.md section 2, "Stopping"; None: the default rule, written out).
-    Validated on the way out, so a written file always loads."""
-    doc = {
-        "law": "gradient",
-        "gamma": float(gamma),
-        "k1": float(k1),
-        "k2": float(k2),
-        "omega": float(omega),
-        "mode": mode,
-        "period": float(period),
-        "max_linear": float(max_linear),
-        "max_angular": float(max_angular),
-        "tol_position": float(tol_position),
-        "tol_heading": float(tol_heading),
-    }
-    if robot is not None:
-        doc["robot"] = robot
-    if saturation != "clip":
-        doc["saturation"] = saturation
-    if math.isfinite(heading_margin):
-        doc["heading_margin"] = float(heading_margin)
-    if estimator_gain is not None:
-        doc["estimator_gain"] = float(estimator_gain)
-    if softening:
-        doc["softening"] = float(softening)
-    doc["stop"] = stop_rule_json(StopRule() if stop is None else stop)
-    return parse_controller(doc)
-
-
-def parse_controller(d: Any) -> dict[str, Any]:
-    """Validate a ``controller`` object; every error names the field and the allowed range."""
-    if not isinstance(d, dict):
-        raise VFileError("field 'controller' must be an object")
-    unknown = sorted(set(d) - set(CONTROLLER_KEYS) - set(OPTIONAL_CONTROLLER_KEYS))
-    if unknown:
-        raise VFileError(
-            f"field 'controller' has unknown keys {unknown}; allowed: "
-            f"{', '.join(CONTROLLER_KEYS + OPTIONAL_CONTROLLER_KEYS)}"
-        )
-    law = _field(d, "law", str, "controller.")
-    if law != "gradient":
-        raise VFileError(f"field 'controller.law' must be 'gradient', got {law!r}")
-    mode = _field(d, "mode", str, "controller.")
-    if mode not in ("sampling", "continuous"):
-        raise VFileError(f"field 'controller.mode' must be 'sampling' or 'continuous', got {mode!r}")
-    out: dict[str, Any] = {"law": law, "mode": mode}
-    for key in CONTROLLER_KEYS[1:]:
-        if key == "mode":
-            continue
-        name = f"controller.{key}"
-        out[key] = _finite(_field(d, key, (int, float), "controller."), name, 0.0, strict_lo=True)
-    if out["period"] > 1.0:
-        raise VFileError(f"field 'controller.period' must be in (0, 1] s, got {out['period']!r}")
-    check_k1_k2(out["k1"], out["k2"], ("fields 'controller.k1'", "'controller.k2'"), VFileError)
-    result = {key: out[key] for key in CONTROLLER_KEYS}
-    if "robot" in d:
-        # the profile's fields are validated by controllers.profiles.from_json where it is used;
-        # here its schema, and that the law's box is the profile's
-        robot = d["robot"]
-        if not isinstance(robot, dict) or robot.get("schema") != ROBOT_SCHEMA:
-            raise VFileError(
-                f"field 'controller.robot' must be a robot profile object (schema {ROBOT_SCHEMA!r})"
-            )
-        for key in ("max_linear", "max_angular"):
-            if robot.get(key) != result[key]:
-                raise VFileError(
-                    f"field 'controller.{key}' ({result[key]!r}) must equal 'controller.robot.{key}' "
-                    f"({robot.get(key)!r})"
-                )
-        result["robot"] = robot
-    if "saturation" in d:
-        sat = d["saturation"]
-        if sat not in SATURATIONS or (sat == "time_scale" and mode != "continuous"):
-            raise VFileError(
-                f"field 'controller.saturation' must be 'clip', or 'time_scale' with mode 'continuous', got {sat!r}"
-            )
-        result["saturation"] = sat
-    if "heading_margin" in d:
-        margin = d["heading_margin"]
-        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (0 <= margin < math.inf):
-            raise VFileError(
-                f"field 'controller.heading_margin' must be a number in [0, inf) rad (absent: the heading "
-                f"unwound), got {margin!r}"
-            )
-        result["heading_margin"] = float(margin)
-    if "estimator_gain" in d:
-        gain = check_estimator_gain(
-            d["estimator_gain"], "field 'controller.estimator_gain'", VFileError, off="; absent: no estimator"
-        )
-        if mode != "continuous":
-            raise VFileError(f"field 'controller.estimator_gain' needs mode 'continuous', got mode {mode!r}")
-        result["estimator_gain"] = gain
-    if "softening" in d:
-        result["softening"] = check_softening(d["softening"], "field 'controller.softening'", VFileError)
-    result["stop"] = _stop(d, result)
-    return result
-
-
-def _stop(d: dict[str, Any], result: dict[str, Any]) -> dict[str, Any] | str:
-    """The section's stop rule as ``controller.stop`` JSON (docs/vfile.md, "The controller
-    section"). A section without ``stop`` was written before the stop rule existed (every command
-    writes it out since), so it was tuned and scored stopping at once: it runs the published
-    immediate rule it was written under, in every reader (simulate, score, compare, the node)."""
-    if "stop" not in d:
-        return stop_rule_json(IMMEDIATE)
-    rule = stop_rule_from_json(
-        d["stop"], result["tol_position"], result["tol_heading"], "field 'controller.stop'", VFileError
-    )
-    return stop_rule_json(rule)
 
 
 def _tolist(a: Any) -> Any:
@@ -309,6 +155,34 @@ def parse(doc: Any) -> VFile:
         params = family.validate(raw_params)
     except InputError as exc:
         raise VFileError(f"field 'params': {exc}") from None
+    system, domain, inputs, q, rule = _problem_fields(doc)
+    J = _finite(_field(doc, "J", (int, float)), "J", 0.0)
+    J_err = _finite(_field(doc, "J_err", (int, float)), "J_err", 0.0)
+    constraint = _field(doc, "constraint", dict)
+    for key in ("kappa_max", "kappa"):
+        _finite(_field(constraint, key, (int, float), "constraint."), f"constraint.{key}", 1.0)
+    if not isinstance(constraint.get("satisfied"), bool):
+        raise VFileError("field 'constraint.satisfied' must be true or false")
+    if not constraint["satisfied"]:
+        raise VFileError("field 'constraint.satisfied' is false: this V violates its regularity constraint")
+    prov = _field(doc, "provenance", dict)
+    for key in ("lyapopt_version", "date"):
+        _field(prov, key, str, "provenance.")
+    if "matrix" in doc:
+        P = np.asarray(doc["matrix"], dtype=float)
+        if P.shape != (system.n, system.n) or not np.all(np.isfinite(P)):
+            raise VFileError(f"field 'matrix' must be a finite {system.n}x{system.n} array")
+        if np.max(np.abs(P - P.T)) > 1e-12 * max(1.0, np.max(np.abs(P))) or np.linalg.eigvalsh(P)[0] <= 0:
+            raise VFileError("field 'matrix' must be symmetric positive definite")
+    if "controller" in doc and not isinstance(doc["controller"], dict):
+        # the section is the closed loop's (controllers.spec.ControllerSpec.from_json reads it)
+        raise VFileError("field 'controller' must be an object")
+    problem = Problem(system=system, domain=domain, inputs=inputs, q=q, rule=rule)
+    return VFile(family, params, problem, J, J_err, constraint, doc)
+
+
+def _problem_fields(doc: dict) -> tuple:
+    """The system, domain, input set, exponent and rule of a V document, each checked by name."""
     system_name = _field(doc, "system", str)
     try:
         system = get_system(system_name)
@@ -331,34 +205,13 @@ def parse(doc: Any) -> VFile:
         rule = parse_rule(rule_text)
     except InputError as exc:
         raise VFileError(f"field 'rule': {exc}") from None
-    J = _finite(_field(doc, "J", (int, float)), "J", 0.0)
-    J_err = _finite(_field(doc, "J_err", (int, float)), "J_err", 0.0)
-    constraint = _field(doc, "constraint", dict)
-    for key in ("kappa_max", "kappa"):
-        _finite(_field(constraint, key, (int, float), "constraint."), f"constraint.{key}", 1.0)
-    if not isinstance(constraint.get("satisfied"), bool):
-        raise VFileError("field 'constraint.satisfied' must be true or false")
-    if not constraint["satisfied"]:
-        raise VFileError("field 'constraint.satisfied' is false: this V violates its regularity constraint")
-    prov = _field(doc, "provenance", dict)
-    for key in ("lyapopt_version", "date"):
-        _field(prov, key, str, "provenance.")
-    if "matrix" in doc:
-        P = np.asarray(doc["matrix"], dtype=float)
-        if P.shape != (system.n, system.n) or not np.all(np.isfinite(P)):
-            raise VFileError(f"field 'matrix' must be a finite {system.n}x{system.n} array")
-        if np.max(np.abs(P - P.T)) > 1e-12 * max(1.0, np.max(np.abs(P))) or np.linalg.eigvalsh(P)[0] <= 0:
-            raise VFileError("field 'matrix' must be symmetric positive definite")
-    if "controller" in doc:
-        parse_controller(doc["controller"])
-    problem = Problem(system=system, domain=domain, inputs=inputs, q=q, rule=rule)
-    return VFile(family, params, problem, J, J_err, constraint, doc)
+    return system, domain, inputs, q, rule
 
 
 def load(path: str) -> VFile:
     """Read and validate a V file; every error names the file and the field."""
     doc = read_json(path, error=VFileError)
     try:
-        return parse(doc)
+        return replace(parse(doc), path=path)
     except VFileError as exc:
         raise VFileError(f"{path}: {exc}") from None

@@ -148,19 +148,19 @@ def _flow(args, system):
     unicycle_only(system, "--objective flow-time", "the flow time (the robot's gains and limits)")
     if args.gains is None:
         raise CLIError("--objective flow-time needs --gains VFILE, a V file with a controller section (e.g. examples/tuned.json)")
-    from controllers.profiles import flow_limits
+    from controllers.spec import file_spec
     from controllers.starts import get_starts
-    from lyapopt.flowtime import flow_setting
 
     gains = vfile.load(args.gains)
-    if gains.controller is None:
+    if "controller" not in gains.raw:
         raise CLIError(f"--gains {args.gains}: the V file has no controller section")
+    spec = file_spec(gains)
     try:
         starts = get_starts(args.starts)
     except InputError as exc:
         raise CLIError(f"--starts: {exc}") from None
     try:
-        setting = flow_setting(gains.controller, starts, flow_limits(gains.controller))
+        setting = spec.flow_setting(starts)
     except InputError as exc:
         raise CLIError(f"--gains {args.gains}: {exc}") from None
     return setting, gains.raw["controller"]

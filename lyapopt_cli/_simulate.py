@@ -71,7 +71,7 @@ def add_parser(sub) -> None:
 
 def _law_of(args: argparse.Namespace):
     """What to run, from the flags, the preset and the V file: (family, params, gains, modes, dt,
-    tolerances, the V file's controller section or None, x0)."""
+    tolerances, the V file's controller (a ControllerSpec) or None, x0)."""
     from controllers import GradientGains, get_preset
     from controllers.laws import AicardiGains, AstolfiGains, check_gradient_gains
 
@@ -81,17 +81,19 @@ def _law_of(args: argparse.Namespace):
     tol = (preset.tol_position, preset.tol_heading)
     modes = ["sampling", "continuous"] if args.mode == "both" else [args.mode]
     dt = parse_float(args.dt_ctrl, "--dt-ctrl")
-    ctrl = None
+    ctrl = None  # the V file's controller (controllers.spec.ControllerSpec), where it records one
     if args.vfile:
+        from controllers.spec import file_spec
+
         vf = vfile.load(args.vfile)
         family, params = vf.family, vf.params
-        ctrl = vf.controller
-        if ctrl:
-            gamma, k1, k2, omega = ctrl["gamma"], ctrl["k1"], ctrl["k2"], ctrl["omega"]
-            tol = (ctrl["tol_position"], ctrl["tol_heading"])
-            if args.mode == "both" and "mode" in ctrl:
-                modes = [ctrl["mode"]]
-            dt = ctrl.get("period", dt)
+        if "controller" in vf.raw:
+            ctrl = file_spec(vf)
+            gamma, k1, k2, omega = ctrl.gains.gamma, ctrl.gains.k1, ctrl.gains.k2, ctrl.gains.omega
+            tol = (ctrl.tol_position, ctrl.tol_heading)
+            if args.mode == "both":
+                modes = [ctrl.mode.value]
+            dt = ctrl.period
     check_gradient_gains(gamma, k1, k2, omega)
     x0 = preset.x0
     if args.x0:
@@ -103,15 +105,15 @@ def _law_of(args: argparse.Namespace):
     elif args.controller == "aicardi":
         gains, modes = AicardiGains(1.0, 2.0, 1.0), ["-"]
     else:
-        gains = GradientGains(gamma, k1, k2, omega, softening=(ctrl or {}).get("softening", 0.0))
+        gains = GradientGains(gamma, k1, k2, omega, softening=ctrl.gains.softening if ctrl else 0.0)
     return family, params, gains, modes, dt, tol, ctrl, x0, preset
 
 
 def _checked_options(args: argparse.Namespace, ctrl, modes) -> tuple[str, float, float | None]:
-    """(saturation, heading margin, estimator gain) from the flags over the V file's section."""
-    saturation = args.saturation or (ctrl or {}).get("saturation", "clip")
-    margin = parse_heading_margin(args.heading_margin, (ctrl or {}).get("heading_margin", math.inf))
-    estimator_gain = parse_estimator_gain(args.estimator_gain, (ctrl or {}).get("estimator_gain"))
+    """(saturation, heading margin, estimator gain) from the flags over the V file's controller."""
+    saturation = args.saturation or (ctrl.saturation.value if ctrl else "clip")
+    margin = parse_heading_margin(args.heading_margin, ctrl.heading_margin if ctrl else math.inf)
+    estimator_gain = parse_estimator_gain(args.estimator_gain, ctrl.estimator_gain if ctrl else None)
     continuous_gradient = args.controller == "gradient" and "continuous" in modes
     if args.estimator_gain is not None and estimator_gain is not None and not continuous_gradient:
         raise CLIError(
@@ -187,7 +189,7 @@ def run(args: argparse.Namespace) -> int:
     """``lyapopt simulate``: one run per mode, its metrics beside the time reference of its start,
     and the plot, CSV and table (or JSON) of them."""
     from controllers.plots import plot_runs
-    from controllers.profiles import controller_profile
+    from controllers.profiles import BURGER
     from controllers.reference import ratios, reference_times
     from controllers.simulator import Metrics
 
@@ -195,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
         check_writable(path, what)
     check_writable(args.out, "--out", args.force)
     family, params, gains, modes, dt, tol, ctrl, x0, preset = _law_of(args)
-    robot = robot_from_args(args, controller_profile(ctrl))
+    robot = robot_from_args(args, ctrl.profile if ctrl else BURGER)
     saturation, margin, estimator_gain = _checked_options(args, ctrl, modes)
     _check_physics_plant(args, robot)
     horizon = parse_float(args.T, "--T")
@@ -226,13 +228,12 @@ def run(args: argparse.Namespace) -> int:
 
 def _settings(args: argparse.Namespace, mode: str, options, dt: float, horizon: float, robot, tol, ctrl):
     """The simulator's Settings of one mode ("-": a baseline, which runs as sampling): the law's
-    ``options`` (saturation, heading margin, estimator gain) and the V file's controller section
-    ``ctrl`` (its profile, which the controller saturates and predicts with, and its stop rule)."""
+    ``options`` (saturation, heading margin, estimator gain) and the V file's controller ``ctrl``
+    (its profile, which the controller saturates and predicts with, and its stop rule)."""
     from controllers import Settings
-    from controllers.profiles import controller_profile
     from controllers.settings import of_mode
     from controllers.simulator import block_for
-    from controllers.stopping import controller_stop
+    from lyapopt.stoprule import StopRule
 
     saturation, margin, estimator_gain = options
     try:
@@ -244,10 +245,10 @@ def _settings(args: argparse.Namespace, mode: str, options, dt: float, horizon: 
             robot=robot,
             heading_margin=margin,
             # the controller saturates and predicts with the V file's profile, whatever the robot does
-            controller_profile=controller_profile(ctrl) if ctrl else None,
+            controller_profile=ctrl.profile if ctrl else None,
             tol_position=tol[0],
             tol_heading=tol[1],
-            stop=controller_stop(ctrl or {}),  # absent: the default rule
+            stop=ctrl.stop if ctrl else StopRule(),  # no V file's controller: the default rule
             block=block_for(dt),
             log=True,
         )

@@ -142,20 +142,21 @@ def start_point(path: str, space):
     (``--init``)."""
     import numpy as np
 
-    from controllers.laws import controller_gains
+    from controllers.spec import file_spec
     from controllers.tune.space import lateral_fraction
     from lyapopt import vfile
 
     try:
         vf = vfile.load(path)
+        spec = file_spec(vf) if "controller" in vf.raw else None
     except vfile.VFileError as exc:
         raise CLIError(f"--init: {exc}") from None
-    if vf.family.name != space.family.name or vf.controller is None:
+    if vf.family.name != space.family.name or spec is None:
         raise CLIError(
             f"--init: {path} must hold a {space.family.name} V with a controller section (--family), "
-            f"got family {vf.family.name}{'' if vf.controller else ' without one'}"
+            f"got family {vf.family.name}{'' if spec else ' without one'}"
         )
-    p, g = {k: float(np.asarray(v)) for k, v in vf.params.items()}, controller_gains(vf.controller)
+    p, g = {k: float(np.asarray(v)) for k, v in vf.params.items()}, spec.gains
     lam = [p["l1"], p["l2"], p["l3"]]
     extra = {"lateral_fraction": lateral_fraction(p["c"], lam, space.kappa_max)} if space.lateral else {}
     z = space.encode(
@@ -166,6 +167,4 @@ def start_point(path: str, space):
     if not np.allclose(inside, z, rtol=0, atol=1e-9):
         bad = [n for n, a, b in zip(space.names, z, inside) if abs(a - b) > 1e-9]
         raise CLIError(f"--init: {path} lies outside the search space in {', '.join(bad)} (--kappa-max, gains)")
-    from controllers.stopping import controller_stop
-
-    return z, controller_stop(vf.controller)
+    return z, spec.stop

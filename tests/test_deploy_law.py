@@ -21,13 +21,13 @@ from lyapopt_tb3.params import PARAMETERS, ParameterError, default_stamped, reso
 
 from controllers import IDEAL, GradientGains, get_preset
 from controllers.field import trial
-from controllers.laws import controller_gains
 from controllers.presets import simulate_preset
 from controllers.profiles import BURGER as DEFAULT_ROBOT
 from controllers.profiles import (
     BURGER_CLAMP as BURGER,  # the parity of node and simulator, on the former model
 )
 from controllers.robot import applied, drive, published, unicycle_step
+from controllers.spec import ControllerSpec, file_spec
 from lyapopt import vfile
 from lyapopt.candidates import VALPHA
 from lyapopt.problem import Problem
@@ -146,7 +146,7 @@ def test_the_node_sees_the_simulator_heading_through_pi(margin):
     doc = json.loads((ROOT / "examples" / "tuned_quadratic.json").read_text())
     c, family = doc["controller"], get_family(doc["family"])
     params = family.validate(doc["params"])
-    gains = controller_gains(c)
+    gains = ControllerSpec.from_json(c).gains
     settings = Settings(
         mode="continuous",
         dt_ctrl=0.002,
@@ -199,7 +199,7 @@ def test_the_node_runs_the_lateral_law_update_for_update(margin):
 
     vf = vfile.load(str(ROOT / "examples" / "tuned.json"))
     assert vf.family.name == "lateral"
-    gains = controller_gains(vf.controller)
+    gains = file_spec(vf).gains
     settings = Settings(
         mode="continuous", dt_ctrl=0.002, horizon=9.0, robot=BURGER_INSTANT, saturation="time_scale",
         heading_margin=margin, block=1, log=True,
@@ -261,7 +261,7 @@ def test_the_node_estimator_runs_the_simulator_estimator(gain, latency, saturati
     from controllers import Settings, simulate
 
     c, family, params = _tuned_law_doc()
-    gains = controller_gains(c)
+    gains = ControllerSpec.from_json(c).gains
     robot = BURGER.replace(
         command_latency=latency, pose_rate_hz=20.0, wheel_acceleration=3.0, pose_latency=pose_latency
     )
@@ -467,8 +467,8 @@ def _v_file(tmp_path, **controller):
         {"kappa_max": 16.0, "kappa": 4.0, "satisfied": True},
         {"lyapopt_version": "0.1.0", "date": "2026-01-01T00:00:00+00:00", "command": "test", "seed": 0},
     )
-    if controller:
-        doc["controller"] = vfile.controller_section(**controller)
+    if controller:  # the gradient law's section, the default stop rule written out (as vfile.controller_section wrote it)
+        doc["controller"] = ControllerSpec.from_json({"law": "gradient", "stop": {}, **controller}).to_json()
     path = tmp_path / "V.json"
     vfile.write(str(path), doc)
     return str(path)
@@ -489,7 +489,8 @@ def test_the_v_file_controller_section_gives_the_defaults(tmp_path):
 def test_the_heading_margin_travels_from_the_v_file_to_the_node(tmp_path):
     section = dict(CONTINUOUS_SECTION)
     unwound = _v_file(tmp_path, **section)
-    assert "heading_margin" not in vfile.load(unwound).controller  # inf is the key's absence
+    assert "heading_margin" not in vfile.load(unwound).raw["controller"]  # inf is the key's absence
+    assert file_spec(vfile.load(unwound)).heading_margin == math.inf
     assert resolve({"spec": unwound}, environ={}).law.controller.heading_margin == math.inf
     (tmp_path / "w").mkdir()
     wrapped = _v_file(tmp_path / "w", **section, heading_margin=0.25)
@@ -505,13 +506,14 @@ def test_the_heading_margin_travels_from_the_v_file_to_the_node(tmp_path):
         with pytest.raises(
             vfile.VFileError, match=r"controller.heading_margin' must be a number in \[0, inf\)"
         ):
-            vfile.parse_controller({**doc.controller, "heading_margin": bad})
+            ControllerSpec.from_json({**doc.raw["controller"], "heading_margin": bad})
 
 
 def test_the_estimator_gain_travels_from_the_v_file_to_the_node(tmp_path):
     section = dict(CONTINUOUS_SECTION)
     plain = _v_file(tmp_path, **section)
-    assert "estimator_gain" not in vfile.load(plain).controller
+    assert "estimator_gain" not in vfile.load(plain).raw["controller"]
+    assert file_spec(vfile.load(plain)).estimator_gain is None
     c = resolve({"spec": plain}, environ={})
     assert c.law.controller.estimator_gain is None and c.law.controller.in_flight == 0 and "estimator_gain" not in c.to_json()["controller"]
     (tmp_path / "e").mkdir()
@@ -534,9 +536,9 @@ def test_the_estimator_gain_travels_from_the_v_file_to_the_node(tmp_path):
         with pytest.raises(
             vfile.VFileError, match=r"controller.estimator_gain' must be a number in \(0, 1\]"
         ):
-            vfile.parse_controller({**doc.controller, "estimator_gain": bad})
+            ControllerSpec.from_json({**doc.raw["controller"], "estimator_gain": bad})
     with pytest.raises(vfile.VFileError, match="estimator_gain' needs mode 'continuous', got mode 'sampling'"):
-        vfile.parse_controller({**vfile.load(estimating).controller, "mode": "sampling"})
+        ControllerSpec.from_json({**vfile.load(estimating).raw["controller"], "mode": "sampling"})
 
 
 def test_the_launch_parameters_run_the_tuned_file():
@@ -655,20 +657,20 @@ def test_a_v_file_without_gains_is_refused_unless_a_preset_is_named(tmp_path):
 def test_a_v_file_without_a_stop_rule_runs_the_rule_it_was_written_under():
     """examples/tuned_quadratic.json was tuned before the stop rule existed: the node, the
     simulator's settings and compare's configuration all run it with the published immediate rule
-    (the V file loader fills it in); the files that have a rule keep theirs."""
+    (ControllerSpec.from_json fills it in); the files that have a rule keep theirs."""
     from controllers.field.comparison import configured
     from controllers.settings import controller_settings
-    from controllers.stopping import controller_stop
     from lyapopt.stoprule import IMMEDIATE, stop_rule_from_json
 
     for name in ("tuned_quadratic", "tuned", "tuned_clamp"):
         path = str(ROOT / "examples" / f"{name}.json")
         raw = json.loads(Path(path).read_text())["controller"]
-        c = vfile.load(path).controller
+        c = file_spec(vfile.load(path))
         want = IMMEDIATE if "stop" not in raw else stop_rule_from_json(raw["stop"], 1.0, 1.0, "stop")
         assert (name == "tuned_quadratic") == ("stop" not in raw)
         assert resolve({"spec": path}, environ={}).law.controller.stop == want, name
-        assert controller_stop(c) == want and controller_settings(c, IDEAL, 10.0).stop == want, name
+        assert c.stop == want and controller_settings(c, IDEAL, 10.0).stop == want, name
+        assert controller_settings(raw, IDEAL, 10.0).stop == want, name  # the section as written
         written = "immediate" if want == IMMEDIATE else want._asdict()
         assert configured("P1", path).spec.to_json()["stop"] == written, name
 

@@ -13,8 +13,8 @@ import pytest
 
 from controllers import IDEAL, Settings, simulate
 from controllers.estimator import ahead, check_gain, corrected, latency_updates, predicted_pose
-from controllers.laws import controller_gains
 from controllers.profiles import BURGER_CLAMP
+from controllers.spec import file_spec
 from lyapopt import vfile
 from lyapopt.errors import InputError
 from lyapopt.stoprule import IMMEDIATE
@@ -73,11 +73,11 @@ def _tuned_like(**kw):
 
 
 def _run(settings, vf, x0, seed=0):
-    n, c = len(x0), vf.controller
+    n, c = len(x0), file_spec(vf)
     return simulate(
         settings, np.asarray(x0), V=vf.family.V,
         v_params={k: np.repeat(np.asarray(v)[None], n, axis=0) for k, v in vf.params.items()},
-        gains=controller_gains(c), seed=seed,
+        gains=c.gains, seed=seed,
     )[0]  # fmt: skip
 
 

@@ -160,13 +160,14 @@ def test_no_command_of_the_shipped_file_over_ring32_is_refused():
     from controllers import simulate
     from controllers.scoring import vfile_arguments
     from controllers.simulator import controller_settings
+    from controllers.spec import file_spec
     from controllers.starts import ring32
     from controllers.tune.objective import field_robot
     from lyapopt import vfile
 
     vf = vfile.load(str(Path(__file__).resolve().parents[1] / "examples" / "tuned.json"))
     starts = ring32()
-    settings = controller_settings(vf.controller, field_robot(BURGER), 11.0, log=True, block=1)
+    settings = controller_settings(file_spec(vf), field_robot(BURGER), 11.0, log=True, block=1)
     m, traj = simulate(settings, starts, **vfile_arguments(vf, len(starts)))
     assert np.all(np.isfinite(np.asarray(m.t_conv)))  # every run stopped inside within the horizon
     u = np.asarray(traj.u_published).reshape(-1, 2).T

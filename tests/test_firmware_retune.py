@@ -41,11 +41,12 @@ def test_the_shipped_file_is_the_one_the_record_kept():
 
 def test_a_run_of_the_shipped_file_reproduces_the_records_first_seed():
     from controllers.profiles import BURGER
+    from controllers.spec import file_spec
     from controllers.tune.objective import field_robot
     from lyapopt import vfile
 
     vf = vfile.load(str(ROOT / "examples" / "tuned.json"))
-    run = firmware_retune.field_runs(vf, vf.controller, field_robot(BURGER), 1, RECORD["horizon"])
+    run = firmware_retune.field_runs(vf, file_spec(vf), field_robot(BURGER), 1, RECORD["horizon"])
     kept = next(r for r in RECORD["table"] if r["file"] == "kept" and r["robot"] == "burger")
     assert run["seeds"][0]["converged"] == kept["seeds"][0]["converged"]
     assert np.isclose(run["seeds"][0]["median"], kept["seeds"][0]["median"], rtol=0, atol=1e-9)

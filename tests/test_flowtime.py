@@ -12,7 +12,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from controllers.profiles import flow_limits
+from controllers.profiles import profile_limits
+from controllers.spec import ControllerSpec, file_spec
 from lyapopt.errors import InputError
 from lyapopt.flowtime import (
     TRAIN_PHASES,
@@ -158,7 +159,12 @@ def test_the_gradient_is_finite_and_matches_a_difference():
 def test_flow_setting_from_the_tuned_file():
     with open("examples/tuned.json") as fh:
         controller = json.load(fh)["controller"]
-    s = flow_setting(controller, np.zeros((2, 3)) + 0.5, flow_limits(controller))
+    spec = ControllerSpec.from_json(controller)
+    s = spec.flow_setting(np.zeros((2, 3)) + 0.5)
+    # the same as the explicit setting of its gains, tolerances and the limits of its profile
+    explicit = flow_setting(spec.gains, (spec.tol_position, spec.tol_heading), np.zeros((2, 3)) + 0.5, profile_limits(spec.profile))
+    assert (explicit.gains, explicit.limits, explicit.tol) == (s.gains, s.limits, s.tol)
+    np.testing.assert_array_equal(explicit.starts, s.starts)
     assert s.gains.gamma == controller["gamma"] and s.gains.k2 == controller["k2"]
     assert s.limits == Limits(0.22, 2.84, controller["robot"]["servo_limit"], 0.16)
     assert s.tol == Tolerance(controller["tol_position"], controller["tol_heading"])
@@ -167,7 +173,9 @@ def test_flow_setting_from_the_tuned_file():
     from controllers.profiles import BURGER as BURGER_PROFILE
 
     bare = {k: v for k, v in controller.items() if k != "robot"} | {"max_linear": 0.2, "max_angular": 2.0}
-    assert flow_limits(bare) == Limits(0.2, 2.0, BURGER_PROFILE.wheel_speed_limit, BURGER_PROFILE.separation)
+    want = Limits(0.2, 2.0, BURGER_PROFILE.wheel_speed_limit, BURGER_PROFILE.separation)
+    assert profile_limits(ControllerSpec.from_json(bare).profile) == want
+    assert ControllerSpec.from_json(bare).flow_setting(np.zeros((2, 3)) + 0.5).limits == want
 
 
 @pytest.mark.parametrize(
@@ -180,10 +188,13 @@ def test_flow_setting_from_the_tuned_file():
     ],
 )
 def test_flow_setting_refuses_bad_input_by_name(change, starts, limits, field):
+    """Another law is refused where the section is read (the flow time needs the gradient law's
+    gains); a bad start set or limits by flow_setting."""
     with open("examples/tuned.json") as fh:
         controller = json.load(fh)["controller"] | change
     with pytest.raises(InputError, match=field):
-        flow_setting(controller, starts, limits)
+        spec = ControllerSpec.from_json(controller)
+        flow_setting(spec.gains, (spec.tol_position, spec.tol_heading), starts, limits)
 
 
 def test_optimize_V_minimises_the_flow_time_and_writes_the_gains_it_was_measured_under(tmp_path, capsys):
@@ -207,7 +218,7 @@ def test_optimize_V_minimises_the_flow_time_and_writes_the_gains_it_was_measured
     vf = load(str(out))
     from controllers.starts import get_starts
 
-    again = flow_setting(vf.controller, get_starts("ring:4"), flow_limits(vf.controller)).summary(vf.family.V, {k: jnp.asarray(v) for k, v in vf.params.items()})
+    again = file_spec(vf).flow_setting(get_starts("ring:4")).summary(vf.family.V, {k: jnp.asarray(v) for k, v in vf.params.items()})
     assert again["mean"] == pytest.approx(search["flow_time"]["mean"], rel=1e-12)
     assert max(vf.params[k] for k in ("c1", "c2", "c3")) == pytest.approx(1.0)  # normalised: max V / |x|^2 = 1
     assert (tmp_path / "V.history.csv").read_text().startswith("step,start,loss,T_flow,kappa")

@@ -19,11 +19,11 @@ from controllers.profiles import (
     BURGER_WHEEL_QUANTUM,
     OVERRIDES,
     PoseModel,
-    controller_profile,
     load,
     save,
 )
 from controllers.robot import applied, follow, held_motion, motion, published, wheel_commands
+from controllers.spec import ControllerSpec
 from lyapopt.errors import InputError
 from lyapopt.stoprule import IMMEDIATE
 
@@ -232,11 +232,19 @@ def test_every_override_flag_names_a_real_field():
 
 
 def test_controller_section_profile():
-    assert controller_profile(None) == BURGER
-    assert controller_profile({"max_linear": 0.2, "max_angular": 2.0}) == BURGER.replace(max_linear=0.2, max_angular=2.0)
-    assert controller_profile({"robot": IDEAL.to_json(), "max_linear": 0.22, "max_angular": 2.84}) == IDEAL
+    """The profile a controller section saturates and predicts with (ControllerSpec.profile):
+    without ``robot`` the Burger with the section's box (the Burger itself at its own box); with
+    one, that profile; a bad field of it is refused by name."""
+    section = dict(
+        law="gradient", gamma=0.05, k1=0.5, k2=8.0, omega=6.28, mode="sampling", period=5e-4,
+        max_linear=0.22, max_angular=2.84, tol_position=0.005, tol_heading=0.05,
+    )  # fmt: skip
+    assert ControllerSpec.from_json(section).profile == BURGER
+    narrow = {**section, "max_linear": 0.2, "max_angular": 2.0}
+    assert ControllerSpec.from_json(narrow).profile == BURGER.replace(max_linear=0.2, max_angular=2.0)
+    assert ControllerSpec.from_json({**section, "robot": IDEAL.to_json()}).profile == IDEAL
     with pytest.raises(InputError, match="field 'controller.robot'"):
-        controller_profile({"robot": {**IDEAL.to_json(), "truncate": -1}})
+        ControllerSpec.from_json({**section, "robot": {**IDEAL.to_json(), "truncate": -1}})
 
 
 def test_burger_is_slower_than_the_box_and_its_motion_stays_within_the_wheels():

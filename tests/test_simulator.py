@@ -305,6 +305,7 @@ def test_export_best_writes_the_rule_winner_and_simulate_reproduces_it(capsys, t
     """alpha = 1 and 2 both converge from 3 starts; alpha = 2 has the lower median (33.8 vs 48.0 s
     over 5 starts, measured): it is exported, its controller section has exactly the documented keys (docs/vfile.md),
     and `simulate --V` from the published start gives the t_conv that score measured there."""
+    from controllers.spec import REQUIRED, file_spec
     from lyapopt import vfile
 
     out = tmp_path / "best.json"
@@ -316,12 +317,12 @@ def test_export_best_writes_the_rule_winner_and_simulate_reproduces_it(capsys, t
     assert code == 0 and [r["converged"] for r in rows] == [3, 3]
     assert rows[1]["median_t_conv"] < rows[0]["median_t_conv"] and rows[1]["exported"]
     doc = json.loads(out.read_text())
-    assert list(doc["controller"]) == [*vfile.CONTROLLER_KEYS, "robot", "stop"]
+    assert list(doc["controller"]) == [*REQUIRED, "robot", "stop"]
     assert doc["controller"]["robot"]["name"] == "ideal"  # the profile it was scored under, by value
     assert doc["controller"]["mode"] == "sampling" and doc["controller"]["period"] == 5e-4
     assert doc["params"] == {"alpha": 2.0} and doc["constraint"]["kappa"] == pytest.approx(4.0)
     vf = vfile.load(str(out))
-    assert vf.controller["k1"] * vf.controller["k2"] == pytest.approx(4.0)
+    assert file_spec(vf).gains.k1 * file_spec(vf).gains.k2 == pytest.approx(4.0)
     assert main(["simulate", "--V", str(out), "--format", "json"]) == 0
     sim = json.loads(capsys.readouterr().out)
     assert len(sim) == 1 and sim[0]["mode"] == "sampling"
@@ -357,6 +358,7 @@ def test_best_candidate_rule():
     ],
 )
 def test_controller_section_is_validated(change, message):
+    from controllers.spec import ControllerSpec
     from lyapopt import vfile
 
     good = dict(
@@ -371,9 +373,9 @@ def test_controller_section_is_validated(change, message):
         tol_position=0.005,
         tol_heading=0.05,
     )
-    doc = {**vfile.controller_section(**good), **change}
+    doc = {**ControllerSpec.from_json({"law": "gradient", "stop": {}, **good}).to_json(), **change}
     with pytest.raises(vfile.VFileError) as err:
-        vfile.parse_controller(doc)
+        ControllerSpec.from_json(doc)
     assert message in str(err.value)
 
 
@@ -512,15 +514,16 @@ def test_controller_settings_reads_a_vfile_section(tmp_path):
     from pathlib import Path
 
     from controllers.controller import GradientLaw, Mode, Saturation
-    from controllers.profiles import IDEAL, controller_profile
+    from controllers.profiles import IDEAL
     from controllers.simulator import controller_settings
+    from controllers.spec import ControllerSpec
     from lyapopt.errors import InputError
 
     c = json.loads((Path(__file__).parents[1] / "examples" / "tuned.json").read_text())["controller"]
     s = controller_settings(c, IDEAL, 7.0)
     assert (s.controller, s.mode, s.dt_ctrl, s.horizon, s.robot) == (GradientLaw, Mode.CONTINUOUS, 0.002, 7.0, IDEAL)
     assert (s.saturation, s.heading_margin, s.estimator_gain) == (Saturation.TIME_SCALE, 0.5, 1.0)
-    assert s.controller_profile == controller_profile(c) and s.controller_profile.name == "burger"
+    assert s.controller_profile == ControllerSpec.from_json(c).profile and s.controller_profile.name == "burger"
     assert (s.tol_position, s.tol_heading, s.block, s.log) == (0.005, 0.05, 5, False)
     sampling = {k: v for k, v in c.items() if k not in ("saturation", "estimator_gain", "heading_margin")}
     sampling["mode"] = "sampling"
@@ -538,13 +541,13 @@ def test_stopping_once_settled_equals_the_full_horizon_bit_for_bit(horizon):
     the logged run over the whole horizon, bit for bit; at 3 s not every run has stopped."""
     from pathlib import Path
 
-    from controllers.laws import controller_gains
     from controllers.simulator import controller_settings
+    from controllers.spec import file_spec
     from controllers.tune import field_robot
     from lyapopt import vfile
 
     vf = vfile.load(str(Path(__file__).parents[1] / "examples" / "tuned.json"))
-    c = vf.controller
+    c = file_spec(vf)
     robot = field_robot().replace(wheel_acceleration=1.5)
     x0 = np.array([[0.5, 0.5, 1.5], [-0.4, 0.2, 0.0], [0.1, -0.6, 3.0], [0.3, 0.0, -2.0]])
     runs = {}
@@ -554,7 +557,7 @@ def test_stopping_once_settled_equals_the_full_horizon_bit_for_bit(horizon):
             x0,
             V=vf.family.V,
             v_params={k: np.repeat(np.asarray(v)[None], len(x0), axis=0) for k, v in vf.params.items()},
-            gains=controller_gains(c),
+            gains=c.gains,
         )
         runs[log, stop] = m
     t = np.asarray(runs[True, True].t_conv)

@@ -15,7 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controllers import BURGER, GradientGains, Settings, simulate
-from controllers.laws import controller_gains, oscillation_amplitudes
+from controllers.laws import oscillation_amplitudes
+from controllers.spec import ControllerSpec
 from lyapopt.errors import InputError
 from lyapopt.oscillation import check_softening
 
@@ -69,7 +70,7 @@ def test_the_node_runs_the_softened_law():
     doc = json.loads((ROOT / "examples" / "tuned.json").read_text())
     c, family = doc["controller"], get_family(doc["family"])
     params = family.validate(doc["params"])
-    gains = controller_gains({**c, "softening": 0.05})
+    gains = ControllerSpec.from_json({**c, "softening": 0.05}).gains
     s = Settings(
         mode="continuous", dt_ctrl=0.002, horizon=4.0, robot=BURGER, saturation="time_scale",
         heading_margin=0.5, block=1, log=True,
@@ -88,7 +89,7 @@ def test_the_node_runs_the_softened_law():
         state, up = update(state, x[k], float(t[k]))
         out.append(up.u_raw)
     assert np.max(np.abs(np.array(out) - u_raw)) <= 1e-12 * np.max(np.abs(u_raw))
-    plain = controller_gains({**c, "softening": 0.0})
+    plain = ControllerSpec.from_json({**c, "softening": 0.0}).gains
     assert not np.allclose(np.asarray(oscillation_amplitudes(jnp.array([0, 0, 0.05]), gains)),
                            np.asarray(oscillation_amplitudes(jnp.array([0, 0, 0.05]), plain)))  # fmt: skip
 

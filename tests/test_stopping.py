@@ -15,10 +15,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controllers import IDEAL, AstolfiGains, Settings, simulate
-from controllers.laws import controller_gains, reached
-from controllers.profiles import BURGER, BURGER_CLAMP, controller_profile
+from controllers.laws import reached
+from controllers.profiles import BURGER, BURGER_CLAMP
 from controllers.robot import drive, unicycle_step
 from controllers.simulator import controller_settings
+from controllers.spec import ControllerSpec
 from controllers.stopping import (
     approach_scale,
     braking_command,
@@ -190,10 +191,10 @@ def test_a_controller_that_knows_its_wheels_lag_stops_inside():
     the ramp from its own last command) every run ends inside (the previous default on the ring,
     benchmarks/wheel_dynamics.py: 0/32 -> 32/32)."""
     vf = vfile.load(str(ROOT / "examples" / "tuned_quadratic.json"))
-    c = {**vf.controller, "stop": {}}  # the default rule (the file itself has none: it runs the published immediate one)
+    c = {**vf.raw["controller"], "stop": {}}  # the default rule (the file itself has none: it runs the published immediate one)
     starts = np.array([[0.5, 0.3, 0.0], [-0.4, 0.2, 1.0], [0.1, -0.6, -2.0]])
     kw = dict(V=vf.family.V, v_params={k: np.repeat(np.asarray(a)[None], 3, axis=0) for k, a in vf.params.items()},
-              gains=controller_gains(c))  # fmt: skip
+              gains=ControllerSpec.from_json(c).gains)  # fmt: skip
     former = BURGER_CLAMP.replace(name="burger-instant", wheel_acceleration=None)  # the file's robot
     plant = former.replace(name="burger+lag", wheel_time_constant=0.1)
     instant, _ = simulate(controller_settings(c, plant, 20.0, controller_profile=former), starts, **kw)
@@ -263,9 +264,9 @@ def test_the_v_file_carries_the_rule_and_immediate_means_the_published_rule():
     assert rule == StopRule(margin=0.001)
     assert stop_rule_from_json(stop_rule_json(rule), 0.005, 0.05, "stop") == rule
     with pytest.raises(vfile.VFileError, match="field 'controller.stop' has unknown keys \\['brake'\\]"):
-        vfile.parse_controller({**_tuned()["controller"], "stop": {"brake": 1.0}})
+        ControllerSpec.from_json({**_tuned()["controller"], "stop": {"brake": 1.0}})
     with pytest.raises(vfile.VFileError, match=re.escape("field 'controller.stop.margin' must be a number in [0, 0.005] m")):
-        vfile.parse_controller({**_tuned()["controller"], "stop": {"margin": 0.01}})
+        ControllerSpec.from_json({**_tuned()["controller"], "stop": {"margin": 0.01}})
 
 
 # --- the shipped law under the field's latency, noise and slow wheels -----------------------------
@@ -285,7 +286,7 @@ def _tuned_kw(doc: dict, n: int) -> dict:
     return dict(
         V=family.V,
         v_params={k: np.repeat(np.asarray(v)[None], n, axis=0) for k, v in params.items()},
-        gains=controller_gains(doc["controller"]),
+        gains=ControllerSpec.from_json(doc["controller"]).gains,
     )
 
 
@@ -298,7 +299,8 @@ def test_an_estimate_biased_by_an_unknown_latency_still_ends_inside(a):
     the promise)."""
     doc = _tuned()
     c = doc["controller"]
-    assert controller_profile(c).command_latency == 0.0 and controller_profile(c).wheel_acceleration == 1.0
+    own = ControllerSpec.from_json(c).profile
+    assert own.command_latency == 0.0 and own.wheel_acceleration == 1.0
     robot = BURGER.replace(command_latency=0.01, pose_noise=0.001, pose_rate_hz=20.0, wheel_acceleration=a)
     n = len(_STARTS)
     errors = {}

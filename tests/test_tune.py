@@ -12,6 +12,7 @@ import pytest
 
 from controllers import BURGER, IDEAL, GradientGains, Settings, simulate
 from controllers.controller import Mode
+from controllers.spec import file_spec
 from controllers.tune import (
     Objective,
     Space,
@@ -346,9 +347,9 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(family, tmp_path, ca
     assert code == 0, captured.err
     assert "tuned" in captured.out and "P1" in captured.out and "targets:" in captured.out
     vf = vfile.load(str(out))
-    ctrl = vf.controller
-    assert vf.family.name == family and ctrl["mode"] == "continuous" and ctrl["period"] == 0.002
-    assert ctrl["k1"] * ctrl["k2"] == pytest.approx(4.0)
+    ctrl = file_spec(vf)
+    assert vf.family.name == family and ctrl.mode is Mode.CONTINUOUS and ctrl.period == 0.002
+    assert ctrl.gains.k1 * ctrl.gains.k2 == pytest.approx(4.0)
     kappa_max = vf.constraint["kappa_max"]
     assert kappa_max == {"lateral": 40.0, "quadratic": 16.0}[family]  # tune's default per family
     assert vf.constraint["satisfied"] and vf.constraint["kappa"] <= kappa_max
@@ -362,9 +363,9 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(family, tmp_path, ca
     assert tuned["converged"] == 1 and tuned["median_t_conv"] < 10.0 and tuned["robot"] == "ideal"
     assert {r["config"] for r in report["rows"]} == {"tuned", "P1", "P2", "P3", "P4", *BASELINES}
     assert {r["model"] for r in report["rows"]} == {"ideal", "profile", "field"}
-    assert vf.controller["robot"] == IDEAL.to_json()  # the profile it was tuned under, by value
+    assert vf.raw["controller"]["robot"] == IDEAL.to_json() and ctrl.robot == IDEAL  # the profile it was tuned under, by value
     # the law's defaults travel with it: heading margin, pose estimate, softened amplitude
-    assert (ctrl["heading_margin"], ctrl["estimator_gain"], ctrl["softening"]) == (0.5, 1.0, 0.01)
+    assert (ctrl.heading_margin, ctrl.estimator_gain, ctrl.gains.softening) == (0.5, 1.0, 0.01)
     # the file runs unchanged in lyapopt simulate (under its own profile) and gives the report's
     # time from that start
     code = main(["simulate", "--V", str(out), "--x0", "-0.3,-0.3,0", "--T", "10", "--format", "json"])
@@ -544,20 +545,20 @@ def test_a_configuration_scores_the_same_in_any_slot_of_the_population():
 def test_init_reads_a_v_file_into_the_point_that_decodes_back_to_it(tmp_path):
     """--init: examples/tuned.json's V and gains encode to a point of the default (lateral) space
     whose decoding is the file again; a file of another family is refused in one line."""
-    from controllers.stopping import controller_stop
     from lyapopt_cli._common import CLIError
     from lyapopt_cli._tune import _start_point, default_search
 
     space = default_search()[0]
     path = str(ROOT / "examples" / "tuned.json")
     vf = vfile.load(path)
+    spec = file_spec(vf)
     z, stop = _start_point(path, space)
-    assert stop == controller_stop(vf.controller) and stop.margin == 0.002  # the file's rule, not tune's default
-    back = space.decode(z, vf.controller["mode"])
+    assert stop == spec.stop and stop.margin == 0.002  # the file's rule, not tune's default
+    back = space.decode(z, spec.mode.value)
     for k, v in vf.params.items():
         assert float(back.v_params[k][0]) == pytest.approx(float(np.asarray(v)), rel=1e-9, abs=1e-12), k
-    assert float(back.gamma[0]) == pytest.approx(vf.controller["gamma"], rel=1e-12)
-    assert float(back.omega[0]) == pytest.approx(vf.controller["omega"], rel=1e-9)
+    assert float(back.gamma[0]) == pytest.approx(spec.gains.gamma, rel=1e-12)
+    assert float(back.omega[0]) == pytest.approx(spec.gains.omega, rel=1e-9)
     with pytest.raises(CLIError, match="--init: .* must hold a lateral V"):
         _start_point(str(ROOT / "examples" / "tuned_quadratic.json"), space)
 
@@ -588,4 +589,4 @@ def test_init_never_reports_a_best_objective_above_the_files_own(tmp_path, capsy
     search = vfile.load(str(out)).raw["search"]
     init = search["init_objective"]["continuous"]
     assert search["best_objective"] <= init and f"on this objective: {init:.4f} s (continuous)" in text
-    assert vfile.load(str(out)).controller["stop"]["margin"] == 0.002
+    assert file_spec(vfile.load(str(out))).stop.margin == 0.002

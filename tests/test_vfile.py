@@ -89,18 +89,25 @@ def test_unreadable_and_malformed_files(tmp_path):
 
 def test_a_controller_section_without_a_stop_rule_stops_at_once(doc, tmp_path):
     """A section written before the stop rule existed (no ``stop``) runs the published immediate
-    rule it was tuned under; ``"stop": {}`` is the default rule; every command writes it out."""
-    from lyapopt.stoprule import StopRule, stop_rule_json
+    rule it was tuned under; ``"stop": {}`` is the default rule; every command writes it out
+    (ControllerSpec.of, what tune, score and optimize-V write; ControllerSpec.from_json reads it)."""
+    from controllers.laws import GradientGains
+    from controllers.profiles import BURGER
+    from controllers.spec import ControllerSpec, file_spec
+    from lyapopt.stoprule import IMMEDIATE, StopRule, stop_rule_json
 
-    section = vfile.controller_section(
-        gamma=1.0, k1=1.0, k2=4.0, omega=3.0, mode="continuous", period=0.002, max_linear=0.22,
-        max_angular=2.84, tol_position=0.005, tol_heading=0.05,
-    )  # fmt: skip
+    section = ControllerSpec.of(
+        GradientGains(1.0, 1.0, 4.0, 3.0), mode="continuous", period=0.002, robot=BURGER,
+        tol_position=0.005, tol_heading=0.05,
+    ).to_json()  # fmt: skip
+    assert (section["max_linear"], section["max_angular"]) == (0.22, 2.84)
     assert section["stop"] == stop_rule_json(StopRule())  # written out: the default rule
     old = {k: v for k, v in section.items() if k != "stop"}
-    assert vfile.parse_controller(old)["stop"] == "immediate"
-    assert vfile.parse_controller({**old, "stop": {}})["stop"] == StopRule()._asdict()
+    assert ControllerSpec.from_json(old).stop == IMMEDIATE
+    assert ControllerSpec.from_json(old).to_json()["stop"] == "immediate"
+    assert ControllerSpec.from_json({**old, "stop": {}}).stop == StopRule()
+    assert ControllerSpec.from_json({**old, "stop": {}}).to_json()["stop"] == StopRule()._asdict()
     path = tmp_path / "old.json"
     vfile.write(str(path), {**doc, "controller": old})
-    assert vfile.load(str(path)).controller["stop"] == "immediate"
+    assert file_spec(vfile.load(str(path))).stop == IMMEDIATE
     assert "stop" not in vfile.load(str(path)).raw["controller"]  # the file as it is

@@ -18,11 +18,12 @@ from lyapopt.errors import InputError
 from lyapopt.validate import number_in
 
 from ..controller import Controller, LawParams, init, update
-from ..laws import controller_gains, reached, wrap
+from ..laws import reached, wrap
 from ..profiles import BURGER, RobotProfile
 from ..robot import wheel_commands
 from ..servo import XL430_12V, Servo, Wheels
 from ..settings import block_for, controller_of, controller_settings
+from ..spec import file_spec
 from .burger import (
     _check_finite,
     _drive,
@@ -317,9 +318,6 @@ def _trajectories(samples: list[tuple]) -> dict[str, np.ndarray]:
 def vfile_law(vf: Any, batch: int, horizon: float, robot: RobotProfile = BURGER) -> tuple[Controller, LawParams]:
     """The controller of a V file's ``controller`` section as the node deploys it on ``robot``
     (``controller_settings`` + ``controller_of``) and its parameters repeated over ``batch`` runs."""
-    c = vf.controller
-    if not c:
-        raise InputError("the V file has no 'controller' section (tune writes one; docs/vfile.md)")
-    controller = controller_of(controller_settings(c, robot, horizon), vf.family.V)
-    one = LawParams({k: np.asarray(v) for k, v in vf.params.items()}, controller_gains(c))
-    return controller, batched(one, batch)
+    spec = file_spec(vf)
+    controller = controller_of(controller_settings(spec, robot, horizon), vf.family.V)
+    return controller, batched(spec.law_params(vf.params), batch)
