@@ -69,69 +69,91 @@ def best_of(f, repeats: int) -> float:
     return best
 
 
-def main() -> None:
+def parse_args() -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--candidates", type=int, default=64)
     ap.add_argument("--repeats", type=int, default=3)
-    args = ap.parse_args()
-    lyapopt.configure()
-    import jax
-    import jax.numpy as jnp
+    return ap.parse_args()
 
+
+def workload(candidates: int):
+    """The search's: tune's controller's flow setting from ring32, ``candidates`` random full
+    quadratics P = I + 0.3 G G^T (seed 0), and the NumPy reference's arguments (starts, gains,
+    limits, tolerance points)."""
     from controllers.spec import ControllerSpec
     from controllers.starts import ring32
-    from lyapopt.flowtime import PHASES, STEPS, TRAIN_PHASES, TRAIN_STEPS, tolerance_points
+    from lyapopt.flowtime import tolerance_points
 
     with open(os.path.join(ROOT, "examples", "tuned.json")) as fh:
         controller = ControllerSpec.from_json(json.load(fh)["controller"])
     setting = controller.flow_setting(ring32())
     rng = np.random.default_rng(0)
-    g = rng.normal(size=(args.candidates, 3, 3))
+    g = rng.normal(size=(candidates, 3, 3))
     P = np.eye(3) + 0.3 * np.einsum("cij,ckj->cik", g, g)
     x0 = setting.starts
     g_ = setting.gains
     gains = (g_.gamma, g_.k1, g_.k2, g_.omega, g_.softening)
     lim = tuple(setting.limits)
     edge = tolerance_points(setting.tol)
+    return setting, P, (x0, gains, lim, edge)
 
-    def V(P, x):
-        return x @ (P @ x)
 
-    rows = []
-    for name, steps, phases in (("search pass", TRAIN_STEPS, TRAIN_PHASES), ("full pass", STEPS, PHASES)):
-        batch = jax.jit(jax.vmap(lambda p, s=steps, f=phases: setting.times(V, p, s, f).time))
-        Pj = jnp.asarray(P)
-        t = time.perf_counter()
-        jax.block_until_ready(batch(Pj))
-        compile_s = time.perf_counter() - t
-        jax_s = best_of(lambda b=batch, p=Pj: jax.block_until_ready(b(p)), args.repeats)
-        got = np.asarray(batch(Pj))
-        numpy_s = best_of(
-            lambda s=steps, f=phases: [numpy_flow_time(p, x0, gains, lim, edge, s, f) for p in P], args.repeats
-        )
-        want = np.stack([numpy_flow_time(p, x0, gains, lim, edge, steps, phases) for p in P])
-        err = float(np.max(np.abs(got - want) / want))
-        assert err < 1e-8, f"JAX and NumPy differ by {err:.2e} (relative)"
-        evals = args.candidates * len(x0) * steps * 4 * phases  # (candidate, start, stage, phase)
-        rows.append(
-            {
-                "pass": name,
-                "candidates": args.candidates,
-                "starts": len(x0),
-                "jax_s": round(jax_s, 4),
-                "numpy_s": round(numpy_s, 4),
-                "ratio": round(numpy_s / jax_s, 2),
-                "jax_evals_per_s": float(f"{evals / jax_s:.3g}"),
-                "compile_s": round(compile_s, 2),
-                "max_rel_diff": float(f"{err:.2g}"),
-            }
-        )
+def quadratic_V(P, x):
+    return x @ (P @ x)
+
+
+def time_pass(setting, P, reference, name: str, steps: int, phases: int, repeats: int) -> dict:
+    """One pass (``steps`` RK4 steps, ``phases`` phases) over every candidate, JAX against NumPy
+    (``reference``: its starts, gains, limits and tolerance points); the table's row."""
+    import jax
+    import jax.numpy as jnp
+
+    x0, gains, lim, edge = reference
+    batch = jax.jit(jax.vmap(lambda p: setting.times(quadratic_V, p, steps, phases).time))
+    Pj = jnp.asarray(P)
+    t = time.perf_counter()
+    jax.block_until_ready(batch(Pj))
+    compile_s = time.perf_counter() - t
+    jax_s = best_of(lambda: jax.block_until_ready(batch(Pj)), repeats)
+    got = np.asarray(batch(Pj))
+    numpy_s = best_of(lambda: [numpy_flow_time(p, x0, gains, lim, edge, steps, phases) for p in P], repeats)
+    want = np.stack([numpy_flow_time(p, x0, gains, lim, edge, steps, phases) for p in P])
+    err = float(np.max(np.abs(got - want) / want))
+    assert err < 1e-8, f"JAX and NumPy differ by {err:.2e} (relative)"
+    evals = len(P) * len(x0) * steps * 4 * phases  # (candidate, start, stage, phase)
+    return {
+        "pass": name,
+        "candidates": len(P),
+        "starts": len(x0),
+        "jax_s": round(jax_s, 4),
+        "numpy_s": round(numpy_s, 4),
+        "ratio": round(numpy_s / jax_s, 2),
+        "jax_evals_per_s": float(f"{evals / jax_s:.3g}"),
+        "compile_s": round(compile_s, 2),
+        "max_rel_diff": float(f"{err:.2g}"),
+    }
+
+
+def print_table(rows: list[dict]) -> None:
     print(f"{'pass':12s} {'JAX s':>8s} {'NumPy s':>8s} {'ratio':>6s} {'evals/s':>9s} {'compile':>7s} {'max rel diff':>12s}")
     for r in rows:
         print(
             f"{r['pass']:12s} {r['jax_s']:8.4f} {r['numpy_s']:8.4f} {r['ratio']:6.2f} {r['jax_evals_per_s']:9.3g} "
             f"{r['compile_s']:7.2f} {r['max_rel_diff']:12.2g}"
         )
+
+
+def main() -> None:
+    args = parse_args()
+    lyapopt.configure()
+    from lyapopt.flowtime import PHASES, STEPS, TRAIN_PHASES, TRAIN_STEPS
+
+    setting, P, reference = workload(args.candidates)
+    rows = [
+        time_pass(setting, P, reference, name, steps, phases, args.repeats)
+        for name, steps, phases in (("search pass", TRAIN_STEPS, TRAIN_PHASES), ("full pass", STEPS, PHASES))
+    ]
+    print_table(rows)
     print(json.dumps({"rows": rows}))
 
 

@@ -157,45 +157,40 @@ def render(doc: dict) -> str:
     return "\n".join(lines)
 
 
-def main() -> None:
+def parse_args() -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples")
     ap.add_argument("--seed", type=int, default=0, help="of the random candidates (0: the J study's; 1: the confirmation set)")
     ap.add_argument("--chunk", type=int, default=23, help="candidates per simulated batch (tuned setting)")
     ap.add_argument("--out", default="", help="also write the JSON object to this file")
     ap.add_argument("--render", default="", help="print the markdown tables of an earlier run's JSON file and exit")
-    args = ap.parse_args()
-    from _output import emit, read  # benchmarks/, the script's folder, is on sys.path
-    if args.render:
-        print(render(read(args.render)), end="")
-        return
-    lyapopt.configure()
-    from controllers.profiles import IDEAL, profile_limits
-    from controllers.spec import ControllerSpec
-    from controllers.starts import ring32
-    from lyapopt.flowtime import flow_setting
-    from lyapopt.oscillation import GradientGains
+    return ap.parse_args()
 
-    t0 = time.perf_counter()
-    params, fam, names = j_study.candidates(1, args.seed)
-    C = len(fam)
-    J = j_study.j_x(params).value
-    j_study.log(f"{C} candidates, J_X {J.min():.4f} .. {J.max():.4f}", t0)
+
+def tuned_cell(params, J: np.ndarray, ring: np.ndarray, chunk: int, resamples: int, t0: float):
+    """Tune's gains on ``burger`` from ``ring``: (the correlations, the metrics, the predictors
+    T_flow and swing)."""
+    from controllers.spec import ControllerSpec
 
     with open(TUNED) as fh:
         controller = ControllerSpec.from_json(json.load(fh)["controller"])
-    ring = ring32()
-    cells, converged, predictors_out, medians = {}, {}, {}, {}
-
     tuned = controller.flow_setting(ring)  # its gains, softening included
     T, sw = flow_times(params, tuned, tuned.gains.gamma)
     j_study.log(f"tuned: T_flow {T.min():.3f} .. {T.max():.3f} s, swing {sw.min():.2f} .. {sw.max():.2f} rad", t0)
-    metrics = tuned_runs(params, ring, controller, args.chunk, t0)
-    key = "tuned/burger/continuous"
-    cells[key] = correlations({"J": J, "T_flow": T, "swing": sw}, metrics, args.resamples, 0)
-    converged[key] = int(metrics["converged"].sum())
-    predictors_out["tuned"] = (T, sw)
-    medians[key] = metrics
+    metrics = tuned_runs(params, ring, controller, chunk, t0)
+    cell = correlations({"J": J, "T_flow": T, "swing": sw}, metrics, resamples, 0)
+    return cell, metrics, (T, sw)
+
+
+def study_cells(
+    params, J: np.ndarray, C: int, resamples: int, t0: float,
+    cells: dict, converged: dict, predictors_out: dict, medians: dict,
+) -> np.ndarray:
+    """The J study's own and fixed gains on the ideal box, both modes, into ``cells``,
+    ``converged``, ``predictors_out`` and ``medians``; its starts."""
+    from controllers.profiles import IDEAL, profile_limits
+    from lyapopt.flowtime import flow_setting
+    from lyapopt.oscillation import GradientGains
 
     x0 = j_study.starts(False)
     # the J study's gains (gamma per candidate, no softening) on the ideal box, its tolerances
@@ -208,10 +203,35 @@ def main() -> None:
         for mode in j_study.MODES:
             key = f"{g}/ideal/{mode}"
             metrics = study_runs(params, x0, gam[g], mode, t0)
-            cells[key] = correlations({"J": J, "T_flow": T, "swing": sw}, metrics, args.resamples, 0)
+            cells[key] = correlations({"J": J, "T_flow": T, "swing": sw}, metrics, resamples, 0)
             converged[key] = int(metrics["converged"].sum())
             medians[key] = metrics
             j_study.log(f"{key}: rho(T_flow, t_conv) {cells[key]['T_flow']['median_t_conv']['r']:+.3f}", t0)
+    return x0
+
+
+def main() -> None:
+    args = parse_args()
+    from _output import emit, read  # benchmarks/, the script's folder, is on sys.path
+    if args.render:
+        print(render(read(args.render)), end="")
+        return
+    lyapopt.configure()
+    from controllers.starts import ring32
+
+    t0 = time.perf_counter()
+    params, fam, names = j_study.candidates(1, args.seed)
+    C = len(fam)
+    J = j_study.j_x(params).value
+    j_study.log(f"{C} candidates, J_X {J.min():.4f} .. {J.max():.4f}", t0)
+
+    ring = ring32()
+    cells, converged, predictors_out, medians = {}, {}, {}, {}
+    key = "tuned/burger/continuous"
+    cells[key], metrics, predictors_out["tuned"] = tuned_cell(params, J, ring, args.chunk, args.resamples, t0)
+    converged[key] = int(metrics["converged"].sum())
+    medians[key] = metrics
+    x0 = study_cells(params, J, C, args.resamples, t0, cells, converged, predictors_out, medians)
 
     doc = {
         "candidates": C,

@@ -282,34 +282,22 @@ def rnd(v, digits=4):
     return None if v is None else round(float(v), digits)
 
 
-def main() -> None:
+def parse_args() -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="115 candidates x 8 starts, window 20 s, horizon 60 s")
     ap.add_argument("--seed", type=int, default=0, help="of the candidates and the bootstrap")
     ap.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples")
     ap.add_argument("--out", default="", help="also write the JSON object to this file")
     ap.add_argument("--render", default="", help="print the markdown tables of an earlier run's JSON file and exit")
-    args = ap.parse_args()
-    from _output import emit, read  # benchmarks/, the script's folder, is on sys.path
-    if args.render:
-        print(render(read(args.render)), end="")
-        return
-    lyapopt.configure()
+    return ap.parse_args()
+
+
+def run_all(params, x0: np.ndarray, gam: dict, C: int, window: float, horizon: float, t0: float) -> dict[str, dict]:
+    """Every (gains, profile, mode) setting from every start, and per (gains, profile) both modes'
+    runs pooled: the per-candidate metrics by key."""
     from studies import tracking
 
-    t0 = time.perf_counter()
-    full = not args.quick
-    window, horizon = 20.0, (120.0 if full else 60.0)
-    params, fam, names = candidates(2 if full else 1, args.seed)
-    fam = np.array(fam)
-    x0 = starts(full)
-    C, S = len(fam), len(x0)
-    log(f"{C} candidates ({', '.join(f'{int((fam == f).sum())} {f}' for f in FAMILIES)}), {S} starts", t0)
-    est = j_x(params)
-    J = est.value
-    log(f"J_X {J.min():.4f} .. {J.max():.4f}, largest error estimate {est.error.max():.1e}", t0)
-    gam = {"own": own_gamma(params, x0), "fixed": np.full(C, FIXED_GAMMA)}
-    log(f"own gamma {gam['own'].min():.4g} .. {gam['own'].max():.4g} (median {np.median(gam['own']):.4g})", t0)
+    S = len(x0)
     params_r = {k: np.repeat(v, S, axis=0) for k, v in params.items()}
     x0_r = np.tile(x0, (C, 1))
     window_k = int(round(window / SAMPLE))
@@ -331,21 +319,36 @@ def main() -> None:
                 )
             both = np.concatenate([results[f"{g}/{profile}/{m}"]["_score"] for m in MODES], axis=1)
             results[f"{g}/{profile}/both"] = {"median_t_conv": tracking.lower_median(both, axis=1)}
+    return results
+
+
+def correlation_cells(results: dict, J: np.ndarray, fam: np.ndarray, resamples: int, seed: int) -> dict[str, dict]:
+    """Spearman's rho of J_X with each metric of each setting, all candidates and per family."""
+    C = len(fam)
     cells: dict[str, dict] = {}
     for key, pc in results.items():
         cells[key] = {}
         for f in ("all",) + FAMILIES:
             sel = np.ones(C, bool) if f == "all" else fam == f
             cells[key][f] = {
-                m: correlate(J[sel], pc[m][sel], args.resamples, args.seed)
+                m: correlate(J[sel], pc[m][sel], resamples, seed)
                 for m in (METRICS if not key.endswith("both") else ("median_t_conv",))
             }
-    log("correlations done", t0)
+    return cells
+
+
+def headline(cells: dict) -> dict:
+    """All candidates, own gains, ideal: each metric per mode, and t_conv with both modes pooled."""
     head = {}
     for mode in MODES:
         for m in METRICS:
             head[f"{m}_{mode}"] = cells[f"own/ideal/{mode}"]["all"][m]
     head["median_t_conv"] = cells["own/ideal/both"]["all"]["median_t_conv"]
+    return head
+
+
+def hypothesis_verdicts(cells: dict) -> dict:
+    """H1-H6's verdicts on the headline cells, and H7's counts over every cell."""
     verdicts = {}
     for h, (ms, modes, sign) in HYPOTHESES.items():
         verdicts[h] = {
@@ -365,13 +368,24 @@ def main() -> None:
                 h7.setdefault(m, {}).setdefault(v, 0)
                 h7[m][v] += 1
     verdicts["H7"] = h7
+    return verdicts
+
+
+def print_headline(head: dict, C: int) -> None:
     print(f"Spearman rho of J_X, all {C} candidates, own gains, ideal (95 % bootstrap interval)")
     for k, c in head.items():
         ci = c["ci95"]
         print(f"  {k:<30} {c['r']:+.3f}  [{ci[0]:+.3f}, {ci[1]:+.3f}]" if c["r"] is not None and ci else f"  {k:<30} n/a")
-    seconds = round(time.perf_counter() - t0, 1)
-    log("done", t0)
-    doc = {
+
+
+def record(
+    args, *, S: int, window: float, horizon: float, J, est, gam: dict, fam: np.ndarray, names, head: dict,
+    verdicts: dict, cells: dict, results: dict, seconds: float,
+) -> dict:
+    """The JSON object: the headline, the verdicts, every cell, the post-hoc correlations and the
+    per-candidate numbers."""
+    C = len(fam)
+    return {
         "spearman": {"J": {k: rnd(c["r"]) for k, c in head.items()}},
         "ci95": {"J": {k: (None if c["ci95"] is None else [rnd(v) for v in c["ci95"]]) for k, c in head.items()}},
         "candidates": C,
@@ -406,6 +420,41 @@ def main() -> None:
         },
         "seconds": seconds,
     }
+
+
+def main() -> None:
+    args = parse_args()
+    from _output import emit, read  # benchmarks/, the script's folder, is on sys.path
+    if args.render:
+        print(render(read(args.render)), end="")
+        return
+    lyapopt.configure()
+
+    t0 = time.perf_counter()
+    full = not args.quick
+    window, horizon = 20.0, (120.0 if full else 60.0)
+    params, fam, names = candidates(2 if full else 1, args.seed)
+    fam = np.array(fam)
+    x0 = starts(full)
+    C, S = len(fam), len(x0)
+    log(f"{C} candidates ({', '.join(f'{int((fam == f).sum())} {f}' for f in FAMILIES)}), {S} starts", t0)
+    est = j_x(params)
+    J = est.value
+    log(f"J_X {J.min():.4f} .. {J.max():.4f}, largest error estimate {est.error.max():.1e}", t0)
+    gam = {"own": own_gamma(params, x0), "fixed": np.full(C, FIXED_GAMMA)}
+    log(f"own gamma {gam['own'].min():.4g} .. {gam['own'].max():.4g} (median {np.median(gam['own']):.4g})", t0)
+    results = run_all(params, x0, gam, C, window, horizon, t0)
+    cells = correlation_cells(results, J, fam, args.resamples, args.seed)
+    log("correlations done", t0)
+    head = headline(cells)
+    verdicts = hypothesis_verdicts(cells)
+    print_headline(head, C)
+    seconds = round(time.perf_counter() - t0, 1)
+    log("done", t0)
+    doc = record(
+        args, S=S, window=window, horizon=horizon, J=J, est=est, gam=gam, fam=fam, names=names, head=head,
+        verdicts=verdicts, cells=cells, results=results, seconds=seconds,
+    )
     emit(doc, args.out)
 
 

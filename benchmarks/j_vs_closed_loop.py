@@ -302,14 +302,55 @@ def fmt(r: float | None) -> str:
     return "   n/a" if r is None else f"{r:+.3f}"
 
 
-def main() -> None:
+def parse_args() -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="52 candidates x 64 starts (2 radii)")
     ap.add_argument("--plot", default="j_vs_closed_loop.png", help="PNG of J_X vs median t_conv ('' for none)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--save", default="", help="also write every per-candidate number to this .npz")
     ap.add_argument("--horizon-scale", type=float, default=None, help="times the horizons 120 s (fixed) and 30 s (tuned); default 1, full run 2.5")
-    args = ap.parse_args()
+    return ap.parse_args()
+
+
+def run_settings(
+    P: np.ndarray, starts: np.ndarray, J: np.ndarray, T: np.ndarray, settings, horizon_scale: float, t0: float
+):
+    """The closed loop of every candidate in each setting, the modified functional for its input
+    set, and the correlations: (results, the modified functional's values, the table), by setting."""
+    results, new_values, table = {}, {}, {}
+    for s in settings:
+        results[s["name"]] = closed_loop(P, starts, s, horizon_scale)
+        cl = results[s["name"]]
+        log(
+            f"closed loop {s['name']}: {int(cl['converged'].sum())} / {len(P) * len(starts)} runs converged, "
+            f"median t_conv {np.median(cl['median_t_conv']):.2f} s",
+            t0,
+        )
+        new = j_bounded_scaled(P, float(s["gains"].gamma), input_set(s["profile"]))
+        new_values[s["name"]] = new.value
+        log(f"{NEW} {s['name']}: {new.value.min():.4f} .. {new.value.max():.4f} (err {new.error.max():.1e})", t0)
+        table[s["name"]] = {"J": correlations(J, cl), NEW: correlations(new.value, cl), FLOW: correlations(T, cl)}
+    return results, new_values, table
+
+
+def print_table(P: np.ndarray, starts: np.ndarray, results: dict, table: dict, names: list[str]) -> dict:
+    """The correlation table, per setting and their mean; the mean by functional."""
+    print(f"Spearman rank correlation over {len(P)} candidates ({len(starts)} starts each; t = inf ranked last)")
+    print(f"{'setting':<16}{'functional':<12}{'median t':>10}{'worst t':>10}{'chatter':>10}{'converged':>12}")
+    for name in names:
+        conv = results[name]["converged"]
+        for fn in ("J", NEW, FLOW):
+            r = table[name][fn]
+            print(f"{name:<16}{fn:<12}" + "".join(f"{fmt(r[k]):>10}" for k in METRICS) + f"{int(conv.sum()):>7}/{conv.size * len(starts)}")
+    headline = {fn: mean_r([table[n][fn] for n in names]) for fn in ("J", NEW, FLOW)}
+    print(f"{'mean':<16}{'J':<12}" + "".join(f"{fmt(headline['J'][k]):>10}" for k in METRICS))
+    for fn in (NEW, FLOW):
+        print(f"{'mean':<16}{fn:<12}" + "".join(f"{fmt(headline[fn][k]):>10}" for k in METRICS))
+    return headline
+
+
+def main() -> None:
+    args = parse_args()
     lyapopt.configure()  # float64 and one CPU device per core, before the first computation
     t0 = time.perf_counter()
     if args.horizon_scale is None:
@@ -325,31 +366,9 @@ def main() -> None:
     T = slowest_descent(P)
     log(f"{FLOW}: {T.min():.4f} .. {T.max():.4f}", t0)
     settings = settings_for(args.quick)
-    results, new_values, table = {}, {}, {}
-    for s in settings:
-        results[s["name"]] = closed_loop(P, starts, s, args.horizon_scale)
-        cl = results[s["name"]]
-        log(
-            f"closed loop {s['name']}: {int(cl['converged'].sum())} / {len(P) * len(starts)} runs converged, "
-            f"median t_conv {np.median(cl['median_t_conv']):.2f} s",
-            t0,
-        )
-        new = j_bounded_scaled(P, float(s["gains"].gamma), input_set(s["profile"]))
-        new_values[s["name"]] = new.value
-        log(f"{NEW} {s['name']}: {new.value.min():.4f} .. {new.value.max():.4f} (err {new.error.max():.1e})", t0)
-        table[s["name"]] = {"J": correlations(J, cl), NEW: correlations(new.value, cl), FLOW: correlations(T, cl)}
+    results, new_values, table = run_settings(P, starts, J, T, settings, args.horizon_scale, t0)
     names = [s["name"] for s in settings]
-    print(f"Spearman rank correlation over {len(P)} candidates ({len(starts)} starts each; t = inf ranked last)")
-    print(f"{'setting':<16}{'functional':<12}{'median t':>10}{'worst t':>10}{'chatter':>10}{'converged':>12}")
-    for name in names:
-        conv = results[name]["converged"]
-        for fn in ("J", NEW, FLOW):
-            r = table[name][fn]
-            print(f"{name:<16}{fn:<12}" + "".join(f"{fmt(r[k]):>10}" for k in METRICS) + f"{int(conv.sum()):>7}/{conv.size * len(starts)}")
-    headline = {fn: mean_r([table[n][fn] for n in names]) for fn in ("J", NEW, FLOW)}
-    print(f"{'mean':<16}{'J':<12}" + "".join(f"{fmt(headline['J'][k]):>10}" for k in METRICS))
-    for fn in (NEW, FLOW):
-        print(f"{'mean':<16}{fn:<12}" + "".join(f"{fmt(headline[fn][k]):>10}" for k in METRICS))
+    headline = print_table(P, starts, results, table, names)
     if args.plot:
         plot(args.plot, J, labels, results, names)
         log(f"plot written to {args.plot}", t0)

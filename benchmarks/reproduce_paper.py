@@ -333,43 +333,45 @@ def table(record: dict) -> str:
     return "\n".join(lines)
 
 
-def main() -> None:
+def parse_args() -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="no figures, no 0.1 ms plants, no noisy plant, ROS 2 variants at phase 0")
     ap.add_argument("--out", help="write every number to this JSON file")
     ap.add_argument("--figures", default=os.path.join(ROOT, "docs", "figures"), help="where full mode writes the figures")
-    args = ap.parse_args()
-    import lyapopt
+    return ap.parse_args()
 
-    lyapopt.configure()
+
+def settings_doc(quick: bool) -> dict:
+    """The record's "settings": the published setup and the judgement's thresholds."""
     from controllers.presets import PRESETS
-    from lyapopt.jsonsafe import json_safe
     from studies import observations as obs
-    from studies.observations import restorers
 
-    t0 = time.perf_counter()
-    doc: dict = {
-        "settings": {
-            "dt_ctrl": DT, "fine_dt_ctrl": FINE_DT, "horizon": HORIZON, "stop": "immediate (the published rule)",
-            "quick": args.quick, "mocap_noise": list(MOCAP_NOISE), "phases": list(PHASES),
-            "presets": {name: p._asdict() for name, p in PRESETS.items()},
-            "judgement": {
-                "clear": obs.CLEAR, "off_line_tol": obs.OFF_LINE_TOL, "x2_over_x1": obs.X2_OVER_X1,
-                "settle_fraction": obs.SETTLE_FRACTION, "initial_stage": obs.INITIAL_STAGE,
-            },
+    return {
+        "dt_ctrl": DT, "fine_dt_ctrl": FINE_DT, "horizon": HORIZON, "stop": "immediate (the published rule)",
+        "quick": quick, "mocap_noise": list(MOCAP_NOISE), "phases": list(PHASES),
+        "presets": {name: p._asdict() for name, p in PRESETS.items()},
+        "judgement": {
+            "clear": obs.CLEAR, "off_line_tol": obs.OFF_LINE_TOL, "x2_over_x1": obs.X2_OVER_X1,
+            "settle_fraction": obs.SETTLE_FRACTION, "initial_stage": obs.INITIAL_STAGE,
         },
-        "plants": {},
     }  # fmt: skip
-    kept = {}
-    for name, spec in plants(args.quick).items():
+
+
+def run_plants(doc: dict, quick: bool, kept: dict) -> None:
+    """Every plant judged into ``doc["plants"]``; the runs of ideal and burger kept for the figures."""
+    for name, spec in plants(quick).items():
         t = time.perf_counter()
         doc["plants"][name], runs = judged_plant(spec)
         if name in ("ideal", "burger"):
             kept[name] = runs
         log(f"{name}: {time.perf_counter() - t:.1f} s")
-    former_names = list(doc["plants"])
+
+
+def run_variants(doc: dict, quick: bool, kept: dict) -> dict:
+    """Every ROS 2 variant judged; the ROS 2 Burger's phases also rows of ``doc["plants"]``, its
+    runs kept for the figures."""
     variants = {}
-    for name, spec in ros2_variants(args.quick).items():
+    for name, spec in ros2_variants(quick).items():
         t = time.perf_counter()
         variants[name], runs = judged_variant(name, spec)
         if name == ROS2:
@@ -381,6 +383,11 @@ def main() -> None:
                     "measures": p["measures"], "observations": p["observations"],
                 }  # fmt: skip
         log(f"{name}: {time.perf_counter() - t:.1f} s")
+    return variants
+
+
+def ros2_doc(doc: dict, variants: dict) -> None:
+    """``doc["ros2"]``: the variants, the servo's refusals at each phase and what changed."""
     doc["ros2"] = {
         "what": "the Burger as ROS 2 drives it (profile burger) as the published node ran it: the controller "
         "saturating to the box only, commands every 0.5 ms, stop at once; each plant at each motor phase",
@@ -392,25 +399,54 @@ def main() -> None:
     doc["ros2"]["refused"] = {f"{1e3 * phase:g} ms": refusals(phase) for phase in PHASES}
     log(f"refusals: {time.perf_counter() - t:.1f} s")
     doc["ros2"]["changes"] = changes(doc)
-    doc["restored_by"] = {
+
+
+def restored_by(doc: dict, former_names: list[str], variants: dict) -> dict:
+    """Which one-effect plant brings each changed observation back, by base plant."""
+    from studies.observations import restorers
+
+    restored = {
         base: restorers(doc["plants"][base]["observations"], {
             n: doc["plants"][n]["observations"] for n in former_names if n.startswith(base) and n != base
         })
         for base in ("ideal", "burger")
     }  # fmt: skip
-    doc["restored_by"][ROS2] = restorers(
+    restored[ROS2] = restorers(
         variants[ROS2]["observations"], {n: v["observations"] for n, v in variants.items() if n != ROS2}
     )
+    return restored
+
+
+def write_figures(directory: str, kept: dict, flows: dict) -> list[str]:
+    """docs/figures/experimentN.png for P1..P4; their paths."""
+    figures = []
+    os.makedirs(directory, exist_ok=True)
+    for number, preset in enumerate(("P1", "P2", "P3", "P4"), 1):
+        figures.append(figure(preset, number, kept, flows[preset], directory))
+        log(f"wrote {figures[-1]}")
+    return figures
+
+
+def main() -> None:
+    args = parse_args()
+    import lyapopt
+
+    lyapopt.configure()
+    from lyapopt.jsonsafe import json_safe
+
+    t0 = time.perf_counter()
+    doc: dict = {"settings": settings_doc(args.quick), "plants": {}}
+    kept = {}
+    run_plants(doc, args.quick, kept)
+    former_names = list(doc["plants"])
+    variants = run_variants(doc, args.quick, kept)
+    ros2_doc(doc, variants)
+    doc["restored_by"] = restored_by(doc, former_names, variants)
     flows = {}
     for preset in ("P1", "P2", "P3", "P4"):
         flows[preset] = flow_of(preset)
     doc["gradient_flow_error"] = {p: f["max_error"] for p, f in flows.items()}
-    figures = []
-    if not args.quick:
-        os.makedirs(args.figures, exist_ok=True)
-        for number, preset in enumerate(("P1", "P2", "P3", "P4"), 1):
-            figures.append(figure(preset, number, kept, flows[preset], args.figures))
-            log(f"wrote {figures[-1]}")
+    figures = [] if args.quick else write_figures(args.figures, kept, flows)
     doc["figures"] = figures
     doc["seconds"] = round(time.perf_counter() - t0, 1)
     if args.out:

@@ -106,7 +106,7 @@ def time_jax(batch: int, horizon: float, preset, precision: str = "float64", rep
     return min(seconds(call) for _ in range(repeats)), steps
 
 
-def main() -> None:
+def parse_args() -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--batch", type=int, default=4096)
@@ -114,29 +114,61 @@ def main() -> None:
     ap.add_argument(
         "--devices", type=int, default=None, help="forced host devices (default: lyapopt's, one per core)"
     )
-    args = ap.parse_args()
-    lyapopt.configure(args.devices)  # before the first JAX computation: float64, the device count
+    return ap.parse_args()
 
-    horizon = args.T or (2.0 if args.quick else 10.0)
-    preset = get_preset("P1")
-    devices = jax.device_count()
+
+def compiled_runs(batch: int, horizon: float, preset, devices: int) -> tuple[dict, int, int]:
+    """Every implementation, compiled: (call and steps by key, the JAX steps, the NumPy steps)."""
     runs = {
-        (shard, precision): jax_run(args.batch, horizon, preset, precision, shard=shard)
+        (shard, precision): jax_run(batch, horizon, preset, precision, shard=shard)
         for shard in ((False, True) if devices > 1 else (False,))
         for precision in ("float64", "float32")
     }
-    best_shard = devices > 1
-    runs["stop rule"] = jax_run(args.batch, horizon, preset, "float64", shard=best_shard, stop=StopRule())
+    runs["stop rule"] = jax_run(batch, horizon, preset, "float64", shard=devices > 1, stop=StopRule())
     steps = next(iter(runs.values()))[1]
     np_steps = min(steps, 400)
-    x_np = starts(args.batch)
+    x_np = starts(batch)
     runs["numpy"] = (lambda: numpy_p1(x_np, np_steps, 5e-4, preset), np_steps)
+    return runs, steps, np_steps
+
+
+def interleaved(runs: dict) -> dict:
+    """The best seconds of each run over ROUNDS rounds."""
     # the machine's speed drifts by tens of percent over seconds (a shared VM): every round times
     # each implementation once, so that the best of each comes from the same stretch of time
     best = {key: np.inf for key in runs}
     for _ in range(ROUNDS):
         for key, (call, _) in runs.items():
             best[key] = min(best[key], seconds(call))
+    return best
+
+
+def scaling_rows(horizon: float, preset, devices: int) -> list[dict]:
+    """Time against batch and horizon, float64, on one device and sharded; printed."""
+    scaling = []
+    print("scaling (float64):")
+    for shard in (False, True) if devices > 1 else (False,):
+        for b in (512, 4096, 16384):
+            for T in (horizon / 5, horizon):
+                t, s = time_jax(b, T, preset, repeats=1, shard=shard)
+                n = devices if shard else 1
+                scaling.append(
+                    {"batch": b, "horizon": T, "devices": n, "seconds": t, "steps_per_s": b * s / t}
+                )
+                print(f"  {n} device(s), batch {b:>6}, horizon {T:>5g} s: {t:8.3f} s, {b * s / t:.3e} /s")
+    return scaling
+
+
+def main() -> None:
+    args = parse_args()
+    lyapopt.configure(args.devices)  # before the first JAX computation: float64, the device count
+
+    horizon = args.T or (2.0 if args.quick else 10.0)
+    preset = get_preset("P1")
+    devices = jax.device_count()
+    runs, steps, np_steps = compiled_runs(args.batch, horizon, preset, devices)
+    best_shard = devices > 1
+    best = interleaved(runs)
     t_np = best.pop("numpy")
     np_rate = args.batch * np_steps / t_np
     rates = {key: (best[key], args.batch * steps / best[key]) for key in best}
@@ -152,18 +184,7 @@ def main() -> None:
         print(f"{label:<34}{t:>10.3f}{rate:>16.3e}{rate / np_rate:>10.2f}")
     label = f"jax float64, default stop rule, {devices if best_shard else 1} device(s)"
     print(f"{label:<34}{args.batch * steps / rule_rate:>10.3f}{rule_rate:>16.3e}{rule_rate / np_rate:>10.2f}")
-    scaling = []
-    if not args.quick:
-        print("scaling (float64):")
-        for shard in (False, True) if devices > 1 else (False,):
-            for b in (512, 4096, 16384):
-                for T in (horizon / 5, horizon):
-                    t, s = time_jax(b, T, preset, repeats=1, shard=shard)
-                    n = devices if shard else 1
-                    scaling.append(
-                        {"batch": b, "horizon": T, "devices": n, "seconds": t, "steps_per_s": b * s / t}
-                    )
-                    print(f"  {n} device(s), batch {b:>6}, horizon {T:>5g} s: {t:8.3f} s, {b * s / t:.3e} /s")
+    scaling = [] if args.quick else scaling_rows(horizon, preset, devices)
     head, f32 = rates[(best_shard, "float64")][1], rates[(best_shard, "float32")][1]
     print(
         json.dumps(

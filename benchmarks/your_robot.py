@@ -160,28 +160,39 @@ def _slug(name: str) -> str:
     return name.replace(",", "").replace(" ", "-")
 
 
-def main() -> None:
+def parse_args() -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--budget-s", type=float, default=600.0, help="s of each tune")
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--record", default=str(RECORD))
     ap.add_argument("--duration", type=float, default=40.0, help="s of the identification drive")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "records" / "your_robot"))
-    args = ap.parse_args()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    csv = drive(out, args.duration)
+    return ap.parse_args()
+
+
+def identify(out: Path, csv: Path) -> tuple[Path, Path]:
+    """``lyapopt identify`` of the drive from ``burger``: (the profile file, identify's report)."""
     robot, fit = out / "robot.json", out / "identify.json"
     if not robot.exists():
         _lyapopt("identify", str(csv), "--robot", "burger", "--out", str(robot), "--format", "json", "--force",
                  log=fit)  # fmt: skip
+    return robot, fit
+
+
+def tune(out: Path, robot: Path, budget_s: float) -> dict[str, Path]:
+    """Each of TUNES on the fitted robot; every file by name, the shipped one first."""
     files = {"shipped": SHIPPED}
     for name, statistic, start, extra in TUNES:
         files[name] = out / f"tuned-{_slug(name)}.json"
         if not files[name].exists():
-            _lyapopt("tune", "--robot", str(robot), "--init", str(files[start]), "--budget-s", f"{args.budget_s:g}",
+            _lyapopt("tune", "--robot", str(robot), "--init", str(files[start]), "--budget-s", f"{budget_s:g}",
                      "--statistic", statistic, *extra, "--out", str(files[name]), "--format", "json",
                      log=out / f"tune-{_slug(name)}.json")  # fmt: skip
+    return files
+
+
+def evaluate(out: Path, files: dict[str, Path], seeds: int) -> dict[str, dict]:
+    """``lyapopt evaluate`` of every file on the hidden robot in the field; each report by name."""
     from controllers.profiles import BURGER
 
     truth = out / "hidden.json"
@@ -191,20 +202,37 @@ def main() -> None:
         dest = out / f"evaluate-{_slug(name)}.json"
         if not dest.exists():
             _lyapopt("evaluate", str(path), "--robot", str(truth), "--field", "--starts", "ring32",
-                     "--seeds", str(args.seeds), "--format", "json", "--out", str(dest), log=out / f"{dest.stem}.log")  # fmt: skip
+                     "--seeds", str(seeds), "--format", "json", "--out", str(dest), log=out / f"{dest.stem}.log")  # fmt: skip
         results[name] = json.loads(dest.read_text())
-    fitted = json.loads(fit.read_text())
-    written = json.loads(robot.read_text())
+    return results
+
+
+def tunes_record(out: Path, files: dict[str, Path], budget_s: float) -> dict[str, dict]:
+    """The record's "tune": each tune's statistic, start, flags and objectives."""
     tunes = {}
     for name, statistic, start, extra in TUNES:
         search = json.loads((out / f"tune-{_slug(name)}.json").read_text())["search"]
         start_mode = json.loads(files[start].read_text())["controller"]["mode"]
         tunes[name] = {
-            "budget_s": args.budget_s, "statistic": statistic, "init": start, "flags": list(extra),
+            "budget_s": budget_s, "statistic": statistic, "init": start, "flags": list(extra),
             "robots": search["robots"],
             "best_objective": search["best_objective"], "init_objective": search["init_objective"][start_mode],
             "mode": json.loads(files[name].read_text())["controller"]["mode"],
         }  # fmt: skip
+    return tunes
+
+
+def main() -> None:
+    args = parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    csv = drive(out, args.duration)
+    robot, fit = identify(out, csv)
+    files = tune(out, robot, args.budget_s)
+    results = evaluate(out, files, args.seeds)
+    fitted = json.loads(fit.read_text())
+    written = json.loads(robot.read_text())
+    tunes = tunes_record(out, files, args.budget_s)
     record = {
         "hidden": HIDDEN,
         "drive": {"csv": csv.name, "duration_s": args.duration},
