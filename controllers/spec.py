@@ -23,7 +23,7 @@ from lyapopt.errors import InputError
 from lyapopt.oscillation import check_estimator_gain, check_k1_k2, check_softening
 from lyapopt.stoprule import IMMEDIATE, StopRule, stop_rule_from_json, stop_rule_json
 from lyapopt.validate import number_in
-from lyapopt.vfile import VFileError
+from lyapopt.vfile import VFileError, required_field
 
 from .controller import Controller, GradientLaw, LawParams, Mode, Saturation, named
 from .laws import GradientGains
@@ -223,13 +223,7 @@ def _plain(gains: Any) -> GradientGains:
 
 
 def _field(d: dict, key: str, kind: type | tuple, where: str) -> Any:
-    name = f"{where}.{key}"
-    if key not in d:
-        raise VFileError(f"field {name!r} is missing")
-    value = d[key]
-    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
-        raise VFileError(f"field {name!r} has the wrong type: {type(value).__name__}")
-    return value
+    return required_field(d, key, kind, f"{where}.")
 
 
 def _positive(d: dict, key: str, where: str) -> float:

@@ -121,7 +121,10 @@ def write(path: str, doc: dict[str, Any]) -> None:
     write_json(path, doc)
 
 
-def _field(d: dict, key: str, kind: type | tuple, where: str = "") -> Any:
+def required_field(d: dict, key: str, kind: type | tuple, where: str = "") -> Any:
+    """``d[key]``, of type ``kind`` (a bool is not a number); VFileError naming ``where + key`` when
+    it is missing or of another type (the V file's fields, and the controller section's in
+    ``controllers.spec``)."""
     name = f"{where}{key}"
     if key not in d:
         raise VFileError(f"field {name!r} is missing")
@@ -139,35 +142,35 @@ def parse(doc: Any) -> VFile:
     """Validate a V document (already parsed JSON) and build its objects."""
     if not isinstance(doc, dict):
         raise VFileError("the file must hold one JSON object")
-    schema = _field(doc, "schema", str)
+    schema = required_field(doc, "schema", str)
     if schema != SCHEMA:
         raise VFileError(f"field 'schema' is {schema!r}; this lyapopt reads {SCHEMA!r}")
     options = doc.get("family_options", {})
     if not isinstance(options, dict):
         raise VFileError("field 'family_options' must be an object")
-    name = _field(doc, "family", str)
+    name = required_field(doc, "family", str)
     try:
         family = get_family(name, **options)
     except InputError as exc:
         raise VFileError(f"field 'family': {exc}") from None
-    raw_params = _field(doc, "params", dict)
+    raw_params = required_field(doc, "params", dict)
     try:
         params = family.validate(raw_params)
     except InputError as exc:
         raise VFileError(f"field 'params': {exc}") from None
     system, domain, inputs, q, rule = _problem_fields(doc)
-    J = _finite(_field(doc, "J", (int, float)), "J", 0.0)
-    J_err = _finite(_field(doc, "J_err", (int, float)), "J_err", 0.0)
-    constraint = _field(doc, "constraint", dict)
+    J = _finite(required_field(doc, "J", (int, float)), "J", 0.0)
+    J_err = _finite(required_field(doc, "J_err", (int, float)), "J_err", 0.0)
+    constraint = required_field(doc, "constraint", dict)
     for key in ("kappa_max", "kappa"):
-        _finite(_field(constraint, key, (int, float), "constraint."), f"constraint.{key}", 1.0)
+        _finite(required_field(constraint, key, (int, float), "constraint."), f"constraint.{key}", 1.0)
     if not isinstance(constraint.get("satisfied"), bool):
         raise VFileError("field 'constraint.satisfied' must be true or false")
     if not constraint["satisfied"]:
         raise VFileError("field 'constraint.satisfied' is false: this V violates its regularity constraint")
-    prov = _field(doc, "provenance", dict)
+    prov = required_field(doc, "provenance", dict)
     for key in ("lyapopt_version", "date"):
-        _field(prov, key, str, "provenance.")
+        required_field(prov, key, str, "provenance.")
     if "matrix" in doc:
         P = np.asarray(doc["matrix"], dtype=float)
         if P.shape != (system.n, system.n) or not np.all(np.isfinite(P)):
@@ -183,12 +186,12 @@ def parse(doc: Any) -> VFile:
 
 def _problem_fields(doc: dict) -> tuple:
     """The system, domain, input set, exponent and rule of a V document, each checked by name."""
-    system_name = _field(doc, "system", str)
+    system_name = required_field(doc, "system", str)
     try:
         system = get_system(system_name)
     except InputError as exc:
         raise VFileError(f"field 'system': {exc}") from None
-    dom = _field(doc, "domain", list)
+    dom = required_field(doc, "domain", list)
     if len(dom) != system.n or not all(isinstance(p, list) and len(p) == 2 for p in dom):
         raise VFileError(f"field 'domain' must be {system.n} pairs [lo, hi], got {dom!r}")
     try:
@@ -198,9 +201,9 @@ def _problem_fields(doc: dict) -> tuple:
         )
     except InputError as exc:
         raise VFileError(f"field 'domain': {exc}") from None
-    inputs = inputs_from_json(_field(doc, "U", dict))
-    q = _finite(_field(doc, "q", (int, float)), "q", 0.0, strict_lo=True)
-    rule_text = _field(doc, "rule", str)
+    inputs = inputs_from_json(required_field(doc, "U", dict))
+    q = _finite(required_field(doc, "q", (int, float)), "q", 0.0, strict_lo=True)
+    rule_text = required_field(doc, "rule", str)
     try:
         rule = parse_rule(rule_text)
     except InputError as exc:
