@@ -23,13 +23,12 @@ from lyapopt.errors import InputError
 from lyapopt.oscillation import check_estimator_gain, check_k1_k2, check_softening
 from lyapopt.stoprule import IMMEDIATE, StopRule, stop_rule_from_json, stop_rule_json
 from lyapopt.validate import number_in
-from lyapopt.vfile import VFileError, required_field
+from lyapopt.vfile import ROBOT_SCHEMA, VFileError, required_field
 
 from .controller import Controller, GradientLaw, LawParams, Mode, Saturation, named
 from .laws import GradientGains
 from .profiles import BURGER, RobotProfile, from_json
 
-ROBOT_SCHEMA = "lyapopt.robot/1"
 REQUIRED = (
     "law", "gamma", "k1", "k2", "omega", "mode", "period", "max_linear", "max_angular", "tol_position", "tol_heading",
 )  # fmt: skip
