@@ -1,4 +1,5 @@
-"""``lyapopt simulate``: closed-loop runs of a preset, a V file or a baseline, with plots."""
+"""``lyapopt simulate``: closed-loop runs of a preset, a V file or a baseline, with plots;
+``--system NAME`` (another system than the unicycle): ``_simulate_system``."""
 
 from __future__ import annotations
 
@@ -8,8 +9,10 @@ import math
 
 import numpy as np
 
+from controllers.driftless import DEFAULTS as DRIFTLESS_DEFAULTS
 from lyapopt import vfile
 from lyapopt.candidates import VALPHA
+from lyapopt.errors import InputError
 from lyapopt.jsonsafe import json_safe
 from lyapopt.oscillation import SATURATIONS
 
@@ -27,6 +30,8 @@ from ._common import (
     render,
     robot_from_args,
 )
+from ._simulate_system import add_options as add_system_options
+from ._simulate_system import refuse_system_flags, run_system
 
 
 def add_parser(sub) -> None:
@@ -34,17 +39,34 @@ def add_parser(sub) -> None:
         "simulate",
         help="simulate the closed loop (presets P1..P4, a V file, or a baseline controller)",
         description="Simulate the unicycle in closed loop with exact integration under zero-order hold "
-        "at the controller period. Defaults: the published experiment (docs/math.md section 5).",
+        "at the controller period. Defaults: the published experiment (docs/math.md section 5). Another "
+        "system (--system NAME) runs the law of controllers/driftless.py on the ideal plant from one start "
+        "(or the starts --x0 gives; docs/math.md section 7).",
     )
-    p.add_argument("--preset", default="P1", help="P1..P4 (default P1)")
-    p.add_argument("--mode", choices=("sampling", "continuous", "both"), default="both", help="controller mode")
-    p.add_argument("--V", dest="vfile", help="V file; its 'controller' section, when present, sets the gains")
+    p.add_argument("--preset", help="P1..P4 (default P1; the unicycle only)")
+    p.add_argument(
+        "--mode", choices=("sampling", "continuous", "both"),
+        help="controller mode (default both; another system: one of sampling (default) and continuous)",
+    )  # fmt: skip
+    p.add_argument(
+        "--V", dest="vfile",
+        help="V file; its 'controller' section, when present, sets the gains (another system: its V, the "
+        "file must name that system)",
+    )  # fmt: skip
     from controllers.controller import LAWS
 
     p.add_argument("--controller", choices=tuple(LAWS), default="gradient", help="control law")
-    p.add_argument("--x0", help="initial state X,Y,TH (m, m, rad; default the published -0.5,-0.5,0)")
+    p.add_argument(
+        "--x0",
+        help="initial state X,Y,TH (m, m, rad; default the published -0.5,-0.5,0); another system: "
+        "X1,...,XN, several starts separated by ';' (default the first of controllers.driftless.sphere_starts(n))",
+    )
     p.add_argument("--T", default="60", help="horizon, s (default 60)")
-    p.add_argument("--dt-ctrl", default="0.0005", help="controller period, s (default 0.0005)")
+    p.add_argument(
+        "--dt-ctrl",
+        help=f"controller period, s (default 0.0005; another system {DRIFTLESS_DEFAULTS['dt_ctrl']:g}, dividing eps "
+        "in the sampling mode)",
+    )
     p.add_argument(
         "--saturation",
         choices=SATURATIONS,
@@ -62,11 +84,14 @@ def add_parser(sub) -> None:
         "MuJoCo physics model of the Burger behind the profile's firmware path (docs/physics-plant.md; "
         "the gradient law only)",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the pose noise")
-    p.add_argument("--plot", help="PNG with path, states and inputs per mode")
+    p.add_argument("--seed", type=int, help="seed of the pose noise (default 0; the unicycle only)")
+    p.add_argument(
+        "--plot", help="PNG with path, states and inputs per mode (another system: states, inputs and |x| per start)"
+    )
     p.add_argument("--csv", help="CSV with one row per logged time step (every 10 ms)")
     p.add_argument("--format", choices=("table", "json"), default="table", help="output format")
-    p.add_argument("--out", help="write the metrics to this file")
+    p.add_argument("--out", help="write the metrics to this file (another system: the JSON document)")
+    add_system_options(p)
 
 
 def _law_of(args: argparse.Namespace):
@@ -186,8 +211,28 @@ def _write_csv(path: str, logs: list) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """``lyapopt simulate``: one run per mode, its metrics beside the time reference of its start,
-    and the plot, CSV and table (or JSON) of them."""
+    """``lyapopt simulate``: the unicycle (no --system, or --system unicycle) below; another system:
+    ``_simulate_system.run_system``."""
+    if args.system is not None:
+        from lyapopt.systems import get_system
+
+        try:
+            system = get_system(args.system)
+        except InputError as exc:
+            raise CLIError(f"--system: {exc}") from None
+        if system.name != "unicycle":
+            return run_system(args, system)
+    refuse_system_flags(args)
+    args.preset = "P1" if args.preset is None else args.preset
+    args.mode = args.mode or "both"
+    args.dt_ctrl = "0.0005" if args.dt_ctrl is None else args.dt_ctrl
+    args.seed = 0 if args.seed is None else args.seed
+    return _run_unicycle(args)
+
+
+def _run_unicycle(args: argparse.Namespace) -> int:
+    """The unicycle: one run per mode, its metrics beside the time reference of its start, and the
+    plot, CSV and table (or JSON) of them."""
     from controllers.plots import plot_runs
     from controllers.profiles import BURGER
     from controllers.reference import ratios, reference_times

@@ -284,3 +284,90 @@ def test_a_users_own_system_registered_runs_j_optimize_v_and_the_closed_loop():
         assert np.all(np.isfinite(r.t_conv)) and float(np.max(r.final_norm)) < 0.05
     finally:
         SYSTEMS.pop("chained (test)", None)
+
+
+def test_simulate_system_prints_and_writes_simulate_t_conv(capsys, tmp_path):
+    """simulate --system brockett3 from its default start (sphere_starts(6)[0] = e_1) and from two
+    starts given: the printed and the JSON t_conv, final |x| and largest |u_i| are
+    controllers.driftless.simulate's for the same starts and loop, exactly; --out refuses an
+    existing file without --force."""
+    out = tmp_path / "b3.json"
+    base = ("simulate", "--system", "brockett3", "--V-diag", "1,1,1,1,1,1", "--T", "3")
+    code, text, _ = _cli(capsys, *base, "--out", str(out))
+    assert code == 0 and "brockett3 on the ideal plant" in text
+    V, params = d.diagonal_potential(np.ones(6))
+    r = d.simulate(d.Loop(BROCKETT3, GAINS, "sampling", 1e-3, 4, 3.0, 0.05), V, params, d.sphere_starts(6)[:1])
+    doc = json.loads(out.read_text())
+    assert doc["system"] == "brockett3" and doc["runs"][0]["x0"] == [1.0, 0, 0, 0, 0, 0]
+    assert doc["runs"][0]["t_conv"] == float(r.t_conv[0]) and doc["runs"][0]["final_norm"] == float(r.final_norm[0])
+    assert doc["runs"][0]["max_input"] == r.max_input[0].tolist()
+    row = text.splitlines()[-1].split()
+    assert float(row[2]) == float(r.t_conv[0]) and row[3] == f"{r.final_norm[0]:.4g}"
+    code, _, err = _cli(capsys, *base, "--out", str(out))
+    assert code == 2 and "--out:" in err and "--force" in err
+    starts = np.array([[0, 0, 0, 1, 0, 0], [0.3, -0.2, 0.1, 0.5, -0.4, 0.2]])
+    x0 = ";".join(",".join(f"{v:g}" for v in s) for s in starts)
+    code, text, _ = _cli(capsys, *base, "--x0", x0, "--mode", "continuous", "--k1", "1", "--format", "json")
+    loop = d.Loop(BROCKETT3, GradientGains(1.0, 1.0, 4.0, GAINS.omega), "continuous", 1e-3, 4, 3.0, 0.05)
+    r = d.simulate(loop, V, params, starts)
+    doc = json.loads(text)
+    assert code == 0 and doc["mode"] == "continuous" and doc["gains"]["k2"] == 4.0
+    t_conv = [np.inf if row["t_conv"] is None else row["t_conv"] for row in doc["runs"]]
+    assert t_conv == r.t_conv.tolist() and [row["x0"] for row in doc["runs"]] == starts.tolist()
+
+
+def test_simulate_system_plot_writes_a_png_of_simulates_path(capsys, tmp_path):
+    """--plot writes the PNG; its logged path (every update's x and u) ends where simulate's does and
+    reaches simulate's largest |u_i|, exactly, and its t_conv recomputed from the log is simulate's."""
+    from lyapopt_cli._simulate_system import logged_paths
+
+    plot = tmp_path / "b.png"
+    code, _, err = _cli(capsys, "simulate", "--system", "brockett", "--V-diag", "1,2,0.5", "--x0", "0.2,-0.5,0.6",
+                        "--T", "2", "--plot", str(plot))  # fmt: skip
+    assert code == 0 and f"wrote {plot}" in err
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and plot.stat().st_size > 20_000
+    V, params = d.diagonal_potential(np.array([1.0, 2.0, 0.5]))
+    loop = d.Loop(BROCKETT, GAINS, "sampling", 1e-3, 4, 2.0, 0.05)
+    starts = np.array([[0.2, -0.5, 0.6]])
+    r = d.simulate(loop, V, params, starts)
+    t, xs, us = logged_paths(loop, V, params, starts)
+    assert t.shape == (loop.updates + 1,) and xs.shape == (1, loop.updates + 1, 3) and us.shape == (1, loop.updates, 2)
+    assert np.array_equal(xs[:, -1], r.final_state) and np.array_equal(np.abs(us).max(axis=1), r.max_input)
+    outside = np.nonzero(np.linalg.norm(xs[0, :-1], axis=1) > loop.tol)[0]
+    assert np.isfinite(r.t_conv[0]) and (outside[-1] + 1.0) * loop.dt_ctrl == r.t_conv[0]
+
+
+@pytest.mark.parametrize(
+    "extra, prefix",
+    [
+        (("--robot", "burger"), "--robot: applies to the unicycle"),
+        (("--max-linear", "0.3"), "--max-linear: applies to the unicycle"),
+        (("--plant", "mujoco"), "--plant mujoco: applies to the unicycle"),
+        (("--preset", "P2"), "--preset: applies to the unicycle"),
+        (("--controller", "astolfi"), "--controller astolfi: applies to the unicycle"),
+        (("--saturation", "clip"), "--saturation: applies to the unicycle"),
+        (("--estimator-gain", "1"), "--estimator-gain: applies to the unicycle"),
+        (("--heading-margin", "0.5"), "--heading-margin: applies to the unicycle"),
+        (("--csv", "x.csv"), "--csv: applies to the unicycle"),
+        (("--mode", "both"), "--mode both: applies to the unicycle"),
+        (("--x0", "1,0"), "--x0: expected 3 numbers"),
+        (("--dt-ctrl", "0.003"), "--dt-ctrl: sampling mode: the controller period"),
+        (("--V", "nosuch.json"), "--V: "),
+        (("--V", "x.json", "--V-diag", "1,1,1"), "--V-diag: --V gives V already"),
+    ],
+)
+def test_simulate_system_refusals_are_one_line_exit_2(capsys, extra, prefix):
+    v = ("--V-diag", "1,1,1") if "--V" not in extra else ()
+    code, out, err = _cli(capsys, "simulate", "--system", "brockett", *v, *extra)
+    assert code == 2 and out == ""
+    assert err.startswith(f"lyapopt: error: {prefix}") and err.count("\n") == 1, err
+
+
+def test_simulate_unicycle_refuses_the_options_of_another_system(capsys, tmp_path):
+    """Without --system (or --system unicycle) simulate is the unicycle's; another system's options
+    are refused by name, and a V file of another system under --system is refused as --V's."""
+    for argv in (("--V-diag", "1,1,1"), ("--system", "unicycle", "--gamma", "2")):
+        code, _, err = _cli(capsys, "simulate", *argv)
+        assert code == 2 and err.startswith(f"lyapopt: error: {argv[-2]}: applies to another system"), err
+    code, _, err = _cli(capsys, "simulate", "--system", "brockett3", "--V", _brockett_vfile(tmp_path))
+    assert code == 2 and err.startswith("lyapopt: error: --V: its V is for system brockett (n = 3), not brockett3")
