@@ -328,3 +328,23 @@ def test_a_users_callable_family_without_an_example_is_searched_from_ones():
     arrays = callable_family("arr (test)", lambda p, x: jnp.sum(p["w"] * x**2), (ParamSpec("w", shape=(3,)),))
     with pytest.raises(InputError, match="no example value of parameter 'w'.*init="):
         optimize_V(arrays, Problem(), SearchOptions(steps=5, starts=1))
+
+
+def test_the_search_chunk_compiles_once_for_every_chunk_of_the_same_length():
+    """The carry a chunk returns has the types it was given (best_J not a weak type), so the
+    second and later chunks of optimize_V reuse the first's compile (they compiled anew before)."""
+    import numpy as np
+
+    from lyapopt.candidates import get_family
+    from lyapopt.optimize import SearchOptions
+    from lyapopt.optimize import search as S
+    from lyapopt.optimize.parameterisation import parameterise
+    from lyapopt.problem import Problem
+
+    opts = SearchOptions(steps=20, starts=2)
+    param = parameterise(get_family("diag"), opts.kappa_max)
+    chunk, carry = S._compiled(param, Problem(), opts, None, float(np.log(opts.kappa_max)))
+    checks = S._CheckSets(Problem().domain, opts.check_per_axis, opts.check_random, opts.seed)
+    for _ in range(2):
+        carry, _ = chunk(carry, checks.draw(S.CHUNK))
+    assert chunk._cache_size() == 1

@@ -253,7 +253,10 @@ def _compiled(param: Parameterisation, problem: Problem, opts: SearchOptions, in
     # check set, so that the final dense check (more points) still passes
     log_accept = log_limit + (0.0 if param.by_construction else math.log(ACCEPT_MARGIN))
     chunk = _make_chunk(loss, optimizer, opts.optimizer == "lbfgs", param.project, log_accept)
-    carry = _Carry(theta, jax.vmap(optimizer.init)(theta), theta, jnp.full(opts.starts, jnp.inf))
+    # best_J of the carry's own dtype, not a weak type: the chunk's output must be its input's
+    # type, else the second chunk compiles anew
+    dtype = jax.tree_util.tree_leaves(theta)[0].dtype
+    carry = _Carry(theta, jax.vmap(optimizer.init)(theta), theta, jnp.full(opts.starts, jnp.inf, dtype))
     return chunk, carry
 
 
