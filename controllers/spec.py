@@ -202,9 +202,22 @@ def spec_of_settings(gains: GradientGains, settings: Any) -> ControllerSpec:
     )
 
 
+def check_unicycle(vf: Any, where: str = "the V file") -> None:
+    """VFileError naming ``where`` unless the V file's V is of the unicycle, the system the robot's
+    closed loop (the simulator, the physics plant, the node) runs; another system's runs on the
+    ideal plant of docs/math.md section 7 (``--system``)."""
+    name = vf.problem.system.name
+    if name != "unicycle":
+        raise VFileError(
+            f"{where} holds a V of the system {name!r}: the robot's closed loop runs the unicycle's; "
+            f"use --system {name} (evaluate, simulate) for its closed loop on the ideal plant"
+        )
+
+
 def file_spec(vf: Any, where: str = "the V file") -> ControllerSpec:
-    """The controller a V file (``lyapopt.vfile.VFile``) records, read from its ``controller``
-    section; InputError naming ``where`` when it has none."""
+    """The controller a V file (``lyapopt.vfile.VFile``) of the unicycle records, read from its
+    ``controller`` section; InputError naming ``where`` when it has none or holds another system's V."""
+    check_unicycle(vf, vf.path or where)
     if "controller" not in vf.raw:
         raise InputError(
             f"{where} has no 'controller' section: it records no controller to run (tune and "

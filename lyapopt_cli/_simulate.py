@@ -108,9 +108,10 @@ def _law_of(args: argparse.Namespace):
     dt = parse_float(args.dt_ctrl, "--dt-ctrl")
     ctrl = None  # the V file's controller (controllers.spec.ControllerSpec), where it records one
     if args.vfile:
-        from controllers.spec import file_spec
+        from controllers.spec import check_unicycle, file_spec
 
         vf = vfile.load(args.vfile)
+        check_unicycle(vf, f"--V {args.vfile}")
         family, params = vf.family, vf.params
         if "controller" in vf.raw:
             ctrl = file_spec(vf)

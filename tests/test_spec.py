@@ -154,3 +154,22 @@ def test_the_spec_of_settings_is_the_section_the_former_writer_wrote():
     ):  # fmt: skip
         new = spec_of_settings(gains, settings).to_json()
         assert new == old and list(new) == list(old)
+
+
+def test_a_v_of_another_system_is_refused_by_the_robots_closed_loop(tmp_path):
+    """A V file of brockett3 (optimize-V --system) given to the unicycle's closed loop (simulate
+    --V, the node's spec) is refused in one line naming the file and pointing to --system, not fed
+    to a 3-state law."""
+    from lyapopt_tb3.params import ParameterError, resolve
+
+    from controllers.spec import check_unicycle
+    from lyapopt_cli import main
+
+    out = tmp_path / "b3.json"
+    assert main(["optimize-V", "--system", "brockett3", "--family", "diag", "--steps", "5", "--out", str(out)]) == 0
+    vf = vfile.load(str(out))
+    with pytest.raises(vfile.VFileError, match="system 'brockett3'.*--system brockett3"):
+        check_unicycle(vf, "x")
+    assert main(["simulate", "--V", str(out), "--T", "1"]) == 2
+    with pytest.raises(ParameterError, match=r"parameter 'spec': .*system 'brockett3'"):
+        resolve({"spec": str(out), "preset": "P1"}, environ={}, preset_named=True)

@@ -63,7 +63,7 @@ def configured(preset: str = "P1", spec: str = "") -> Configured:
     from lyapopt.candidates import VALPHA
 
     from ..presets import get_preset
-    from ..spec import file_spec
+    from ..spec import check_unicycle, file_spec
 
     p = get_preset(preset)
     family, params, source = VALPHA, p.valpha_params(), f"preset {p.name}"
@@ -71,6 +71,7 @@ def configured(preset: str = "P1", spec: str = "") -> Configured:
     controller = p.spec(1.0 / DEFAULT_RATE_HZ)
     if spec:
         vf = vfile.load(spec)
+        check_unicycle(vf, spec)
         family, params, source = vf.family, vf.params, spec
         v_doc = {
             "family": vf.family.name,
