@@ -120,8 +120,10 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
     sim, _ = _simulated("P3", "sampling", 0.01, 90.0, BURGER)
     t_sim = float(sim.t_conv[0])
     assert 68.0 < t_sim < 72.0  # 69.8 s: burger's wheels follow at 1 m/s^2 (instant: 57 s)
-    # the loop over ROS adds up to a step of command latency: convergence may slip by one period (1 s)
-    assert abs(m["t_conv"] - t_sim) <= 1.5, (m, t_sim)
+    # the loop over ROS adds up to a step of command latency: in sampling mode (eps = 1 s) the
+    # convergence slips by whole periods, by one, and on 2 loaded cores by two (2.005 s and 2.0 s
+    # in 2 of 4 suite runs of issue 31's stop; 0 or 1 alone)
+    assert abs(m["t_conv"] - t_sim) <= 2.5, (m, t_sim)
     assert m["final_error"] <= 0.03 and m["final_heading"] <= 0.05
     # the applied motion stays within the wheels; the wheel clamp acts on most updates (0.76 in the simulator)
     assert m["max_u1"] <= BURGER.wheel_limit + 1e-12 and m["max_u2"] <= 2 * BURGER.wheel_limit / 0.16 + 1e-12
