@@ -23,6 +23,8 @@ import numpy as np
 
 from lyapopt.errors import InputError
 
+from ..frames import yaw_of_quaternion
+
 POSE_TYPES = ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseStamped")
 CMD_TYPES = ("geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/Twist")
 
@@ -48,8 +50,6 @@ class Recording(NamedTuple):
 
 def yaw_from_quaternion(qx: float, qy: float, qz: float, qw: float) -> float:
     """Rotation about z of a unit quaternion, rad in (-pi, pi] (``controllers.frames.yaw_of_quaternion``)."""
-    from ..frames import yaw_of_quaternion
-
     return float(yaw_of_quaternion(qx, qy, qz, qw))
 
 
