@@ -104,7 +104,7 @@ def published(u: jax.Array, profile: RobotProfile) -> jax.Array:
     clipped = from_wheels(jnp.clip(right, -lim, lim), jnp.clip(left, -lim, lim), profile.separation)
     # a command inside the diamond is published as it is, not through a rounding round trip
     u = jnp.where((jnp.abs(right) > lim) | (jnp.abs(left) > lim), clipped, u)
-    if profile.servo_limit is not None and profile.truncate > 0:
+    if profile.servo_limit is not None and _present(profile.truncate):
         u = accepted_command(u, profile)
     return u
 
@@ -170,7 +170,7 @@ def wheel_commands(u: jax.Array, profile: RobotProfile) -> jax.Array:
     (2,) + batch: the driver's truncation, the board's body constraint of v and omega, the
     per-wheel clamp to wheel_limit, the cast to whole wheel_quantum units (toward zero), and the
     dead zone (docs/robot.md, "The firmware path"). The servo's refusal is :func:`servo_goals`."""
-    if profile.truncate > 0:
+    if _present(profile.truncate):
         u = truncate_command(u, profile.truncate)
     if profile.body_max_linear is not None or profile.body_max_angular is not None:
         bv = jnp.inf if profile.body_max_linear is None else profile.body_max_linear
@@ -179,14 +179,14 @@ def wheel_commands(u: jax.Array, profile: RobotProfile) -> jax.Array:
     right, left = to_wheels(u, profile.separation)
     wheels = jnp.stack([right, left])
     lim, q = profile.wheel_limit, profile.wheel_quantum
-    if q > 0:
+    if _present(q):
         units = wheels * (1.0 / q)
         if lim is not None:
             units = jnp.clip(units, -lim / q, lim / q)
         wheels = _trunc(units) * q
     elif lim is not None:
         wheels = jnp.clip(wheels, -lim, lim)
-    if profile.dead_zone > 0:
+    if _present(profile.dead_zone):
         wheels = jnp.where(jnp.abs(wheels) < profile.dead_zone, 0.0, wheels)
     return wheels
 
@@ -207,7 +207,7 @@ def motor_tick(t, h, phase, profile: RobotProfile, xp=jnp):
     every update without a motor loop. ``xp``: the array module (NumPy for the MuJoCo plant's
     physics steps, which take no JAX dispatch)."""
     period = profile.motor_period
-    if period == 0:
+    if _is_zero(period):
         return True
     guard = 1e-9  # a tick at t exactly belongs to this update, not the last
     return xp.ceil((t + h + phase) / period - guard) > xp.ceil((t + phase) / period - guard)
@@ -219,14 +219,21 @@ def rest_wheels(batch: tuple[int, ...] = (), dtype=jnp.float64) -> jax.Array:
 
 
 def _is_zero(value) -> bool:
-    """value == 0 for a Python number; False for a traced value (``identify`` fits it)."""
+    """value == 0 for a Python number; False for a traced value (``identify`` fits it, and the
+    simulator traces a plant's numbers: a field at 0 stays a Python number, ``controllers.plant``)."""
     return isinstance(value, (int, float)) and value == 0.0
+
+
+def _present(value) -> bool:
+    """Whether a field that means "none" at 0 (truncation, motor loop, quantum, dead zone; never
+    negative) is there: a traced value always is."""
+    return not _is_zero(value)
 
 
 def holds_goals(profile: RobotProfile) -> bool:
     """Whether the robot's wheel goals depend on earlier commands (a motor loop or a servo that
     refuses), so that a simulation must carry them."""
-    return profile.motor_period > 0 or profile.servo_limit is not None
+    return _present(profile.motor_period) or profile.servo_limit is not None
 
 
 def has_dynamics(profile: RobotProfile) -> bool:
@@ -309,8 +316,8 @@ def works_per_wheel(profile: RobotProfile) -> bool:
     the motion is the truncated command itself, without a round trip through wheel speeds."""
     return (
         profile.wheel_limit is not None
-        or profile.wheel_quantum > 0
-        or profile.dead_zone > 0
+        or _present(profile.wheel_quantum)
+        or _present(profile.dead_zone)
         or profile.body_max_linear is not None
         or profile.body_max_angular is not None
         or holds_goals(profile)
@@ -377,6 +384,6 @@ def applied(u_published: jax.Array, profile: RobotProfile) -> jax.Array:
     """The true (v, omega) of a published command held long enough for the wheels to follow it
     (no latency, no acceleration limit); without per-wheel effects, the truncated command scaled."""
     if not works_per_wheel(profile):
-        u = truncate_command(u_published, profile.truncate) if profile.truncate > 0 else u_published
+        u = truncate_command(u_published, profile.truncate) if _present(profile.truncate) else u_published
         return scaled(u, profile)
     return motion(wheel_commands(u_published, profile), profile)

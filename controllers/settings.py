@@ -1,10 +1,12 @@
 """The simulator's options (docs/math.md section 2, docs/robot-profile.md): the plant it runs
 (``robot``), the controller it runs on it (named here, made a ``controllers.controller.Controller``
-by :func:`controller_of`: the node's own), the numerics and the logging. One compile per distinct
-Settings; :func:`controller_settings` gives those of a controller (``controllers.spec``)."""
+by :func:`controller_of`: the node's own), the numerics and the logging. The loop compiles once
+per structure, the numbers traced (``controllers.simulator.split_settings``);
+:func:`controller_settings` gives the Settings of a controller (``controllers.spec``)."""
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass
@@ -16,6 +18,7 @@ from lyapopt.validate import number_in
 
 from .controller import Controller, GradientLaw, Law, Mode, Saturation, law_type, named
 from .estimator import latency_updates
+from .plant import latency_slots, pose_every, unchecked
 from .profiles import BURGER, RobotProfile
 
 PRECISIONS = ("float64", "float32")
@@ -35,7 +38,8 @@ class RoundedToPeriod(UserWarning):
 
 @dataclass(frozen=True)
 class Settings:
-    """Static options of a simulation (one compile per distinct Settings)."""
+    """Options of a simulation: its structure keys the compile, its numbers are traced
+    (docs/architecture.md, "Compiles")."""
 
     # the three below take a type or its name (names map to types here, once)
     controller: type[Law] = GradientLaw  # the law's type (controllers.controller.LAWS)
@@ -60,6 +64,9 @@ class Settings:
     stop_settled: bool = True
     # sampling mode: None, a(x) on the grid j eps; s, the node's restart rule (Controller.sampling_restart)
     sampling_restart: float | None = None
+    # the latency lines' length in controller periods + 1 (None: each latency's own); plants whose
+    # latencies it holds share one compile (controllers.plant.split; tune sets it for its plants)
+    latency_slots: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "controller", law_type(self.controller))
@@ -105,6 +112,13 @@ class Settings:
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise InputError(f"{name} must be an integer >= 1, got {value}")
+        if self.latency_slots is not None:
+            need = latency_slots((self.robot,), self.dt_ctrl)
+            if not (isinstance(self.latency_slots, int) and self.latency_slots >= need):
+                raise InputError(
+                    f"latency_slots must be an integer >= {need} (the robot's latencies in controller "
+                    f"periods + 1), got {self.latency_slots!r}"
+                )
 
     @property
     def steps(self) -> int:
@@ -121,8 +135,7 @@ class Settings:
     @property
     def pose_every(self) -> int:
         """Controller updates per pose of the profile's pose model (>= 1; 1: a pose every update)."""
-        rate = self.robot.pose.rate_hz
-        return 1 if rate is None else max(1, int(math.floor(1.0 / (rate * self.dt_ctrl) + 0.5 + 1e-9)))
+        return pose_every(self.robot, self.dt_ctrl)
 
 
 def controller_settings(controller: Any, robot: RobotProfile, horizon: float, **overrides: Any) -> Settings:
@@ -170,10 +183,12 @@ def law_of(settings: Settings, V: Callable | None) -> Law:
     return settings.controller.of(V)
 
 
-def controller_of(settings: Settings, V: Callable | None) -> Controller:
+def controller_of(settings: Settings, V: Callable | None, checked: bool = True) -> Controller:
     """The controller a Settings runs: its own profile (``controller_profile``, else the plant's)
-    saturates and predicts; the plant is ``settings.robot``."""
-    return Controller(
+    saturates and predicts; the plant is ``settings.robot``. ``checked=False``: inside the
+    simulator's compiled loop, its numbers traced (checked when the Settings was made)."""
+    make = Controller if checked else functools.partial(unchecked, Controller, None)
+    return make(
         law=law_of(settings, V),
         mode=settings.mode,
         saturation=settings.saturation,

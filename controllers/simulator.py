@@ -32,8 +32,18 @@ from .controller import Controller, ControllerState, LawParams, Mode
 from .controller import init as controller_init
 from .controller import update as controller_update
 from .laws import AicardiGains, AstolfiGains, GradientGains, nearest_turn, reached
-from .plant import PlantState, observe, plant_init, plant_step
-from .robot import max_turn_rate
+from .plant import (
+    TRACED,
+    Plant,
+    PlantState,
+    PlantStructure,
+    join,
+    observe,
+    plant_init,
+    plant_step,
+    split,
+    unchecked,
+)
 from .settings import LOG_INTERVAL as LOG_INTERVAL
 from .settings import PRECISIONS as PRECISIONS
 from .settings import RoundedToPeriod as RoundedToPeriod
@@ -173,12 +183,12 @@ def _final_metrics(settings: Settings, s: _State) -> Metrics:
     )
 
 
-def _initial_state(settings: Settings, ctrl: Controller, x0, key, dtype) -> _State:
+def _initial_state(plant: Plant, ctrl: Controller, x0, key, dtype) -> _State:
     batch = x0.shape[1]
     zero = jnp.zeros((batch,), x0.dtype)
     return _State(
         k=jnp.zeros((), jnp.int32),
-        plant=plant_init(settings, x0, dtype, key),
+        plant=plant_init(plant, x0, dtype, key),
         ctrl=controller_init(ctrl, x0.astype(dtype), dtype),
         metrics=_Metrics(
             t_stop=jnp.full((batch,), jnp.inf, x0.dtype),
@@ -199,24 +209,24 @@ def _initial_state(settings: Settings, ctrl: Controller, x0, key, dtype) -> _Sta
 class _Loop(NamedTuple):
     """What every update of a run_batch call shares (static, or traced constants)."""
 
-    settings: Settings
+    settings: Settings  # its robot the plant's structure (controllers.plant.split)
+    plant: Plant
+    steps: Any  # the horizon in updates (traced where the loop may stop early)
     ctrl: Controller
     params: LawParams  # in the controller's dtype
     dtype: Any
     noise_scale: jax.Array  # (3, 1)
     omega: jax.Array | None  # (B,) float64 (sampling): the carried phase restarts from it per block
     step_rotation: jax.Array | None  # (cos, sin) of omega h: the carried phase's step (sampling)
-    series: bool  # the plant's step may use the small-angle series
 
     @property
     def noisy(self) -> bool:
-        pose = self.settings.robot.pose
-        return pose.noise > 0 or pose.heading_noise > 0
+        return self.plant.noisy
 
 
-def _loop_of(settings: Settings, V: Callable | None, v_params: Any, gains: Any) -> _Loop:
-    h, robot, pose = settings.dt_ctrl, settings.robot, settings.robot.pose
-    ctrl = controller_of(settings, V)
+def _loop_of(settings: Settings, plant: Plant, steps, V: Callable | None, v_params: Any, gains: Any) -> _Loop:
+    h, pose = settings.dt_ctrl, plant.robot.pose
+    ctrl = controller_of(settings, V, checked=False)
     dtype = jnp.dtype(settings.precision)  # of the controller and the increments; x stays float64
     rotation = None
     if ctrl.sampling:  # the oscillation's (cos, sin) rotated per update, exact per block
@@ -224,13 +234,14 @@ def _loop_of(settings: Settings, V: Callable | None, v_params: Any, gains: Any) 
         rotation = jnp.stack([jnp.cos(angle), jnp.sin(angle)]).astype(dtype)
     return _Loop(
         settings=settings,
+        plant=plant,
+        steps=steps,
         ctrl=ctrl,
         params=LawParams(v_params, type(gains)(*(g.astype(dtype) for g in gains))),
         dtype=dtype,
         noise_scale=jnp.array([pose.noise, pose.noise, pose.heading_noise], dtype)[:, None],
         omega=gains.omega if ctrl.sampling else None,
         step_rotation=rotation,
-        series=0.5 * max_turn_rate(robot) * h <= 0.01,
     )
 
 
@@ -238,12 +249,12 @@ def _step(loop: _Loop, s: _Step, noise):
     """One controller update of the closed loop: the pose model, the controller, the plant; with
     the per-update flags the block's metrics need."""
     settings, sampling = loop.settings, loop.step_rotation is not None
-    plant, pose, fresh = observe(settings, s.plant, s.k, noise if loop.noisy else None, loop.noise_scale)
+    plant, pose, fresh = observe(loop.plant, s.plant, s.k, noise if loop.noisy else None, loop.noise_scale)
     phase = s.phase if sampling else None
     c, out = controller_update(
         loop.ctrl, loop.params, s.ctrl, pose.astype(loop.dtype), s.k * settings.dt_ctrl, fresh, phase, unwrapped=True
     )
-    plant_after, u, cs = plant_step(settings, loop.series, plant, s.k, out.u, s.cs)
+    plant_after, u, cs = plant_step(loop.plant, plant, s.k, out.u, s.cs)
     clipped = (out.u[0] != out.u_raw[0]) | (out.u[1] != out.u_raw[1])
     inside = reached(plant.x, settings.tol_position, settings.tol_heading)
     moved = (u[0] != 0) | (u[1] != 0)
@@ -297,14 +308,44 @@ def _settled(settings: Settings, s: _State) -> jax.Array:
     return jnp.all(c.done) & still & jnp.all(c.wheels == 0) & jnp.all(c.u == 0)
 
 
+def split_settings(settings: Settings) -> tuple[Settings, PlantStructure, dict]:
+    """(static settings, plant structure, numbers): what keys the compile and what enters it as
+    arrays (docs/architecture.md, "Compiles"). The static settings' robot is the plant's structure,
+    its controller profile the one the controller predicts with (the plant's where it has none of
+    its own: a controller that knows the plant exactly); the numbers are the plant's and, where the
+    loop may stop early, the horizon in updates, and the tolerances."""
+    structure, plant_numbers = split(settings.robot, settings.dt_ctrl, settings.latency_slots)
+    early = settings.stop_settled and not settings.log
+    static = unchecked(
+        Settings,
+        settings,
+        robot=structure.robot,
+        controller_profile=settings.controller_profile or settings.robot,
+        horizon=TRACED if early else settings.horizon,
+        tol_position=TRACED,
+        tol_heading=TRACED,
+    )
+    numbers = {"plant": plant_numbers, "steps": settings.steps}
+    return static, structure, numbers | {"tol_position": settings.tol_position, "tol_heading": settings.tol_heading}
+
+
 def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any, x0: jax.Array, key):
     """Simulate B closed loops in lock step; x0 (3, B). Returns (Metrics (B,), Trajectory or None)
     with the batch last inside; the Trajectory is returned batch first: fields (B, blocks, ...).
     Each update: the plant's pose model, ``controllers.controller.update`` (the node's step), the
     command's latency, the firmware path and the wheels (``controllers.robot.drive``), the exact
-    unicycle step."""
-    loop = _loop_of(settings, V, v_params, gains)
-    init = _initial_state(settings, loop.ctrl, x0, key, loop.dtype)
+    unicycle step. The numbers of ``settings`` enter as they are (compiled in under a caller's
+    jit); the simulator's own jit traces them (:func:`split_settings`)."""
+    return _run_batch(*split_settings(settings), V, v_params, gains, x0, key)
+
+
+def _run_batch(
+    settings: Settings, structure: PlantStructure, numbers: dict, V: Callable | None, v_params, gains, x0, key
+):
+    plant = join(structure, numbers["plant"])
+    settings = unchecked(Settings, settings, tol_position=numbers["tol_position"], tol_heading=numbers["tol_heading"])
+    loop = _loop_of(settings, plant, numbers["steps"], V, v_params, gains)
+    init = _initial_state(plant, loop.ctrl, x0, key, loop.dtype)
     block = functools.partial(_block, loop)
     if settings.log or not settings.stop_settled:
         s, traj = jax.lax.scan(lambda s, _: block(s), init, None, length=settings.blocks)
@@ -312,7 +353,7 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
         # without a trajectory the blocks stop once nothing can change any more (x, and so every
         # metric, is then fixed: the result equals the full horizon's bit for bit, tested)
         def moving(s: _State):
-            return (s.k < settings.steps) & ~_settled(settings, s)
+            return (s.k < loop.steps) & ~_settled(settings, s)
 
         s, traj = jax.lax.while_loop(moving, lambda s: block(s)[0], init), None
     metrics = _final_metrics(settings, s)
@@ -326,12 +367,15 @@ def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any,
     return metrics, traj
 
 
-def _simulate(settings: Settings, V: Callable, v_params: Any, gains: Any, x0: jax.Array, key: jax.Array):
-    """Runs in chunks of ``settings.chunk`` (lax.map), each chunk in lock step, batch last."""
+def _simulate(
+    settings: Settings, structure: PlantStructure, V: Callable, numbers: dict, v_params, gains, x0, key
+):
+    """Runs in chunks of ``settings.chunk`` (lax.map), each chunk in lock step, batch last;
+    ``settings``, ``structure`` and ``numbers`` as :func:`split_settings` gives them."""
     batch = x0.shape[0]
     chunk = min(batch, settings.chunk)
     if batch <= chunk:
-        return run_batch(settings, V, v_params, gains, x0.T, key)
+        return _run_batch(settings, structure, numbers, V, v_params, gains, x0.T, key)
     pad = (-batch) % chunk
     inputs = (v_params, gains, x0, key)
     if pad:
@@ -340,29 +384,33 @@ def _simulate(settings: Settings, V: Callable, v_params: Any, gains: Any, x0: ja
 
     def one(c):
         prm, g, x, k = c
-        return run_batch(settings, V, prm, g, x.T, k)
+        return _run_batch(settings, structure, numbers, V, prm, g, x.T, k)
 
     out = jax.lax.map(one, chunks)
     return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:])[:batch], out)
 
 
-_simulate_jit = jax.jit(_simulate, static_argnums=(0, 1))
+_simulate_jit = jax.jit(_simulate, static_argnums=(0, 1, 2))
 
 
 @functools.lru_cache(maxsize=64)
-def _sharded_simulate(settings: Settings, V: Callable | None, devices: Any) -> Callable:
+def _sharded_simulate(settings: Settings, structure: PlantStructure, V: Callable | None, devices: Any) -> Callable:
     """_simulate on each device's share of the batch (shard_map), so that every device runs its
-    own chunks; a plain jit of the chunked loop would run the chunks one after another."""
+    own chunks; a plain jit of the chunked loop would run the chunks one after another. The
+    numbers (the first argument) are the same on every device."""
     from jax.sharding import PartitionSpec
 
-    local = functools.partial(_simulate, settings, V)
+    def local(numbers, *args):
+        return _simulate(settings, structure, V, numbers, *args)
+
+    batch = PartitionSpec("batch")
     return jax.jit(
         # no collectives: each device simulates its own runs (check_vma off for the zeros in the carry)
         jax.shard_map(
             local,
             mesh=devices,
-            in_specs=PartitionSpec("batch"),
-            out_specs=PartitionSpec("batch"),
+            in_specs=(PartitionSpec(), batch, batch, batch, batch),
+            out_specs=batch,
             check_vma=False,
         )
     )
@@ -400,11 +448,12 @@ def _run(settings: Settings, V: Callable | None, args: tuple, shard: bool):
     """The compiled loop over the batch ``args`` = (v_params, gains, x0, keys): sharded over the
     devices (every process of a multi-host run gets the whole result) or in one jit."""
     batch = args[2].shape[0]
+    static, structure, numbers = split_settings(settings)
     if shard and jax.device_count() > 1:
         devices = mesh()
-        metrics, traj = _sharded_simulate(settings, V, devices)(*shard_batch(args, batch, devices))
+        metrics, traj = _sharded_simulate(static, structure, V, devices)(numbers, *shard_batch(args, batch, devices))
     else:
-        metrics, traj = _simulate_jit(settings, V, *args)
+        metrics, traj = _simulate_jit(static, structure, V, numbers, *args)
     if shard:
         if jax.process_count() > 1:
             # multi-host (jax.distributed): every process gets the whole result

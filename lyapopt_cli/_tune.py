@@ -287,7 +287,7 @@ def _search(space, objective, opts, paths, writer: bool, clock, caught: list[int
 
     if writer:
         modes = " and ".join(m.value for m in opts.modes)
-        print(f"lyapopt tune: compiling the first generation of {modes} (each plant its own compile) ...", file=sys.stderr)
+        print(f"lyapopt tune: compiling the first generation of {modes} (one compile per mode for the plants) ...", file=sys.stderr)
     try:
         with stopped_by_signals(caught):
             return tune(space, objective, opts, progress=progress if writer else None, **({"clock": clock} if clock else {}))

@@ -52,7 +52,6 @@ class _Loop(NamedTuple):
     jitter: float
     sampling: bool
     rotation: Any  # the oscillation's phase rotation per update (sampling mode), else None
-    series: bool
     slots: int
     tol: tuple[float, float]
 
@@ -62,7 +61,6 @@ def _loop_of(settings, x0, V: Callable, v_params: Any, gains: Any, marker: float
     import dataclasses
 
     from controllers.controller import LawParams
-    from controllers.robot import max_turn_rate
     from controllers.settings import controller_of
 
     robot, h, block = settings.robot, settings.dt_ctrl, settings.block
@@ -87,12 +85,11 @@ def _loop_of(settings, x0, V: Callable, v_params: Any, gains: Any, marker: float
     rotation = (
         jnp.stack([jnp.cos(gains.omega * h), jnp.sin(gains.omega * h)]).astype(dtype) if sampling else None
     )
-    series = 0.5 * max_turn_rate(robot) * h <= 0.01
     slots = jitter_slots(latency, jitter, h) if jitter else 1
     tol = (settings.tol_position, settings.tol_heading)
     loop = _Loop(
         settings, plant_settings, ctrl, params, gains, dtype, batch, h, block, latency, marker, jitter,
-        sampling, rotation, series, slots, tol,
+        sampling, rotation, slots, tol,
     )  # fmt: skip
     return loop, x0
 
@@ -130,12 +127,12 @@ def _one_update(loop: _Loop, carry, draw):
     """One controller update of the batch and the plant's period after it (a ``lax.scan`` step)."""
     from controllers.controller import update as controller_update
     from controllers.laws import reached
-    from controllers.plant import observe, plant_step
+    from controllers.plant import observe, plant_of, plant_step
     from controllers.simulator import rotate
 
     k, plant, c, cs, phase, buf_u, buf_a, met = carry
     t = k * loop.h
-    plant, pose, fresh = observe(loop.settings, plant, k, None, None)
+    plant, pose, fresh = observe(plant_of(loop.settings.robot, loop.h), plant, k, None, None)
     c, out = controller_update(
         loop.ctrl,
         loop.params,
@@ -149,7 +146,7 @@ def _one_update(loop: _Loop, carry, draw):
     u_in = out.u
     if loop.jitter:  # the command published now, and the one that arrived last
         u_in, buf_u, buf_a = _arrived(loop, k, t, out.u, buf_u, buf_a, draw)
-    plant_after, u, cs = plant_step(loop.plant_settings, loop.series, plant, k, u_in, cs)
+    plant_after, u, cs = plant_step(plant_of(loop.plant_settings.robot, loop.h), plant, k, u_in, cs)
     inside = reached(_marked(plant.x, loop.marker), *loop.tol)
     met = _tallied(met, t, inside, out, u, ~c.done)
     phase = rotate(phase, loop.rotation) if loop.sampling else phase
@@ -174,7 +171,7 @@ def _one_block(loop: _Loop, carry, key):
 def _run(loop: _Loop, x0, key):
     """Every block from x0 (3, B): the final poses, done, the metrics' carry and the log."""
     from controllers.controller import init as controller_init
-    from controllers.plant import plant_init
+    from controllers.plant import plant_init, plant_of
 
     batch, dtype, slots = loop.batch, loop.dtype, loop.slots
     zeros = jnp.zeros((batch,), jnp.float64)
@@ -189,7 +186,7 @@ def _run(loop: _Loop, x0, key):
         zeros.astype(jnp.int32),
     )
     carry = (
-        jnp.zeros((), jnp.int32), plant_init(loop.settings, x0, dtype, jax.random.split(key, batch)),
+        jnp.zeros((), jnp.int32), plant_init(plant_of(loop.settings.robot, loop.h), x0, dtype, jax.random.split(key, batch)),
         controller_init(loop.ctrl, _marked(x0, loop.marker).astype(dtype), dtype), jnp.zeros((2, batch), dtype),
         jnp.zeros((2, batch), dtype), jnp.zeros((slots, 2, batch), dtype), jnp.full((slots, batch), -jnp.inf), met,
     )  # fmt: skip

@@ -567,3 +567,44 @@ def test_stopping_once_settled_equals_the_full_horizon_bit_for_bit(horizon):
             np.testing.assert_array_equal(
                 np.asarray(getattr(runs[False, True], name)), np.asarray(getattr(runs[other], name)), name
             )
+
+
+def test_plants_that_differ_in_numbers_share_one_compile_bit_for_bit():
+    """Numbers traced, structure static (docs/architecture.md, "Compiles"): four plants of one
+    structure (latency, wheel acceleration, scale, pose noise apart) compile the loop once, and each
+    gives bit for bit what the loop with its numbers compiled in gives; so do tolerances and
+    horizons."""
+    from controllers.plant import latency_slots
+    from controllers.simulator import _simulate_jit, run_batch
+    from lyapopt.errors import InputError
+
+    base = BURGER.replace(command_latency=0.03, pose_noise=0.001, pose_rate_hz=20.0, motor_phase=None)
+    plants = [
+        base,
+        base.replace(command_latency=0.02),
+        base.replace(wheel_acceleration=2.0, pose_noise=0.002),
+        base.replace(linear_scale=1.03, angular_scale=0.97),
+    ]
+    slots = latency_slots(plants, 0.002)
+    p = get_preset("P3")
+    gains = GradientGains(*(np.full(3, getattr(p, f)) for f in ("gamma", "k1", "k2", "omega")))
+    x0 = np.array([[-0.5, -0.5, 0.0], [0.3, -0.2, 1.0], [0.1, 0.4, -0.5]])
+    v_params = {"alpha": np.full(3, p.alpha)}
+    keys = jax.random.split(jax.random.PRNGKey(3), 3)
+    before = _simulate_jit._cache_size()
+    for robot, tol in zip(plants, (0.005, 0.005, 0.03, 0.01)):
+        settings = Settings(
+            mode="continuous", dt_ctrl=0.002, block=5, horizon=6.0 + 10 * tol, robot=robot, latency_slots=slots,
+            controller_profile=BURGER, tol_position=tol,
+        )  # fmt: skip
+        traced, _ = simulate(settings, x0, V=VALPHA.V, v_params=v_params, gains=gains, keys=keys, shard=False)
+        compiled_in = jax.jit(lambda v, g, x, k, s=settings: run_batch(s, VALPHA.V, v, g, x, k)[0])(
+            jax.tree.map(jnp.asarray, v_params), type(gains)(*map(jnp.asarray, gains)), jnp.asarray(x0.T), keys
+        )
+        for name in Metrics._fields:
+            np.testing.assert_array_equal(
+                np.asarray(getattr(traced, name)), np.asarray(getattr(compiled_in, name)), err_msg=f"{robot} {name}"
+            )
+    assert _simulate_jit._cache_size() == before + 1
+    with pytest.raises(InputError, match="latency_slots must be an integer >= 16"):
+        Settings(dt_ctrl=0.002, robot=base, latency_slots=4)

@@ -38,6 +38,7 @@ from lyapopt.stoprule import StopRule
 
 from ..controller import Mode, Saturation, named
 from ..laws import GradientGains
+from ..plant import latency_slots
 from ..profiles import BURGER, RobotProfile
 from ..settings import of_mode
 from ..simulator import Settings, block_for, simulate
@@ -285,6 +286,9 @@ class Objective:
             tol_position=self.tol_position,
             tol_heading=self.tol_heading,
             block=self.block,
+            # one latency line for every robot of the objective: robots that differ in their
+            # numbers only share one compile (controllers.plant.split)
+            latency_slots=latency_slots((*self.robots, robot), self.dt_ctrl),
         )
 
 
