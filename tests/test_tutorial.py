@@ -13,7 +13,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PRINTED = [
     "3 2",
-    "J_X[|x|^2] = 0.3333 +- 1.1e-16",
+    "J_X[|x|^2] = 0.3333 +- <roundoff>",  # the error estimate at rounding level (1.1e-16 here)
     "J_X: 0.3333 -> 0.0282",
     "{'c1': 0.201, 'c2': 1.0, 'c3': 0.063}",
     "12/12 converged, worst t_conv 1.485 s",
@@ -34,5 +34,8 @@ def test_the_tutorial_runs_in_a_fresh_interpreter_and_prints_its_figures(tmp_pat
         [sys.executable, "-c", tutorial_code()], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600
     )
     assert done.returncode == 0, done.stderr[-3000:]
-    assert done.stdout.splitlines() == PRINTED
+    lines = done.stdout.splitlines()
+    error = re.fullmatch(r"J_X\[\|x\|\^2\] = 0\.3333 \+- (\S+)", lines[1])
+    assert error and float(error.group(1)) < 1e-12
+    assert lines[:1] + lines[2:] == PRINTED[:1] + PRINTED[2:]
     assert (tmp_path / "tutorial_paths.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
