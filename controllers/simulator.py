@@ -31,7 +31,19 @@ from lyapopt.errors import InputError
 from .controller import Controller, ControllerState, LawParams, Mode
 from .controller import init as controller_init
 from .controller import update as controller_update
-from .laws import AicardiGains, AstolfiGains, GradientGains, nearest_turn, reached
+from .laws import AicardiGains, AstolfiGains, GradientGains, reached
+from .metrics import (
+    INSIDE,
+    MOVED,
+    NEWLY_STOPPED,
+    RUNNING,
+    SATURATED,
+    Metrics,
+    Tally,
+    final_metrics,
+    initial_tally,
+    reduce_block,
+)
 from .plant import (
     TRACED,
     Plant,
@@ -55,30 +67,6 @@ from .settings import law_of as law_of
 from .sharding import check_resources, mesh, shard_batch
 
 
-class Metrics(NamedTuple):
-    """Per run. t_conv: the time from which the true pose is within the tolerance for good, the run
-    having stopped there (inf if it ends outside or never stops), s. t_stop: the controller's stop
-    decision (inf if never), s. t_rest: the time the robot comes to rest after the stop (the end of
-    its last motion), s. final_error: true distance to the goal at the end (at rest once stopped:
-    after the commands in flight and the wheels' run-down), m; final_heading: |x3| at the end
-    modulo whole turns, rad. path_length: integral of |u_1|, m. effort: integral of u_1^2 + u_2^2.
-    chattering: total variation of the applied u_1 per second of motion, m/s^2. max_u1, max_u2:
-    largest applied |u|. saturated_fraction: share of the updates before the stop where
-    saturation changed the command."""
-
-    t_conv: jax.Array
-    t_stop: jax.Array
-    t_rest: jax.Array
-    final_error: jax.Array
-    final_heading: jax.Array
-    path_length: jax.Array
-    effort: jax.Array
-    chattering: jax.Array
-    max_u1: jax.Array
-    max_u2: jax.Array
-    saturated_fraction: jax.Array
-
-
 class Trajectory(NamedTuple):
     """One sample per block: time (s), true state x, the raw command, the applied one (after the
     latency, the firmware path and the wheels) and the published one (what the node would send)."""
@@ -90,21 +78,6 @@ class Trajectory(NamedTuple):
     u_published: jax.Array
 
 
-class _Metrics(NamedTuple):
-    """The metrics' part of the carry, reduced once per block."""
-
-    t_stop: jax.Array
-    t_in: jax.Array  # (B,) since when the true pose has been within the tolerance (inf: outside)
-    t_rest: jax.Array  # (B,) the end of the last update in which the robot moved
-    path: jax.Array
-    effort: jax.Array
-    tv: jax.Array
-    u_prev: jax.Array  # (2, B)
-    max_u: jax.Array  # (2, B)
-    saturated: jax.Array  # (B,) int32
-    active: jax.Array  # (B,) int32
-
-
 class _State(NamedTuple):
     """The scan carry: the update index (shared by the batch), the plant, the controller, the
     metrics and one PRNG key per run (B, 2)."""
@@ -112,7 +85,7 @@ class _State(NamedTuple):
     k: jax.Array
     plant: PlantState
     ctrl: ControllerState
-    metrics: _Metrics
+    metrics: Tally
     key: jax.Array
 
 
@@ -133,75 +106,18 @@ def rotate(cos_sin: jax.Array, by: jax.Array) -> jax.Array:
     return jnp.stack([c * by[0] - s * by[1], s * by[0] + c * by[1]])
 
 
-def _reduce_block(m: _Metrics, t0, h, u, flags) -> _Metrics:
-    """The metrics after a block of updates: u (block, 2, B) applied, flags (block, B) as
-    ``step`` sets them."""
-    newly = (flags & 4) > 0
-    first_hit = jnp.argmax(newly, axis=0)
-    u1 = u[:, 0]
-    n_block = flags.shape[0]
-    # the last update of the block at which the true pose was outside (the robot moved), if any
-    outside, moved = (flags & 8) == 0, (flags & 16) > 0
-    last_out = n_block - 1 - jnp.argmax(outside[::-1], axis=0)
-    last_moved = n_block - 1 - jnp.argmax(moved[::-1], axis=0)
-    t_in = jnp.where(
-        jnp.any(outside, axis=0),
-        jnp.where(outside[-1], jnp.inf, t0 + (last_out + 1) * h),
-        jnp.minimum(m.t_in, t0),
-    )
-    return _Metrics(
-        t_stop=jnp.where(jnp.any(newly, axis=0), t0 + first_hit * h, m.t_stop),
-        t_in=t_in,
-        t_rest=jnp.where(jnp.any(moved, axis=0), t0 + (last_moved + 1) * h, m.t_rest),
-        path=m.path + jnp.sum(jnp.abs(u1), axis=0) * h,
-        effort=m.effort + jnp.sum(u[:, 0] ** 2 + u[:, 1] ** 2, axis=0) * h,
-        tv=m.tv + jnp.abs(u1[0] - m.u_prev[0]) + jnp.sum(jnp.abs(jnp.diff(u1, axis=0)), axis=0),
-        u_prev=u[-1],
-        max_u=jnp.maximum(m.max_u, jnp.max(jnp.abs(u), axis=0)),
-        saturated=m.saturated + jnp.sum((flags & 1) > 0, axis=0, dtype=jnp.int32),
-        active=m.active + jnp.sum((flags & 2) > 0, axis=0, dtype=jnp.int32),
-    )
-
-
 def _final_metrics(settings: Settings, s: _State) -> Metrics:
-    m, x, h = s.metrics, s.plant.x, settings.dt_ctrl
-    done = s.ctrl.done
-    active_time = jnp.maximum(m.active * h, h)
+    x, done = s.plant.x, s.ctrl.done
     at_rest = done & reached(x, settings.tol_position, settings.tol_heading)
-    return Metrics(
-        t_conv=jnp.where(at_rest, m.t_in, jnp.inf),
-        t_stop=m.t_stop,
-        t_rest=jnp.where(done, m.t_rest, jnp.inf),
-        final_error=jnp.hypot(x[0], x[1]),
-        final_heading=jnp.abs(nearest_turn(x[2])),  # modulo whole turns, as the stopping rule
-        path_length=m.path,
-        effort=m.effort,
-        chattering=m.tv / active_time,
-        max_u1=m.max_u[0],
-        max_u2=m.max_u[1],
-        saturated_fraction=m.saturated.astype(x.dtype) / jnp.maximum(m.active, 1).astype(x.dtype),
-    )
+    return final_metrics(s.metrics, x, done, at_rest, settings.dt_ctrl)
 
 
 def _initial_state(plant: Plant, ctrl: Controller, x0, key, dtype) -> _State:
-    batch = x0.shape[1]
-    zero = jnp.zeros((batch,), x0.dtype)
     return _State(
         k=jnp.zeros((), jnp.int32),
         plant=plant_init(plant, x0, dtype, key),
         ctrl=controller_init(ctrl, x0.astype(dtype), dtype),
-        metrics=_Metrics(
-            t_stop=jnp.full((batch,), jnp.inf, x0.dtype),
-            t_in=jnp.full((batch,), jnp.inf, x0.dtype),
-            t_rest=zero,
-            path=zero,
-            effort=zero,
-            tv=zero,
-            u_prev=jnp.zeros((2, batch), dtype),
-            max_u=jnp.zeros((2, batch), x0.dtype),
-            saturated=jnp.zeros((batch,), jnp.int32),
-            active=jnp.zeros((batch,), jnp.int32),
-        ),
+        metrics=initial_tally(x0.shape[1], x0.dtype, dtype),
         key=key,
     )
 
@@ -258,14 +174,13 @@ def _step(loop: _Loop, s: _Step, noise):
     clipped = (out.u[0] != out.u_raw[0]) | (out.u[1] != out.u_raw[1])
     inside = reached(plant.x, settings.tol_position, settings.tol_heading)
     moved = (u[0] != 0) | (u[1] != 0)
-    # per-update flags for the block's metrics: 1 saturated, 2 running, 4 newly stopped,
-    # 8 the true pose within the tolerance at the update's start, 16 the robot moved
+    # per-update flags for the block's metrics (controllers.metrics)
     flags = (
-        (clipped & ~c.done).astype(jnp.int8)
-        + 2 * (~c.done).astype(jnp.int8)
-        + 4 * out.stopped.astype(jnp.int8)
-        + 8 * inside.astype(jnp.int8)
-        + 16 * moved.astype(jnp.int8)
+        SATURATED * (clipped & ~c.done).astype(jnp.int8)
+        + RUNNING * (~c.done).astype(jnp.int8)
+        + NEWLY_STOPPED * out.stopped.astype(jnp.int8)
+        + INSIDE * inside.astype(jnp.int8)
+        + MOVED * moved.astype(jnp.int8)
     )
     phase = rotate(s.phase, loop.step_rotation) if sampling else s.phase
     new = _Step(k=s.k + 1, plant=plant_after, ctrl=c, cs=cs, phase=phase)
@@ -295,7 +210,7 @@ def _block(loop: _Loop, s: _State):
         noise = jnp.zeros((settings.block, 0), dtype)
     loop_step = functools.partial(_step, loop)
     end, out = jax.lax.scan(loop_step, _Step(s.k, s.plant, s.ctrl, cs, phase), noise)
-    metrics = _reduce_block(s.metrics, t0, h, out[0], out[1])
+    metrics = reduce_block(s.metrics, t0, h, out[0], out[1])
     s = s._replace(k=end.k, plant=end.plant, ctrl=end.ctrl, metrics=metrics)
     return s, Trajectory(t0, x_start, out[2][0], out[0][0], out[3][0]) if settings.log else None
 

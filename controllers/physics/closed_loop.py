@@ -7,7 +7,7 @@ a V file's controller on it (``vfile_law``: benchmarks/physics_plant.py, ``lyapo
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -19,6 +19,17 @@ from lyapopt.validate import number_in
 
 from ..controller import Controller, LawParams, init, update
 from ..laws import reached, wrap
+from ..metrics import (
+    INSIDE,
+    MOVED,
+    NEWLY_STOPPED,
+    RUNNING,
+    SATURATED,
+    Tally,
+    final_metrics,
+    initial_tally,
+    reduce_block,
+)
 from ..profiles import BURGER, RobotProfile
 from ..robot import wheel_commands
 from ..servo import XL430_12V, Servo, Wheels
@@ -93,65 +104,28 @@ def _controller_step(ctrl: Controller, firmware: RobotProfile):
     return jax.jit(step)
 
 
-class _Tally(NamedTuple):
-    """The metrics accumulated over updates (numpy, (B,) each)."""
-
-    t_in: np.ndarray
-    t_stop: np.ndarray
-    t_rest: np.ndarray
-    path: np.ndarray
-    effort: np.ndarray
-    tv: np.ndarray
-    v_prev: np.ndarray
-    max_u: np.ndarray  # (2, B)
-    saturated: np.ndarray
-    active: np.ndarray
-
-
-def _tally_init(batch: int) -> _Tally:
-    z = np.zeros(batch)
-    return _Tally(np.full(batch, np.inf), np.full(batch, np.inf), z, z, z, z, z, np.zeros((2, batch)), z, z)
-
-
-def _tallied(m: _Tally, t: float, h: float, rows: np.ndarray, motion: np.ndarray, done_before) -> _Tally:
+def _tallied(m: Tally, t: float, h: float, rows: np.ndarray, motion: np.ndarray, done_before) -> Tally:
     """The tally after one update at t (rows of ``_controller_step``) and the period's measured
-    base motion (v, omega) (2, B)."""
+    base motion (v, omega) (2, B): the simulator's reducer (``controllers.metrics``) over a block
+    of one update, a period counting as motion above MOVING_SPEED."""
     stopped, inside, clipped = rows[6] > 0.5, rows[8] > 0.5, rows[9] > 0.5
     running = ~(rows[7] > 0.5)
     moving = (np.abs(motion[0]) > MOVING_SPEED[0]) | (np.abs(motion[1]) > MOVING_SPEED[1])
-    return _Tally(
-        t_in=np.where(inside, np.minimum(m.t_in, t), np.inf),
-        t_stop=np.where(stopped & ~done_before, t, m.t_stop),
-        t_rest=np.where(moving, t + h, m.t_rest),
-        path=m.path + np.abs(motion[0]) * h,
-        effort=m.effort + (motion[0] ** 2 + motion[1] ** 2) * h,
-        tv=m.tv + np.abs(motion[0] - m.v_prev),
-        v_prev=motion[0],
-        max_u=np.maximum(m.max_u, np.abs(motion)),
-        saturated=m.saturated + (clipped & running),
-        active=m.active + running,
+    flags = (
+        SATURATED * (clipped & running)
+        + RUNNING * running
+        + NEWLY_STOPPED * (stopped & ~done_before)
+        + INSIDE * inside
+        + MOVED * moving
     )
+    return reduce_block(m, t, h, motion[None], flags[None], xp=np)
 
 
-def _final(m: _Tally, pose: np.ndarray, done: np.ndarray, inside_now: np.ndarray, h: float) -> dict:
-    """The metrics of the runs (docs/physics-plant.md, "Metrics"): the simulator's names
-    (``controllers.simulator.Metrics``) and ``stopped``."""
-    t_conv = np.where(inside_now, m.t_in, np.inf)
-    heading = pose[2] - 2.0 * np.pi * np.round(pose[2] / (2.0 * np.pi))
-    return {
-        "t_conv": t_conv,
-        "t_stop": m.t_stop,
-        "t_rest": np.where(done, m.t_rest, np.inf),
-        "final_error": np.hypot(pose[0], pose[1]),
-        "final_heading": np.abs(heading),
-        "path_length": m.path,
-        "effort": m.effort,
-        "chattering": m.tv / np.maximum(m.active * h, h),
-        "max_u1": m.max_u[0],
-        "max_u2": m.max_u[1],
-        "saturated_fraction": m.saturated / np.maximum(m.active, 1),
-        "stopped": done.copy(),
-    }
+def _final(m: Tally, pose: np.ndarray, done: np.ndarray, inside_now: np.ndarray, h: float) -> dict:
+    """The metrics of the runs (docs/physics-plant.md, "Metrics"): the simulator's
+    (``controllers.metrics.final_metrics``; t_conv where the run ends within the tolerance) and
+    ``stopped``."""
+    return final_metrics(m, pose, done, inside_now, h, xp=np)._asdict() | {"stopped": done.copy()}
 
 
 def _poses(datas, headings: np.ndarray) -> np.ndarray:
@@ -211,7 +185,7 @@ class _Runs:
         self.noise_scale = np.array([noise[0], noise[0], noise[1]])[:, None]
         self.in_flight = [np.zeros((2, batch))] * command_delay  # the board's goals of commands on their way
         self.pose = x0.T.copy()
-        self.tally, self.done = _tally_init(batch), np.zeros(batch, bool)
+        self.tally, self.done = initial_tally(batch, np.float64, np.float64, xp=np), np.zeros(batch, bool)
         self.samples: list[tuple] = []
 
     def update(self, k: int, sample: bool) -> bool:
