@@ -1,5 +1,5 @@
 """Trial logs: one CSV per trial (one row per controller update) and a JSON summary, and the
-closed-loop metrics of ``controllers.simulator.Metrics`` computed from logged updates.
+closed-loop metrics of ``controllers.metrics.Metrics`` computed from logged updates.
 
 No rclpy here (``controllers`` never imports it): ``lyapopt compare`` and ``identify`` read these
 files without ROS.

@@ -1,7 +1,7 @@
 """The closed loop on the MuJoCo Burger (docs/physics-plant.md): B runs of the controller's own
 update (``controllers.controller.update``, jitted once for the batch, batch last), between two
 updates each run's ``MjData`` stepped through the controller period with the motor loop and the
-servos (:mod:`controllers.physics.burger`); the metrics of ``controllers.simulator.Metrics``' names;
+servos (:mod:`controllers.physics.burger`); the metrics of ``controllers.metrics.Metrics``' names;
 a V file's controller on it (``vfile_law``: benchmarks/physics_plant.py, ``lyapopt simulate``)."""
 
 from __future__ import annotations
@@ -262,7 +262,7 @@ def simulate_physics(
             rest (REST_SPEED); the metrics are then those at that time.
 
     Returns:
-        (metrics, trajectories): metrics of ``controllers.simulator.Metrics``' names plus
+        (metrics, trajectories): metrics of ``controllers.metrics.Metrics``' names plus
         ``stopped``, arrays (B,); t_conv is the first update time from which the true pose is
         within the tolerance up to the end (inf if it is not inside at the end). With ``log``:
         t (B, n), x (B, n, 3) the true pose, u_raw and u (B, n, 2) the law's and the published

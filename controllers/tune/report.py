@@ -69,7 +69,7 @@ def _summary(
     return _row(name, model, mode, objective, *(getattr(ev, k)[0] for k in _ROW_FIELDS))
 
 
-# the per-run fields a report row summarises (controllers.simulator.Metrics, objective.Evaluation)
+# the per-run fields a report row summarises (controllers.metrics.Metrics, objective.Evaluation)
 _ROW_FIELDS = ("t_conv", "chattering", "max_u1", "max_u2", "t_stop", "final_error", "final_heading")
 
 
