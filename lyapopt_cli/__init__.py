@@ -37,7 +37,7 @@ def build_parser() -> Parser:
     for command in sub.choices.values():
         if any("--out" in a.option_strings for a in command._actions):
             command.add_argument(
-                "--force", action="store_true", help="overwrite an existing --out (and --export-best) file"
+                "--force", action="store_true", help="overwrite existing output files (--out, --plot, --csv, --history, --report, --export-best)"
             )
     return parser
 
@@ -49,18 +49,29 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     parser = build_parser()
     with warnings.catch_warnings():
-        warnings.showwarning = _one_line_warning
+        warnings.showwarning = _one_line_warnings()
         return _main(parser, argv)
 
 
-def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    print(f"lyapopt: warning: {message}", file=sys.stderr)
+def _one_line_warnings():
+    """A showwarning that prints each distinct warning once per command, on one line."""
+    seen: set[str] = set()
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        text = str(message)
+        if text not in seen:
+            seen.add(text)
+            print(f"lyapopt: warning: {text}", file=sys.stderr)
+
+    return show
 
 
 def _main(parser, argv: list[str]) -> int:
     try:
         configure()
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra:
+            raise CLIError(unrecognized(parser, args.command, extra))
         args.argv = argv  # the command line actually run, for the V file's provenance
         return COMMANDS[args.command].run(args) or 0
     except InputError as exc:  # CLIError, VFileError, ResourceError: the user's input, one line
@@ -72,6 +83,19 @@ def _main(parser, argv: list[str]) -> int:
     except KeyboardInterrupt:
         print("lyapopt: interrupted", file=sys.stderr)
         return 130
+
+
+def unrecognized(parser: Parser, command: str, extra: list[str]) -> str:
+    """The error for arguments no option of ``command`` takes, with the closest option's name for
+    a misspelt flag (difflib, as the ROS nodes' parameters suggest theirs)."""
+    import difflib
+
+    sub = next(a for a in parser._actions if a.dest == "command").choices[command]
+    names = [o[2:] for a in sub._actions for o in a.option_strings if o.startswith("--")]
+    flag = extra[0].split("=", 1)[0]
+    close = difflib.get_close_matches(flag.lstrip("-"), names, n=1, cutoff=0.7) if flag.startswith("-") else []
+    hint = f"; did you mean --{close[0]}?" if close else f" (lyapopt {command} --help lists its options)"
+    return f"{command}: unrecognized argument{'s' if len(extra) > 1 else ''} {' '.join(extra)}{hint}"
 
 
 if __name__ == "__main__":

@@ -206,12 +206,12 @@ def parse_q(text: str) -> float:
     return number_in(parse_float(text, "--q"), "--q:", 0.0, open_lo=True, error=CLIError)
 
 
-def check_writable(path: str | None, what: str, force: bool | None = None) -> None:
-    """Fail before any work if the output file cannot be written, or (``force`` False: a result
-    file, ``--out``) if it exists and the command was not given ``--force``."""
+def check_writable(path: str | None, what: str, force: bool) -> None:
+    """Fail before any work if the output file cannot be written, or if it exists and the command
+    was not given ``--force`` (every output: --out, --plot, --csv, --history, --report, ...)."""
     if not path:
         return
-    if force is False and os.path.exists(path):
+    if not force and os.path.exists(path):
         raise CLIError(f"{what}: {path!r} exists: give --force to overwrite it, or another {what}")
     parent = os.path.dirname(os.path.abspath(path)) or "."
     if not os.path.isdir(parent):

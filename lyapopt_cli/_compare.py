@@ -163,7 +163,7 @@ def plot_compare(path: str, real: Run, sim: Run, spec, title: str) -> None:
 def run(args: argparse.Namespace) -> int:
     import os
 
-    check_writable(args.plot, "--plot")
+    check_writable(args.plot, "--plot", args.force)
     check_writable(args.out, "--out", args.force)
     from controllers.field.recordings import is_bag
 

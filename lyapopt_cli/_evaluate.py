@@ -192,7 +192,7 @@ def _checked(args: argparse.Namespace):
 
     from ._simulate import _check_physics_plant
 
-    check_writable(args.plot, "--plot")
+    check_writable(args.plot, "--plot", args.force)
     check_writable(args.out, "--out", args.force)
     seeds = parse_seeds(args.seeds)
     horizon = number_in(parse_float(args.T, "--T"), "--T:", 1e-3, 1e5, unit="s", error=CLIError)

@@ -138,7 +138,7 @@ def _options(args: argparse.Namespace) -> tuple[tuple[str, ...], float, float, f
     --plot and --out files checked writable first."""
     from controllers.field.identify import parse_fields
 
-    check_writable(args.plot, "--plot")
+    check_writable(args.plot, "--plot", args.force)
     check_writable(args.out, "--out", args.force)
     fields = parse_fields(args.fit)
     window = _positive(args.window, "--window", 600.0)

@@ -301,7 +301,7 @@ def run(args: argparse.Namespace) -> int:
     history_path = args.history or f"{os.path.splitext(args.out)[0]}.history.csv"
     check_writable(args.out, "--out", args.force)
     for path, what in ((history_path, "--history"), (args.plot, "--plot")):
-        check_writable(path, what)
+        check_writable(path, what, args.force)
     system = system_from_args(args)
     family = _family(args, system)
     problem = problem_from_args(args, "gauss:64")

@@ -240,7 +240,7 @@ def _run_unicycle(args: argparse.Namespace) -> int:
     from controllers.simulator import Metrics
 
     for path, what in ((args.plot, "--plot"), (args.csv, "--csv")):
-        check_writable(path, what)
+        check_writable(path, what, args.force)
     check_writable(args.out, "--out", args.force)
     family, params, gains, modes, dt, tol, ctrl, x0, preset = _law_of(args)
     robot = robot_from_args(args, ctrl.profile if ctrl else BURGER)

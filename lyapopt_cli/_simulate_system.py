@@ -118,7 +118,7 @@ def run_system(args: argparse.Namespace, system) -> int:
     from controllers.evaluation import evaluate_driftless
 
     _refuse_unicycle_flags(args, system)
-    check_writable(args.plot, "--plot")
+    check_writable(args.plot, "--plot", args.force)
     check_writable(args.out, "--out", args.force)
     V, params, potential = _potential(args, system)
     loop = _loop(args, system)

@@ -231,7 +231,30 @@ def _search_section(result, objective, opts, args, horizon) -> dict:
     }
 
 
+PROGRESS_LINE_EVERY = 10.0  # s, where stderr is no terminal
+
+
+def _progress_lines(budget: float):
+    """Where stderr is no terminal (a log, a job): a line per generation at most every
+    PROGRESS_LINE_EVERY seconds, not a bar's carriage-return frames."""
+    last = [-math.inf]
+
+    def update(row: dict) -> None:
+        if row["seconds"] - last[0] >= PROGRESS_LINE_EVERY:
+            last[0] = row["seconds"]
+            print(
+                f"tune: {row['seconds']:.0f} of {budget:g} s, best {row['best']:.3f} s ({row['best_mode']}), "
+                f"generation {row['generation']} {row['mode']}",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    return None, update
+
+
 def _progress_bar(budget: float):
+    if not sys.stderr.isatty():
+        return _progress_lines(budget)
     from tqdm import tqdm
 
     bar = tqdm(total=round(budget), unit="s", desc="tune", delay=1.0, file=sys.stderr)
@@ -308,14 +331,17 @@ def run(args: argparse.Namespace) -> int:
 
     space, objective, opts, paths, horizon = tune_options(args)
     for key, flag in (("out", "--out"), ("report", "--report"), ("history", "--history"), ("plot", "--plot")):
-        check_writable(paths[key], flag, args.force if key == "out" else None)
+        check_writable(paths[key], flag, args.force)
     writer, clock = True, None
     if args.distributed:
         writer = _initialize_distributed()
         clock = _shared_clock()
     caught: list[int] = []
     t0 = time.perf_counter()
-    result = _search(space, objective, opts, paths, writer, clock, caught)
+    try:
+        result = _search(space, objective, opts, paths, writer, clock, caught)
+    except KeyboardInterrupt:
+        return _interrupted(caught, " before the first generation finished: nothing was kept or written")
     search_s = time.perf_counter() - t0
     full = dataclasses.replace(objective, horizon=horizon)
     if not writer:

@@ -166,7 +166,13 @@ def test_version_is_the_package_version(capsys):
 
 def test_a_parser_error_names_the_command_once(capsys):
     assert main(["simulate", "--bogus"]) == 2
-    assert capsys.readouterr().err == "lyapopt: error: unrecognized arguments: --bogus\n"
+    assert capsys.readouterr().err == (
+        "lyapopt: error: simulate: unrecognized argument --bogus (lyapopt simulate --help lists its options)\n"
+    )
+    assert main(["tune", "--bugdet-s", "5"]) == 2
+    assert capsys.readouterr().err == "lyapopt: error: tune: unrecognized arguments --bugdet-s 5; did you mean --budget-s?\n"
+    assert main(["simulate", "--preset", "P1", "--mdoe=sampling"]) == 2
+    assert capsys.readouterr().err.endswith("did you mean --mode?\n")
     assert main(["simulate", "--mode", "bad"]) == 2
     assert capsys.readouterr().err.startswith("lyapopt: error: simulate: argument --mode: invalid choice: 'bad'")
 
@@ -255,3 +261,27 @@ def test_every_option_with_a_default_shows_it_in_help():
                 missing.append(f"{name} {action.option_strings[-1]}")
     assert not missing, missing
     assert "(default adam)" in sub.choices["optimize-V"].format_help()
+
+
+def test_every_output_file_is_kept_unless_forced(tmp_path, capsys):
+    """--plot (and --csv) refuse an existing file as --out does, before any work; --force writes."""
+    plot = tmp_path / "p.png"
+    plot.write_text("mine")
+    argv = ["simulate", "--preset", "P1", "--T", "0.5", "--plot", str(plot)]
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and plot.read_text() == "mine"
+    assert err == f"lyapopt: error: --plot: {str(plot)!r} exists: give --force to overwrite it, or another --plot\n"
+    assert run(capsys, *argv, "--force")[0] == 0 and plot.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_warning_is_said_once_per_command(capsys):
+    """The command line's warning printer says each distinct warning once, on one line."""
+    import warnings
+
+    from lyapopt_cli import _one_line_warnings
+
+    show = _one_line_warnings()
+    for text in ("latency rounded", "latency rounded", "another"):
+        show(UserWarning(text), UserWarning, "f.py", 1)
+    assert capsys.readouterr().err == "lyapopt: warning: latency rounded\nlyapopt: warning: another\n"
+    assert warnings.showwarning is not show

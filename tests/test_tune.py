@@ -5,6 +5,7 @@ import csv
 import dataclasses
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -346,6 +347,8 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(family, tmp_path, ca
     captured = capsys.readouterr()
     assert code == 0, captured.err
     assert "tuned" in captured.out and "P1" in captured.out and "targets:" in captured.out
+    # stderr is no terminal here: progress comes as lines, not a bar's carriage-return frames
+    assert "\r" not in captured.err and re.search(r"^tune: \d+ of 10 s, best \S+ s \(continuous\), generation \d+ ", captured.err, re.M)
     vf = vfile.load(str(out))
     ctrl = file_spec(vf)
     assert vf.family.name == family and ctrl.mode is Mode.CONTINUOUS and ctrl.period == 0.002
@@ -374,6 +377,20 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(family, tmp_path, ca
     assert sim[0]["t_conv"] == tuned["median_t_conv"] == tuned["worst_t_conv"]
     rows = list(csv.DictReader(open(tmp_path / "t.history.csv")))
     assert len(rows) == report["search"]["generations"] and (tmp_path / "t.history.png").stat().st_size > 0
+
+
+def test_cli_ctrl_c_before_the_first_generation_says_nothing_was_kept(tmp_path, capsys, monkeypatch):
+    import controllers.tune
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(controllers.tune, "tune", interrupted)
+    out = tmp_path / "t.json"
+    assert main(["tune", "--starts", "ring8", "--out", str(out)]) == 130
+    err = capsys.readouterr().err
+    assert err.endswith("lyapopt: interrupted (Ctrl-C) before the first generation finished: nothing was kept or written\n")
+    assert not out.exists() and not (tmp_path / "t.history.csv").exists()
 
 
 def test_cli_ctrl_c_writes_the_best_so_far(tmp_path, capsys, monkeypatch):
