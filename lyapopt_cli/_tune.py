@@ -21,7 +21,6 @@ from ._common import (
     add_robot_options,
     check_writable,
     emit,
-    render,
     stopped_by_signals,
 )
 from ._tune_options import start_point as _start_point  # noqa: F401 (re-exported: --init's point)
@@ -44,25 +43,45 @@ a report of the tuned configuration beside P1..P4 and the polar baselines on the
 the full horizon (the ideal box, the profile, and the profile in the field), the history (CSV) and its plot (docs/tune.md).
 """
 
-REPORT_COLUMNS = (
-    "config",
-    "model",
-    "robot",
-    "mode",
-    "tol_position",
-    "converged",
-    "starts",
-    "median_t_conv",
-    "worst_t_conv",
-    "median_ratio",
-    "worst_ratio",
-    "stops_inside",
-    "worst_stop_error",
-    "median_t_stop",
-    "chattering",
-    "max_u1",
-    "max_u2",
+# the report's table on stdout, within 100 columns: (header, row key, format); every other field
+# of a row (the robot, worst ratio, stop errors, largest inputs, ...) is in the --report JSON
+TABLE_COLUMNS = (
+    ("config", "config", "{}"),
+    ("model", "model", "{}"),
+    ("mode", "mode", "{}"),
+    ("tol mm", "tol_position", "{:.0f}"),
+    ("conv", None, "{}"),
+    ("median s", "median_t_conv", "{:.2f}"),
+    ("worst s", "worst_t_conv", "{:.2f}"),
+    ("ratio", "median_ratio", "{:.2f}"),
+    ("inside", "stops_inside", "{:.2f}"),
+    ("chatter", "chattering", "{:.3g}"),
 )
+
+
+def report_table(rows: list[dict]) -> str:
+    """The report's rows as an aligned table within 100 columns: converged / starts, the median and
+    worst t_conv, the median ratio to the reference, the share of stops resting inside the
+    tolerance and the chattering (m/s^2); "-" where a row has no value."""
+
+    def cell(row: dict, key: str | None, fmt: str) -> str:
+        if key is None:
+            return f"{row['converged']}/{row['starts']}"
+        value = row.get(key)
+        if value is None:
+            return "-"
+        if key == "tol_position":
+            value = 1000 * value
+        return fmt.format(value) if not (isinstance(value, float) and math.isinf(value)) else "inf"
+
+    cells = [[cell(r, key, fmt) for _, key, fmt in TABLE_COLUMNS] for r in rows]
+    heads = [h for h, _, _ in TABLE_COLUMNS]
+    widths = [max([len(h)] + [len(c[i]) for c in cells]) for i, h in enumerate(heads)]
+    lines = ["  ".join(h.rjust(w) for h, w in zip(heads, widths)), "  ".join("-" * w for w in widths)]
+    lines += ["  ".join(v.rjust(w) for v, w in zip(c, widths)) for c in cells]
+    return "\n".join(lines) + "\n"
+
+
 CHECKPOINTS = (60, 150, 300, 600)  # s, where the history is summarised
 
 
@@ -415,7 +434,7 @@ def _print_summary(rows, doc: dict, vfile_doc: dict, result, objective, opts, ar
     """The report table and the tuned configuration, the warm start's objective, the best by budget,
     the targets and the wall time (search, report ``seconds``) on stdout."""
     search_s, report_s = seconds
-    print(render(rows, "table", REPORT_COLUMNS), end="")
+    print(report_table(rows), end="")
     c = vfile_doc["controller"]
     print(
         f"\ntuned ({c['mode']}): gamma = {c['gamma']:.4g}, k1 = {c['k1']:.4g}, k2 = {c['k2']:.4g}, "

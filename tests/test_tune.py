@@ -607,3 +607,18 @@ def test_init_never_reports_a_best_objective_above_the_files_own(tmp_path, capsy
     init = search["init_objective"]["continuous"]
     assert search["best_objective"] <= init and f"on this objective: {init:.4f} s (continuous)" in text
     assert file_spec(vfile.load(str(out))).stop.margin == 0.002
+
+
+def test_the_report_table_fits_100_columns_and_shows_each_rows_numbers():
+    """tune's table on stdout (the shipped report's rows): within 100 columns, one line per row,
+    each row's converged / starts, median t_conv and ratio as its JSON has them."""
+    from lyapopt_cli._tune import report_table
+
+    rows = json.load(open("examples/tuned.report.json"))["rows"]
+    lines = report_table(rows).splitlines()
+    assert max(len(line) for line in lines) <= 100 and len(lines) == len(rows) + 2
+    for row, line in zip(rows, lines[2:]):
+        cells = line.split()
+        assert f"{row['converged']}/{row['starts']}" in cells
+        median = row["median_t_conv"]
+        assert ("-" if median is None else f"{median:.2f}") in cells
