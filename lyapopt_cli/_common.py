@@ -319,3 +319,29 @@ def newest_trial(folder: str, command: str) -> str:
     which = "its only trial" if len(found) == 1 else f"the newest of its {len(found)} trials"
     print(f"lyapopt {command}: {folder}: {which}, {found[-1]}", file=sys.stderr)
     return found[-1]
+
+
+STOP_RULES = ("file", "default", "published")
+STOP_HELP = (
+    "the stop rule (docs/math.md section 2, \"Stopping\"): file, the V file's where it records one, else "
+    "lyapopt's default (brake within the tolerance, allowing for latency and wheels); default, lyapopt's; "
+    "published, the paper's (u = 0 as soon as the pose is within the tolerance)"
+)
+
+
+def stop_rule_of(name: str, file_rule: Any = None) -> Any:
+    """The StopRule --stop names (``file_rule``: the V file's, or None where there is none)."""
+    from lyapopt.stoprule import IMMEDIATE, StopRule
+
+    if name == "published":
+        return IMMEDIATE
+    if name == "file" and file_rule is not None:
+        return file_rule
+    return StopRule()
+
+
+def stop_rule_name(rule: Any) -> str:
+    """published, default or custom (a V file's own values)."""
+    from lyapopt.stoprule import IMMEDIATE, StopRule
+
+    return "published" if rule == IMMEDIATE else "default" if rule == StopRule() else "custom"

@@ -6,6 +6,7 @@ seeds on a plant (docs/commands.md, "lyapopt evaluate"; the logic is ``controlle
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -18,6 +19,8 @@ from lyapopt.jsonsafe import json_safe
 from lyapopt.validate import number_in
 
 from ._common import (
+    STOP_HELP,
+    STOP_RULES,
     CLIError,
     add_robot_options,
     check_writable,
@@ -27,6 +30,7 @@ from ._common import (
     parse_floats,
     render,
     robot_from_args,
+    stop_rule_of,
 )
 
 SPHERE_HELP = "sphere[:COUNT[,RADIUS[,SEED]]] (default sphere: 4n points, radius 1, seed 0; docs/commands.md)"
@@ -83,6 +87,7 @@ def add_parser(sub) -> None:
         "noise, 20 Hz poses, the motor phase drawn); the override flags apply on top",
     )
     p.add_argument("--T", default="60", help="horizon, s (default 60)")
+    p.add_argument("--stop", choices=STOP_RULES, default="file", help=STOP_HELP)
     p.add_argument("--format", choices=("table", "json"), default="table", help="output format")
     p.add_argument("--out", help="also write the JSON document to this file")
     p.add_argument("--plot", metavar="FILE.png", help="PNG with every start's path and the rest positions")
@@ -198,9 +203,14 @@ def _checked(args: argparse.Namespace):
     horizon = number_in(parse_float(args.T, "--T"), "--T:", 1e-3, 1e5, unit="s", error=CLIError)
     try:
         vf = vfile.load(args.file)
-        controller_of_file(vf, args.file)
+        rule = controller_of_file(vf, args.file).stop
     except InputError as exc:
         raise CLIError(f"FILE: {exc}") from None
+    if args.stop != "file":  # the V file's controller with another stop rule
+        from lyapopt.stoprule import stop_rule_json
+
+        section = {**vf.raw["controller"], "stop": stop_rule_json(stop_rule_of(args.stop, rule))}
+        vf = dataclasses.replace(vf, raw={**vf.raw, "controller": section})
     try:
         starts = get_starts(args.starts)
     except (ValueError, OSError) as exc:

@@ -17,6 +17,8 @@ from lyapopt.jsonsafe import json_safe
 from lyapopt.oscillation import SATURATIONS
 
 from ._common import (
+    STOP_HELP,
+    STOP_RULES,
     CLIError,
     add_estimator_option,
     add_heading_margin_option,
@@ -29,6 +31,8 @@ from ._common import (
     parse_heading_margin,
     render,
     robot_from_args,
+    stop_rule_name,
+    stop_rule_of,
 )
 from ._simulate_system import add_options as add_system_options
 from ._simulate_system import refuse_system_flags, run_system
@@ -84,6 +88,7 @@ def add_parser(sub) -> None:
         "MuJoCo physics model of the Burger behind the profile's firmware path (docs/physics-plant.md; "
         "the gradient law only)",
     )
+    p.add_argument("--stop", choices=STOP_RULES, default="file", help=STOP_HELP)
     p.add_argument("--seed", type=int, help="seed of the pose noise (default 0; the unicycle only)")
     p.add_argument(
         "--plot", help="PNG with path, states and inputs per mode (another system: states, inputs and |x| per start)"
@@ -255,7 +260,8 @@ def _run_unicycle(args: argparse.Namespace) -> int:
         m["t_reference"], m["ratio"] = t_ref, float(ratios(m["t_conv"], t_ref))
         name = preset.name if not args.vfile else args.vfile
         robot_name = robot.name if args.plant == "kinematic" else f"mujoco:{robot.name}"
-        rows.append({"preset": name, "mode": mode, "controller": args.controller, "robot": robot_name, **m})
+        stop = stop_rule_name(settings.stop)
+        rows.append({"preset": name, "mode": mode, "controller": args.controller, "robot": robot_name, "stop": stop, **m})
         t, x, u_raw, u = traj
         label = f"{args.controller}, {mode}" if mode != "-" else args.controller
         runs.append({"label": label, "t": t, "x": x, "u": u, "t_conv": m["t_conv"]})
@@ -264,7 +270,7 @@ def _run_unicycle(args: argparse.Namespace) -> int:
         plot_runs(args.plot, runs, robot)
     if args.csv:
         _write_csv(args.csv, logs)
-    keys = ["preset", "mode", "controller", "robot", *Metrics._fields, "t_reference", "ratio"]
+    keys = ["preset", "mode", "controller", "robot", "stop", *Metrics._fields, "t_reference", "ratio"]
     if args.format == "json":
         emit(render(json_safe([{k: r[k] for k in keys} for r in rows]), "json"), args.out)
     else:
@@ -279,8 +285,6 @@ def _settings(args: argparse.Namespace, mode: str, options, dt: float, horizon: 
     from controllers import Settings
     from controllers.settings import of_mode
     from controllers.simulator import block_for
-    from lyapopt.stoprule import StopRule
-
     saturation, margin, estimator_gain = options
     try:
         return Settings(
@@ -294,7 +298,7 @@ def _settings(args: argparse.Namespace, mode: str, options, dt: float, horizon: 
             controller_profile=ctrl.profile if ctrl else None,
             tol_position=tol[0],
             tol_heading=tol[1],
-            stop=ctrl.stop if ctrl else StopRule(),  # no V file's controller: the default rule
+            stop=stop_rule_of(args.stop, ctrl.stop if ctrl else None),
             block=block_for(dt),
             log=True,
         )

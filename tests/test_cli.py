@@ -285,3 +285,29 @@ def test_a_warning_is_said_once_per_command(capsys):
         show(UserWarning(text), UserWarning, "f.py", 1)
     assert capsys.readouterr().err == "lyapopt: warning: latency rounded\nlyapopt: warning: another\n"
     assert warnings.showwarning is not show
+
+
+def test_stop_names_the_rule_and_published_is_the_papers(capsys):
+    """simulate --stop: each row names its rule; published is lyapopt.stoprule.IMMEDIATE, the default
+    lyapopt's StopRule(), and file (the default) the V file's; evaluate --stop runs the file's
+    controller with the rule named."""
+    import numpy as np
+
+    from controllers.presets import get_preset, simulate_preset
+    from controllers.profiles import IDEAL
+    from lyapopt.stoprule import IMMEDIATE
+
+    base = ["simulate", "--preset", "P3", "--mode", "sampling", "--robot", "ideal", "--T", "60", "--format", "json"]
+    code, out, _ = run(capsys, *base, "--stop", "published")
+    published = json.loads(out)[0]
+    code2, out, _ = run(capsys, *base)
+    default = json.loads(out)[0]
+    assert code == code2 == 0 and (published["stop"], default["stop"]) == ("published", "default")
+    m, _ = simulate_preset(get_preset("P3"), mode="sampling", horizon=60.0, robot=IDEAL, stop=IMMEDIATE)
+    assert published["t_conv"] == float(np.asarray(m.t_conv)[0]) == 45.823 and default["t_conv"] == 47.818000000000005
+    code, out, _ = run(capsys, "simulate", "--V", "examples/tuned.json", "--T", "1", "--format", "json")
+    assert code == 0 and json.loads(out)[0]["stop"] == "custom"  # the shipped file records its own values
+    argv = ["evaluate", "examples/tuned.json", "--starts", "ring8", "--T", "20", "--format", "json"]
+    code, out, _ = run(capsys, *argv, "--stop", "published")
+    code2, out2, _ = run(capsys, *argv)
+    assert code == code2 == 0 and json.loads(out) != json.loads(out2)
