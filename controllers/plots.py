@@ -27,12 +27,42 @@ def finish_path_axes(ax, start, title: str) -> None:
     ax.legend(loc="best", fontsize=8)
 
 
-def plot_runs(path: str, runs: list[dict], robot) -> None:
-    """One column per run: x1-x2 path, states over time, u_1 and u_2 over time with the bounds.
+REST_SHOWN = 1.0  # s of rest a figure shows after the robot's last motion
 
-    Each run is {"label", "t", "x" (T, 3), "u" (T, 2), "t_conv"}; the bounds drawn are the robot
-    profile's box.
-    """
+
+def shown_until(t: np.ndarray, u: np.ndarray, t_conv: float) -> float:
+    """Where a run's figure ends: REST_SHOWN after its last motion (the last sample with u != 0)
+    or after t_conv, whichever is later, and at the last sample at most."""
+    moving = np.flatnonzero(np.any(np.asarray(u) != 0, axis=1))
+    last = float(t[moving[-1]]) if len(moving) else 0.0
+    if np.isfinite(t_conv):
+        last = max(last, float(t_conv))
+    return min(float(t[-1]), last + REST_SHOWN)
+
+
+def command_limits(profile, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds (T,) the controller keeps |u_1| and |u_2| within at each sample of u (T, 2), as
+    ``controllers.robot.published`` clips: the box (with the board's body constraint) and each
+    wheel within the profile's wheel speed limit, |u_1| + (d / 2) |u_2| <= limit, so that the
+    bound on one input is what the other leaves of the wheel's speed."""
+    box_v, box_w = profile.max_linear, profile.max_angular
+    if profile.body_max_linear is not None:
+        box_v = min(box_v, profile.body_max_linear)
+    if profile.body_max_angular is not None:
+        box_w = min(box_w, profile.body_max_angular)
+    u = np.abs(np.asarray(u, float))
+    lim, half = profile.wheel_speed_limit, 0.5 * profile.separation
+    if lim is None:
+        return np.full(len(u), box_v), np.full(len(u), box_w)
+    return np.minimum(box_v, np.maximum(lim - half * u[:, 1], 0.0)), np.minimum(box_w, np.maximum(lim - u[:, 0], 0.0) / half)
+
+
+def plot_runs(path: str, runs: list[dict], profile) -> None:
+    """One column per run: x1-x2 path, states over time, u_1 and u_2 over time with the limits the
+    controller keeps to (``profile``: the one it saturates with; :func:`command_limits`: the box
+    dashed, what the wheel speed limit leaves of each input given the other dotted). Each run is
+    {"label", "t", "x" (T, 3), "u" (T, 2), "t_conv"}; the time axis ends shortly after the robot
+    rests (:func:`shown_until`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -42,6 +72,9 @@ def plot_runs(path: str, runs: list[dict], robot) -> None:
     fig, axes = plt.subplots(4, cols, figsize=(5.2 * cols, 12), squeeze=False)
     for c, run in enumerate(runs):
         t, x, u = np.asarray(run["t"]), np.asarray(run["x"]), np.asarray(run["u"])
+        shown = t <= shown_until(t, u, run["t_conv"])
+        t, x, u = t[shown], x[shown], u[shown]
+        limits = command_limits(profile, u)
         title = (
             f"{run['label']}: t_conv = {run['t_conv']:.2f} s"
             if np.isfinite(run["t_conv"])
@@ -58,15 +91,17 @@ def plot_runs(path: str, runs: list[dict], robot) -> None:
         ax.set_xlabel("t (s)")
         ax.set_ylabel("state")
         ax.legend(loc="best", fontsize=8)
-        for r, (i, bound, name) in enumerate(
-            ((0, robot.max_linear, "u1 (m/s)"), (1, robot.max_angular, "u2 (rad/s)"))
-        ):
-            ax = axes[2 + r, c]
-            ax.plot(t, u[:, i], lw=0.5)
+        boxes = command_limits(profile, np.zeros((1, 2)))
+        for i, name in enumerate(("u1 (m/s)", "u2 (rad/s)")):
+            ax = axes[2 + i, c]
+            ax.plot(t, u[:, i], lw=0.5, label="applied")
             for sgn in (1, -1):
-                ax.axhline(sgn * bound, color="r", ls="--", lw=1)
+                ax.axhline(sgn * boxes[i][0], color="r", ls="--", lw=1, label="box" if sgn > 0 else None)
+                if profile.wheel_speed_limit is not None:
+                    ax.plot(t, sgn * limits[i], color="r", ls=":", lw=0.8, label="wheel limit" if sgn > 0 else None)
             ax.set_xlabel("t (s)")
             ax.set_ylabel(name)
+            ax.legend(loc="upper right", fontsize=7)
     save_figure(fig, axes, path)
 
 

@@ -267,7 +267,7 @@ def _run_unicycle(args: argparse.Namespace) -> int:
         runs.append({"label": label, "t": t, "x": x, "u": u, "t_conv": m["t_conv"]})
         logs.append((mode, t, x, u_raw, u))
     if args.plot:
-        plot_runs(args.plot, runs, robot)
+        plot_runs(args.plot, runs, ctrl.profile if ctrl else robot)  # the limits the controller keeps to
     if args.csv:
         _write_csv(args.csv, logs)
     keys = ["preset", "mode", "controller", "robot", "stop", *Metrics._fields, "t_reference", "ratio"]

@@ -608,3 +608,29 @@ def test_plants_that_differ_in_numbers_share_one_compile_bit_for_bit():
     assert _simulate_jit._cache_size() == before + 1
     with pytest.raises(InputError, match="latency_slots must be an integer >= 16"):
         Settings(dt_ctrl=0.002, robot=base, latency_slots=4)
+
+
+@given(
+    st.floats(-1.0, 1.0, allow_nan=False), st.floats(-6.0, 6.0, allow_nan=False),
+)
+def test_the_plotted_limits_hold_every_published_command(u1, u2):
+    """controllers.plots.command_limits: the bounds a figure draws hold what the controller publishes
+    (controllers.robot.published) on the Burger, and the box alone on the ideal box."""
+    from controllers.plots import command_limits
+
+    for profile in (BURGER, IDEAL):
+        u = np.asarray(published(jnp.array([u1, u2]), profile))
+        b1, b2 = command_limits(profile, u[None])
+        assert abs(u[0]) <= b1[0] + 1e-9 and abs(u[1]) <= b2[0] + 1e-9
+    assert command_limits(BURGER, np.zeros((1, 2)))[0][0] == pytest.approx(0.2097, abs=1e-4)
+
+
+def test_a_figure_ends_shortly_after_the_robot_rests():
+    from controllers.plots import REST_SHOWN, shown_until
+
+    t = np.arange(0, 60, 0.01)
+    u = np.zeros((len(t), 2))
+    u[t < 5.5, 0] = 0.1
+    assert shown_until(t, u, 5.2) == pytest.approx(5.49 + REST_SHOWN)
+    assert shown_until(t, u, math.inf) == pytest.approx(5.49 + REST_SHOWN)
+    assert shown_until(t, np.ones_like(u), math.inf) == t[-1]
