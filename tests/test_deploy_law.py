@@ -744,3 +744,15 @@ def test_the_launch_file_passes_only_parameters_the_node_declares():
         default = declared[name].default
         text = ("true" if default else "false") if isinstance(default, bool) else str(default)
         assert arguments[name] == text, (name, arguments[name], default)
+
+
+def test_the_simulated_robot_is_the_burger_unless_told_otherwise():
+    """lyapopt-tb3-sim's default robot is burger (the Burger as ROS 2 drives it); box, or empty, is
+    the bare box with the driver's truncation."""
+    sim = pytest.importorskip("lyapopt_tb3.sim")
+    from controllers.profiles import BURGER, IDEAL
+
+    values = {p.name: p.default for p in sim.PARAMETERS}
+    assert sim.sim_profile(values) == BURGER
+    for box in ("box", ""):
+        assert sim.sim_profile(values | {"robot": box}) == IDEAL.replace(name="box", truncate=0.01)

@@ -230,7 +230,7 @@ def test_identify_recovers_a_simulated_robot_it_was_not_told(tmp_path, capsys):
     sim = {
         "clock_factor": 2.0, "rate_hz": 250.0, "x0": [0.4, -1.0, 1.0],
         "odom_topic": "/t11/odom", "pose_topic": "/t11/pose", "cmd_topic": "/t11/cmd_vel",
-        "command_latency": 0.03, "wheel_limit": 0.18, "linear_scale": 0.9,
+        "command_latency": 0.03, "wheel_limit": 0.18, "linear_scale": 0.9, "robot": "box",
     }
     t_cmd, u = _commands(seed=5, seconds=14.0)
     with Driver(cmd_topic="/t11/other", clock=False, raw_topics=topics) as d:

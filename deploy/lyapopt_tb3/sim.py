@@ -6,9 +6,10 @@ queued with its arrival time; every integration step applies ``controllers.robot
 command that arrived ``command_latency`` ago (driver truncation, wheel clamp, quantum, dead zone,
 acceleration, scales; the wheel speeds carried from step to step) and integrates the unicycle
 exactly under zero-order hold (``unicycle_step``, docs/math.md section 2) in steps of 1 / rate_hz
-simulated seconds. The default robot is the box with the driver's 0.01 truncation (as before
-profiles: the tests of the node compare against the ideal simulator); ``robot:=burger`` or a
-profile file gives the firmware path, and the five override parameters change one field each.
+simulated seconds. The default robot is ``burger``, the TurtleBot3 Burger as ROS 2 drives it
+(its firmware path and wheels); ``robot:=box`` is the box with the driver's 0.01 truncation and
+nothing else, another profile's name or file that robot; the five override parameters change one
+field each.
 With ``plant:=mujoco`` the robot is the MuJoCo Burger instead (``controllers.physics.Burger``,
 docs/physics-plant.md): the command that has arrived goes through the profile's firmware path
 (``wheel_commands``) to the XL430 servo models, and the physics moves the body; the profile's
@@ -89,10 +90,11 @@ PARAMETERS: tuple[Param, ...] = (
     Param(
         "robot",
         "string",
-        "",
-        "robot profile: burger, ideal or a profile JSON file; empty: the box (max_linear, max_angular) "
-        "with the driver's truncation (truncate) and nothing else",
-        "'', burger, ideal or a file",
+        "burger",
+        "robot profile: burger (the TurtleBot3 Burger as ROS 2 drives it), another profile's name or a "
+        "profile JSON file; box (or empty): the box (max_linear, max_angular) with the driver's "
+        "truncation (truncate) and nothing else",
+        "burger, box, '', a profile name or a file",
     ),
     Param("command_latency", "double", -1.0, "s before a command reaches the wheels (-1: the profile's)", "-1 or [0, 1]"),
     Param("wheel_limit", "double", -1.0, "m/s per wheel, the firmware clamp (-1: the profile's; 0: none)", "-1, 0 or (0, 10]"),
@@ -166,7 +168,7 @@ def sim_profile(values: dict):
     from lyapopt.errors import InputError
 
     try:
-        if values["robot"]:
+        if values["robot"] not in ("", "box"):
             robot = get_profile(values["robot"])
             if not values["truncate"]:
                 robot = robot.replace(truncate=0.0)
