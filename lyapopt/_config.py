@@ -86,6 +86,31 @@ def configure(cpu_devices: int | None = None) -> None:
     _ask_for_cpu_devices(wanted)
 
 
+COMPILE_CACHE_ENV = "LYAPOPT_COMPILE_CACHE"
+
+
+def use_compile_cache() -> str | None:
+    """Keep compiled programs on disk between processes (JAX's persistent compilation cache), so
+    that a command run again skips the compiles of its closed loops (``lyapopt tune --budget-s
+    60``: 15 s less, docs/tune.md). The folder: ``LYAPOPT_COMPILE_CACHE`` if set (``off``: no
+    cache), else ``$XDG_CACHE_HOME/lyapopt/jax`` (``~/.cache/lyapopt/jax``). Only programs that
+    took a second or more to compile are kept (JAX's default). Returns the folder, or None. The
+    command line calls it; a library caller may. Results are those of a fresh compile (the same
+    executable)."""
+    choice = os.environ.get(COMPILE_CACHE_ENV)
+    if choice is not None and choice.strip().lower() in ("", "off", "0", "no", "false"):
+        return None
+    folder = choice or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "lyapopt", "jax"
+    )
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError:
+        return None  # an unwritable home: compile every time, as without a cache
+    jax.config.update("jax_compilation_cache_dir", folder)
+    return folder
+
+
 def x64_enabled() -> bool:
     """True when JAX computes in float64 (``jax_enable_x64``, also inside ``jax.enable_x64()``)."""
     return jax.dtypes.canonicalize_dtype(np.float64) == np.dtype(np.float64)

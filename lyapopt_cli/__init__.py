@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import warnings
 
-from lyapopt._config import configure
+from lyapopt._config import configure, use_compile_cache
 from lyapopt.errors import InputError
 
 from . import _compare, _dryrun, _evaluate, _identify, _optimize, _score, _simulate, _table, _tune
@@ -69,6 +69,7 @@ def _one_line_warnings():
 def _main(parser, argv: list[str]) -> int:
     try:
         configure()
+        use_compile_cache()
         args, extra = parser.parse_known_args(argv)
         if extra:
             raise CLIError(unrecognized(parser, args.command, extra))

@@ -2,6 +2,12 @@ import importlib.util
 import os
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+# the command line's compile cache (lyapopt._config.use_compile_cache): one folder per suite run,
+# shared by the tests and the processes they start, never the user's own
+if "LYAPOPT_COMPILE_CACHE" not in os.environ:
+    import tempfile
+
+    os.environ["LYAPOPT_COMPILE_CACHE"] = tempfile.mkdtemp(prefix="lyapopt-test-compile-cache-")
 
 import hypothesis
 import pytest

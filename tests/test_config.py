@@ -168,3 +168,24 @@ def test_a_log_dir_that_cannot_be_made_is_one_parameter_error_naming_it(tmp_path
     with pytest.raises(ParameterError) as exc:
         check_log_dir(str(blocker / "logs"))
     assert str(exc.value).startswith(f"parameter 'log_dir': cannot create {str(blocker / 'logs')!r}: ")
+
+
+def test_the_command_lines_compile_cache_folder_and_off(tmp_path, monkeypatch):
+    """use_compile_cache: LYAPOPT_COMPILE_CACHE names the folder (made if missing), off turns it off,
+    unset it is XDG_CACHE_HOME/lyapopt/jax; JAX's cache folder is set to it."""
+    import jax
+
+    from lyapopt._config import use_compile_cache
+
+    before = jax.config.jax_compilation_cache_dir
+    try:
+        monkeypatch.setenv("LYAPOPT_COMPILE_CACHE", str(tmp_path / "c"))
+        assert use_compile_cache() == str(tmp_path / "c") and (tmp_path / "c").is_dir()
+        assert jax.config.jax_compilation_cache_dir == str(tmp_path / "c")
+        monkeypatch.setenv("LYAPOPT_COMPILE_CACHE", "off")
+        assert use_compile_cache() is None
+        monkeypatch.delenv("LYAPOPT_COMPILE_CACHE")
+        monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
+        assert use_compile_cache() == str(tmp_path / "x" / "lyapopt" / "jax")
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)
