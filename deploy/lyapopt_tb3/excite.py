@@ -296,8 +296,10 @@ def run(args: list[str]) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     import lyapopt
+    from lyapopt._config import use_compile_cache
 
     lyapopt.configure()
+    use_compile_cache()  # the update compiles once per machine, not at every start
     return _ros.console_main(NAME, PARAMETERS, run, argv)
 
 
