@@ -12,7 +12,7 @@ import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DOC_REF = re.compile(r"(?<![\w./-])(?:\.\./)?docs/[\w./-]*\w\.md")
-README_LIMIT = 16000  # bytes
+README_LIMIT = 8000  # bytes
 # folders beside the repository that a clone does not have; spelt in pieces so that this file
 # does not match itself
 OUTSIDE = ("../" + "shared", "shared" + "/spec")
@@ -118,6 +118,21 @@ def test_readme_quick_start_is_the_first_section_with_exactly_two_bash_blocks():
 def test_readme_is_short():
     size = os.path.getsize(os.path.join(ROOT, "README.md"))
     assert size <= README_LIMIT, f"README.md is {size} bytes; move detail to docs/ (limit {README_LIMIT})"
+
+
+def test_the_readme_headline_table_is_rendered_from_its_records():
+    """Every figure of the README's headline table comes from the record named in its row
+    (studies.headline.render); python -m studies.headline --write renders it again."""
+    from studies import headline
+
+    text = read("README.md")
+    start, end = text.index(headline.BEGIN), text.index(headline.END) + len(headline.END)
+    assert text[start:end] == headline.render()
+    kept = {r["robot"]: r for r in headline.records()[headline.RETUNE]["table"] if r["file"] == "kept"}
+    assert f"median {kept['burger']['median_mean']:.2f} +- {kept['burger']['median_sd']:.2f} s" in text
+    # outside the table the README quotes no measured figure (seconds, millimetres, ratios)
+    outside = text[:start] + text[end:]
+    assert not re.findall(r"\d+\.\d+ (?:s|mm)\b", outside), re.findall(r"\d+\.\d+ (?:s|mm)\b", outside)
 
 
 def test_math_keeps_the_section_numbers_code_cites():
