@@ -90,6 +90,18 @@ def named(kind: type[enum.Enum], value: Any, field: str, error: type[Exception] 
         raise error(f"{field} must be {allowed}, got {value!r}") from None
 
 
+def needs_continuous(oscillates: bool, mode: Any, saturation: Any, estimator_gain: Any) -> tuple[str, ...]:
+    """The options asked for that need the gradient law in continuous mode (docs/math.md section 2:
+    time scaling slows the law's own time, the pose estimate runs between fresh poses), by field
+    name ("saturation", "estimator_gain"); () when every one applies. The one place this rule is
+    written: the Controller, the V file's section, the command line and the node's parameters
+    call it, each naming its own field, flag or parameter."""
+    if oscillates and named(Mode, mode, "mode") is Mode.CONTINUOUS:
+        return ()
+    out = ("saturation",) if named(Saturation, saturation, "saturation") is Saturation.TIME_SCALE else ()
+    return out + (("estimator_gain",) if estimator_gain is not None else ())
+
+
 @dataclass(frozen=True)
 class Controller:
     """What the robot node runs (static: one compile per distinct Controller). Checked once, here;
@@ -124,10 +136,10 @@ class Controller:
         if not (self.heading_margin >= 0):  # inf allowed: the heading unwound
             raise InputError(f"heading_margin must be >= 0 rad (inf: never turned back), got {self.heading_margin}")
         check_gain(self.estimator_gain)
-        oscillating_continuous = self.law.oscillates and self.mode is Mode.CONTINUOUS
-        if self.saturation is Saturation.TIME_SCALE and not oscillating_continuous:
+        wrong = needs_continuous(self.law.oscillates, self.mode, self.saturation, self.estimator_gain)
+        if "saturation" in wrong:
             raise InputError("saturation time_scale needs the gradient controller in continuous mode")
-        if self.estimator_gain is not None and not oscillating_continuous:
+        if wrong:
             raise InputError("estimator_gain needs the gradient controller in continuous mode")
         check_stop_rule(self.stop, self.tol_position, self.tol_heading, "stop")
 

@@ -25,7 +25,7 @@ from lyapopt.stoprule import IMMEDIATE, StopRule, stop_rule_from_json, stop_rule
 from lyapopt.validate import number_in
 from lyapopt.vfile import ROBOT_SCHEMA, VFileError, required_field
 
-from .controller import Controller, GradientLaw, LawParams, Mode, Saturation, named
+from .controller import Controller, GradientLaw, LawParams, Mode, Saturation, named, needs_continuous
 from .laws import GradientGains
 from .profiles import BURGER, RobotProfile, from_json
 
@@ -260,7 +260,7 @@ def _robot(d: dict, numbers: dict[str, float], where: str) -> RobotProfile | Non
 
 def _saturation(d: dict, mode: str, where: str) -> Saturation:
     sat = d.get("saturation", "clip")
-    if sat not in ("clip", "time_scale") or (sat == "time_scale" and mode != "continuous"):
+    if sat not in ("clip", "time_scale") or needs_continuous(True, mode, sat, None):
         raise VFileError(
             f"field '{where}.saturation' must be 'clip', or 'time_scale' with mode 'continuous', got {sat!r}"
         )
@@ -283,7 +283,7 @@ def _estimator(d: dict, mode: str, where: str) -> float | None:
     if "estimator_gain" not in d:
         return None
     gain = check_estimator_gain(d["estimator_gain"], f"field '{where}.estimator_gain'", VFileError, off="; absent: no estimator")
-    if mode != "continuous":
+    if needs_continuous(True, mode, "clip", gain):
         raise VFileError(f"field '{where}.estimator_gain' needs mode 'continuous', got mode {mode!r}")
     return gain
 

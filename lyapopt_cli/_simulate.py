@@ -145,12 +145,17 @@ def _checked_options(args: argparse.Namespace, ctrl, modes) -> tuple[str, float,
     saturation = args.saturation or (ctrl.saturation.value if ctrl else "clip")
     margin = parse_heading_margin(args.heading_margin, ctrl.heading_margin if ctrl else math.inf)
     estimator_gain = parse_estimator_gain(args.estimator_gain, ctrl.estimator_gain if ctrl else None)
-    continuous_gradient = args.controller == "gradient" and "continuous" in modes
-    if args.estimator_gain is not None and estimator_gain is not None and not continuous_gradient:
+    from controllers.controller import needs_continuous
+    from controllers.laws import law_type
+
+    mode = "continuous" if "continuous" in modes else "sampling"
+    oscillates = law_type(args.controller).oscillates
+    asked = estimator_gain if args.estimator_gain is not None else None
+    if needs_continuous(oscillates, mode, "clip", asked):
         raise CLIError(
             "--estimator-gain: needs the gradient controller in continuous mode (--mode continuous or both)"
         )
-    if args.saturation == "time_scale" and not continuous_gradient:
+    if needs_continuous(oscillates, mode, args.saturation or "clip", None):
         raise CLIError(
             "--saturation time_scale: needs the gradient controller in continuous mode (--mode continuous or both)"
         )

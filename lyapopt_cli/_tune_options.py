@@ -41,7 +41,10 @@ def tune_options(args: argparse.Namespace):
     objective = _objective(args, t_obj, dt)
     space = Space(kappa_max=kappa, dt_ctrl=dt, block=objective.block, lateral=args.family == "lateral")
     modes = ("sampling", "continuous") if args.mode == "both" else (args.mode,)
-    if args.mode == "sampling" and args.estimator_gain not in (None, "none"):
+    from controllers.controller import needs_continuous
+
+    asked = args.estimator_gain if args.estimator_gain not in (None, "none") else None
+    if needs_continuous(True, "sampling" if args.mode == "sampling" else "continuous", "clip", asked):
         raise CLIError("--estimator-gain: needs the continuous mode (--mode continuous or both)")
     init = None
     if args.init is not None:

@@ -15,7 +15,7 @@ import os
 from dataclasses import dataclass
 from typing import Any
 
-from controllers.controller import Mode, Saturation
+from controllers.controller import Mode, Saturation, needs_continuous
 from controllers.field.comparison import MARKER_OFFSET_RANGE, RATE_HZ_RANGE, Configured, configured
 from controllers.laws import GradientGains
 from controllers.profiles import field_range, get_profile
@@ -236,7 +236,7 @@ def _controller(values: dict[str, Any], family, v_params, robot) -> tuple[Contro
     given over it), its Law (the Controller, checked, and its parameters) and its rate, Hz."""
     mode = _choice(values, "mode", ("sampling", "continuous"))
     saturation = _choice(values, "saturation", SATURATIONS)
-    if saturation == "time_scale" and mode != "continuous":
+    if needs_continuous(True, mode, saturation, None):
         raise ParameterError("parameter 'saturation' time_scale needs mode continuous, got mode sampling")
     gains = {name: _number(values, name, 0.0, math.inf) for name in ("gamma", "k1", "k2", "omega")}
     margin = values["heading_margin"]
@@ -245,7 +245,7 @@ def _controller(values: dict[str, Any], family, v_params, robot) -> tuple[Contro
     check_k1_k2(gains["k1"], gains["k2"], ("parameters 'k1'", "'k2'"), ParameterError)
     gains["softening"] = check_softening(values["softening"], "parameter 'softening'", ParameterError)
     estimator_gain = _number(values, "estimator_gain", 0.0, 1.0, open_lo=False) or None
-    if estimator_gain is not None and mode != "continuous":
+    if needs_continuous(True, mode, "clip", estimator_gain):
         raise ParameterError(
             "parameter 'estimator_gain' > 0 needs mode continuous, got mode sampling (set estimator_gain to 0)"
         )
