@@ -23,7 +23,7 @@ from controllers.field.comparison import (
     with_mode,
 )
 from lyapopt.errors import InputError
-from lyapopt.jsonsafe import json_safe
+from lyapopt.jsonsafe import json_safe, write_json
 
 from ._common import (
     CLIError,
@@ -71,6 +71,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--plot", help="PNG: real and simulated path, states and inputs")
     p.add_argument("--format", choices=("table", "json"), default="table", help="output format")
+    p.add_argument("--record", help="also write the JSON document to this file (the dry run's record)")
     p.add_argument("--out", help="write the comparison to this file")
 
 
@@ -165,6 +166,7 @@ def run(args: argparse.Namespace) -> int:
 
     check_writable(args.plot, "--plot", args.force)
     check_writable(args.out, "--out", args.force)
+    check_writable(args.record, "--record", args.force)
     from controllers.field.recordings import is_bag
 
     if os.path.isdir(args.log) and not is_bag(args.log):
@@ -197,18 +199,20 @@ def run(args: argparse.Namespace) -> int:
         print(f"warning: {message}", file=sys.stderr)
     if args.plot:
         plot_compare(args.plot, real, sim, spec, f"{config['source']}, {spec.mode.value}")
+    doc = {
+        "log": args.log,
+        "kind": kind,
+        "parameters": config,
+        "start": real.x[0].tolist(),
+        "start_stamp": config["start_stamp"],
+        "real": json_safe({k: real_metrics[k] for k in METRICS}),
+        "simulated": json_safe({k: sim_metrics[k] for k in METRICS}),
+        "deviation": json_safe(dev),
+        "law_check": json_safe(check),
+    }
+    if args.record:
+        write_json(args.record, doc)
     if args.format == "json":
-        doc = {
-            "log": args.log,
-            "kind": kind,
-            "parameters": config,
-            "start": real.x[0].tolist(),
-            "start_stamp": config["start_stamp"],
-            "real": json_safe({k: real_metrics[k] for k in METRICS}),
-            "simulated": json_safe({k: sim_metrics[k] for k in METRICS}),
-            "deviation": json_safe(dev),
-            "law_check": json_safe(check),
-        }
         emit(render(doc, "json"), args.out)  # type: ignore[arg-type]
         return 0
     rows = [{"metric": k, "real": real_metrics[k], "simulated": sim_metrics[k]} for k in METRICS]

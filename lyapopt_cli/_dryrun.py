@@ -387,7 +387,8 @@ def _compare(csv: str, args: argparse.Namespace) -> int:
     from . import _compare as compare
     from . import build_parser
 
-    argv = ["compare", csv, "--robot", args.robot]
+    # the dry run's record: compare's JSON document beside the trial (docs/deploy.md quotes it)
+    argv = ["compare", csv, "--robot", args.robot, "--record", os.path.join(os.path.dirname(csv), "compare.json")]
     if args.plot:
         argv += ["--plot", args.plot]
     return compare.run(build_parser().parse_args(argv))

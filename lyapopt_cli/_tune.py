@@ -121,6 +121,8 @@ def add_parser(sub) -> None:
     _add_law_options(p)
     _add_robust_options(p)
     p.add_argument("--population", type=int, default=16, help="CMA-ES population, >= 4 (default 16)")
+    # a cap on the generations besides the budget, so that a test's search is the same on any load
+    p.add_argument("--max-generations", type=int, default=None, help=argparse.SUPPRESS)
     p.add_argument(
         "--init",
         metavar="FILE",

@@ -50,7 +50,12 @@ def tune_options(args: argparse.Namespace):
     if args.init is not None:
         init, stop = start_point(args.init, space)
         objective = dataclasses.replace(objective, stop=stop)  # the file's own rule, which it is written with
-    opts = TuneOptions(budget_s=budget, modes=modes, population=args.population, seed=args.seed, init=init)
+    if args.max_generations is not None and args.max_generations < 1:
+        raise CLIError(f"--max-generations must be an integer >= 1, got {args.max_generations}")
+    opts = TuneOptions(
+        budget_s=budget, modes=modes, population=args.population, seed=args.seed, init=init,
+        max_generations=args.max_generations,
+    )  # fmt: skip
     return space, objective, opts, _paths(args), horizon
 
 

@@ -1,7 +1,9 @@
-"""The README's headline table, rendered from the records it names (benchmarks/records/): no
-figure is typed by hand; tests/test_docs.py holds the README's block equal to :func:`render`.
+"""Figures the front pages quote, rendered from the records they name (benchmarks/records/): the
+README's headline table (:func:`render`) and docs/deploy.md's dry run (:func:`render_dry_run`, from
+the record benchmarks/dry_run.py keeps of the dry run). No figure is typed by hand;
+tests/test_docs.py holds each block equal to its render.
 
-    python -m studies.headline --write   # rewrite the block in README.md from the records
+    python -m studies.headline --write   # rewrite both blocks from the records
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BEGIN, END = "<!-- headline table -->", "<!-- end headline table -->"
 RETUNE = "benchmarks/records/firmware_retune.json"
 PAPER = "benchmarks/records/reproduce_paper.json"
+DRY_RUN = "benchmarks/records/dry_run.json"
+DRY_BEGIN, DRY_END = "<!-- dry_run figures -->", "<!-- end dry_run figures -->"
 ROBOTS = ("burger", "burger-instant", "burger-ros1")
 
 
@@ -56,11 +60,34 @@ def render(docs: dict | None = None) -> str:
     return "\n".join(lines)
 
 
-def write(path: str = os.path.join(ROOT, "README.md")) -> None:
-    text = open(path).read()
-    start, end = text.index(BEGIN), text.index(END) + len(END)
-    with open(path, "w") as fh:
-        fh.write(text[:start] + render() + text[end:])
+def render_dry_run(record: dict | None = None) -> str:
+    """docs/deploy.md's paragraph on the dry run of the shipped file, markers included."""
+    r = record or json.load(open(os.path.join(ROOT, DRY_RUN)))
+    real, sim, dev = r["real"], r["simulated"], r["deviation"]
+    return "\n".join([
+        DRY_BEGIN,
+        f"Measured with `{r['command']}` on {r['date']} (the record `{DRY_RUN}`, which "
+        "`benchmarks/dry_run.py` keeps of the dry run's own `compare.json`): the node logs "
+        f"\"{r['stop_line']}\". `lyapopt compare` on its trial gives t_stop {real['t_stop']:.3f} s real "
+        f"against {sim['t_stop']:.3f} s simulated, t_conv (the logged pose inside for good) "
+        f"{real['t_conv']:.3f} against {sim['t_conv']:.3f} s, the robot at rest "
+        f"{1000 * real['final_error']:.2f} mm from the goal ({1000 * sim['final_error']:.2f} mm simulated), "
+        f"and the paths within {1000 * dev['max_m']:.2f} mm of each other (rms {1000 * dev['rms_m']:.2f} mm).",
+        DRY_END,
+    ])
+
+
+BLOCKS = ((os.path.join(ROOT, "README.md"), BEGIN, END, render),
+          (os.path.join(ROOT, "docs", "deploy.md"), DRY_BEGIN, DRY_END, render_dry_run))  # fmt: skip
+
+
+def write() -> None:
+    """Rewrite every block from its records."""
+    for path, begin, end_marker, make in BLOCKS:
+        text = open(path).read()
+        start, end = text.index(begin), text.index(end_marker) + len(end_marker)
+        with open(path, "w") as fh:
+            fh.write(text[:start] + make() + text[end:])
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ and the README is a short front door whose quick start stays two commands."""
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -169,3 +170,16 @@ def test_the_library_example_of_docs_commands_runs_as_it_stands_and_prints_its_n
     value, error = (float(v) for v in proc.stdout.split())
     quoted = re.search(r"# (\d\.\d+) ", blocks[0]).group(1)
     assert round(value, 10) == float(quoted) and error < 1e-8
+
+
+def test_the_dry_run_figures_of_docs_deploy_are_its_records():
+    """docs/deploy.md quotes the dry run of the shipped file from the record the dry run wrote
+    (benchmarks/records/dry_run.json, compare's document), each figure by name."""
+    from studies import headline
+
+    text = read("docs/deploy.md")
+    start, end = text.index(headline.DRY_BEGIN), text.index(headline.DRY_END) + len(headline.DRY_END)
+    assert text[start:end] == headline.render_dry_run()
+    record = json.load(open(os.path.join(ROOT, headline.DRY_RUN)))
+    assert record["command"] == "lyapopt dry-run examples/tuned.json" and record["law_check"]["matches"]
+    assert f"t_conv (the logged pose inside for good) {record['real']['t_conv']:.3f}" in text

@@ -93,6 +93,10 @@ def test_a_dry_run_of_the_shipped_file_ends_with_compares_table(tmp_path):
     assert summary["reached"] and summary["ended"] == "SIGINT", summary
     assert summary["metrics"]["final_error"] <= summary["config"]["controller"]["tol_position"]
     assert (out / "node.log").exists() and (out / "sim.log").exists()
+    # the dry run's record: compare's document, whose real t_conv is the table's
+    record = json.loads((out / "compare.json").read_text())
+    t_conv = next(line.split() for line in lines if line.split()[0] == "t_conv")
+    assert float(t_conv[1]) == pytest.approx(record["real"]["t_conv"], rel=1e-9) and record["law_check"]["matches"]
     print(f"dry run of examples/tuned.json: {wall:.1f} s wall\n{stdout}")
     assert wall < 90.0
 

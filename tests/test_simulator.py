@@ -213,6 +213,7 @@ def test_simulate_command_json_plot_and_csv(tmp_path, capsys):
         "mode",
         "controller",
         "robot",
+        "stop",
         *Metrics._fields,
         "t_reference",
         "ratio",

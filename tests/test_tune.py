@@ -325,7 +325,9 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(family, tmp_path, ca
         [
             "tune",
             "--budget-s",
-            "10",  # the field robot to compile before the first generation
+            "600",
+            "--max-generations",
+            "6",  # the same search on any load, not as many generations as 10 s allow
             "--starts",
             str(starts),
             "--objective-T",
@@ -348,7 +350,7 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(family, tmp_path, ca
     assert code == 0, captured.err
     assert "tuned" in captured.out and "P1" in captured.out and "targets:" in captured.out
     # stderr is no terminal here: progress comes as lines, not a bar's carriage-return frames
-    assert "\r" not in captured.err and re.search(r"^tune: \d+ of 10 s, best \S+ s \(continuous\), generation \d+ ", captured.err, re.M)
+    assert "\r" not in captured.err and re.search(r"^tune: \d+ of 600 s, best \S+ s \(continuous\), generation \d+ ", captured.err, re.M)
     vf = vfile.load(str(out))
     ctrl = file_spec(vf)
     assert vf.family.name == family and ctrl.mode is Mode.CONTINUOUS and ctrl.period == 0.002
