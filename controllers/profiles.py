@@ -76,11 +76,11 @@ class RobotProfile:
     clamps each to ``wheel_limit``, cuts it to whole ``wheel_quantum`` units and sends it as the
     wheel's goal; a servo refuses a goal beyond ``servo_limit`` and keeps its previous one;
     a wheel commanded below ``dead_zone`` does not turn; the wheels follow their goals through
-    the dynamics (:func:`controllers.robot.follow`): the body's v rises by at most
-    ``linear_acceleration`` and falls by at most ``linear_deceleration`` per second and omega
+    the dynamics (:func:`controllers.robot.follow`): each wheel's speed lags its target with the
+    time constant ``wheel_time_constant``, and that change is capped: the body's v rises by at
+    most ``linear_acceleration`` and falls by at most ``linear_deceleration`` per second and omega
     changes by at most ``angular_acceleration`` (the Gazebo DiffDrive's speed limiter), each wheel
-    changes by at most ``wheel_acceleration``, and each wheel's speed lags its target with the
-    time constant ``wheel_time_constant``; the robot moves at ``linear_scale`` and
+    by at most ``wheel_acceleration``; the robot moves at ``linear_scale`` and
     ``angular_scale`` times the speeds the wheels imply.
     """
 

@@ -254,16 +254,19 @@ def rate_limited(now: jax.Array, target: jax.Array, fall, rise, h: float) -> jax
 
 def follow(wheels: jax.Array, target: jax.Array, profile: RobotProfile, h: float) -> jax.Array:
     """The wheel speeds (right, left) one period h after ``wheels``, following their targets
-    through the profile's dynamics (docs/robot-profile.md, "Wheel dynamics"), in this order:
+    through the profile's dynamics (docs/robot-profile.md, "Wheel dynamics"):
 
-    1. the body's speed limiter, as Gazebo's DiffDrive applies it to the command (gz-math
-       SpeedLimiter): v rises by at most linear_acceleration h and falls by at most
+    1. the wheel lag: each wheel's speed w heads for its target w* as the exact first-order
+       response with tau = wheel_time_constant over a held target, w* + (w - w*) exp(-h / tau);
+    2. the body's speed limiter caps that change, as Gazebo's DiffDrive applies it to the command
+       (gz-math SpeedLimiter): v rises by at most linear_acceleration h and falls by at most
        linear_deceleration h (signed v: with only a rise limit, braking from forward motion is
        immediate and so is speeding up backwards), omega changes by at most angular_acceleration h;
-    2. each wheel changes by at most wheel_acceleration h (Gazebo classic's max_wheel_acceleration);
-    3. each wheel's speed w lags its limited target w*: w <- w* + (w - w*) exp(-h / tau), the
-       exact first-order response with tau = wheel_time_constant over a held target.
-    Without any of them the wheels are at their targets."""
+    3. each wheel changes by at most wheel_acceleration h (Gazebo classic's max_wheel_acceleration).
+    The limits act on the change the lag asks for, so that with both dw/dt = clip((w* - w) / tau,
+    -a, a) whatever h. Without any of them the wheels are at their targets."""
+    if not _is_zero(profile.wheel_time_constant):
+        target = target + (wheels - target) * jnp.exp(-h / profile.wheel_time_constant)
     body = (profile.linear_acceleration, profile.linear_deceleration, profile.angular_acceleration)
     if any(a is not None for a in body):
         d = profile.separation
@@ -274,9 +277,7 @@ def follow(wheels: jax.Array, target: jax.Array, profile: RobotProfile, h: float
         target = jnp.stack(to_wheels(jnp.stack([v, omega]), d))
     if profile.wheel_acceleration is not None:
         target = rate_limited(wheels, target, profile.wheel_acceleration, profile.wheel_acceleration, h)
-    if _is_zero(profile.wheel_time_constant):
-        return target
-    return target + (wheels - target) * jnp.exp(-h / profile.wheel_time_constant)
+    return target
 
 
 def follow_integral(

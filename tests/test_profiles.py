@@ -107,6 +107,26 @@ def test_a_wheel_lag_is_the_first_order_step_response():
     np.testing.assert_allclose(out[:, 1], 0.0, atol=1e-15)
 
 
+@pytest.mark.parametrize("h", [0.002, 0.0005])
+def test_a_lag_with_an_acceleration_limit_ramps_then_lags_at_every_period(h):
+    """Lag tau and per-wheel limit a together: the limits cap the change the lag asks for, so
+    dw/dt = clip((w* - w) / tau, -a, a): from rest toward w* = 0.2 m/s with a = 1 m/s^2 and tau =
+    0.1 s the ramp at a until w = w* - a tau = 0.1 m/s (t = 0.1 s), then w* - a tau exp(-(t - 0.1)
+    / tau), the same at each period h to its discretisation (the first-order step's; not a h / tau
+    of a, which a limit taken relative to the lagging speed gave)."""
+    from controllers.robot import follow
+
+    profile = BURGER.replace(wheel_time_constant=0.1)
+    w = jnp.zeros(2)
+    seen = {}
+    for k in range(1, int(round(0.3 / h)) + 1):
+        w = follow(w, jnp.array([0.2, 0.2]), profile, h)
+        seen[round(k * h, 6)] = float(w[0])
+    assert seen[0.05] == pytest.approx(0.05, abs=1e-12)  # the ramp at a: a t
+    for t in (0.2, 0.3):
+        assert seen[t] == pytest.approx(0.2 - 0.1 * math.exp(-(t - 0.1) / 0.1), abs=2e-3 * h / 0.002 + 1e-4)
+
+
 def test_a_body_acceleration_limit_ramps_v_at_the_limit_and_brakes_as_gazebo_does():
     """The Gazebo DiffDrive's max_linear_acceleration alone: v rises at exactly a until it meets
     the command; it falls (forward braking, or speeding up backwards) at once, since gz-math's
