@@ -124,6 +124,12 @@ def add_parser(sub) -> None:
     # a cap on the generations besides the budget, so that a test's search is the same on any load
     p.add_argument("--max-generations", type=int, default=None, help=argparse.SUPPRESS)
     p.add_argument(
+        "--report-after-search",
+        action="store_true",
+        help="simulate the report's peers (P1..P4, the baselines) after the search, not on a thread beside "
+        "it: the search keeps every core, the command takes the report's time longer (docs/tune.md, \"Wall time\")",
+    )
+    p.add_argument(
         "--init",
         metavar="FILE",
         help="start the search from this V file's V and gains (a warm start; its family must be --family's); "
@@ -318,8 +324,10 @@ def _shared_clock():
     return lambda: float(multihost_utils.broadcast_one_to_all(np.float64(time.perf_counter())))
 
 
-def _search(space, objective, opts, paths, writer: bool, clock, caught: list[int]):
-    """The search with its progress bar and the history CSV written as generations finish."""
+def _search(space, objective, opts, paths, writer: bool, clock, caught: list[int], ahead=None):
+    """The search with its progress bar and the history CSV written as generations finish; the
+    mode it leads with told to ``ahead`` (:class:`controllers.tune.report.ReportAhead`)."""
+    from controllers.controller import Mode
     from controllers.tune import report, tune
 
     bar, update = _progress_bar(opts.budget_s) if writer else (None, None)
@@ -328,6 +336,8 @@ def _search(space, objective, opts, paths, writer: bool, clock, caught: list[int
     def progress(row: dict) -> None:
         history.add(row)
         update(row)
+        if ahead is not None and row["best_mode"]:
+            ahead.prefer(Mode(row["best_mode"]))
 
     if writer:
         modes = " and ".join(m.value for m in opts.modes)
@@ -348,7 +358,6 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from controllers.tune import report
-    from lyapopt import vfile
 
     space, objective, opts, paths, horizon = tune_options(args)
     for key, flag in (("out", "--out"), ("report", "--report"), ("history", "--history"), ("plot", "--plot")):
@@ -358,17 +367,38 @@ def run(args: argparse.Namespace) -> int:
         writer = _initialize_distributed()
         clock = _shared_clock()
     caught: list[int] = []
-    t0 = time.perf_counter()
-    try:
-        result = _search(space, objective, opts, paths, writer, clock, caught)
-    except KeyboardInterrupt:
-        return _interrupted(caught, " before the first generation finished: nothing was kept or written")
-    search_s = time.perf_counter() - t0
     full = dataclasses.replace(objective, horizon=horizon)
-    if not writer:
-        # the report's simulations are sharded too: run them alongside process 0, write nothing
-        report.report_rows(full, result.configs, result.mode, horizon=horizon)
-        return 0
+    # one process: the peers' report rows and the tuned law's compiles run beside the search;
+    # several (--distributed) run every sharded simulation in the same order, after it
+    ahead = None if args.distributed or args.report_after_search else report.ReportAhead.started(space, full, opts, horizon)
+    try:
+        t0 = time.perf_counter()
+        try:
+            result = _search(space, objective, opts, paths, writer, clock, caught, ahead)
+        except KeyboardInterrupt:
+            return _interrupted(caught, " before the first generation finished: nothing was kept or written")
+        search_s = time.perf_counter() - t0
+        if result.interrupted and ahead is not None:
+            ahead.cancel()
+        if not writer:
+            # the report's simulations are sharded too: run them alongside process 0, write nothing
+            report.report_rows(full, result.configs, result.mode, horizon=horizon)
+            return 0
+        return _write_outputs(args, space, objective, full, opts, paths, result, ahead, search_s, caught)
+    finally:
+        if ahead is not None:
+            ahead.cancel()
+
+
+def _write_outputs(args, space, objective, full, opts, paths, result, ahead, search_s, caught) -> int:
+    """The V file and the history plot, then (unless the search was interrupted) the report's
+    rows, its JSON and the summary on stdout."""
+    import time
+
+    from controllers.tune import report
+    from lyapopt import vfile
+
+    horizon = full.horizon
     search = _search_section(result, objective, opts, args, horizon)
     vfile_doc = report.document(result, objective, space.kappa_max, args.argv, search)
     vfile.write(paths["out"], vfile_doc)
@@ -377,16 +407,18 @@ def run(args: argparse.Namespace) -> int:
         return _interrupted(caught, f": wrote the best so far to {paths['out']} and {paths['history']}")
     print(
         f"lyapopt tune: search done in {search_s:.0f} s; simulating the report ({len(report.models(objective.profile))} "
-        f"models x the tuned law, P1..P4 and the baselines over {horizon:g} s) ...",
+        f"models x the tuned law over {horizon:g} s; P1..P4 and the baselines "
+        f"{'ran beside the search' if ahead is not None else 'too'}) ...",
         file=sys.stderr,
     )
     t1 = time.perf_counter()
     try:
         with stopped_by_signals(caught):
-            rows = report.report_rows(full, result.configs, result.mode, horizon=horizon)
+            peers = ahead.rows() if ahead is not None else None
+            rows = report.report_rows(full, result.configs, result.mode, horizon=horizon, peers=peers)
     except KeyboardInterrupt:
         return _interrupted(caught, f" in the report: {paths['out']} and {paths['history']} are written, the report is not")
-    seconds = (search_s, time.perf_counter() - t1)
+    seconds = (search_s, time.perf_counter() - t1, None if ahead is None else ahead.seconds)
     doc = _report_document(rows, result, objective, opts, vfile_doc, search, seconds)
     _write_json(paths["report"], doc)
     if args.format == "json":
@@ -406,7 +438,7 @@ def _interrupted(caught: list[int], what: str) -> int:
 
 def _report_document(rows, result, objective, opts, vfile_doc: dict, search: dict, seconds) -> dict:
     """The report JSON (docs/tune.md): the rows, the targets met, the tuned V and gains, the search,
-    the best objective at each checkpoint of the budget, and the (search, report) ``seconds``."""
+    the best objective at each checkpoint of the budget, and the (search, report, report ahead) ``seconds``."""
     from controllers.tune import report
 
     budget_curve = {
@@ -422,7 +454,12 @@ def _report_document(rows, result, objective, opts, vfile_doc: dict, search: dic
         "J": vfile_doc["J"],
         "search": search,
         "best_objective_at_s": budget_curve,
-        "seconds": {"search": round(seconds[0], 3), "report": round(seconds[1], 3)},
+        # report: after the search; report_ahead: its thread beside the search (None: not run)
+        "seconds": {
+            "search": round(seconds[0], 3),
+            "report": round(seconds[1], 3),
+            "report_ahead": None if seconds[2] is None else round(seconds[2], 3),
+        },
     }
 
 
@@ -435,7 +472,7 @@ def _write_json(path: str, doc: dict) -> None:
 def _print_summary(rows, doc: dict, vfile_doc: dict, result, objective, opts, args, paths, seconds) -> None:
     """The report table and the tuned configuration, the warm start's objective, the best by budget,
     the targets and the wall time (search, report ``seconds``) on stdout."""
-    search_s, report_s = seconds
+    search_s, report_s, _ = seconds
     print(report_table(rows), end="")
     c = vfile_doc["controller"]
     print(

@@ -1,6 +1,7 @@
 """Figures the front pages quote, rendered from the records they name (benchmarks/records/): the
 README's headline table (:func:`render`) and docs/deploy.md's dry run (:func:`render_dry_run`, from
-the record benchmarks/dry_run.py keeps of the dry run). No figure is typed by hand;
+the record benchmarks/dry_run.py keeps of the dry run) and docs/tune.md's wall time of a run
+(:func:`render_tune_wall`, from benchmarks/tune_wall.py's record). No figure is typed by hand;
 tests/test_docs.py holds each block equal to its render.
 
     python -m studies.headline --write   # rewrite both blocks from the records
@@ -18,6 +19,13 @@ RETUNE = "benchmarks/records/firmware_retune.json"
 PAPER = "benchmarks/records/reproduce_paper.json"
 DRY_RUN = "benchmarks/records/dry_run.json"
 DRY_BEGIN, DRY_END = "<!-- dry_run figures -->", "<!-- end dry_run figures -->"
+TUNE_WALL = "benchmarks/records/tune_wall.json"
+WALL_BEGIN, WALL_END = "<!-- tune_wall figures -->", "<!-- end tune_wall figures -->"
+WALL_RUNS = {
+    "fresh": "the default, no compile cache",
+    "after": "`--report-after-search`, no compile cache",
+    "warm": "the default, its compile cache filled by a run before",
+}
 ROBOTS = ("burger", "burger-instant", "burger-ros1")
 
 
@@ -77,8 +85,30 @@ def render_dry_run(record: dict | None = None) -> str:
     ])
 
 
+def render_tune_wall(record: dict | None = None) -> str:
+    """docs/tune.md's table of the wall time of ``lyapopt tune --budget-s 60``, markers included."""
+    r = record or json.load(open(os.path.join(ROOT, TUNE_WALL)))
+    lines = [
+        WALL_BEGIN,
+        f"Measured with `benchmarks/tune_wall.py` on {r['date']}, {r['cores']} cores (the record `{TUNE_WALL}`), "
+        f"`{r['command']}` in a fresh process each, timed around the process:",
+        "",
+        "| run | whole command | search | report after it | thread beside the search | generations | best objective |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for key, what in WALL_RUNS.items():
+        run, sec = r["runs"][key], r["runs"][key]["seconds"]
+        ahead = "-" if sec["report_ahead"] is None else f"{sec['report_ahead']:.1f} s"
+        lines.append(
+            f"| {what} | {run['whole_s']:.1f} s | {sec['search']:.1f} s | {sec['report']:.1f} s | {ahead} | "
+            f"{run['generations']} | {run['best_objective']:.4f} s |"
+        )
+    return "\n".join([*lines, WALL_END])
+
+
 BLOCKS = ((os.path.join(ROOT, "README.md"), BEGIN, END, render),
-          (os.path.join(ROOT, "docs", "deploy.md"), DRY_BEGIN, DRY_END, render_dry_run))  # fmt: skip
+          (os.path.join(ROOT, "docs", "deploy.md"), DRY_BEGIN, DRY_END, render_dry_run),
+          (os.path.join(ROOT, "docs", "tune.md"), WALL_BEGIN, WALL_END, render_tune_wall))  # fmt: skip
 
 
 def write() -> None:

@@ -172,6 +172,22 @@ def test_the_library_example_of_docs_commands_runs_as_it_stands_and_prints_its_n
     assert round(value, 10) == float(quoted) and error < 1e-8
 
 
+def test_the_wall_time_of_tune_in_docs_tune_is_its_record():
+    """docs/tune.md's table of ``lyapopt tune --budget-s 60`` is rendered from
+    benchmarks/records/tune_wall.json, and that record holds issue 31's line: the whole command
+    within 70 s on 2 cores, fresh (no compile cache) and warm."""
+    from studies import headline
+
+    text = read("docs/tune.md")
+    start, end = text.index(headline.WALL_BEGIN), text.index(headline.WALL_END) + len(headline.WALL_END)
+    assert text[start:end] == headline.render_tune_wall()
+    record = json.load(open(os.path.join(ROOT, headline.TUNE_WALL)))
+    runs = record["runs"]
+    assert record["command"] == "lyapopt tune --budget-s 60" and record["cores"] == 2
+    assert runs["fresh"]["whole_s"] <= 70.0 and runs["warm"]["whole_s"] <= 70.0
+    assert runs["after"]["seconds"]["report_ahead"] is None and runs["fresh"]["seconds"]["report_ahead"] > 0
+
+
 def test_the_dry_run_figures_of_docs_deploy_are_its_records():
     """docs/deploy.md quotes the dry run of the shipped file from the record the dry run wrote
     (benchmarks/records/dry_run.json, compare's document), each figure by name."""

@@ -368,6 +368,16 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(family, tmp_path, ca
     assert tuned["converged"] == 1 and tuned["median_t_conv"] < 10.0 and tuned["robot"] == "ideal"
     assert {r["config"] for r in report["rows"]} == {"tuned", "P1", "P2", "P3", "P4", *BASELINES}
     assert {r["model"] for r in report["rows"]} == {"ideal", "profile", "field"}
+    # the peers' rows, simulated on a thread beside the search (report.ReportAhead), are those the
+    # report computes after it, bit for bit, in its order
+    from controllers.tune import report as tune_report
+    from lyapopt_cli._tune import default_search
+
+    _, objective, _ = default_search("--starts", str(starts), "--objective-T", "6", "--robot", "ideal")
+    for model, robot in tune_report.models(objective.profile).items():
+        alone = dataclasses.replace(objective, horizon=10.0, robots=(robot,))
+        peers = tune_report.json_rows(tune_report.peer_rows(alone, model, horizon=10.0))
+        assert [r for r in report["rows"] if r["model"] == model][1:] == peers
     assert vf.raw["controller"]["robot"] == IDEAL.to_json() and ctrl.robot == IDEAL  # the profile it was tuned under, by value
     # the law's defaults travel with it: heading margin, pose estimate, softened amplitude
     assert (ctrl.heading_margin, ctrl.estimator_gain, ctrl.gains.softening) == (0.5, 1.0, 0.01)

@@ -8,6 +8,8 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
+import threading
+import time
 from typing import Any
 
 import numpy as np
@@ -27,7 +29,7 @@ from ..scoring import stop_summary, summarize_runs
 from ..simulator import simulate
 from ..spec import spec_of_settings
 from .objective import Objective, evaluate, field_robot
-from .search import TuneResult
+from .search import TuneResult, start_point
 from .space import Configs, decoded_family
 
 REPORT_HORIZON = 60.0  # s
@@ -92,25 +94,108 @@ def baseline_row(name: str, model: str, objective: Objective, horizon: float) ->
     return _row(name, model, "-", objective, *(np.asarray(getattr(m, k)) for k in _ROW_FIELDS))
 
 
+def peer_rows(objective: Objective, model: str, presets=tuple(PRESETS.values()), horizon: float = REPORT_HORIZON) -> list[dict]:
+    """The rows of one model that do not depend on the search: the presets (each with its published
+    tolerance, sampling mode, at the tuning controller period) and the BASELINES (at the tuning
+    tolerance); ``objective`` holds that model's robot alone."""
+    rows = []
+    for p in presets:
+        obj_p = dataclasses.replace(objective, tol_position=p.tol_position, tol_heading=p.tol_heading)
+        rows.append(_summary(p.name, model, "sampling", obj_p, preset_configs(p), VALPHA, horizon))
+    return rows + [baseline_row(name, model, objective, horizon) for name in BASELINES]
+
+
 def report_rows(
     objective: Objective,
     configs: Configs,
     mode: str,
     presets=tuple(PRESETS.values()),
     horizon: float = REPORT_HORIZON,
+    peers: dict[str, list[dict]] | None = None,
 ) -> list[dict]:
-    """Tuned configuration (its V of the family its parameters decode to), the presets (each with its published tolerance, sampling mode, at the
-    tuning controller period) and the BASELINES (at the tuning tolerance) over ``horizon`` s, under
-    each of :func:`models`; one run per start."""
+    """Tuned configuration (its V of the family its parameters decode to), then :func:`peer_rows`
+    (``peers`` if given, by model: :class:`ReportAhead`'s), over ``horizon`` s under each of
+    :func:`models`; one run per start."""
     rows = []
     for model, robot in models(objective.profile).items():
         obj = dataclasses.replace(objective, robots=(robot,))
         rows.append(_summary("tuned", model, mode, obj, configs, None, horizon))
-        for p in presets:
-            obj_p = dataclasses.replace(obj, tol_position=p.tol_position, tol_heading=p.tol_heading)
-            rows.append(_summary(p.name, model, "sampling", obj_p, preset_configs(p), VALPHA, horizon))
-        rows += [baseline_row(name, model, obj, horizon) for name in BASELINES]
+        rows += peers[model] if peers is not None else peer_rows(obj, model, presets, horizon)
     return rows
+
+
+WARM_HORIZON = 1.0  # s: the tuned law's loops are compiled by a run this long (the horizon is traced)
+
+
+class ReportAhead(threading.Thread):
+    """The report's work that does not wait for the search, done on a thread while it runs:
+    :func:`peer_rows` simulated (the same computation as after the search, bit for bit), then the
+    tuned law's loop compiled under each model, first for the mode the search leads with
+    (:meth:`prefer`), then for the other modes raced (a WARM_HORIZON run of the search's start
+    point ``warm``: horizon and gains are traced, so the tuned rows reuse the compile). It moves
+    the report's compiles and simulations into the budget, at the price of the generations they
+    take from the search on a busy machine (docs/tune.md, "Wall time"). ``rows()`` waits for it
+    and gives the peers by model; ``cancel()`` stops it after the run in progress."""
+
+    def __init__(self, objective: Objective, warm: Configs, modes, presets=tuple(PRESETS.values()),
+                 horizon: float = REPORT_HORIZON) -> None:  # fmt: skip
+        super().__init__(name="lyapopt-report-ahead", daemon=True)
+        self._args = (objective, warm, presets, horizon)
+        self._modes = list(modes)
+        self._cancelled = threading.Event()
+        self._peers: dict[str, list[dict]] = {}
+        self._error: BaseException | None = None
+        self.seconds = 0.0
+
+    @classmethod
+    def started(cls, space, objective: Objective, opts, horizon: float = REPORT_HORIZON) -> ReportAhead:
+        """One running for ``lyapopt tune``'s report, its warm-up runs at the search's start point
+        (``search.start_point``) under ``objective`` (the report's horizon), for ``opts.modes``."""
+        warm = space.decode(np.asarray(start_point(space, opts))[None], opts.modes[0])
+        ahead = cls(objective, warm, opts.modes, horizon=horizon)
+        ahead.start()
+        return ahead
+
+    def prefer(self, mode) -> None:
+        """Compile the tuned law's loops for ``mode`` before the other modes' (the search's lead)."""
+        if mode in self._modes:
+            self._modes = [mode] + [m for m in self._modes if m != mode]
+
+    def run(self) -> None:
+        objective, warm, presets, horizon = self._args
+        t0 = time.perf_counter()
+        try:
+            robots = {model: dataclasses.replace(objective, robots=(r,)) for model, r in models(objective.profile).items()}
+            for model, obj in robots.items():
+                if self._cancelled.is_set():
+                    return
+                self._peers[model] = peer_rows(obj, model, presets, horizon)
+            warmed = []
+            while not self._cancelled.is_set() and (left := [m for m in self._modes if m not in warmed]):
+                warmed.append(left[0])
+                for obj in robots.values():
+                    if not self._cancelled.is_set():
+                        evaluate(obj, warm, left[0], horizon=WARM_HORIZON)
+        except BaseException as e:  # handed to the caller by rows()
+            self._error = e
+        finally:
+            self.seconds = time.perf_counter() - t0
+
+    def rows(self) -> dict[str, list[dict]]:
+        """The peers' rows by model, once they are simulated (it raises what the thread raised);
+        the tuned law's compiles still under way are cancelled (the report compiles what it needs)."""
+        while self.is_alive() and len(self._peers) < len(models(self._args[0].profile)) and self._error is None:
+            self.join(0.05)
+        self._cancelled.set()
+        self.join()
+        if self._error is not None:
+            raise self._error
+        return self._peers
+
+    def cancel(self) -> None:
+        """Stop after the run in progress and wait for it."""
+        self._cancelled.set()
+        self.join()
 
 
 def targets_met(rows: list[dict], robot: RobotProfile) -> dict[str, bool]:

@@ -147,9 +147,14 @@ def _evaluate_safely(objective: Objective, configs: Configs, mode: Mode) -> tupl
         return Evaluation(full, full, full, full, full, np.full(c, FAILED)), True
 
 
+def start_point(space: Space, opts: TuneOptions) -> np.ndarray:
+    """The point z the search starts from: ``opts.init``, else gamma0, k10 and eps0 encoded."""
+    return space.encode(gamma=opts.gamma0, k1=opts.k10, eps=opts.eps0) if opts.init is None else opts.init
+
+
 def _start(space: Space, opts: TuneOptions) -> tuple[np.ndarray, dict[Mode, _Instance]]:
     """The start point in the unit cube and one CMA-ES instance per mode around it."""
-    z0 = space.encode(gamma=opts.gamma0, k1=opts.k10, eps=opts.eps0) if opts.init is None else opts.init
+    z0 = start_point(space, opts)
     if np.shape(z0) != (space.dim,) or not np.all(np.isfinite(z0)):
         raise InputError(f"the start point must be {space.dim} finite numbers ({', '.join(space.names)}), got {z0}")
     u0 = space.to_unit(z0)

@@ -71,6 +71,10 @@ def condition(family: Family, params: Params, points: jax.Array) -> Condition:
     return condition_on_points(family, params, points)
 
 
+# one compile per family and grid instead of op-by-op dispatch (5 s for the V file of tune)
+_condition_compiled = jax.jit(condition, static_argnums=0)
+
+
 def normalise(family: Family, params: Params, cond: Condition) -> Params:
     """Params of V / upper, so that max V / ||x||^2 = 1 (families without ``scale`` unchanged)."""
     if family.scale is None:
@@ -94,7 +98,7 @@ def measured_constraint(
     measured kappa itself (no bound was imposed)."""
     require_x64("measured_constraint")
     dense = jnp.asarray(check_points(domain, per_axis, shell=2048))
-    cond = condition(family, {k: jnp.asarray(v) for k, v in params.items()}, dense)
+    cond = _condition_compiled(family, {k: jnp.asarray(v) for k, v in params.items()}, dense)
     kappa = float(cond.kappa)
     method = constraint_method(family, per_axis, domain.n)
     limit = kappa if kappa_max is None else float(kappa_max)
