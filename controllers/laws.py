@@ -54,10 +54,11 @@ def gradient_control(grad_v: GradV, x: jax.Array, t: jax.Array, gains: GradientG
     return oscillating_input(bracket_coefficients(grad_v(x), x, gains.gamma), t, gains)
 
 
-def nearest_turn(angle: jax.Array) -> jax.Array:
+def nearest_turn(angle: jax.Array, xp: Any = jnp) -> jax.Array:
     """angle - 2 pi round(angle / 2 pi), in [-pi, pi]: the heading error modulo whole turns, with
-    no trigonometric function (the simulator calls it at every update)."""
-    return angle - 2.0 * jnp.pi * jnp.round(angle / (2.0 * jnp.pi))
+    no trigonometric function (the simulator calls it at every update). ``xp``: the array module
+    (NumPy for the MuJoCo plant's metrics)."""
+    return angle - 2.0 * xp.pi * xp.round(angle / (2.0 * xp.pi))
 
 
 def law_heading(measured: jax.Array, previous: jax.Array, margin: float) -> jax.Array:

@@ -14,6 +14,8 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from .laws import nearest_turn
+
 # the flag word of one update of one run
 SATURATED = 1  # saturation changed the command (counted while running)
 RUNNING = 2  # the controller has not stopped
@@ -113,7 +115,7 @@ def final_metrics(m: Tally, x, done, converged, h, xp: Any = jnp) -> Metrics:
     ``converged`` whether its t_in counts as t_conv (the simulator: stopped and within the
     tolerance; the MuJoCo plant: within it at the end)."""
     active_time = xp.maximum(m.active * h, h)
-    heading = x[2] - 2.0 * xp.pi * xp.round(x[2] / (2.0 * xp.pi))  # controllers.laws.nearest_turn
+    heading = nearest_turn(x[2], xp)
     return Metrics(
         t_conv=xp.where(converged, m.t_in, xp.inf),
         t_stop=m.t_stop,

@@ -26,6 +26,7 @@ from .robot import (
     drive,
     has_dynamics,
     holds_goals,
+    is_zero,
     max_turn_rate,
     motor_tick,
     rest_wheels,
@@ -187,7 +188,7 @@ def motor_phases(robot: RobotProfile, keys: jax.Array) -> jax.Array:
     each run's key (folded, so that the pose noise drawn from the key is unchanged)."""
     batch = keys.shape[0]
     period, phase = robot.motor_period, robot.motor_phase
-    if phase is not None or (isinstance(period, (int, float)) and period == 0):
+    if phase is not None or is_zero(period):
         return jnp.full((batch,), 0.0 if phase is None else phase)
     draw = jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, 0x50), (), jnp.float64))
     return period * draw(keys)

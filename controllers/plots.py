@@ -45,11 +45,9 @@ def command_limits(profile, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ``controllers.robot.published`` clips: the box (with the board's body constraint) and each
     wheel within the profile's wheel speed limit, |u_1| + (d / 2) |u_2| <= limit, so that the
     bound on one input is what the other leaves of the wheel's speed."""
-    box_v, box_w = profile.max_linear, profile.max_angular
-    if profile.body_max_linear is not None:
-        box_v = min(box_v, profile.body_max_linear)
-    if profile.body_max_angular is not None:
-        box_w = min(box_w, profile.body_max_angular)
+    from .robot import command_box
+
+    box_v, box_w = command_box(profile)
     u = np.abs(np.asarray(u, float))
     lim, half = profile.wheel_speed_limit, 0.5 * profile.separation
     if lim is None:

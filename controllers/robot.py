@@ -82,6 +82,17 @@ def from_wheels(right: jax.Array, left: jax.Array, separation: float) -> jax.Arr
     return jnp.stack([0.5 * (right + left), (right - left) / separation])
 
 
+def command_box(profile: RobotProfile) -> tuple:
+    """(max |u_1|, max |u_2|) the controller publishes within: the profile's box, tightened by the
+    board's body constraint where it has one."""
+    box_v, box_w = profile.max_linear, profile.max_angular
+    if profile.body_max_linear is not None:
+        box_v = min(box_v, profile.body_max_linear)
+    if profile.body_max_angular is not None:
+        box_w = min(box_w, profile.body_max_angular)
+    return box_v, box_w
+
+
 def published(u: jax.Array, profile: RobotProfile) -> jax.Array:
     """The command the controller publishes: u clipped to the box |u_1| <= max_linear,
     |u_2| <= max_angular (and the board's body constraint), then each wheel clipped to the
@@ -91,11 +102,7 @@ def published(u: jax.Array, profile: RobotProfile) -> jax.Array:
     truncates, the command is the driver's lattice point whose goals the servo accepts
     (:func:`accepted_command`). A command outside the wheel diamond changes direction as well as
     size. u has shape (2,) or (2, B)."""
-    box_v, box_w = profile.max_linear, profile.max_angular
-    if profile.body_max_linear is not None:
-        box_v = min(box_v, profile.body_max_linear)
-    if profile.body_max_angular is not None:
-        box_w = min(box_w, profile.body_max_angular)
+    box_v, box_w = command_box(profile)
     u = jnp.stack([jnp.clip(u[0], -box_v, box_v), jnp.clip(u[1], -box_w, box_w)])
     lim = profile.wheel_speed_limit
     if lim is None:
@@ -207,7 +214,7 @@ def motor_tick(t, h, phase, profile: RobotProfile, xp=jnp):
     every update without a motor loop. ``xp``: the array module (NumPy for the MuJoCo plant's
     physics steps, which take no JAX dispatch)."""
     period = profile.motor_period
-    if _is_zero(period):
+    if is_zero(period):
         return True
     guard = 1e-9  # a tick at t exactly belongs to this update, not the last
     return xp.ceil((t + h + phase) / period - guard) > xp.ceil((t + phase) / period - guard)
@@ -218,7 +225,7 @@ def rest_wheels(batch: tuple[int, ...] = (), dtype=jnp.float64) -> jax.Array:
     return jnp.zeros((4,) + batch, dtype)
 
 
-def _is_zero(value) -> bool:
+def is_zero(value) -> bool:
     """value == 0 for a Python number; False for a traced value (``identify`` fits it, and the
     simulator traces a plant's numbers: a field at 0 stays a Python number, ``controllers.plant``)."""
     return isinstance(value, (int, float)) and value == 0.0
@@ -227,7 +234,7 @@ def _is_zero(value) -> bool:
 def _present(value) -> bool:
     """Whether a field that means "none" at 0 (truncation, motor loop, quantum, dead zone; never
     negative) is there: a traced value always is."""
-    return not _is_zero(value)
+    return not is_zero(value)
 
 
 def holds_goals(profile: RobotProfile) -> bool:
@@ -241,7 +248,7 @@ def has_dynamics(profile: RobotProfile) -> bool:
     limits = (
         profile.wheel_acceleration, profile.linear_acceleration, profile.linear_deceleration, profile.angular_acceleration
     )  # fmt: skip
-    return any(a is not None for a in limits) or not _is_zero(profile.wheel_time_constant)
+    return any(a is not None for a in limits) or not is_zero(profile.wheel_time_constant)
 
 
 def rate_limited(now: jax.Array, target: jax.Array, fall, rise, h: float) -> jax.Array:
@@ -265,7 +272,7 @@ def follow(wheels: jax.Array, target: jax.Array, profile: RobotProfile, h: float
     3. each wheel changes by at most wheel_acceleration h (Gazebo classic's max_wheel_acceleration).
     The limits act on the change the lag asks for, so that with both dw/dt = clip((w* - w) / tau,
     -a, a) whatever h. Without any of them the wheels are at their targets."""
-    if not _is_zero(profile.wheel_time_constant):
+    if not is_zero(profile.wheel_time_constant):
         target = target + (wheels - target) * jnp.exp(-h / profile.wheel_time_constant)
     body = (profile.linear_acceleration, profile.linear_deceleration, profile.angular_acceleration)
     if any(a is not None for a in body):
@@ -291,7 +298,7 @@ def follow_integral(
     integrates the recorded commands piece by piece with it, so that its poses are continuous in
     the command latency although the ramps are not smooth."""
     body = (profile.linear_acceleration, profile.linear_deceleration, profile.angular_acceleration)
-    if any(a is not None for a in body) or not _is_zero(profile.wheel_time_constant):
+    if any(a is not None for a in body) or not is_zero(profile.wheel_time_constant):
         end = follow(wheels, target, profile, h)
         return end, end * h
     a = profile.wheel_acceleration

@@ -240,8 +240,13 @@ def split_settings(settings: Settings) -> tuple[Settings, PlantStructure, dict]:
         tol_position=TRACED,
         tol_heading=TRACED,
     )
-    numbers = {"plant": plant_numbers, "steps": settings.steps}
-    return static, structure, numbers | {"tol_position": settings.tol_position, "tol_heading": settings.tol_heading}
+    numbers = {
+        "plant": plant_numbers,
+        "steps": settings.steps,
+        "tol_position": settings.tol_position,
+        "tol_heading": settings.tol_heading,
+    }
+    return static, structure, numbers
 
 
 def run_batch(settings: Settings, V: Callable | None, v_params: Any, gains: Any, x0: jax.Array, key):

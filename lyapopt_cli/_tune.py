@@ -21,6 +21,7 @@ from ._common import (
     add_robot_options,
     check_writable,
     emit,
+    render,
     stopped_by_signals,
 )
 from ._tune_options import start_point as _start_point  # noqa: F401 (re-exported: --init's point)
@@ -74,12 +75,9 @@ def report_table(rows: list[dict]) -> str:
             value = 1000 * value
         return fmt.format(value) if not (isinstance(value, float) and math.isinf(value)) else "inf"
 
-    cells = [[cell(r, key, fmt) for _, key, fmt in TABLE_COLUMNS] for r in rows]
     heads = [h for h, _, _ in TABLE_COLUMNS]
-    widths = [max([len(h)] + [len(c[i]) for c in cells]) for i, h in enumerate(heads)]
-    lines = ["  ".join(h.rjust(w) for h, w in zip(heads, widths)), "  ".join("-" * w for w in widths)]
-    lines += ["  ".join(v.rjust(w) for v, w in zip(c, widths)) for c in cells]
-    return "\n".join(lines) + "\n"
+    cells = [{h: cell(r, key, fmt) for h, key, fmt in TABLE_COLUMNS} for r in rows]
+    return render(cells, "table", heads)
 
 
 CHECKPOINTS = (60, 150, 300, 600)  # s, where the history is summarised
