@@ -98,3 +98,24 @@ def stop_rule_from_json(d: Any, tol_position: float, tol_heading: float, where: 
 def stop_rule_json(rule: StopRule) -> dict[str, Any] | str:
     """The ``controller.stop`` value of a rule ("immediate" for the published rule)."""
     return "immediate" if rule == IMMEDIATE else rule._asdict()
+
+
+STOP_RULES = ("file", "default", "published")  # the names a user picks a rule by (docs/math.md section 2)
+
+
+def named_stop_rule(name: str, file_rule: StopRule | None = None, where: str = "stop", error: type = InputError) -> StopRule:
+    """The rule a name picks: ``published``, the paper's (u = 0 as soon as the pose is within the
+    tolerance); ``default``, lyapopt's :class:`StopRule`; ``file``, ``file_rule`` (a V file's own)
+    where there is one, else the default. Another name is an ``error`` naming ``where``."""
+    if name not in STOP_RULES:
+        raise error(f"{where} must be one of {', '.join(STOP_RULES)}, got {name!r}")
+    if name == "published":
+        return IMMEDIATE
+    if name == "file" and file_rule is not None:
+        return file_rule
+    return StopRule()
+
+
+def stop_rule_name(rule: StopRule) -> str:
+    """published, default or custom (a V file's own values)."""
+    return "published" if rule == IMMEDIATE else "default" if rule == StopRule() else "custom"

@@ -321,7 +321,6 @@ def newest_trial(folder: str, command: str) -> str:
     return found[-1]
 
 
-STOP_RULES = ("file", "default", "published")
 STOP_HELP = (
     "the stop rule (docs/math.md section 2, \"Stopping\"): file, the V file's where it records one, else "
     "lyapopt's default (brake within the tolerance, allowing for latency and wheels); default, lyapopt's; "
@@ -330,18 +329,8 @@ STOP_HELP = (
 
 
 def stop_rule_of(name: str, file_rule: Any = None) -> Any:
-    """The StopRule --stop names (``file_rule``: the V file's, or None where there is none)."""
-    from lyapopt.stoprule import IMMEDIATE, StopRule
+    """The StopRule --stop names (``file_rule``: the V file's, or None where there is none):
+    ``lyapopt.stoprule.named_stop_rule``."""
+    from lyapopt.stoprule import named_stop_rule
 
-    if name == "published":
-        return IMMEDIATE
-    if name == "file" and file_rule is not None:
-        return file_rule
-    return StopRule()
-
-
-def stop_rule_name(rule: Any) -> str:
-    """published, default or custom (a V file's own values)."""
-    from lyapopt.stoprule import IMMEDIATE, StopRule
-
-    return "published" if rule == IMMEDIATE else "default" if rule == StopRule() else "custom"
+    return named_stop_rule(name, file_rule, "--stop", CLIError)

@@ -12,7 +12,7 @@ import math
 import sys
 
 from controllers.driftless import DEFAULTS as DRIFTLESS_DEFAULTS
-from lyapopt import vfile
+from lyapopt import stoprule, vfile
 from lyapopt.defaults import START_SET_HELP
 from lyapopt.errors import InputError
 from lyapopt.jsonsafe import json_safe
@@ -20,7 +20,6 @@ from lyapopt.validate import number_in
 
 from ._common import (
     STOP_HELP,
-    STOP_RULES,
     CLIError,
     add_robot_options,
     check_writable,
@@ -87,7 +86,7 @@ def add_parser(sub) -> None:
         "noise, 20 Hz poses, the motor phase drawn); the override flags apply on top",
     )
     p.add_argument("--T", default="60", help="horizon, s (default 60)")
-    p.add_argument("--stop", choices=STOP_RULES, default="file", help=STOP_HELP)
+    p.add_argument("--stop", choices=stoprule.STOP_RULES, default="file", help=STOP_HELP)
     p.add_argument("--format", choices=("table", "json"), default="table", help="output format")
     p.add_argument("--out", help="also write the JSON document to this file")
     p.add_argument("--plot", metavar="FILE.png", help="PNG with every start's path and the rest positions")

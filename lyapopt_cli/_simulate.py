@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from controllers.driftless import DEFAULTS as DRIFTLESS_DEFAULTS
-from lyapopt import vfile
+from lyapopt import stoprule, vfile
 from lyapopt.candidates import VALPHA
 from lyapopt.errors import InputError
 from lyapopt.jsonsafe import json_safe
@@ -18,7 +18,6 @@ from lyapopt.oscillation import SATURATIONS
 
 from ._common import (
     STOP_HELP,
-    STOP_RULES,
     CLIError,
     add_estimator_option,
     add_heading_margin_option,
@@ -31,7 +30,6 @@ from ._common import (
     parse_heading_margin,
     render,
     robot_from_args,
-    stop_rule_name,
     stop_rule_of,
 )
 from ._simulate_system import add_options as add_system_options
@@ -88,7 +86,7 @@ def add_parser(sub) -> None:
         "MuJoCo physics model of the Burger behind the profile's firmware path (docs/physics-plant.md; "
         "the gradient law only)",
     )
-    p.add_argument("--stop", choices=STOP_RULES, default="file", help=STOP_HELP)
+    p.add_argument("--stop", choices=stoprule.STOP_RULES, default="file", help=STOP_HELP)
     p.add_argument("--seed", type=int, help="seed of the pose noise (default 0; the unicycle only)")
     p.add_argument(
         "--plot", help="PNG with path, states and inputs per mode (another system: states, inputs and |x| per start)"
@@ -265,7 +263,7 @@ def _run_unicycle(args: argparse.Namespace) -> int:
         m["t_reference"], m["ratio"] = t_ref, float(ratios(m["t_conv"], t_ref))
         name = preset.name if not args.vfile else args.vfile
         robot_name = robot.name if args.plant == "kinematic" else f"mujoco:{robot.name}"
-        stop = stop_rule_name(settings.stop)
+        stop = stoprule.stop_rule_name(settings.stop)
         rows.append({"preset": name, "mode": mode, "controller": args.controller, "robot": robot_name, "stop": stop, **m})
         t, x, u_raw, u = traj
         label = f"{args.controller}, {mode}" if mode != "-" else args.controller

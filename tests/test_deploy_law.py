@@ -610,6 +610,7 @@ def test_a_v_file_without_controller_section_takes_the_preset_gains(tmp_path):
         ({"stop_margin": 0.005}, "parameter 'stop_margin'", "below the tolerance it shrinks (0.005 m)"),
         ({"stop_latency": 2.0}, "parameter 'stop_latency'", "[0, 1] s"),
         ({"stop_deceleration": -1.0}, "stop_deceleration", "[0, 1000]"),
+        ({"stop": "soon"}, "parameter 'stop'", "file, default, published"),
     ],
 )
 def test_bad_parameters_name_themselves_and_the_range(given, name, allowed):
@@ -636,6 +637,12 @@ def test_the_stop_rule_travels_from_the_v_file_and_the_parameters_to_the_node(tm
     assert resolve({"spec": str(path)}, environ={}).to_json()["controller"]["stop"] == resolve(
         {"spec": str(path)}, environ={}
     ).law.controller.stop._asdict()
+    # -p stop:= names a rule, as simulate --stop does; the stop_ parameters given still override it
+    assert resolve({"spec": str(path), "stop": "published"}, environ={}).law.controller.stop == IMMEDIATE
+    assert resolve({"spec": str(path), "stop": "default"}, environ={}).law.controller.stop == StopRule()
+    assert resolve({"spec": str(path), "stop": "file"}, environ={}).law.controller.stop == StopRule(margin=0.001, latency=0.02)
+    margin = resolve({"spec": str(path), "stop": "default", "stop_margin": 0.002}, environ={}).law.controller.stop
+    assert margin == StopRule(margin=0.002)
 
 
 def test_a_v_file_without_gains_is_refused_unless_a_preset_is_named(tmp_path):

@@ -22,7 +22,7 @@ from controllers.profiles import field_range, get_profile
 from controllers.spec import ControllerSpec
 from lyapopt.errors import InputError
 from lyapopt.oscillation import SATURATIONS, check_k1_k2, check_softening
-from lyapopt.stoprule import IMMEDIATE, StopRule, check_stop_rule
+from lyapopt.stoprule import IMMEDIATE, StopRule, check_stop_rule, named_stop_rule
 from lyapopt.validate import number_in
 
 from .law import Law
@@ -146,7 +146,6 @@ def _defaults(preset: str, spec: str, preset_named: bool = True) -> tuple[Config
         rate_hz=c.rate_hz, heading_margin=spec.heading_margin if math.isfinite(spec.heading_margin) else -1.0,
         estimator_gain=spec.estimator_gain or 0.0,
     )  # fmt: skip
-    defaults.update(_stop_defaults(spec.stop))
     return c, defaults
 
 
@@ -227,6 +226,8 @@ def _filled(
         "stamped": default_stamped(environ.get("ROS_DISTRO")),
         **defaults,
     }
+    rule = named_stop_rule(values["stop"], c.spec.stop, "parameter 'stop'", ParameterError)
+    defaults.update(_stop_defaults(rule))  # the stop_ parameters given override the named rule
     values = {k: (defaults[k] if v is None else v) for k, v in values.items()}
     return values, family, v_params, v_doc, source, robot
 

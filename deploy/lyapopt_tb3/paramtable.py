@@ -167,6 +167,16 @@ PARAMETERS: tuple[Param, ...] = (
         "[0, 1]",
     ),
     Param(
+        "stop",
+        "string",
+        "file",
+        "the stop rule (docs/math.md section 2, \"Stopping\"), as lyapopt simulate --stop: file, the V file's "
+        "(or the preset's) where it records one, else lyapopt's default; default, lyapopt's (brake within the "
+        "tolerance, allowing for latency and wheels); published, the paper's (u = 0 as soon as the pose is within "
+        "the tolerance); the stop_ parameters given override it",
+        "file, default or published",
+    ),
+    Param(
         "stop_deceleration",
         "double",
         None,
