@@ -15,6 +15,9 @@ import pytest
 import lyapopt
 
 lyapopt.configure()  # float64 and one CPU device per core, as the command line does
+# the suite's own processes read and write that folder too: a test that builds the same program
+# again (a new closure, another test's objective) loads it instead of compiling it
+lyapopt._config.use_compile_cache()
 
 hypothesis.settings.register_profile("ci", max_examples=60, deadline=None, derandomize=True)
 hypothesis.settings.load_profile("ci")

@@ -65,13 +65,14 @@ def test_a_start_on_the_goal_axis_gives_a_finite_gradient():
     must not turn the gradient into NaN."""
     space = Space(dt_ctrl=0.002, block=5)
     obj = Objective(starts=np.array([[0.5, 0.0, 0.0]]), horizon=0.5, robots=(BURGER,), saturation="time_scale")
-    g = jax.grad(surrogate_fn(space, obj))(jnp.asarray(space.to_unit(space.encode(gamma=1.0, k1=0.5, eps=1.0))))
+    g = jax.jit(jax.grad(surrogate_fn(space, obj)))(jnp.asarray(space.to_unit(space.encode(gamma=1.0, k1=0.5, eps=1.0))))
     assert np.all(np.isfinite(np.asarray(g)))
 
 
 def test_a_few_descent_steps_lower_the_surrogate_and_report_the_true_objective():
     space = Space(dt_ctrl=0.002, block=5)
-    r = gradient_tune(space, _objective(2.0), GradientOptions(budget_s=1e9, max_steps=6, check_every=3, learning_rate=0.05))
+    # the finite-difference test's objective: its value-and-gradient program, loaded from the suite's compile cache
+    r = gradient_tune(space, _objective(), GradientOptions(budget_s=1e9, max_steps=6, check_every=3, learning_rate=0.05))
     s = [row["surrogate"] for row in r.history]
     assert r.steps == 6 and s[-1] < s[0]
     checked = [row["objective"] for row in r.history if not math.isnan(row["objective"])]
