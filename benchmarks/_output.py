@@ -9,12 +9,13 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # studies/ sits beside benchmarks/
 
 
-def emit(doc: dict, out: str = "") -> None:
-    """Print ``doc`` as one JSON line (the script's last) and, with ``out``, write it there too."""
+def emit(doc: dict, out: str = "", indent: int | None = None) -> None:
+    """Print ``doc`` as one JSON line (the script's last) and, with ``out``, write it there too
+    (``indent`` spaces a level in the file, for a record meant to be read in a diff)."""
     line = json.dumps(doc)
     if out:
         with open(out, "w") as fh:
-            fh.write(line + "\n")
+            fh.write((json.dumps(doc, indent=indent) if indent else line) + "\n")
     print(line)
 
 

@@ -71,10 +71,9 @@ def main() -> None:
         "cores": os.cpu_count(),
         "runs": runs,
     }
-    with open(args.out, "w") as fh:
-        json.dump(record, fh, indent=2)
-        fh.write("\n")
-    print(json.dumps(record))
+    from _output import emit  # benchmarks/, the script's folder, is on sys.path
+
+    emit(record, args.out, indent=2)
 
 
 if __name__ == "__main__":
