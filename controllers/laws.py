@@ -1,5 +1,5 @@
-"""Control laws: the gradient-flow-approximation controller (docs/math.md section 2) and the polar
-baselines (docs/math.md section 6). Pure JAX functions of one state; the simulator and the robot
+"""Control laws: the gradient-flow-approximation controller (docs/math.md section 2) and the
+baselines (docs/math.md section 6: two polar laws and the graceful law). Pure JAX functions of one state; the simulator and the robot
 node both call these (batch with ``jax.vmap``). Then the law types the controller runs over a
 batch: the :class:`Law` protocol, the shipped laws and their registry ``LAWS``."""
 
@@ -34,6 +34,34 @@ class AicardiGains(NamedTuple):
     g: jax.Array
     k: jax.Array
     h: jax.Array
+
+
+class GracefulGains(NamedTuple):
+    """The graceful law's constants (docs/math.md section 6; nav2_graceful_controller's names):
+    k_phi, k_delta > 0 (the curvature law), beta > 0, lam > 0 (the slowdown with curvature),
+    slowdown_radius > 0 (m), 0 < v_min <= v_max (m/s), w_max > 0 (rad/s), and the final rotation
+    inside rotate_radius (m): w = rotate_gain * heading error * w_max, at least w_min_rotate."""
+
+    k_phi: jax.Array
+    k_delta: jax.Array
+    beta: jax.Array
+    lam: jax.Array
+    slowdown_radius: jax.Array
+    v_min: jax.Array
+    v_max: jax.Array
+    w_max: jax.Array
+    rotate_radius: jax.Array
+    rotate_gain: jax.Array
+    w_min_rotate: jax.Array
+
+
+# nav2_graceful_controller's parameter defaults (src/parameter_handler.cpp), but for the two that
+# meet the goal: the final rotation starts inside rotate_radius (nav2: the goal checker's xy
+# tolerance, 0.25 m by default) and v_min (nav2 0.1 m/s), kept below the tolerance's scale
+NAV2_GRACEFUL_DEFAULTS = {
+    "k_phi": 2.0, "k_delta": 1.0, "beta": 0.4, "lam": 2.0, "slowdown_radius": 1.5,
+    "v_min": 0.1, "v_max": 0.5, "w_max": 1.0, "rotate_radius": 0.004, "rotate_gain": 0.5, "w_min_rotate": 0.25,
+}  # fmt: skip
 
 
 def combine(a: jax.Array, amplitudes: jax.Array, cos_sin: jax.Array) -> jax.Array:
@@ -107,6 +135,35 @@ def aicardi_control(x: jax.Array, gains: AicardiGains) -> jax.Array:
     )
 
 
+def graceful_curvature(r: jax.Array, phi: jax.Array, delta: jax.Array, gains: GracefulGains) -> jax.Array:
+    """Park and Kuipers' path curvature toward the goal, of the egocentric polar coordinates
+    (docs/math.md section 6): kappa = -(k_delta (delta - atan(-k_phi phi))
+    + (1 + k_phi / (1 + (k_phi phi)^2)) sin delta) / r."""
+    steer = gains.k_delta * (delta - jnp.arctan(-gains.k_phi * phi))
+    feedback = (1.0 + gains.k_phi / (1.0 + (gains.k_phi * phi) ** 2)) * jnp.sin(delta)
+    return -(steer + feedback) / r
+
+
+def graceful_control(x: jax.Array, gains: GracefulGains) -> jax.Array:
+    """The graceful law as nav2's graceful controller runs it toward a goal pose (docs/math.md
+    section 6): the curvature of :func:`graceful_curvature`, the speed v_max / (1 + beta |kappa|^lam)
+    slowed to v_max r / slowdown_radius near the goal and clamped to [v_min, v_max], the turn rate
+    kappa v within +-w_max (v then follows the curvature), and inside rotate_radius a rotation in
+    place toward the goal heading."""
+    r = jnp.hypot(x[0], x[1])
+    bearing = jnp.arctan2(-x[1], -x[0])  # of the goal seen from the robot
+    phi, delta = wrap(-bearing), wrap(x[2] - bearing)
+    far = r >= gains.rotate_radius
+    kappa = graceful_curvature(jnp.where(far, r, 1.0), phi, delta, gains)
+    v = gains.v_max / (1.0 + gains.beta * jnp.abs(kappa) ** gains.lam)
+    v = jnp.clip(jnp.minimum(gains.v_max * r / gains.slowdown_radius, v), gains.v_min, gains.v_max)
+    w = jnp.clip(kappa * v, -gains.w_max, gains.w_max)
+    v = jnp.where(kappa != 0.0, w / jnp.where(kappa != 0.0, kappa, 1.0), v)
+    w_rotate = gains.rotate_gain * wrap(-x[2]) * gains.w_max
+    w_rotate = jnp.copysign(jnp.maximum(jnp.abs(w_rotate), gains.w_min_rotate), w_rotate)
+    return jnp.where(far, jnp.stack([v, w]), jnp.stack([jnp.zeros_like(v), w_rotate]))
+
+
 def check_gradient_gains(gamma: float, k1: float, k2: float, omega: float, softening: float = 0.0) -> None:
     """Validate at the boundary; messages name the field and the allowed range."""
     for name, value in (("gamma", gamma), ("k1", k1), ("k2", k2), ("omega", omega)):
@@ -176,6 +233,7 @@ class AstolfiLaw(_PolarLaw):
     name = "astolfi"
     gains_type = AstolfiGains
     control = staticmethod(astolfi_control)
+    default_gains = AstolfiGains(3.0, 8.0, -1.5)  # the textbook example (docs/math.md section 6)
 
 
 @dataclass(frozen=True)
@@ -185,6 +243,18 @@ class AicardiLaw(_PolarLaw):
     name = "aicardi"
     gains_type = AicardiGains
     control = staticmethod(aicardi_control)
+    default_gains = AicardiGains(1.0, 2.0, 1.0)  # docs/math.md section 6
+
+
+@dataclass(frozen=True)
+class GracefulLaw(_PolarLaw):
+    """The graceful law of Park and Kuipers with nav2's speed rule and final rotation
+    (docs/math.md section 6)."""
+
+    name = "graceful"
+    gains_type = GracefulGains
+    control = staticmethod(graceful_control)
+    default_gains = GracefulGains(**NAV2_GRACEFUL_DEFAULTS)
 
 
 class Law(Protocol):
@@ -196,6 +266,9 @@ class Law(Protocol):
       through ``coefficients(params, x)``; the controller adds the oscillation and holds a(x)
       over the period in sampling mode;
     - any other law gives its command u (2, B) through ``command(params, x, t)``.
+
+    A law without V may carry ``default_gains`` (an instance of its gains type), which
+    ``lyapopt simulate --controller NAME`` runs with.
 
     Register a law with :func:`register_law` to name it on the command line and in files."""
 
@@ -233,7 +306,7 @@ def check_law_type(law: Any, error: type[Exception] = InputError) -> type:
     return law
 
 
-for _law in (GradientLaw, AstolfiLaw, AicardiLaw):
+for _law in (GradientLaw, AstolfiLaw, AicardiLaw, GracefulLaw):
     register_law(_law)
 
 

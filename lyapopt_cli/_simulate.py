@@ -101,7 +101,7 @@ def _law_of(args: argparse.Namespace):
     """What to run, from the flags, the preset and the V file: (family, params, gains, modes, dt,
     tolerances, the V file's controller (a ControllerSpec) or None, x0)."""
     from controllers import GradientGains, get_preset
-    from controllers.laws import AicardiGains, AstolfiGains, check_gradient_gains
+    from controllers.laws import check_gradient_gains, law_type
 
     preset = get_preset(args.preset)
     family, params = VALPHA, {"alpha": np.array(preset.alpha)}
@@ -129,10 +129,11 @@ def _law_of(args: argparse.Namespace):
         x0 = tuple(parse_floats(args.x0, "--x0"))
         if len(x0) != 3:
             raise CLIError(f"--x0: expected X,Y,TH, got {args.x0!r}")
-    if args.controller == "astolfi":
-        gains, modes = AstolfiGains(3.0, 8.0, -1.5), ["-"]
-    elif args.controller == "aicardi":
-        gains, modes = AicardiGains(1.0, 2.0, 1.0), ["-"]
+    law = law_type(args.controller, "--controller", CLIError)
+    if not law.oscillates:
+        if getattr(law, "default_gains", None) is None:
+            raise CLIError(f"--controller {args.controller}: the law has no default_gains to run with")
+        gains, modes = law.default_gains, ["-"]
     else:
         gains = GradientGains(gamma, k1, k2, omega, softening=ctrl.gains.softening if ctrl else 0.0)
     return family, params, gains, modes, dt, tol, ctrl, x0, preset
