@@ -1,6 +1,6 @@
 """``lyapopt tune``: robust closed-loop search over V (lateral by default, or a full quadratic) and the controller gains.
 
-Its flags are declared here and checked into the search's objects by ``_tune_options``."""
+Its flags are declared here, checked into the search's objects by ``_tune_options``; what it prints and writes after the search is ``_tune_report``'s."""
 
 from __future__ import annotations
 
@@ -21,11 +21,13 @@ from ._common import (
     add_robot_options,
     check_writable,
     emit,
-    render,
     stopped_by_signals,
 )
 from ._tune_options import start_point as _start_point  # noqa: F401 (re-exported: --init's point)
 from ._tune_options import tune_options
+from ._tune_report import print_summary, report_document, write_json
+
+PEER_LAWS = ("astolfi", "aicardi", "graceful")  # controllers.tune.peers.PEER_SPACES, without importing JAX
 
 HELP = """\
 Search V (default the lateral family, x^T P x + c (x2 cos x3 - x1 sin x3)^2; --family quadratic
@@ -44,43 +46,6 @@ a report of the tuned configuration beside P1..P4 and the polar baselines on the
 the full horizon (the ideal box, the profile, and the profile in the field), the history (CSV) and its plot (docs/tune.md).
 """
 
-# the report's table on stdout, within 100 columns: (header, row key, format); every other field
-# of a row (the robot, worst ratio, stop errors, largest inputs, ...) is in the --report JSON
-TABLE_COLUMNS = (
-    ("config", "config", "{}"),
-    ("model", "model", "{}"),
-    ("mode", "mode", "{}"),
-    ("tol mm", "tol_position", "{:.0f}"),
-    ("conv", None, "{}"),
-    ("median s", "median_t_conv", "{:.2f}"),
-    ("worst s", "worst_t_conv", "{:.2f}"),
-    ("ratio", "median_ratio", "{:.2f}"),
-    ("inside", "stops_inside", "{:.2f}"),
-    ("chatter", "chattering", "{:.3g}"),
-)
-
-
-def report_table(rows: list[dict]) -> str:
-    """The report's rows as an aligned table within 100 columns: converged / starts, the median and
-    worst t_conv, the median ratio to the reference, the share of stops resting inside the
-    tolerance and the chattering (m/s^2); "-" where a row has no value."""
-
-    def cell(row: dict, key: str | None, fmt: str) -> str:
-        if key is None:
-            return f"{row['converged']}/{row['starts']}"
-        value = row.get(key)
-        if value is None:
-            return "-"
-        if key == "tol_position":
-            value = 1000 * value
-        return fmt.format(value) if not (isinstance(value, float) and math.isinf(value)) else "inf"
-
-    heads = [h for h, _, _ in TABLE_COLUMNS]
-    cells = [{h: cell(r, key, fmt) for h, key, fmt in TABLE_COLUMNS} for r in rows]
-    return render(cells, "table", heads)
-
-
-CHECKPOINTS = (60, 150, 300, 600)  # s, where the history is summarised
 
 
 def _add_law_options(p) -> None:
@@ -118,6 +83,13 @@ def add_parser(sub) -> None:
     _add_objective_options(p)
     _add_law_options(p)
     _add_robust_options(p)
+    p.add_argument(
+        "--law",
+        choices=("gradient", *PEER_LAWS),
+        default="gradient",
+        help="the law to tune: gradient (default: V and the gradient law's gains) or a peer, whose gains "
+        "alone are searched on the same objective and written as a peer file (docs/tune.md, \"Peers\")",
+    )
     p.add_argument("--population", type=int, default=16, help="CMA-ES population, >= 4 (default 16)")
     # a cap on the generations besides the budget, so that a test's search is the same on any load
     p.add_argument("--max-generations", type=int, default=None, help=argparse.SUPPRESS)
@@ -380,7 +352,7 @@ def run(args: argparse.Namespace) -> int:
             ahead.cancel()
         if not writer:
             # the report's simulations are sharded too: run them alongside process 0, write nothing
-            report.report_rows(full, result.configs, result.mode, horizon=horizon)
+            report.report_rows(full, result.configs, result.mode, horizon=horizon, space=space)
             return 0
         return _write_outputs(args, space, objective, full, opts, paths, result, ahead, search_s, caught)
     finally:
@@ -398,8 +370,12 @@ def _write_outputs(args, space, objective, full, opts, paths, result, ahead, sea
 
     horizon = full.horizon
     search = _search_section(result, objective, opts, args, horizon)
-    vfile_doc = report.document(result, objective, space.kappa_max, args.argv, search)
-    vfile.write(paths["out"], vfile_doc)
+    if args.law != "gradient":
+        vfile_doc = report.peer_document(result, space, objective, args.argv, search)
+        write_json(paths["out"], vfile_doc)
+    else:
+        vfile_doc = report.document(result, objective, space.kappa_max, args.argv, search)
+        vfile.write(paths["out"], vfile_doc)
     report.plot_history(paths["plot"], result.history, f"lyapopt tune ({objective.statistic})")
     if result.interrupted:
         return _interrupted(caught, f": wrote the best so far to {paths['out']} and {paths['history']}")
@@ -413,16 +389,16 @@ def _write_outputs(args, space, objective, full, opts, paths, result, ahead, sea
     try:
         with stopped_by_signals(caught):
             peers = ahead.rows() if ahead is not None else None
-            rows = report.report_rows(full, result.configs, result.mode, horizon=horizon, peers=peers)
+            rows = report.report_rows(full, result.configs, result.mode, horizon=horizon, peers=peers, space=space)
     except KeyboardInterrupt:
         return _interrupted(caught, f" in the report: {paths['out']} and {paths['history']} are written, the report is not")
     seconds = (search_s, time.perf_counter() - t1, None if ahead is None else ahead.seconds)
-    doc = _report_document(rows, result, objective, opts, vfile_doc, search, seconds)
-    _write_json(paths["report"], doc)
+    doc = report_document(rows, result, objective, opts, vfile_doc, search, seconds)
+    write_json(paths["report"], doc)
     if args.format == "json":
         emit(json.dumps(doc, indent=2) + "\n", None)
         return 0
-    _print_summary(rows, doc, vfile_doc, result, objective, opts, args, paths, seconds)
+    print_summary(rows, doc, vfile_doc, result, objective, opts, args, paths, seconds)
     return 0
 
 
@@ -434,55 +410,3 @@ def _interrupted(caught: list[int], what: str) -> int:
     return 128 + (caught[0] if caught else signal.SIGINT)
 
 
-def _report_document(rows, result, objective, opts, vfile_doc: dict, search: dict, seconds) -> dict:
-    """The report JSON (docs/tune.md): the rows, the targets met, the tuned V and gains, the search,
-    the best objective at each checkpoint of the budget, and the (search, report, report ahead) ``seconds``."""
-    from controllers.tune import report
-
-    budget_curve = {
-        f"{s}": report.best_at(result.history, s) for s in CHECKPOINTS if s <= opts.budget_s * 1.001
-    }
-    return {
-        "rows": report.json_rows(rows),
-        "targets_met": report.targets_met(rows, objective.profile),
-        "tuned": {k: v for k, v in vfile_doc["controller"].items()},
-        "family": vfile_doc["family"],
-        "params": vfile_doc["params"],
-        **({"matrix": vfile_doc["matrix"]} if "matrix" in vfile_doc else {}),  # quadratic families
-        "J": vfile_doc["J"],
-        "search": search,
-        "best_objective_at_s": budget_curve,
-        # report: after the search; report_ahead: its thread beside the search (None: not run)
-        "seconds": {
-            "search": round(seconds[0], 3),
-            "report": round(seconds[1], 3),
-            "report_ahead": None if seconds[2] is None else round(seconds[2], 3),
-        },
-    }
-
-
-def _write_json(path: str, doc: dict) -> None:
-    with open(path, "w") as fh:
-        json.dump(doc, fh, indent=2)
-        fh.write("\n")
-
-
-def _print_summary(rows, doc: dict, vfile_doc: dict, result, objective, opts, args, paths, seconds) -> None:
-    """The report table and the tuned configuration, the warm start's objective, the best by budget,
-    the targets and the wall time (search, report ``seconds``) on stdout."""
-    search_s, report_s, _ = seconds
-    print(report_table(rows), end="")
-    c = vfile_doc["controller"]
-    print(
-        f"\ntuned ({c['mode']}): gamma = {c['gamma']:.4g}, k1 = {c['k1']:.4g}, k2 = {c['k2']:.4g}, "
-        f"eps = {2 * math.pi / c['omega']:.4g} s, J = {vfile_doc['J']:.4f}; objective {result.value:.4f} s "
-        f"({objective.statistic}, T = {objective.horizon:g} s) after {result.generations} generations, "
-        f"{doc['search']['runs']} runs in {result.seconds:.0f} s"
-    )
-    if result.init_value:
-        scored = ", ".join(f"{v:.4f} s ({m.value})" for m, v in result.init_value.items())
-        print(f"--init {args.init} on this objective: {scored}; best {result.value:.4f} s")
-    print("best objective by budget: " + ", ".join(f"{k} s: {v:.4f}" for k, v in doc["best_objective_at_s"].items()))
-    print("targets: " + ", ".join(f"{m} {'met' if ok else 'NOT met'}" for m, ok in doc["targets_met"].items()))
-    print(f"wall time: search {search_s:.0f} s (budget {opts.budget_s:g} s), report {report_s:.0f} s")
-    print("wrote " + ", ".join(paths[k] for k in ("out", "report", "history", "plot")))

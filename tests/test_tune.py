@@ -478,6 +478,10 @@ def test_a_terminated_tune_leaves_a_valid_v_file_and_its_history(tmp_path, sig):
         (["--starts", "ring33"], "--starts: unknown start set"),
         (["--statistic", "average"], "invalid choice"),
         (["--out", "/nonexistent/dir/t.json"], "--out"),
+        (["--law", "pid"], "invalid choice"),
+        (["--law", "astolfi", "--mode", "continuous"], "--mode: is the gradient law's; --law astolfi has no V"),
+        (["--law", "graceful", "--init", "examples/tuned.json"], "--init: is the gradient law's"),
+        (["--law", "aicardi", "--kappa-max", "10"], "--kappa-max: is the gradient law's"),
     ],
 )
 def test_bad_flags_are_rejected_with_one_line(flags, needle, capsys):
@@ -624,7 +628,7 @@ def test_init_never_reports_a_best_objective_above_the_files_own(tmp_path, capsy
 def test_the_report_table_fits_100_columns_and_shows_each_rows_numbers():
     """tune's table on stdout (the shipped report's rows): within 100 columns, one line per row,
     each row's converged / starts, median t_conv and ratio as its JSON has them."""
-    from lyapopt_cli._tune import report_table
+    from lyapopt_cli._tune_report import report_table
 
     rows = json.load(open("examples/tuned.report.json"))["rows"]
     lines = report_table(rows).splitlines()

@@ -327,26 +327,31 @@ def evaluate(
             f"{family.name} ({', '.join(family.param_names)})"
         )
     count = len(configs.gamma)
-    parts = []
-    for i, (robot, starts) in enumerate(objective.runs):
-        n = len(starts)
-        x0 = np.tile(objective.starts[starts], (count, 1))
+
+    def batch(n: int) -> dict:
         v_params = {k: np.repeat(np.asarray(v), n) for k, v in configs.v_params.items()}
         gains = GradientGains(
             *(np.repeat(g, n) for g in (configs.gamma, configs.k1, configs.k2, configs.omega)),
             softening=np.full(count * n, objective.softening),
         )
-        settings = objective.settings(mode, robot, horizon)
+        return {"V": family.V, "v_params": v_params, "gains": gains}
+
+    return score_runs(objective, count, batch, lambda robot: objective.settings(mode, robot, horizon))
+
+
+def score_runs(
+    objective: Objective, count: int, batch: Callable[[int], dict], settings_of: Callable[[RobotProfile], Settings]
+) -> Evaluation:
+    """Simulate ``count`` configurations under each robot of the objective from its starts and
+    score them: ``batch(n)`` gives the simulator's law arguments (V, v_params, gains) of the
+    configurations, each repeated over n starts; ``settings_of(robot)`` the settings of a robot."""
+    parts = []
+    for i, (robot, starts) in enumerate(objective.runs):
+        n = len(starts)
+        x0 = np.tile(objective.starts[starts], (count, 1))
+        settings = settings_of(robot)
         keys = np.tile(run_keys(objective.seed, i, starts), (count, 1))
-        m, _ = simulate(
-            settings,
-            x0,
-            V=family.V,
-            v_params=v_params,
-            gains=gains,
-            keys=keys,
-            shard=objective.shard,
-        )
+        m, _ = simulate(settings, x0, **batch(n), keys=keys, shard=objective.shard)
         m = {k: np.asarray(v).reshape(count, n) for k, v in m._asdict().items()}
         m["t_eff"] = effective_times(m["t_conv"], m["final_error"], m["final_heading"], settings)
         parts.append(m)

@@ -19,6 +19,7 @@ from lyapopt.candidates import VALPHA
 from lyapopt.jsonsafe import json_safe
 from lyapopt.optimize import measured_constraint
 from lyapopt.problem import Problem
+from lyapopt.stoprule import stop_rule_json
 
 from ..controller import Mode
 from ..laws import AicardiGains, AstolfiGains, GradientGains
@@ -67,7 +68,10 @@ def preset_configs(preset: Preset) -> Configs:
 def _summary(
     name: str, model: str, mode: str, objective: Objective, configs: Configs, family, horizon: float
 ) -> dict[str, Any]:
-    ev = evaluate(objective, configs, mode, horizon=horizon, family=family)
+    return _evaluated_row(name, model, mode, objective, evaluate(objective, configs, mode, horizon=horizon, family=family))
+
+
+def _evaluated_row(name: str, model: str, mode: str, objective: Objective, ev) -> dict[str, Any]:
     return _row(name, model, mode, objective, *(getattr(ev, k)[0] for k in _ROW_FIELDS))
 
 
@@ -112,14 +116,19 @@ def report_rows(
     presets=tuple(PRESETS.values()),
     horizon: float = REPORT_HORIZON,
     peers: dict[str, list[dict]] | None = None,
+    space=None,
 ) -> list[dict]:
-    """Tuned configuration (its V of the family its parameters decode to), then :func:`peer_rows`
-    (``peers`` if given, by model: :class:`ReportAhead`'s), over ``horizon`` s under each of
-    :func:`models`; one run per start."""
+    """Tuned configuration (its V of the family its parameters decode to; a peer's space
+    ``space``: its law's gains), then :func:`peer_rows` (``peers`` if given, by model:
+    :class:`ReportAhead`'s), over ``horizon`` s under each of :func:`models`; one run per start."""
     rows = []
+    peer = getattr(space, "family", True) is None  # a peers.LawSpace: no V, no mode
     for model, robot in models(objective.profile).items():
         obj = dataclasses.replace(objective, robots=(robot,))
-        rows.append(_summary("tuned", model, mode, obj, configs, None, horizon))
+        if peer:
+            rows.append(_evaluated_row("tuned", model, "-", obj, space.evaluate(obj, configs, mode, horizon)))
+        else:
+            rows.append(_summary("tuned", model, mode, obj, configs, None, horizon))
         rows += peers[model] if peers is not None else peer_rows(obj, model, presets, horizon)
     return rows
 
@@ -138,9 +147,10 @@ class ReportAhead(threading.Thread):
     and gives the peers by model; ``cancel()`` stops it after the run in progress."""
 
     def __init__(self, objective: Objective, warm: Configs, modes, presets=tuple(PRESETS.values()),
-                 horizon: float = REPORT_HORIZON) -> None:  # fmt: skip
+                 horizon: float = REPORT_HORIZON, space=None) -> None:  # fmt: skip
         super().__init__(name="lyapopt-report-ahead", daemon=True)
         self._args = (objective, warm, presets, horizon)
+        self._space = space  # whose law the warm-up runs (None: the gradient law's space.Space)
         self._modes = list(modes)
         self._cancelled = threading.Event()
         self._peers: dict[str, list[dict]] = {}
@@ -152,7 +162,7 @@ class ReportAhead(threading.Thread):
         """One running for ``lyapopt tune``'s report, its warm-up runs at the search's start point
         (``search.start_point``) under ``objective`` (the report's horizon), for ``opts.modes``."""
         warm = space.decode(np.asarray(start_point(space, opts))[None], opts.modes[0])
-        ahead = cls(objective, warm, opts.modes, horizon=horizon)
+        ahead = cls(objective, warm, opts.modes, horizon=horizon, space=space)
         ahead.start()
         return ahead
 
@@ -175,7 +185,8 @@ class ReportAhead(threading.Thread):
                 warmed.append(left[0])
                 for obj in robots.values():
                     if not self._cancelled.is_set():
-                        evaluate(obj, warm, left[0], horizon=WARM_HORIZON)
+                        score = self._space.evaluate if self._space is not None else evaluate
+                        score(obj, warm, left[0], horizon=WARM_HORIZON)
         except BaseException as e:  # handed to the caller by rows()
             self._error = e
         finally:
@@ -244,6 +255,27 @@ def document(
     gains = GradientGains(*(float(g[0]) for g in (c.gamma, c.k1, c.k2, c.omega)), softening=objective.softening)
     doc["controller"] = spec_of_settings(gains, objective.settings(result.mode, objective.profile)).to_json()
     return doc
+
+
+def peer_document(result: TuneResult, space, objective: Objective, command: list[str], search: dict) -> dict[str, Any]:
+    """The file of a tuned peer (docs/tune.md, "Peers"): its law and gains, the period,
+    tolerances, stop rule and profile it was tuned with, the provenance and the search."""
+    gains = {k: float(np.asarray(v)[0]) for k, v in result.configs.gains._asdict().items()}
+    return {
+        "schema": PEER_SCHEMA,
+        "law": space.law,
+        "gains": gains,
+        "period": objective.dt_ctrl,
+        "tol_position": objective.tol_position,
+        "tol_heading": objective.tol_heading,
+        "stop": stop_rule_json(objective.stop),
+        "robot": objective.profile.to_json(),
+        "provenance": vfile.provenance(command, search.get("seed")),
+        "search": json_safe(search),
+    }
+
+
+PEER_SCHEMA = "lyapopt.peer/1"
 
 
 def best_at(history: list[dict], seconds: float) -> float:

@@ -20,16 +20,20 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+import jax
 import numpy as np
 from cmaes import CMA
 
 from lyapopt.errors import InputError
 
 from ..controller import Mode, named
-from .objective import Evaluation, Objective, evaluate
+from .objective import Evaluation, Objective
 from .space import Configs, Space
+
+if TYPE_CHECKING:
+    from .peers import LawSpace
 
 FAILED = 1e9  # objective value given to a generation whose simulation produced NaN
 
@@ -138,18 +142,23 @@ def _row(gen, seconds, inst: _Instance, ev: Evaluation, best: _Best, failed: boo
     }
 
 
-def _evaluate_safely(objective: Objective, configs: Configs, mode: Mode) -> tuple[Evaluation, bool]:
+def _evaluate_safely(space: Space, objective: Objective, configs: Configs, mode: Mode) -> tuple[Evaluation, bool]:
     try:
-        return evaluate(objective, configs, mode), False
+        return space.evaluate(objective, configs, mode), False
     except FloatingPointError:
-        c, n = len(configs.gamma), objective.run_count
+        c, n = _count(configs), objective.run_count
         full = np.full((c, n), np.inf)
         return Evaluation(full, full, full, full, full, np.full(c, FAILED)), True
 
 
 def start_point(space: Space, opts: TuneOptions) -> np.ndarray:
-    """The point z the search starts from: ``opts.init``, else gamma0, k10 and eps0 encoded."""
-    return space.encode(gamma=opts.gamma0, k1=opts.k10, eps=opts.eps0) if opts.init is None else opts.init
+    """The point z the search starts from: ``opts.init``, else gamma0, k10 and eps0 encoded (a
+    peer's space: its law's default gains)."""
+    if opts.init is not None:
+        return opts.init
+    if isinstance(space, Space):
+        return space.encode(gamma=opts.gamma0, k1=opts.k10, eps=opts.eps0)
+    return space.default_point()
 
 
 def _start(space: Space, opts: TuneOptions) -> tuple[np.ndarray, dict[Mode, _Instance]]:
@@ -173,7 +182,7 @@ def _generation(space: Space, objective: Objective, opts: TuneOptions, inst: _In
         units[0] = np.clip(u0, 0.0, 1.0)  # the warm start's own point is scored
     zs = space.from_unit(units)
     configs = space.decode(zs, inst.mode)
-    ev, failed = _evaluate_safely(objective, configs, inst.mode)
+    ev, failed = _evaluate_safely(space, objective, configs, inst.mode)
     inst.cma.tell(list(zip(units, ev.value)))
     return zs, configs, ev, failed
 
@@ -211,7 +220,7 @@ def _restart_if_stalled(inst: _Instance, space: Space, opts: TuneOptions, rng: n
 
 
 def tune(
-    space: Space,
+    space: Space | LawSpace,
     objective: Objective,
     opts: TuneOptions = TuneOptions(),
     progress: Callable[[dict[str, Any]], None] | None = None,
@@ -307,12 +316,14 @@ def _record(race: _Race, inst: _Instance, warm: bool, zs, configs: Configs, ev: 
     race.best = _kept(race.best, inst, zs, configs, ev)
 
 
-def _take(configs: Configs, i: int) -> Configs:
-    """The i-th configuration as a batch of one."""
-    return Configs(
-        {k: v[i : i + 1].copy() for k, v in configs.v_params.items()},
-        *(np.asarray(a)[i : i + 1].copy() for a in configs[1:]),
-    )
+def _take(configs, i: int):
+    """The i-th configuration as a batch of one (of any space's configurations: arrays (C,) in
+    named tuples and dicts)."""
+    return jax.tree.map(lambda a: np.asarray(a)[i : i + 1].copy(), configs)
+
+
+def _count(configs) -> int:
+    return len(jax.tree.leaves(configs)[0])
 
 
 def _take_ev(ev: Evaluation, i: int) -> Evaluation:

@@ -55,8 +55,20 @@ class Configs(NamedTuple):
     eps: np.ndarray  # s, 2 pi / omega
 
 
+class UnitBox:
+    """The map between a space's box ``bounds()`` (D, 2) and the unit cube CMA-ES searches."""
+
+    def to_unit(self, z: np.ndarray) -> np.ndarray:
+        b = self.bounds()
+        return (np.asarray(z, float) - b[:, 0]) / (b[:, 1] - b[:, 0])
+
+    def from_unit(self, u: np.ndarray) -> np.ndarray:
+        b = self.bounds()
+        return b[:, 0] + np.clip(np.asarray(u, float), 0.0, 1.0) * (b[:, 1] - b[:, 0])
+
+
 @dataclass(frozen=True)
-class Space:
+class Space(UnitBox):
     """Bounds of the search and the controller-period grid (s, rad/s, dimensionless)."""
 
     kappa_max: float | None = None  # None: lyapopt.defaults.TUNE_KAPPA_MAX of the family searched
@@ -101,14 +113,6 @@ class Space:
             rows.append(tuple(math.log(v) for v in LATERAL_FRACTION))
         return np.array(rows, dtype=float)
 
-    def to_unit(self, z: np.ndarray) -> np.ndarray:
-        b = self.bounds()
-        return (np.asarray(z, float) - b[:, 0]) / (b[:, 1] - b[:, 0])
-
-    def from_unit(self, u: np.ndarray) -> np.ndarray:
-        b = self.bounds()
-        return b[:, 0] + np.clip(np.asarray(u, float), 0.0, 1.0) * (b[:, 1] - b[:, 0])
-
     def eps_grid(self, mode: Mode | str) -> float:
         """The quantum of eps (s): ``block`` controller periods in sampling mode, one otherwise."""
         return self.dt_ctrl * (self.block if named(Mode, mode, "mode") is Mode.SAMPLING else 1)
@@ -118,6 +122,13 @@ class Space:
         v_params, gamma, k1, eps = decode_unrounded(np.atleast_2d(np.asarray(z, float)), self.kappa_max)
         eps = quantise_eps(eps, self.eps_grid(mode))
         return Configs(v_params, gamma, k1, 4.0 / k1, 2 * np.pi / eps, eps)
+
+    def evaluate(self, objective, configs: Configs, mode: Mode | str, horizon: float | None = None):
+        """The objective's evaluation of configurations of this space (``objective.evaluate``;
+        a peer's space evaluates its law: ``peers.LawSpace``)."""
+        from .objective import evaluate
+
+        return evaluate(objective, configs, mode, horizon)
 
     def encode(
         self,
