@@ -21,7 +21,7 @@ from .observations import verdict
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RECORDS = {
     name: os.path.join("benchmarks", "records", f"{name}.json")
-    for name in ("reproduce_paper", "realism_table", "stops", "flow_time_vs_tuned", "wheel_dynamics")
+    for name in ("reproduce_paper", "realism_table", "stops", "flow_time_vs_tuned", "wheel_dynamics", "law_table", "lag_stop")
 }
 PRESETS = ("P1", "P2", "P3", "P4")
 MODES = ("sampling", "continuous")
@@ -295,6 +295,34 @@ def wheel_identification_table(record: dict) -> str:
     return _markdown(["recording \\ fitted", *structures], rows)
 
 
+def law_table(record: dict) -> str:
+    """law_table.py's rows: each law, at its default gains and tuned, from ring32 and the held-out
+    starts in the field, seeds x starts pooled."""
+    head = ["law", "starts", "converged (per seed)", "median t_conv", "worst t_conv", "rests inside",
+            "median ratio to the reference"]  # fmt: skip
+    rows = [
+        [r["law"], r["starts"], f"{r['converged']}/{r['runs']} ({', '.join(map(str, r['per_seed_converged']))})",
+         _seconds3(r["median_t_conv"]), _seconds3(r["worst_t_conv"]), f"{100 * r['stops_inside']:.1f} %",
+         "none" if r["median_ratio"] is None else f"{r['median_ratio']:.2f}"]  # fmt: skip
+        for r in record["rows"]
+    ]
+    return _markdown(head, rows)
+
+
+def lag_stop_table(record: dict) -> str:
+    """lag_stop.py's rows: the shipped file's stop rule, and it with more allowance, under wheel lags
+    the controller is not told of, ring32 x seeds pooled."""
+    head = ["stop rule", "plant's wheel lag", "converged", "median / worst t_conv", "rests inside",
+            "out in heading alone / in position", "largest heading at rest"]  # fmt: skip
+    rows = [
+        [r["rule"], f"{r['lag']:g} s", f"{r['converged']}/{r['runs']}",
+         f"{_seconds3(r['median_t_conv'])} / {_seconds3(r['worst_t_conv'])}", f"{100 * r['stops_inside']:.1f} %",
+         f"{r['out_in_heading_only']} / {r['out_in_position']}", f"{r['largest_rest_heading']:.3f} rad"]  # fmt: skip
+        for r in record["rows"]
+    ]
+    return _markdown(head, rows)
+
+
 # block name (record:block) -> (page, render); the record is the name's first part
 BLOCKS: dict[str, tuple[str, Callable[[dict], str]]] = {
     "reproduce_paper:observations": ("docs/paper.md", observation_table),
@@ -304,9 +332,11 @@ BLOCKS: dict[str, tuple[str, Callable[[dict], str]]] = {
     "realism_table:realism": ("docs/results.md", realism_table),
     "stops:tuned": ("docs/results.md", stops_table),
     "flow_time_vs_tuned:tuned": ("docs/results.md", tuned_table),
+    "law_table:laws": ("docs/results.md", law_table),
     "wheel_dynamics:closed_loop": ("docs/robot-profile.md", wheel_closed_loop_table),
     "wheel_dynamics:experiment1": ("docs/robot-profile.md", wheel_experiment1_table),
     "wheel_dynamics:identification": ("docs/robot-profile.md", wheel_identification_table),
+    "lag_stop:rules": ("docs/robot-profile.md", lag_stop_table),
 }
 
 

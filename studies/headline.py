@@ -20,6 +20,7 @@ PAPER = "benchmarks/records/reproduce_paper.json"
 DRY_RUN = "benchmarks/records/dry_run.json"
 DRY_BEGIN, DRY_END = "<!-- dry_run figures -->", "<!-- end dry_run figures -->"
 TUNE_WALL = "benchmarks/records/tune_wall.json"
+LAW_TABLE = "benchmarks/records/law_table.json"
 WALL_BEGIN, WALL_END = "<!-- tune_wall figures -->", "<!-- end tune_wall figures -->"
 WALL_RUNS = {
     "fresh": "the default, no compile cache",
@@ -31,7 +32,30 @@ ROBOTS = ("burger", "burger-instant", "burger-ros1")
 
 def records() -> dict:
     """The records the table is rendered from, by path."""
-    return {path: json.load(open(os.path.join(ROOT, path))) for path in (RETUNE, PAPER)}
+    return {path: json.load(open(os.path.join(ROOT, path))) for path in (RETUNE, PAPER, LAW_TABLE)}
+
+
+def law_ranking(record: dict, starts: str = "ring32") -> list[dict]:
+    """The gradient-flow law of the shipped file and each tuned peer from ``starts``, best first:
+    fewer runs that did not converge, then the shorter median t_conv (the fastest law that
+    converges is the one a user picks)."""
+    rows = [r for r in record["rows"] if r["starts"] == starts and ("(tuned)" in r["law"] or "(shipped)" in r["law"])]
+    return sorted(rows, key=lambda r: (r["runs"] - r["converged"], r["median_t_conv"] or float("inf")))
+
+
+def _rank_row(record: dict) -> str:
+    ranked = law_ranking(record)
+    place = next(i for i, r in enumerate(ranked) if r["law"].startswith("gradient")) + 1
+
+    def cell(r: dict) -> str:
+        median = "none" if r["median_t_conv"] is None else f"{r['median_t_conv']:.2f} s"
+        return f"{r['law'].split(' ')[0]} {r['converged']}/{r['runs']}, median {median}"
+
+    return (
+        f"| the gradient-flow law among the peers tuned as it was (`lyapopt tune --law`), {len(record['seeds'])} seeds, "
+        f"ring32 in the field | ranks {place} of {len(ranked)} (converged first, then median): "
+        f"{'; '.join(cell(r) for r in ranked)} (docs/results.md) | `{LAW_TABLE}` |"
+    )
 
 
 def _field_row(row: dict, seeds: int) -> str:
@@ -64,6 +88,7 @@ def render(docs: dict | None = None) -> str:
         f"{_held_everywhere(plants, ['ideal'])} hold on the ideal box, {_held_everywhere(plants, phases)} "
         f"on the ROS 2 Burger at every motor phase (docs/paper.md) | `{PAPER}` |"
     )
+    lines.append(_rank_row(docs[LAW_TABLE]))
     lines.append(END)
     return "\n".join(lines)
 

@@ -39,7 +39,7 @@ def _prose(page: str) -> str:
 
 def test_every_number_docs_results_quotes_is_a_records():
     records = {docblocks.record_of(n) for n, (p, _) in docblocks.BLOCKS.items() if p == "docs/results.md"}
-    assert records == {"reproduce_paper", "realism_table", "stops", "flow_time_vs_tuned"}
+    assert records == {"reproduce_paper", "realism_table", "stops", "flow_time_vs_tuned", "law_table"}
     numbers: set = set()
     for r in records:
         record_numbers(docblocks.load_record(r), numbers)
