@@ -18,7 +18,6 @@ Prints a table and, as the last line, one JSON object.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -104,7 +103,7 @@ def main() -> None:
 
     from controllers.evaluation import plant_profile
     from controllers.laws import LAWS
-    from controllers.spec import file_spec
+    from controllers.spec import file_spec, load_peer
     from controllers.starts import ring32
     from lyapopt import vfile
     from lyapopt.jsonsafe import json_safe
@@ -132,8 +131,7 @@ def main() -> None:
         laws[f"{law} (default)"] = (law, LAWS[law].default_gains)
         path = os.path.join(args.peers, f"{law}.json")
         if os.path.exists(path):
-            doc = json.load(open(path))
-            laws[f"{law} (tuned)"] = (law, LAWS[law].gains_type(**doc["gains"]))
+            laws[f"{law} (tuned)"] = (law, load_peer(path).gains)
     rows = law_rows(laws, start_sets, vf, spec, robot, seeds, args.T)
     from _output import emit
 

@@ -5,6 +5,7 @@ batch: the :class:`Law` protocol, the shipped laws and their registry ``LAWS``."
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple, Protocol
 
@@ -225,6 +226,27 @@ class _PolarLaw:
     def command(self, params: LawParams, x: jax.Array, t: jax.Array) -> jax.Array:
         return _batched(self.control, (1, 0))(x, params.gains)
 
+    @classmethod
+    def checked_gains(cls, values: dict[str, Any], where: str, error: type[Exception] = InputError) -> Any:
+        """The gains of a file's or a parameter set's numbers (``where.name``, docs/math.md section
+        6): every field present, a finite number, each within the range its class's docstring
+        gives; ``error`` names the first that is not."""
+        for name in cls.gains_type._fields:
+            value = values.get(name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise error(f"field '{where}.{name}' must be a finite number ({cls.name} gain), got {value!r}")
+        gains = cls.gains_type(**{name: float(values[name]) for name in cls.gains_type._fields})
+        wrong = cls.gain_rule(gains)
+        if wrong:
+            raise error(f"fields '{where}' ({cls.name} gains): {wrong}")
+        return gains
+
+    @staticmethod
+    def gain_rule(gains: Any) -> str:
+        """'' where the gains are admissible, else what is wrong (every gain > 0 by default)."""
+        bad = [name for name, value in gains._asdict().items() if not value > 0]
+        return f"{', '.join(bad)} must be > 0" if bad else ""
+
 
 @dataclass(frozen=True)
 class AstolfiLaw(_PolarLaw):
@@ -234,6 +256,12 @@ class AstolfiLaw(_PolarLaw):
     gains_type = AstolfiGains
     control = staticmethod(astolfi_control)
     default_gains = AstolfiGains(3.0, 8.0, -1.5)  # the textbook example (docs/math.md section 6)
+
+    @staticmethod
+    def gain_rule(gains: AstolfiGains) -> str:
+        if gains.k_rho > 0 and gains.k_alpha > gains.k_rho and gains.k_beta < 0:
+            return ""
+        return f"need k_rho > 0, k_alpha > k_rho and k_beta < 0, got {tuple(gains)}"
 
 
 @dataclass(frozen=True)
@@ -255,6 +283,13 @@ class GracefulLaw(_PolarLaw):
     gains_type = GracefulGains
     control = staticmethod(graceful_control)
     default_gains = GracefulGains(**NAV2_GRACEFUL_DEFAULTS)
+
+    @staticmethod
+    def gain_rule(gains: GracefulGains) -> str:
+        wrong = _PolarLaw.gain_rule(gains)
+        if not wrong and gains.v_min > gains.v_max:
+            wrong = f"v_min ({gains.v_min!r}) must be <= v_max ({gains.v_max!r})"
+        return wrong
 
 
 class Law(Protocol):

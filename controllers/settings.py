@@ -148,7 +148,7 @@ def controller_settings(controller: Any, robot: RobotProfile, horizon: float, **
 
     spec = controller if isinstance(controller, ControllerSpec) else ControllerSpec.from_json(controller)
     fields: dict[str, Any] = dict(
-        controller=GradientLaw,
+        controller=spec.law,
         dt_ctrl=spec.period,
         horizon=horizon,
         robot=robot,

@@ -25,15 +25,23 @@ from lyapopt.stoprule import IMMEDIATE, StopRule, stop_rule_from_json, stop_rule
 from lyapopt.validate import number_in
 from lyapopt.vfile import ROBOT_SCHEMA, VFileError, required_field
 
-from .controller import Controller, GradientLaw, LawParams, Mode, Saturation, named, needs_continuous
-from .laws import GradientGains
+from .controller import Controller, LawParams, Mode, Saturation, named, needs_continuous
+from .laws import LAWS, GradientGains
 from .profiles import BURGER, RobotProfile, from_json
 
 REQUIRED = (
     "law", "gamma", "k1", "k2", "omega", "mode", "period", "max_linear", "max_angular", "tol_position", "tol_heading",
 )  # fmt: skip
 OPTIONAL = ("robot", "saturation", "heading_margin", "estimator_gain", "softening", "stop")
-LAW_NAMES = ("gradient",)  # the laws a V file's section can hold (its V drives them)
+# a law without V (docs/vfile.md, "A peer's section"): its gains by their names instead of the gradient law's
+PEER_REQUIRED = ("law", "period", "max_linear", "max_angular", "tol_position", "tol_heading")
+PEER_OPTIONAL = ("robot", "stop")
+
+
+def section_laws() -> tuple[str, ...]:
+    """The laws a controller section can hold: the gradient law (its V drives it) and every
+    registered law without V that checks its gains from numbers (``checked_gains``)."""
+    return ("gradient",) + tuple(n for n, k in LAWS.items() if not k.oscillates and hasattr(k, "checked_gains"))
 
 
 @dataclass(frozen=True)
@@ -66,12 +74,14 @@ class ControllerSpec:
         rule it was written under (docs/vfile.md)."""
         if not isinstance(d, dict):
             raise VFileError(f"field {where!r} must be an object")
+        law = _field(d, "law", str, where)
+        if law not in section_laws():
+            raise VFileError(f"field '{where}.law' must be one of {', '.join(section_laws())}, got {law!r}")
+        if law != "gradient":
+            return cls._peer_from_json(d, law, where)
         unknown = sorted(set(d) - set(REQUIRED) - set(OPTIONAL))
         if unknown:
             raise VFileError(f"field {where!r} has unknown keys {unknown}; allowed: {', '.join(REQUIRED + OPTIONAL)}")
-        law = _field(d, "law", str, where)
-        if law not in LAW_NAMES:
-            raise VFileError(f"field '{where}.law' must be 'gradient', got {law!r}")
         mode = _field(d, "mode", str, where)
         if mode not in ("sampling", "continuous"):
             raise VFileError(f"field '{where}.mode' must be 'sampling' or 'continuous', got {mode!r}")
@@ -97,9 +107,35 @@ class ControllerSpec:
             law=law,
         )
 
+    @classmethod
+    def _peer_from_json(cls, d: dict, law: str, where: str) -> ControllerSpec:
+        """The spec of a section of a law without V (docs/vfile.md, "A peer's section"): its gains
+        by name, the period, box, tolerances, profile and stop rule; it runs at every update (no
+        mode, no oscillation), clips per wheel and has no estimator."""
+        kind = LAWS[law]
+        allowed = PEER_REQUIRED + kind.gains_type._fields + PEER_OPTIONAL
+        unknown = sorted(set(d) - set(allowed))
+        if unknown:
+            raise VFileError(f"field {where!r} has unknown keys {unknown} for law {law!r}; allowed: {', '.join(allowed)}")
+        numbers = {key: _positive(d, key, where) for key in PEER_REQUIRED[1:]}
+        if numbers["period"] > 1.0:
+            raise VFileError(f"field '{where}.period' must be in (0, 1] s, got {numbers['period']!r}")
+        return cls(
+            gains=kind.checked_gains(d, where, VFileError), mode=Mode.CONTINUOUS, period=numbers["period"],
+            max_linear=numbers["max_linear"], max_angular=numbers["max_angular"], tol_position=numbers["tol_position"],
+            tol_heading=numbers["tol_heading"], robot=_robot(d, numbers, where), stop=_stop(d, numbers, where), law=law,
+        )  # fmt: skip
+
+    @property
+    def oscillates(self) -> bool:
+        """Whether the law is the gradient-flow approximation (V, oscillation, a mode)."""
+        return LAWS[self.law].oscillates
+
     def to_json(self) -> dict[str, Any]:
         """The ``controller`` object (docs/vfile.md): the required keys, then the optional ones
         where they differ from their absence (the profile by value, the stop rule always)."""
+        if not self.oscillates:
+            return self._peer_to_json()
         g = self.gains
         doc: dict[str, Any] = {
             "law": self.law,
@@ -126,6 +162,29 @@ class ControllerSpec:
             doc["softening"] = float(g.softening)
         doc["stop"] = stop_rule_json(self.stop)
         return doc
+
+    def _peer_to_json(self) -> dict[str, Any]:
+        """A peer's section (docs/vfile.md, "A peer's section")."""
+        doc: dict[str, Any] = {"law": self.law, **{k: float(v) for k, v in self.gains._asdict().items()}}
+        for key in PEER_REQUIRED[1:]:
+            doc[key] = float(getattr(self, key))
+        if self.robot is not None:
+            doc["robot"] = self.robot.to_json()
+        doc["stop"] = stop_rule_json(self.stop)
+        return doc
+
+    @classmethod
+    def of_peer(
+        cls, law: str, gains: Any, *, period: float, robot: RobotProfile, tol_position: float, tol_heading: float,
+        stop: StopRule | None = None,
+    ) -> ControllerSpec:  # fmt: skip
+        """The spec of the law without V ``law`` with ``gains`` on ``robot`` (its box), checked as a
+        section read from a file is: what ``tune --law`` writes."""
+        doc = {"law": law, **{k: float(np.asarray(v)) for k, v in gains._asdict().items()}}
+        doc.update(period=float(period), max_linear=robot.max_linear, max_angular=robot.max_angular)
+        doc.update(tol_position=float(tol_position), tol_heading=float(tol_heading), robot=robot.to_json())
+        doc["stop"] = stop_rule_json(StopRule() if stop is None else stop)
+        return cls.from_json(doc)
 
     @classmethod
     def of(
@@ -154,7 +213,7 @@ class ControllerSpec:
     def controller(self, V: Callable | None, sampling_restart: float | None = None) -> Controller:
         """The static controller the simulator and the node run, with V's law."""
         return Controller(
-            law=GradientLaw.of(V),
+            law=LAWS[self.law].of(V),
             mode=self.mode,
             saturation=self.saturation,
             profile=self.profile,
@@ -172,6 +231,8 @@ class ControllerSpec:
         its gains and tolerances, the limits of the profile it saturates with."""
         from lyapopt.flowtime import flow_setting
 
+        if not self.oscillates:
+            raise InputError(f"the flow time is the gradient law's (docs/flow-time.md); this controller runs {self.law}")
         from .profiles import profile_limits
 
         return flow_setting(self.gains, (self.tol_position, self.tol_heading), starts, profile_limits(self.profile))
@@ -227,6 +288,41 @@ def file_spec(vf: Any, where: str = "the V file") -> ControllerSpec:
         return ControllerSpec.from_json(vf.raw["controller"])
     except VFileError as exc:
         raise VFileError(f"{vf.path}: {exc}" if vf.path else str(exc)) from None
+
+
+PEER_SCHEMA = "lyapopt.peer/1"  # a tuned peer's file (docs/tune.md, "Peers")
+
+
+def load_peer(path: str) -> ControllerSpec:
+    """The controller of a peer file (``lyapopt tune --law NAME --out path``): its ``controller``
+    section, read by :meth:`ControllerSpec.from_json`; VFileError naming the file and field."""
+    import json
+
+    try:
+        with open(path) as fh:
+            doc = json.load(fh)
+    except (OSError, ValueError) as exc:
+        raise VFileError(f"{path}: cannot read a peer file: {exc}") from None
+    if not isinstance(doc, dict) or doc.get("schema") != PEER_SCHEMA:
+        raise VFileError(f"{path}: field 'schema' must be {PEER_SCHEMA!r} for a peer file")
+    try:
+        spec = ControllerSpec.from_json(doc.get("controller"), "controller")
+    except VFileError as exc:
+        raise VFileError(f"{path}: {exc}") from None
+    if spec.oscillates:
+        raise VFileError(f"{path}: field 'controller.law' of a peer file must be a law without V, got 'gradient'")
+    return spec
+
+
+def is_peer_file(path: str) -> bool:
+    """Whether ``path`` is a JSON file whose schema is a peer file's (else: a V file, or neither)."""
+    import json
+
+    try:
+        with open(path) as fh:
+            return json.load(fh).get("schema") == PEER_SCHEMA
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def _plain(gains: Any) -> GradientGains:

@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import math
 
+from controllers.laws import LAWS
+
 from ._common import render
 
 CHECKPOINTS = (60, 150, 300, 600)  # s, where the history is summarised
@@ -73,7 +75,7 @@ def tuned_section(doc: dict) -> dict:
     """What the report says was tuned: the V file's controller section, V and J_X; a peer file's
     law and gains."""
     if "family" not in doc:
-        return {"tuned": {"law": doc["law"], **doc["gains"]}}
+        return {"tuned": dict(doc["controller"])}
     return {
         "tuned": dict(doc["controller"]),
         "family": doc["family"],
@@ -101,7 +103,9 @@ def print_summary(rows, doc: dict, vfile_doc: dict, result, objective, opts, arg
             f"eps = {2 * math.pi / c['omega']:.4g} s, J = {vfile_doc['J']:.4f}"
         )
     else:
-        tuned = f"tuned {vfile_doc['law']}: " + ", ".join(f"{k} = {v:.4g}" for k, v in vfile_doc["gains"].items())
+        c = vfile_doc["controller"]
+        gains = LAWS[c["law"]].gains_type._fields
+        tuned = f"tuned {c['law']}: " + ", ".join(f"{k} = {c[k]:.4g}" for k in gains)
     print(
         f"\n{tuned}; objective {result.value:.4f} s "
         f"({objective.statistic}, T = {objective.horizon:g} s) after {result.generations} generations, "

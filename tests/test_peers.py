@@ -11,6 +11,7 @@ import pytest
 from controllers.laws import LAWS, AstolfiGains
 from controllers.profiles import BURGER
 from controllers.simulator import simulate
+from controllers.spec import load_peer
 from controllers.starts import ring8
 from controllers.tune import Objective, TuneOptions, tune
 from controllers.tune.objective import field_robot
@@ -68,10 +69,14 @@ def test_tuning_a_peer_improves_on_its_default_gains_and_writes_its_file(tmp_pat
     assert result.init_value[result.mode] == start  # the default gains, the first candidate
     assert result.value < start
     doc = peer_document(result, space, objective, ["lyapopt", "tune", "--law", "aicardi"], {"seed": 0})
-    assert doc["law"] == "aicardi" and set(doc["gains"]) == {"g", "k", "h"}
-    again = space.evaluate(objective, space.decode(space.encode(LAWS["aicardi"].gains_type(**doc["gains"]))), "sampling")
+    c = doc["controller"]
+    assert c["law"] == "aicardi" and {"g", "k", "h"} <= set(c) and c["period"] == objective.dt_ctrl
+    path = tmp_path / "aicardi.json"
+    path.write_text(json.dumps(doc))
+    spec = load_peer(str(path))  # the one reader: what the node and the law table run
+    assert spec.law == "aicardi" and spec.stop == objective.stop and spec.robot == objective.profile
+    again = space.evaluate(objective, space.decode(space.encode(spec.gains)), "sampling")
     assert again.value[0] == pytest.approx(result.value, rel=1e-9)
-    json.dumps(doc)
 
 
 def test_the_law_tables_tuned_graceful_row_is_its_file_rerun():
@@ -90,9 +95,8 @@ def test_the_law_tables_tuned_graceful_row_is_its_file_rerun():
 
     record = json.load(open(ROOT / "benchmarks" / "records" / "law_table.json"))
     row = next(r for r in record["rows"] if r["law"] == "graceful (tuned)" and r["starts"] == "ring32")
-    peer = json.load(open(ROOT / "examples" / "peers" / "graceful.json"))
-    assert row["gains"] == peer["gains"]
+    gains = load_peer(str(ROOT / "examples" / "peers" / "graceful.json")).gains
+    assert row["gains"] == gains._asdict()
     vf = vfile.load(str(ROOT / record["V"]))
-    gains = LAWS["graceful"].gains_type(**peer["gains"])
     (first,) = peer_figures("graceful", gains, file_spec(vf), plant_profile(vf, field=True), ring32(), (0,), record["horizon"])
     assert first["summary"]["converged"] == row["per_seed_converged"][0]

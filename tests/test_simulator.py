@@ -351,7 +351,7 @@ def test_best_candidate_rule():
         ({"mode": "fast"}, "'controller.mode' must be 'sampling' or 'continuous'"),
         ({"period": 0.0}, "'controller.period' must be a finite number > 0"),
         ({"gamma": float("nan")}, "'controller.gamma' must be a finite number"),
-        ({"law": "pid"}, "'controller.law' must be 'gradient'"),
+        ({"law": "pid"}, "'controller.law' must be one of gradient, astolfi, aicardi, graceful"),
         ({"extra": 1}, "unknown keys ['extra']"),
         ({"saturation": "scale"}, "'controller.saturation' must be 'clip', or 'time_scale'"),
         ({"saturation": "time_scale", "mode": "sampling"}, "'time_scale' with mode 'continuous'"),

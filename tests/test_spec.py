@@ -77,7 +77,7 @@ def test_a_section_without_profile_or_stop_rule():
         ({"period": 2.0}, "field 'controller.period' must be in (0, 1] s, got 2.0"),
         ({"gamma": float("nan")}, "field 'controller.gamma' must be a finite number > 0, got nan"),
         ({"gamma": True}, "field 'controller.gamma' has the wrong type: bool"),
-        ({"law": "pid"}, "field 'controller.law' must be 'gradient', got 'pid'"),
+        ({"law": "pid"}, "field 'controller.law' must be one of gradient, astolfi, aicardi, graceful, got 'pid'"),
         ({"extra": 1}, "field 'controller' has unknown keys ['extra']; allowed: law, gamma, k1, k2, omega, mode, "
                        "period, max_linear, max_angular, tol_position, tol_heading, robot, saturation, heading_margin, "
                        "estimator_gain, softening, stop"),

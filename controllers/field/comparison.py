@@ -41,10 +41,10 @@ class Run(NamedTuple):
 class Configured(NamedTuple):
     """The controller a preset and a V file name, as the node runs it unless told otherwise."""
 
-    family: Any  # V's family (lyapopt.candidates)
+    family: Any  # V's family (lyapopt.candidates); None: a law without V (a peer file)
     params: dict[str, np.ndarray]  # V's parameters
     spec: ControllerSpec  # the controller (its period: 1 / rate_hz)
-    v_doc: dict[str, Any]  # family, family_options, params: what rebuilds V
+    v_doc: dict[str, Any] | None  # family, family_options, params: what rebuilds V (None: no V)
     source: str  # "preset P3" or the V file's path
     rate_hz: float
 
@@ -57,18 +57,22 @@ class Configured(NamedTuple):
 def configured(preset: str = "P1", spec: str = "") -> Configured:
     """The V and controller of the V file ``spec`` where it has a ``controller`` section
     (``controllers.spec.file_spec``), else the preset's (docs/math.md section 5, ``Preset.spec``)
-    with the file's V; the rate the file's period, else DEFAULT_RATE_HZ. Raises ValueError for an
-    unknown preset and lyapopt.vfile.VFileError for a bad file."""
+    with the file's V; the rate the file's period, else DEFAULT_RATE_HZ. A peer file
+    (``controllers.spec.load_peer``) gives its law without V (family None, v_doc None). Raises
+    ValueError for an unknown preset and lyapopt.vfile.VFileError for a bad file."""
     from lyapopt import vfile
     from lyapopt.candidates import VALPHA
 
     from ..presets import get_preset
-    from ..spec import check_unicycle, file_spec
+    from ..spec import check_unicycle, file_spec, is_peer_file, load_peer
 
     p = get_preset(preset)
     family, params, source = VALPHA, p.valpha_params(), f"preset {p.name}"
     v_doc = {"family": VALPHA.name, "family_options": {}, "params": {"alpha": p.alpha}}
     controller = p.spec(1.0 / DEFAULT_RATE_HZ)
+    if spec and is_peer_file(spec):  # a tuned peer: its law and gains, no V
+        controller = load_peer(spec)
+        return Configured(None, {}, controller, None, spec, 1.0 / controller.period)
     if spec:
         vf = vfile.load(spec)
         check_unicycle(vf, spec)
@@ -139,6 +143,11 @@ def trial_start(t_cmd: np.ndarray, u: np.ndarray, first_pose: int, config: dict[
     if first >= first_pose:
         return first
     spec = trial_spec(config)
+    if not spec.oscillates:  # a law without memory of its start: any command with a pose before it
+        later = t_cmd[moving[0] :]
+        if later[-1] >= first_pose:
+            return int(later[np.argmax(later >= first_pose)])
+        raise InputError(f"{what}: no command has a pose before it (the poses begin after the last one): nothing to compare")
     if spec.mode is Mode.CONTINUOUS and spec.saturation is Saturation.TIME_SCALE:
         raise InputError(
             f"{what}: the poses begin {(first_pose - first) * 1e-9:.3f} s after the first command, and "
@@ -237,8 +246,10 @@ def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) ->
     from lyapopt.candidates import get_family
 
     v = config["V"]
-    family = get_family(v["family"], **v.get("family_options", {}))
-    params = family.validate(v["params"])
+    family, params = None, {}
+    if v is not None:  # None: a law without V (a peer file)
+        family = get_family(v["family"], **v.get("family_options", {}))
+        params = family.validate(v["params"])
     dt, block = controller_period(config)
     spec = dataclasses.replace(trial_spec(config), period=dt)
     # a trial without its profile (an old log): the controller predicted with the plant's
@@ -247,7 +258,7 @@ def resimulate(config: dict[str, Any], x0: np.ndarray, horizon: float, robot) ->
     metrics, traj = simulate(
         settings,
         np.asarray(x0, float)[None],
-        V=family.V,
+        V=None if family is None else family.V,
         v_params={k: np.asarray(a)[None] for k, a in params.items()},
         gains=spec.gains,
     )

@@ -19,7 +19,6 @@ from lyapopt.candidates import VALPHA
 from lyapopt.jsonsafe import json_safe
 from lyapopt.optimize import measured_constraint
 from lyapopt.problem import Problem
-from lyapopt.stoprule import stop_rule_json
 
 from ..controller import Mode
 from ..laws import AicardiGains, AstolfiGains, GradientGains
@@ -28,7 +27,7 @@ from ..profiles import IDEAL, RobotProfile
 from ..reference import reference_times
 from ..scoring import stop_summary, summarize_runs
 from ..simulator import simulate
-from ..spec import spec_of_settings
+from ..spec import PEER_SCHEMA, ControllerSpec, spec_of_settings
 from .objective import Objective, evaluate, field_robot
 from .search import TuneResult, start_point
 from .space import Configs, decoded_family
@@ -258,24 +257,20 @@ def document(
 
 
 def peer_document(result: TuneResult, space, objective: Objective, command: list[str], search: dict) -> dict[str, Any]:
-    """The file of a tuned peer (docs/tune.md, "Peers"): its law and gains, the period,
-    tolerances, stop rule and profile it was tuned with, the provenance and the search."""
-    gains = {k: float(np.asarray(v)[0]) for k, v in result.configs.gains._asdict().items()}
+    """The file of a tuned peer (docs/tune.md, "Peers"; ``controllers.spec.load_peer`` reads it):
+    its controller section (the law and gains, the period, tolerances, stop rule and profile it was
+    tuned with, ``ControllerSpec.to_json``), the provenance and the search."""
+    gains = type(result.configs.gains)(*(float(np.asarray(v)[0]) for v in result.configs.gains))
+    spec = ControllerSpec.of_peer(
+        space.law, gains, period=objective.dt_ctrl, robot=objective.profile, tol_position=objective.tol_position,
+        tol_heading=objective.tol_heading, stop=objective.stop,
+    )  # fmt: skip
     return {
         "schema": PEER_SCHEMA,
-        "law": space.law,
-        "gains": gains,
-        "period": objective.dt_ctrl,
-        "tol_position": objective.tol_position,
-        "tol_heading": objective.tol_heading,
-        "stop": stop_rule_json(objective.stop),
-        "robot": objective.profile.to_json(),
+        "controller": spec.to_json(),
         "provenance": vfile.provenance(command, search.get("seed")),
         "search": json_safe(search),
     }
-
-
-PEER_SCHEMA = "lyapopt.peer/1"
 
 
 def best_at(history: list[dict], seconds: float) -> float:

@@ -51,6 +51,13 @@ PUBLISHER_CHECK_S = 1.0  # wall seconds between counts of the publishers of the 
 STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def _law_text(ctrl, gains) -> str:
+    """The law and its gains for the node's first log line."""
+    if ctrl.law.oscillates:
+        return f"{ctrl.mode.value}, gamma={gains.gamma:g} k1={gains.k1:g} k2={gains.k2:g} omega={gains.omega:g}"
+    return f"the {ctrl.law.name} law, " + " ".join(f"{k}={float(v):g}" for k, v in gains._asdict().items())
+
+
 class ControllerNode(Node):
     def __init__(self, context) -> None:
         _ros.make_node(self, "lyapopt_tb3", context)
@@ -105,8 +112,7 @@ class ControllerNode(Node):
         goals = f"goals on {self.resolve_topic_name(c.goal_topic)}" if c.goal_topic else "no goal topic"
         first = f"goal {list(c.goal)}" if c.drive_at_start else "waiting for a goal"
         self.get_logger().info(
-            f"{c.source}: {ctrl.mode.value}, gamma={gains.gamma:g} k1={gains.k1:g} "
-            f"k2={gains.k2:g} omega={gains.omega:g}, limits {ctrl.profile.name} robot, box {ctrl.profile.max_linear:g} m/s "
+            f"{c.source}: {_law_text(ctrl, gains)}, limits {ctrl.profile.name} robot, box {ctrl.profile.max_linear:g} m/s "
             f"{ctrl.profile.max_angular:g} rad/s, {c.rate_hz:g} Hz; {_stop_text(ctrl.stop)}; pose from {c.pose_topic} ({c.pose_source}); "
             f"{self._cmd.type.__name__} on {c.cmd_topic}; {first}, {goals}, state on "
             f"{self.resolve_topic_name(c.state_topic)}; logs in {c.log_dir}"

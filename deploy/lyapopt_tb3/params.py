@@ -10,6 +10,7 @@ the preset (docs/math.md section 5), supplies it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from dataclasses import dataclass
@@ -19,7 +20,7 @@ from controllers.controller import Mode, Saturation, needs_continuous
 from controllers.field.comparison import MARKER_OFFSET_RANGE, RATE_HZ_RANGE, Configured, configured
 from controllers.laws import GradientGains
 from controllers.profiles import field_range, get_profile
-from controllers.spec import ControllerSpec
+from controllers.spec import ControllerSpec, is_peer_file
 from lyapopt.errors import InputError
 from lyapopt.oscillation import SATURATIONS, check_k1_k2, check_softening
 from lyapopt.stoprule import IMMEDIATE, StopRule, check_stop_rule, named_stop_rule
@@ -70,8 +71,8 @@ def default_stamped(distro: str | None) -> bool:
 class Config:
     law: Law
     spec: ControllerSpec  # the controller the node runs, as a V file's section holds it (period 1 / rate_hz)
-    v_doc: dict[str, Any]  # family, family_options, params: what rebuilds V (lyapopt compare)
-    source: str  # "preset P3" or the V file path
+    v_doc: dict[str, Any] | None  # family, family_options, params: what rebuilds V (lyapopt compare; None: no V)
+    source: str  # "preset P3", or the V file's or peer file's path
     goal: tuple[float, float, float]
     pose_source: str
     pose_topic: str
@@ -139,7 +140,8 @@ def _defaults(preset: str, spec: str, preset_named: bool = True) -> tuple[Config
         raise ParameterError(f"parameter 'spec': {exc}") from None
     except ValueError:
         raise ParameterError(f"parameter 'preset' must be one of P1, P2, P3, P4, got {preset!r}") from None
-    spec, g = c.spec, c.spec.gains
+    spec = c.spec
+    g = spec.gains if spec.oscillates else configured(DEFAULT_PRESET).spec.gains  # a peer: unused, refused if given
     defaults = dict(
         mode=spec.mode.value, gamma=g.gamma, k1=g.k1, k2=g.k2, omega=g.omega, softening=g.softening,
         tol_position=spec.tol_position, tol_heading=spec.tol_heading, saturation=spec.saturation.value,
@@ -164,6 +166,8 @@ def check_gains(spec: str) -> None:
     run with a preset's sampling gains, which were not chosen for its V (docs/vfile.md)."""
     from lyapopt import vfile
 
+    if is_peer_file(spec):  # a peer file is its controller
+        return
     if "controller" not in vfile.load(spec).raw:
         raise vfile.VFileError(no_gains(spec))
 
@@ -197,11 +201,27 @@ def _stop_rule(values: dict, tol_position: float, tol_heading: float) -> StopRul
         raise ParameterError(text) from None
 
 
+# the parameters of the gradient law alone: a peer file's law has its own gains and no mode
+GRADIENT_PARAMETERS = ("mode", "gamma", "k1", "k2", "omega", "softening", "saturation", "heading_margin", "estimator_gain")
+
+
+def check_peer_parameters(given: dict[str, Any], law: str, spec: str) -> None:
+    """ParameterError naming the first gradient-law parameter given to a node that runs the peer
+    file ``spec`` (its law ``law``, without V: its gains are the file's)."""
+    named = [name for name in GRADIENT_PARAMETERS if given.get(name) is not None]
+    if named:
+        raise ParameterError(
+            f"parameter '{named[0]}' is the gradient law's: spec {spec} runs the {law} law, whose gains are "
+            f"the file's (parameters it takes: rate_hz, max_linear, max_angular, tol_position, tol_heading, stop_*)"
+        )
+
+
 def _filled(
     given: dict[str, Any], environ, preset_named: bool | None = None
-) -> tuple[dict[str, Any], Any, Any, dict, str, Any]:
+) -> tuple[dict[str, Any], ControllerSpec, Any, dict | None, str, Any, Any]:
     """Every parameter's value: given, else the V file's, else the preset's, else the default;
-    with the V (family, parameters, its record) and the robot profile they name. ``preset_named``
+    with the file's (or preset's) controller, V's parameters and record, the source, the robot
+    profile they name and V's family (None: a peer file's law without V). ``preset_named``
     (default: whether the preset is named, not empty) lets a V file without gains take the preset's."""
     environ = os.environ if environ is None else environ
     unknown = sorted(set(given) - {p.name for p in PARAMETERS})
@@ -212,6 +232,8 @@ def _filled(
     named = bool(values["preset"]) if preset_named is None else preset_named
     c, defaults = _defaults(values["preset"] or DEFAULT_PRESET, values["spec"], named)
     family, v_params, v_doc, source, robot = c.family, c.params, c.v_doc, c.source, c.robot
+    if not c.spec.oscillates:
+        check_peer_parameters(given, c.spec.law, values["spec"])
     if not isinstance(values["robot"], str):
         raise ParameterError(f"parameter 'robot' must be a string, got {values['robot']!r}")
     if values["robot"]:
@@ -229,12 +251,12 @@ def _filled(
     rule = named_stop_rule(values["stop"], c.spec.stop, "parameter 'stop'", ParameterError)
     defaults.update(_stop_defaults(rule))  # the stop_ parameters given override the named rule
     values = {k: (defaults[k] if v is None else v) for k, v in values.items()}
-    return values, family, v_params, v_doc, source, robot
+    return values, c.spec, v_params, v_doc, source, robot, family
 
 
-def _controller(values: dict[str, Any], family, v_params, robot) -> tuple[ControllerSpec, Law, float]:
-    """The node's controller (its ControllerSpec: the V file's or the preset's, with the parameters
-    given over it), its Law (the Controller, checked, and its parameters) and its rate, Hz."""
+def _gradient_fields(values: dict[str, Any]) -> dict[str, Any]:
+    """The gradient law's fields of the node's ControllerSpec (gains, mode, saturation, heading
+    margin, estimator) from its parameters, each checked; sets update_on_pose's default."""
     mode = _choice(values, "mode", ("sampling", "continuous"))
     saturation = _choice(values, "saturation", SATURATIONS)
     if needs_continuous(True, mode, saturation, None):
@@ -256,20 +278,30 @@ def _controller(values: dict[str, Any], family, v_params, robot) -> tuple[Contro
         raise ParameterError(
             "parameter 'estimator_gain' > 0 predicts over the timer's period: it needs update_on_pose false"
         )
+    return dict(
+        gains=GradientGains(**gains), mode=Mode(mode), saturation=Saturation(saturation), estimator_gain=estimator_gain,
+        heading_margin=float(margin) if margin >= 0 else math.inf,
+    )  # fmt: skip
+
+
+def _controller(values: dict[str, Any], base: ControllerSpec, family, v_params, robot) -> tuple[ControllerSpec, Law, float]:
+    """The node's controller (its ControllerSpec: the V file's, the peer file's or the preset's,
+    with the parameters given over it), its Law (the Controller, checked, and its parameters) and
+    its rate, Hz. A peer file's law keeps its gains; the gradient law takes its parameters."""
+    law_fields = _gradient_fields(values) if base.oscillates else {}
+    if values["update_on_pose"] is None:
+        values["update_on_pose"] = True
     rate_hz = _number(values, "rate_hz", *RATE_HZ_RANGE, open_lo=False)
     box = {name: _number(values, name, *field_range(name)) for name in ("max_linear", "max_angular")}
     if (box["max_linear"], box["max_angular"]) != (robot.max_linear, robot.max_angular):
         robot = robot.replace(name=f"{robot.name}+max_linear+max_angular", **box)
     tol_position = _number(values, "tol_position", 0.0, 1.0)
     tol_heading = _number(values, "tol_heading", 0.0, math.pi)
-    spec = ControllerSpec(
-        gains=GradientGains(**gains), mode=Mode(mode), period=1.0 / rate_hz, tol_position=tol_position,
-        tol_heading=tol_heading, robot=robot, saturation=Saturation(saturation), estimator_gain=estimator_gain,
-        heading_margin=float(margin) if margin >= 0 else math.inf, stop=_stop_rule(values, tol_position, tol_heading),
-        **box,
-    )  # fmt: skip
+    stop = _stop_rule(values, tol_position, tol_heading)
+    common = dict(period=1.0 / rate_hz, tol_position=tol_position, tol_heading=tol_heading, robot=robot, stop=stop, **box)
+    spec = ControllerSpec(**law_fields, **common) if base.oscillates else dataclasses.replace(base, **common)
     try:
-        controller = spec.controller(family.V)
+        controller = spec.controller(None if family is None else family.V)
     except InputError as exc:
         raise ParameterError(f"parameters: {exc}") from None
     return spec, Law(controller, spec.law_params(v_params)), rate_hz
@@ -312,8 +344,8 @@ def resolve(
     file without a controller section unless the preset was named (``preset_named``, default:
     whether ``given`` has one; the node passes whether -p or a params file gave it)."""
     environ = os.environ if environ is None else environ
-    values, family, v_params, v_doc, source, robot = _filled(given, environ, preset_named)
-    spec, law, rate_hz = _controller(values, family, v_params, robot)
+    values, base, v_params, v_doc, source, robot, family = _filled(given, environ, preset_named)
+    spec, law, rate_hz = _controller(values, base, family, v_params, robot)
     goal, pose_source = _checked_io(values)
     return Config(
         law=law,

@@ -32,8 +32,9 @@ PARAMETERS: tuple[Param, ...] = (
         "spec",
         "string",
         "",
-        "V file (lyapopt optimize-V / score --export-best); its controller section, else the preset, gives the defaults",
-        "a readable V file, or empty",
+        "V file (lyapopt optimize-V / score --export-best / tune) or peer file (tune --law); its controller section, "
+        "else the preset, gives the defaults",
+        "a readable V file or peer file, or empty",
     ),
     Param(
         "preset",
