@@ -58,10 +58,11 @@ class GracefulGains(NamedTuple):
 
 # nav2_graceful_controller's parameter defaults (src/parameter_handler.cpp), but for the two that
 # meet the goal: the final rotation starts inside rotate_radius (nav2: the goal checker's xy
-# tolerance, 0.25 m by default) and v_min (nav2 0.1 m/s), kept below the tolerance's scale
+# tolerance, 0.25 m by default), here inside the default stop rule's radius (5 mm tolerance less
+# its 2.5 mm margin), where the stop can end it, and v_min (nav2 0.1 m/s)
 NAV2_GRACEFUL_DEFAULTS = {
     "k_phi": 2.0, "k_delta": 1.0, "beta": 0.4, "lam": 2.0, "slowdown_radius": 1.5,
-    "v_min": 0.1, "v_max": 0.5, "w_max": 1.0, "rotate_radius": 0.004, "rotate_gain": 0.5, "w_min_rotate": 0.25,
+    "v_min": 0.1, "v_max": 0.5, "w_max": 1.0, "rotate_radius": 0.002, "rotate_gain": 0.5, "w_min_rotate": 0.25,
 }  # fmt: skip
 
 

@@ -42,7 +42,7 @@ def tune_options(args: argparse.Namespace):
     space = Space(kappa_max=kappa, dt_ctrl=dt, block=objective.block, lateral=args.family == "lateral")
     modes = ("sampling", "continuous") if args.mode == "both" else (args.mode,)
     if args.law != "gradient":
-        space, modes = _peer_space(args, objective.tol_position), ("sampling",)
+        space, modes = _peer_space(args, objective), ("sampling",)
     from controllers.controller import needs_continuous
 
     asked = args.estimator_gain if args.estimator_gain not in (None, "none") else None
@@ -61,16 +61,16 @@ def tune_options(args: argparse.Namespace):
     return space, objective, opts, _paths(args), horizon
 
 
-def _peer_space(args: argparse.Namespace, tol_position: float):
+def _peer_space(args: argparse.Namespace, objective):
     """The search space of a peer law (``--law``), refusing the flags that are the gradient law's."""
-    from controllers.tune.peers import peer_space
+    from controllers.tune.peers import peer_space, stop_radius
 
     for flag, given in (
         ("--init", args.init is not None), ("--mode", args.mode != "both"), ("--kappa-max", args.kappa_max is not None),
     ):  # fmt: skip
         if given:
             raise CLIError(f"{flag}: is the gradient law's; --law {args.law} has no V and no mode")
-    return peer_space(args.law, CLIError, tol_position)
+    return peer_space(args.law, CLIError, stop_radius(objective.tol_position, objective.stop))
 
 
 def _objective(args: argparse.Namespace, t_obj: float, dt: float):

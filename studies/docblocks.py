@@ -309,6 +309,29 @@ def law_table(record: dict) -> str:
     return _markdown(head, rows)
 
 
+def law_verdict(record: dict) -> str:
+    """The sentences that read law_table.py's record: each law's converged count, median and worst
+    t_conv from ring32 and the held-out starts, by the record's names."""
+    rows = {(r["law"], r["starts"]): r for r in record["rows"]}
+
+    def said(law: str, starts: str) -> str:
+        r = rows[(law, starts)]
+        worst = f", worst {_seconds3(r['worst_t_conv'])}" if r["converged"] == r["runs"] else ""
+        return f"{r['converged']}/{r['runs']} converge, median {_seconds3(r['median_t_conv'])}{worst}"
+
+    lines = []
+    for starts, where in (("ring32", "From ring32"), ("held-out", "From the held-out starts")):
+        laws = [law for law, s in rows if s == starts and ("(tuned)" in law or "(shipped)" in law)]
+        lines.append(f"{where}: " + "; ".join(f"{law.split(' ')[0]} {said(law, starts)}" for law in laws) + ".")
+    defaults = [law for law, s in rows if s == "ring32" and "(default)" in law]
+    lines.append(
+        "At their default gains, from ring32: "
+        + "; ".join(f"{law.split(' ')[0]} {rows[(law, 'ring32')]['converged']}/{rows[(law, 'ring32')]['runs']}" for law in defaults)
+        + "."
+    )
+    return "\n".join(lines) + "\n"
+
+
 def lag_stop_table(record: dict) -> str:
     """lag_stop.py's rows: the shipped file's stop rule, and it with more allowance, under wheel lags
     the controller is not told of, ring32 x seeds pooled."""
@@ -333,6 +356,7 @@ BLOCKS: dict[str, tuple[str, Callable[[dict], str]]] = {
     "stops:tuned": ("docs/results.md", stops_table),
     "flow_time_vs_tuned:tuned": ("docs/results.md", tuned_table),
     "law_table:laws": ("docs/results.md", law_table),
+    "law_table:verdict": ("docs/results.md", law_verdict),
     "wheel_dynamics:closed_loop": ("docs/robot-profile.md", wheel_closed_loop_table),
     "wheel_dynamics:experiment1": ("docs/robot-profile.md", wheel_experiment1_table),
     "wheel_dynamics:identification": ("docs/robot-profile.md", wheel_identification_table),

@@ -7,7 +7,9 @@ published start (docs/math.md section 5) on the Burger, and the robot node's upd
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+from pathlib import Path
 from typing import NamedTuple
 
 import jax
@@ -27,13 +29,14 @@ from controllers.controller import (
     named,
     update,
 )
-from controllers.laws import AicardiGains, AstolfiGains
+from controllers.laws import AicardiGains, AstolfiGains, GracefulGains
 from controllers.presets import PUBLISHED_START
 from controllers.simulator import controller_of
 from lyapopt.candidates import VALPHA
 from lyapopt.errors import InputError
 
 P1 = get_preset("P1")
+_GRACEFUL = json.loads((Path(__file__).resolve().parents[1] / "examples/peers/graceful.json").read_text())["controller"]
 # the Burger's limits without the driver's truncation, which the controller's saturation applies
 # for a robot that has it (a dead zone that stops Aicardi's law short of 5 mm on any plant)
 LIMITS = BURGER.replace(name="burger-limits", truncate=0.0)
@@ -43,6 +46,8 @@ CASES = {
     "gradient": (P1.gains(), "sampling", 70.0),  # measured 55.8 s (P1 continuous: over 150 s)
     "astolfi": (AstolfiGains(3.0, 8.0, -1.5), "continuous", 20.0),
     "aicardi": (AicardiGains(1.0, 2.0, 1.0), "continuous", 20.0),
+    # the tuned peer's (examples/peers/graceful.json): nav2's defaults never reach the wheel limit
+    "graceful": (GracefulGains(**{k: v for k, v in _GRACEFUL.items() if k in GracefulGains._fields}), "continuous", 20.0),
 }
 
 

@@ -38,8 +38,8 @@ def test_the_node_runs_a_peer_file_update_for_update(law, stops):
     """The node resolved from the peer file alone runs the file's law, gains, period, tolerances,
     stop rule and profile; on the Burger's own profile, over the simulator's poses and times, its
     raw and published commands equal the simulator's to 1e-12 and it stops at the simulator's
-    update. From ring8's fifth start the graceful law stops at 5.02 s; Astolfi's tuned law rests
-    6.4 mm off without noise (docs/results.md, "Laws, each tuned"), and the node never stops either."""
+    update. From ring8's fifth start the tuned graceful law stops; Astolfi's tuned law rests a few
+    millimetres off without noise (docs/results.md, "Laws, each tuned"), and the node never stops either."""
     path = str(PEERS / f"{law}.json")
     config = resolve({"spec": path}, environ={})
     spec = load_peer(path)

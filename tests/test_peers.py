@@ -37,6 +37,23 @@ def test_a_peer_space_decodes_what_it_encodes_and_keeps_the_laws_order(law):
     assert all(np.all(np.isfinite(a)) and np.all(a != 0) for a in g)
 
 
+def test_the_graceful_final_rotation_starts_where_the_stop_rule_can_end_it():
+    """tune's graceful space keeps rotate_radius within 5 % to 95 % of the stop radius: the
+    tolerance less the stop rule's margin (5 - 2.5 mm by default), the tolerance itself under the
+    published immediate rule. Begun outside it, the law turns in place for ever without noise."""
+    from controllers.tune.peers import stop_radius
+    from lyapopt.stoprule import IMMEDIATE, StopRule
+
+    assert stop_radius(0.005, StopRule()) == pytest.approx(0.0025, abs=1e-15)
+    assert stop_radius(0.005, IMMEDIATE) == 0.005
+    space = peer_space("graceful", stop_radius=stop_radius(0.005, StopRule()))
+    lo, hi = next((lo, hi) for n, lo, hi in space.ranges if n == "rotate_radius")
+    assert (lo, hi) == pytest.approx((0.05 * 0.0025, 0.95 * 0.0025), rel=1e-12)
+    g = space.decode(space.from_unit(np.random.default_rng(1).uniform(size=(64, space.dim)))).gains
+    assert np.all(g.rotate_radius < 0.0025)
+    assert LAWS["graceful"].default_gains.rotate_radius < 0.0025
+
+
 def test_an_unknown_peer_is_refused_by_name():
     with pytest.raises(InputError, match="must be one of astolfi, aicardi, graceful, got 'pid'"):
         peer_space("pid")

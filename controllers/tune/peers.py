@@ -135,7 +135,7 @@ PEER_SPACES: dict[str, LawSpace] = {
             ("v_min", 0.001, 0.2),  # m/s
             ("v_max", 0.05, 1.0),  # m/s
             ("w_max", 0.2, 5.0),  # rad/s
-            ("rotate_radius", 0.0005, 0.05),  # m; peer_space: within the position tolerance
+            ("rotate_radius", 0.0005, 0.05),  # m; peer_space: within the stop radius
             ("rotate_gain", 0.1, 10.0),
             ("w_min_rotate", 0.01, 1.0),  # rad/s
         ),
@@ -145,16 +145,23 @@ PEER_SPACES: dict[str, LawSpace] = {
 }
 
 
-def peer_space(law: str, error: type[Exception] = InputError, tol_position: float | None = None) -> LawSpace:
-    """The search space of a peer by its law's name (PEER_SPACES); with ``tol_position`` (m) the
-    graceful law's final rotation starts within 5 % to 95 % of it, so that it turns in place
-    inside the tolerance, where the stop rule can end it, not outside."""
+def peer_space(law: str, error: type[Exception] = InputError, stop_radius: float | None = None) -> LawSpace:
+    """The search space of a peer by its law's name (PEER_SPACES); with ``stop_radius`` (m), the
+    distance within which the stop rule can end a run (``stop_radius``), the graceful law's final
+    rotation starts within 5 % to 95 % of it, so that it turns in place where the stop rule can
+    end it, not outside (where, without noise, it would turn there for ever)."""
     if law not in PEER_SPACES:
         raise error(f"a tuned peer must be one of {', '.join(PEER_SPACES)}, got {law!r}")
     space = PEER_SPACES[law]
-    if tol_position is None or law != "graceful":
+    if stop_radius is None or law != "graceful":
         return space
     ranges = tuple(
-        (n, 0.05 * tol_position, 0.95 * tol_position) if n == "rotate_radius" else (n, lo, hi) for n, lo, hi in space.ranges
+        (n, 0.05 * stop_radius, 0.95 * stop_radius) if n == "rotate_radius" else (n, lo, hi) for n, lo, hi in space.ranges
     )
     return dataclasses.replace(space, ranges=ranges)
+
+
+def stop_radius(tol_position: float, stop: Any) -> float:
+    """The distance to the goal (m) within which the stop rule ends a run: the tolerance, less the
+    rule's margin unless it stops at once (docs/math.md section 2, "Stopping")."""
+    return tol_position if stop.immediate else tol_position - stop.margin
