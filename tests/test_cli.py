@@ -311,3 +311,54 @@ def test_stop_names_the_rule_and_published_is_the_papers(capsys):
     code, out, _ = run(capsys, *argv, "--stop", "published")
     code2, out2, _ = run(capsys, *argv)
     assert code == code2 == 0 and json.loads(out) != json.loads(out2)
+
+
+def test_the_published_p1_continuous_command_runs_the_records_simulation(capsys, monkeypatch):
+    """``lyapopt simulate --preset P1 --mode continuous --stop published --robot ideal --T 300
+    --dt-ctrl 0.0005`` runs the simulation benchmarks/reproduce_paper.py recorded for P1 in
+    continuous mode on the ideal plant (the same Settings but for the horizon, V, gains and start):
+    the record's t_conv there, 270.071 s, is docs/paper.md's 270.07 s and lies within the 300 s
+    asked, so the command converges as the paper page says. The 270 s run itself is the
+    benchmark's (about 30 s); here the command is stopped at the simulator's door."""
+    import dataclasses
+    import os
+
+    import numpy as np
+
+    from controllers import simulator
+    from controllers.presets import get_preset
+    from controllers.profiles import IDEAL
+    from controllers.settings import Settings, block_for
+    from lyapopt.stoprule import IMMEDIATE
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def door(settings, x0, **law):
+        seen.update(settings=settings, x0=x0, **law)
+        raise Stop
+
+    monkeypatch.setattr(simulator, "simulate", door)
+    monkeypatch.setattr("controllers.simulate", door)
+    argv = ["simulate", "--preset", "P1", "--mode", "continuous", "--stop", "published", "--robot", "ideal"]
+    with pytest.raises(Stop):
+        run(capsys, *argv, "--T", "300", "--dt-ctrl", "0.0005")
+    p1 = get_preset("P1")
+    paper = Settings(
+        mode="continuous", dt_ctrl=5e-4, horizon=300.0, robot=IDEAL, tol_position=p1.tol_position,
+        tol_heading=p1.tol_heading, stop=IMMEDIATE, block=block_for(5e-4), log=True,
+    )  # fmt: skip
+    assert dataclasses.replace(seen["settings"], controller_profile=None) == paper
+    np.testing.assert_array_equal(seen["x0"], [p1.x0])
+    assert tuple(float(np.asarray(g)) for g in seen["gains"]) == tuple(float(g) for g in p1.gains())
+    np.testing.assert_array_equal(seen["v_params"]["alpha"], [p1.alpha])
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    record = json.load(open(os.path.join(root, "benchmarks", "records", "reproduce_paper.json")))
+    ideal = record["plants"]["ideal"]
+    assert ideal["dt_ctrl"] == 5e-4 and record["settings"]["stop"] == "immediate (the published rule)"
+    t_conv = ideal["measures"]["P1/continuous"]["t_conv"]
+    assert round(t_conv, 3) == 270.071 and t_conv < 300.0
+    with open(os.path.join(root, "docs", "paper.md")) as fh:
+        assert f"{t_conv:.2f} s" in fh.read()
