@@ -7,7 +7,9 @@ was tuned on. Not a timing benchmark: closed-loop results.
     python benchmarks/law_table.py [--V examples/tuned.json] [--peers examples/peers] [--tune-budget 0]
                                    [--seeds 4] [--T 60] [--out benchmarks/records/law_table.json]
 
-``--tune-budget S`` > 0 first runs ``lyapopt tune --law NAME --budget-s S`` for each peer and writes
+``--also FILE`` (repeatable; ``examples/families/sos.json`` and ``quadratic.json`` are always among them where they exist)
+adds a row of the gradient law with another V file, tuned on the same objective with another V
+family (``lyapopt tune --family sos``). ``--tune-budget S`` > 0 first runs ``lyapopt tune --law NAME --budget-s S`` for each peer and writes
 its file into ``--peers``. Every row pools seeds x starts: converged, median and worst t_conv, the
 share of runs that rest inside the tolerance, and the median ratio to the rotate-drive-rotate
 reference; per seed the converged count. The held-out set is 32 positions uniform in the annulus
@@ -77,14 +79,16 @@ def law_rows(laws: dict, start_sets: dict, vf, spec, robot, seeds, horizon: floa
     for name, law in laws.items():
         for set_name, starts in start_sets.items():
             reference = reference_times(starts, robot)["rotate_drive_rotate"]
-            if law is None:
-                ev = evaluate_file(vf, starts, seeds, robot=robot, horizon=horizon)
+            if law is None or law[0] == "gradient":
+                ev = evaluate_file(vf if law is None else law[1], starts, seeds, robot=robot, horizon=horizon)
                 per_seed = [{"metrics": r.metrics, "summary": s} for r, s in zip(ev.runs, ev.per_seed())]
             else:
                 per_seed = peer_figures(*law, spec, robot, starts, seeds, horizon)
             row = {"law": name, "starts": set_name, **pooled(per_seed, reference, tol)}
-            if law is not None:
+            if law is not None and law[0] != "gradient":
                 row["gains"] = dict(law[1]._asdict())
+            elif law is not None:
+                row["V"] = law[1].path
             rows.append(row)
             print(
                 f"{name:22s} {set_name:9s} {row['converged']:3d}/{row['runs']} per seed {row['per_seed_converged']}  "
@@ -110,6 +114,10 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--V", default="examples/tuned.json")
+    ap.add_argument(
+        "--also", action="append", default=["examples/families/sos.json", "examples/families/quadratic.json"],
+        help="another V file of the gradient law (another V family), a row 'gradient, FAMILY V (tuned)' each",
+    )  # fmt: skip
     ap.add_argument("--peers", default="examples/peers")
     ap.add_argument("--tune-budget", type=float, default=0.0)
     ap.add_argument("--seeds", type=int, default=4)
@@ -127,6 +135,12 @@ def main() -> None:
     tol = (spec.tol_position, spec.tol_heading)
     start_sets = {"ring32": ring32(), "held-out": unseen_starts(32, 1)}
     laws = {"gradient (shipped)": None}
+    others = {}
+    for path in dict.fromkeys(args.also):  # each once
+        if os.path.exists(path):
+            other = vfile.load(path)
+            laws[f"gradient, {other.family.name} V (tuned)"] = ("gradient", other)
+            others[path] = other.family.name
     for law in PEERS:
         laws[f"{law} (default)"] = (law, LAWS[law].default_gains)
         path = os.path.join(args.peers, f"{law}.json")
@@ -136,7 +150,7 @@ def main() -> None:
     from _output import emit
 
     record = {
-        "V": args.V, "robot": robot.name, "seeds": list(seeds), "horizon": args.T,
+        "V": args.V, "also": others, "robot": robot.name, "seeds": list(seeds), "horizon": args.T,
         "tol_position": tol[0], "tol_heading": tol[1], "rows": rows,
     }  # fmt: skip
     emit(json_safe(record), args.out)

@@ -16,7 +16,7 @@ TUNE_PLANTS = 4  # the field robot and 3 drawn around it (docs/tune.md, "Robust 
 
 KAPPA_MAX = 16.0  # optimize-V's bound on the eigenvalue ratio of P (and tune's, for x^T P x)
 # tune's, per family: the lateral term raises kappa(V)
-TUNE_KAPPA_MAX = {"lateral": 40.0, "quadratic": KAPPA_MAX}
+TUNE_KAPPA_MAX = {"lateral": 40.0, "quadratic": KAPPA_MAX, "sos": 40.0}
 
 # the one meaning of --starts in every command (controllers.starts.get_starts reads it)
 START_SET_HELP = "ring32, ring8, published, ring:N (the published start and N-1 on the ring) or a CSV x,y,theta"

@@ -138,11 +138,12 @@ def _add_robust_options(p) -> None:
     family around it, the realism samples (docs/tune.md)."""
     p.add_argument(
         "--family",
-        choices=("lateral", "quadratic"),
+        choices=("lateral", "quadratic", "sos"),
         default="lateral",
         help="V searched with the gains: lateral (default), x^T P x plus c times the squared offset across "
-        "the heading, c bounded so that kappa(V) stays within --kappa-max, or quadratic x^T P x "
-        "(docs/math.md section 4, docs/tune.md)",
+        "the heading, c bounded so that kappa(V) stays within --kappa-max; quadratic x^T P x; or sos, the SOS "
+        "polynomial of degree 4 x^T P x + sum_k d_k^2 m_k(x)^2 over the six degree-2 monomials m_k, the d_k "
+        "bounded the same way (docs/math.md section 4, docs/tune.md)",
     )
     p.add_argument(
         "--score-under",

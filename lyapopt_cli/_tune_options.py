@@ -39,7 +39,9 @@ def tune_options(args: argparse.Namespace):
     dt = _ranged(args.dt_ctrl, "--dt-ctrl", 1e-4, 0.01)
     kappa = None if args.kappa_max is None else _ranged(args.kappa_max, "--kappa-max", 1.0, 1e6, open_lo=True)
     objective = _objective(args, t_obj, dt)
-    space = Space(kappa_max=kappa, dt_ctrl=dt, block=objective.block, lateral=args.family == "lateral")
+    space = Space(
+        kappa_max=kappa, dt_ctrl=dt, block=objective.block, lateral=args.family == "lateral", quartic=args.family == "sos"
+    )
     modes = ("sampling", "continuous") if args.mode == "both" else (args.mode,)
     if args.law != "gradient":
         space, modes = _peer_space(args, objective), ("sampling",)
@@ -173,9 +175,11 @@ def start_point(path: str, space):
         spec = file_spec(vf) if "controller" in vf.raw else None
     except vfile.VFileError as exc:
         raise CLIError(f"--init: {exc}") from None
-    if vf.family.name != space.family.name or spec is None:
+    # the quadratic and sos families start from a quadratic or lateral V's x^T P x and gains (c dropped)
+    takes = ("lateral",) if space.lateral else ("quadratic", "lateral")
+    if vf.family.name not in takes or spec is None:
         raise CLIError(
-            f"--init: {path} must hold a {space.family.name} V with a controller section (--family), "
+            f"--init: {path} must hold a {' or '.join(takes)} V with a controller section (--family), "
             f"got family {vf.family.name}{'' if spec else ' without one'}"
         )
     p, g = {k: float(np.asarray(v)) for k, v in vf.params.items()}, spec.gains

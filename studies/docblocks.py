@@ -322,7 +322,7 @@ def law_verdict(record: dict) -> str:
     lines = []
     for starts, where in (("ring32", "From ring32"), ("held-out", "From the held-out starts")):
         laws = [law for law, s in rows if s == starts and ("(tuned)" in law or "(shipped)" in law)]
-        lines.append(f"{where}: " + "; ".join(f"{law.split(' ')[0]} {said(law, starts)}" for law in laws) + ".")
+        lines.append(f"{where}: " + "; ".join(f"{law.replace(' (tuned)', '')} {said(law, starts)}" for law in laws) + ".")
     defaults = [law for law, s in rows if s == "ring32" and "(default)" in law]
     lines.append(
         "At their default gains, from ring32: "

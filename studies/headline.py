@@ -35,11 +35,16 @@ def records() -> dict:
     return {path: json.load(open(os.path.join(ROOT, path))) for path in (RETUNE, PAPER, LAW_TABLE)}
 
 
+def _ranked(law: str) -> bool:
+    """The shipped file's row and each tuned peer's (the gradient law with another V is not a peer)."""
+    return "(shipped)" in law or ("(tuned)" in law and not law.startswith("gradient"))
+
+
 def law_ranking(record: dict, starts: str = "ring32") -> list[dict]:
     """The gradient-flow law of the shipped file and each tuned peer from ``starts``, best first:
     fewer runs that did not converge, then the shorter median t_conv (the fastest law that
     converges is the one a user picks)."""
-    rows = [r for r in record["rows"] if r["starts"] == starts and ("(tuned)" in r["law"] or "(shipped)" in r["law"])]
+    rows = [r for r in record["rows"] if r["starts"] == starts and _ranked(r["law"])]
     return sorted(rows, key=lambda r: (r["runs"] - r["converged"], r["median_t_conv"] or float("inf")))
 
 

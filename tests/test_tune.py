@@ -316,7 +316,7 @@ def test_targets_check():
     assert targets_met([{**row, "model": "profile"}], BURGER) == {}  # no target for the bare profile
 
 
-@pytest.mark.parametrize("family", ["quadratic", "lateral"])
+@pytest.mark.parametrize("family", ["quadratic", "lateral", "sos"])
 def test_cli_writes_a_v_file_that_resimulates_to_the_report(family, tmp_path, capsys):
     starts = tmp_path / "one.csv"
     starts.write_text("-0.3,-0.3,0\n")
@@ -356,10 +356,15 @@ def test_cli_writes_a_v_file_that_resimulates_to_the_report(family, tmp_path, ca
     assert vf.family.name == family and ctrl.mode is Mode.CONTINUOUS and ctrl.period == 0.002
     assert ctrl.gains.k1 * ctrl.gains.k2 == pytest.approx(4.0)
     kappa_max = vf.constraint["kappa_max"]
-    assert kappa_max == {"lateral": 40.0, "quadratic": 16.0}[family]  # tune's default per family
+    assert kappa_max == {"lateral": 40.0, "quadratic": 16.0, "sos": 40.0}[family]  # tune's default per family
     assert vf.constraint["satisfied"] and vf.constraint["kappa"] <= kappa_max
     if family == "quadratic":
         assert np.linalg.eigvalsh(np.array(vf.raw["matrix"]))[-1] == pytest.approx(1.0)
+    elif family == "sos":  # L = blockdiag(a factor of P, diag(d)): x^T P x, P's largest eigenvalue 1
+        L = np.asarray(vf.params["L"])
+        assert vf.family.options == {"degree": 2} and L.shape == (9, 9)
+        assert np.all(L[:3, 3:] == 0) and np.all(L[3:, :3] == 0) and np.all(L[3:, 3:] == np.diag(np.diag(L[3:, 3:])))
+        assert np.linalg.eigvalsh(L[:3, :3] @ L[:3, :3].T)[-1] == pytest.approx(1.0)
     else:  # P's largest eigenvalue 1, c within the bound that keeps kappa <= kappa_max
         lam = [vf.params[f"l{i}"] for i in (1, 2, 3)]
         assert max(lam) == pytest.approx(1.0) and 0 < vf.params["c"] <= kappa_max * min(lam) - 1.0 + 1e-9

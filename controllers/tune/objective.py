@@ -329,7 +329,7 @@ def evaluate(
     count = len(configs.gamma)
 
     def batch(n: int) -> dict:
-        v_params = {k: np.repeat(np.asarray(v), n) for k, v in configs.v_params.items()}
+        v_params = {k: np.repeat(np.asarray(v), n, axis=0) for k, v in configs.v_params.items()}
         gains = GradientGains(
             *(np.repeat(g, n) for g in (configs.gamma, configs.k1, configs.k2, configs.omega)),
             softening=np.full(count * n, objective.softening),

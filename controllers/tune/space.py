@@ -22,6 +22,17 @@ by construction for this family too, up to the floor of 1e-9 on the factor where
 own bound 1 / kappa_max (then kappa may exceed kappa_max by 1e-9 relative, within the measured
 constraint's tolerance).
 
+The sos family. With ``quartic`` the space searches the ``sos`` family of degree 2 (docs/math.md
+section 4), V = m(x)^T (L L^T + eps I) m(x) over the monomials m of degree 1 and 2, in a small
+parameterisation CMA-ES can search: L = blockdiag(R diag(sqrt l), diag(d)), so that V = x^T P x +
+sum_k d_k^2 m_k(x)^2 over the six degree-2 monomials (plus eps ||m(x)||^2, eps = 1e-9), and z gains
+six coordinates log f_k with f_k in [1e-4, 0.99]: d_k^2 = f_k c_max / 3 with c_max the lateral
+family's bound. Since sum_k m_k(x)^2 <= ||x||^4 and ||x||^2 <= 3 on the published X = [-1, 1]^3,
+V / ||x||^2 lies between l_min and 1 + f c_max, so kappa stays within kappa_max on X by
+construction (f below 1 leaves room for eps). Being block-diagonal, L gives V no cubic terms:
+this parameterisation cannot hold the lateral term's coupling of position and heading (c e^2, e =
+x2 cos x3 - x1 sin x3, holds -2 c x1 x2 x3 to third order).
+
 The optimiser works on u in [0, 1]^D, the box of z mapped affinely (``to_unit`` / ``from_unit``), so
 that one step size suits every coordinate.
 """
@@ -42,6 +53,12 @@ from ..controller import Mode, named
 NAMES = ("s1", "s2", "s3", "r1", "r2", "r3", "log_gamma", "log_k1", "log_eps")
 LATERAL_NAME = "log_lateral_fraction"
 LATERAL_FRACTION = (1e-3, 1.0)  # f: c as a fraction of the largest c within kappa_max
+# ``quartic``: the weights d_k^2 of the six squared degree-2 monomials of the sos family, each as a
+# fraction of the largest within kappa_max on X (module docstring, "The sos family")
+QUARTIC_NAMES = tuple(f"log_quartic_fraction_{k + 1}" for k in range(6))
+QUARTIC_FRACTION = (1e-4, 0.99)  # below 1: the family's own eps (SOS_TUNE_EPS) keeps within kappa_max
+SOS_TUNE_EPS = 1e-9  # the sos family's eps ||m(x)||^2, negligible beside x^T P x
+QUARTIC_RADIUS_SQ = 3.0  # max ||x||^2 on the published X = [-1, 1]^3, where kappa is measured
 
 
 class Configs(NamedTuple):
@@ -78,10 +95,13 @@ class Space(UnitBox):
     k1: tuple[float, float] = (0.1, 10.0)
     eps: tuple[float, float] = (0.02, 5.0)  # s
     lateral: bool = False  # search the lateral family (a tenth coordinate; module docstring)
+    quartic: bool = False  # search the sos family of degree 2 (six more coordinates; module docstring)
 
     def __post_init__(self) -> None:
+        if self.lateral and self.quartic:
+            raise InputError("a space searches the lateral family or the sos family, not both")
         if self.kappa_max is None:
-            object.__setattr__(self, "kappa_max", TUNE_KAPPA_MAX["lateral" if self.lateral else "quadratic"])
+            object.__setattr__(self, "kappa_max", TUNE_KAPPA_MAX[self.family.name])
         if not (math.isfinite(self.kappa_max) and self.kappa_max > 1):
             raise InputError(f"kappa_max must be a finite number > 1, got {self.kappa_max}")
         for name in ("gamma", "k1", "eps"):
@@ -93,7 +113,7 @@ class Space(UnitBox):
 
     @property
     def names(self) -> tuple[str, ...]:
-        return NAMES + ((LATERAL_NAME,) if self.lateral else ())
+        return NAMES + ((LATERAL_NAME,) if self.lateral else ()) + (QUARTIC_NAMES if self.quartic else ())
 
     @property
     def dim(self) -> int:
@@ -101,8 +121,8 @@ class Space(UnitBox):
 
     @property
     def family(self):
-        """The candidate family the points decode to (``quadratic``, or ``lateral``)."""
-        return decoded_family({"c": None} if self.lateral else {})
+        """The candidate family the points decode to (``quadratic``, ``lateral`` or ``sos``)."""
+        return decoded_family({"c": None} if self.lateral else {"L": None} if self.quartic else {})
 
     def bounds(self) -> np.ndarray:
         """Lower and upper bounds of z, shape (D, 2)."""
@@ -111,6 +131,8 @@ class Space(UnitBox):
         rows += [tuple(math.log(v) for v in getattr(self, name)) for name in ("gamma", "k1", "eps")]
         if self.lateral:
             rows.append(tuple(math.log(v) for v in LATERAL_FRACTION))
+        if self.quartic:
+            rows += [tuple(math.log(v) for v in QUARTIC_FRACTION)] * len(QUARTIC_NAMES)
         return np.array(rows, dtype=float)
 
     def eps_grid(self, mode: Mode | str) -> float:
@@ -139,20 +161,27 @@ class Space(UnitBox):
         eigenvalues=(1.0, 1.0, 1.0),
         rotation=(0, 0, 0),
         lateral_fraction: float = 0.02,
+        quartic_fraction=QUARTIC_FRACTION[0],
     ):
         """The point z of given gains and V = R diag(eigenvalues) R^T (eigenvalues normalised);
-        with ``lateral``, c = lateral_fraction times its largest value (module docstring)."""
+        with ``lateral``, c = lateral_fraction times its largest value; with ``quartic``, each
+        quartic weight ``quartic_fraction`` (a number or six) of its largest (module docstring)."""
         lam = np.log(np.asarray(eigenvalues, float))
         s = lam - 0.5 * (lam.max() + lam.min())
         tail = [math.log(lateral_fraction)] if self.lateral else []
+        if self.quartic:
+            tail = list(np.log(np.broadcast_to(np.asarray(quartic_fraction, float), (len(QUARTIC_NAMES),))))
         return np.concatenate([s, np.asarray(rotation, float), np.log([gamma, k1, eps]), tail])
 
 
 def decoded_family(v_params) -> object:
-    """The family of parameters that ``decode`` gave: ``lateral`` where they hold c, else
-    ``quadratic`` (the one rule ``evaluate`` and the report also follow)."""
-    from lyapopt.candidates import LATERAL, QUADRATIC
+    """The family of parameters that ``decode`` gave: ``lateral`` where they hold c, ``sos`` of
+    degree 2 where they hold L, else ``quadratic`` (the one rule ``evaluate`` and the report also
+    follow)."""
+    from lyapopt.candidates import LATERAL, QUADRATIC, get_family
 
+    if "L" in v_params:
+        return get_family("sos", degree=2)
     return LATERAL if "c" in v_params else QUADRATIC
 
 
@@ -177,9 +206,34 @@ def decode_unrounded(z, kappa_max: float, xp=np) -> tuple[dict, object, object, 
     s = z[..., :3]
     lam = xp.exp(s - xp.max(s, axis=-1, keepdims=True))
     v_params = {f"l{i + 1}": lam[..., i] for i in range(3)} | {f"r{i + 1}": xp.array(z[..., 3 + i]) for i in range(3)}
-    if z.shape[-1] > len(NAMES):
+    if z.shape[-1] == len(NAMES) + 1:
         v_params["c"] = xp.exp(z[..., 9]) * lateral_c_max(xp.min(lam, axis=-1), kappa_max, xp)
+    elif z.shape[-1] == len(NAMES) + len(QUARTIC_NAMES):
+        v_params = sos_params(lam, z[..., 3:6], xp.exp(z[..., 9:]), kappa_max, xp)
     return v_params, xp.exp(z[..., 6]), xp.exp(z[..., 7]), xp.exp(z[..., 8])
+
+
+def sos_params(lam, r, fractions, kappa_max: float, xp=np) -> dict:
+    """The sos family's parameters (degree 2, n = 3) of eigenvalues lam (..., 3) (largest 1),
+    rotation vectors r (..., 3) and quartic fractions (..., 6): L = blockdiag(R diag(sqrt lam),
+    diag(d)) with d_k^2 = f_k c_max / QUARTIC_RADIUS_SQ, so that V = x^T P x + sum_k d_k^2 m_k(x)^2
+    (+ SOS_TUNE_EPS ||m(x)||^2) keeps kappa within kappa_max on X (module docstring)."""
+    import jax
+
+    from lyapopt.candidates.quadratic import rotation
+
+    lead = lam.shape[:-1]
+    rot = jax.vmap(rotation)(xp.reshape(xp.asarray(r), (-1, 3)))
+    rot = xp.reshape(xp.asarray(rot), lead + (3, 3))
+    c_max = lateral_c_max(xp.min(lam, axis=-1), kappa_max, xp)
+    d = xp.sqrt(fractions * c_max[..., None] / QUARTIC_RADIUS_SQ)
+    upper = rot * xp.sqrt(lam)[..., None, :]
+    zeros = xp.zeros(lead + (3, 6))
+    L = xp.concatenate(
+        [xp.concatenate([upper, zeros], axis=-1), xp.concatenate([xp.swapaxes(zeros, -1, -2), d[..., :, None] * xp.eye(6)], axis=-1)],
+        axis=-2,
+    )
+    return {"L": L, "eps": xp.full(lead, SOS_TUNE_EPS)}
 
 
 def quantise_eps(eps: np.ndarray, grid: float) -> np.ndarray:
