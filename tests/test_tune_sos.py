@@ -84,3 +84,33 @@ def test_the_law_tables_family_rows_are_the_tuned_family_files():
         vf = vfile.load(str(root / rows[0]["V"]))
         assert vf.family.name == name and vf.constraint["satisfied"] and vf.constraint["kappa_max"] == 40.0
         assert file_spec(vf).stop == shipped.stop and "--init examples/tuned.json" in vf.raw["provenance"]["command"]
+
+
+def test_the_node_runs_the_sos_file_as_the_simulator_does():
+    """The robot node resolved from examples/families/sos.json alone rebuilds its V (family sos,
+    degree 2) and, over 2 s of the simulator's poses on the file's own profile, publishes the
+    simulator's commands to 1e-12."""
+    from lyapopt_tb3.law import LawState, make_update
+    from lyapopt_tb3.params import resolve
+
+    from controllers.settings import controller_settings
+    from controllers.simulator import simulate
+    from controllers.spec import file_spec
+    from lyapopt import vfile
+
+    path = "examples/families/sos.json"
+    config = resolve({"spec": path}, environ={})
+    vf = vfile.load(path)
+    spec = file_spec(vf)
+    assert config.spec == spec and config.v_doc["family"] == "sos"
+    settings = controller_settings(spec, spec.profile, 2.0, block=1, log=True)
+    params = {k: np.asarray(v)[None] for k, v in vf.params.items()}
+    _, tr = simulate(settings, np.array([[-0.5, 0.3, 0.2]]), V=vf.family.V, v_params=params, gains=spec.gains)
+    t, x, u_raw, u = (np.asarray(a)[0] for a in (tr.t, tr.x, tr.u_raw, tr.u_published))
+    update, state, out = make_update(config.law), LawState(), []
+    for k in range(len(t)):
+        state, up = update(state, x[k], float(t[k]))
+        out.append((*up.u_raw, *up.u))
+    out = np.array(out)
+    assert np.max(np.abs(out[:, 0:2] - u_raw)) <= 1e-12 * np.max(np.abs(u_raw))
+    assert np.max(np.abs(out[:, 2:4] - u)) <= 1e-12
