@@ -8,11 +8,11 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
+from cli_process import interactive_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 TUNED = str(ROOT / "examples" / "tuned.json")
@@ -56,7 +56,7 @@ def _dry_run(args: list[str], cwd: Path, until=None, sig: int = signal.SIGTERM, 
     a callable () -> bool, after which it gets ``sig``."""
     started = time.monotonic()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "lyapopt_cli", "dry-run", *args],
+        interactive_cli("dry-run", *args),  # Ctrl-C reaches it however the suite was started
         cwd=cwd,
         env=_env(),
         stdout=subprocess.PIPE,

@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from cli_process import interactive_cli
 
 from lyapopt import vfile
 from lyapopt.candidates import get_family
@@ -243,18 +244,11 @@ def _stopped_run(tmp_path, argv: list[str], ready: str, sig: int):
     """optimize-V in its own process, ``sig`` sent once ``ready`` is on its stderr; its exit
     status and stderr."""
     import subprocess
-    import sys
     import time
 
     err_path = tmp_path / "stderr.txt"
     with open(err_path, "w") as err:
-        # a shell's background job starts with SIGINT ignored, and Python then keeps it ignored:
-        # the child restores Python's own handler, as an interactive run has it
-        shim = (
-            "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
-            "sys.argv = ['lyapopt', *sys.argv[1:]]; runpy.run_module('lyapopt_cli', run_name='__main__')"
-        )
-        cmd = [sys.executable, "-c", shim, "optimize-V", *argv]
+        cmd = interactive_cli("optimize-V", *argv)  # Ctrl-C reaches it however the suite started
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err)
         try:
             deadline = time.monotonic() + 180
