@@ -86,8 +86,7 @@ class ControllerSpec:
         if mode not in ("sampling", "continuous"):
             raise VFileError(f"field '{where}.mode' must be 'sampling' or 'continuous', got {mode!r}")
         numbers = {key: _positive(d, key, where) for key in REQUIRED if key not in ("law", "mode")}
-        if numbers["period"] > 1.0:
-            raise VFileError(f"field '{where}.period' must be in (0, 1] s, got {numbers['period']!r}")
+        _check_period(numbers["period"], where)
         check_k1_k2(numbers["k1"], numbers["k2"], (f"fields '{where}.k1'", f"'{where}.k2'"), VFileError)
         softening = check_softening(d["softening"], f"field '{where}.softening'", VFileError) if "softening" in d else 0.0
         gains = GradientGains(*(numbers[k] for k in ("gamma", "k1", "k2", "omega")), softening)
@@ -118,8 +117,7 @@ class ControllerSpec:
         if unknown:
             raise VFileError(f"field {where!r} has unknown keys {unknown} for law {law!r}; allowed: {', '.join(allowed)}")
         numbers = {key: _positive(d, key, where) for key in PEER_REQUIRED[1:]}
-        if numbers["period"] > 1.0:
-            raise VFileError(f"field '{where}.period' must be in (0, 1] s, got {numbers['period']!r}")
+        _check_period(numbers["period"], where)
         return cls(
             gains=kind.checked_gains(d, where, VFileError), mode=Mode.CONTINUOUS, period=numbers["period"],
             max_linear=numbers["max_linear"], max_angular=numbers["max_angular"], tol_position=numbers["tol_position"],
@@ -180,11 +178,12 @@ class ControllerSpec:
     ) -> ControllerSpec:  # fmt: skip
         """The spec of the law without V ``law`` with ``gains`` on ``robot`` (its box), checked as a
         section read from a file is: what ``tune --law`` writes."""
-        doc = {"law": law, **{k: float(np.asarray(v)) for k, v in gains._asdict().items()}}
-        doc.update(period=float(period), max_linear=robot.max_linear, max_angular=robot.max_angular)
-        doc.update(tol_position=float(tol_position), tol_heading=float(tol_heading), robot=robot.to_json())
-        doc["stop"] = stop_rule_json(StopRule() if stop is None else stop)
-        return cls.from_json(doc)
+        made = cls(
+            type(gains)(*(float(np.asarray(g)) for g in gains)), Mode.CONTINUOUS, float(period), robot.max_linear,
+            robot.max_angular, float(tol_position), float(tol_heading), robot, stop=StopRule() if stop is None else stop,
+            law=law,
+        )  # fmt: skip
+        return cls.from_json(made.to_json())
 
     @classmethod
     def of(
@@ -328,6 +327,11 @@ def is_peer_file(path: str) -> bool:
 def _plain(gains: Any) -> GradientGains:
     """Gains as Python floats (a written file holds numbers, not arrays)."""
     return GradientGains(*(float(np.asarray(g)) for g in gains))
+
+
+def _check_period(period: float, where: str) -> None:
+    if period > 1.0:
+        raise VFileError(f"field '{where}.period' must be in (0, 1] s, got {period!r}")
 
 
 def _field(d: dict, key: str, kind: type | tuple, where: str) -> Any:
