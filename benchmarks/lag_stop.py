@@ -1,7 +1,8 @@
 """Heading at rest under a wheel lag the controller is not told of (docs/robot-profile.md, "A wheel
 lag"): the shipped file in the field with a first-order lag of each wheel's speed (0, 0.05 and
-0.1 s), under its own stop rule and under that rule with a longer latency allowance and a wider
-heading margin. Not a timing benchmark: closed-loop results.
+0.1 s), under its own stop rule (its look again at rest, settle 0.5 s), a shorter settle time,
+none, and none with a longer latency allowance and a wider heading margin. Not a timing
+benchmark: closed-loop results.
 
     python benchmarks/lag_stop.py [--V examples/tuned.json] [--seeds 4] [--out benchmarks/records/lag_stop.json]
 
@@ -20,9 +21,9 @@ import numpy as np
 LAGS = (0.0, 0.05, 0.1)  # s
 RULES = {  # the file's rule with these fields changed (None: as it is)
     "file's rule": {},
-    "latency 0.05 s": {"latency": 0.05},
-    "latency 0.1 s": {"latency": 0.1},
-    "latency 0.1 s, heading margin 0.03 rad": {"latency": 0.1, "heading_margin": 0.03},
+    "settle 0.3 s": {"settle": 0.3},
+    "no look again (settle 0)": {"settle": 0.0},
+    "settle 0, latency 0.1 s, heading margin 0.03 rad": {"settle": 0.0, "latency": 0.1, "heading_margin": 0.03},
 }
 
 

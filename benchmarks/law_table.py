@@ -9,7 +9,7 @@ was tuned on. Not a timing benchmark: closed-loop results.
 
 ``--also FILE`` (repeatable; ``examples/families/sos.json`` and ``quadratic.json`` are always among them where they exist)
 adds a row of the gradient law with another V file, tuned on the same objective with another V
-family (``lyapopt tune --family sos``). ``--tune-budget S`` > 0 first runs ``lyapopt tune --law NAME --budget-s S`` for each peer and writes
+family (``lyapopt tune --family sos``). Every row runs the shipped file's stop rule. ``--tune-budget S`` > 0 first runs ``lyapopt tune --law NAME --budget-s S`` for each peer and writes
 its file into ``--peers``. Every row pools seeds x starts: converged, median and worst t_conv, the
 share of runs that rest inside the tolerance, and the median ratio to the rotate-drive-rotate
 reference; per seed the converged count. The held-out set is 32 positions uniform in the annulus
@@ -56,6 +56,17 @@ def peer_figures(law: str, gains, spec, robot, starts: np.ndarray, seeds, horizo
         metrics = {k: np.asarray(getattr(ev, k))[0] for k in ("t_conv", "chattering", "max_u1", "max_u2", "t_stop", "final_error", "final_heading")}
         out.append({"seed": seed, "metrics": metrics, "summary": summary(metrics, reference, (spec.tol_position, spec.tol_heading))})
     return out
+
+
+def with_stop(vf, rule):
+    """The V file ``vf`` with the stop rule ``rule`` in its controller section (its path kept)."""
+    from dataclasses import replace
+
+    from lyapopt import vfile
+    from lyapopt.stoprule import stop_rule_json
+
+    raw = dict(vf.raw, controller=dict(vf.raw["controller"], stop=stop_rule_json(rule)))
+    return replace(vfile.parse(raw), path=vf.path)
 
 
 def pooled(per_seed: list[dict], reference: np.ndarray, tol) -> dict:
@@ -138,7 +149,7 @@ def main() -> None:
     others = {}
     for path in dict.fromkeys(args.also):  # each once
         if os.path.exists(path):
-            other = vfile.load(path)
+            other = with_stop(vfile.load(path), spec.stop)  # every law: the shipped file's stop rule
             laws[f"gradient, {other.family.name} V (tuned)"] = ("gradient", other)
             others[path] = other.family.name
     for law in PEERS:

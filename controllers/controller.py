@@ -19,7 +19,10 @@ One update at time t with the pose z received (``fresh``: a new pose since the l
     tau    = t, or under time scaling tau_prev + (t - t_prev) / s_prev
     a      = -gamma F^-1(x) grad V(x): sampling, at the first update of each period
              [j eps, (j+1) eps), j = floor(t / eps), held in between; continuous, every update
-    stop   = stop_due(x, motion of w, fresh)                   (for good; controllers.stopping)
+    stop   = stop_due(x, motion of w, fresh)                             (controllers.stopping)
+    again  = with the rule's settle time S: settle S s at rest after the braking ramp, then the
+             mean of the fresh poses of the next S s; outside the tolerance the law drives again,
+             inside it the controller stays stopped for good (without S: stopped for good at once)
     u_raw  = a_1 + k1 A cos(omega tau), a_2 + k2 A sin(omega tau)   (the baselines: their law)
     u      = published(u_raw / s, profile), s the approach limit's (and time scaling's) factor;
              once stopped, the braking ramp from the motion of w
@@ -45,6 +48,7 @@ from lyapopt.validate import number_in
 from .estimator import ahead, check_gain, corrected, latency_updates, predicted_pose
 from .laws import (
     LAWS,
+    reached,
     Law,
     LawParams,
     check_law_type,
@@ -180,7 +184,11 @@ class ControllerState(NamedTuple):
     a: jax.Array  # (3, B) the bracket coefficients of the last update (held in sampling mode)
     amplitudes: jax.Array  # (2, B) their oscillation amplitudes
     period: jax.Array  # (B,) the sampling period j the held a belongs to (-1: none yet)
-    done: jax.Array  # (B,) stopped (for good)
+    done: jax.Array  # (B,) stopped (braking, at rest, or for good)
+    final: jax.Array  # (B,) stopped for good (done, without the stop rule's settle time)
+    rest_t: jax.Array  # (B,) when the braking ramp ended (-1: not at rest)
+    rest_sum: jax.Array  # (3, B) the sum of the fresh poses of the look again at rest
+    rest_n: jax.Array  # (B,) how many
     tau: jax.Array  # (B,) the law's own time at the last update (time scaling)
     t_prev: jax.Array  # () the time of the last update, shared by the batch (-1: none yet)
     scale: jax.Array  # (B,) the last update's time-scaling factor
@@ -216,6 +224,10 @@ def init(ctrl: Controller, pose: jax.Array, dtype: Any = jnp.float64) -> Control
         amplitudes=zeros(2),
         period=jnp.full(batch, -1.0, jnp.float64),
         done=jnp.zeros(batch, bool),
+        final=jnp.zeros(batch, bool),
+        rest_t=jnp.full(batch, -1.0, jnp.float64),
+        rest_sum=zeros(3),
+        rest_n=jnp.zeros(batch, jnp.float64),
         tau=jnp.zeros(batch, jnp.float64),
         t_prev=jnp.array(-1.0, jnp.float64),
         scale=jnp.ones(batch, dtype),
@@ -319,9 +331,14 @@ def update(
         x = x.at[2].set(heading)
     scaled = ctrl.saturation is Saturation.TIME_SCALE
     tau = jnp.where(first, t, state.tau + elapsed / state.scale) if scaled else t
+    rest = _look_again(ctrl, state, x, t, fresh) if stop.settle > 0 else None
+    if rest is not None:  # driving again: this update's law command, no stop before a fresh pose
+        state = state._replace(done=state.done & ~rest.again)
     a, amplitudes, period, u_law = _law_command(ctrl, params, state, x, t, tau, phase)
     lag = prof.wheel_time_constant  # the wheels of the controller's profile run on by lag (v, omega)
     hit, approach = stop_and_approach(x, u_law, believed, fresh, stop, ctrl.tol_position, ctrl.tol_heading, sep, lag)
+    if rest is not None:
+        hit = hit & ~rest.again
     done = state.done | hit
     u_raw = jnp.where(done, 0.0, u_law)
     # the law's time runs 1 / s as fast while its command exceeds the limits by s: the robot follows
@@ -341,10 +358,53 @@ def update(
         heading=heading.astype(state.heading.dtype),
         wheels=believed_wheels(state.wheels, u, stop, prof, h),
         u=u,
+        final=done,
     )
+    if rest is not None:
+        new = _rested(new, state, rest, t)
     if ctrl.estimator_gain is not None:
         new = _remember(ctrl, new, state, x_now, u, t, first)
-    return new, Step(a, u_raw, u, hit & ~state.done, x)
+    return new, Step(a, u_raw, u, hit & ~state.done, x)  # state.done: before this update, less a drive again
+
+
+class _Rest(NamedTuple):
+    """The look again at rest of one update: the poses' sum and count so far, whether the law
+    drives again, and whether the controller stays stopped for good (each (B,), the sum (3, B))."""
+
+    total: jax.Array
+    count: jax.Array
+    again: jax.Array
+    good: jax.Array
+
+
+def _look_again(ctrl: Controller, state: ControllerState, x, t, fresh) -> _Rest:
+    """The stop rule's look again at rest (docs/math.md section 2, "Stopping"): from ``settle`` s
+    after the braking ramp ended, each fresh pose x is summed; at the first fresh pose ``2 settle``
+    s after it, their mean decides: outside the tolerance the law drives again, inside it the
+    controller stays stopped for good."""
+    settle = ctrl.stop.settle
+    waiting = state.done & ~state.final & (state.rest_t >= 0)
+    take = waiting & fresh & (t >= state.rest_t + settle)
+    total = state.rest_sum + jnp.where(take, x, 0.0)
+    count = state.rest_n + take
+    decide = take & (t >= state.rest_t + 2.0 * settle)
+    inside = reached(total / jnp.maximum(count, 1.0), ctrl.tol_position, ctrl.tol_heading)
+    return _Rest(total, count, decide & ~inside, decide & inside)
+
+
+def _rested(new: ControllerState, state: ControllerState, rest: _Rest, t) -> ControllerState:
+    """The state's look again at rest after an update: the time the braking ramp ended (once the
+    command and the believed wheels are zero), the poses summed since, and stopped for good once
+    their mean was inside the tolerance; all of it cleared when the law drives again."""
+    still = new.done & jnp.all(new.u == 0, axis=0) & jnp.all(new.wheels == 0, axis=0)
+    began = jnp.where(state.rest_t >= 0, state.rest_t, jnp.where(still, jnp.asarray(t, state.rest_t.dtype), -1.0))
+    resting = new.done & ~rest.again
+    return new._replace(
+        final=state.final | rest.good,
+        rest_t=jnp.where(resting, began, -1.0),
+        rest_sum=jnp.where(resting, rest.total, 0.0).astype(state.rest_sum.dtype),
+        rest_n=jnp.where(resting, rest.count, 0.0),
+    )
 
 
 def _law_command(ctrl: Controller, params: LawParams, state: ControllerState, x, t, tau, phase):

@@ -216,11 +216,11 @@ def _block(loop: _Loop, s: _State):
 
 
 def _settled(settings: Settings, s: _State) -> jax.Array:
-    """Whether nothing can change any more: every run has stopped, no command is on its way, the
-    wheels stand still and so do the wheels the stop rule believes."""
+    """Whether nothing can change any more: every run has stopped for good, no command is on its
+    way, the wheels stand still and so do the wheels the stop rule believes."""
     c = s.ctrl
     still = jnp.all(s.plant.cmd_buf == 0) & jnp.all(s.plant.wheels == 0)
-    return jnp.all(c.done) & still & jnp.all(c.wheels == 0) & jnp.all(c.u == 0)
+    return jnp.all(c.final) & still & jnp.all(c.wheels == 0) & jnp.all(c.u == 0)
 
 
 def split_settings(settings: Settings) -> tuple[Settings, PlantStructure, dict]:

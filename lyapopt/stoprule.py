@@ -21,6 +21,10 @@ class StopRule(NamedTuple):
     heading_margin: rad, likewise for the heading.
     latency: s, a command latency allowed for beyond the controller profile's.
     floor: m/s, the approach speed limit's value at the goal (above the driver's 0.01 m/s step).
+    settle: s, the look again at rest: ``settle`` s after the braking ramp ends (time for wheels
+        that run on longer than the rule believes), the controller averages the fresh poses of
+        the next ``settle`` s and drives again if their mean is outside the tolerance, else it
+        stays stopped for good; 0: stopped for good at the first stop.
     """
 
     deceleration: float | None = 1.0
@@ -28,6 +32,7 @@ class StopRule(NamedTuple):
     heading_margin: float = 0.01
     latency: float = 0.01
     floor: float = 0.02
+    settle: float = 0.0
 
     @property
     def immediate(self) -> bool:
@@ -37,8 +42,8 @@ class StopRule(NamedTuple):
 
 IMMEDIATE = StopRule(deceleration=None, margin=0.0, heading_margin=0.0, latency=0.0, floor=0.0)
 
-_UNITS = {"deceleration": "m/s^2", "margin": "m", "heading_margin": "rad", "latency": "s", "floor": "m/s"}
-_MAX = {"deceleration": 1e3, "latency": 1.0, "floor": 1.0}
+_UNITS = {"deceleration": "m/s^2", "margin": "m", "heading_margin": "rad", "latency": "s", "floor": "m/s", "settle": "s"}
+_MAX = {"deceleration": 1e3, "latency": 1.0, "floor": 1.0, "settle": 5.0}
 
 
 def _number(value: Any, name: str, error: type, unit: str, hi: float, positive: bool) -> float:
@@ -76,7 +81,7 @@ def check_stop_rule(
     checked = StopRule(**out)
     if checked.deceleration is None and checked != IMMEDIATE:
         raise error(
-            f"{where}: without a deceleration (stop at once) margin, heading_margin, latency and floor must be 0, "
+            f"{where}: without a deceleration (stop at once) margin, heading_margin, latency, floor and settle must be 0, "
             f"got {checked._asdict()}"
         )
     return checked
@@ -96,8 +101,12 @@ def stop_rule_from_json(d: Any, tol_position: float, tol_heading: float, where: 
 
 
 def stop_rule_json(rule: StopRule) -> dict[str, Any] | str:
-    """The ``controller.stop`` value of a rule ("immediate" for the published rule)."""
-    return "immediate" if rule == IMMEDIATE else rule._asdict()
+    """The ``controller.stop`` value of a rule ("immediate" for the published rule); ``settle``
+    only where it is set (a file written without it reads as it was)."""
+    if rule == IMMEDIATE:
+        return "immediate"
+    d = rule._asdict()
+    return d if d["settle"] else {k: v for k, v in d.items() if k != "settle"}
 
 
 STOP_RULES = ("file", "default", "published")  # the names a user picks a rule by (docs/math.md section 2)

@@ -623,7 +623,7 @@ def test_bad_parameters_name_themselves_and_the_range(given, name, allowed):
 def test_the_stop_rule_travels_from_the_v_file_and_the_parameters_to_the_node(tmp_path):
     """The V file's controller.stop gives the node's rule; stop_ parameters override it;
     stop_deceleration 0 is the published rule."""
-    from lyapopt.stoprule import IMMEDIATE, StopRule
+    from lyapopt.stoprule import IMMEDIATE, StopRule, stop_rule_json
 
     doc = json.loads((ROOT / "examples" / "tuned.json").read_text())
     doc["controller"]["stop"] = {"margin": 0.001, "latency": 0.02}
@@ -634,9 +634,14 @@ def test_the_stop_rule_travels_from_the_v_file_and_the_parameters_to_the_node(tm
     assert over == StopRule(margin=0.001, latency=0.02, heading_margin=0.02)
     assert resolve({"stop_deceleration": 0.0}, environ={}).law.controller.stop == IMMEDIATE
     assert resolve({}, environ={}).law.controller.stop == StopRule()  # the preset: the default rule
-    assert resolve({"spec": str(path)}, environ={}).to_json()["controller"]["stop"] == resolve(
-        {"spec": str(path)}, environ={}
-    ).law.controller.stop._asdict()
+    assert resolve({"spec": str(path)}, environ={}).to_json()["controller"]["stop"] == stop_rule_json(
+        resolve({"spec": str(path)}, environ={}).law.controller.stop
+    )
+    shipped = str(ROOT / "examples" / "tuned.json")  # its look again at rest, and the parameter that sets it
+    assert resolve({"spec": shipped}, environ={}).law.controller.stop.settle == 0.5
+    assert resolve({"spec": shipped, "stop_settle": 0.0}, environ={}).law.controller.stop.settle == 0.0
+    with pytest.raises(ParameterError, match=r"parameter 'stop_settle' must be a number in \[0, 5\] s, got 6"):
+        resolve({"spec": shipped, "stop_settle": 6.0}, environ={})
     # -p stop:= names a rule, as simulate --stop does; the stop_ parameters given still override it
     assert resolve({"spec": str(path), "stop": "published"}, environ={}).law.controller.stop == IMMEDIATE
     assert resolve({"spec": str(path), "stop": "default"}, environ={}).law.controller.stop == StopRule()

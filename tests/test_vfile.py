@@ -106,7 +106,8 @@ def test_a_controller_section_without_a_stop_rule_stops_at_once(doc, tmp_path):
     assert ControllerSpec.from_json(old).stop == IMMEDIATE
     assert ControllerSpec.from_json(old).to_json()["stop"] == "immediate"
     assert ControllerSpec.from_json({**old, "stop": {}}).stop == StopRule()
-    assert ControllerSpec.from_json({**old, "stop": {}}).to_json()["stop"] == StopRule()._asdict()
+    written = ControllerSpec.from_json({**old, "stop": {}}).to_json()["stop"]
+    assert written == {k: v for k, v in StopRule()._asdict().items() if k != "settle"}  # settle 0: not written
     path = tmp_path / "old.json"
     vfile.write(str(path), {**doc, "controller": old})
     assert file_spec(vfile.load(str(path))).stop == IMMEDIATE

@@ -98,7 +98,7 @@ def _controller_step(ctrl: Controller, firmware: RobotProfile):
         wheels = wheel_commands(out.u, firmware)
         inside = reached(true, ctrl.tol_position, ctrl.tol_heading)
         clipped = (out.u[0] != out.u_raw[0]) | (out.u[1] != out.u_raw[1])
-        flags = jnp.stack([out.stopped, state.done, inside, clipped]).astype(jnp.float64)
+        flags = jnp.stack([out.stopped, state.done, inside, clipped, state.final]).astype(jnp.float64)
         return state, jnp.concatenate([out.u_raw, out.u, wheels, flags])
 
     return jax.jit(step)
@@ -162,7 +162,7 @@ def motor_phases(firmware: RobotProfile, batch: int, seed: int) -> np.ndarray:
 
 def _settled(datas, t: float, done: np.ndarray, quiet: bool, settle_early: bool) -> bool:
     """At a block's end: the state checked finite, and whether the loop may end (every run
-    stopped, nothing commanded, on its way or held by a servo: ``quiet``; every base at rest)."""
+    stopped for good, nothing commanded, on its way or held by a servo: ``quiet``; every base at rest)."""
     _check_finite(datas, t)
     return settle_early and done.all() and quiet and _at_rest(datas)
 
@@ -186,6 +186,7 @@ class _Runs:
         self.in_flight = [np.zeros((2, batch))] * command_delay  # the board's goals of commands on their way
         self.pose = x0.T.copy()
         self.tally, self.done = initial_tally(batch, np.float64, np.float64, xp=np), np.zeros(batch, bool)
+        self.final = self.done
         self.samples: list[tuple] = []
 
     def update(self, k: int, sample: bool) -> bool:
@@ -203,7 +204,7 @@ class _Runs:
         if sample:
             self.samples.append((t, pose.copy(), rows[0:2], rows[2:4], motion, _wheel_speeds(self.datas)))
         self.tally = _tallied(self.tally, t, h, rows, motion, self.done)
-        self.done, self.pose = rows[7] > 0.5, after
+        self.done, self.final, self.pose = rows[7] > 0.5, rows[10] > 0.5, after
         return not (np.any(rows[2:4]) or np.any(self.wheels.goals) or any(np.any(c) for c in self.in_flight))
 
     def run(self, horizon: float, log: bool, settle_early: bool):
@@ -214,7 +215,7 @@ class _Runs:
         k = 0
         for k in range(steps):
             quiet = self.update(k, log and k % block == 0)
-            if (k + 1) % block == 0 and _settled(self.datas, k * h + h, self.done, quiet, settle_early):
+            if (k + 1) % block == 0 and _settled(self.datas, k * h + h, self.final, quiet, settle_early):
                 break
         _check_finite(self.datas, (k + 1) * h)
         ctrl = self.controller

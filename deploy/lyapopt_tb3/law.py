@@ -5,7 +5,7 @@ node's floats into the update's arrays and back, and refuses a non-finite comman
 
 A call sends one vector (the pose, the time, whether the pose is fresh, and the controller's state
 raveled by ``jax.flatten_util.ravel_pytree``) and brings back one (a, u_raw, u, V(x), stopped,
-done, the motion the profile predicts for u, the pose the law used, and the new state): one
+done, stopped for good, the motion the profile predicts for u, the pose the law used, and the new state): one
 transfer each way, which is most of the cost of a call.
 """
 
@@ -35,12 +35,14 @@ class Law(NamedTuple):
 
 class LawState(NamedTuple):
     """The controller's state as one float64 vector (``update.unpack`` gives the
-    ``ControllerState``; None before the first update), whether it has stopped, and the bracket
-    coefficients of the last update (for the trial log)."""
+    ``ControllerState``; None before the first update), whether it has stopped, the bracket
+    coefficients of the last update (for the trial log), and whether it has stopped for good (the
+    stop rule's look again at rest done, or none to do)."""
 
     ctrl: np.ndarray | None = None
     done: bool = False
     a: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    final: bool = False
 
 
 class Update(NamedTuple):
@@ -81,14 +83,14 @@ def make_update(law: Law) -> Callable[[LawState, Any, float, bool], tuple[LawSta
     params = _one_run(law.params)
     V = ctrl.law.V if ctrl.law.oscillates else None
     first, unravel = ravel_pytree(init(ctrl, jnp.zeros((3, 1))))
-    n_out = 15
+    n_out = 16
 
     def core(packed):
         pose, t, fresh = packed[0:3], packed[3], packed[4] > 0.5
         state, out = update(ctrl, params, unravel(packed[5:]), pose[:, None], t, fresh)
         value = jax.vmap(V)(params.v_params, out.x.T) if V is not None else jnp.zeros((1,))
         flat = [out.a, out.u_raw, out.u, value[None], out.stopped[None], state.done[None]]
-        flat += [applied(out.u, ctrl.profile), out.x]
+        flat += [applied(out.u, ctrl.profile), out.x, state.final[None]]
         return jnp.concatenate([f[:, 0].astype(jnp.float64) for f in flat] + [ravel_pytree(state)[0]])
 
     core = jax.jit(core)
@@ -104,7 +106,7 @@ def make_update(law: Law) -> Callable[[LawState, Any, float, bool], tuple[LawSta
             raise FloatingPointError(f"control law gave a non-finite value at x = {list(x)}, t = {t}: {v}")
         a = (v[0], v[1], v[2])
         up = Update(a, (v[3], v[4]), (v[5], v[6]), v[7], v[8] > 0.5, (v[10], v[11]), (v[12], v[13], v[14]))
-        return LawState(out[n_out:], v[9] > 0.5, a), up
+        return LawState(out[n_out:], v[9] > 0.5, a, v[15] > 0.5), up
 
     step.unpack = unravel
     step.pack = lambda ctrl_state: np.asarray(ravel_pytree(ctrl_state)[0])

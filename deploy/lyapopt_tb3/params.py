@@ -180,6 +180,7 @@ def _stop_defaults(rule: StopRule) -> dict[str, float]:
         "stop_heading_margin": rule.heading_margin,
         "stop_latency": rule.latency,
         "stop_floor": rule.floor,
+        "stop_settle": rule.settle,
     }
 
 
@@ -190,13 +191,13 @@ def _stop_rule(values: dict, tol_position: float, tol_heading: float) -> StopRul
         return IMMEDIATE
     rule = StopRule(
         deceleration=decel,
-        **{f: values[f"stop_{f}"] for f in ("margin", "heading_margin", "latency", "floor")},
+        **{f: values[f"stop_{f}"] for f in ("margin", "heading_margin", "latency", "floor", "settle")},
     )
     try:
         return check_stop_rule(rule, tol_position, tol_heading, "stop", ParameterError)
     except ParameterError as exc:  # "stop.margin must ..." -> "parameter 'stop_margin' must ..."
         text = str(exc)
-        for f in ("heading_margin", "margin", "latency", "floor"):
+        for f in ("heading_margin", "margin", "latency", "floor", "settle"):
             text = text.replace(f"stop.{f}", f"parameter 'stop_{f}'")
         raise ParameterError(text) from None
 

@@ -220,6 +220,15 @@ PARAMETERS: tuple[Param, ...] = (
         "[0, 1]",
     ),
     Param(
+        "stop_settle",
+        "double",
+        None,
+        "s, the look again at rest: this long after the braking ramp ends, the mean of the fresh poses "
+        "of the next stop_settle s decides: outside the tolerance the law drives again, inside it the "
+        f"robot stays stopped for good; 0: stopped for good at once; default: the V file's, else {StopRule().settle:g}",
+        "[0, 5]",
+    ),
+    Param(
         "max_linear",
         "double",
         None,
