@@ -48,7 +48,6 @@ from lyapopt.validate import number_in
 from .estimator import ahead, check_gain, corrected, latency_updates, predicted_pose
 from .laws import (
     LAWS,
-    reached,
     Law,
     LawParams,
     check_law_type,
@@ -56,6 +55,7 @@ from .laws import (
     law_heading,
     oscillating_input,
     oscillation_amplitudes,
+    reached,
 )
 from .laws import AicardiLaw as AicardiLaw  # the law types, re-exported where the Controller is
 from .laws import AstolfiLaw as AstolfiLaw
