@@ -5,7 +5,8 @@ robot it drives): the wheel acceleration (2 m/s^2, none), every speed limit (the
 the firmware's body constraint, the board's clamp and the servo's limit) times 1.5 and 2, and the
 field's sensing (no latency, no noise, poses at the controller's rate). The median and worst
 t_conv and the ratio to the rotate-drive-rotate reference of the same robot say which limit
-binds. Not a timing benchmark: closed-loop results.
+binds; the least saturated fraction of a run says how much of its drive the command was at a
+limit. Not a timing benchmark: closed-loop results.
 
     python benchmarks/limits_why.py [--V examples/tuned.json] [--seeds 4] [--out benchmarks/records/limits_why.json]
 
@@ -72,6 +73,7 @@ def main() -> None:
             "worst_t_conv": float(t.max()), "median_reference": float(np.median(reference)),
             "median_ratio": float(np.median(t / reference)), "wheel_speed_limit": robot.wheel_speed_limit,
             "wheel_acceleration": robot.wheel_acceleration,
+            "min_saturated_fraction": float(np.min(np.concatenate([r.metrics["saturated_fraction"] for r in ev.runs]))),
         }  # fmt: skip
         rows.append(row)
         print(

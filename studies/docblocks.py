@@ -21,7 +21,10 @@ from .observations import verdict
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RECORDS = {
     name: os.path.join("benchmarks", "records", f"{name}.json")
-    for name in ("reproduce_paper", "realism_table", "stops", "flow_time_vs_tuned", "wheel_dynamics", "law_table", "lag_stop")
+    for name in (
+        "reproduce_paper", "realism_table", "stops", "flow_time_vs_tuned", "wheel_dynamics", "law_table", "lag_stop",
+        "limits_why",
+    )  # fmt: skip
 }
 PRESETS = ("P1", "P2", "P3", "P4")
 MODES = ("sampling", "continuous")
@@ -346,6 +349,20 @@ def lag_stop_table(record: dict) -> str:
     return _markdown(head, rows)
 
 
+def limits_table(record: dict) -> str:
+    """limits_why.py's rows: the shipped file with one limit of the Burger changed at a time, in
+    its profile and in the plant alike, ring32 x seeds pooled."""
+    head = ["robot", "wheel speed limit", "converged", "median t_conv (sd over seeds)", "worst t_conv",
+            "reference median", "median ratio", "least saturated fraction"]  # fmt: skip
+    rows = [
+        [r["row"], f"{r['wheel_speed_limit']:.3f} m/s", f"{r['converged']}/{r['runs']}",
+         f"{r['median_t_conv']:.3f} +- {r['median_t_conv_sd']:.3f} s", f"{r['worst_t_conv']:.3f} s",
+         f"{r['median_reference']:.3f} s", f"{r['median_ratio']:.3f}", f"{r['min_saturated_fraction']:.3f}"]  # fmt: skip
+        for r in record["rows"]
+    ]
+    return _markdown(head, rows)
+
+
 # block name (record:block) -> (page, render); the record is the name's first part
 BLOCKS: dict[str, tuple[str, Callable[[dict], str]]] = {
     "reproduce_paper:observations": ("docs/paper.md", observation_table),
@@ -361,6 +378,7 @@ BLOCKS: dict[str, tuple[str, Callable[[dict], str]]] = {
     "wheel_dynamics:experiment1": ("docs/robot-profile.md", wheel_experiment1_table),
     "wheel_dynamics:identification": ("docs/robot-profile.md", wheel_identification_table),
     "lag_stop:rules": ("docs/robot-profile.md", lag_stop_table),
+    "limits_why:rows": ("docs/results.md", limits_table),
 }
 
 

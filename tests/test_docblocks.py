@@ -4,14 +4,18 @@ a block that its records do not hold."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
+from pathlib import Path
 
 import pytest
 from records import NUMBER, quotes_missing, record_numbers
 
 from studies import docblocks
+
+ROOT = Path(docblocks.ROOT)
 
 
 def _read(page: str) -> str:
@@ -39,7 +43,7 @@ def _prose(page: str) -> str:
 
 def test_every_number_docs_results_quotes_is_a_records():
     records = {docblocks.record_of(n) for n, (p, _) in docblocks.BLOCKS.items() if p == "docs/results.md"}
-    assert records == {"reproduce_paper", "realism_table", "stops", "flow_time_vs_tuned", "law_table"}
+    assert records == {"reproduce_paper", "realism_table", "stops", "flow_time_vs_tuned", "law_table", "limits_why"}
     numbers: set = set()
     for r in records:
         record_numbers(docblocks.load_record(r), numbers)
@@ -112,3 +116,20 @@ def test_the_experiment1_table_says_none_and_never_within_two_thirds():
     assert docblocks.wheel_experiment1_table({"experiment1": [row]}).splitlines()[2] == (
         "| lag | 65.99 s | 186.9 mm | none | never within 2/3 |"
     )
+
+
+def test_the_limits_record_says_what_docs_results_says_of_it():
+    """docs/results.md, "What holds the shipped law back", by name: the shipped row is the law
+    table's shipped row; neither wheel acceleration nor ideal sensing brings the median below
+    7.5 s, 1.5 times the speed limits brings it below 7.0 s; the command is at a limit for the
+    whole drive of every run (saturated fraction 1)."""
+    limits = json.loads((ROOT / "benchmarks" / "records" / "limits_why.json").read_text())
+    laws = json.loads((ROOT / "benchmarks" / "records" / "law_table.json").read_text())
+    rows = {r["row"]: r for r in limits["rows"]}
+    shipped = next(r for r in laws["rows"] if r["law"] == "gradient (shipped)" and r["starts"] == "ring32")
+    assert rows["shipped (the Burger)"]["median_t_conv"] == shipped["median_t_conv"] == 7.709
+    for name in ("wheel acceleration 2 m/s^2", "wheels instant", "sensing ideal (no latency, noise, pose rate)"):
+        assert rows[name]["median_t_conv"] > 7.5, name
+    assert round(rows["speed limits x 1.5"]["median_t_conv"], 3) == 6.178
+    assert round(rows["speed limits x 2"]["median_t_conv"], 3) == 8.302
+    assert all(r["min_saturated_fraction"] == 1.0 and r["converged"] == r["runs"] == 128 for r in limits["rows"])
