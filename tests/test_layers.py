@@ -16,6 +16,7 @@ used only by the robot package's node modules, the field tools' recording reader
 from __future__ import annotations
 
 import ast
+import functools
 import importlib.util
 import json
 import os
@@ -151,12 +152,23 @@ def test_no_module_imports_a_higher_layer_anywhere_in_its_source(layer):
     assert bad == {}, f"{layer} modules importing a higher layer: {json.dumps(bad, indent=1)}"
 
 
-def _needs_ros(name: str, seen: frozenset = frozenset()) -> bool:
-    """True when importing the module imports ROS (directly or through a sibling) at import time."""
-    names = imports_of(name, MODULES[name], top_level_only=True)
-    if _hits(names, ROS):
-        return True
-    return any(n in MODULES and n != name and n not in seen and _needs_ros(n, seen | {name}) for n in names)
+def _needs_ros(name: str) -> bool:
+    """True when importing the module imports ROS (directly or through a sibling) at import time:
+    some module its import-time imports reach imports ROS (each module's imports read once)."""
+    todo, seen = [name], {name}
+    while todo:
+        names = _top_level_imports(todo.pop())
+        if _hits(names, ROS):
+            return True
+        fresh = [n for n in names if n in MODULES and n not in seen]
+        seen.update(fresh)
+        todo.extend(fresh)
+    return False
+
+
+@functools.cache
+def _top_level_imports(name: str) -> frozenset[str]:
+    return frozenset(imports_of(name, MODULES[name], top_level_only=True))
 
 
 CHECK = textwrap.dedent(
