@@ -672,7 +672,7 @@ def test_a_v_file_without_a_stop_rule_runs_the_rule_it_was_written_under():
     (ControllerSpec.from_json fills it in); the files that have a rule keep theirs."""
     from controllers.field.comparison import configured
     from controllers.settings import controller_settings
-    from lyapopt.stoprule import IMMEDIATE, stop_rule_from_json
+    from lyapopt.stoprule import IMMEDIATE, stop_rule_from_json, stop_rule_json
 
     for name in ("tuned_quadratic", "tuned", "tuned_clamp"):
         path = str(ROOT / "examples" / f"{name}.json")
@@ -683,7 +683,7 @@ def test_a_v_file_without_a_stop_rule_runs_the_rule_it_was_written_under():
         assert resolve({"spec": path}, environ={}).law.controller.stop == want, name
         assert c.stop == want and controller_settings(c, IDEAL, 10.0).stop == want, name
         assert controller_settings(raw, IDEAL, 10.0).stop == want, name  # the section as written
-        written = "immediate" if want == IMMEDIATE else want._asdict()
+        written = stop_rule_json(want)
         assert configured("P1", path).spec.to_json()["stop"] == written, name
 
 
