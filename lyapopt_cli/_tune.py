@@ -25,7 +25,7 @@ from ._common import (
 )
 from ._tune_options import start_point as _start_point  # noqa: F401 (re-exported: --init's point)
 from ._tune_options import tune_options
-from ._tune_report import print_summary, report_document, write_json
+from ._tune_report import print_init, print_summary, report_document, write_json
 
 PEER_LAWS = ("astolfi", "aicardi", "graceful")  # controllers.tune.peers.PEER_SPACES, without importing JAX
 
@@ -98,6 +98,12 @@ def add_parser(sub) -> None:
         action="store_true",
         help="simulate the report's peers (P1..P4, the baselines) after the search, not on a thread beside "
         "it: the search keeps every core, the command takes the report's time longer (docs/tune.md, \"Wall time\")",
+    )
+    p.add_argument(
+        "--no-report",
+        action="store_true",
+        help="write the V file, its history and plot only: none of the report's simulations (the tuned law "
+        "and P1..P4 and the baselines on each model) and no report file",
     )
     p.add_argument(
         "--init",
@@ -341,7 +347,8 @@ def run(args: argparse.Namespace) -> int:
     full = dataclasses.replace(objective, horizon=horizon)
     # one process: the peers' report rows and the tuned law's compiles run beside the search;
     # several (--distributed) run every sharded simulation in the same order, after it
-    ahead = None if args.distributed or args.report_after_search else report.ReportAhead.started(space, full, opts, horizon)
+    beside = not (args.distributed or args.report_after_search or args.no_report)
+    ahead = report.ReportAhead.started(space, full, opts, horizon) if beside else None
     try:
         t0 = time.perf_counter()
         try:
@@ -353,7 +360,8 @@ def run(args: argparse.Namespace) -> int:
             ahead.cancel()
         if not writer:
             # the report's simulations are sharded too: run them alongside process 0, write nothing
-            report.report_rows(full, result.configs, result.mode, horizon=horizon, space=space)
+            if not args.no_report:
+                report.report_rows(full, result.configs, result.mode, horizon=horizon, space=space)
             return 0
         return _write_outputs(args, space, objective, full, opts, paths, result, ahead, search_s, caught)
     finally:
@@ -380,6 +388,10 @@ def _write_outputs(args, space, objective, full, opts, paths, result, ahead, sea
     report.plot_history(paths["plot"], result.history, f"lyapopt tune ({objective.statistic})")
     if result.interrupted:
         return _interrupted(caught, f": wrote the best so far to {paths['out']} and {paths['history']}")
+    if args.no_report:
+        print(f"lyapopt tune: search done in {search_s:.0f} s; wrote {paths['out']} and {paths['history']} (--no-report)")
+        print_init(result, args)
+        return 0
     print(
         f"lyapopt tune: search done in {search_s:.0f} s; simulating the report ({len(report.models(objective.profile))} "
         f"models x the tuned law over {horizon:g} s; P1..P4 and the baselines "

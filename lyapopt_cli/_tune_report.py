@@ -91,6 +91,13 @@ def write_json(path: str, doc: dict) -> None:
         fh.write("\n")
 
 
+def print_init(result, args) -> None:
+    """The --init file's own value on this objective beside the best (nothing without --init)."""
+    if result.init_value:
+        scored = ", ".join(f"{v:.4f} s ({m.value})" for m, v in result.init_value.items())
+        print(f"--init {args.init} on this objective: {scored}; best {result.value:.4f} s")
+
+
 def print_summary(rows, doc: dict, vfile_doc: dict, result, objective, opts, args, paths, seconds) -> None:
     """The report table and the tuned configuration, the warm start's objective, the best by budget,
     the targets and the wall time (search, report ``seconds``) on stdout."""
@@ -111,9 +118,7 @@ def print_summary(rows, doc: dict, vfile_doc: dict, result, objective, opts, arg
         f"({objective.statistic}, T = {objective.horizon:g} s) after {result.generations} generations, "
         f"{doc['search']['runs']} runs in {result.seconds:.0f} s"
     )
-    if result.init_value:
-        scored = ", ".join(f"{v:.4f} s ({m.value})" for m, v in result.init_value.items())
-        print(f"--init {args.init} on this objective: {scored}; best {result.value:.4f} s")
+    print_init(result, args)
     print("best objective by budget: " + ", ".join(f"{k} s: {v:.4f}" for k, v in doc["best_objective_at_s"].items()))
     print("targets: " + ", ".join(f"{m} {'met' if ok else 'NOT met'}" for m, ok in doc["targets_met"].items()))
     print(f"wall time: search {search_s:.0f} s (budget {opts.budget_s:g} s), report {report_s:.0f} s")

@@ -427,7 +427,7 @@ def test_cli_ctrl_c_writes_the_best_so_far(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(cli_tune, "_progress_bar", bar)
     out = tmp_path / "t.json"
     argv = ["tune", "--starts", "ring8", "--objective-T", "2", "--T", "2", "--plants", "1", "--population", "4"]
-    code = main(argv + ["--out", str(out)])
+    code = main(argv + ["--out", str(out), "--no-report"])  # the report's thread beside it: the SIGTERM test
     assert code == 130 and "best so far" in capsys.readouterr().err
     assert vfile.load(str(out)).raw["search"]["interrupted"] is True
 
@@ -444,6 +444,7 @@ def test_a_terminated_tune_leaves_a_valid_v_file_and_its_history(tmp_path, sig):
     out, history = tmp_path / "t.json", tmp_path / "t.history.csv"
     cmd = [sys.executable, "-m", "lyapopt_cli", "tune", "--starts", "ring8", "--objective-T", "2", "--T", "2"]
     cmd += ["--population", "4", "--plants", "1", "--budget-s", "300", "--out", str(out)]
+    cmd += ["--no-report"] if sig == "SIGHUP" else []  # SIGTERM with the report's thread beside the search
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 240
@@ -621,13 +622,14 @@ def test_init_never_reports_a_best_objective_above_the_files_own(tmp_path, capsy
     most it, and the written file keeps the file's stop rule (2 mm, not tune's 2.5 mm)."""
     out = tmp_path / "t.json"
     argv = ["tune", "--init", str(ROOT / "examples" / "tuned.json"), "--starts", "ring8", "--objective-T", "3"]
-    argv += ["--T", "3", "--plants", "2", "--population", "4", "--mode", "continuous", "--budget-s", "1"]
+    argv += ["--T", "3", "--plants", "2", "--population", "4", "--mode", "continuous", "--budget-s", "1", "--no-report"]
     assert main(argv + ["--out", str(out)]) == 0
     text = capsys.readouterr().out
     search = vfile.load(str(out)).raw["search"]
     init = search["init_objective"]["continuous"]
     assert search["best_objective"] <= init and f"on this objective: {init:.4f} s (continuous)" in text
     assert file_spec(vfile.load(str(out))).stop.margin == 0.002
+    assert "(--no-report)" in text and not (tmp_path / "t.report.json").exists() and (tmp_path / "t.history.csv").exists()
 
 
 def test_the_report_table_fits_100_columns_and_shows_each_rows_numbers():
