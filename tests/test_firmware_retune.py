@@ -28,7 +28,11 @@ def test_the_shipped_file_is_the_one_the_record_kept():
 
     shipped = json.loads((ROOT / "examples" / "tuned.json").read_text())
     former = json.loads((ROOT / "examples" / "tuned_clamp.json").read_text())
-    assert shipped["controller"] == firmware_retune.carried(former["controller"], RECORD["kept_margin"])
+    carried = firmware_retune.carried(former["controller"], RECORD["kept_margin"])
+    # and the look again at rest, set after the record (docs/changelog.md): a run whose mean pose
+    # at rest is inside is the record's run bit for bit (the next test reruns its first seed)
+    carried["stop"] = {**carried["stop"], "settle": 0.5}
+    assert shipped["controller"] == carried
     assert shipped["controller"]["robot"] == BURGER.to_json()
     assert {k: shipped[k] for k in ("family", "params")} == {k: former[k] for k in ("family", "params")}
     kept = next(r for r in RECORD["table"] if r["file"] == "kept" and r["robot"] == "burger")
