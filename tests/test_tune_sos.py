@@ -67,7 +67,8 @@ def test_init_takes_a_lateral_file_into_the_sos_space_without_its_c():
 def test_the_law_tables_family_rows_are_the_tuned_family_files():
     """benchmarks/records/law_table.json's rows of the gradient law with another V family run
     examples/families/NAME.json, each a V file of that family within its kappa bound, tuned on the
-    shipped file's objective (its stop rule: --init examples/tuned.json)."""
+    shipped file's objective (its stop rule: --init examples/tuned.json, tuned before the rule's
+    look again at rest; the table runs every row under the shipped rule, benchmarks/law_table.py)."""
     import json
     from pathlib import Path
 
@@ -83,7 +84,8 @@ def test_the_law_tables_family_rows_are_the_tuned_family_files():
         assert {r["V"] for r in rows} == {f"examples/families/{name}.json"}
         vf = vfile.load(str(root / rows[0]["V"]))
         assert vf.family.name == name and vf.constraint["satisfied"] and vf.constraint["kappa_max"] == 40.0
-        assert file_spec(vf).stop == shipped.stop and "--init examples/tuned.json" in vf.raw["provenance"]["command"]
+        assert file_spec(vf).stop == shipped.stop._replace(settle=0.0)
+        assert "--init examples/tuned.json" in vf.raw["provenance"]["command"]
 
 
 def test_the_node_runs_the_sos_file_as_the_simulator_does():
