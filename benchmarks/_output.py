@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import sys
@@ -24,3 +25,13 @@ def read(path: str) -> dict:
     from studies.docblocks import read_record
 
     return read_record(path)
+
+
+def file_study_args(doc: str) -> argparse.Namespace:
+    """The flags of a closed-loop study of one V file: --V (default the shipped file), --seeds
+    (default 4) and --out; ``doc`` the script's docstring (its first line the description)."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--V", default="examples/tuned.json")
+    ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--out", default="")
+    return ap.parse_args()

@@ -14,8 +14,6 @@ alone. Prints a line per row and, as the last line, one JSON object.
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 
 LAGS = (0.0, 0.05, 0.1)  # s
@@ -31,16 +29,14 @@ def main() -> None:
     import lyapopt
 
     lyapopt.configure()
+    from _output import emit, file_study_args  # benchmarks/, the script's folder, is on sys.path
+
     from controllers.evaluation import evaluate_file, plant_profile
     from lyapopt import vfile
     from lyapopt.jsonsafe import json_safe
     from lyapopt.stoprule import stop_rule_json
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--V", default="examples/tuned.json")
-    ap.add_argument("--seeds", type=int, default=4)
-    ap.add_argument("--out", default="")
-    args = ap.parse_args()
+    args = file_study_args(__doc__)
     from controllers.spec import file_spec
     from controllers.starts import ring32
 
@@ -71,8 +67,6 @@ def main() -> None:
                 f"in position {row['out_in_position']}",
                 flush=True,
             )
-    from _output import emit  # benchmarks/, the script's folder, is on sys.path
-
     emit(json_safe({"V": args.V, "seeds": list(range(args.seeds)), "rows": rows}), args.out)
 
 

@@ -15,8 +15,6 @@ Prints a line per row and, as the last line, one JSON object.
 
 from __future__ import annotations
 
-import argparse
-
 SPEED_FIELDS = ("max_linear", "max_angular", "body_max_linear", "body_max_angular", "wheel_limit", "servo_limit")
 
 
@@ -42,6 +40,7 @@ def main() -> None:
 
     lyapopt.configure()
     import numpy as np
+    from _output import emit, file_study_args  # benchmarks/, the script's folder, is on sys.path
 
     from controllers.evaluation import evaluate_file
     from controllers.reference import reference_times
@@ -51,11 +50,7 @@ def main() -> None:
     from lyapopt import vfile
     from lyapopt.jsonsafe import json_safe
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--V", default="examples/tuned.json")
-    ap.add_argument("--seeds", type=int, default=4)
-    ap.add_argument("--out", default="")
-    args = ap.parse_args()
+    args = file_study_args(__doc__)
     vf = vfile.load(args.V)
     base = file_spec(vf).profile
     starts, seeds, rows = ring32(), tuple(range(args.seeds)), []
@@ -81,8 +76,6 @@ def main() -> None:
             f"worst {row['worst_t_conv']:.3f} s reference {row['median_reference']:.3f} s ratio {row['median_ratio']:.3f}",
             flush=True,
         )
-    from _output import emit  # benchmarks/, the script's folder, is on sys.path
-
     emit(json_safe({"V": args.V, "seeds": list(seeds), "starts": "ring32", "rows": rows}), args.out)
 
 
