@@ -2,14 +2,6 @@ import importlib.util
 import os
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
-# most of the suite's time is XLA compiling programs it runs once: LLVM's cheaper passes compile
-# them about 30 % faster, and the tests that compare with records made by the fully optimised
-# build (the lag and law tables, the paper's command, the golden t_conv) check that the numbers
-# are the same; the processes the tests start inherit it. LYAPOPT_TEST_FULL_OPT=1 keeps XLA's own.
-if os.environ.get("LYAPOPT_TEST_FULL_OPT") != "1":
-    _fast = ["--xla_backend_optimization_level=0", "--xla_llvm_disable_expensive_passes=true"]
-    _flags = os.environ.get("XLA_FLAGS", "").split()
-    os.environ["XLA_FLAGS"] = " ".join(_flags + [f for f in _fast if f.split("=")[0] not in {g.split("=")[0] for g in _flags}])
 # the command line's compile cache (lyapopt._config.use_compile_cache): one folder per suite run,
 # shared by the tests and the processes they start, never the user's own
 if "LYAPOPT_COMPILE_CACHE" not in os.environ:

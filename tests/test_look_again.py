@@ -158,3 +158,16 @@ def test_the_lag_record_holds_every_start_for_the_shipped_rule():
     for key in ("median_t_conv", "worst_t_conv"):
         assert rows[("file's rule", 0.0)][key] == rows[("no look again (settle 0)", 0.0)][key]
     assert rows[("no look again (settle 0)", 0.1)]["converged"] == 71
+
+
+def test_a_trials_t_stop_is_its_latest_stop_as_the_simulators():
+    """The node's trial metrics (controllers.field.trial): a run that stops, drives again and
+    stops again has t_stop at the second stop, as the simulator's t_stop is the latest."""
+    from controllers.field import trial
+
+    acc = trial.Accumulator()
+    for t, status in ((0.0, "run"), (1.0, "reached"), (2.0, "reached"), (3.0, "run"), (4.0, "stale"), (5.0, "reached"), (6.0, "reached")):
+        acc = trial.accumulate(acc, t, (0.0, 0.0), (0.0, 0.0), status)
+    assert acc.t_stop == 5.0
+    first = trial.accumulate(trial.accumulate(trial.Accumulator(), 0.0, (0.1, 0.0), (0.1, 0.0), "run"), 1.0, (0.0, 0.0), (0.0, 0.0), "reached")
+    assert first.t_stop == 1.0

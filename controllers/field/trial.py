@@ -66,9 +66,10 @@ class Accumulator(NamedTuple):
     saturated: int = 0
     active_updates: int = 0
     active_time: float = 0.0
-    t_stop: float = math.inf  # the first update with status reached: the stop decision
+    t_stop: float = math.inf  # the last update whose status turned to reached: the stop decision (the latest, as the simulator's)
     t_in: float = math.inf  # since when the logged pose has been within the tolerance (inf: outside)
     t_rest: float = 0.0  # the end of the last update whose command moved the robot
+    reached_prev: bool = False  # the last update's status was reached
 
 
 def accumulate(
@@ -106,7 +107,8 @@ def accumulate(
         saturated=acc.saturated + saturated,
         active_updates=acc.active_updates + moving,
         active_time=active_time,
-        t_stop=t if status == "reached" and math.isinf(acc.t_stop) else acc.t_stop,
+        t_stop=t if status == "reached" and not acc.reached_prev else acc.t_stop,
+        reached_prev=status == "reached",
         t_in=(acc.t_in if math.isfinite(acc.t_in) else t) if inside else math.inf,
         t_rest=t if acc.u_prev != (0.0, 0.0) and not math.isnan(acc.t_prev) else acc.t_rest,
     )
