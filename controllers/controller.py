@@ -361,7 +361,7 @@ def update(
         final=done,
     )
     if rest is not None:
-        new = _rested(new, state, rest, t)
+        new = _rested(ctrl, new, state, rest, t)
     if ctrl.estimator_gain is not None:
         new = _remember(ctrl, new, state, x_now, u, t, first)
     return new, Step(a, u_raw, u, hit & ~state.done, x)  # state.done: before this update, less a drive again
@@ -392,11 +392,15 @@ def _look_again(ctrl: Controller, state: ControllerState, x, t, fresh) -> _Rest:
     return _Rest(total, count, decide & ~inside, decide & inside)
 
 
-def _rested(new: ControllerState, state: ControllerState, rest: _Rest, t) -> ControllerState:
+def _rested(ctrl: Controller, new: ControllerState, state: ControllerState, rest: _Rest, t) -> ControllerState:
     """The state's look again at rest after an update: the time the braking ramp ended (once the
-    command and the believed wheels are zero), the poses summed since, and stopped for good once
-    their mean was inside the tolerance; all of it cleared when the law drives again."""
-    still = new.done & jnp.all(new.u == 0, axis=0) & jnp.all(new.wheels == 0, axis=0)
+    command and the believed wheels are zero; the command alone where the controller's profile has
+    wheel dynamics, whose believed speeds only decay toward zero: the settle time covers them), the
+    poses summed since, and stopped for good once their mean was inside the tolerance; all of it
+    cleared when the law drives again."""
+    still = new.done & jnp.all(new.u == 0, axis=0)
+    if not has_dynamics(ctrl.profile):
+        still = still & jnp.all(new.wheels == 0, axis=0)
     began = jnp.where(state.rest_t >= 0, state.rest_t, jnp.where(still, jnp.asarray(t, state.rest_t.dtype), -1.0))
     resting = new.done & ~rest.again
     return new._replace(

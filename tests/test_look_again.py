@@ -171,3 +171,20 @@ def test_a_trials_t_stop_is_its_latest_stop_as_the_simulators():
     assert acc.t_stop == 5.0
     first = trial.accumulate(trial.accumulate(trial.Accumulator(), 0.0, (0.1, 0.0), (0.1, 0.0), "run"), 1.0, (0.0, 0.0), (0.0, 0.0), "reached")
     assert first.t_stop == 1.0
+
+
+def test_with_wheel_dynamics_the_rest_begins_when_the_command_is_zero():
+    """A controller told its wheels lag (the profile's wheel_time_constant, as identify fits it)
+    believes speeds that only decay toward zero: its rest begins once the braking ramp's command
+    is zero, so the look again happens there too."""
+    section = file_spec(SHIPPED).to_json()
+    lagging = file_spec(SHIPPED).profile.replace(name="burger+lag", wheel_time_constant=0.1)
+    section = {k: v for k, v in section.items() if k != "estimator_gain"}
+    section |= {"robot": lagging.to_json(), "stop": {**section["stop"], "settle": SETTLE}}
+    spec = ControllerSpec.from_json(section)
+    ctrl = spec.controller(SHIPPED.family.V)
+    params = jax.tree.map(lambda a: jnp.asarray(a, jnp.float64)[None], spec.law_params(SHIPPED.params))
+    state = init(ctrl, jnp.zeros((3, 1)))._replace(done=jnp.array([True]), wheels=jnp.full((2, 1), 1e-9))
+    state, out = update(ctrl, params, state, jnp.zeros((3, 1)), 1.0, jnp.asarray(True))
+    assert np.all(np.asarray(out.u) == 0) and np.all(np.asarray(state.wheels) != 0)
+    assert float(state.rest_t[0]) == 1.0
