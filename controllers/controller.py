@@ -395,11 +395,11 @@ def _look_again(ctrl: Controller, state: ControllerState, x, t, fresh) -> _Rest:
 def _rested(ctrl: Controller, new: ControllerState, state: ControllerState, rest: _Rest, t) -> ControllerState:
     """The state's look again at rest after an update: the time the braking ramp ended (once the
     command and the believed wheels are zero; the command alone where the controller's profile has
-    wheel dynamics, whose believed speeds only decay toward zero: the settle time covers them), the
+    a wheel lag, whose believed speeds only decay toward zero: the settle time covers them), the
     poses summed since, and stopped for good once their mean was inside the tolerance; all of it
     cleared when the law drives again."""
     still = new.done & jnp.all(new.u == 0, axis=0)
-    if not has_dynamics(ctrl.profile):
+    if ctrl.profile.wheel_time_constant == 0:  # rate limits bring the believed speeds to zero exactly
         still = still & jnp.all(new.wheels == 0, axis=0)
     began = jnp.where(state.rest_t >= 0, state.rest_t, jnp.where(still, jnp.asarray(t, state.rest_t.dtype), -1.0))
     resting = new.done & ~rest.again

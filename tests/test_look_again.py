@@ -173,7 +173,7 @@ def test_a_trials_t_stop_is_its_latest_stop_as_the_simulators():
     assert first.t_stop == 1.0
 
 
-def test_with_wheel_dynamics_the_rest_begins_when_the_command_is_zero():
+def test_with_a_wheel_lag_the_rest_begins_when_the_command_is_zero():
     """A controller told its wheels lag (the profile's wheel_time_constant, as identify fits it)
     believes speeds that only decay toward zero: its rest begins once the braking ramp's command
     is zero, so the look again happens there too."""
