@@ -1,4 +1,6 @@
-"""What every benchmark script ends with: its JSON object as the last stdout line, and in a file."""
+"""What every benchmark script ends with: its JSON object as the last stdout line, and in a file;
+and what the closed-loop studies of one V file share (their flags, the file with its controller
+section changed)."""
 
 from __future__ import annotations
 
@@ -35,3 +37,13 @@ def file_study_args(doc: str) -> argparse.Namespace:
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--out", default="")
     return ap.parse_args()
+
+
+def with_controller(vf, **fields):
+    """The V file ``vf`` with these fields of its controller section replaced (its path kept),
+    parsed and checked as a file is."""
+    from dataclasses import replace
+
+    from lyapopt import vfile
+
+    return replace(vfile.parse(dict(vf.raw, controller=dict(vf.raw["controller"], **fields))), path=vf.path)

@@ -29,7 +29,11 @@ def main() -> None:
     import lyapopt
 
     lyapopt.configure()
-    from _output import emit, file_study_args  # benchmarks/, the script's folder, is on sys.path
+    from _output import (  # benchmarks/, the script's folder, is on sys.path
+        emit,
+        file_study_args,
+        with_controller,
+    )
 
     from controllers.evaluation import evaluate_file, plant_profile
     from lyapopt import vfile
@@ -44,8 +48,7 @@ def main() -> None:
     rule = file_spec(vf).stop
     rows = []
     for name, change in RULES.items():
-        raw = dict(vf.raw, controller=dict(vf.raw["controller"], stop=stop_rule_json(rule._replace(**change))))
-        changed = vfile.parse(raw)
+        changed = with_controller(vf, stop=stop_rule_json(rule._replace(**change)))
         for lag in LAGS:
             robot = plant_profile(changed, field=True).replace(wheel_time_constant=lag)
             ev = evaluate_file(changed, ring32(), tuple(range(args.seeds)), robot=robot)

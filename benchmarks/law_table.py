@@ -58,17 +58,6 @@ def peer_figures(law: str, gains, spec, robot, starts: np.ndarray, seeds, horizo
     return out
 
 
-def with_stop(vf, rule):
-    """The V file ``vf`` with the stop rule ``rule`` in its controller section (its path kept)."""
-    from dataclasses import replace
-
-    from lyapopt import vfile
-    from lyapopt.stoprule import stop_rule_json
-
-    raw = dict(vf.raw, controller=dict(vf.raw["controller"], stop=stop_rule_json(rule)))
-    return replace(vfile.parse(raw), path=vf.path)
-
-
 def pooled(per_seed: list[dict], reference: np.ndarray, tol) -> dict:
     from controllers.evaluation import summary
 
@@ -114,7 +103,8 @@ def main() -> None:
     import lyapopt
 
     lyapopt.configure()
-    from unseen_starts import unseen_starts  # benchmarks/, the script's folder, is on sys.path
+    from _output import emit, with_controller  # benchmarks/, the script's folder, is on sys.path
+    from unseen_starts import unseen_starts
 
     from controllers.evaluation import plant_profile
     from controllers.laws import LAWS
@@ -122,6 +112,7 @@ def main() -> None:
     from controllers.starts import ring32
     from lyapopt import vfile
     from lyapopt.jsonsafe import json_safe
+    from lyapopt.stoprule import stop_rule_json
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--V", default="examples/tuned.json")
@@ -149,7 +140,7 @@ def main() -> None:
     others = {}
     for path in dict.fromkeys(args.also):  # each once
         if os.path.exists(path):
-            other = with_stop(vfile.load(path), spec.stop)  # every law: the shipped file's stop rule
+            other = with_controller(vfile.load(path), stop=stop_rule_json(spec.stop))  # every law: the shipped file's stop rule
             laws[f"gradient, {other.family.name} V (tuned)"] = ("gradient", other)
             others[path] = other.family.name
     for law in PEERS:
@@ -158,8 +149,6 @@ def main() -> None:
         if os.path.exists(path):
             laws[f"{law} (tuned)"] = (law, load_peer(path).gains)
     rows = law_rows(laws, start_sets, vf, spec, robot, seeds, args.T)
-    from _output import emit
-
     record = {
         "V": args.V, "also": others, "robot": robot.name, "seeds": list(seeds), "horizon": args.T,
         "tol_position": tol[0], "tol_heading": tol[1], "rows": rows,

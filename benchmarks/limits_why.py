@@ -40,7 +40,11 @@ def main() -> None:
 
     lyapopt.configure()
     import numpy as np
-    from _output import emit, file_study_args  # benchmarks/, the script's folder, is on sys.path
+    from _output import (  # benchmarks/, the script's folder, is on sys.path
+        emit,
+        file_study_args,
+        with_controller,
+    )
 
     from controllers.evaluation import evaluate_file
     from controllers.reference import reference_times
@@ -55,8 +59,7 @@ def main() -> None:
     base = file_spec(vf).profile
     starts, seeds, rows = ring32(), tuple(range(args.seeds)), []
     for name, (robot, sensing) in variants(base).items():
-        section = dict(vf.raw["controller"], robot=robot.to_json(), max_linear=robot.max_linear, max_angular=robot.max_angular)
-        changed = vfile.parse(dict(vf.raw, controller=section))
+        changed = with_controller(vf, robot=robot.to_json(), max_linear=robot.max_linear, max_angular=robot.max_angular)
         plant = robot if sensing else field_robot(robot)
         ev = evaluate_file(changed, starts, seeds, robot=plant)
         t = np.concatenate([r.metrics["t_conv"] for r in ev.runs])

@@ -22,11 +22,13 @@ SHIPPED = vfile.load(str(ROOT / "examples" / "tuned.json"))
 SETTLE = 0.5
 
 
-def _controller(settle: float):
+def _controller(settle: float, profile=None):
     """The shipped file's controller, its estimator off (the law sees the pose given), with the
-    settle time ``settle``."""
+    settle time ``settle`` (and the profile ``profile``, else the file's)."""
     section = file_spec(SHIPPED).to_json()
     section = {k: v for k, v in section.items() if k != "estimator_gain"} | {"stop": {**section["stop"], "settle": settle}}
+    if profile is not None:
+        section["robot"] = profile.to_json()
     spec = ControllerSpec.from_json(section)
     params = jax.tree.map(lambda a: jnp.asarray(a, jnp.float64)[None], spec.law_params(SHIPPED.params))
     return spec.controller(SHIPPED.family.V), params  # a batch of one, as the node has it
@@ -177,13 +179,8 @@ def test_with_a_wheel_lag_the_rest_begins_when_the_command_is_zero():
     """A controller told its wheels lag (the profile's wheel_time_constant, as identify fits it)
     believes speeds that only decay toward zero: its rest begins once the braking ramp's command
     is zero, so the look again happens there too."""
-    section = file_spec(SHIPPED).to_json()
     lagging = file_spec(SHIPPED).profile.replace(name="burger+lag", wheel_time_constant=0.1)
-    section = {k: v for k, v in section.items() if k != "estimator_gain"}
-    section |= {"robot": lagging.to_json(), "stop": {**section["stop"], "settle": SETTLE}}
-    spec = ControllerSpec.from_json(section)
-    ctrl = spec.controller(SHIPPED.family.V)
-    params = jax.tree.map(lambda a: jnp.asarray(a, jnp.float64)[None], spec.law_params(SHIPPED.params))
+    ctrl, params = _controller(SETTLE, lagging)
     state = init(ctrl, jnp.zeros((3, 1)))._replace(done=jnp.array([True]), wheels=jnp.full((2, 1), 1e-9))
     state, out = update(ctrl, params, state, jnp.zeros((3, 1)), 1.0, jnp.asarray(True))
     assert np.all(np.asarray(out.u) == 0) and np.all(np.asarray(state.wheels) != 0)

@@ -104,7 +104,6 @@ class ControllerNode(Node):
         self._last_ns = -1
         self._stale = False
         self._at_rest = False  # the braking ramp has reached zero since the stop
-        self._final = False  # stopped for good (the stop rule's look again at rest done)
         self._acc = trial.Accumulator()
         self._log: trial.TrialLog | None = None
         self._summary_path = ""
@@ -169,7 +168,6 @@ class ControllerNode(Node):
             self._end_run(ended)
         self.goal = tuple(float(v) for v in goal)
         self._state, self._t0_ns, self._stale, self._at_rest = self._initial, None, False, False
-        self._final = False
         self._acc, self._log, self._start = trial.Accumulator(), None, None
         self.counts = _counts()
         self.pose = None if self._raw is None else goal_state(*self._raw, self.goal, self.config.marker_offset)
@@ -253,7 +251,7 @@ class ControllerNode(Node):
         if self._blocked:
             self._blocked = False
             self._state = self._resumed(self._state, self.pose)
-        was_done = self._state.done
+        was_done, was_final = self._state.done, self._state.final
         fresh, self._poses_used = self._poses != self._poses_used, self._poses
         self._state, up = self._update(self._state, self.pose, t, fresh)
         self.publish(up.u[0], up.u[1], now)
@@ -277,9 +275,9 @@ class ControllerNode(Node):
                 f"|x3| = {abs(math.remainder(x[2], 2 * math.pi)):.4f} rad as the law sees it now); {rest}"
             )
             self.write_summary("reached")
-        self._after_stop(t, was_done, up.u, law)
+        self._after_stop(t, was_done, was_final, up.u, law)
 
-    def _after_stop(self, t: float, was_done: bool, u, law) -> None:
+    def _after_stop(self, t: float, was_done: bool, was_final: bool, u, law) -> None:
         """The log lines after a stop: the braking ramp's end; with the stop rule's settle time,
         the look again at rest, which ends stopped for good or drives again (docs/math.md section
         2, "Stopping"). "at rest at t = " is written once the robot is at rest for good."""
@@ -298,8 +296,7 @@ class ControllerNode(Node):
                 self.get_logger().info(f"at rest at t = {t:.3f} s: the braking ramp has ended, holding zero")
                 return
             self.get_logger().info(f"braking ended at t = {t:.3f} s: looking again at rest over {2 * law.stop.settle:g} s")
-        if look and self._state.final and not self._final:
-            self._final = True
+        if look and self._state.final and not was_final:
             self.get_logger().info(f"at rest at t = {t:.3f} s: the mean pose at rest is inside the tolerance, holding zero")
 
     def _begin(self, now: int) -> None:

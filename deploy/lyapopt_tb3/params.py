@@ -172,16 +172,13 @@ def check_gains(spec: str) -> None:
         raise vfile.VFileError(no_gains(spec))
 
 
+# the StopRule fields besides the deceleration, each a stop_ parameter of its own name
+_STOP_FIELDS = tuple(f for f in StopRule._fields if f != "deceleration")
+
+
 def _stop_defaults(rule: StopRule) -> dict[str, float]:
     """The stop_ parameters of a rule (stop_deceleration 0: the published rule)."""
-    return {
-        "stop_deceleration": rule.deceleration or 0.0,
-        "stop_margin": rule.margin,
-        "stop_heading_margin": rule.heading_margin,
-        "stop_latency": rule.latency,
-        "stop_floor": rule.floor,
-        "stop_settle": rule.settle,
-    }
+    return {"stop_deceleration": rule.deceleration or 0.0, **{f"stop_{f}": getattr(rule, f) for f in _STOP_FIELDS}}
 
 
 def _stop_rule(values: dict, tol_position: float, tol_heading: float) -> StopRule:
@@ -191,13 +188,13 @@ def _stop_rule(values: dict, tol_position: float, tol_heading: float) -> StopRul
         return IMMEDIATE
     rule = StopRule(
         deceleration=decel,
-        **{f: values[f"stop_{f}"] for f in ("margin", "heading_margin", "latency", "floor", "settle")},
+        **{f: values[f"stop_{f}"] for f in _STOP_FIELDS},
     )
     try:
         return check_stop_rule(rule, tol_position, tol_heading, "stop", ParameterError)
     except ParameterError as exc:  # "stop.margin must ..." -> "parameter 'stop_margin' must ..."
         text = str(exc)
-        for f in ("heading_margin", "margin", "latency", "floor", "settle"):
+        for f in _STOP_FIELDS:
             text = text.replace(f"stop.{f}", f"parameter 'stop_{f}'")
         raise ParameterError(text) from None
 
