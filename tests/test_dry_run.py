@@ -93,6 +93,10 @@ def test_a_dry_run_of_the_shipped_file_ends_with_compares_table(tmp_path):
     assert summary["reached"] and summary["ended"] == "SIGINT", summary
     assert summary["metrics"]["final_error"] <= summary["config"]["controller"]["tol_position"]
     assert (out / "node.log").exists() and (out / "sim.log").exists()
+    # the shipped file's look again at rest (settle 0.5 s) over ROS: the ramp ends, then for good
+    node_log = (out / "node.log").read_text()
+    looked, rested = node_log.find("braking ended at t = "), node_log.find("the mean pose at rest is inside the tolerance")
+    assert 0 <= looked < rested and "driving again" not in node_log, node_log[-3000:]
     # the dry run's record: compare's document, whose real t_conv is the table's
     record = json.loads((out / "compare.json").read_text())
     t_conv = next(line.split() for line in lines if line.split()[0] == "t_conv")
