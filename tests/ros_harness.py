@@ -285,6 +285,24 @@ class Driver(_InProcess):
             time.sleep(0.02)
         return False
 
+    def write_bag(self, folder, types: dict[str, str]) -> str:
+        """The recorded raw topics ({topic: message type name}) as a rosbag2 (MCAP) in ``folder``,
+        each message at its arrival time, as ros2 bag record would write them; the .mcap path."""
+        from pathlib import Path
+
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import Stores, get_typestore
+
+        store = get_typestore(Stores.ROS2_JAZZY)
+        with self._lock:
+            raw = {topic: list(self.raw[topic]) for topic in types}
+        with Writer(Path(folder), version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+            for topic, msgtype in types.items():
+                conn = writer.add_connection(topic, msgtype, typestore=store)
+                for stamp, data in raw[topic]:
+                    writer.write(conn, stamp, data)
+        return str(next(Path(folder).glob("*.mcap")))
+
     def received(self) -> list[tuple[int, float, float, int]]:
         with self._lock:
             return list(self.commands)

@@ -1,97 +1,52 @@
-"""``lyapopt compare`` on a trial from a real node run (lyapopt-tb3 against lyapopt-tb3-sim over
-ROS 2), read from the node's CSV and from a rosbag2/MCAP recorded in the test with ``rosbags``."""
+"""``lyapopt compare`` on trials of the node's loop driving the simulated robot in one process
+(``lyapopt_tb3.inprocess``: the node's ``ControlLoop`` against the ``RobotModel`` of
+lyapopt-tb3-sim on a simulated clock), read from the node's CSV and from a rosbag2/MCAP written
+with ``rosbags``. A recording of the two nodes over ROS is compared in
+tests/test_deploy_ros.py (test_closed_loop_over_ros_reaches_the_goal_like_the_simulator)."""
 
 from __future__ import annotations
 
 import glob
 import json
 import os
-import signal
-import time
 
 import numpy as np
 import pytest
-from ros_harness import NODE, SIM, Driver, Process, domain_id, isolate
 
 from controllers.field import trial
-
-pytestmark = pytest.mark.ros  # every test runs nodes over rclpy (and test_compare reads rosbags)
-
-os.environ["ROS_DOMAIN_ID"] = str(domain_id())
-isolate()
-
-from lyapopt_cli import main  # noqa: E402
+from lyapopt_cli import main
 
 SIM_SECONDS = 10.0
+NODE_P3 = {"preset": "P3", "rate_hz": 100.0, "update_on_pose": False, "robot": "burger-instant",
+           "pose_source": "odom", "pose_topic": "/t9/odom", "cmd_topic": "/t9/cmd_vel"}  # fmt: skip
+
+
+def _drive(log_dir, node: dict, robot, x0, seconds: float, **kw):
+    """The node's loop under the parameters ``node`` driving ``robot`` in one process."""
+    from lyapopt_tb3.inprocess import drive
+    from lyapopt_tb3.params import resolve
+
+    return drive(resolve({**node, "log_dir": str(log_dir)}), robot, x0, seconds, **kw)
 
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     """P3 for 10 simulated seconds, the node and the simulated robot both under burger-instant (the
-    firmware path with instant wheels: this is a test of compare; with the default burger's wheel
-    dynamics on both the paths agreed to 5.25 and 2.57 mm in two runs of 10 s, docs/robot-profile.md), simulated time at half real time (at 2 x, the two cores here let 1.5 % of the node's
-    10 ms updates slip to 15-20 ms and the paths part by up to 3 cm; at 0.5 x none slipped in 8 runs
-    beside a busy loop, and the paths agreed to 1.2 mm) (the node publishes the box-and-wheel-clipped command, the robot applies the firmware
-    path to it); the driver records /t9/odom and /t9/cmd_vel as serialized CDR, in simulated
-    time, and writes them to an MCAP bag."""
-    from geometry_msgs.msg import TwistStamped
-    from nav_msgs.msg import Odometry
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
+    firmware path with instant wheels: this is a test of compare), the robot stepped at 200 Hz and
+    the node at 100 Hz, its updates 10 ms after the robot's motor ticks (at 50 Hz, as a node
+    started at any time has them); its odometry and commands written to an MCAP bag, and to a
+    second one as a recorder that subscribed to the poses 0.6 s into the trial would write it."""
+    from lyapopt_tb3.inprocess import write_bag
+
+    from controllers.profiles import get_profile
 
     root = tmp_path_factory.mktemp("compare")
-    reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-    topics = {"/t9/odom": (Odometry, reliable), "/t9/cmd_vel": (TwistStamped, reliable)}
-    robot_params = {
-        "clock_factor": 0.5,
-        "rate_hz": 200.0,
-        "robot": "burger-instant",
-        "odom_topic": "/t9/odom",
-        "pose_topic": "/t9/pose",
-        "cmd_topic": "/t9/cmd_vel",
-    }
-    node_params = {
-        "use_sim_time": True,
-        "preset": "P3",
-        "pose_topic": "/t9/odom",
-        "cmd_topic": "/t9/cmd_vel",
-        "rate_hz": 100.0,
-        "update_on_pose": False,
-        "robot": "burger-instant",
-        "log_dir": str(root / "logs"),
-    }
-    with Driver(cmd_topic="/t9/cmd_vel", clock=False, raw_topics=topics) as d:
-        # the node first (it waits for /clock), then the robot: the recording misses little of the start
-        with Process(NODE, node_params) as node:
-            assert d.wait_publisher("/t9/cmd_vel", 60), node.output()
-            robot = Process(SIM, robot_params)
-            assert node.wait_for("trial started", timeout=60), node.output()
-            started = d.node.get_clock().now().nanoseconds
-            while d.node.get_clock().now().nanoseconds - started < SIM_SECONDS * 1e9:
-                assert node.proc.poll() is None and robot.proc.poll() is None, node.output()
-                time.sleep(0.1)
-            assert node.stop(signal.SIGINT) == 0
-            time.sleep(0.3)
-            with robot:
-                assert robot.stop(signal.SIGINT) == 0
-        raw = {topic: list(messages) for topic, messages in d.raw.items()}
-    store = get_typestore(Stores.ROS2_JAZZY)
-    # a second bag as a recorder that subscribed to the poses 0.6 s into the trial would write it
-    first_command = min(stamp for stamp, _ in raw["/t9/cmd_vel"])
-    late = {**raw, "/t9/odom": [m for m in raw["/t9/odom"] if m[0] >= first_command + 600_000_000]}
-    for name, messages in (("bag", raw), ("late", late)):
-        with Writer(root / name, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-            for topic, msgtype in (
-                ("/t9/odom", "nav_msgs/msg/Odometry"),
-                ("/t9/cmd_vel", "geometry_msgs/msg/TwistStamped"),
-            ):
-                conn = writer.add_connection(topic, msgtype, typestore=store)
-                for stamp, data in messages[topic]:
-                    writer.write(conn, stamp, data)
+    run = _drive(root / "logs", NODE_P3, get_profile("burger-instant"), (-0.5, -0.5, 0.0), SIM_SECONDS)
+    topics = {"odom_topic": "/t9/odom", "cmd_topic": "/t9/cmd_vel"}
+    mcap = str(write_bag(run, root / "bag", **topics))
+    late_mcap = str(write_bag(run, root / "late", since_ns=run.cmd[0][0] + 600_000_000, **topics))
     csv = glob.glob(str(root / "logs" / "trial-*.csv"))[0]
-    mcap, late_mcap = (glob.glob(str(root / name / "*.mcap"))[0] for name in ("bag", "late"))
-    return root, csv, mcap, {topic: len(m) for topic, m in raw.items()}, late_mcap
+    return root, csv, mcap, {"/t9/odom": len(run.odom), "/t9/cmd_vel": len(run.cmd)}, late_mcap
 
 
 def _compare(args, out) -> dict:
@@ -110,11 +65,12 @@ def test_compare_a_node_csv_with_the_simulator(recorded, capsys):
         and doc["start"] == [-0.5, -0.5, 0.0]
     )
     assert real["t_conv"] is None and sim["t_conv"] is None  # 10 s: P3 needs about 46 s
-    # the same law on the same robot model: the paths agree to millimetres, the metrics closely
-    assert doc["deviation"]["max_m"] < 0.01 and doc["deviation"]["rms_m"] < 0.005
-    # the node's updates fall on the simulated clock as the CPU allows (2 x real time here), not on
-    # an exact 10 ms grid: the oscillation-dominated effort differs most
-    for name, rel in (("path_length", 0.03), ("effort", 0.06), ("final_error", 0.05)):
+    # the same law on the same robot model: the paths agree to millimetres (3.6 mm, docs/deploy.md,
+    # "In one process"), the metrics closely
+    assert round(doc["deviation"]["max_m"] * 1e3, 1) == 3.6 and doc["deviation"]["rms_m"] < 0.002, doc["deviation"]
+    # the node's updates fall 10 ms after the motor loop's ticks, the re-simulation's on them (0.3 %
+    # apart in path length, 0.07 % in effort): test_in_phase_... below has them in phase
+    for name, rel in (("path_length", 0.01), ("effort", 0.01), ("final_error", 0.01)):
         assert real[name] == pytest.approx(sim[name], rel=rel), (name, real, sim)
     # burger: 0.2097 m/s published, truncated to 0.20, cast to 252 wheel units
     assert (
@@ -129,6 +85,20 @@ def test_compare_a_node_csv_with_the_simulator(recorded, capsys):
     assert main(["compare", csv]) == 0
     table = capsys.readouterr().out
     assert "real" in table and "simulated" in table and "deviation_max_m" in table and "path_length" in table
+
+
+def test_in_phase_with_the_motor_loop_the_node_is_the_simulator_to_a_rounding(tmp_path):
+    """The node's loop with its updates on the motor loop's ticks (started 10 ms after the robot):
+    compare's re-simulation (``controllers.simulate`` of the trial's own controller) is the node's
+    trial to rounding, path and metrics: the node runs the simulator's update."""
+    from controllers.profiles import get_profile
+
+    _drive(tmp_path / "logs", NODE_P3, get_profile("burger-instant"), (-0.5, -0.5, 0.0), 4.0, node_start=0.01)
+    (csv,) = glob.glob(str(tmp_path / "logs" / "trial-*.csv"))
+    doc = _compare([csv], tmp_path / "c.json")
+    assert doc["deviation"]["max_m"] < 1e-12, doc["deviation"]
+    for name in ("path_length", "effort", "final_error", "max_u1", "max_u2", "saturated_fraction"):
+        assert doc["real"][name] == pytest.approx(doc["simulated"][name], rel=1e-9, abs=1e-12), name
 
 
 def test_compare_an_mcap_recording_gives_the_same_comparison(recorded):
@@ -241,39 +211,18 @@ FITTED_PLANT = {"command_latency": 0.03, "wheel_limit": 0.18, "linear_scale": 0.
 def test_compare_a_trial_on_another_robot_with_that_robot_as_the_plant(tmp_path):
     """The shipped V file (examples/tuned.json, its controller under the default burger) drives a
     simulated Burger that is not the one it predicts with (30 ms latency, wheels clamped at 0.18 m/s,
-    scales 0.9 and 0.95); compare with that robot as --robot, or with the one identify fits from the
-    trial, re-simulates the node's own controller on it: simulated and real t_conv agree within 1 %
-    (9.848 and 9.864 s against 9.856 s measured)."""
+    scales 0.9 and 0.95) for 14 s, to rest; compare with that robot as --robot, or with the one
+    identify fits from the trial, re-simulates the node's own controller on it: simulated and real
+    t_conv agree within 1 %."""
     from controllers.profiles import BURGER
 
     plant = BURGER.replace(name="slow-burger", **FITTED_PLANT)
     plant_file = tmp_path / "plant.json"
     plant_file.write_text(json.dumps(plant.to_json()))
     log_dir = tmp_path / "logs"
-    robot_params = {
-        "clock_factor": 0.5,
-        "rate_hz": 500.0,
-        "x0": [-0.5, 0.3, 0.4],
-        "robot": "burger",
-        **FITTED_PLANT,
-        "odom_topic": "/t10/odom",
-        "pose_topic": "/t10/pose",
-        "cmd_topic": "/t10/cmd_vel",
-    }
-    node_params = {
-        "use_sim_time": True,
-        "spec": "examples/tuned.json",
-        "pose_source": "odom",
-        "pose_topic": "/t10/odom",
-        "cmd_topic": "/t10/cmd_vel",
-        "log_dir": str(log_dir),
-    }
-    with Process(NODE, node_params) as node:
-        with Process(SIM, robot_params) as robot:
-            assert node.wait_for("stopping at t = ", timeout=120), node.output()[-3000:]
-            time.sleep(3.0)  # 1.5 s simulated: the braking ramp ends, the robot rests
-            assert node.stop(signal.SIGINT) == 0
-            assert robot.stop(signal.SIGINT) == 0
+    node = {"spec": "examples/tuned.json", "pose_source": "odom", "pose_topic": "/t10/odom", "cmd_topic": "/t10/cmd_vel"}
+    run = _drive(log_dir, node, plant, (-0.5, 0.3, 0.4), 14.0, rate_hz=500.0)
+    assert run.loop.stopped_for_good, run.text()[-3000:]
     csv = glob.glob(str(log_dir / "trial-*.csv"))[0]
     doc = _compare([csv, "--robot", str(plant_file)], tmp_path / "c.json")
     real, sim = doc["real"]["t_conv"], doc["simulated"]["t_conv"]
@@ -281,17 +230,16 @@ def test_compare_a_trial_on_another_robot_with_that_robot_as_the_plant(tmp_path)
     assert real is not None and 5.0 < real < 15.0, doc["real"]
     assert sim == pytest.approx(real, rel=0.01), (real, sim)
     assert doc["deviation"]["max_m"] < 0.01, doc["deviation"]
-    # the robot identify fits from the same trial as the plant: within 1 % too (9.864 against 9.856 s)
+    # the robot identify fits from the same trial as the plant: within 1 % too
     fitted = tmp_path / "fitted.json"
     assert main(["identify", csv, "--out", str(fitted)]) == 0
     doc = _compare([csv, "--robot", str(fitted)], tmp_path / "f.json")
     assert doc["simulated"]["t_conv"] == pytest.approx(real, rel=0.01), (real, doc["simulated"])
-    # the node's own robot as the plant is another robot: the times part by more (7.35 s)
+    # the node's own robot as the plant is another robot: the times part by more than 10 %
     own = _compare([csv], tmp_path / "own.json")
     assert abs(own["simulated"]["t_conv"] - real) > 0.1 * real, (real, own["simulated"]["t_conv"])
 
 
-@pytest.mark.ros
 def test_compare_a_third_party_gazebo_recording_draws_and_measures_the_real_path(tmp_path):
     """Teleop-like Twist commands at 5 Hz of up to 0.6 m/s (recording time only), odometry at
     29 Hz stamped in simulated time, a topic of a type with no definition, as a bare .mcap: the

@@ -102,12 +102,24 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
         rate_hz=100.0,
         update_on_pose=False,
     )
-    with Process(SIM, robot_params) as robot, Process(NODE, params, params_file=BURGER_YAML) as node:
-        reached = _wait_summary(tmp_path, "reached", node, timeout=120)
-        rested = node.wait_for("at rest at t = ", timeout=30)  # the braking ramp's end, before SIGINT
-        assert node.stop(signal.SIGINT) == 0, node.output()
-        assert robot.stop(signal.SIGINT) == 0, robot.output()
-        node_out, robot_out = node.output(), robot.output()
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+    recorded = {"/t1/odom": (Odometry, reliable), "/t1/cmd_vel": (TwistStamped, reliable)}
+    with Driver(pose_topic="/t1/unused", cmd_topic="/t1/other", clock=False, sim_time=True, raw_topics=recorded) as rec:
+        # the node first (it waits for /clock), then the robot: the recording has the trial's start
+        with Process(NODE, params, params_file=BURGER_YAML) as node:
+            assert rec.wait_publisher("/t1/cmd_vel", 60), node.output()
+            time.sleep(1.5)  # and the node's writer has matched the recorder (messages before are not kept)
+            with Process(SIM, robot_params) as robot:
+                reached = _wait_summary(tmp_path, "reached", node, timeout=120)
+                rested = node.wait_for("at rest at t = ", timeout=30)  # the braking ramp's end, before SIGINT
+                assert node.stop(signal.SIGINT) == 0, node.output()
+                assert robot.stop(signal.SIGINT) == 0, robot.output()
+                node_out, robot_out = node.output(), robot.output()
+        mcap = rec.write_bag(tmp_path / "bag", {"/t1/odom": "nav_msgs/msg/Odometry", "/t1/cmd_vel": "geometry_msgs/msg/TwistStamped"})
     assert reached is not None and rested, node_out[-3000:]
     assert "stopping at t = " in node_out and "x real time" in robot_out
     ros = _summary(tmp_path)
@@ -142,6 +154,16 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
         c["t"], np.stack([c["x1"], c["x2"], c["x3"]], 1), c["t"], np.stack([c["u1"], c["u2"]], 1)
     )
     assert deviation(real, path)["max_m"] < 0.03
+    # the recording of the two nodes over ROS (rclpy's own serialization), as compare reads a rosbag2
+    from lyapopt_cli import main
+
+    out = tmp_path / "compare.json"
+    assert main(["compare", mcap, "--preset", "P3", "--rate-hz", "100.0", "--robot", "burger", "--format", "json", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["kind"] == "rosbag2" and doc["parameters"]["pose_topic"] == "/t1/odom" and doc["law_check"]["matches"]
+    # the same run on the clock of both: the bag's trial starts at its first command
+    t_bag, t_node = doc["start_stamp"] + doc["real"]["t_conv"], ros["start"]["stamp"] + m["t_conv"]
+    assert t_bag == pytest.approx(t_node, abs=0.05) and doc["deviation"]["max_m"] < 0.03, (t_bag, t_node, doc)
 
 
 @pytest.mark.parametrize(
@@ -471,13 +493,13 @@ def test_integers_are_accepted_for_doubles(tmp_path):
     assert "goal [1.0, 0.5, 0.0]" in out, out
 
 
-def test_the_node_drives_to_each_goal_sent_on_goal_pose(tmp_path):
-    """RViz's way: the node starts idle (drive_at_start false) and takes PoseStamped goals on
+def test_the_node_drives_to_a_goal_sent_on_goal_pose(tmp_path):
+    """RViz's way, wired: the node starts idle (drive_at_start false) and takes PoseStamped goals on
     goal_topic while the simulated Burger (burger profile, /clock at 2 x real time) runs. A goal in
-    another frame than the poses' is refused in one line and not driven to; goals A and B are each
-    reached in turn; C is preempted by D while driving; D is reached. The state topic goes idle,
-    driving, reached, driving, reached, driving, reached; the trial log has one run per goal, each
-    with its goal, how it ended, its t_conv and how far from its goal it stopped."""
+    another frame than the poses' is refused in one line and not driven to; a goal in their frame
+    is reached; the state topic goes idle, driving, reached; the trial log has the run with its
+    goal. The goal state machine itself (runs in turn, preempted, stale, conflict) is
+    tests/test_node_loop.py, on an injected clock."""
     spec = str(Path(__file__).resolve().parents[1] / "examples" / "tuned.json")
     # the robot the shipped file is made for: burger with the field's 30 ms of command latency
     # (without it the file's latency allowance makes some stops rest outside: docs/robot-profile.md,
@@ -490,7 +512,7 @@ def test_the_node_drives_to_each_goal_sent_on_goal_pose(tmp_path):
         "t13", tmp_path, spec=spec, pose_source="odom", pose_topic="/t13/odom", rate_hz=250.0,
         drive_at_start=False, goal_topic="/t13/goal_pose", state_topic="/t13/state",
     )  # fmt: skip
-    goals = {"A": (0.0, 0.0, 0.0), "B": (0.5, -0.5, 0.0), "C": (0.0, -1.2, math.pi / 2), "D": (0.0, 0.0, 0.0)}
+    goal = (0.0, 0.0, 0.0)
     with (
         Operator(goal_topic="/t13/goal_pose", state_topic="/t13/state") as op,
         Process(SIM, robot_params) as robot,
@@ -505,16 +527,8 @@ def test_the_node_drives_to_each_goal_sent_on_goal_pose(tmp_path):
             time.sleep(0.5)
         time.sleep(1.0)
         assert op.history() == ["idle"] and not glob.glob(str(tmp_path / "trial-*")), op.history()
-        for name in ("A", "B"):
-            n = len(op.history())
-            op.goal(*goals[name], "odom")
-            assert op.wait_state("reached", 90, after=n), (name, op.history(), node.output()[-3000:])
         n = len(op.history())
-        op.goal(*goals["C"], "odom")
-        assert op.wait_state("driving", 30, after=n), op.history()
-        time.sleep(1.0)
-        n = len(op.history())
-        op.goal(*goals["D"], "odom")
+        op.goal(*goal, "odom")
         assert op.wait_state("reached", 90, after=n), (op.history(), node.output()[-3000:])
         time.sleep(0.5)
         assert node.stop(signal.SIGINT) == 0, node.output()
@@ -524,35 +538,15 @@ def test_the_node_drives_to_each_goal_sent_on_goal_pose(tmp_path):
     assert refusals and all("in frame 'map'" in line for line in refusals), refusals
     assert any("the poses are in frame 'odom'; a goal must be in their frame" in line for line in refusals)
     changes = [s for k, s in enumerate(states) if k == 0 or s != states[k - 1]]
-    assert changes == ["idle", "driving", "reached", "driving", "reached", "driving", "reached"], states
-    runs = []
-    for path in glob.glob(str(tmp_path / "trial-*.json")):
-        with open(path) as fh:
-            runs.append(json.load(fh))
-    runs.sort(key=lambda r: r["run"])
-    assert [r["run"] for r in runs] == [1, 2, 3, 4], [r["csv"] for r in runs]
-    assert [r["ended"] for r in runs] == ["next goal", "next goal", "preempted", "SIGINT"]
-    assert [r["reached"] for r in runs] == [True, True, False, True]
-    tol_position, tol_heading = runs[0]["config"]["controller"]["tol_position"], runs[0]["config"]["controller"]["tol_heading"]
-    for r, name in zip(runs, "ABCD"):
-        assert np.allclose(r["goal"], goals[name], atol=1e-12) and r["config"]["goal"] == r["goal"], (name, r["goal"])
-        assert r["start"]["frame"] == "odom"
-        m = r["metrics"]
-        log = trial.read_trial(str(tmp_path / r["csv"]))
-        assert log.config["goal"] == r["goal"] and len(log.columns["t"]) > 10
-        if r["reached"]:
-            # reached in about the simulator's time from a ring start (6.3 s): well within 15 s
-            assert 1.0 < m["t_conv"] < 15.0, (name, m)
-            assert m["final_error"] <= tol_position and m["final_heading"] <= tol_heading, (name, m)
-        else:
-            assert m["t_conv"] is None and m["final_error"] > 0.1, (name, m)  # stopped short of C
-        print(f"run {r['run']} goal {name} {r['goal']}: ended {r['ended']}, t_conv {m['t_conv']}, "
-              f"{m['final_error'] * 1e3:.2f} mm, {m['final_heading']:.4f} rad from its goal")  # fmt: skip
-    # each run starts where the one before left the robot (B's start: A's goal, seen from B)
-    start_b = np.array(runs[1]["start"]["pose"])
-    assert np.hypot(*(start_b[:2] - np.array(goals["A"][:2]))) <= tol_position + 0.005
+    assert changes == ["idle", "driving", "reached"], states
+    (summary,) = [json.loads(Path(p).read_text()) for p in glob.glob(str(tmp_path / "trial-*.json"))]
+    assert summary["run"] == 1 and summary["ended"] == "SIGINT" and summary["reached"]
+    assert np.allclose(summary["goal"], goal, atol=1e-12) and summary["start"]["frame"] == "odom"
+    law = summary["config"]["controller"]
+    m = summary["metrics"]
+    assert 1.0 < m["t_conv"] < 15.0 and m["final_error"] <= law["tol_position"] and m["final_heading"] <= law["tol_heading"], m
     final = [float(v) for v in robot_out.rsplit("final pose [", 1)[1].split("]", 1)[0].split(",")]
-    assert math.hypot(final[0] - goals["D"][0], final[1] - goals["D"][1]) <= tol_position + 1e-3, final
+    assert math.hypot(final[0] - goal[0], final[1] - goal[1]) <= law["tol_position"] + 1e-3, final
 
 
 def test_console_scripts_start_from_anywhere(tmp_path):

@@ -1,7 +1,9 @@
-"""lyapopt on a TurtleBot3 (docs/robot.md): the rclpy controller node ``lyapopt-tb3`` (``node``) and the
-simulated Burger ``lyapopt-tb3-sim`` (``sim``). The trial logs and the recordings readers are
-``controllers.field.trial`` and ``controllers.field.recordings`` (no ROS).
+"""lyapopt on a TurtleBot3 (docs/robot.md): the rclpy controller node ``lyapopt-tb3`` (``node``, around
+the loop ``loop.ControlLoop``) and the simulated Burger ``lyapopt-tb3-sim`` (``sim``, around
+``robot_model.RobotModel``); ``inprocess`` runs the loop against the robot model in one process
+without ROS. The trial logs and the recordings readers are ``controllers.field.trial`` and
+``controllers.field.recordings`` (no ROS).
 
-Only ``node``, ``sim``, ``excite`` and ``_ros`` import rclpy; ``law``, ``params``, ``paramtable`` and ``convert`` are plain
-Python/JAX, so ``lyapopt compare`` reads logs without ROS.
+Only ``node``, ``sim``, ``excite`` and ``_ros`` import rclpy; ``loop``, ``robot_model``, ``inprocess``, ``law``,
+``params``, ``paramtable`` and ``convert`` are plain Python/JAX, so ``lyapopt compare`` reads logs without ROS.
 """

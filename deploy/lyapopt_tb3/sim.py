@@ -23,7 +23,6 @@ fixed frame odom all the same (docs/deploy.md, "The simulated robot").
 
 from __future__ import annotations
 
-import collections
 import math
 import sys
 import time
@@ -40,6 +39,7 @@ from lyapopt.validate import number_in
 from . import _ros
 from .convert import quaternion_from_yaw
 from .params import Param, ParameterError, default_stamped
+from .robot_model import PHYSICS_TIMESTEP, PLANTS, RobotModel
 
 NAME = "lyapopt-tb3-sim"
 
@@ -157,9 +157,7 @@ def _check(values: dict) -> dict:
 
 
 OVERRIDE_FIELDS = ("command_latency", "wheel_limit", "wheel_acceleration", "linear_scale", "angular_scale")
-PLANTS = ("kinematic", "mujoco")
 PHYSICS_OWN = ("wheel_acceleration", "linear_scale", "angular_scale")  # what the MuJoCo plant decides itself
-PHYSICS_TIMESTEP = 5e-4  # s, of controllers.physics.Burger
 
 
 def sim_profile(values: dict):
@@ -191,76 +189,13 @@ def sim_profile(values: dict):
     return robot.replace(name=robot.name + "+" + "+".join(changes), **changes) if changes else robot
 
 
-def make_advance(robot):
-    """(x, wheels, u, h, t) -> (x after h, wheel state, true (v, omega)), jitted: u clipped to the
-    box, then ``drive`` over [t, t + h) with the motor loop's ticks at phase 0 of the simulated
-    clock (the command here is the one that has reached the robot)."""
-    import jax
-    import jax.numpy as jnp
-
-    from controllers.robot import drive, motor_tick, rest_wheels, unicycle_step
-
-    @jax.jit
-    def advance(x, wheels, u, h, t):
-        u = _boxed(jnp, u, robot)
-        v, wheels = drive(u, wheels, robot, h, motor_tick(t, h, 0.0, robot))
-        return jnp.concatenate([unicycle_step(x, v, h), wheels, v])
-
-    advance(jnp.zeros(3), rest_wheels(), jnp.zeros(2), 1e-3, 0.0).block_until_ready()
-    return advance
-
-
-def _boxed(xp, u, robot):
-    """u clipped to the box (max_linear, max_angular)."""
-    return xp.stack([xp.clip(u[0], -robot.max_linear, robot.max_linear), xp.clip(u[1], -robot.max_angular, robot.max_angular)])
-
-
-def make_physics_advance(robot, x0, h: float):
-    """The same step on the MuJoCo Burger (``controllers.physics.Burger`` behind ``robot``'s firmware
-    path): (x, wheels, u) -> (x after h, the measured wheel speeds, the body's (v, omega) over h)."""
-    import numpy as np
-
-    from controllers.physics import Burger, steps_per_period
-
-    steps_per_period(h, PHYSICS_TIMESTEP)  # h must be whole physics steps (InputError names it)
-    burger = Burger(x0, firmware=robot, timestep=PHYSICS_TIMESTEP)  # its motor ticks at phase 0, as make_advance's
-
-    last = [None]
-
-    def advance(x, wheels, u, h, t):
-        u = _boxed(np, np.asarray(u, float), robot)
-        if last[0] is None or not np.array_equal(u, last[0]):  # the firmware path once per new command
-            burger.command(u)
-            last[0] = u
-        motion = burger.advance(h)
-        return np.concatenate([burger.pose, burger.wheel_speeds, motion])
-
-    return advance
-
-
 class SimRobot(Node):
     def __init__(self, context) -> None:
         _ros.make_node(self, "lyapopt_tb3_sim", context)
         p = _check(_ros.declare(self, PARAMETERS))
         self.p = p
-        import numpy as np
-
-        self._np = np
-        self.robot = p["profile"]
-        self.x = np.asarray(p["x0"], dtype=np.float64)
-        self.h = 1.0 / p["rate_hz"]
-        if p["plant"] == "mujoco":
-            self._advance = make_physics_advance(self.robot, self.x, self.h)
-        else:
-            self._advance = make_advance(self.robot)
-        self.wheels = np.zeros(4)  # speeds and goals (controllers.robot.rest_wheels)
-        self.u_cmd = np.zeros(2)  # the command that has reached the robot
-        self._queue: collections.deque = collections.deque()  # (arrival ns, command)
-        self._latency_ns = round(self.robot.command_latency * 1e9)
-        self.u_applied = (0.0, 0.0)
-        self.sim_ns = 0
-        self.steps = 0
-        self.commands = 0
+        self.model = RobotModel(p["profile"], p["x0"], p["rate_hz"], p["plant"])
+        self.robot, self.h = self.model.robot, self.model.h
         kind = TwistStamped if p["stamped"] else Twist
         self.create_subscription(
             kind, p["cmd_topic"], self._on_cmd, _ros.RELIABLE
@@ -290,35 +225,27 @@ class SimRobot(Node):
         )
 
     def _on_cmd(self, msg) -> None:
-        self._queue.append((self._now_ns(), self._np.array(_ros.twist_of(msg), dtype=float)))
-        self.commands += 1
+        self.model.command(_ros.twist_of(msg), self._now_ns())
 
     def _now_ns(self) -> int:
-        return self.sim_ns if self._clock_pub else self.get_clock().now().nanoseconds
+        return self.model.sim_ns if self._clock_pub else self.get_clock().now().nanoseconds
 
     def _on_tick(self) -> None:
-        due = self._now_ns() - self._latency_ns
-        while self._queue and self._queue[0][0] <= due:
-            self.u_cmd = self._queue.popleft()[1]
-        out = self._np.asarray(self._advance(self.x, self.wheels, self.u_cmd, self.h, self.sim_ns * 1e-9))
-        n = len(out) - 5
-        self.x, self.wheels, self.u_applied = out[:3], out[3 : 3 + n], (float(out[-2]), float(out[-1]))
-        self.steps += 1
-        self.sim_ns = round(self.steps * self.h * 1e9)
+        self.model.tick(self._now_ns())
         if self._clock_pub:
-            self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(self.sim_ns, 1_000_000_000)
+            self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(self.model.sim_ns, 1_000_000_000)
             self._clock_pub.publish(self._clock_msg)
         self._publish_state(self._now_ns())
 
     def _publish_state(self, stamp_ns: int) -> None:
-        x, y, yaw = (float(v) for v in self.x)
+        x, y, yaw = (float(v) for v in self.model.x)
         qx, qy, qz, qw = quaternion_from_yaw(yaw)
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         for msg, pose in ((self._odom, self._odom.pose.pose), (self._pose, self._pose.pose)):
             msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
             pose.position.x, pose.position.y = x, y
             pose.orientation.z, pose.orientation.w = qz, qw
-        self._odom.twist.twist.linear.x, self._odom.twist.twist.angular.z = self.u_applied
+        self._odom.twist.twist.linear.x, self._odom.twist.twist.angular.z = self.model.u_applied
         self._odom_pub.publish(self._odom)
         self._pose_pub.publish(self._pose)
         if self._tf_pub is not None:
@@ -331,14 +258,14 @@ class SimRobot(Node):
     def report(self) -> str:
         """One line: simulated and wall time, commands, final pose; says so when the steps could
         not keep up with clock_factor (one step per timer tick: lower rate_hz)."""
-        sim = self.steps * self.h
+        sim = self.model.steps * self.h
         wall = time.monotonic() - self._wall0
         factor = sim / max(wall, 1e-9)
         wanted = self.p["clock_factor"] or 1.0
         slow = f" (asked {wanted:g} x: lower rate_hz)" if factor < 0.9 * wanted else ""
         return (
             f"simulated {sim:.3f} s in {wall:.3f} s of wall time ({factor:.2f} x real time{slow}), "
-            f"{self.commands} commands, final pose {[round(float(v), 5) for v in self.x]}"
+            f"{self.model.commands} commands, final pose {[round(float(v), 5) for v in self.model.x]}"
         )
 
 
