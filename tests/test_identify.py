@@ -204,74 +204,46 @@ def test_a_recording_without_commands_or_poses_is_one_line_exit_2(tmp_path, caps
     assert "no commands" in err[3]
 
 
-@pytest.mark.ros
 def test_identify_recovers_a_simulated_robot_it_was_not_told(tmp_path, capsys):
-    """lyapopt-tb3-sim with a command latency of 0.03 s, a wheel limit of 0.18 m/s and a linear
-    scale of 0.9, driven by a scripted publisher of varied commands (20 Hz, a new level every
-    0.5 s); rosbags writes the recording; identify starts from burger-clamp with instant wheels (the
-    simulated box's wheels follow at once and clamp; no wheel quantum: it has none)."""
-    pytest.importorskip("rclpy")
-    import os
-    import signal
-    import time
+    """The simulated robot's model (what lyapopt-tb3-sim steps, lyapopt_tb3.robot_model) as the
+    box with a command latency of 0.03 s, a wheel limit of 0.18 m/s and a linear scale of 0.9, at
+    250 steps/s, driven by a scripted publisher of varied commands (20 Hz, a new level every 0.5
+    s); rosbags writes its odometry and the commands; identify starts from burger-clamp with
+    instant wheels (the simulated box's wheels follow at once and clamp; no wheel quantum: it has
+    none)."""
+    from types import SimpleNamespace
 
-    from ros_harness import SIM, Driver, Process, domain_id, isolate
+    from lyapopt_tb3.inprocess import write_bag
+    from lyapopt_tb3.robot_model import RobotModel
 
-    os.environ["ROS_DOMAIN_ID"] = str(domain_id())
-    isolate()
-    from geometry_msgs.msg import TwistStamped
-    from nav_msgs.msg import Odometry
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
+    from controllers.profiles import IDEAL
 
-    reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-    topics = {"/t11/odom": (Odometry, reliable), "/t11/cmd_vel": (TwistStamped, reliable)}
-    sim = {
-        "clock_factor": 2.0, "rate_hz": 250.0, "x0": [0.4, -1.0, 1.0],
-        "odom_topic": "/t11/odom", "pose_topic": "/t11/pose", "cmd_topic": "/t11/cmd_vel",
-        "command_latency": 0.03, "wheel_limit": 0.18, "linear_scale": 0.9, "robot": "box",
-    }
+    box = IDEAL.replace(name="box", truncate=0.01).replace(max_linear=0.22, max_angular=2.84)
+    robot = box.replace(name="box+fields", command_latency=0.03, wheel_limit=0.18, linear_scale=0.9)
+    model = RobotModel(robot, (0.4, -1.0, 1.0), 250.0)
     t_cmd, u = _commands(seed=5, seconds=14.0)
-    with Driver(cmd_topic="/t11/other", clock=False, raw_topics=topics) as d:
-        pub = d.node.create_publisher(TwistStamped, "/t11/cmd_vel", reliable)
-        with Process(SIM, sim) as robot:
-            assert d.wait_publisher("/t11/odom", 60), robot.output()
-            while d.node.get_clock().now().nanoseconds == 0:
-                time.sleep(0.01)
-            t0 = d.node.get_clock().now().nanoseconds
-            k = 0
-            while k < len(t_cmd):
-                now = d.node.get_clock().now().nanoseconds
-                if now - t0 >= t_cmd[k] * 1e9:
-                    msg = TwistStamped()
-                    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, 1_000_000_000)
-                    msg.twist.linear.x, msg.twist.angular.z = float(u[k, 0]), float(u[k, 1])
-                    pub.publish(msg)
-                    k += 1
-                assert robot.proc.poll() is None, robot.output()
-                time.sleep(0.002)
-            time.sleep(0.5)
-            assert robot.stop(signal.SIGINT) == 0
-        raw = {topic: list(m) for topic, m in d.raw.items()}
-    store = get_typestore(Stores.ROS2_JAZZY)
-    with Writer(tmp_path / "bag", version=9, storage_plugin=StoragePlugin.MCAP) as w:
-        for topic, kind in (("/t11/odom", "nav_msgs/msg/Odometry"), ("/t11/cmd_vel", "geometry_msgs/msg/TwistStamped")):
-            c = w.add_connection(topic, kind, typestore=store)
-            for stamp, data in raw[topic]:
-                w.write(c, stamp, data)
+    recording, k = SimpleNamespace(odom=[], cmd=[]), 0
+    while model.sim_ns < 14.5e9:
+        while k < len(t_cmd) and model.sim_ns >= round(t_cmd[k] * 1e9):
+            model.command(u[k], model.sim_ns)
+            recording.cmd.append((model.sim_ns, float(u[k, 0]), float(u[k, 1])))
+            k += 1
+        model.tick(model.sim_ns)
+        recording.odom.append((model.sim_ns, *(float(v) for v in model.x), *model.u_applied))
+    write_bag(recording, tmp_path / "bag", odom_topic="/t11/odom", cmd_topic="/t11/cmd_vel")
     mcap = str(next((tmp_path / "bag").glob("*.mcap")))
     fields = "command_latency,wheel_limit,linear_scale,angular_scale"
     # the clamping Burger with instant wheels: the simulated box clamps, it refuses nothing
     doc = _identify_json([mcap, "--robot", "burger-clamp", "--wheel-acceleration", "none", "--wheel-quantum", "0",
                           "--fit", fields], capsys)  # fmt: skip
     p = doc["profile"]
-    print("identify:", {f: p[f] for f in fields.split(",")}, doc["rms_error_m"], doc["baseline_rms_error_m"])
-    assert p["command_latency"] == pytest.approx(0.03, abs=0.01)
-    assert p["wheel_limit"] == pytest.approx(0.18, abs=0.003)
-    assert p["linear_scale"] == pytest.approx(0.9, abs=0.01)
-    assert p["angular_scale"] == pytest.approx(1.0, abs=0.01)
-    assert doc["rms_error_m"] < 0.2 * doc["baseline_rms_error_m"]
+    # the model applies a command at its first 4 ms step 30 ms or more after it arrived: 32 ms
+    # after commands on a 50 ms grid; identify's replay then is the model to rounding
+    assert p["command_latency"] == pytest.approx(0.032, abs=1e-9)
+    assert p["wheel_limit"] == pytest.approx(0.18, abs=1e-9)
+    assert p["linear_scale"] == pytest.approx(0.9, abs=1e-9)
+    assert p["angular_scale"] == pytest.approx(1.0, abs=1e-9)
+    assert doc["rms_error_m"] < 1e-9 < doc["baseline_rms_error_m"]
 
 
 def test_a_wheel_limit_below_every_published_command_is_found_from_below():
@@ -446,73 +418,37 @@ def test_stated_errors_cover_fits_over_re_noised_copies():
             assert abs(got - truth) <= (0.005 if f == "command_latency" else 0.1 * truth), (seed, f, got)
 
 
-@pytest.mark.ros
 def test_identify_recovers_every_field_from_the_identification_drive_on_the_simulated_robot(tmp_path, capsys):
-    """lyapopt-tb3-excite drives lyapopt-tb3-sim (burger-clamp, the clamping model identify fits, with the HIDDEN fields: latency 0.03 s,
-    wheel limit 0.2 m/s, acceleration 0.8 m/s^2, scales 0.95 and 1.04; 500 steps/s in real time)
-    through the drive at its shortest (18 s of segments); identify, started from burger, reads
-    the node's trial log: every field determined, within 10 % of the truth (the latency within
-    5 ms of 0.03 s), the drive within its radius. The stated errors cover the truth (3 errors),
-    where the latency's truth is the loop's: the simulated 0.03 s after a command arrives plus the
-    delays of the loop itself (a command reaches the simulated robot a step or so after its
-    stamp, a pose the node after its stamp), measured by a third node on both topics."""
-    pytest.importorskip("rclpy")
-    import os
-    import signal
+    """The identification drive's loop (what lyapopt-tb3-excite runs) drives the simulated robot's
+    model (what lyapopt-tb3-sim runs: burger-clamp, the clamping model identify fits, with the
+    HIDDEN fields: latency 0.03 s, wheel limit 0.2 m/s, acceleration 0.8 m/s^2, scales 0.95 and
+    1.04; 500 steps/s) in one process on a simulated clock (lyapopt_tb3.inprocess), through the
+    drive at its shortest (18 s of segments); identify, started from burger, reads the drive's
+    trial log: every field determined, within 10 % of the truth (the latency within 5 ms of 0.03
+    s), the drive within its radius, and the stated errors cover the truth (3 errors). In one
+    process a command reaches the robot when it is published and a pose the node when it is
+    stamped: the loop's latency is the robot's own."""
+    from lyapopt_tb3.drive_loop import resolve
+    from lyapopt_tb3.inprocess import Run
 
-    from ros_harness import SIM, Driver, Process, domain_id, isolate
-
-    os.environ["ROS_DOMAIN_ID"] = str(domain_id())
-    isolate()
-    from nav_msgs.msg import Odometry
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rclpy.serialization import deserialize_message
-
-    topics = {"odom_topic": "/t19/odom", "pose_topic": "/t19/pose", "cmd_topic": "/t19/cmd_vel"}
     hidden = {f: getattr(HIDDEN, f) for f in ("command_latency", "wheel_limit", "wheel_acceleration", "linear_scale", "angular_scale")}
-    sim = {"clock_factor": 1.0, "rate_hz": 500.0, "x0": [0.4, -1.0, 1.0], "robot": "burger-clamp", "stamped": True, **topics, **hidden}
-    drive = {
-        "use_sim_time": True, "duration": 18.0, "radius": 0.5, "pose_source": "odom", "pose_topic": "/t19/odom",
-        "cmd_topic": "/t19/cmd_vel", "stamped": True, "log_dir": str(tmp_path),
-    }  # fmt: skip
-    reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-    with Driver(pose_topic="/t19/unused", cmd_topic="/t19/cmd_vel", clock=False, sim_time=True,
-                raw_topics={"/t19/odom": (Odometry, reliable)}) as watch:  # fmt: skip
-        with Process(SIM, sim) as robot, Process("lyapopt_tb3.excite", drive) as node:
-            assert node.wait(timeout=150) == 0, node.output()
-            assert robot.stop(signal.SIGINT) == 0, robot.output()
-        cmd_delays = np.array([arrival - stamp for arrival, _, _, stamp in watch.received()]) * 1e-9
-        odom = [(arrival, deserialize_message(data, Odometry).header.stamp) for arrival, data in watch.raw["/t19/odom"]]
-        pose_delays = np.array([a - (s.sec * 10**9 + s.nanosec) for a, s in odom]) * 1e-9
-        cmd_delay, pose_delay = cmd_delays.mean(), pose_delays.mean()
-        # the loop's own timing jitter, which no recording shows identify (an open finding, docs/identify.md)
-        jitter = math.hypot(cmd_delays.std(), pose_delays.std())
+    robot = get_profile("burger-clamp").replace(name="burger-clamp+hidden", **hidden)
+    config = resolve({"duration": 18.0, "radius": 0.5, "pose_source": "odom", "stamped": True, "log_dir": str(tmp_path)})
+    run = Run(config, robot, (0.4, -1.0, 1.0), rate_hz=500.0)
+    assert run.advance(60.0, until=lambda r: bool(r.loop.finished)), run.text()[-3000:]
+    run.finish("the run's time is up")
     (csv,) = tmp_path.glob("trial-*.csv")
     summary = json.loads(csv.with_suffix(".json").read_text())
     assert summary["ended"] == "the drive is done" and not summary["safety_stop"]
     assert summary["max_distance_m"] <= 0.5 and summary["plan"]["duration_s"] == pytest.approx(18.0)
     doc = _identify_json([str(csv)], capsys)
-    print(f"drive: {summary['duration']:.2f} s, max distance {summary['max_distance_m']:.3f} m; "
-          f"loop delays: command {cmd_delay * 1e3:.2f} ms, pose {pose_delay * 1e3:.2f} ms")  # fmt: skip
     assert doc["unobservable"] == {}
-    loop = {**hidden, "command_latency": hidden["command_latency"] + cmd_delay + pose_delay}
     for f, truth in hidden.items():
         got, err = doc["fitted"][f], doc["stderr"][f]
-        z = (got - loop[f]) / err
-        print(f"{f}: truth {truth:g} (loop {loop[f]:.5g}), fitted {got:.5g} +- {err:.2g} ({z:+.2f} errors)")
+        print(f"{f}: truth {truth:g}, fitted {got:.5g} +- {err:.2g} ({(got - truth) / err:+.2f} errors)")
         assert abs(got - truth) <= (0.005 if f == "command_latency" else 0.1 * truth), f
-        if f == "wheel_limit":
-            # known to its wheel-unit cell: the truth's, or (the loop's jitter, 2 runs of 18
-            # here) its neighbour, one unit (0.79 mm/s) off, when the stated error can be a third of that
-            cells = abs(got - truth) / BURGER.wheel_quantum
-            assert cells <= 1.5 or abs(got - loop[f]) <= 3 * err, (f, cells)
-            continue
-        # the latency also carries the time resolution of identify's replay (its 4 ms step) and of
-        # the simulated robot's 2 ms step (uniform: step / sqrt 12): the stated error now covers
-        # the replay's and the pose stamps' jitter (docs/identify.md, "Determined or not"), not the
-        # simulator's step; two clean-clone suite runs fell 3.8 and 4.4 statistical errors (0.93
-        # and 1.0 ms) below the loop's latency without them (-0.65 stated errors in a run with them)
-        resolution = math.hypot(0.004, 1.0 / 500.0) / math.sqrt(12.0)
-        spread = err if f != "command_latency" else math.hypot(err, jitter, resolution)
-        assert abs(got - loop[f]) <= 3 * spread, f
+        assert abs(got - truth) <= 3 * err, f
+    # docs/identify.md quotes these: the latency fitted, the largest miss in stated errors
+    assert round(doc["fitted"]["command_latency"], 5) == 0.02902
+    assert round(max(abs(doc["fitted"][f] - t) / doc["stderr"][f] for f, t in hidden.items()), 2) == 1.61
     assert doc["profile"]["name"] == "burger-clamp+fitted" and doc["rms_error_m"] < 0.1 * doc["baseline_rms_error_m"]

@@ -1,11 +1,12 @@
-"""The controller node's loop driving the simulated robot in one process, on a simulated clock,
-without ROS (docs/deploy.md, "In one process"): ``loop.ControlLoop`` (what ``lyapopt-tb3`` runs)
-against ``robot_model.RobotModel`` (what ``lyapopt-tb3-sim`` runs), in the order their messages
-take over ROS when every message arrives at once: the robot steps and publishes its pose (the
-node's odometry) at each multiple of 1 / rate_hz; the node's timer fires at each multiple of 1 /
-its rate_hz, after a pose of the same time; a command reaches the robot at once, stamped with the
-robot's clock as the simulated robot stamps it. The node writes its trial log as on the robot,
-and the messages are kept for a rosbag2 recording (``write_bag``).
+"""The controller node's loop, or the identification drive's, driving the simulated robot in one
+process on a simulated clock, without ROS (docs/deploy.md, "In one process"): ``loop.ControlLoop``
+(what ``lyapopt-tb3`` runs) or ``drive_loop.DriveLoop`` (what ``lyapopt-tb3-excite`` runs) against
+``robot_model.RobotModel`` (what ``lyapopt-tb3-sim`` runs), in the order their messages take over
+ROS when every message arrives at once: the robot steps and publishes its pose (the node's
+odometry) at each multiple of 1 / rate_hz; the node's timer fires at each multiple of 1 / its
+rate_hz, after a pose of the same time; a command reaches the robot at once, stamped with the
+robot's clock as the simulated robot stamps it. The node writes its trial log as on the robot, and
+the messages are kept for a rosbag2 recording (``write_bag``).
 
 What this leaves out, by construction: the scheduling of real processes (updates late by a few
 ms, a command a step late); the ROS tests run the two nodes over ROS for that.
@@ -17,19 +18,21 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .convert import quaternion_from_yaw
+from .drive_loop import DriveConfig, DriveLoop
 from .loop import ControlLoop
 from .params import Config
 from .robot_model import RobotModel
 
 
 class Run:
-    """The node's loop (``loop``) and the robot model (``robot``) in one process on one simulated
-    clock (``now_ns``), and what they leave: the odometry the robot published (``odom``: ns, x, y,
-    yaw, v, omega), the commands the node published (``cmd``: ns, u1, u2) and the node's log lines
-    (``lines``: level, text). ``advance(seconds, until)`` runs them on; between calls a caller
+    """The node's loop (``loop``: the controller's ``ControlLoop`` for a ``params.Config``, the
+    identification drive's ``DriveLoop`` for a ``drive_loop.DriveConfig``) and the robot model
+    (``robot``) in one process on one simulated clock (``now_ns``), and what they leave: the
+    odometry the robot published (``odom``: ns, x, y, yaw, v, omega), the commands the node
+    published (``cmd``: ns, u1, u2), the node's log lines (``lines``: level, text) and states. ``advance(seconds, until)`` runs them on; between calls a caller
     gives goals (``loop.on_goal``) as a person at RViz would."""
 
-    def __init__(self, config: Config, robot, x0, *, rate_hz: float = 200.0, plant: str = "kinematic",
+    def __init__(self, config: Config | DriveConfig, robot, x0, *, rate_hz: float = 200.0, plant: str = "kinematic",
                  node_start: float = 0.0, frame: str = "odom") -> None:
         self.odom: list[tuple[int, float, float, float, float, float]] = []
         self.cmd: list[tuple[int, float, float]] = []
@@ -38,8 +41,11 @@ class Run:
         self.frame = frame
         self.now_ns = 0
         self.robot = RobotModel(robot, x0, rate_hz, plant)
-        self.loop = ControlLoop(config, publish=self._publish, logger=_Lines(self.lines),
-                                on_state=self.states.append, wall_ns=lambda: self.now_ns)  # fmt: skip
+        if isinstance(config, DriveConfig):
+            self.loop = DriveLoop(config, publish=self._publish, logger=_Lines(self.lines), wall_s=lambda: self.now_ns * 1e-9)
+        else:
+            self.loop = ControlLoop(config, publish=self._publish, logger=_Lines(self.lines),
+                                    on_state=self.states.append, wall_ns=lambda: self.now_ns)  # fmt: skip
         self._period_ns = round(1e9 / config.rate_hz)
         self._next_update = round(node_start * 1e9) + self._period_ns
 
@@ -114,7 +120,8 @@ def drive(config: Config, robot, x0, seconds: float, **options) -> Run:
 def write_bag(run: Run, folder: str | Path, *, odom_topic: str = "/odom", cmd_topic: str = "/cmd_vel",
               stamped: bool = True, frame: str = "odom", child_frame: str = "base_footprint",
               since_ns: int = 0) -> Path:
-    """The run's odometry and commands as a rosbag2 (MCAP) in ``folder``, each message recorded at
+    """The run's odometry and commands (``run.odom``, ``run.cmd``: a ``Run``'s, or lists of the same
+    rows) as a rosbag2 (MCAP) in ``folder``, each message recorded at
     its stamp, as a recorder beside the two nodes would write them (``since_ns``: a recorder that
     subscribed to the odometry then); the path of its .mcap file. ``rosbags`` writes it (pure
     Python)."""
