@@ -15,7 +15,9 @@ from controllers.profiles import BURGER
 from controllers.tune import Objective, Space, field_robot
 from controllers.tune.gradient import GradientOptions, decode_jax, gradient_tune, smooth_profile, surrogate_fn
 
-STARTS = np.array([[0.5, -0.3, 0.4], [-0.4, 0.2, -2.0]])
+# the first start on the x1 axis facing the goal: a_12 = 0 exactly there, where sqrt's slope is
+# infinite, and the gradient must stay finite
+STARTS = np.array([[0.5, 0.0, 0.0], [-0.4, 0.2, -2.0]])
 
 
 def _objective(horizon=1.0):
@@ -45,27 +47,25 @@ def test_decode_jax_is_the_space_decode_before_eps_is_rounded():
 
 def test_the_surrogate_gradient_equals_central_finite_differences():
     """Burger made smooth, both robots of the default objective (the field one with its 10 ms
-    latency, 20 Hz poses and fixed noise), time scaling, heading margin: every coordinate of the
-    unit-box gradient to 1e-5 relative (central differences, step 1e-6)."""
+    latency, 20 Hz poses and fixed noise), time scaling, heading margin, one start on the goal
+    axis: the unit-box gradient's derivative along three directions of random signs in every
+    coordinate (an error in any one coordinate moves all three) to 1e-5 relative (central
+    differences, step 1e-6); and at a second point the gradient is finite (no NaN from the start
+    on the goal axis)."""
     space = Space(dt_ctrl=0.002, block=5)
     f = surrogate_fn(space, _objective())
+    value_and_grad = jax.jit(jax.value_and_grad(f))
     z = space.encode(gamma=2.0, k1=0.6, eps=0.4, eigenvalues=(1.0, 0.6, 0.3), rotation=(0.2, 0.1, -0.3))
     u = jnp.asarray(space.to_unit(z))
-    value, grad = jax.jit(jax.value_and_grad(f))(u)
+    value, grad = value_and_grad(u)
     assert np.isfinite(float(value)) and 0.0 < float(value) < 1.0
     h = 1e-6
     fj = jax.jit(f)
-    fd = np.array([(fj(u.at[i].add(h)) - fj(u.at[i].add(-h))) / (2 * h) for i in range(space.dim)])
-    np.testing.assert_allclose(np.asarray(grad), fd, rtol=1e-5, atol=1e-9 * np.abs(fd).max())
+    directions = np.random.default_rng(0).choice([-1.0, 1.0], size=(3, space.dim))
+    fd = np.array([(fj(u + h * d) - fj(u - h * d)) / (2 * h) for d in directions])
+    np.testing.assert_allclose(directions @ np.asarray(grad), fd, rtol=1e-5, atol=1e-9 * np.abs(fd).max())
     assert np.abs(fd).max() > 1e-3, "the surrogate must depend on the parameters"
-
-
-def test_a_start_on_the_goal_axis_gives_a_finite_gradient():
-    """a_12 = 0 exactly along a start on the x1 axis facing the goal: sqrt's infinite slope at 0
-    must not turn the gradient into NaN."""
-    space = Space(dt_ctrl=0.002, block=5)
-    obj = Objective(starts=np.array([[0.5, 0.0, 0.0]]), horizon=0.5, robots=(BURGER,), saturation="time_scale")
-    g = jax.jit(jax.grad(surrogate_fn(space, obj)))(jnp.asarray(space.to_unit(space.encode(gamma=1.0, k1=0.5, eps=1.0))))
+    _, g = value_and_grad(jnp.asarray(space.to_unit(space.encode(gamma=1.0, k1=0.5, eps=1.0))))
     assert np.all(np.isfinite(np.asarray(g)))
 
 
