@@ -217,16 +217,20 @@ def test_the_node_runs_the_lateral_law_update_for_update(margin):
     tau = np.concatenate([[0.0], np.cumsum(0.002 / scale)[:-1]])  # the simulator's recurrence
     law = node_law(vf.family.V, vf.params, gains, "continuous", BURGER_INSTANT, 0.005, 0.05, "time_scale", margin, period=0.002)
     update, state, out, clock = make_update(law), LawState(), [], []
+    # where the law time, its scale and the previous update's time sit in the node's flat state
+    probe, _ = update(LawState(), x[0], 0.0)
+    zero = update.unpack(np.zeros_like(probe.ctrl))
+    where = {f: np.flatnonzero(update.pack(zero._replace(**{f: jnp.ones_like(getattr(zero, f))}))) for f in ("tau", "scale", "t_prev")}
+    assert all(i.size == 1 for i in where.values()), where
     for k in range(len(t)):
         if k:
-            given = dict(tau=[tau[k - 1]], scale=[scale[k - 1]], t_prev=t[k - 1])
-            ctrl_state = update.unpack(state.ctrl)._replace(**{f: jnp.array(v) for f, v in given.items()})
-            state = state._replace(ctrl=update.pack(ctrl_state))
+            flat = state.ctrl.copy()
+            flat[where["tau"]], flat[where["scale"]], flat[where["t_prev"]] = tau[k - 1], scale[k - 1], t[k - 1]
+            state = state._replace(ctrl=flat)
         pose = np.array([x[k, 0], x[k, 1], float(wrap(x[k, 2], np))])
         state, up = update(state, pose, float(t[k]))
         out.append((*up.u_raw, *up.u, up.reached))
-        now = update.unpack(state.ctrl)
-        clock.append((float(now.tau[0]), float(now.scale[0])))
+        clock.append((float(state.ctrl[where["tau"]][0]), float(state.ctrl[where["scale"]][0])))
     out, clock = np.array(out), np.array(clock)
     # the node's own step of the recurrence, from the simulator's previous law time and scale
     np.testing.assert_allclose(clock[:, 0], tau, rtol=0, atol=1e-12)
