@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_harness import EXCITE, NODE, SIM, Driver, Operator, Process, domain_id, isolate
+from ros_harness import EXCITE, NODE, SIM, Driver, Operator, Process, domain_id, isolate, ros_args
 
 from controllers.field import trial
 
@@ -442,16 +442,39 @@ def test_the_node_drives_the_mujoco_burger_over_ros_to_the_goal(tmp_path):
         (SIM, {"plant": "mujoco", "linear_scale": 0.9}, "parameter 'linear_scale' does not apply to plant mujoco"),
     ],
 )
-def test_bad_parameters_stop_the_node_with_one_line(tmp_path, module, params, expected):
+def test_bad_parameters_stop_the_node_with_one_line(tmp_path, capfd, module, params, expected):
     """A misspelt parameter (with the closest declared name), a value of the wrong type, a list of
-    the wrong length or not all numbers: one line naming the parameter and what it takes, exit 2."""
-    with Process(module, {"log_dir": str(tmp_path), **params} if module in (NODE, EXCITE) else params) as p:
-        code = p.wait(60)
-        out = p.output()
-        lines = [line for line in out.splitlines() if "error" in line.lower() and "[rcl]" not in line]
+    the wrong length or not all numbers: one line naming the parameter and what it takes, exit 2.
+    Each node's ``run``, as its console script calls it, in this process (rclpy and rcl as in the
+    node's process; the signal handlers restored after); the exit status of a process is
+    test_a_bad_parameter_ends_each_node_process_with_status_2."""
+    import importlib
+
+    given = {"log_dir": str(tmp_path), **params} if module in (NODE, EXCITE) else params
+    capfd.readouterr()
+    code = importlib.import_module(module).run(["prog", *ros_args(given)])
+    out = "".join(capfd.readouterr())
+    lines = [line for line in out.splitlines() if "error" in line.lower() and "[rcl]" not in line]
     assert code == 2, out
     assert len(lines) == 1 and expected in lines[0], lines
     assert "Traceback" not in out
+
+
+@pytest.mark.parametrize(
+    "module, params, expected",
+    [
+        (NODE, {"gamm": 1.0}, "lyapopt-tb3: error: unknown parameter 'gamm' (did you mean 'gamma'?)"),
+        (SIM, {"clock_factr": 1.0}, "lyapopt-tb3-sim: error: unknown parameter 'clock_factr'"),
+        (EXCITE, {"radus": 0.5}, "lyapopt-tb3-excite: error: unknown parameter 'radus'"),
+    ],
+)
+def test_a_bad_parameter_ends_each_node_process_with_status_2(tmp_path, module, params, expected):
+    """One bad parameter per node, in a process of its own as the console script runs it: exit
+    status 2 and the one line."""
+    with Process(module, {"log_dir": str(tmp_path), **params} if module in (NODE, EXCITE) else params) as p:
+        code = p.wait(60)
+        out = p.output()
+    assert code == 2 and expected in out and "Traceback" not in out, out
 
 
 def test_arguments_are_read_before_rcl_reads_them():

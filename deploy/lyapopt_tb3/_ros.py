@@ -232,6 +232,11 @@ class StopFlag:
     def name(self) -> str:
         return signal.Signals(self.signal).name if self.signal else "none"
 
+    def restore(self) -> None:
+        """The handlers from before (a node run in a process that goes on: a test, a script)."""
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+
 
 def init(args: list[str] | None, table: Iterable[Param] = ()) -> tuple[Context, StopFlag]:
     """rclpy.init without rclpy's signal handlers (docs/robot.md), then ours. The double arrays of
@@ -324,4 +329,5 @@ def run_node(
             finally:
                 node.destroy_node()
         rclpy.try_shutdown(context=context)
+        stop.restore()
     return code
