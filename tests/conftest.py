@@ -5,9 +5,15 @@ os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 # the command line's compile cache (lyapopt._config.use_compile_cache): one folder per suite run,
 # shared by the tests and the processes they start, never the user's own
 if "LYAPOPT_COMPILE_CACHE" not in os.environ:
+    import atexit
+    import shutil
     import tempfile
 
     os.environ["LYAPOPT_COMPILE_CACHE"] = tempfile.mkdtemp(prefix="lyapopt-test-compile-cache-")
+    atexit.register(shutil.rmtree, os.environ["LYAPOPT_COMPILE_CACHE"], ignore_errors=True)
+# every program, not only those that took a second or more (JAX's default): the suite builds many
+# small programs again in new closures and processes (test_stopping and test_look_again: 93 -> 76 s)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 
 import hypothesis
 import pytest
