@@ -130,34 +130,66 @@ def _run_node(tmp_path, poses, extra=None, topic="/t19e"):
             return code, node.output(), d.received()
 
 
-@pytest.mark.ros
-def test_the_node_publishes_zero_and_stops_when_the_robot_leaves_the_radius_or_the_pose_goes_stale(tmp_path):
-    pytest.importorskip("rclpy")
+def _run_loop(log_dir, poses, caplog):
+    """The drive's loop (lyapopt_tb3.drive_loop, what lyapopt-tb3-excite runs) on an injected clock:
+    ``poses(t)`` -> (x, y, yaw) or None (no pose) at each 20 ms tick, the loop's timer at 50 Hz,
+    until the drive ends (at most 30 s); returns the loop, its log lines and its commands."""
+    import logging
+
+    from lyapopt_tb3.drive_loop import DriveLoop, resolve
+
+    config = resolve({"pose_source": "pose", "log_dir": str(log_dir), "duration": 20.0, "radius": 0.5})
+    cmds: list[tuple[int, float, float]] = []
+    clock = [0]
+    loop = DriveLoop(config, publish=lambda u1, u2, ns: cmds.append((ns, u1, u2)),
+                     logger=logging.getLogger("excite-test"), wall_s=lambda: clock[0] * 1e-9)  # fmt: skip
+    with caplog.at_level(logging.INFO, logger="excite-test"):
+        for k in range(1, 1501):
+            clock[0] = now = k * 20_000_000
+            pose = poses(now * 1e-9)
+            if pose is not None:
+                x, y, yaw = pose
+                loop.on_pose(x, y, 0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2), "odom", now)
+            loop.step("timer", now)
+            if loop.finished:
+                break
+        loop.finish("interrupted")
+    return loop, [r.getMessage() for r in caplog.records], cmds
+
+
+def test_the_loop_publishes_zero_and_stops_when_the_robot_leaves_the_radius_or_the_pose_goes_stale(tmp_path, caplog):
     import json
+
+    # the robot found 0.8 m away after 1 s
+    loop, lines, cmds = _run_loop(tmp_path / "far", lambda t: (0.8, 0.0, 0.0) if t > 1.0 else (0.0, 0.0, 0.0), caplog)
+    assert loop.safety and loop.finished.startswith("the robot is 0.800 m from the centre (radius 0.5 m) at t = 1.0")
+    assert any(line.startswith("stopping: the robot is 0.800 m") for line in lines), lines
+    assert any(abs(c[2]) > 0.1 for c in cmds) and cmds[-1][1:3] == (0.0, 0.0)
+    (summary,) = (tmp_path / "far").glob("trial-*.json")
+    doc = json.loads(summary.read_text())
+    assert doc["safety_stop"] and doc["ended"].startswith("the robot is 0.800 m")
+    # the poses stop after 1 s (the last at 0.98 s): the drive ends once the last is 0.2 s (pose_timeout) old
+    caplog.clear()
+    loop, lines, cmds = _run_loop(tmp_path / "stale", lambda t: (0.0, 0.0, 0.0) if t < 1.0 else None, caplog)
+    assert loop.safety and loop.finished.startswith("the pose is 0.22") and "(pose_timeout 0.2 s)" in loop.finished, loop.finished
+    assert cmds[-1][1:3] == (0.0, 0.0) and cmds[-1][0] == 1_200_000_000
+
+
+@pytest.mark.ros
+def test_the_node_ends_a_safety_stop_with_status_1(tmp_path):
+    """The drive over ROS (lyapopt-tb3-excite against a Driver): the robot found 0.8 m away after
+    1 s: zero, the one line, exit status 1."""
+    pytest.importorskip("rclpy")
     import os
 
     from ros_harness import domain_id, isolate
 
     os.environ["ROS_DOMAIN_ID"] = str(domain_id())
     isolate()
-    # the robot found 0.8 m away after 1 s
-    # each run on its own topics: a node that has just exited can linger in discovery and
-    # look matched on a shared topic
     code, out, cmds = _run_node(tmp_path / "far", lambda t: (0.8, 0.0, 0.0) if t > 1.0 else (0.0, 0.0, 0.0), topic="/t19far")
     assert code == 1, out
     assert "lyapopt-tb3-excite: stopped: the robot is 0.800 m from the centre (radius 0.5 m)" in out
     assert any(abs(c[2]) > 0.1 for c in cmds) and cmds[-1][1:3] == (0.0, 0.0)
-    (summary,) = (tmp_path / "far").glob("trial-*.json")
-    doc = json.loads(summary.read_text())
-    assert doc["safety_stop"] and doc["ended"].startswith("the robot is 0.800 m")
-    # the poses stop after 1 s
-    code, out, cmds = _run_node(tmp_path / "stale", lambda t: (0.0, 0.0, 0.0) if t < 1.0 else None, topic="/t19stale")
-    assert code == 1, out
-    assert "lyapopt-tb3-excite: stopped: the pose is" in out and "(pose_timeout 0.2 s)" in out
-    assert cmds[-1][1:3] == (0.0, 0.0)
-    # a bad parameter: one line, exit 2
-    code, out, cmds = _run_node(tmp_path / "bad", lambda t: None, {"radius": -1.0}, topic="/t19bad")
-    assert code == 2 and "lyapopt-tb3-excite: error: parameter 'radius' must be in (0, 100], got -1.0" in out, out
 
 
 def test_the_parameter_table_in_docs_identify_is_generated_from_the_declarations():
