@@ -59,14 +59,7 @@ PARAMETERS: tuple[Param, ...] = (
     Param("max_linear", "double", BURGER_MAX_LINEAR, "the largest |u_1| of the drive, m/s (the robot's box)", "(0, 10]"),
     Param("max_angular", "double", BURGER_MAX_ANGULAR, "the largest |u_2| of the drive, rad/s (the robot's box)", "(0, 50]"),
     Param("rate_hz", "double", 50.0, "command rate, Hz", "[1, 1000]"),
-    Param(
-        "pose_source",
-        "string",
-        "odom",
-        "odom: nav_msgs/Odometry; pose: geometry_msgs/PoseStamped (motion capture)",
-        "odom or pose",
-    ),
-    *(_NODE[name] for name in ("pose_topic", "cmd_topic", "stamped")),  # as lyapopt-tb3 declares them
+    *(_NODE[name] for name in ("pose_source", "pose_topic", "cmd_topic", "stamped")),  # as lyapopt-tb3 declares them
     Param("pose_timeout", "double", 0.2, "a pose older than this stops the robot and ends the drive, s", "(0, 10]"),
     Param("log_dir", "string", "lyapopt_excite", "folder for the drive's trial CSV and JSON summary (not the controller's lyapopt_trials)", "a writable folder"),
 )
