@@ -178,10 +178,7 @@ class DriveLoop:
             raise
 
     def _step(self, now: int) -> None:
-        if self.finished:
-            self.publish(0.0, 0.0, now)
-            return
-        if self.pose is None:
+        if self.finished or self.pose is None:
             self.publish(0.0, 0.0, now)
             return
         if self.centre is None:

@@ -46,20 +46,6 @@ class Logger(Protocol):
     def error(self, message: str) -> object: ...
 
 
-def law_text(ctrl, gains) -> str:
-    """The law and its gains for the node's first log line."""
-    if ctrl.law.oscillates:
-        return f"{ctrl.mode.value}, gamma={gains.gamma:g} k1={gains.k1:g} k2={gains.k2:g} omega={gains.omega:g}"
-    return f"the {ctrl.law.name} law, " + " ".join(f"{k}={float(v):g}" for k, v in gains._asdict().items())
-
-
-def stop_text(rule) -> str:
-    """The stop rule in a few words, for the start-up line (docs/math.md section 2, "Stopping")."""
-    if rule.immediate:
-        return "stop rule immediate (the published one)"
-    return f"stop rule braking at {rule.deceleration:g} m/s^2"
-
-
 def _counts() -> dict[str, int]:
     """Updates of a run by kind, and the poses rejected since the run before it."""
     return {"timer": 0, "pose": 0, "stale": 0, "stale_events": 0, "rejected_poses": 0, "conflict": 0}

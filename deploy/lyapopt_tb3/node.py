@@ -27,13 +27,27 @@ from std_msgs.msg import String
 
 from . import _ros
 from .loop import STATES as STATES
-from .loop import ControlLoop, law_text, stop_text
+from .loop import ControlLoop
 from .params import PARAMETERS, Config, ParameterError, resolve
 
 NAME = "lyapopt-tb3"
 PUBLISHER_CHECK_S = 1.0  # wall seconds between counts of the publishers of the poses and of /clock
 # the state to late subscribers too (the last one, once)
 STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def law_text(ctrl, gains) -> str:
+    """The law and its gains for the node's first log line."""
+    if ctrl.law.oscillates:
+        return f"{ctrl.mode.value}, gamma={gains.gamma:g} k1={gains.k1:g} k2={gains.k2:g} omega={gains.omega:g}"
+    return f"the {ctrl.law.name} law, " + " ".join(f"{k}={float(v):g}" for k, v in gains._asdict().items())
+
+
+def stop_text(rule) -> str:
+    """The stop rule in a few words, for the start-up line (docs/math.md section 2, "Stopping")."""
+    if rule.immediate:
+        return "stop rule immediate (the published one)"
+    return f"stop rule braking at {rule.deceleration:g} m/s^2"
 
 
 class ControllerNode(Node):
