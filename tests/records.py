@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import importlib
 import re
+from dataclasses import dataclass
+from typing import Any
 
 from studies.docblocks import read_record as read_record
 
@@ -59,3 +62,82 @@ def quotes_missing(text: str, numbers: set) -> list[str]:
         if not any(f"{scale * v:.{digits}f}" == literal for v in numbers for scale in (1, 1e3, 1e2)):
             missing.append(literal)
     return missing
+
+
+# -- figures by name ---------------------------------------------------------------------------
+
+_STEP = re.compile(r"\.?([^.\[\]]+)|\[(-?\d+)\]")
+
+
+@dataclass(frozen=True)
+class Figure:
+    """Figures a page quotes, each by name: ``quote.format(*values)`` must appear in the page
+    exactly, the values being ``fields`` of ``source``.
+
+    ``source`` is a record (a path from the repository root, ``benchmarks/records/x.json``) or a
+    Python attribute (``module:NAME``) for a setting the code defines; a field is a path into it,
+    ``a.b[2].c`` (empty for the attribute itself), optionally scaled: ``a.b*1e3`` for millimetres
+    from metres, ``a.b*100`` for per cent.
+    """
+
+    quote: str
+    source: str
+    fields: tuple[str, ...]
+
+    def values(self) -> list[Any]:
+        return [_scaled(_lookup(_load(self.source), f)) for f in self.fields]
+
+    def text(self) -> str:
+        return self.quote.format(*self.values())
+
+
+def _load(source: str) -> Any:
+    if source.endswith(".json"):
+        return read_record(source)
+    module, _, name = source.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def _lookup(root: Any, field: str) -> tuple[Any, float]:
+    path, _, scale = field.partition("*")
+    node = root
+    for key, index in _STEP.findall(path):
+        node = node[int(index)] if index else (node[key] if isinstance(node, dict) else getattr(node, key))
+    return node, float(scale) if scale else 1.0
+
+
+def _scaled(pair: tuple[Any, float]) -> Any:
+    value, scale = pair
+    return value if scale == 1.0 else scale * value
+
+
+def prose(text: str) -> str:
+    """``text`` without its generated blocks (``<!-- name:begin -->`` .. ``end``), fenced code and
+    inline code: what is left is what a writer typed."""
+    text = re.sub(r"<!-- ([\w:-]+):begin -->.*?<!-- \1:end -->", "", text, flags=re.S)
+    text = re.sub(r"^```.*?^```", "", text, flags=re.S | re.M)
+    return re.sub(r"`[^`\n]*`", "", text)
+
+
+def unnamed_figures(text: str, figures: list[Figure], stated: dict[str, str] | None = None) -> list[str]:
+    """The decimal numbers of ``text`` that lie in no figure's quote, each with its line number;
+    raises AssertionError where a figure's quote is not in ``text`` (it names its value).
+
+    ``stated``: quotes whose numbers no record or code holds because the page itself sets them
+    (an example's input, a definition), each with the reason.
+    """
+    covered = []
+    for quoted in stated or {}:
+        spans = [m.span() for m in re.finditer(re.escape(quoted), text)]
+        assert spans, f"the page does not say {quoted!r}"
+        covered.extend(spans)
+    for fig in figures:
+        quoted = fig.text()
+        spans = [m.span() for m in re.finditer(re.escape(quoted), text)]
+        assert spans, f"the page does not quote {quoted!r} ({fig.source}: {', '.join(fig.fields)})"
+        covered.extend(spans)
+    loose = []
+    for m in NUMBER.finditer(text):
+        if not any(a <= m.start() and m.end() <= b for a, b in covered):
+            loose.append(f"line {text.count(chr(10), 0, m.start()) + 1}: {m.group(0)}")
+    return loose
