@@ -26,7 +26,7 @@ import numpy as np
 from ._config import require_x64
 from .domain import Box
 from .errors import InputError
-from .inputs import InputSet, Unbounded, residual
+from .inputs import InputSet, Polygon, Unbounded, as_data, check_inputs, residual
 from .quadrature import POINTS_PER_STEP as POINTS_PER_STEP
 from .quadrature import GaussLegendre, PointNodes, Rule, TensorNodes, check_memory
 from .systems import ControlAffineSystem
@@ -139,14 +139,15 @@ def tensor_mean(V: ParamV, params: Any, system, inputs, q, nodes: TensorNodes) -
     return s[0, 0] / s[0, 1]
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
-def _batch_tensor(V, system, inputs, q, params, nodes, weights):
+# ``inputs`` is data (lyapopt.inputs.as_data): a bounded set's vertices are not compiled in
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _batch_tensor(V, system, q, inputs: Unbounded | Polygon, params, nodes, weights):
     s = _tensor_sums(integrand(V, system, inputs, q), params, nodes, weights)
     return s[:, 0] / s[:, 1]
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
-def _batch_points(V, system, inputs, q, params, points, weights):
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _batch_points(V, system, q, inputs: Unbounded | Polygon, params, points, weights):
     return _point_sums(integrand(V, system, inputs, q), params, points, weights)
 
 
@@ -167,14 +168,15 @@ def _evaluate_chunk(V, params, system, domain, rule, inputs, q, dtype):
     """Value and error for one chunk of candidates (leading axis of every leaf of params), as
     the rule estimates them (lyapopt.quadrature)."""
     params = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), params)
+    inputs = as_data(inputs, dtype)
 
     def group_sums(pn: PointNodes) -> np.ndarray:  # (C, G, 3)
         points, weights = jnp.asarray(pn.points, dtype), jnp.asarray(pn.weights, dtype)
-        return np.asarray(_batch_points(V, system, inputs, q, params, points, weights))
+        return np.asarray(_batch_points(V, system, q, inputs, params, points, weights))
 
     def mean(nodes: TensorNodes) -> np.ndarray:  # (C,)
         return np.asarray(
-            _batch_tensor(V, system, inputs, q, params, _as_jnp(nodes.nodes, dtype), _as_jnp(nodes.weights, dtype))
+            _batch_tensor(V, system, q, inputs, params, _as_jnp(nodes.nodes, dtype), _as_jnp(nodes.weights, dtype))
         )
 
     return rule.value_and_error(domain, mean, group_sums)
@@ -216,6 +218,7 @@ def admissibility_batch(
         raise InputError(f"q must be a finite number > 0, got {q}")
     if domain.n != system.n:
         raise InputError(f"domain has {domain.n} axes but system {system.name} has n = {system.n}")
+    check_inputs(system, inputs)
     dtype = jnp.dtype(dtype if dtype is not None else np.float64)
     if dtype == np.float64:
         require_x64("admissibility")

@@ -79,6 +79,41 @@ class DiffDrive:
 InputSet = Unbounded | BoxInputs | DiffDrive
 
 
+@dataclass(frozen=True)
+class Polygon:
+    """A bounded input set as data: its counter-clockwise vertices, shape (k, 2).
+
+    What the jitted J_X takes in place of a ``BoxInputs`` or ``DiffDrive`` (:func:`as_data`): the
+    vertices are a leaf of the pytree, not a compile-time constant, so one program serves every
+    bound of a given vertex count.
+    """
+
+    points: jax.Array
+
+    def vertices(self) -> jax.Array:
+        return self.points
+
+
+jax.tree_util.register_dataclass(Unbounded, data_fields=[], meta_fields=[])
+jax.tree_util.register_dataclass(Polygon, data_fields=["points"], meta_fields=[])
+
+
+def as_data(inputs: InputSet | Polygon, dtype) -> Unbounded | Polygon:
+    """``inputs`` as a jit argument: ``Unbounded`` has no leaves; a bounded set its vertices."""
+    if isinstance(inputs, (Unbounded, Polygon)):
+        return inputs
+    return Polygon(jnp.asarray(inputs.vertices(), dtype))
+
+
+def check_inputs(system: ControlAffineSystem, inputs: InputSet | Polygon) -> None:
+    """Bounded input sets are polygons in R^2: they need a system with two inputs."""
+    if not isinstance(inputs, Unbounded) and system.m != 2:
+        what = inputs.describe() if hasattr(inputs, "describe") else "polygon"
+        raise InputError(
+            f"U {what}: bounded input sets need a system with 2 inputs, {system.name} has {system.m}"
+        )
+
+
 def _inside_polygon(u: jax.Array, vertices: jax.Array) -> jax.Array:
     """True when u lies in the convex polygon with counter-clockwise vertices."""
     edges = jnp.roll(vertices, -1, axis=0) - vertices
@@ -122,14 +157,10 @@ def polygon_residual(a: jax.Array, p: jax.Array, vertices: jax.Array) -> jax.Arr
     return jnp.where(positive, jnp.sqrt(jnp.where(positive, best, 1.0)), 0.0)
 
 
-def residual(system: ControlAffineSystem, inputs: InputSet, x: jax.Array, p: jax.Array) -> jax.Array:
+def residual(system: ControlAffineSystem, inputs: InputSet | Polygon, x: jax.Array, p: jax.Array) -> jax.Array:
     """inf_{u in U} ||sum_i u_i f_i(x) + p|| for one point x, shape (n,), and one p, shape (n,)."""
     if isinstance(inputs, Unbounded):
         return system.rho(x, p)
-    if system.m != 2:
-        raise InputError(
-            f"U {inputs.describe()}: bounded input sets need a system with 2 inputs, "
-            f"{system.name} has {system.m}"
-        )
+    check_inputs(system, inputs)
     verts = jnp.asarray(inputs.vertices(), dtype=p.dtype)
     return polygon_residual(system.input_matrix(x), p, verts)

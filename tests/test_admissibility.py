@@ -118,8 +118,8 @@ def test_J_is_in_unit_interval_and_scale_invariant(c1, c2, c3, scale):
     st.floats(0.1, 3.0),
 )
 def test_bounded_U_never_gives_less_than_unbounded(cs, b1, b2):
-    """Eight candidates per pair of input sets (each input set is a compile of its own: 12 pairs,
-    96 candidates, in a fifth of the time 100 single candidates took)."""
+    """Eight candidates per pair of input sets: 12 pairs, 96 candidates; the bounds are data, so
+    the box and the diamond compile once each for all 12 (test below)."""
     c1, c2 = (np.array(c) for c in zip(*cs))
     params = {"c1": c1, "c2": c2, "c3": np.ones(8)}
     free = admissibility_batch(DIAG.V, params, UNICYCLE, CUBE, rule=GaussLegendre(8)).value
@@ -134,6 +134,27 @@ def test_bounded_U_breaks_scale_invariance():
     params = {"c1": np.array([1.0, 10.0]), "c2": np.array([1.0, 10.0]), "c3": np.array([1.0, 10.0])}
     est = admissibility_batch(DIAG.V, params, UNICYCLE, CUBE, rule=GaussLegendre(16), inputs=U)
     assert est.value[1] > est.value[0] + 0.05
+
+
+def test_the_bounds_of_an_input_set_are_data_not_a_compile_each():
+    """Four boxes and four diamonds: the programs the first box compiles (the rule and its error
+    estimate's) serve the other seven, and each value is still its own set's (a larger box never
+    gives more)."""
+    from lyapopt.functional import _batch_tensor
+
+    params = {"c1": np.array([1.0, 2.0]), "c2": np.array([1.0, 0.5]), "c3": np.ones(2)}
+
+    def j(inputs):
+        return admissibility_batch(DIAG.V, params, UNICYCLE, CUBE, rule=GaussLegendre(6), inputs=inputs).value
+
+    boxes = [j(BoxInputs((0.1, 0.2)))]
+    after_first = _batch_tensor._cache_size()
+    boxes += [j(BoxInputs((b, 2 * b))) for b in (0.2, 0.4, 0.8)]
+    for v in (0.1, 0.2, 0.4, 0.8):
+        j(DiffDrive(v, 0.16))  # four vertices too: the same programs
+    assert _batch_tensor._cache_size() == after_first
+    assert np.all(np.diff(np.stack(boxes), axis=0) <= 1e-12)
+    assert np.all(np.ptp(np.stack(boxes), axis=0) > 1e-3), "the bound must reach the program as data"
 
 
 def test_batch_equals_one_at_a_time_and_does_not_recompile():
