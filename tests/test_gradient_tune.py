@@ -13,7 +13,14 @@ import pytest
 
 from controllers.profiles import BURGER
 from controllers.tune import Objective, Space, field_robot
-from controllers.tune.gradient import GradientOptions, decode_jax, gradient_tune, smooth_profile, surrogate_fn
+from controllers.tune.gradient import (
+    GradientOptions,
+    decode_jax,
+    gradient_tune,
+    smooth_profile,
+    surrogate_fn,
+    value_and_gradient,
+)
 
 # the first start on the x1 axis facing the goal: a_12 = 0 exactly there, where sqrt's slope is
 # infinite, and the gradient must stay finite
@@ -54,7 +61,7 @@ def test_the_surrogate_gradient_equals_central_finite_differences():
     on the goal axis)."""
     space = Space(dt_ctrl=0.002, block=5)
     f = surrogate_fn(space, _objective())
-    value_and_grad = jax.jit(jax.value_and_grad(f))
+    value_and_grad = jax.jit(value_and_gradient(f))  # the tuner's step
     z = space.encode(gamma=2.0, k1=0.6, eps=0.4, eigenvalues=(1.0, 0.6, 0.3), rotation=(0.2, 0.1, -0.3))
     u = jnp.asarray(space.to_unit(z))
     value, grad = value_and_grad(u)

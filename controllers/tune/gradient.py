@@ -12,8 +12,9 @@ over the objective's horizon with no stopping rule (the area under the distance-
 heading weighted by the ratio of the tolerances and counted modulo whole turns), under each of
 the objective's robots made smooth (``smooth_profile``: no truncation, no wheel quantum; the
 wheel clamp, the box, latencies and pose rate stay). Its gradient in the unit coordinates of
-``Space`` comes from ``jax.value_and_grad`` through ``controllers.simulator.run_batch`` (tests
-check it against central finite differences), and optax's Adam descends it in the unit box.
+``Space`` comes from forward-mode differentiation through ``controllers.simulator.run_batch``
+(``value_and_gradient``; tests check it against central finite differences), and optax's Adam
+descends it in the unit box.
 Every ``check_every`` steps the true objective scores the current point (eps rounded as ``Space.decode``
 rounds it), and the best true value is what the tuner returns, so the two tuners are compared on the same number.
 """
@@ -85,6 +86,22 @@ def surrogate_fn(
     return value
 
 
+def value_and_gradient(f: Callable[[jax.Array], jax.Array]) -> Callable[[jax.Array], tuple[jax.Array, jax.Array]]:
+    """u -> (f(u), grad f(u)) by forward mode: one tangent per coordinate, batched.
+
+    A space has at most 15 coordinates, and forward mode through the simulator's scan is cheaper
+    to build than reverse mode (measured on the default objective, 2 cores: 24 s to trace and
+    compile against 38 s, of which 13 s reverse mode's linearisation alone; 0.1 s a step both)
+    and keeps no trajectory for the backward pass.
+    """
+
+    def value_and_slopes(u: jax.Array) -> tuple[jax.Array, jax.Array]:
+        basis = jnp.eye(u.shape[0], dtype=u.dtype)
+        return jax.vmap(lambda t: jax.jvp(f, (u,), (t,)), out_axes=(None, 0))(basis)
+
+    return value_and_slopes
+
+
 @dataclass(frozen=True)
 class GradientOptions:
     """Budget (s), Adam's learning rate (unit-box coordinates per step), how often the true
@@ -126,7 +143,7 @@ def gradient_tune(
     import optax
 
     t0 = clock()
-    step_fn = jax.jit(jax.value_and_grad(surrogate_fn(space, objective, opts.horizon)))
+    step_fn = jax.jit(value_and_gradient(surrogate_fn(space, objective, opts.horizon)))
     optimiser = optax.adam(opts.learning_rate)
     z0 = (
         space.encode(gamma=opts.gamma0, k1=opts.k10, eps=opts.eps0)
