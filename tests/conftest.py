@@ -31,6 +31,13 @@ hypothesis.settings.load_profile("ci")
 ROS_MODULES = ("rclpy", "geometry_msgs", "nav_msgs", "rosgraph_msgs")
 
 
+@pytest.hookimpl(optionalhook=True)  # pytest-xdist's hook: unknown where it is not installed
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto`` (pyproject's addopts): one worker process per core this process may run on,
+    at most 4 (each worker holds the programs it compiled, up to a few GB by the end)."""
+    return max(1, min(len(os.sched_getaffinity(0)), 4))
+
+
 def pytest_collection_modifyitems(config, items):
     """Tests marked ``ros`` are skipped, with the reason, where the ROS wheels are missing.
 
