@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 import importlib
+import os
 import re
 from dataclasses import dataclass
 from typing import Any
@@ -66,7 +68,10 @@ def quotes_missing(text: str, numbers: set) -> list[str]:
 
 # -- figures by name ---------------------------------------------------------------------------
 
-_STEP = re.compile(r"\.?([^.\[\]]+)|\[(-?\d+)\]")
+_STEP = re.compile(r"\.?([^.\[\]]+)|\[(-?\d+)\]|\[\"([^\"]+)\"\]")
+_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# the number of a figure: like NUMBER, and also at the end of a sentence ("... at 0.0374.")
+FIGURE_NUMBER = re.compile(r"(?<![\w.^/])-?(\d+\.\d+)(?!\w|\.\d)")
 
 
 @dataclass(frozen=True)
@@ -76,7 +81,8 @@ class Figure:
 
     ``source`` is a record (a path from the repository root, ``benchmarks/records/x.json``) or a
     Python attribute (``module:NAME``) for a setting the code defines; a field is a path into it,
-    ``a.b[2].c`` (empty for the attribute itself), optionally scaled: ``a.b*1e3`` for millimetres
+    ``a.b[2].c`` or ``plants["burger, 0.1 ms"].x`` for a key with a dot (empty for the attribute
+    itself), optionally scaled: ``a.b*1e3`` for millimetres
     from metres, ``a.b*100`` for per cent.
     """
 
@@ -91,9 +97,10 @@ class Figure:
         return self.quote.format(*self.values())
 
 
+@functools.lru_cache(maxsize=None)
 def _load(source: str) -> Any:
     if source.endswith(".json"):
-        return read_record(source)
+        return read_record(os.path.join(_ROOT, source))
     module, _, name = source.partition(":")
     return getattr(importlib.import_module(module), name)
 
@@ -101,8 +108,12 @@ def _load(source: str) -> Any:
 def _lookup(root: Any, field: str) -> tuple[Any, float]:
     path, _, scale = field.partition("*")
     node = root
-    for key, index in _STEP.findall(path):
-        node = node[int(index)] if index else (node[key] if isinstance(node, dict) else getattr(node, key))
+    for key, index, quoted in _STEP.findall(path):
+        if index:
+            node = node[int(index)]
+        else:
+            key = quoted or key
+            node = node[key] if isinstance(node, dict) else getattr(node, key)
     return node, float(scale) if scale else 1.0
 
 
@@ -137,7 +148,7 @@ def unnamed_figures(text: str, figures: list[Figure], stated: dict[str, str] | N
         assert spans, f"the page does not quote {quoted!r} ({fig.source}: {', '.join(fig.fields)})"
         covered.extend(spans)
     loose = []
-    for m in NUMBER.finditer(text):
+    for m in FIGURE_NUMBER.finditer(text):
         if not any(a <= m.start() and m.end() <= b for a, b in covered):
             loose.append(f"line {text.count(chr(10), 0, m.start()) + 1}: {m.group(0)}")
     return loose

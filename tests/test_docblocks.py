@@ -1,17 +1,15 @@
 """The tables of docs/ generated from the benchmarks' committed records (studies.docblocks):
-each block on its page is its record's rendering, and docs/results.md quotes no number outside
-a block that its records do not hold."""
+each block on its page is its record's rendering (the figures outside the blocks, by name:
+tests/test_figures_*.py)."""
 
 from __future__ import annotations
 
 import json
 import math
 import os
-import re
 from pathlib import Path
 
 import pytest
-from records import NUMBER, quotes_missing, record_numbers
 
 from studies import docblocks
 
@@ -29,28 +27,6 @@ def test_each_generated_table_is_its_record(name):
     assert docblocks.current(_read(page), name) == docblocks.render(name), (
         f"{page}'s {name} table is stale: run python -m studies.docblocks --write"
     )
-
-
-def _prose(page: str) -> str:
-    """The page without its generated blocks and without its console blocks (a command's output
-    as printed, dated beside it)."""
-    text = _read(page)
-    for name, (p, _) in docblocks.BLOCKS.items():
-        if p == page:
-            text = text.replace(docblocks.current(text, name), "")
-    return re.sub(r"```console\n.*?```", "", text, flags=re.S)
-
-
-def test_every_number_docs_results_quotes_is_a_records():
-    records = {docblocks.record_of(n) for n, (p, _) in docblocks.BLOCKS.items() if p == "docs/results.md"}
-    assert records == {"reproduce_paper", "realism_table", "stops", "flow_time_vs_tuned", "law_table", "limits_why"}
-    numbers: set = set()
-    for r in records:
-        record_numbers(docblocks.load_record(r), numbers)
-    text = _prose("docs/results.md")
-    assert len(NUMBER.findall(text)) > 10, "the page quotes hardly a number: the check would be empty"
-    missing = quotes_missing(text, numbers)
-    assert not missing, f"docs/results.md quotes numbers its records do not have: {missing}"
 
 
 def test_the_realism_record_runs_each_noisy_row_over_four_seeds_and_the_others_once():
@@ -72,7 +48,9 @@ def test_a_noisy_row_renders_as_mean_and_spread_and_a_partly_converged_one_says_
         "path_length": 2.1, "path_length_sd": 0.01, "chattering": 0.27, "chattering_sd": 0.002,
         "saturated_fraction": 0.017, "saturated_fraction_sd": 0.001,
     }  # fmt: skip
-    table = docblocks.realism_table({"rows": [row, {**row, "converged": 3, "t_conv": None, "t_conv_sd": None}]})
+    table = docblocks.realism_table(
+        {"rows": [row, {**row, "converged": 3, "t_conv": None, "t_conv_sd": None}]}
+    )
     lines = table.splitlines()
     assert "| 45.500 +- 0.250 s | 29.1 +- 0.4 | 2.100 +- 0.010 |" in lines[2]
     assert "| 3/4 seeds |" in lines[3]
@@ -102,17 +80,29 @@ def test_the_identification_table_bolds_the_best_fit_and_says_failed_and_none():
     fits = {
         "instant": {"window_rms_error_m": 0.02, "fitted": {}},
         "wheel_acceleration": {"window_rms_error_m": 0.0019, "fitted": {"wheel_acceleration": 1.0026}},
-        "wheel_time_constant": {"failed": "identify: the fit's Jacobian is not finite", "window_rms_error_m": None},
+        "wheel_time_constant": {
+            "failed": "identify: the fit's Jacobian is not finite",
+            "window_rms_error_m": None,
+        },
         "linear_acceleration": {"window_rms_error_m": 0.02, "fitted": {"linear_acceleration": None}},
     }
-    table = docblocks.wheel_identification_table({"identification": {"per-wheel": {"fits": fits, "best": "wheel_acceleration"}}})
+    table = docblocks.wheel_identification_table(
+        {"identification": {"per-wheel": {"fits": fits, "best": "wheel_acceleration"}}}
+    )
     head, _, row = table.splitlines()
-    assert head == "| recording \\ fitted | instant | wheel_acceleration | wheel_time_constant | linear_acceleration |"
+    assert (
+        head
+        == "| recording \\ fitted | instant | wheel_acceleration | wheel_time_constant | linear_acceleration |"
+    )
     assert row == "| per-wheel | 20.00 | **1.90** (1) | failed | 20.00 (none) |"
 
 
 def test_the_experiment1_table_says_none_and_never_within_two_thirds():
-    row = {"plant": "lag", "sampling": {"t_conv": 65.99, "off_line": 0.1869}, "continuous": {"t_conv": None, "off_line": None}}
+    row = {
+        "plant": "lag",
+        "sampling": {"t_conv": 65.99, "off_line": 0.1869},
+        "continuous": {"t_conv": None, "off_line": None},
+    }
     assert docblocks.wheel_experiment1_table({"experiment1": [row]}).splitlines()[2] == (
         "| lag | 65.99 s | 186.9 mm | none | never within 2/3 |"
     )
@@ -128,8 +118,14 @@ def test_the_limits_record_says_what_docs_results_says_of_it():
     rows = {r["row"]: r for r in limits["rows"]}
     shipped = next(r for r in laws["rows"] if r["law"] == "gradient (shipped)" and r["starts"] == "ring32")
     assert rows["shipped (the Burger)"]["median_t_conv"] == shipped["median_t_conv"] == 7.709
-    for name in ("wheel acceleration 2 m/s^2", "wheels instant", "sensing ideal (no latency, noise, pose rate)"):
+    for name in (
+        "wheel acceleration 2 m/s^2",
+        "wheels instant",
+        "sensing ideal (no latency, noise, pose rate)",
+    ):
         assert rows[name]["median_t_conv"] > 7.5, name
     assert round(rows["speed limits x 1.5"]["median_t_conv"], 3) == 6.178
     assert round(rows["speed limits x 2"]["median_t_conv"], 3) == 8.302
-    assert all(r["min_saturated_fraction"] == 1.0 and r["converged"] == r["runs"] == 128 for r in limits["rows"])
+    assert all(
+        r["min_saturated_fraction"] == 1.0 and r["converged"] == r["runs"] == 128 for r in limits["rows"]
+    )

@@ -252,10 +252,8 @@ def _record(name):
 
 
 def test_doc_numbers_come_from_the_records():
-    """docs/flow-time.md carries the tables the script renders from both committed records, and
-    every correlation-like number (signed, three decimals) in its results is one of theirs."""
-    from records import assert_quotes_only
-
+    """docs/flow-time.md carries the tables the script renders from both committed records (each
+    figure of its prose by name: tests/test_figures_flow_time.py)."""
     study = _load_study()
     text = open("docs/flow-time.md").read()
     results = text[text.index("## Results") :]
@@ -264,7 +262,6 @@ def test_doc_numbers_come_from_the_records():
         assert study.render(doc) in text, name
         assert f"{doc['seconds']:.1f} s" in results
         assert doc["j_weight"] == study.J_WEIGHT == 4.0
-    assert_quotes_only(results, *(_record(name) for name in RECORDS))
 
 
 def test_the_confirmation_set_is_new_candidates():

@@ -124,14 +124,11 @@ def test_record_has_the_headline():
 
 
 def test_doc_numbers_come_from_the_record():
-    """docs/j-study.md carries the tables the script renders from the committed record, and every
-    correlation-like number (signed, three decimals) in its results is one of the record's."""
-    from records import assert_quotes_only
-
+    """docs/j-study.md carries the tables the script renders from the committed record (each
+    figure of its prose by name: tests/test_figures_j_study.py)."""
     doc, text = _record(), open(DOC).read()
     assert tracking_study.render(doc) in text
     results = text[text.index("## Results") : text.index(FULL_HEADER)]
-    assert_quotes_only(results, doc)
     assert f"{doc['seconds']:.1f} s" in results
     assert f"{doc['candidates']} candidates" in results
     # the unsigned numbers of the prose: J's range, the own gamma's, the converged counts
@@ -149,15 +146,11 @@ def test_doc_numbers_come_from_the_record():
 
 def test_the_full_run_section_comes_from_the_full_record():
     """The full run (220 candidates, 24 starts, 120 s) has its own section, its tables rendered
-    from its record and its correlations, counts and ranges the record's (or the quick run's,
-    which it compares with)."""
-    from records import assert_quotes_only
-
+    from its record (its correlations, counts and ranges by name: tests/test_figures_j_study.py)."""
     doc, text = _record(FULL_RECORD), open(DOC).read()
     assert doc["candidates"] == 220 and doc["starts"] == 24 and doc["horizon_s"] == 120.0
     section = text[text.index(FULL_HEADER) :]
     assert tracking_study.render(doc) in section
-    assert_quotes_only(section, doc, _record())  # it compares with the quick run's
     assert f"{doc['seconds']:.1f} s" in section and f"{doc['candidates']} candidates" in section
     assert "J_X ranges over {} to {}".format(*doc["J_range"]) in section
     assert "own gamma\nover {} to {}".format(*doc["own_gamma_range"]) in section

@@ -12,7 +12,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
-from records import NUMBER, quotes_missing, record_numbers
 
 from studies import docblocks, paper
 from studies import observations as obs
@@ -373,19 +372,6 @@ def test_plot_experiment_writes_a_small_png(tmp_path):
 def _read(page: str) -> str:
     with open(os.path.join(docblocks.ROOT, page), encoding="utf-8") as fh:
         return fh.read()
-
-
-def test_every_number_docs_paper_quotes_is_the_records():
-    numbers = record_numbers(docblocks.load_record(), set())
-    text = _read("docs/paper.md")
-    for name in docblocks.BLOCKS:
-        if docblocks.BLOCKS[name][0] == "docs/paper.md":
-            text = text.replace(docblocks.current(text, name), "")
-    for name in paper.BLOCKS:
-        text = text.replace(docblocks.current(text, name), "")
-    assert NUMBER.findall(text), "the page quotes no number: the check would be empty"
-    assert not quotes_missing(text, numbers), f"docs/paper.md quotes numbers the record does not have: {quotes_missing(text, numbers)}"
-    assert quotes_missing("t_conv 12345.678 s", numbers) == ["12345.678"]
 
 
 def test_docblocks_replace_round_trips():
