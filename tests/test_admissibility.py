@@ -248,13 +248,15 @@ def test_bad_q_and_mismatched_domain_are_rejected():
 
 def test_256_cubed_nodes_run_in_bounded_memory():
     code = (
-        "import resource, lyapopt\n"
+        "import lyapopt\n"
         "lyapopt.configure()\n"
         "from lyapopt.systems import UNICYCLE\n"
         "e = lyapopt.admissibility(lambda x: 2*x[0]**2 + x[1]**2 + x[2]**2, UNICYCLE, lyapopt.Box.cube(),"
         " rule=lyapopt.GaussLegendre(256))\n"
         "assert abs(float(e.value) - 0.3056330046) < 1e-9, float(e.value)\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+        # the process's own high-water mark: ru_maxrss also counts the parent's at the fork
+        # (Linux keeps the larger), which a test process that has run others can make GBs
+        "print(next(int(l.split()[1]) for l in open('/proc/self/status') if l.startswith('VmHWM:')))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     peak_kib = int(out.stdout.strip().splitlines()[-1])

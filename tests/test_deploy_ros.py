@@ -154,7 +154,9 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
         c["t"], np.stack([c["x1"], c["x2"], c["x3"]], 1), c["t"], np.stack([c["u1"], c["u2"]], 1)
     )
     csv_deviation = deviation(real, path)["max_m"]
-    assert csv_deviation < 0.03
+    # 1.6 cm alone; with the other cores busy the loop slips a period as t_conv does (above): 2.0
+    # and 2.6 cm beside a compiling test process, 3.2 cm in a suite run in two worker processes
+    assert csv_deviation < 0.05
     # the recording of the two nodes over ROS (rclpy's own serialization), as compare reads a rosbag2
     from lyapopt_cli import main
 
@@ -167,7 +169,7 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
     assert t_bag == pytest.approx(t_node, abs=0.05), (t_bag, t_node, doc)
     # the path at 200 Hz from the bag's first command (not the node's first pose) parts from the
     # re-simulation by more than the node's own log does: 2.9 cm against 1.6 cm alone, 3.8 cm in
-    # a suite run on a slowed machine
+    # a suite run on a slowed machine, 2.6 and 2.8 cm beside a compiling test process
     assert doc["deviation"]["max_m"] < 0.05, (doc["deviation"], csv_deviation)
 
 
