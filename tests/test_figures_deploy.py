@@ -82,10 +82,6 @@ DEPLOY_STATED = {
     "Python 3.11 virtual environment": VERSION,
 }
 
-LATENCY = (
-    "benchmarks/node_latency.py keeps no record: the run on the idle machine is quoted only by "
-    'benchmarks/README.md ("Earlier, idle machine")'
-)
 TEST_COMPARE = (
     "a literal of tests/test_compare.py (an assertion's bound or the test's input), no module-level name"
 )
@@ -98,11 +94,6 @@ DEPLOY_UNBACKED = {
     "poses begin 0.6 s into P3's trial starts 1.00 s in": TEST_COMPARE,
     "t_conv to 2.5 s of": TEST_ROS,
     "saturated fraction\nto 0.1 of the simulator's": TEST_ROS,
-    "| 500 | 0.28 ms | 0.56 ms | 498.8 Hz |": LATENCY,
-    "| 2000 | 0.22 ms | 0.47 ms | 1877.6 Hz |": LATENCY,
-    "| 500 | 0.74 ms | 1.72 ms | 499.3 Hz |": LATENCY,
-    "| 2000 | 0.86 ms | 2.56 ms | 1730.9 Hz |": LATENCY,
-    "takes 0.2 to\n0.9 ms there, while the node's own work is about 0.1 ms": LATENCY,
 }
 
 

@@ -116,8 +116,6 @@ FIGURES: list[Figure] = [
             "rows[1].worst_t_conv_sd",
         ),
     ),
-    Figure("rule grown one part at a time (margin {:g} mm;", STOP_DEFAULTS, (_stop("margin") + "*1e3",)),
-    Figure("so the default is {:g} mm.", STOP_DEFAULTS, (_stop("margin") + "*1e3",)),
     # -- section 3: the published table --------------------------------------------------------
     _table_row(0, " (1/3 exactly)"),
     *(_table_row(i) for i in range(1, 7)),
@@ -276,14 +274,6 @@ README = "benchmarks/README.md quotes it; benchmarks/optimize.py keeps no record
 PINNED = "pinned by a literal assertion of tests/test_driftless.py (no name to import)"
 LITERAL = "a literal in the code (controllers/plant.py: series=... <= 0.01), no named setting"
 NAV2 = "nav2's goal checker default (xy_goal_tolerance), which lyapopt does not hold"
-SOFTENING_THEN = "history: the softening measured at the default run's gains of then; no record kept"
-HEADING_THEN = "history: the heading margin measured at the unwound gains of then; no record kept"
-ESTIMATOR_THEN = (
-    "history: the estimator measured at the quadratic file's and earlier gains of then; no record kept"
-)
-STOP_THEN = (
-    "history: the stop rule's parts measured when it came in (the file shipped before it); no record kept"
-)
 MEASURED_TABLE = (
     "the worst times are pinned by literals of tests/test_driftless.py; the medians and the unicycle's row were "
     "measured once; no record"
@@ -298,49 +288,7 @@ UNBACKED = {
     "(J = 0.006467 +- 3e-5, gauss:8)": ONCE,
     # section 2
     "|u_2| h / 2 <= 0.01)": LITERAL,
-    "(gamma 19.67, k1 0.1092, eps 0.410 s, pose\nestimate gain 1)": SOFTENING_THEN,
-    "| 0 | 6.063 / 7.048 | 6.057 / 8.994 |\n"
-    "| 0.01 | 5.827 / 7.398 | 6.100 / 7.895 |\n"
-    "| 0.05 | 6.013 / 7.488 | 6.242 / 7.748 |\n"
-    "| 0.2 | 6.116 / 7.606 | 6.295 / 7.681 |\n"
-    "| 1 | 6.545 / 8.796 | 6.491 / 8.901 |": SOFTENING_THEN,
     "35.3 s with time scaling": TIME_SCALE,
-    "(gamma 15.71, k1 0.1461, k2 27.38, eps 0.388 s, V\nnearly the identity)": HEADING_THEN,
-    "| inf (unwound) | 6.676 / 7.566 | 6.850 / 8.750 |\n"
-    "| 0.5 | 6.662 / 7.374 | 6.850 / 8.000 |\n"
-    "| 0.2 | 6.265 / 7.314 | 6.750 / 12.550 |\n"
-    "| 0 (wrapped) | 6.026 / 7.300 | 6.925 / 12.700 |": HEADING_THEN,
-    "the median drops by 0.65 s": HEADING_THEN,
-    "spin for several turns (12.7 s)": HEADING_THEN,
-    "(ring32, mean of 3 noise seeds; the field alone: 6.119 / 7.437 s)": ESTIMATOR_THEN,
-    "| 20 ms | burger (no pose latency) | 32/32 | 6.143 / 7.927 |\n"
-    "| 20 ms | burger + 20 ms pose latency | 32/32 | 6.121 / 7.507 |\n"
-    "| 50 ms | burger (no pose latency) | 32/32 | 6.465 / 9.802 |\n"
-    "| 50 ms | burger + 50 ms pose latency | 32/32 | 6.120 / 7.449 |": ESTIMATOR_THEN,
-    "(gamma 27.49, k1 0.1338, eps\n0.272 s, heading margin 0.5)": ESTIMATOR_THEN,
-    "| any | none | 6.775 / 8.350 | 1.528 | 5.5 mm | 6.442 / 10.083, 1.583 |\n"
-    "| burger (latency 0) | 1 | 6.609 / 7.934 | 1.478 | 5.1 mm | 6.194 / 9.264, 1.547 |\n"
-    "| | 0.3 | 6.585 / 7.833 | 1.474 | 6.1 mm | 6.068 / 8.803, 1.517 |\n"
-    "| | 0.1 | 6.528 / 7.565 | 1.462 | 5.8 mm | 5.898 / 8.526, 1.495 |\n"
-    "| burger + 10 ms | 1 | 6.522 / 7.975 | 1.492 | 5.8 mm | 6.186 / 9.451, 1.559 |\n"
-    "| | 0.3 | 6.537 / 7.859 | 1.476 | 5.3 mm | 6.061 / 8.817, 1.523 |\n"
-    "| | 0.1 | 6.460 / 7.526 | 1.468 | 5.2 mm | 5.903 / 8.609, 1.499 |\n"
-    "| burger + 10 ms, robot accelerating at 2 m/s^2 | none | 6.875 / 10.600 | 1.534 | 6.9 mm | 6.692 / 10.567, 1.661 |\n"
-    "| | 1 | 6.592 / 8.139 | 1.498 | 6.0 mm | 6.289 / 9.287, 1.569 |\n"
-    "| | 0.3 | 6.610 / 8.035 | 1.505 | 9.3 mm | 6.175 / 9.043, 1.552 |\n"
-    "| | 0.1 | 6.523 / 7.497 | 1.483 | 10.5 mm | 5.989 / 8.573, 1.508 |": ESTIMATOR_THEN,
-    # Stopping: the parts of the rule, measured when it came in
-    "(gamma\n94.29)": STOP_THEN,
-    "| braking ramp from the last command, deciding at every update | 95.7 % / 6.22 mm / 6.009 s | 52.7 % / 42.7 mm / inf |\n"
-    "| + believed wheel speeds at a | 98.4 % / 5.91 mm / 5.968 s | 80.1 % / 16.5 mm / 9.017 s |\n"
-    "| + deciding at fresh poses only | 99.6 % / 5.95 mm / 6.263 s | 100 % / 4.49 mm / 11.656 s |\n"
-    "| + approach limit on the distance alone | 100 % / 4.02 mm / 6.322 s | 100 % / 4.08 mm / 9.257 s |\n"
-    "| + approach limit on the wheel travel D (the default) | 100 % / 4.20 mm / 6.184 s | 100 % / 4.08 mm / 9.890 s |\n"
-    "| the default with margin 2 mm | 100 % / 4.57 mm / 6.088 s | 100 % / 4.61 mm / 9.146 s |\n"
-    "| the default with margin 1.5 mm | 100 % / 4.57 mm / 6.008 s | 99.6 % / 5.42 mm / 8.946 s |": STOP_THEN,
-    "follows it: 99.6 %\n  inside, but a median of 11.05 s with instant wheels.": STOP_THEN,
-    "a median of 9.45 s with instant wheels,\n  and 98.4 % inside": STOP_THEN,
-    "left 1 of 256 stops at\n6.36 mm with the slower wheels": STOP_THEN,
     # section 3
     "gives 0.3070 for": ONCE,
     # section 4

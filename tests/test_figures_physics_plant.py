@@ -7,9 +7,10 @@ benchmarks/records/servo_step.json (benchmarks/servo_step.py).
 A figure the page computes from the code's settings or the record (a speed in m/s from the servo's
 rev/min, a gain in physical units, a mean acceleration per kHz) is in DERIVED: computed here, pure
 Python, and it must be on the page as printed. What no record or code holds is in UNBACKED with its
-reason: the MuJoCo ring32 runs (benchmarks/physics_plant.py writes no committed record), the
+reason: the MuJoCo batch's timing (benchmarks/physics_plant.py writes no committed record), the
 model's measured rolling and rocking, and the URDF's and the e-Manual's values that the code has
-only as literals of the MJCF text or not at all. A number outside every quote fails the test."""
+only as literals of the MJCF text or not at all. A number outside every quote fails the test. The
+ring32 runs measured with the former shipped file are history, in docs/changelog.md."""
 
 from __future__ import annotations
 
@@ -24,7 +25,6 @@ from controllers.servo import PWM_FULL, RPM, VELOCITY_UNIT, XL430_11V1, XL430_12
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = "docs/physics-plant.md"
 STEP = "benchmarks/records/servo_step.json"  # benchmarks/servo_step.py ("Which acceleration")
-TUNED = "examples/tuned.json"  # the V file the runs of "Measured" drive: its controller's tolerances
 BURGER = "controllers.physics.burger"  # the model's settings (the URDF's numbers, the contacts)
 SERVOS = "controllers.servo:SERVOS"  # the XL430 at 12.0 and 11.1 V
 V12, V11 = '["12.0"]', '["11.1"]'
@@ -135,8 +135,6 @@ FIGURES = [
     Figure("about v (1 - {:.2f}) x lag", SERVOS, (f"{V12}.jump",)),
     Figure("265 units ({:.4f} m/s,", "controllers.profiles:BURGER_SERVO_LIMIT", ("",)),
     Figure("under its Velocity Limit ({:.4f} m/s)", "controllers.profiles:BURGER_SERVO_LIMIT", ("",)),
-    # -- "Measured": the tolerance of the tuned file the runs drive --
-    Figure("just outside the {} rad tolerance", TUNED, ("controller.tol_heading",)),
     # -- "Which acceleration" (benchmarks/records/servo_step.json) --
     Figure("Straight ({}, {:.0f})", STEP, ("commands.straight[0]", "commands.straight[1]")),
     Figure("both goals 252 units, {:.4f} m/s", STEP, (row(S12_4, "goal"),)),
@@ -308,19 +306,10 @@ URDF = "the URDF's value (ROBOTIS-GIT/turtlebot3 da785b7), a literal of burger_m
 EMANUAL = "the ROBOTIS e-Manual's specification, not in the code"
 # what no record or code attribute holds: left out of the assertion, with the reason
 UNBACKED = {
-    # "Measured": the ring32 runs on the MuJoCo Burger and the kinematic burger
-    '"median_t_conv": 7.617, "worst_t_conv": 8.958': RING32,
-    '"median_t_conv": 7.645, "worst_t_conv": 9.456': RING32,
-    '"median_t_conv": 7.725, "worst_t_conv": 8.926': RING32,
-    "| 32/32 | 7.725 / 8.926 | - |": RING32,
-    "| 30/32 | 7.617 / 8.958 | median +0.026 s, range -1.192 .. +1.684 s |": RING32,
-    "| 32/32 | 7.645 / 9.456 | median +0.241 s, range -2.062 .. +1.862 s |": RING32,
-    "stopped within 2.18 mm of the goal": RING32,
-    "0.0507 and 0.0508 rad off": RING32,
+    # "Measured": the timing of the MuJoCo batch beside the kinematic simulator's (the ring32 runs'
+    # t_conv, measured with the former shipped file, are in docs/changelog.md)
     "runs at 1.09 s of wall time per simulated second": RING32 + " (a timing)",
     "over 60 s in 0.06 s, about 200x faster": RING32 + " (a timing)",
-    "t_conv grows by 0.24 s at the median (range -2.06 .. +1.86 s)": RING32,
-    "(median +0.03 s at 12 V)": RING32,
     # the model's rolling and rocking
     "(+-0.5 % of the wheel speed)": MODEL,
     "the base runs 0.94 % slower": MODEL,
