@@ -129,8 +129,12 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
         and ros["config"]["controller"]["max_linear"] == 0.22
     )
     m = ros["metrics"]
-    sim, _ = _simulated("P3", "sampling", 0.01, 90.0, BURGER)
-    t_sim = float(sim.t_conv[0])
+    log = trial.read_trial(str(tmp_path / ros["csv"]))
+    from controllers.field.comparison import deviation, resimulate
+
+    # the simulator on the node's own controller (its V, gains, period and profile) from its start
+    sim, path = resimulate(log.config, np.array(ros["start"]["x"]), 90.0, BURGER)
+    t_sim = sim["t_conv"]
     assert 68.0 < t_sim < 72.0  # 69.8 s: burger's wheels follow at 1 m/s^2 (instant: 57 s)
     # the loop over ROS adds up to a step of command latency: in sampling mode (eps = 1 s) the
     # convergence slips by whole periods, by one, and on 2 loaded cores by two (2.005 s and 2.0 s
@@ -139,16 +143,11 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
     assert m["final_error"] <= 0.03 and m["final_heading"] <= 0.05
     # the applied motion stays within the wheels; the wheel clamp acts on most updates (0.76 in the simulator)
     assert m["max_u1"] <= BURGER.wheel_limit + 1e-12 and m["max_u2"] <= 2 * BURGER.wheel_limit / 0.16 + 1e-12
-    assert abs(m["saturated_fraction"] - float(sim.saturated_fraction[0])) < 0.1
-    # the robot really stopped there: its last pose is the node's last pose
-    log = trial.read_trial(str(tmp_path / ros["csv"]))
+    assert abs(m["saturated_fraction"] - sim["saturated_fraction"]) < 0.1
     # after the stop the braking ramp: the faster wheel never speeds up, and it ends at zero
     braking = log.columns["status"] == "reached"
     wheel = np.abs(log.columns["u1"][braking]) + 0.08 * np.abs(log.columns["u2"][braking])
     assert np.all(np.diff(wheel) <= 1e-12) and wheel[-1] == 0.0  # (how many zero rows follow depends on the load)
-    from controllers.field.comparison import deviation, resimulate
-
-    _, path = resimulate(log.config, np.array(ros["start"]["x"]), 90.0, BURGER)
     c = log.columns
     real = type(path)(
         c["t"], np.stack([c["x1"], c["x2"], c["x3"]], 1), c["t"], np.stack([c["u1"], c["u2"]], 1)

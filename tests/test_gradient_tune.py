@@ -67,8 +67,11 @@ def test_the_surrogate_gradient_equals_central_finite_differences():
     value, grad = value_and_grad(u)
     assert np.isfinite(float(value)) and 0.0 < float(value) < 1.0
     h = 1e-6
-    fj = jax.jit(f)
     directions = np.random.default_rng(0).choice([-1.0, 1.0], size=(3, space.dim))
+
+    def fj(point):  # the surrogate's value, from the same program (no second compile)
+        return value_and_grad(point)[0]
+
     fd = np.array([(fj(u + h * d) - fj(u - h * d)) / (2 * h) for d in directions])
     np.testing.assert_allclose(directions @ np.asarray(grad), fd, rtol=1e-5, atol=1e-9 * np.abs(fd).max())
     assert np.abs(fd).max() > 1e-3, "the surrogate must depend on the parameters"
