@@ -152,3 +152,13 @@ def unnamed_figures(text: str, figures: list[Figure], stated: dict[str, str] | N
         if not any(a <= m.start() and m.end() <= b for a, b in covered):
             loose.append(f"line {text.count(chr(10), 0, m.start()) + 1}: {m.group(0)}")
     return loose
+
+
+def assert_every_figure_named(text: str, figures: list[Figure], covered: dict[str, str] | None = None) -> None:
+    """The check of each page's test: it names figures, every decimal of ``text`` lies in one of
+    their quotes (or in ``covered``'s: stated, derived or unbacked), and a number added to the
+    page would be caught."""
+    assert figures, "no figures: the check would be empty"
+    assert unnamed_figures(text, figures, covered) == []
+    added = unnamed_figures(text + "\nt_conv 12345.678 s\n", figures, covered)
+    assert added == [f"line {text.count(chr(10)) + 2}: 12345.678"], added

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import re
 
-from records import Figure, prose, unnamed_figures
+from records import Figure, assert_every_figure_named, prose
 
 from studies import docblocks, paper
 
@@ -413,13 +413,8 @@ def _page() -> str:
 
 
 def test_every_decimal_number_of_docs_paper_is_a_named_figure():
-    assert FIGURES, "no figures: the check would be empty"
     rest = prose(_page())  # without the generated blocks (each checked whole elsewhere) and the code
-    assert unnamed_figures(rest, FIGURES, STATED | UNBACKED) == []
-    # a number that no figure covers is caught
-    assert unnamed_figures(rest + "\nt_conv 12345.678 s\n", FIGURES, STATED | UNBACKED) == [
-        f"line {rest.count(chr(10)) + 2}: 12345.678"
-    ]
+    assert_every_figure_named(rest, FIGURES, STATED | UNBACKED)
 
 
 def test_each_generated_block_of_docs_paper_is_one_a_test_renders_from_the_record():

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from records import FIGURE_NUMBER, Figure, prose, read_record, unnamed_figures
+from records import FIGURE_NUMBER, Figure, assert_every_figure_named, prose, read_record, unnamed_figures
 
 from controllers.physics.burger import WHEEL_RADIUS
 from controllers.profiles import BURGER_WHEEL_ACCELERATION, SERVO_LIMIT_UNITS
@@ -378,7 +378,4 @@ def test_every_decimal_of_the_page_is_named():
 
 def test_a_new_number_is_caught():
     rest = _rest()
-    line = rest.count("\n") + 2
-    assert unnamed_figures(rest + "\nt_conv 12345.678 s\n", FIGURES, _covered()) == [
-        f"line {line}: 12345.678"
-    ]
+    assert_every_figure_named(rest, FIGURES, _covered())

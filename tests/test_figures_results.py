@@ -19,7 +19,7 @@ import statistics
 from pathlib import Path
 
 import numpy as np
-from records import Figure, prose, read_record, unnamed_figures
+from records import Figure, assert_every_figure_named, prose, read_record, unnamed_figures
 
 from controllers import driftless, profiles, servo
 from studies import docblocks
@@ -171,9 +171,7 @@ def test_every_figure_of_docs_results_is_named():
     assert RESULTS, "no figures: the check would be empty"
     rest = prose(_page("docs/results.md"))  # without the generated tables (each checked whole) and the code
     assert unnamed_figures(rest, RESULTS, RESULTS_STATED | RESULTS_UNBACKED) == []
-    assert unnamed_figures(rest + "\nt_conv 12345.678 s\n", RESULTS, RESULTS_STATED | RESULTS_UNBACKED) == [
-        f"line {rest.count(chr(10)) + 2}: 12345.678"
-    ]
+    assert_every_figure_named(rest, RESULTS, RESULTS_STATED | RESULTS_UNBACKED)
 
 
 def test_each_generated_block_of_docs_results_is_one_rendered_from_its_record():
@@ -273,9 +271,7 @@ def test_every_figure_of_docs_commands_is_named():
     rest = prose(_page("docs/commands.md"))
     covered = COMMANDS_STATED | commands_derived() | COMMANDS_UNBACKED
     assert unnamed_figures(rest, COMMANDS, covered) == []
-    assert unnamed_figures(rest + "\nmedian 12345.678 s\n", COMMANDS, covered) == [
-        f"line {rest.count(chr(10)) + 2}: 12345.678"
-    ]
+    assert_every_figure_named(rest, COMMANDS, covered)
 
 
 def test_the_field_run_docs_commands_quotes_is_the_shipped_files_on_every_record():
@@ -363,9 +359,7 @@ def test_every_figure_of_docs_robot_is_named():
     rest = prose(_page("docs/robot.md"))
     covered = ROBOT_STATED | robot_derived() | ROBOT_UNBACKED
     assert unnamed_figures(rest, ROBOT, covered) == []
-    assert unnamed_figures(rest + "\n12345.678 m/s\n", ROBOT, covered) == [
-        f"line {rest.count(chr(10)) + 2}: 12345.678"
-    ]
+    assert_every_figure_named(rest, ROBOT, covered)
 
 
 def test_the_worked_examples_of_docs_robot_are_the_firmwares_arithmetic():
