@@ -17,6 +17,9 @@ from controllers.field import trial
 from lyapopt_cli import main
 
 SIM_SECONDS = 10.0
+# the node 10 ms off the motor loop's ticks against the re-simulation on them: the paths' largest
+# distance over P3's first 10 s (mm), which docs/deploy.md ("In one process") quotes
+OFF_PHASE_DEVIATION_MM = 3.6
 NODE_P3 = {"preset": "P3", "rate_hz": 100.0, "update_on_pose": False, "robot": "burger-instant",
            "pose_source": "odom", "pose_topic": "/t9/odom", "cmd_topic": "/t9/cmd_vel"}  # fmt: skip
 
@@ -65,9 +68,11 @@ def test_compare_a_node_csv_with_the_simulator(recorded, capsys):
         and doc["start"] == [-0.5, -0.5, 0.0]
     )
     assert real["t_conv"] is None and sim["t_conv"] is None  # 10 s: P3 needs about 46 s
-    # the same law on the same robot model: the paths agree to millimetres (3.6 mm, docs/deploy.md,
-    # "In one process"), the metrics closely
-    assert round(doc["deviation"]["max_m"] * 1e3, 1) == 3.6 and doc["deviation"]["rms_m"] < 0.002, doc["deviation"]
+    # the same law on the same robot model: the paths agree to millimetres (OFF_PHASE_DEVIATION_MM),
+    # the metrics closely
+    assert round(doc["deviation"]["max_m"] * 1e3, 1) == OFF_PHASE_DEVIATION_MM and doc["deviation"]["rms_m"] < 0.002, (
+        doc["deviation"]
+    )
     # the node's updates fall 10 ms after the motor loop's ticks, the re-simulation's on them (0.3 %
     # apart in path length, 0.07 % in effort): test_in_phase_... below has them in phase
     for name, rel in (("path_length", 0.01), ("effort", 0.01), ("final_error", 0.01)):

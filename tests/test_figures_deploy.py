@@ -35,6 +35,8 @@ def _read(page: str) -> str:
 # -- docs/deploy.md ----------------------------------------------------------------------------
 
 DEPLOY = [
+    # In one process (tests/test_compare.py pins it)
+    Figure("the paths part by up to {:.1f} mm", "test_compare:OFF_PHASE_DEVIATION_MM", ("",)),
     # Safety
     Figure("the shipped file's {:g} s", TUNED, ("controller.stop.settle",)),
     # Running a peer
@@ -88,7 +90,6 @@ TEST_COMPARE = (
 TEST_ROS = "a literal bound of tests/test_deploy_ros.py's closed loop over ROS, no module-level name"
 DEPLOY_UNBACKED = {
     "One step of 1 ms costs about 0.1 ms of CPU": "a timing of the MuJoCo plant measured once, no record",
-    "the paths part by up to 3.6 mm": "pinned by tests/test_compare.py (round(max_m * 1e3, 1) == 3.6), a literal",
     "under 0.02 on the P3 trial of the tests": TEST_COMPARE,
     "a 0.6 m/s teleop bag": TEST_COMPARE,
     "poses begin 0.6 s into P3's trial starts 1.00 s in": TEST_COMPARE,

@@ -28,6 +28,12 @@ def _code(quote: str, name: str, field: str = "") -> Figure:
 
 
 FIGURES = [
+    # -- the identification drive in one process (tests/test_identify.py pins its fit)
+    Figure(
+        "fits command_latency {:.5f} s, and every field lands\nwithin {:.2f} stated errors",
+        "test_identify:DRIVE_FIT",
+        ('["command_latency"]', '["worst_errors"]'),
+    ),
     # -- the replay, the windows, the fit: identify's defaults and thresholds
     _code("steps of  ({:g} s), each cut", "identify", "__defaults__[1]"),  # step
     _code("windows of  s ({:g} s):", "identify", "__defaults__[2]"),  # window
@@ -118,9 +124,6 @@ UNBACKED = {
     "(0.12, 2.0), (0.12, -2.0), (-0.1, 2.4)": "literals of excitation._segments",
     "| 0.015, 0.025 m/s and 0.15 rad/s |": "literals of excitation._segments",
     "off by more than 0.3\nrad": "a literal of excitation.homing",
-    # tests/test_identify.py pins these inline in the drive test, not as module-level constants
-    "command_latency 0.02902 s": "pinned inline (round(..., 5) == 0.02902)",
-    "within 1.61 stated errors": "pinned inline (round(..., 2) == 1.61)",
 }
 
 

@@ -278,6 +278,10 @@ def test_a_recording_with_nan_is_refused_with_one_line():
 
 # the robot of the identification drive's tests: its fields hidden from identify, which starts
 # from burger (latency 0, wheel limit 0.2097, acceleration 1, scales 1)
+# the identification drive in one process (test_identify_recovers_every_field_from_the_identification_
+# drive_on_the_simulated_robot): the latency it fits (s) and its largest miss of the truth, in
+# stated errors; docs/identify.md quotes both
+DRIVE_FIT = {"command_latency": 0.02902, "worst_errors": 1.61}
 HIDDEN = BURGER.replace(
     command_latency=0.03, wheel_limit=0.2, wheel_acceleration=0.8, linear_scale=0.95, angular_scale=1.04
 )
@@ -448,7 +452,7 @@ def test_identify_recovers_every_field_from_the_identification_drive_on_the_simu
         print(f"{f}: truth {truth:g}, fitted {got:.5g} +- {err:.2g} ({(got - truth) / err:+.2f} errors)")
         assert abs(got - truth) <= (0.005 if f == "command_latency" else 0.1 * truth), f
         assert abs(got - truth) <= 3 * err, f
-    # docs/identify.md quotes these: the latency fitted, the largest miss in stated errors
-    assert round(doc["fitted"]["command_latency"], 5) == 0.02902
-    assert round(max(abs(doc["fitted"][f] - t) / doc["stderr"][f] for f, t in hidden.items()), 2) == 1.61
+    # DRIVE_FIT: the latency fitted, the largest miss in stated errors
+    assert round(doc["fitted"]["command_latency"], 5) == DRIVE_FIT["command_latency"]
+    assert round(max(abs(doc["fitted"][f] - t) / doc["stderr"][f] for f, t in hidden.items()), 2) == DRIVE_FIT["worst_errors"]
     assert doc["profile"]["name"] == "burger-clamp+fitted" and doc["rms_error_m"] < 0.1 * doc["baseline_rms_error_m"]
