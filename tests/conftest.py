@@ -11,9 +11,21 @@ if "LYAPOPT_COMPILE_CACHE" not in os.environ:
 
     os.environ["LYAPOPT_COMPILE_CACHE"] = tempfile.mkdtemp(prefix="lyapopt-test-compile-cache-")
     atexit.register(shutil.rmtree, os.environ["LYAPOPT_COMPILE_CACHE"], ignore_errors=True)
+# the lock files by which a real-time test has the cores to itself (pytest_runtest_protocol below):
+# one folder per run, shared by its worker processes
+if "LYAPOPT_TEST_LOCKS" not in os.environ:
+    import atexit
+    import shutil
+    import tempfile
+
+    os.environ["LYAPOPT_TEST_LOCKS"] = tempfile.mkdtemp(prefix="lyapopt-test-locks-")
+    atexit.register(shutil.rmtree, os.environ["LYAPOPT_TEST_LOCKS"], ignore_errors=True)
 # every program, not only those that took a second or more (JAX's default): the suite builds many
 # small programs again in new closures and processes (test_stopping and test_look_again: 93 -> 76 s)
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+
+import contextlib
+import fcntl
 
 import hypothesis
 import pytest
@@ -36,6 +48,36 @@ def pytest_xdist_auto_num_workers(config):
     """``-n auto`` (pyproject's addopts): one worker process per core this process may run on,
     at most 4 (each worker holds the programs it compiled, up to a few GB by the end)."""
     return max(1, min(len(os.sched_getaffinity(0)), 4))
+
+
+@contextlib.contextmanager
+def _cores(exclusive: bool):
+    """In a worker process (pytest-xdist): a shared hold on the cores for a test, all of them for
+    a ``realtime`` one. A turnstile lock goes first, so that a real-time test waiting for the
+    running tests to end is not overtaken by the next ones."""
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        yield
+        return
+    folder = os.environ["LYAPOPT_TEST_LOCKS"]
+    with open(os.path.join(folder, "turnstile"), "a") as turnstile, open(os.path.join(folder, "cores"), "a") as cores:
+        fcntl.flock(turnstile, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(cores, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        finally:
+            fcntl.flock(turnstile, fcntl.LOCK_UN)
+        try:
+            yield
+        finally:
+            fcntl.flock(cores, fcntl.LOCK_UN)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """A test marked ``realtime`` (it drives ROS processes against the wall clock) runs while no
+    other worker runs a test: beside a compiling worker the P3 closed loop over ROS slipped five
+    1 s periods (t_conv 74.86 s for the simulator's 69.83 s) in one of five suite runs."""
+    with _cores(item.get_closest_marker("realtime") is not None):
+        yield
 
 
 def pytest_collection_modifyitems(config, items):

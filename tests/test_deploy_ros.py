@@ -23,7 +23,8 @@ from ros_harness import EXCITE, NODE, SIM, Driver, Operator, Process, domain_id,
 
 from controllers.field import trial
 
-pytestmark = pytest.mark.ros  # every test runs nodes over rclpy (and test_compare reads rosbags)
+# every test runs nodes over rclpy against the wall clock: with the cores to itself (tests/conftest.py)
+pytestmark = [pytest.mark.ros, pytest.mark.realtime]
 
 os.environ["ROS_DOMAIN_ID"] = str(domain_id())  # one domain per test run, before rclpy starts
 isolate()

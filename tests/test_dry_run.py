@@ -78,6 +78,7 @@ def _dry_run(args: list[str], cwd: Path, until=None, sig: int = signal.SIGTERM, 
 
 
 @pytest.mark.ros
+@pytest.mark.realtime
 def test_a_dry_run_of_the_shipped_file_ends_with_compares_table(tmp_path):
     """examples/tuned.json from the simulator's start (-0.5, -0.5, 0) on burger at 2 x real time:
     the goal is reached, compare's table ends the output, both children are gone."""
@@ -106,6 +107,7 @@ def test_a_dry_run_of_the_shipped_file_ends_with_compares_table(tmp_path):
 
 
 @pytest.mark.ros
+@pytest.mark.realtime
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_ctrl_c_or_sigterm_stops_the_dry_run_and_both_children(tmp_path, sig):
     """Ctrl-C (SIGINT) or SIGTERM once the trial has started: dry-run stops both nodes (the node

@@ -176,6 +176,7 @@ def test_the_loop_publishes_zero_and_stops_when_the_robot_leaves_the_radius_or_t
 
 
 @pytest.mark.ros
+@pytest.mark.realtime
 def test_the_node_ends_a_safety_stop_with_status_1(tmp_path):
     """The drive over ROS (lyapopt-tb3-excite against a Driver): the robot found 0.8 m away after
     1 s: zero, the one line, exit status 1."""
