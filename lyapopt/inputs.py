@@ -93,6 +93,9 @@ class Polygon:
     def vertices(self) -> jax.Array:
         return self.points
 
+    def describe(self) -> str:
+        return f"polygon of {self.points.shape[0]} vertices"
+
 
 jax.tree_util.register_dataclass(Unbounded, data_fields=[], meta_fields=[])
 jax.tree_util.register_dataclass(Polygon, data_fields=["points"], meta_fields=[])
@@ -108,9 +111,8 @@ def as_data(inputs: InputSet | Polygon, dtype) -> Unbounded | Polygon:
 def check_inputs(system: ControlAffineSystem, inputs: InputSet | Polygon) -> None:
     """Bounded input sets are polygons in R^2: they need a system with two inputs."""
     if not isinstance(inputs, Unbounded) and system.m != 2:
-        what = inputs.describe() if hasattr(inputs, "describe") else "polygon"
         raise InputError(
-            f"U {what}: bounded input sets need a system with 2 inputs, {system.name} has {system.m}"
+            f"U {inputs.describe()}: bounded input sets need a system with 2 inputs, {system.name} has {system.m}"
         )
 
 

@@ -1,31 +1,30 @@
+import atexit
+import contextlib
+import fcntl
 import importlib.util
 import os
+import shutil
+import tempfile
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+
+
+def _run_folder(variable: str, prefix: str) -> None:
+    """A folder of this run in ``variable``, made by the first process (the worker processes and
+    the commands they start inherit it) and removed when that process ends."""
+    if variable not in os.environ:
+        os.environ[variable] = tempfile.mkdtemp(prefix=prefix)
+        atexit.register(shutil.rmtree, os.environ[variable], ignore_errors=True)
+
+
 # the command line's compile cache (lyapopt._config.use_compile_cache): one folder per suite run,
 # shared by the tests and the processes they start, never the user's own
-if "LYAPOPT_COMPILE_CACHE" not in os.environ:
-    import atexit
-    import shutil
-    import tempfile
-
-    os.environ["LYAPOPT_COMPILE_CACHE"] = tempfile.mkdtemp(prefix="lyapopt-test-compile-cache-")
-    atexit.register(shutil.rmtree, os.environ["LYAPOPT_COMPILE_CACHE"], ignore_errors=True)
-# the lock files by which a real-time test has the cores to itself (pytest_runtest_protocol below):
-# one folder per run, shared by its worker processes
-if "LYAPOPT_TEST_LOCKS" not in os.environ:
-    import atexit
-    import shutil
-    import tempfile
-
-    os.environ["LYAPOPT_TEST_LOCKS"] = tempfile.mkdtemp(prefix="lyapopt-test-locks-")
-    atexit.register(shutil.rmtree, os.environ["LYAPOPT_TEST_LOCKS"], ignore_errors=True)
+_run_folder("LYAPOPT_COMPILE_CACHE", "lyapopt-test-compile-cache-")
+# the lock files by which a real-time test has the cores to itself (pytest_runtest_protocol below)
+_run_folder("LYAPOPT_TEST_LOCKS", "lyapopt-test-locks-")
 # every program, not only those that took a second or more (JAX's default): the suite builds many
 # small programs again in new closures and processes (test_stopping and test_look_again: 93 -> 76 s)
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
-
-import contextlib
-import fcntl
 
 import hypothesis
 import pytest

@@ -91,7 +91,7 @@ class Figure:
     fields: tuple[str, ...]
 
     def values(self) -> list[Any]:
-        return [_scaled(_lookup(_load(self.source), f)) for f in self.fields]
+        return [_field(_load(self.source), f) for f in self.fields]
 
     def text(self) -> str:
         return self.quote.format(*self.values())
@@ -105,7 +105,8 @@ def _load(source: str) -> Any:
     return getattr(importlib.import_module(module), name)
 
 
-def _lookup(root: Any, field: str) -> tuple[Any, float]:
+def _field(root: Any, field: str) -> Any:
+    """``field`` (a path, optionally ``*scale``) of ``root``."""
     path, _, scale = field.partition("*")
     node = root
     for key, index, quoted in _STEP.findall(path):
@@ -114,12 +115,7 @@ def _lookup(root: Any, field: str) -> tuple[Any, float]:
         else:
             key = quoted or key
             node = node[key] if isinstance(node, dict) else getattr(node, key)
-    return node, float(scale) if scale else 1.0
-
-
-def _scaled(pair: tuple[Any, float]) -> Any:
-    value, scale = pair
-    return value if scale == 1.0 else scale * value
+    return float(scale) * node if scale else node
 
 
 def prose(text: str) -> str:
@@ -137,15 +133,12 @@ def unnamed_figures(text: str, figures: list[Figure], stated: dict[str, str] | N
     ``stated``: quotes whose numbers no record or code holds because the page itself sets them
     (an example's input, a definition), each with the reason.
     """
+    quotes = [(q, f"the page does not say {q!r}") for q in stated or {}]
+    quotes += [(f.text(), f"the page does not quote {f.text()!r} ({f.source}: {', '.join(f.fields)})") for f in figures]
     covered = []
-    for quoted in stated or {}:
+    for quoted, missing in quotes:
         spans = [m.span() for m in re.finditer(re.escape(quoted), text)]
-        assert spans, f"the page does not say {quoted!r}"
-        covered.extend(spans)
-    for fig in figures:
-        quoted = fig.text()
-        spans = [m.span() for m in re.finditer(re.escape(quoted), text)]
-        assert spans, f"the page does not quote {quoted!r} ({fig.source}: {', '.join(fig.fields)})"
+        assert spans, missing
         covered.extend(spans)
     loose = []
     for m in FIGURE_NUMBER.finditer(text):

@@ -114,7 +114,7 @@ def _deploy_covered() -> dict[str, str]:
 
 
 def test_every_figure_of_docs_deploy_is_named():
-    assert unnamed_figures(_deploy_rest(), DEPLOY, _deploy_covered()) == []
+    assert_every_figure_named(_deploy_rest(), DEPLOY, _deploy_covered())
 
 
 # -- docs/architecture.md ----------------------------------------------------------------------
@@ -133,7 +133,7 @@ ARCHITECTURE_STATED = {"(ROS 2 Jazzy, Python 3.11)": VERSION}
 
 def test_every_figure_of_docs_architecture_is_named():
     rest = prose(_read("docs/architecture.md"))
-    assert unnamed_figures(rest, ARCHITECTURE, ARCHITECTURE_STATED) == []
+    assert_every_figure_named(rest, ARCHITECTURE, ARCHITECTURE_STATED)
 
 
 # -- docs/tutorial.md --------------------------------------------------------------------------
@@ -144,7 +144,7 @@ def test_every_figure_of_docs_tutorial_is_named():
     text = _read("docs/tutorial.md")
     (tol,) = re.findall(r"driftless\.Loop\(.*\btol=(\d+\.\d+)\)", text)
     stated = {f"converged means |x| <= {tol} for good": "the tolerance step 5's own example sets (tol=)"}
-    assert unnamed_figures(prose(text), [], stated) == []
+    assert unnamed_figures(prose(text), [], stated) == []  # no figure: the page's own 0.05 only
 
 
 # -- docs/vfile.md -----------------------------------------------------------------------------
@@ -162,13 +162,11 @@ VFILE = [
 
 
 def test_every_figure_of_docs_vfile_is_named():
-    assert unnamed_figures(prose(_read("docs/vfile.md")), VFILE) == []
+    assert_every_figure_named(prose(_read("docs/vfile.md")), VFILE)
 
 
 # -- the lists ---------------------------------------------------------------------------------
 
 
-def test_the_lists_are_not_empty_and_a_new_number_is_caught():
+def test_the_lists_are_not_empty():
     assert len(DEPLOY) >= 10 and len(ARCHITECTURE) >= 7 and VFILE
-    rest = _deploy_rest()
-    assert_every_figure_named(rest, DEPLOY, _deploy_covered())

@@ -9,7 +9,7 @@ import importlib.util
 import os
 import sys
 
-from records import Figure, prose, read_record, unnamed_figures
+from records import Figure, assert_every_figure_named, prose, read_record
 
 PAGE = "docs/flow-time.md"
 SEED0 = "benchmarks/records/flow_time_study.json"  # benchmarks/flow_time_study.py (seed 0)
@@ -275,7 +275,7 @@ def test_every_figure_of_the_page_is_named():
         assert tables in text, f"{PAGE} does not carry the tables rendered from {record}"
         text = text.replace(tables, "")
     assert FIGURES, "no figures named"
-    assert unnamed_figures(text, FIGURES, STATED | UNBACKED) == []
+    assert_every_figure_named(text, FIGURES, STATED | UNBACKED)
 
 
 def test_the_rows_are_the_named_ones():

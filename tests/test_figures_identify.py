@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from records import Figure, prose, unnamed_figures
+from records import Figure, assert_every_figure_named, prose
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "identify.md"
 
@@ -130,7 +130,7 @@ UNBACKED = {
 def test_every_figure_of_the_page_is_named():
     text = prose(PAGE.read_text())
     assert FIGURES, "no figure named"
-    assert unnamed_figures(text, FIGURES, {**STATED, **UNBACKED}) == []
+    assert_every_figure_named(text, FIGURES, {**STATED, **UNBACKED})
 
 
 def test_the_named_settings_are_the_ones_the_page_means():

@@ -11,7 +11,7 @@ import math
 import os
 
 import numpy as np
-from records import Figure, prose, read_record, unnamed_figures
+from records import Figure, assert_every_figure_named, prose, read_record
 
 ROOT = os.path.join(os.path.dirname(__file__), os.pardir)
 DOC = os.path.join(ROOT, "docs", "j-study.md")
@@ -310,7 +310,7 @@ def _rest() -> str:
 
 def test_every_figure_is_named():
     assert FIGURES and len(FIGURES) > 50
-    assert unnamed_figures(_rest(), FIGURES, {**STATED, **UNBACKED}) == []
+    assert_every_figure_named(_rest(), FIGURES, {**STATED, **UNBACKED})
 
 
 def test_the_stated_settings_are_the_codes():

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from records import Figure, assert_every_figure_named, prose, read_record, unnamed_figures
+from records import Figure, assert_every_figure_named, prose, read_record
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "math.md"
@@ -342,9 +342,5 @@ def test_the_named_fields_mean_what_the_page_says():
 
 
 def test_every_decimal_of_the_page_is_named():
-    assert unnamed_figures(_text(), FIGURES, _covered()) == []
-
-
-def test_a_new_number_is_caught():
     text = _text()
     assert_every_figure_named(text, FIGURES, _covered())

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from records import FIGURE_NUMBER, Figure, assert_every_figure_named, prose, read_record, unnamed_figures
+from records import FIGURE_NUMBER, Figure, assert_every_figure_named, prose, read_record
 
 from controllers.physics.burger import WHEEL_RADIUS
 from controllers.profiles import BURGER_WHEEL_ACCELERATION, SERVO_LIMIT_UNITS
@@ -373,9 +373,5 @@ def test_the_rows_named_are_the_ones_meant():
 
 
 def test_every_decimal_of_the_page_is_named():
-    assert unnamed_figures(_rest(), FIGURES, _covered()) == []
-
-
-def test_a_new_number_is_caught():
     rest = _rest()
     assert_every_figure_named(rest, FIGURES, _covered())

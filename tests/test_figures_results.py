@@ -19,7 +19,7 @@ import statistics
 from pathlib import Path
 
 import numpy as np
-from records import Figure, assert_every_figure_named, prose, read_record, unnamed_figures
+from records import Figure, assert_every_figure_named, prose, read_record
 
 from controllers import driftless, profiles, servo
 from studies import docblocks
@@ -170,7 +170,6 @@ RESULTS_UNBACKED: dict[str, str] = {}  # every figure of the page is named
 def test_every_figure_of_docs_results_is_named():
     assert RESULTS, "no figures: the check would be empty"
     rest = prose(_page("docs/results.md"))  # without the generated tables (each checked whole) and the code
-    assert unnamed_figures(rest, RESULTS, RESULTS_STATED | RESULTS_UNBACKED) == []
     assert_every_figure_named(rest, RESULTS, RESULTS_STATED | RESULTS_UNBACKED)
 
 
@@ -270,7 +269,6 @@ def test_every_figure_of_docs_commands_is_named():
     assert COMMANDS, "no figures: the check would be empty"
     rest = prose(_page("docs/commands.md"))
     covered = COMMANDS_STATED | commands_derived() | COMMANDS_UNBACKED
-    assert unnamed_figures(rest, COMMANDS, covered) == []
     assert_every_figure_named(rest, COMMANDS, covered)
 
 
@@ -358,7 +356,6 @@ def test_every_figure_of_docs_robot_is_named():
     assert ROBOT, "no figures: the check would be empty"
     rest = prose(_page("docs/robot.md"))
     covered = ROBOT_STATED | robot_derived() | ROBOT_UNBACKED
-    assert unnamed_figures(rest, ROBOT, covered) == []
     assert_every_figure_named(rest, ROBOT, covered)
 
 

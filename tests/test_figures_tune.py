@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from records import Figure, assert_every_figure_named, prose, read_record, unnamed_figures
+from records import Figure, assert_every_figure_named, prose, read_record
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -318,9 +318,5 @@ def test_the_rows_named_by_index_are_the_ones_meant():
 
 
 def test_every_decimal_of_the_page_is_named():
-    assert unnamed_figures(_rest(), FIGURES, _covered()) == []
-
-
-def test_a_new_number_is_caught():
     rest = _rest()
     assert_every_figure_named(rest, FIGURES, _covered())
