@@ -81,8 +81,10 @@ def initial_tally(batch: int, dtype: Any, u_dtype: Any, xp: Any = jnp) -> Tally:
     )
 
 
-def reduce_block(m: Tally, t0, h, u, flags, xp: Any = jnp) -> Tally:
-    """The tally after a block of n updates from t0, each h long: u (n, 2, B) applied, flags (n, B)."""
+def reduce_block(m: Tally, k0, h, u, flags, xp: Any = jnp) -> Tally:
+    """The tally after a block of n updates, each h long, the first the k0-th (an integer): u
+    (n, 2, B) applied, flags (n, B). Update k is at k h, one rounding whatever the compiler does
+    (a sum t0 + j h may become one fused multiply-add in one program and not in another)."""
     newly = (flags & NEWLY_STOPPED) > 0
     first_hit = xp.argmax(newly, axis=0)
     u1 = u[:, 0]
@@ -93,13 +95,13 @@ def reduce_block(m: Tally, t0, h, u, flags, xp: Any = jnp) -> Tally:
     last_moved = n_block - 1 - xp.argmax(moved[::-1], axis=0)
     t_in = xp.where(
         xp.any(outside, axis=0),
-        xp.where(outside[-1], xp.inf, t0 + (last_out + 1) * h),
-        xp.minimum(m.t_in, t0),
+        xp.where(outside[-1], xp.inf, (k0 + last_out + 1) * h),
+        xp.minimum(m.t_in, k0 * h),
     )
     return Tally(
-        t_stop=xp.where(xp.any(newly, axis=0), t0 + first_hit * h, m.t_stop),
+        t_stop=xp.where(xp.any(newly, axis=0), (k0 + first_hit) * h, m.t_stop),
         t_in=t_in,
-        t_rest=xp.where(xp.any(moved, axis=0), t0 + (last_moved + 1) * h, m.t_rest),
+        t_rest=xp.where(xp.any(moved, axis=0), (k0 + last_moved + 1) * h, m.t_rest),
         path=m.path + xp.sum(xp.abs(u1), axis=0) * h,
         effort=m.effort + xp.sum(u[:, 0] ** 2 + u[:, 1] ** 2, axis=0) * h,
         tv=m.tv + xp.abs(u1[0] - m.u_prev[0]) + xp.sum(xp.abs(xp.diff(u1, axis=0)), axis=0),

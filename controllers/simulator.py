@@ -210,7 +210,7 @@ def _block(loop: _Loop, s: _State):
         noise = jnp.zeros((settings.block, 0), dtype)
     loop_step = functools.partial(_step, loop)
     end, out = jax.lax.scan(loop_step, _Step(s.k, s.plant, s.ctrl, cs, phase), noise)
-    metrics = reduce_block(s.metrics, t0, h, out[0], out[1])
+    metrics = reduce_block(s.metrics, s.k, h, out[0], out[1])
     s = s._replace(k=end.k, plant=end.plant, ctrl=end.ctrl, metrics=metrics)
     return s, Trajectory(t0, x_start, out[2][0], out[0][0], out[3][0]) if settings.log else None
 

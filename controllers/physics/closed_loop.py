@@ -104,8 +104,8 @@ def _controller_step(ctrl: Controller, firmware: RobotProfile):
     return jax.jit(step)
 
 
-def _tallied(m: Tally, t: float, h: float, rows: np.ndarray, motion: np.ndarray, done_before) -> Tally:
-    """The tally after one update at t (rows of ``_controller_step``) and the period's measured
+def _tallied(m: Tally, k: int, h: float, rows: np.ndarray, motion: np.ndarray, done_before) -> Tally:
+    """The tally after update k, at k h (rows of ``_controller_step``) and the period's measured
     base motion (v, omega) (2, B): the simulator's reducer (``controllers.metrics``) over a block
     of one update, a period counting as motion above MOVING_SPEED."""
     stopped, inside, clipped = rows[6] > 0.5, rows[8] > 0.5, rows[9] > 0.5
@@ -118,7 +118,7 @@ def _tallied(m: Tally, t: float, h: float, rows: np.ndarray, motion: np.ndarray,
         + INSIDE * inside
         + MOVED * moving
     )
-    return reduce_block(m, t, h, motion[None], flags[None], xp=np)
+    return reduce_block(m, k, h, motion[None], flags[None], xp=np)
 
 
 def _final(m: Tally, pose: np.ndarray, done: np.ndarray, inside_now: np.ndarray, h: float) -> dict:
@@ -203,7 +203,7 @@ class _Runs:
         after, motion = _advance(self.model, self.datas, self.wheels, self.n_sub, t, self.timestep, pose, h)
         if sample:
             self.samples.append((t, pose.copy(), rows[0:2], rows[2:4], motion, _wheel_speeds(self.datas)))
-        self.tally = _tallied(self.tally, t, h, rows, motion, self.done)
+        self.tally = _tallied(self.tally, k, h, rows, motion, self.done)
         self.done, self.final, self.pose = rows[7] > 0.5, rows[10] > 0.5, after
         return not (np.any(rows[2:4]) or np.any(self.wheels.goals) or any(np.any(c) for c in self.in_flight))
 
