@@ -1,21 +1,21 @@
-"""The tune objective sharded over two forced CPU devices equals the unsharded one exactly."""
+"""The tune objective sharded over two CPU devices equals the unsharded one exactly."""
 
+import dataclasses
 import json
 import os
 import subprocess
 import sys
-import textwrap
+from pathlib import Path
 
-SCRIPT = textwrap.dedent(
-    """
-    import json, dataclasses
-    import jax
-    import lyapopt
-    lyapopt.configure()  # float64; the device count comes from XLA_FLAGS
-    import numpy as np
-    from controllers import IDEAL, BURGER
-    from controllers.tune import Objective, Space, evaluate, field_robot
+import jax
+import numpy as np
+
+
+def sharded_and_unsharded() -> dict:
+    """Both modes' objectives, sharded and not, compared field by field (needs 2 JAX devices)."""
+    from controllers import BURGER, IDEAL
     from controllers.starts import ring8
+    from controllers.tune import Objective, Space, evaluate, field_robot
 
     assert jax.device_count() == 2, jax.devices()
     space = Space()
@@ -33,17 +33,28 @@ SCRIPT = textwrap.dedent(
             x, y = getattr(a, field), getattr(b, field)
             assert np.array_equal(x, y), (mode, field, x, y)
         out[mode] = {"value": a.value.tolist(), "finite": int(np.isfinite(a.t_conv).sum())}
-    print(json.dumps(out))
-    """
+    return out
+
+
+SCRIPT = (
+    "import json, sys; sys.path.insert(0, sys.argv[1]); import lyapopt; lyapopt.configure(); "
+    "from test_tune_sharding import sharded_and_unsharded; print(json.dumps(sharded_and_unsharded()))"
 )
 
 
 def test_sharded_and_unsharded_objectives_are_identical():
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
-    proc = subprocess.run(
-        [sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=300
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    """In the test process where it has two devices (lyapopt.configure: one per core), else in a
+    process with two forced ones."""
+    if jax.device_count() == 2:
+        out = sharded_and_unsharded()
+    else:
+        flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2"
+        env = dict(os.environ, XLA_FLAGS=flags, JAX_PLATFORMS="cpu")
+        env.pop("LYAPOPT_CPU_DEVICES", None)  # it would win over the flag
+        proc = subprocess.run(
+            [sys.executable, "-c", SCRIPT, str(Path(__file__).parent)], env=env, capture_output=True, text=True, timeout=300
+        )
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert set(out) == {"continuous", "sampling"}
     assert all(len(v["value"]) == 5 for v in out.values())
