@@ -16,6 +16,12 @@ from .errors import ConfigurationError, InputError
 
 MAX_DEFAULT_CPU_DEVICES = 8
 _FORCE_FLAG = "--xla_force_host_platform_device_count"
+LOOP_EMITTERS_FLAG = "--xla_cpu_use_fusion_emitters"
+# the jaxlib versions (major, minor) whose XLA has that flag, checked here: XLA ends the process at
+# a flag it does not know, and it is retiring the loop emitters the flag chooses
+LOOP_EMITTERS_JAXLIB = ((0, 10),)
+FAST_COMPILE_ENV = "LYAPOPT_FAST_COMPILE"
+_OFF = ("", "off", "0", "no", "false")
 
 
 def _backends_initialised() -> bool:
@@ -42,8 +48,34 @@ def _ask_for_cpu_devices(count: int) -> None:
     os.environ["XLA_FLAGS"] = " ".join([*flags, f"{_FORCE_FLAG}={count}"])
 
 
+def loop_emitter_flags(xla_flags: str, jaxlib_version: str, choice: str | None) -> str:
+    """``XLA_FLAGS`` with XLA's CPU loop emitters chosen (``--xla_cpu_use_fusion_emitters=false``)
+    where that is known to be safe: the flag not already given, a jaxlib of LOOP_EMITTERS_JAXLIB,
+    and ``LYAPOPT_FAST_COMPILE`` (``choice``) not off. They compile the closed loop in about half
+    the time for about 5 % more time per step (benchmarks/compile.py, docs/architecture.md,
+    "Compiling"); results agree to the last bit but in rare cases (docs/architecture.md)."""
+    if choice is not None and choice.strip().lower() in _OFF:
+        return xla_flags
+    if LOOP_EMITTERS_FLAG in xla_flags:
+        return xla_flags  # the user's own choice
+    parts = jaxlib_version.split(".")
+    known = len(parts) >= 2 and all(p.isdigit() for p in parts[:2])
+    if not known or (int(parts[0]), int(parts[1])) not in LOOP_EMITTERS_JAXLIB:
+        return xla_flags
+    return " ".join([*xla_flags.split(), f"{LOOP_EMITTERS_FLAG}=false"])
+
+
+def _ask_for_loop_emitters() -> None:
+    import jaxlib
+
+    os.environ["XLA_FLAGS"] = loop_emitter_flags(
+        os.environ.get("XLA_FLAGS", ""), jaxlib.__version__, os.environ.get(FAST_COMPILE_ENV)
+    )
+
+
 def configure(cpu_devices: int | None = None) -> None:
-    """Configure JAX for lyapopt: float64 on, and one CPU device per core. Idempotent.
+    """Configure JAX for lyapopt: float64 on, one CPU device per core, the CPU compiler's loop
+    emitters. Idempotent.
 
     - Enables float64 (``jax_enable_x64``): J_X is reported to 10 digits, the simulator runs in
       float64; float32 stays available per call with ``dtype=jnp.float32``.
@@ -55,7 +87,7 @@ def configure(cpu_devices: int | None = None) -> None:
       benchmarks/tune.py). Unsharded work runs on the first device. ``LYAPOPT_CPU_DEVICES=1``
       opts out.
 
-    The device count can only be chosen before JAX's backends are initialised (before the first
+    The device count and the emitters can only be chosen before JAX's backends are initialised (before the first
     JAX computation). Once they are up, the count is left as it is; if ``cpu_devices`` was given
     explicitly and differs from the running count, :class:`lyapopt.errors.ConfigurationError` is
     raised. The environment variable and the default never raise.
@@ -77,6 +109,7 @@ def configure(cpu_devices: int | None = None) -> None:
                     f"device(s); call lyapopt.configure() before the first JAX computation"
                 )
         return
+    _ask_for_loop_emitters()
     if wanted is None:
         if _FORCE_FLAG in os.environ.get("XLA_FLAGS", ""):
             return  # the user chose the count in XLA_FLAGS

@@ -114,6 +114,26 @@ def test_configure_enables_float64_and_one_cpu_device_per_core():
 
 
 @pytest.mark.parametrize(
+    "flags, version, choice, expected",
+    [
+        ("", "0.10.2", None, "--xla_cpu_use_fusion_emitters=false"),
+        ("--xla_cpu_enable_fast_math=false", "0.10.0", "1", "--xla_cpu_enable_fast_math=false --xla_cpu_use_fusion_emitters=false"),
+        ("--xla_cpu_use_fusion_emitters=true", "0.10.2", None, "--xla_cpu_use_fusion_emitters=true"),  # the user's
+        ("", "0.10.2", "0", ""),  # LYAPOPT_FAST_COMPILE=0
+        ("", "0.10.2", " Off ", ""),
+        ("", "0.9.2", None, ""),  # a jaxlib not checked: XLA would end the process at an unknown flag
+        ("", "0.11.0", None, ""),
+        ("", "1.0.dev20270101", None, ""),
+        ("", "garbage", None, ""),
+    ],
+)
+def test_the_loop_emitters_are_asked_for_only_where_the_flag_is_known(flags, version, choice, expected):
+    from lyapopt._config import loop_emitter_flags
+
+    assert loop_emitter_flags(flags, version, choice) == expected
+
+
+@pytest.mark.parametrize(
     "env,call,devices",
     [
         ({"LYAPOPT_CPU_DEVICES": "1"}, "lyapopt.configure()", 1),
@@ -129,11 +149,18 @@ def test_the_device_count_can_be_chosen(env, call, devices):
         import jax
         import lyapopt
         {call}
-        print(json.dumps({{"devices": jax.device_count()}}))
+        import os
+        print(json.dumps({{"devices": jax.device_count(), "flags": os.environ.get("XLA_FLAGS", "")}}))
         """,
         **env,
     )
     assert out["devices"] == devices
+    # and the CPU compiler's loop emitters, whatever the device count, where this jaxlib has them
+    import jaxlib
+
+    from lyapopt._config import loop_emitter_flags
+
+    assert set(loop_emitter_flags("", jaxlib.__version__, None).split()) <= set(out["flags"].split())
 
 
 def test_a_bad_device_count_is_an_input_error():

@@ -72,6 +72,18 @@ def test_every_plant_of_the_search_is_centred_on_the_fitted_values():
         assert abs(drawn.mean() - written[f]) <= stderr[f] + slack, f
 
 
+def _assert_same_to_12_digits(got, want, where="profile"):
+    """The same keys and values at every depth, floats to 1e-12 relative."""
+    if isinstance(want, dict):
+        assert isinstance(got, dict) and set(got) == set(want), where
+        for k in want:
+            _assert_same_to_12_digits(got[k], want[k], f"{where}.{k}")
+    elif isinstance(want, float) and not isinstance(got, bool):
+        assert got == pytest.approx(want, rel=1e-12, abs=0), where
+    else:
+        assert got == want, where
+
+
 def test_identify_of_the_kept_recording_gives_the_kept_profile(capsys):
     from lyapopt_cli import main
 
@@ -79,9 +91,13 @@ def test_identify_of_the_kept_recording_gives_the_kept_profile(capsys):
     assert main(["identify", str(csv), "--robot", "burger", "--format", "json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     kept = json.loads((FOLDER / "robot.json").read_text())
-    assert doc["profile"] == {k: v for k, v in kept.items() if k != "stderr"}
+    # to 12 digits, not to the bit: the record was fitted before lyapopt.configure() chose the CPU
+    # compiler's loop emitters, which move the last bit of wheel_acceleration (0.6570887047988354
+    # -> ...353); every other field and every stated error is the same to the bit
+    _assert_same_to_12_digits(doc["profile"], {k: v for k, v in kept.items() if k != "stderr"})
     loose = {f: w["stderr"] for f, w in doc["written"].items() if "stderr" in w}  # written at the fit's
-    assert {**doc["stderr"], **loose} == kept["stderr"] == RECORD["identify"]["stderr"]
+    _assert_same_to_12_digits({**doc["stderr"], **loose}, kept["stderr"])
+    assert kept["stderr"] == RECORD["identify"]["stderr"]
 
 
 @pytest.mark.parametrize("name, path", [(BEST, FOLDER / f"tuned-{BEST.replace(' ', '-')}.json")])
