@@ -304,7 +304,7 @@ def test_stop_names_the_rule_and_published_is_the_papers(capsys):
     default = json.loads(out)[0]
     assert code == code2 == 0 and (published["stop"], default["stop"]) == ("published", "default")
     m, _ = simulate_preset(get_preset("P3"), mode="sampling", horizon=60.0, robot=IDEAL, stop=IMMEDIATE)
-    assert published["t_conv"] == float(np.asarray(m.t_conv)[0]) == 45.823 and default["t_conv"] == 47.818000000000005
+    assert published["t_conv"] == float(np.asarray(m.t_conv)[0]) == 45.823 and default["t_conv"] == 47.818
     code, out, _ = run(capsys, "simulate", "--V", "examples/tuned.json", "--T", "1", "--format", "json")
     assert code == 0 and json.loads(out)[0]["stop"] == "custom"  # the shipped file records its own values
     argv = ["evaluate", "examples/tuned.json", "--starts", "ring8", "--T", "20", "--format", "json"]
