@@ -23,8 +23,10 @@ from ros_harness import EXCITE, NODE, SIM, Driver, Operator, Process, domain_id,
 
 from controllers.field import trial
 
-# every test runs nodes over rclpy against the wall clock: with the cores to itself (tests/conftest.py)
-pytestmark = [pytest.mark.ros, pytest.mark.realtime]
+pytestmark = pytest.mark.ros
+# the tests that drive nodes over rclpy against the wall clock run with the cores to themselves
+# (tests/conftest.py); those that only start a process and read what it says share them
+realtime = pytest.mark.realtime
 
 os.environ["ROS_DOMAIN_ID"] = str(domain_id())  # one domain per test run, before rclpy starts
 isolate()
@@ -81,6 +83,7 @@ def _node_params(name: str, log_dir: Path, **extra) -> dict:
     }
 
 
+@realtime
 def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
     """P3 in sampling mode at 100 Hz from the published start, the node following the simulated
     Burger's /clock at 4 x real time (Burger YAML, overridden for odometry), node and robot under
@@ -173,6 +176,7 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
     assert doc["deviation"]["max_m"] < 0.05, (doc["deviation"], csv_deviation)
 
 
+@realtime
 @pytest.mark.parametrize(
     "mode, stamped, executor, sig",
     [("sampling", True, "single", signal.SIGINT), ("continuous", False, "events", signal.SIGTERM)],
@@ -253,6 +257,7 @@ def test_commands_over_ros_equal_the_simulator_then_zero_on_signal(tmp_path, mod
     assert f"stopped ({signal.Signals(sig).name})" in out and "Traceback" not in out
 
 
+@realtime
 def test_stale_pose_stops_the_robot_and_poses_bring_it_back(tmp_path):
     """Poses stop for 0.6 s while the clock runs: every command after pose_timeout (0.2 s) is zero,
     with a warning, and control resumes when poses return. A NaN pose is rejected, never used.
@@ -303,6 +308,7 @@ def test_stale_pose_stops_the_robot_and_poses_bring_it_back(tmp_path):
     assert changes == ["idle", "driving", "stale", "driving"], states
 
 
+@realtime
 def test_a_second_publisher_of_the_poses_stops_the_robot_until_it_is_gone(tmp_path):
     """Another node starts publishing on the pose topic and /clock: the node says so in one line
     (naming both publishers of each), publishes zero and reports the state conflict until that node is gone; then it
@@ -363,6 +369,7 @@ def test_a_second_publisher_of_the_poses_stops_the_robot_until_it_is_gone(tmp_pa
     assert _summary(tmp_path)["updates"]["conflict"] >= 50
 
 
+@realtime
 def test_an_exception_in_the_loop_publishes_zero(tmp_path):
     """A real fault: the trial log hits the file-size limit (as a full disk would) mid-run. The
     node publishes zero, says why, and exits 1."""
@@ -389,6 +396,7 @@ def test_an_exception_in_the_loop_publishes_zero(tmp_path):
     assert any(c[1:3] != (0.0, 0.0) for c in cmds) and cmds[-1][1:3] == (0.0, 0.0)
 
 
+@realtime
 def test_the_node_drives_the_mujoco_burger_over_ros_to_the_goal(tmp_path):
     """lyapopt-tb3-sim plant:=mujoco (the MuJoCo Burger behind burger's firmware path) at 1 kHz,
     /clock at 2 x real time; the node runs the shipped V file at 250 Hz on its odometry. It reaches
@@ -523,6 +531,7 @@ def test_integers_are_accepted_for_doubles(tmp_path):
     assert "goal [1.0, 0.5, 0.0]" in out, out
 
 
+@realtime
 def test_the_node_drives_to_a_goal_sent_on_goal_pose(tmp_path):
     """RViz's way, wired: the node starts idle (drive_at_start false) and takes PoseStamped goals on
     goal_topic while the simulated Burger (burger profile, /clock at 2 x real time) runs. A goal in
