@@ -25,6 +25,7 @@ QUADRATIC = "examples/tuned_quadratic.json"  # the shipped file without a stop r
 BURGER = "controllers.profiles:BURGER"  # the default robot profile, the Burger as ROS 2 drives it
 FITTED_PLANT = "test_compare:FITTED_PLANT"  # the robot of tests/test_compare.py's other-robot trial
 DEFAULTS = "lyapopt.defaults"
+COMPILE = "benchmarks/records/compile.json"  # benchmarks/compile.py: both CPU emitters in one run
 STOP_DEFAULTS = "lyapopt.stoprule:StopRule"  # the stop rule's defaults (NamedTuple._field_defaults)
 
 
@@ -127,8 +128,20 @@ ARCHITECTURE = [
     Figure("softening {:g}) and the bounds", f"{DEFAULTS}:TUNE_SOFTENING", ("",)),
     Figure("the bounds on kappa(V) ({:g};", f"{DEFAULTS}:KAPPA_MAX", ("",)),
     Figure("tune's lateral family {:g})", f"{DEFAULTS}:TUNE_KAPPA_MAX", ("lateral",)),
+    # Process configuration: XLA's loop emitters against its fusion emitters, one run of each
+    Figure(
+        "compiled in {:.2f} s against {:.2f} s", COMPILE,
+        ("settings.loop.closed_loop.compile_s", "settings.fusion.closed_loop.compile_s"),
+    ),  # fmt: skip
+    Figure(
+        "part {:.2f} s against {:.2f} s, and ran in {:.3f} s against {:.3f} s", COMPILE,
+        tuple(f"settings.{e}.closed_loop.{f}" for f in ("xla_compile_s", "run_s") for e in ("loop", "fusion")),
+    ),  # fmt: skip
 ]
-ARCHITECTURE_STATED = {"(ROS 2 Jazzy, Python 3.11)": VERSION}
+ARCHITECTURE_STATED = {
+    "(ROS 2 Jazzy, Python 3.11)": VERSION,
+    "that flag (0.10:": "the jaxlib version (major, minor) of lyapopt._config.LOOP_EMITTERS_JAXLIB",
+}
 
 
 def test_every_figure_of_docs_architecture_is_named():
