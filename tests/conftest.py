@@ -49,6 +49,9 @@ def pytest_xdist_auto_num_workers(config):
     return max(1, min(len(os.sched_getaffinity(0)), 4))
 
 
+_hold: dict = {}  # the lock file by which the running test holds the cores (a worker runs one test at a time)
+
+
 @contextlib.contextmanager
 def _cores(exclusive: bool):
     """In a worker process (pytest-xdist): a shared hold on the cores for a test, all of them for
@@ -64,9 +67,11 @@ def _cores(exclusive: bool):
             fcntl.flock(cores, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
         finally:
             fcntl.flock(turnstile, fcntl.LOCK_UN)
+        _hold["cores"] = cores
         try:
             yield
         finally:
+            _hold.pop("cores", None)
             fcntl.flock(cores, fcntl.LOCK_UN)
 
 
@@ -77,6 +82,19 @@ def pytest_runtest_protocol(item, nextitem):
     1 s periods (t_conv 74.86 s for the simulator's 69.83 s) in one of five suite runs."""
     with _cores(item.get_closest_marker("realtime") is not None):
         yield
+
+
+@pytest.fixture
+def wall_clock_done():
+    """A ``realtime`` test calls it once its processes are done: its hold on the cores becomes a
+    shared one, so that the other workers run beside the checks that follow (a re-simulation, a
+    compare), which keep no time."""
+
+    def share() -> None:
+        if "cores" in _hold:
+            fcntl.flock(_hold["cores"], fcntl.LOCK_SH)
+
+    return share
 
 
 def pytest_collection_modifyitems(config, items):

@@ -84,7 +84,7 @@ def _node_params(name: str, log_dir: Path, **extra) -> dict:
 
 
 @realtime
-def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
+def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path, wall_clock_done):
     """P3 in sampling mode at 100 Hz from the published start, the node following the simulated
     Burger's /clock at 4 x real time (Burger YAML, overridden for odometry), node and robot under
     the default burger profile (the robot runs the firmware path): it reaches the 3 cm / 0.05 rad
@@ -124,6 +124,7 @@ def test_closed_loop_over_ros_reaches_the_goal_like_the_simulator(tmp_path):
                 assert robot.stop(signal.SIGINT) == 0, robot.output()
                 node_out, robot_out = node.output(), robot.output()
         mcap = rec.write_bag(tmp_path / "bag", {"/t1/odom": "nav_msgs/msg/Odometry", "/t1/cmd_vel": "geometry_msgs/msg/TwistStamped"})
+    wall_clock_done()
     assert reached is not None and rested, node_out[-3000:]
     assert "stopping at t = " in node_out and "x real time" in robot_out
     ros = _summary(tmp_path)
@@ -397,7 +398,7 @@ def test_an_exception_in_the_loop_publishes_zero(tmp_path):
 
 
 @realtime
-def test_the_node_drives_the_mujoco_burger_over_ros_to_the_goal(tmp_path):
+def test_the_node_drives_the_mujoco_burger_over_ros_to_the_goal(tmp_path, wall_clock_done):
     """lyapopt-tb3-sim plant:=mujoco (the MuJoCo Burger behind burger's firmware path) at 1 kHz,
     /clock at 2 x real time; the node runs the shipped V file at 250 Hz on its odometry. It reaches
     the V file's tolerance near the time of controllers.physics.simulate_physics at the node's period
@@ -418,6 +419,7 @@ def test_the_node_drives_the_mujoco_burger_over_ros_to_the_goal(tmp_path):
         assert node.stop(signal.SIGINT) == 0, node.output()
         assert robot.stop(signal.SIGINT) == 0, robot.output()
         node_out, robot_out = node.output(), robot.output()
+    wall_clock_done()
     assert reached is not None, node_out[-3000:] + robot_out[-2000:]
     assert "(mujoco)" in robot_out
     m = _summary(tmp_path)["metrics"]
