@@ -1,7 +1,7 @@
 """Compile time and run time of the closed loop and of J_X under XLA's two CPU code generators.
 
 ``lyapopt.configure()`` asks XLA's CPU compiler for its loop emitters
-(``--xla_cpu_use_fusion_emitters=false``, docs/architecture.md, "Compiling"); ``LYAPOPT_FAST_COMPILE=0``
+(``--xla_cpu_use_fusion_emitters=false``, docs/architecture.md, "Process configuration"); ``LYAPOPT_FAST_COMPILE=0``
 keeps XLA's default fusion emitters. The choice is process-wide, so each setting runs in a child
 process of its own, both in this run, and the ratios compare them. Each child compiles:
 
@@ -118,6 +118,10 @@ def main() -> None:
             sys.exit(f"compile.py: the child for {name!r} failed:\n{proc.stderr[-3000:]}")
         results[name] = json.loads(proc.stdout.strip().splitlines()[-1])
     loop, fusion = (results[n] for n in SETTINGS)
+    from lyapopt._config import LOOP_EMITTERS_FLAG
+
+    if LOOP_EMITTERS_FLAG not in loop["xla_flags"]:
+        sys.exit(f"compile.py: this jaxlib gets no {LOOP_EMITTERS_FLAG} from lyapopt.configure(): nothing to compare")
     print(f"{'case':28s} {'compile s':>10s} {'XLA s':>8s} {'run s':>8s}")
     for name, r in results.items():
         for what in ("closed_loop", "j_x"):

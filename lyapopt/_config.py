@@ -21,6 +21,7 @@ LOOP_EMITTERS_FLAG = "--xla_cpu_use_fusion_emitters"
 # a flag it does not know, and it is retiring the loop emitters the flag chooses
 LOOP_EMITTERS_JAXLIB = ((0, 10),)
 FAST_COMPILE_ENV = "LYAPOPT_FAST_COMPILE"
+ADDED_ENV = "LYAPOPT_ADDED_LOOP_EMITTERS"  # "1": the flag in XLA_FLAGS is lyapopt's, not the user's
 _OFF = ("", "off", "0", "no", "false")
 
 
@@ -48,29 +49,42 @@ def _ask_for_cpu_devices(count: int) -> None:
     os.environ["XLA_FLAGS"] = " ".join([*flags, f"{_FORCE_FLAG}={count}"])
 
 
-def loop_emitter_flags(xla_flags: str, jaxlib_version: str, choice: str | None) -> str:
+def loop_emitter_flags(xla_flags: str, jaxlib_version: str, choice: str | None, inherited: bool = False) -> str:
     """``XLA_FLAGS`` with XLA's CPU loop emitters chosen (``--xla_cpu_use_fusion_emitters=false``)
     where that is known to be safe: the flag not already given, a jaxlib of LOOP_EMITTERS_JAXLIB,
-    and ``LYAPOPT_FAST_COMPILE`` (``choice``) not off. They compile the closed loop in about half
-    the time for about 5 % more time per step (benchmarks/compile.py, docs/architecture.md,
-    "Compiling"); results agree to the last bit but in rare cases (docs/architecture.md)."""
+    and ``LYAPOPT_FAST_COMPILE`` (``choice``) not off. ``inherited``: the flag in ``xla_flags`` is
+    the one lyapopt added in the process that started this one (``LYAPOPT_ADDED_LOOP_EMITTERS``),
+    so it is decided again here, not kept as the user's. They compile the shipped file's closed
+    loop in 0.81 of the time and XLA's part of it in 0.73 (benchmarks/compile.py; docs/architecture.md,
+    "Process configuration", also for run times)."""
+    ours = f"{LOOP_EMITTERS_FLAG}=false"
+    flags = [f for f in xla_flags.split() if not (inherited and f == ours)]
     if choice is not None and choice.strip().lower() in _OFF:
-        return xla_flags
-    if LOOP_EMITTERS_FLAG in xla_flags:
-        return xla_flags  # the user's own choice
+        return " ".join(flags)
+    if any(f.startswith(LOOP_EMITTERS_FLAG) for f in flags):
+        return " ".join(flags)  # the user's own choice
     parts = jaxlib_version.split(".")
     known = len(parts) >= 2 and all(p.isdigit() for p in parts[:2])
     if not known or (int(parts[0]), int(parts[1])) not in LOOP_EMITTERS_JAXLIB:
-        return xla_flags
-    return " ".join([*xla_flags.split(), f"{LOOP_EMITTERS_FLAG}=false"])
+        return " ".join(flags)
+    return " ".join([*flags, ours])
 
 
 def _ask_for_loop_emitters() -> None:
+    """Set ``XLA_FLAGS`` by :func:`loop_emitter_flags`, marking the flag as lyapopt's (processes
+    started from this one inherit both and decide again)."""
     import jaxlib
 
-    os.environ["XLA_FLAGS"] = loop_emitter_flags(
-        os.environ.get("XLA_FLAGS", ""), jaxlib.__version__, os.environ.get(FAST_COMPILE_ENV)
-    )
+    before = os.environ.get("XLA_FLAGS")
+    inherited = os.environ.get(ADDED_ENV) == "1"
+    after = loop_emitter_flags(before or "", jaxlib.__version__, os.environ.get(FAST_COMPILE_ENV), inherited)
+    added = f"{LOOP_EMITTERS_FLAG}=false" in after.split() and (inherited or after != (before or ""))
+    if after != (before or ""):
+        os.environ["XLA_FLAGS"] = after
+    if added:
+        os.environ[ADDED_ENV] = "1"
+    else:
+        os.environ.pop(ADDED_ENV, None)
 
 
 def configure(cpu_devices: int | None = None) -> None:
@@ -131,7 +145,7 @@ def use_compile_cache() -> str | None:
     command line calls it; a library caller may. Results are those of a fresh compile (the same
     executable)."""
     choice = os.environ.get(COMPILE_CACHE_ENV)
-    if choice is not None and choice.strip().lower() in ("", "off", "0", "no", "false"):
+    if choice is not None and choice.strip().lower() in _OFF:
         return None
     folder = choice or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "lyapopt", "jax"

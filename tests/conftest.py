@@ -88,7 +88,9 @@ def pytest_runtest_protocol(item, nextitem):
 def wall_clock_done():
     """A ``realtime`` test calls it once its processes are done: its hold on the cores becomes a
     shared one, so that the other workers run beside the checks that follow (a re-simulation, a
-    compare), which keep no time."""
+    compare), which keep no time. flock(2) converts by releasing first: a real-time test of
+    another worker waiting for all the cores may take them in between, and then this one waits
+    for it to end (no deadlock: it holds nothing meanwhile)."""
 
     def share() -> None:
         if "cores" in _hold:

@@ -15,7 +15,8 @@ import pytest
 def fresh(code: str, **env: str) -> dict:
     """Run ``code`` in a new interpreter (CPU only, no lyapopt or XLA settings inherited) and
     return the JSON object it prints last."""
-    base = {k: v for k, v in os.environ.items() if k not in ("LYAPOPT_CPU_DEVICES", "JAX_ENABLE_X64")}
+    own = ("LYAPOPT_CPU_DEVICES", "JAX_ENABLE_X64", "LYAPOPT_FAST_COMPILE", "LYAPOPT_ADDED_LOOP_EMITTERS")
+    base = {k: v for k, v in os.environ.items() if k not in own}
     base.pop("XLA_FLAGS", None)
     proc = subprocess.run(
         [sys.executable, "-c", textwrap.dedent(code)],
@@ -113,24 +114,32 @@ def test_configure_enables_float64_and_one_cpu_device_per_core():
     assert "already running with" in out["refused"] and "before the first JAX computation" in out["refused"]
 
 
+LOOP = "--xla_cpu_use_fusion_emitters=false"
+
+
 @pytest.mark.parametrize(
-    "flags, version, choice, expected",
+    "flags, version, choice, inherited, expected",
     [
-        ("", "0.10.2", None, "--xla_cpu_use_fusion_emitters=false"),
-        ("--xla_cpu_enable_fast_math=false", "0.10.0", "1", "--xla_cpu_enable_fast_math=false --xla_cpu_use_fusion_emitters=false"),
-        ("--xla_cpu_use_fusion_emitters=true", "0.10.2", None, "--xla_cpu_use_fusion_emitters=true"),  # the user's
-        ("", "0.10.2", "0", ""),  # LYAPOPT_FAST_COMPILE=0
-        ("", "0.10.2", " Off ", ""),
-        ("", "0.9.2", None, ""),  # a jaxlib not checked: XLA would end the process at an unknown flag
-        ("", "0.11.0", None, ""),
-        ("", "1.0.dev20270101", None, ""),
-        ("", "garbage", None, ""),
+        ("", "0.10.2", None, False, LOOP),
+        ("--xla_cpu_enable_fast_math=false", "0.10.0", "1", False, f"--xla_cpu_enable_fast_math=false {LOOP}"),
+        ("--xla_cpu_use_fusion_emitters=true", "0.10.2", None, False, "--xla_cpu_use_fusion_emitters=true"),  # the user's
+        (LOOP, "0.10.2", "0", False, LOOP),  # the user's own, even with LYAPOPT_FAST_COMPILE=0
+        ("", "0.10.2", "0", False, ""),  # LYAPOPT_FAST_COMPILE=0
+        ("", "0.10.2", " Off ", False, ""),
+        ("", "0.9.2", None, False, ""),  # a jaxlib not checked: XLA would end the process at an unknown flag
+        ("", "0.11.0", None, False, ""),
+        ("", "1.0.dev20270101", None, False, ""),
+        ("", "garbage", None, False, ""),
+        # lyapopt's flag inherited from the process that started this one: decided again
+        (LOOP, "0.10.2", None, True, LOOP),
+        (LOOP, "0.10.2", "0", True, ""),
+        (f"--xla_cpu_enable_fast_math=false {LOOP}", "0.11.0", None, True, "--xla_cpu_enable_fast_math=false"),
     ],
 )
-def test_the_loop_emitters_are_asked_for_only_where_the_flag_is_known(flags, version, choice, expected):
+def test_the_loop_emitters_are_asked_for_only_where_the_flag_is_known(flags, version, choice, inherited, expected):
     from lyapopt._config import loop_emitter_flags
 
-    assert loop_emitter_flags(flags, version, choice) == expected
+    assert loop_emitter_flags(flags, version, choice, inherited) == expected
 
 
 @pytest.mark.parametrize(
@@ -140,6 +149,7 @@ def test_the_loop_emitters_are_asked_for_only_where_the_flag_is_known(flags, ver
         ({"LYAPOPT_CPU_DEVICES": "3"}, "lyapopt.configure()", 3),
         ({"LYAPOPT_CPU_DEVICES": "3"}, "lyapopt.configure(cpu_devices=2)", 2),  # the argument wins
         ({"XLA_FLAGS": "--xla_force_host_platform_device_count=3"}, "lyapopt.configure()", 3),
+        ({"LYAPOPT_FAST_COMPILE": "0"}, "lyapopt.configure(cpu_devices=2)", 2),
     ],
 )
 def test_the_device_count_can_be_chosen(env, call, devices):
@@ -156,11 +166,14 @@ def test_the_device_count_can_be_chosen(env, call, devices):
     )
     assert out["devices"] == devices
     # and the CPU compiler's loop emitters, whatever the device count, where this jaxlib has them
+    # and LYAPOPT_FAST_COMPILE is not off
     import jaxlib
 
     from lyapopt._config import loop_emitter_flags
 
-    assert set(loop_emitter_flags("", jaxlib.__version__, None).split()) <= set(out["flags"].split())
+    asked = loop_emitter_flags("", jaxlib.__version__, env.get("LYAPOPT_FAST_COMPILE")).split()
+    flags = out["flags"].split()
+    assert set(asked) <= set(flags) and (asked or LOOP not in flags), (asked, flags)
 
 
 def test_a_bad_device_count_is_an_input_error():

@@ -137,10 +137,15 @@ ARCHITECTURE = [
         "part {:.2f} s against {:.2f} s, and ran in {:.3f} s against {:.3f} s", COMPILE,
         tuple(f"settings.{e}.closed_loop.{f}" for f in ("xla_compile_s", "run_s") for e in ("loop", "fusion")),
     ),  # fmt: skip
+    Figure(
+        "compiled in {:.2f} s against {:.2f} s and ran in {:.2f} ms\nagainst {:.2f} ms", COMPILE,
+        ("settings.loop.j_x.compile_s", "settings.fusion.j_x.compile_s", "settings.loop.j_x.run_s*1e3",
+         "settings.fusion.j_x.run_s*1e3"),
+    ),  # fmt: skip
+    Figure("that flag ({}.{}:", "lyapopt._config:LOOP_EMITTERS_JAXLIB", ("[0][0]", "[0][1]")),
 ]
 ARCHITECTURE_STATED = {
     "(ROS 2 Jazzy, Python 3.11)": VERSION,
-    "that flag (0.10:": "the jaxlib version (major, minor) of lyapopt._config.LOOP_EMITTERS_JAXLIB",
 }
 
 

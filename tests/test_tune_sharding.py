@@ -45,10 +45,12 @@ SCRIPT = (
 def test_sharded_and_unsharded_objectives_are_identical():
     """In the test process where it has two devices (lyapopt.configure: one per core), else in a
     process with two forced ones."""
-    if jax.device_count() == 2:
+    if jax.default_backend() == "cpu" and jax.device_count() == 2:
         out = sharded_and_unsharded()
     else:
-        flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2"
+        count = "--xla_force_host_platform_device_count"
+        flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if not f.startswith(count)]
+        flags = " ".join([*flags, f"{count}=2"])
         env = dict(os.environ, XLA_FLAGS=flags, JAX_PLATFORMS="cpu")
         env.pop("LYAPOPT_CPU_DEVICES", None)  # it would win over the flag
         proc = subprocess.run(

@@ -92,11 +92,12 @@ def test_identify_of_the_kept_recording_gives_the_kept_profile(capsys):
     doc = json.loads(capsys.readouterr().out)
     kept = json.loads((FOLDER / "robot.json").read_text())
     # to 12 digits, not to the bit: the record was fitted before lyapopt.configure() chose the CPU
-    # compiler's loop emitters, which move the last bit of wheel_acceleration (0.6570887047988354
-    # -> ...353); every other field and every stated error is the same to the bit
+    # compiler's loop emitters, which move the last bit of wheel_acceleration (0.6570887047988353
+    # -> ...354) and the last digits of four stated errors (at most 1e-14 relative); every other
+    # field is the same to the bit
     _assert_same_to_12_digits(doc["profile"], {k: v for k, v in kept.items() if k != "stderr"})
     loose = {f: w["stderr"] for f, w in doc["written"].items() if "stderr" in w}  # written at the fit's
-    _assert_same_to_12_digits({**doc["stderr"], **loose}, kept["stderr"])
+    _assert_same_to_12_digits({**doc["stderr"], **loose}, kept["stderr"], "stderr")
     assert kept["stderr"] == RECORD["identify"]["stderr"]
 
 

@@ -215,7 +215,7 @@ class _Runs:
         k = 0
         for k in range(steps):
             quiet = self.update(k, log and k % block == 0)
-            if (k + 1) % block == 0 and _settled(self.datas, k * h + h, self.final, quiet, settle_early):
+            if (k + 1) % block == 0 and _settled(self.datas, (k + 1) * h, self.final, quiet, settle_early):
                 break
         _check_finite(self.datas, (k + 1) * h)
         ctrl = self.controller
