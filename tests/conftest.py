@@ -1,5 +1,4 @@
 import atexit
-import contextlib
 import fcntl
 import importlib.util
 import os
@@ -49,54 +48,74 @@ def pytest_xdist_auto_num_workers(config):
     return max(1, min(len(os.sched_getaffinity(0)), 4))
 
 
-_hold: dict = {}  # the lock file by which the running test holds the cores (a worker runs one test at a time)
+class _Cores:
+    """In a worker process (pytest-xdist): its hold on the cores, a lock file shared by the
+    workers. A test holds it shared, a ``realtime`` one exclusive. A turnstile lock goes first, so
+    that a real-time test waiting for the running tests to end is not overtaken by the next ones."""
+
+    def __init__(self) -> None:
+        self.file = None
+        self.mode = None  # fcntl.LOCK_SH or LOCK_EX while held
+
+    def hold(self, mode: int) -> None:
+        if self.mode == mode:
+            return
+        self.release()  # never wait for the turnstile while holding the cores: that would deadlock
+        folder = os.environ["LYAPOPT_TEST_LOCKS"]
+        self.file = open(os.path.join(folder, "cores"), "a")
+        with open(os.path.join(folder, "turnstile"), "a") as turnstile:
+            fcntl.flock(turnstile, fcntl.LOCK_EX)
+            try:
+                fcntl.flock(self.file, mode)
+            finally:
+                fcntl.flock(turnstile, fcntl.LOCK_UN)
+        self.mode = mode
+
+    def share(self) -> None:
+        """Exclusive to shared. flock(2) converts by releasing first: a real-time test of another
+        worker waiting for all the cores may take them in between, and then this one waits for it
+        to end (no deadlock: it holds nothing meanwhile)."""
+        if self.mode == fcntl.LOCK_EX:
+            fcntl.flock(self.file, fcntl.LOCK_SH)
+            self.mode = fcntl.LOCK_SH
+
+    def release(self) -> None:
+        if self.file is not None:
+            self.file.close()  # closing the file drops its lock
+        self.file, self.mode = None, None
 
 
-@contextlib.contextmanager
-def _cores(exclusive: bool):
-    """In a worker process (pytest-xdist): a shared hold on the cores for a test, all of them for
-    a ``realtime`` one. A turnstile lock goes first, so that a real-time test waiting for the
-    running tests to end is not overtaken by the next ones."""
-    if not os.environ.get("PYTEST_XDIST_WORKER"):
-        yield
-        return
-    folder = os.environ["LYAPOPT_TEST_LOCKS"]
-    with open(os.path.join(folder, "turnstile"), "a") as turnstile, open(os.path.join(folder, "cores"), "a") as cores:
-        fcntl.flock(turnstile, fcntl.LOCK_EX)
-        try:
-            fcntl.flock(cores, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
-        finally:
-            fcntl.flock(turnstile, fcntl.LOCK_UN)
-        _hold["cores"] = cores
-        try:
-            yield
-        finally:
-            _hold.pop("cores", None)
-            fcntl.flock(cores, fcntl.LOCK_UN)
+_CORES = _Cores()
+
+
+def _realtime(item) -> bool:
+    return item is not None and item.get_closest_marker("realtime") is not None
 
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item, nextitem):
     """A test marked ``realtime`` (it drives ROS processes against the wall clock) runs while no
     other worker runs a test: beside a compiling worker the P3 closed loop over ROS slipped five
-    1 s periods (t_conv 74.86 s for the simulator's 69.83 s) in one of five suite runs."""
-    with _cores(item.get_closest_marker("realtime") is not None):
+    1 s periods (t_conv 74.86 s for the simulator's 69.83 s) in one of five suite runs. A worker
+    keeps all the cores from one real-time test to the next (tests/test_deploy_ros.py runs seven
+    in a row), where the others would start a test between them for it to wait on."""
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
         yield
+        return
+    _CORES.hold(fcntl.LOCK_EX if _realtime(item) else fcntl.LOCK_SH)
+    try:
+        yield
+    finally:
+        if not (_realtime(nextitem) and _CORES.mode == fcntl.LOCK_EX):
+            _CORES.release()
 
 
 @pytest.fixture
 def wall_clock_done():
     """A ``realtime`` test calls it once its processes are done: its hold on the cores becomes a
-    shared one, so that the other workers run beside the checks that follow (a re-simulation, a
-    compare), which keep no time. flock(2) converts by releasing first: a real-time test of
-    another worker waiting for all the cores may take them in between, and then this one waits
-    for it to end (no deadlock: it holds nothing meanwhile)."""
-
-    def share() -> None:
-        if "cores" in _hold:
-            fcntl.flock(_hold["cores"], fcntl.LOCK_SH)
-
-    return share
+    shared one (:meth:`_Cores.share`), so that the other workers run beside the checks that follow
+    (a re-simulation, a compare), which keep no time."""
+    return _CORES.share
 
 
 def pytest_collection_modifyitems(config, items):
