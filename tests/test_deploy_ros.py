@@ -276,8 +276,10 @@ def test_stale_pose_stops_the_robot_and_poses_bring_it_back(tmp_path):
         # idle before the first pose, which the watcher must have (it may match after the node's first state)
         assert op.wait_state("idle", 30), (op.history(), node.output()[-2000:])
         # lockstep: each clock tick fires the timer once; waiting for its command keeps a loaded
-        # machine (CI) from batching ticks, which would leave fewer commands than the test counts
-        for k in range(210):
+        # machine (CI) from batching ticks, which would leave fewer commands than the test counts.
+        # The first tick is t0 + step: t0 again may fire no timer (it fired at t0 already if the
+        # node had the first /clock before its state came)
+        for k in range(1, 210):
             before = len(d.received())
             d.clock(t0 + k * step)
             if k < 100 or k >= 160:
@@ -318,7 +320,7 @@ def test_a_second_publisher_of_the_poses_stops_the_robot_until_it_is_gone(tmp_pa
     params["state_topic"] = "/t20/state"
     x0 = get_preset("P1").x0
     t0, step = 20 * SECOND, SECOND // 100
-    k = 0
+    k = 1  # the first tick t0 + step: t0 again may fire no timer (it fired at t0 if the node had it first)
 
     def drive(until, limit: float = 30.0) -> None:
         nonlocal k
