@@ -17,6 +17,7 @@ from .errors import ConfigurationError, InputError
 MAX_DEFAULT_CPU_DEVICES = 8
 _FORCE_FLAG = "--xla_force_host_platform_device_count"
 LOOP_EMITTERS_FLAG = "--xla_cpu_use_fusion_emitters"
+LOOP_EMITTERS = f"{LOOP_EMITTERS_FLAG}=false"
 # the jaxlib versions (major, minor) whose XLA has that flag, checked here: XLA ends the process at
 # a flag it does not know, and it is retiring the loop emitters the flag chooses
 LOOP_EMITTERS_JAXLIB = ((0, 10),)
@@ -57,8 +58,7 @@ def loop_emitter_flags(xla_flags: str, jaxlib_version: str, choice: str | None, 
     so it is decided again here, not kept as the user's. They compile the shipped file's closed
     loop in 0.81 of the time and XLA's part of it in 0.73 (benchmarks/compile.py; docs/architecture.md,
     "Process configuration", also for run times)."""
-    ours = f"{LOOP_EMITTERS_FLAG}=false"
-    flags = [f for f in xla_flags.split() if not (inherited and f == ours)]
+    flags = [f for f in xla_flags.split() if not (inherited and f == LOOP_EMITTERS)]
     if choice is not None and choice.strip().lower() in _OFF:
         return " ".join(flags)
     if any(f.startswith(LOOP_EMITTERS_FLAG) for f in flags):
@@ -67,7 +67,7 @@ def loop_emitter_flags(xla_flags: str, jaxlib_version: str, choice: str | None, 
     known = len(parts) >= 2 and all(p.isdigit() for p in parts[:2])
     if not known or (int(parts[0]), int(parts[1])) not in LOOP_EMITTERS_JAXLIB:
         return " ".join(flags)
-    return " ".join([*flags, ours])
+    return " ".join([*flags, LOOP_EMITTERS])
 
 
 def _ask_for_loop_emitters() -> None:
@@ -75,16 +75,14 @@ def _ask_for_loop_emitters() -> None:
     started from this one inherit both and decide again)."""
     import jaxlib
 
-    before = os.environ.get("XLA_FLAGS")
-    inherited = os.environ.get(ADDED_ENV) == "1"
-    after = loop_emitter_flags(before or "", jaxlib.__version__, os.environ.get(FAST_COMPILE_ENV), inherited)
-    added = f"{LOOP_EMITTERS_FLAG}=false" in after.split() and (inherited or after != (before or ""))
-    if after != (before or ""):
+    before = os.environ.get("XLA_FLAGS", "")
+    inherited = os.environ.pop(ADDED_ENV, None) == "1"
+    after = loop_emitter_flags(before, jaxlib.__version__, os.environ.get(FAST_COMPILE_ENV), inherited)
+    if after != before:
         os.environ["XLA_FLAGS"] = after
-    if added:
+    users = not inherited and LOOP_EMITTERS in before.split()
+    if LOOP_EMITTERS in after.split() and not users:
         os.environ[ADDED_ENV] = "1"
-    else:
-        os.environ.pop(ADDED_ENV, None)
 
 
 def configure(cpu_devices: int | None = None) -> None:

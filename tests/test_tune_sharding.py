@@ -44,15 +44,11 @@ SCRIPT = (
 
 def test_sharded_and_unsharded_objectives_are_identical():
     """In the test process where it has two devices (lyapopt.configure: one per core), else in a
-    process with two forced ones."""
+    process that configure() gives two."""
     if jax.default_backend() == "cpu" and jax.device_count() == 2:
         out = sharded_and_unsharded()
     else:
-        count = "--xla_force_host_platform_device_count"
-        flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if not f.startswith(count)]
-        flags = " ".join([*flags, f"{count}=2"])
-        env = dict(os.environ, XLA_FLAGS=flags, JAX_PLATFORMS="cpu")
-        env.pop("LYAPOPT_CPU_DEVICES", None)  # it would win over the flag
+        env = dict(os.environ, LYAPOPT_CPU_DEVICES="2", JAX_PLATFORMS="cpu")  # configure() asks for 2
         proc = subprocess.run(
             [sys.executable, "-c", SCRIPT, str(Path(__file__).parent)], env=env, capture_output=True, text=True, timeout=300
         )
